@@ -1,0 +1,51 @@
+"""The `swarm-gcs` command line: wires planner, simulator and ground station together.
+
+Each subcommand lives in the module that owns it and exposes `configure(parser)` and
+`run(args) -> int`; they are imported lazily so `swarm-gcs plan` does not load MAVSDK.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Sequence
+
+# subcommand -> (module, one-line help)
+COMMANDS: dict[str, tuple[str, str]] = {
+    "plan": ("gcs.plan_cli", "fly a scenario on the ideal plant (the planning model, no MAVLink)"),
+    "sim": ("gcs.sim_cli", "fly a scenario with simulated vehicles, planners and the GCS on loopback"),
+    "vehicles": ("sim.cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
+    "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="swarm-gcs",
+        description="Ground control for a quadrotor fleet on collision-free trajectories "
+        "planned by distributed ADMM.",
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (module_name, help_text) in COMMANDS.items():
+        sub_parser = sub.add_parser(name, help=help_text, description=help_text)
+        module = importlib.import_module(module_name)
+        module.configure(sub_parser)
+        sub_parser.set_defaults(_module=module_name)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the process exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    module = importlib.import_module(args._module)
+    return int(module.run(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

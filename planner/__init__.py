@@ -1,0 +1,1 @@
+"""swarm-gcs planner: the seed's distributed ADMM collision-free trajectory planner (pure maths)."""

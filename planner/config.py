@@ -1,0 +1,109 @@
+"""Planner settings: the seed's design variables (N, T, delta, a_max, rho, Q, R) and ours."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.exceptions import ConfigurationError
+
+GraphKind = Literal["complete", "none", "sequence", "range"]
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the MPC planner. Defaults are the seed's values.
+
+    Attributes:
+        horizon: N, prediction horizon in steps.
+        dt: T, discretisation time step in [s].
+        replan_period: Time between replans in [s] (the seed's MPC_period).
+        min_separation: delta, minimum allowed distance between two drones in [m].
+        max_acc: Per-axis acceleration bound in [m/s^2], ||a||_inf <= max_acc.
+        rho: ADMM penalty (the seed's c / rho).
+        max_iterations: Cap on ADMM iterations per replan (the seed runs exactly 45).
+        q_position: Weight of the position error in Q.
+        q_velocity: Weight of the velocity error in Q.
+        r_acceleration: Weight of the acceleration in R.
+        safety_margin: Extra distance in [m] the coordination step plans with on top of
+            min_separation, so that the ADMM gap and the motion between samples stay above it.
+        tolerance: ADMM stops when the primal and dual residuals are below this, in [m].
+        model: "zoh" for the exact zero-order-hold discretisation, "euler" for the seed's.
+        commands: "prediction" (the feasible u of the prediction step) or "coordination"
+            (the seed's second difference of w).
+        tilt: Angle in [rad] by which each pair's constraint normal is turned sideways, so that
+            head-on encounters pass each other instead of deadlocking.
+    """
+
+    horizon: int = 30
+    dt: float = 0.1
+    replan_period: float = 1.0
+    min_separation: float = 0.4
+    max_acc: float = 1.0
+    rho: float = 40.0
+    max_iterations: int = 45
+    q_position: float = 10.0
+    q_velocity: float = 0.0
+    r_acceleration: float = 13.0
+    safety_margin: float = 0.03
+    tolerance: float = 1e-3
+    model: Literal["zoh", "euler"] = "zoh"
+    commands: Literal["prediction", "coordination"] = "prediction"
+    tilt: float = 0.25
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.horizon >= 2, "horizon must be an integer >= 2"),
+            (self.dt > 0, "dt must be > 0 [s]"),
+            (self.replan_period > 0, "replan_period must be > 0 [s]"),
+            (
+                self.replan_period <= self.horizon * self.dt + 1e-9,
+                "replan_period must not exceed horizon * dt (the plan would run out)",
+            ),
+            (self.min_separation >= 0, "min_separation must be >= 0 [m]"),
+            (self.max_acc > 0, "max_acc must be > 0 [m/s^2]"),
+            (self.rho > 0, "rho must be > 0"),
+            (self.max_iterations >= 1, "max_iterations must be >= 1"),
+            (self.q_position >= 0 and self.q_velocity >= 0, "Q weights must be >= 0"),
+            (self.r_acceleration > 0, "r_acceleration must be > 0"),
+            (self.safety_margin >= 0, "safety_margin must be >= 0 [m]"),
+            (self.tolerance > 0, "tolerance must be > 0 [m]"),
+            (self.model in ("zoh", "euler"), "model must be 'zoh' or 'euler'"),
+            (
+                self.commands in ("prediction", "coordination"),
+                "commands must be 'prediction' or 'coordination'",
+            ),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ConfigurationError(message)
+
+    @property
+    def steps_per_replan(self) -> int:
+        """Number of planning steps executed between two replans."""
+        return max(1, int(round(self.replan_period / self.dt)))
+
+    @property
+    def planning_separation(self) -> float:
+        """Separation in [m] the coordination step enforces: delta plus the safety margin."""
+        return self.min_separation + self.safety_margin
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """The communication graph.
+
+    Attributes:
+        kind: "complete", "none", "sequence" (cycled adjacency matrices) or "range".
+        sequence: For kind "sequence", the adjacency matrices, shape (G, M, M), 0/1, symmetric.
+        update_every: For kind "sequence", replans per graph of the sequence.
+        range: For kind "range", communication range in [m].
+    """
+
+    kind: GraphKind = "complete"
+    sequence: tuple[npt.NDArray[np.bool_], ...] = field(default_factory=tuple)
+    update_every: int = 1
+    range: float = 3.0

@@ -1,0 +1,176 @@
+"""Data that crosses the planner's boundary: a replan request and the plans it returns.
+
+Frame: the fleet frame, x north, y east, z up, positions in [m], velocities in [m/s],
+accelerations in [m/s^2], times in [s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A non-cooperating body (e.g. a lost vehicle) the fleet plans around.
+
+    Attributes:
+        positions: Predicted positions over the horizon, shape (N + 1, 3) [m], row k at t0 + k*dt.
+    """
+
+    positions: Array
+
+    @classmethod
+    def constant_velocity(
+        cls, position: Array, velocity: Array, horizon: int, dt: float, coast: float = 0.0
+    ) -> Obstacle:
+        """An obstacle that moves with `velocity` [m/s] for `coast` [s], then stays put."""
+        t = np.minimum(np.arange(horizon + 1) * dt, coast)
+        return cls(np.asarray(position, float)[None, :] + t[:, None] * np.asarray(velocity, float))
+
+
+@dataclass(frozen=True)
+class ReplanRequest:
+    """What the ground station hands the planner at each replan.
+
+    Attributes:
+        round_id: Increasing replan counter.
+        t0: Time of the states in [s].
+        positions: Current positions, shape (M, 3) [m].
+        velocities: Current velocities, shape (M, 3) [m/s].
+        references: Goal positions, shape (M, 3) [m] (goal velocity is zero).
+        adjacency: Communication graph, shape (M, M), symmetric, False on the diagonal.
+        active: Which drones plan this round, shape (M,); inactive ones are ignored entirely.
+        obstacles: Non-cooperating bodies every active drone must avoid.
+    """
+
+    round_id: int
+    t0: float
+    positions: Array
+    velocities: Array
+    references: Array
+    adjacency: npt.NDArray[np.bool_]
+    active: npt.NDArray[np.bool_] | None = None
+    obstacles: tuple[Obstacle, ...] = ()
+
+    @property
+    def size(self) -> int:
+        return int(self.positions.shape[0])
+
+    def is_active(self, i: int) -> bool:
+        return True if self.active is None else bool(self.active[i])
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One drone's plan over the horizon.
+
+    Attributes:
+        drone: Index of the drone in the fleet.
+        round_id: The request's round id.
+        t0: Time of positions[0] in [s].
+        dt: Step T in [s].
+        positions: Shape (N + 1, 3) [m]; positions[0] is the state the plan started from.
+        velocities: Shape (N + 1, 3) [m/s].
+        accelerations: Shape (N, 3) [m/s^2]; accelerations[k] is held over [t0+kT, t0+(k+1)T).
+        fallback: True when this is not a fresh ADMM result but the previous safe plan's tail.
+        iterations: ADMM iterations used.
+        primal_residual: Largest gap between predicted and coordinated positions in [m].
+        dual_residual: Largest change of the coordinated positions in the last iteration in [m].
+    """
+
+    drone: int
+    round_id: int
+    t0: float
+    dt: float
+    positions: Array
+    velocities: Array
+    accelerations: Array
+    fallback: bool = False
+    iterations: int = 0
+    primal_residual: float = 0.0
+    dual_residual: float = 0.0
+
+    @property
+    def horizon(self) -> int:
+        return int(self.accelerations.shape[0])
+
+    @property
+    def t_end(self) -> float:
+        return self.t0 + self.horizon * self.dt
+
+    def sample(self, t: float) -> tuple[Array, Array, Array]:
+        """Planned position [m], velocity [m/s] and acceleration [m/s^2] at time t [s].
+
+        Between samples the motion is the exact zero-order-hold one (constant acceleration).
+        Before t0 the first sample is returned; after the horizon the drone holds the last
+        planned position with zero velocity and acceleration.
+        """
+        tau = t - self.t0
+        if tau >= self.horizon * self.dt:
+            return self.positions[-1].copy(), np.zeros(3), np.zeros(3)
+        tau = max(tau, 0.0)
+        k = min(int(tau / self.dt), self.horizon - 1)
+        s = tau - k * self.dt
+        a = self.accelerations[k]
+        v = self.velocities[k]
+        p = self.positions[k] + v * s + 0.5 * a * s * s
+        return p, v + a * s, a.copy()
+
+    def shifted(self, t0: float) -> Plan:
+        """This plan re-timed to start at t0 [s] (>= self.t0), padded by holding still.
+
+        Used as the warm start of the next replan and as the fallback when a replan fails.
+        """
+        n = self.horizon
+        shift = int(round((t0 - self.t0) / self.dt))
+        shift = min(max(shift, 0), n)
+        p_end = self.positions[-1]
+        pos = np.vstack([self.positions[shift:], np.repeat(p_end[None, :], shift, axis=0)])
+        # The padded tail holds the last planned position at rest.
+        vel = np.vstack([self.velocities[shift:], np.zeros((shift, 3))])
+        acc = np.vstack([self.accelerations[shift:], np.zeros((shift, 3))])
+        return Plan(
+            drone=self.drone,
+            round_id=self.round_id,
+            t0=self.t0 + shift * self.dt,
+            dt=self.dt,
+            positions=pos,
+            velocities=vel,
+            accelerations=acc,
+            fallback=self.fallback,
+            iterations=self.iterations,
+            primal_residual=self.primal_residual,
+            dual_residual=self.dual_residual,
+        )
+
+
+@dataclass(frozen=True)
+class FleetPlan:
+    """The result of one replan of the whole fleet.
+
+    Attributes:
+        round_id: The request's round id.
+        plans: One plan per drone, None for inactive drones.
+        iterations: ADMM iterations used (the largest over agents).
+        primal_residual: Largest primal residual over agents in [m].
+        dual_residual: Largest dual residual over agents in [m].
+        fallbacks: Drones that fly their previous plan's tail.
+        wall_time: Wall time of the replan in [s].
+        min_planned_separation: Smallest distance between two planned trajectories in [m],
+            continuous in time (inf with fewer than two drones).
+    """
+
+    round_id: int
+    plans: tuple[Plan | None, ...]
+    iterations: int
+    primal_residual: float
+    dual_residual: float
+    fallbacks: tuple[int, ...] = ()
+    wall_time: float = 0.0
+    min_planned_separation: float = float("inf")
+    notes: tuple[str, ...] = field(default_factory=tuple)
