@@ -1,0 +1,77 @@
+"""The ground station's exception tree: one base, one leaf per cause, messages that say the fix."""
+
+from __future__ import annotations
+
+
+class GcsError(Exception):
+    """Base class of every error the gcs package raises."""
+
+
+class FleetConfigError(GcsError):
+    """A fleet file (FLEET.toml) is malformed.
+
+    Attributes:
+        path: The fleet file.
+        key: The dotted key at fault, e.g. "vehicles[2].url" or "station.setpoint_rate".
+        expected: What the key should hold.
+        got: The value found, or None when the key is missing.
+    """
+
+    def __init__(self, path: str, key: str, expected: str, got: object = None) -> None:
+        self.path = path
+        self.key = key
+        self.expected = expected
+        self.got = got
+        detail = f"{path}: {key}: expected {expected}"
+        if got is not None:
+            detail += f", got {got!r}"
+        super().__init__(detail)
+
+
+class VehicleConnectionError(GcsError):
+    """A vehicle did not answer on its MAVLink URL in time.
+
+    Attributes:
+        vehicle: Index of the vehicle in the fleet.
+        url: The MAVLink connection URL tried.
+        timeout: How long it waited in [s].
+    """
+
+    def __init__(self, vehicle: int, url: str, timeout: float) -> None:
+        self.vehicle = vehicle
+        self.url = url
+        self.timeout = timeout
+        super().__init__(
+            f"vehicle {vehicle}: no autopilot heartbeat on {url} within {timeout:g} s; "
+            "check the URL, the port and that the vehicle is powered"
+        )
+
+
+class VehicleCommandError(GcsError):
+    """A vehicle refused a command (arm, takeoff, offboard start, hold, land).
+
+    Attributes:
+        vehicle: Index of the vehicle in the fleet.
+        command: The command, e.g. "arm".
+        reason: What the vehicle (or MAVSDK) said.
+    """
+
+    def __init__(self, vehicle: int, command: str, reason: str) -> None:
+        self.vehicle = vehicle
+        self.command = command
+        self.reason = reason
+        super().__init__(f"vehicle {vehicle}: {command} failed: {reason}")
+
+
+class VehicleLost(GcsError):
+    """A vehicle sent no telemetry for longer than the lost timeout.
+
+    Attributes:
+        vehicle: Index of the vehicle in the fleet.
+        silence: Time since its last telemetry in [s].
+    """
+
+    def __init__(self, vehicle: int, silence: float) -> None:
+        self.vehicle = vehicle
+        self.silence = silence
+        super().__init__(f"vehicle {vehicle}: no telemetry for {silence:.2f} s, treated as lost")

@@ -1,0 +1,179 @@
+"""Setpoints: the plan at time t plus feedback, as attitude + normalised thrust.
+
+At time t [s] the plan gives the reference p_ref [m], v_ref [m/s], a_ref [m/s^2] (fleet frame,
+x north, y east, z up). The commanded acceleration is
+
+    a = clip(a_ref + Kp (p_ref - p) + Kd (v_ref - v), -max_acc, max_acc)     (per axis)
+
+so that tracking errors do not eat the separation margin. It is turned into an attitude and a
+specific thrust f [m/s^2] by the seed's eq. 15 (`planner.commands.attitude_from_acceleration`),
+and f into the autopilot's normalised thrust with the vehicle's hover thrust h (the normalised
+thrust that holds altitude): thrust = clip(h * f / g, 0, 1).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.commands import GRAVITY, attitude_from_acceleration
+from planner.plan import Plan
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class FeedbackGains:
+    """Gains and limits of the tracking law.
+
+    Attributes:
+        kp: Position gain Kp in [1/s^2].
+        kd: Velocity gain Kd in [1/s].
+        max_acc: Per-axis bound on the commanded acceleration in [m/s^2].
+        max_tilt: Largest roll or pitch sent to the vehicle in [rad].
+    """
+
+    kp: float = 4.0
+    kd: float = 3.5
+    max_acc: float = 4.0
+    max_tilt: float = math.radians(35.0)
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """One attitude + thrust setpoint and what it was made from.
+
+    Attributes:
+        t: Time of the setpoint in [s] (station clock).
+        roll: [rad], PX4 body convention (positive right wing down).
+        pitch: [rad] (positive nose up; negative pitch accelerates north at yaw 0).
+        yaw: [rad], from north towards east.
+        thrust: Normalised thrust in [0, 1].
+        acceleration: Commanded acceleration in the fleet frame, shape (3,) [m/s^2].
+        reference: Planned position p_ref at t in the fleet frame, shape (3,) [m].
+    """
+
+    t: float
+    roll: float
+    pitch: float
+    yaw: float
+    thrust: float
+    acceleration: Array
+    reference: Array
+
+
+def tracking_acceleration(
+    p_ref: Array, v_ref: Array, a_ref: Array, position: Array, velocity: Array, gains: FeedbackGains
+) -> Array:
+    """a = a_ref + Kp (p_ref - p) + Kd (v_ref - v), clipped per axis to gains.max_acc [m/s^2]."""
+    a = a_ref + gains.kp * (p_ref - position) + gains.kd * (v_ref - velocity)
+    return np.clip(a, -gains.max_acc, gains.max_acc)
+
+
+def setpoint_from_acceleration(
+    t: float,
+    acceleration: Array,
+    reference: Array,
+    hover_thrust: float,
+    gains: FeedbackGains,
+    yaw: float = 0.0,
+) -> Setpoint:
+    """Attitude + normalised thrust that produce `acceleration` [m/s^2] at `yaw` [rad]."""
+    att = attitude_from_acceleration(acceleration, yaw)
+    roll = float(np.clip(att.roll, -gains.max_tilt, gains.max_tilt))
+    pitch = float(np.clip(att.pitch, -gains.max_tilt, gains.max_tilt))
+    thrust = float(np.clip(hover_thrust * att.thrust / GRAVITY, 0.0, 1.0))
+    return Setpoint(t, roll, pitch, yaw, thrust, np.asarray(acceleration, float), reference)
+
+
+def compute_setpoint(
+    plan: Plan | None,
+    t: float,
+    position: Array,
+    velocity: Array,
+    hover_thrust: float,
+    gains: FeedbackGains,
+    hold_position: Array | None = None,
+    yaw: float = 0.0,
+) -> Setpoint:
+    """The setpoint at time t [s] for a vehicle at `position` [m] with `velocity` [m/s].
+
+    Without a plan the vehicle holds `hold_position` (or where it is) at rest.
+    """
+    if plan is None:
+        p_ref = np.asarray(position if hold_position is None else hold_position, float)
+        v_ref = np.zeros(3)
+        a_ref = np.zeros(3)
+    else:
+        p_ref, v_ref, a_ref = plan.sample(t)
+    a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
+    return setpoint_from_acceleration(t, a, p_ref, hover_thrust, gains, yaw)
+
+
+class HoverThrustEstimator:
+    """Online estimate of the hover thrust from the observed acceleration.
+
+    With a thrust linear in the normalised command u, the specific thrust is f = g u / h. The
+    observed specific force is |a_obs + g e_z| (a_obs from successive velocities), so each sample
+    gives h = g u / |a_obs + g e_z|; a first-order low-pass of time constant `tau` [s] smooths it.
+    Commands are matched to observations `delay` [s] later (the vehicle's thrust lag).
+
+    Args:
+        initial: Configured hover thrust, the starting estimate.
+        tau: Filter time constant in [s].
+        bounds: The estimate is kept inside these normalised thrusts.
+        delay: Lag in [s] between a command and the acceleration it produces.
+    """
+
+    def __init__(
+        self,
+        initial: float,
+        tau: float = 2.0,
+        bounds: tuple[float, float] = (0.1, 0.9),
+        delay: float = 0.05,
+    ) -> None:
+        self.value = float(initial)
+        self.tau = tau
+        self.bounds = bounds
+        self.delay = delay
+        self._commands: list[tuple[float, float]] = []
+        self._last: tuple[float, Array] | None = None
+
+    def command(self, t: float, thrust: float) -> None:
+        """Record the normalised thrust sent at time t [s]."""
+        self._commands.append((t, thrust))
+        if len(self._commands) > 200:
+            del self._commands[:100]
+
+    def _command_at(self, t: float) -> float | None:
+        best = None
+        for tc, u in self._commands:
+            if tc <= t:
+                best = u
+            else:
+                break
+        return best
+
+    def observe(self, t: float, velocity: Array) -> float:
+        """Feed a velocity [m/s] (fleet frame) observed at t [s]; returns the estimate."""
+        velocity = np.asarray(velocity, float)
+        last, self._last = self._last, (t, velocity)
+        if last is None:
+            return self.value
+        dt = t - last[0]
+        if dt <= 1e-4 or dt > 0.5:
+            return self.value
+        u = self._command_at(t - self.delay)
+        if u is None:
+            return self.value
+        a_obs = (velocity - last[1]) / dt
+        f = float(np.linalg.norm(a_obs + np.array([0.0, 0.0, GRAVITY])))
+        if f < 0.3 * GRAVITY or u <= 0.02:
+            return self.value
+        h = GRAVITY * u / f
+        alpha = min(1.0, dt / self.tau)
+        self.value = float(np.clip(self.value + alpha * (h - self.value), *self.bounds))
+        return self.value

@@ -1,0 +1,110 @@
+"""Setpoints: plan + feedback -> attitude + normalised thrust."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gcs.setpoints import (
+    FeedbackGains,
+    HoverThrustEstimator,
+    compute_setpoint,
+    setpoint_from_acceleration,
+    tracking_acceleration,
+)
+from planner.commands import GRAVITY, Attitude, acceleration_from_attitude
+from planner.plan import Plan
+
+
+def straight_plan(a: float = 0.5, n: int = 10, dt: float = 0.1) -> Plan:
+    """Constant acceleration `a` [m/s^2] north from rest at the origin."""
+    t = np.arange(n + 1) * dt
+    pos = np.zeros((n + 1, 3))
+    pos[:, 0] = 0.5 * a * t * t
+    vel = np.zeros((n + 1, 3))
+    vel[:, 0] = a * t
+    acc = np.zeros((n, 3))
+    acc[:, 0] = a
+    return Plan(0, 0, 0.0, dt, pos, vel, acc)
+
+
+def test_hover_at_rest_on_the_plan_is_hover_thrust() -> None:
+    sp = compute_setpoint(None, 0.0, np.zeros(3), np.zeros(3), 0.42, FeedbackGains())
+    assert math.isclose(sp.thrust, 0.42)
+    assert sp.roll == 0.0 and sp.pitch == 0.0
+
+
+def test_on_the_plan_the_command_is_the_planned_acceleration() -> None:
+    plan = straight_plan()
+    p, v, _ = plan.sample(0.35)
+    sp = compute_setpoint(plan, 0.35, p, v, 0.5, FeedbackGains())
+    assert np.allclose(sp.acceleration, [0.5, 0.0, 0.0])
+    # North acceleration at yaw 0 is nose down: negative pitch, tan(-pitch) = a / g.
+    assert math.isclose(math.tan(-sp.pitch), 0.5 / GRAVITY, rel_tol=1e-9)
+    assert math.isclose(sp.thrust, 0.5 * math.hypot(0.5, GRAVITY) / GRAVITY, rel_tol=1e-9)
+
+
+def test_feedback_pulls_towards_the_reference() -> None:
+    gains = FeedbackGains(kp=2.0, kd=1.0, max_acc=10.0)
+    a = tracking_acceleration(
+        np.zeros(3), np.zeros(3), np.zeros(3), np.array([0.1, -0.2, 0.3]), np.zeros(3), gains
+    )
+    assert np.allclose(a, [-0.2, 0.4, -0.6])
+    a = tracking_acceleration(
+        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0]), gains
+    )
+    assert np.allclose(a, [-1.0, 0.0, 0.0])
+
+
+def test_clipping_per_axis() -> None:
+    gains = FeedbackGains(kp=100.0, kd=0.0, max_acc=2.0)
+    a = tracking_acceleration(
+        np.array([10.0, -10.0, 0.001]), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), gains
+    )
+    assert np.allclose(a, [2.0, -2.0, 0.1])
+
+
+@given(
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-3, 3),
+    st.floats(-math.pi, math.pi),
+    st.floats(0.2, 0.8),
+)
+def test_setpoint_reproduces_the_acceleration(
+    ax: float, ay: float, az: float, yaw: float, hover: float
+) -> None:
+    gains = FeedbackGains(max_tilt=math.radians(60))
+    sp = setpoint_from_acceleration(0.0, np.array([ax, ay, az]), np.zeros(3), hover, gains, yaw)
+    assert 0.0 <= sp.thrust <= 1.0
+    specific = sp.thrust * GRAVITY / hover  # what the vehicle makes of the normalised thrust
+    a = acceleration_from_attitude(Attitude(sp.roll, sp.pitch, sp.yaw, specific))
+    assert np.allclose(a, [ax, ay, az], atol=1e-9)
+
+
+def test_tilt_and_thrust_limits() -> None:
+    gains = FeedbackGains(max_acc=100.0, max_tilt=math.radians(20))
+    sp = setpoint_from_acceleration(0.0, np.array([50.0, 0.0, 50.0]), np.zeros(3), 0.5, gains)
+    assert sp.pitch == -math.radians(20)
+    assert sp.thrust == 1.0
+    sp = setpoint_from_acceleration(0.0, np.array([0.0, 0.0, -50.0]), np.zeros(3), 0.5, gains)
+    assert 0.0 <= sp.thrust < 0.01
+
+
+def test_hover_thrust_estimator_converges_on_a_simulated_plant() -> None:
+    true_hover, guess = 0.6, 0.5
+    est = HoverThrustEstimator(guess, tau=0.5, delay=0.0)
+    rng = np.random.default_rng(3)
+    v = np.zeros(3)
+    dt = 0.02
+    for k in range(500):
+        t = k * dt
+        u = est.value + 0.01 * rng.standard_normal()  # command what we believe is hover
+        est.command(t, u)
+        a_up = GRAVITY * u / true_hover - GRAVITY
+        v = v + np.array([0.0, 0.0, a_up]) * dt
+        est.observe(t + dt, v)
+    assert abs(est.value - true_hover) < 0.01
