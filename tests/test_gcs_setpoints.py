@@ -72,7 +72,7 @@ def test_clipping_per_axis() -> None:
     st.floats(-3, 3),
     st.floats(-3, 3),
     st.floats(-math.pi, math.pi),
-    st.floats(0.2, 0.8),
+    st.floats(0.2, 0.6),  # so that |a + g| <= g / hover: no thrust saturation
 )
 def test_setpoint_reproduces_the_acceleration(
     ax: float, ay: float, az: float, yaw: float, hover: float
