@@ -478,7 +478,7 @@ def test_sequence_not_symmetric() -> None:
 
 
 def test_sequence_not_binary() -> None:
-    bad = copy.deepcopy(PAIR_GRAPHS[0])
+    bad: list[list[Any]] = copy.deepcopy(PAIR_GRAPHS[0])
     bad[2][3] = bad[3][2] = 2
     e = sequence_error([bad])
     assert (e.key, e.expected, e.got) == ("graph.sequence[0][2][3]", "0 or 1", 2)
