@@ -1,0 +1,373 @@
+"""One drone's ADMM agent (seed section 3): predict, coordinate, mediate, and certify.
+
+The agent is transport-agnostic: each phase takes the messages it needs and returns the ones it
+sends; a runner (planner/runner.py) moves them. One replan round is
+
+    start -> Hello                      (state and linearisation trajectory)
+    linearise(hellos)                   (constraint normals eta, separation schedules)
+    repeat:
+        predict -> Trajectory           (seed eq. 9, communicated to neighbours)
+        coordinate(trajectories) -> [Copy]   (seed eq. 10 and the mediation eq. 11)
+        exchange(copies) -> stop?        (final communication; consistent stopping rule)
+    final -> Final                      (the candidate plan)
+    check(finals) -> unsafe?            (continuous-time separation certificate)
+    flood verdicts over the component (`diameter` hops), then finish(unsafe) -> Plan
+
+The linearisation points are fixed for the round (the previous plan shifted in time, or the
+collision-ignoring initial trajectory on the first round), so each round's ADMM solves one
+convex problem and its residuals really go to zero.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.commands import accelerations_from_positions
+from planner.config import PlannerConfig
+from planner.coordination import coordinate
+from planner.graph import component_of, diameter
+from planner.linearisation import pair_normals, separation_floor, separation_schedule
+from planner.messages import Copy, Final, Hello, Trajectory
+from planner.model import DoubleIntegrator, model_for
+from planner.plan import Obstacle, Plan, ReplanRequest
+from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
+from planner.safety import CERTIFICATE_TOLERANCE, plan_clearance
+
+logger = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+
+RELAXATION = 1.6
+"""ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
+
+
+def brake_plan(
+    drone: int, round_id: int, t0: float, p0: Array, v0: Array, config: PlannerConfig
+) -> Plan:
+    """Stop as fast as the acceleration bound allows and hold: the fallback of last resort."""
+    model = model_for(config)
+    n, dt = config.horizon, config.dt
+    u = np.zeros((n, 3))
+    v = v0.copy()
+    for k in range(n):
+        u[k] = np.clip(-v / dt, -config.max_acc, config.max_acc)
+        v = v + dt * u[k]
+    p, vel = model.simulate(p0, v0, u)
+    return Plan(drone, round_id, t0, dt, p, vel, u, fallback=True)
+
+
+class Agent:
+    """The planner of drone `index`; keeps its last flown plan between rounds."""
+
+    def __init__(self, index: int, config: PlannerConfig) -> None:
+        self.index = index
+        self.config = config
+        self.model = model_for(config)
+        self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
+        self._qps: dict[int, PredictionQP] = {}
+        self.previous: Plan | None = None
+        self.iteration_times: list[float] = []
+        self._saved: dict | None = None
+
+    # ------------------------------------------------------------------ helpers
+    def _qp(self, n_copies: int) -> PredictionQP:
+        if n_copies not in self._qps:
+            self._qps[n_copies] = build_prediction(self.config, n_copies, self.model)
+        return self._qps[n_copies]
+
+    def _residual_table(self) -> tuple[tuple[int, int, float], ...]:
+        out = []
+        for agent, hist in self._hist.items():
+            if hist:
+                s = max(hist)
+                out.append((agent, s, hist[s]))
+        return tuple(out)
+
+    def _learn_residuals(self, table: Sequence[tuple[int, int, float]]) -> None:
+        for agent, s, value in table:
+            self._hist.setdefault(agent, {})[s] = value
+
+    # ------------------------------------------------------------------ phases
+    def start(self, request: ReplanRequest) -> Hello:
+        """Begin a round from the request's measured states."""
+        i = self.index
+        cfg = self.config
+        self.round_id = request.round_id
+        self.t0 = request.t0
+        self.p0 = np.asarray(request.positions[i], float)
+        self.v0 = np.asarray(request.velocities[i], float)
+        self.r = np.asarray(request.references[i], float)
+        active = (
+            np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
+        )
+        adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
+        self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
+        self.component = component_of(adj, i, active)
+        self.diameter = diameter(adj, self.component)
+        self.obstacles = tuple(request.obstacles)
+        self.iteration = 0
+        self.stopped_early = False
+        warm = None
+        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
+            warm = self.previous.shifted(self.t0)
+        if warm is not None:
+            p_bar = warm.positions.copy()
+        else:
+            p_bar = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
+        p_bar[0] = self.p0
+        self.p_bar = p_bar
+        return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar)
+
+    def linearise(self, hellos: Mapping[int, Hello]) -> None:
+        """Fix the round's constraints from the neighbours' states and trajectories."""
+        i = self.index
+        cfg = self.config
+        n = cfg.horizon
+        lost = [j for j in self.neighbours if j not in hellos]
+        if lost:
+            logger.warning("agent %d: no hello from %s in round %d; planning without them",
+                           i, lost, self.round_id)
+            self.neighbours = [j for j in self.neighbours if j in hellos]
+        nb = self.neighbours
+        m = len(nb)
+        delta = cfg.planning_separation
+        if m:
+            sign = np.array([1.0 if i < j else -1.0 for j in nb])
+            p_bar_nb = np.stack([hellos[j].p_bar for j in nb])
+            p0_nb = np.stack([hellos[j].position for j in nb])
+            v0_nb = np.stack([hellos[j].velocity for j in nb])
+            # Canonical order: lower index first, so both drones of a pair compute one eta.
+            d_bar = sign[:, None, None] * (self.p_bar[None] - p_bar_nb)
+            d0 = sign[:, None] * (self.p0[None] - p0_nb)
+            eta = pair_normals(d_bar, d0, cfg.tilt) * sign[:, None, None]
+            v_rel = self.v0[None] - v0_nb
+            d0_own = self.p0[None] - p0_nb
+            self.eta = eta[:, 1:]
+            eta0 = eta[:, 0]
+            self.delta = separation_schedule(
+                d0_own, eta0, v_rel, delta, cfg.max_acc, cfg.dt, n
+            )[:, 1:]
+            self.floor = separation_floor(
+                d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n
+            )
+            self.w_to = p_bar_nb[:, 1:].copy()
+            self.p_nb = p_bar_nb[:, 1:].copy()
+        else:
+            self.eta = np.zeros((0, n, 3))
+            self.delta = np.zeros((0, n))
+            self.floor = np.zeros((0, n))
+            self.w_to = np.zeros((0, n, 3))
+            self.p_nb = np.zeros((0, n, 3))
+        q = len(self.obstacles)
+        if q:
+            o = np.stack([ob.positions[: n + 1] for ob in self.obstacles])
+            d_bar = self.p_bar[None] - o
+            d0 = self.p0[None] - o[:, 0]
+            v_rel = self.v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
+            eta_o = pair_normals(d_bar, d0, cfg.tilt)
+            self.eta_o = eta_o[:, 1:]
+            half = 0.5 * cfg.max_acc  # only this drone can move away
+            self.delta_o = separation_schedule(
+                d0, eta_o[:, 0], v_rel, delta, half, cfg.dt, n
+            )[:, 1:]
+            self.floor_o = separation_floor(
+                d0, eta_o[:, 0], v_rel, cfg.min_separation, half, cfg.dt, n
+            )
+            self.o = o
+        self.alone = m == 0 and q == 0
+        self.w = self.p_bar[1:].copy()
+        self.lam = np.zeros((n, 3))
+        self.lam_to = np.zeros((m, n, 3))
+        self.w_from = np.repeat(self.p_bar[None, 1:], m, axis=0)
+        self.lam_from = np.zeros((m, n, 3))
+        self._warm_duals()
+        self.qp = self._qp(0 if self.alone else 1 + m)
+        self._hist: dict[int, dict[int, float]] = {}
+        self.primal = self.dual = 0.0
+
+    def _warm_duals(self) -> None:
+        """Start from the previous round's duals, shifted in time like the plan.
+
+        Both drones of a pair shift by the same number of steps, so the duals each holds of
+        the other stay consistent; a new neighbour starts from zero.
+        """
+        saved = self._saved
+        if saved is None or saved["round_id"] >= self.round_id:
+            return
+        shift = int(round((self.t0 - saved["t0"]) / self.config.dt))
+        if not 0 < shift < self.config.horizon:
+            return
+
+        def shifted(x: Array) -> Array:
+            return np.concatenate([x[shift:], np.repeat(x[-1:], shift, axis=0)], axis=0)
+
+        self.lam = shifted(saved["lam"])
+        for k, j in enumerate(self.neighbours):
+            if j in saved["lam_to"]:
+                self.lam_to[k] = shifted(saved["lam_to"][j])
+            if j in saved["lam_from"]:
+                self.lam_from[k] = shifted(saved["lam_from"][j])
+
+    def _save_duals(self) -> None:
+        self._saved = {
+            "round_id": self.round_id,
+            "t0": self.t0,
+            "lam": self.lam.copy(),
+            "lam_to": {j: self.lam_to[k].copy() for k, j in enumerate(self.neighbours)},
+            "lam_from": {j: self.lam_from[k].copy() for k, j in enumerate(self.neighbours)},
+        }
+
+    def predict(self) -> Trajectory:
+        """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
+        self._tick = time.perf_counter()
+        rho = self.config.rho
+        if self.alone:
+            S = None
+        else:
+            S = self.lam - rho * self.w
+            if self.neighbours:
+                S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
+        self.pred: PredictionResult = solve_prediction(self.qp, self.p0, self.v0, self.r, S)
+        msg = Trajectory(
+            self.index, self.round_id, self.iteration, self.pred.positions[1:],
+            self._residual_table(),
+        )
+        self._elapsed = time.perf_counter() - self._tick
+        return msg
+
+    def coordinate(self, trajectories: Mapping[int, Trajectory]) -> list[Copy]:
+        """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
+        tick = time.perf_counter()
+        rho = self.config.rho
+        for k, j in enumerate(self.neighbours):
+            msg = trajectories.get(j)
+            if msg is not None:
+                self.p_nb[k] = msg.positions
+                self._learn_residuals(msg.residuals)
+        # Over-relaxation (Boyd et al. 3.4.3): the coordination and mediation steps see
+        # alpha * p + (1 - alpha) * w_old in place of p.
+        alpha = RELAXATION
+        p = alpha * self.pred.positions[1:] + (1.0 - alpha) * self.w
+        p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
+        a = p + self.lam / rho
+        b = p_nb + self.lam_to / rho
+        if self.obstacles:
+            res = coordinate(a, b, self.eta, self.delta, self.eta_o, self.o[:, 1:], self.delta_o)
+        else:
+            res = coordinate(a, b, self.eta, self.delta)
+        dual = float(np.abs(res.w - self.w).max())
+        if len(self.neighbours):
+            dual = max(dual, float(np.abs(res.w_to - self.w_to).max()))
+        self.w, self.w_to = res.w, res.w_to
+        self.lam = self.lam + rho * (p - self.w)
+        self.lam_to = self.lam_to + rho * (p_nb - self.w_to)
+        gap = self.pred.positions[1:] - self.w
+        gap_to = self.p_nb - self.w_to
+        primal = float(np.abs(gap).max())
+        if len(self.neighbours):
+            primal = max(primal, float(np.abs(gap_to).max()))
+        self.primal, self.dual = primal, dual
+        self._hist.setdefault(self.index, {})[self.iteration] = max(primal, dual)
+        out = [
+            Copy(self.index, j, self.round_id, self.iteration, self.w_to[k], self.lam_to[k])
+            for k, j in enumerate(self.neighbours)
+        ]
+        self._elapsed += time.perf_counter() - tick
+        return out
+
+    def exchange(self, copies: Mapping[int, Copy]) -> bool:
+        """Final communication: take w_{j->i} and lambda_{j->i}; True when the round stops.
+
+        Every agent of a component stops at the same iteration: after iteration t when all of
+        the component's residuals of iteration t - diameter are below the tolerance (those
+        are exactly what has reached everyone by then), or at the iteration cap.
+        """
+        tick = time.perf_counter()
+        for k, j in enumerate(self.neighbours):
+            msg = copies.get(j)
+            if msg is not None:
+                self.w_from[k] = msg.w
+                self.lam_from[k] = msg.lam
+        t = self.iteration
+        stop = t + 1 >= self.config.max_iterations
+        s = t - self.diameter
+        if not stop and s >= 0:
+            tol = self.config.tolerance
+            stop = all(self._hist.get(l, {}).get(s, math.inf) < tol for l in self.component)
+            self.stopped_early = stop
+        self.iteration += 1
+        if stop:
+            self._save_duals()
+        self.iteration_times.append(self._elapsed + time.perf_counter() - tick)
+        return stop
+
+    def final(self) -> Final:
+        """The candidate plan: the prediction's u (default) or the seed's second difference of
+        w, clipped to the box, rolled out on the exact model from the measured state."""
+        cfg = self.config
+        if cfg.commands == "coordination":
+            w = np.vstack([self.p0, self.w])
+            u = np.clip(accelerations_from_positions(w, cfg.dt), -cfg.max_acc, cfg.max_acc)
+        else:
+            u = self.pred.u
+        p, v = self.exact.simulate(self.p0, self.v0, u)
+        self.candidate = (p, v, u)
+        return Final(self.index, self.round_id, p, v, u)
+
+    def check(self, finals: Mapping[int, Final]) -> bool:
+        """True when the candidate is NOT certified against a neighbour or an obstacle."""
+        p, v, u = self.candidate
+        dt = self.config.dt
+        if not (np.isfinite(p).all() and np.isfinite(u).all()):
+            logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
+            return True
+        for k, j in enumerate(self.neighbours):
+            f = finals.get(j)
+            if f is None:
+                logger.warning("agent %d: no final plan from %d in round %d",
+                               self.index, j, self.round_id)
+                return True
+            gap = plan_clearance(p, v, u, f.positions, f.velocities, f.accelerations, dt)
+            if (gap < self.floor[k] - CERTIFICATE_TOLERANCE).any():
+                logger.info("agent %d: pair with %d not certified in round %d (%.4f m)",
+                            self.index, j, self.round_id, float(gap.min()))
+                return True
+        for k in range(len(self.obstacles)):
+            o = self.o[k]
+            ov = np.vstack([np.diff(o, axis=0) / dt, np.zeros((1, 3))])
+            gap = plan_clearance(p, v, u, o, ov, np.zeros_like(u), dt)
+            if (gap < self.floor_o[k] - CERTIFICATE_TOLERANCE).any():
+                return True
+        return False
+
+    def finish(self, unsafe: bool) -> Plan:
+        """The plan to fly: the certified candidate, or else the fallback (reported)."""
+        cfg = self.config
+        common = dict(
+            iterations=self.iteration,
+            primal_residual=self.primal,
+            dual_residual=self.dual,
+        )
+        if not unsafe:
+            p, v, u = self.candidate
+            plan = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u, **common)
+        elif self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
+            prev = self.previous.shifted(self.t0)
+            plan = Plan(
+                self.index, self.round_id, prev.t0, cfg.dt, prev.positions, prev.velocities,
+                prev.accelerations, fallback=True, **common,
+            )
+        else:
+            b = brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
+            plan = Plan(
+                self.index, self.round_id, self.t0, cfg.dt, b.positions, b.velocities,
+                b.accelerations, fallback=True, **common,
+            )
+        self.previous = plan
+        return plan

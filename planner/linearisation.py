@@ -1,0 +1,137 @@
+"""Linearised collision constraints (seed eq. 8): eta_ij(k)' (w_i(k) - w_j(k)) >= delta_ij(k).
+
+The seed takes eta_ij(k) as the unit vector between the linearisation points, independently at
+each step. That has three failure modes this module fixes:
+
+- Coincident points (0/0): eta falls back to the previous step's, then to the current relative
+  position, then to a fixed direction.
+- Points that cross (two initial trajectories flying through each other): eta flips sign between
+  samples and the constraint lets the drones pass through each other. Here eta starts from the
+  *measured* relative position and turns by at most `MAX_TURN` per step, so it never flips.
+- Head-on deadlock: a normal along the line of centres keeps the order of two drones that must
+  swap. Each normal is tilted by `tilt` towards a fixed side ("keep right" about the up axis),
+  so pressing against the constraint slides the pair around each other.
+
+The required separation also respects what the dynamics allow: two drones that start closer
+than delta (or approach too fast to stop) get delta_ij(k) = min(delta, s(kT)), where s(t) is the
+distance they reach by pushing apart at a fraction of their acceleration bound.
+
+Everything is computed in the canonical order of a pair (lower index first); the other drone of
+the pair uses -eta, so both sides of a pair always agree exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+MAX_TURN = 0.3
+"""Largest turn of a constraint normal between two steps in [rad] when the linearisation points
+jump (cross or coincide)."""
+
+_EPS = 1e-9
+
+
+def _unit(v: Array) -> tuple[Array, Array]:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return v / np.maximum(n, _EPS), n[..., 0]
+
+
+def side_directions(eta: Array) -> Array:
+    """A unit vector perpendicular to each eta (..., 3): "to the right" about the up axis.
+
+    For near-vertical normals the north axis is used instead of up.
+    """
+    up = np.zeros_like(eta)
+    up[..., 2] = 1.0
+    north = np.zeros_like(eta)
+    north[..., 0] = 1.0
+    vertical = np.abs(eta[..., 2:3]) > 0.9
+    axis = np.where(vertical, north, up)
+    side, _ = _unit(np.cross(axis, eta))
+    return side
+
+
+def _turn_towards(current: Array, target: Array, max_angle: float) -> Array:
+    """Turn unit vectors `current` (P, 3) towards `target` (P, 3) by at most max_angle [rad]."""
+    cos = np.clip(np.sum(current * target, axis=-1), -1.0, 1.0)
+    angle = np.arccos(cos)
+    # Direction of turning within the plane of current and target; for (anti)parallel
+    # pairs, the fixed side direction so that both drones of a pair turn the same way.
+    ortho = target - cos[:, None] * current
+    ortho_unit, ortho_norm = _unit(ortho)
+    degenerate = ortho_norm < 1e-6
+    if degenerate.any():
+        ortho_unit[degenerate] = side_directions(current[degenerate])
+    step = np.minimum(angle, max_angle)[:, None]
+    out = np.cos(step) * current + np.sin(step) * ortho_unit
+    return _unit(out)[0]
+
+
+def pair_normals(
+    d_bar: Array, d0: Array, tilt: float, fallback: Array | None = None
+) -> Array:
+    """Constraint normals of pairs in canonical order.
+
+    Args:
+        d_bar: Relative linearisation points p_bar_lo(k) - p_bar_hi(k), (P, N + 1, 3) [m],
+            row 0 is ignored in favour of d0.
+        d0: Measured relative positions p_lo - p_hi now, (P, 3) [m].
+        tilt: Sideways tilt of each normal in [rad].
+        fallback: Direction used where d0 is zero too, (P, 3); defaults to north.
+
+    Returns:
+        eta, (P, N + 1, 3), unit vectors; eta[:, 0] belongs to the current state.
+    """
+    n_pairs, n_steps, _ = d_bar.shape
+    eta = np.empty_like(d_bar)
+    if fallback is None:
+        fallback = np.tile([1.0, 0.0, 0.0], (n_pairs, 1))
+    first, first_norm = _unit(d0)
+    small = first_norm < 1e-6
+    first[small] = _unit(fallback[small])[0]
+    eta[:, 0] = first
+    target, target_norm = _unit(d_bar)
+    for k in range(1, n_steps):
+        prev = eta[:, k - 1]
+        tgt = target[:, k].copy()
+        tiny = target_norm[:, k] < 1e-6
+        tgt[tiny] = prev[tiny]
+        eta[:, k] = _turn_towards(prev, tgt, MAX_TURN)
+    if tilt != 0.0:
+        eta = np.cos(tilt) * eta + np.sin(tilt) * side_directions(eta)
+    return eta
+
+
+def separation_schedule(
+    d0: Array, eta0: Array, v_rel: Array, delta: float, a_sep: float, dt: float, horizon: int
+) -> Array:
+    """Required separation delta_ij(k), (P, N + 1) [m], for k = 0..N.
+
+    delta_ij(k) = min(delta, s(kT)) with s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2: how far
+    apart along the pair's (tilted) normal eta0 the pair gets by pushing apart at `a_sep`
+    [m/s^2] from its current relative position d0 [m] and velocity v_rel [m/s].
+    """
+    s0, s_dot = _along(d0, eta0, v_rel)
+    t = np.arange(horizon + 1) * dt
+    s = s0[:, None] + s_dot[:, None] * t[None, :] + 0.5 * a_sep * t[None, :] ** 2
+    return np.minimum(delta, np.maximum(s, 0.0))
+
+
+def separation_floor(
+    d0: Array, eta0: Array, v_rel: Array, delta: float, a_sep: float, dt: float, horizon: int
+) -> Array:
+    """Separation the certificate requires over each step, (P, N) [m]: the lowest value of
+    min(delta, s(t)) over [kT, (k+1)T] (the parabola's vertex may fall inside a step)."""
+    s0, s_dot = _along(d0, eta0, v_rel)
+    t_lo = np.arange(horizon) * dt
+    vertex = -s_dot / a_sep
+    t = np.clip(vertex[:, None], t_lo[None, :], t_lo[None, :] + dt)
+    s = s0[:, None] + s_dot[:, None] * t + 0.5 * a_sep * t * t
+    return np.minimum(delta, np.maximum(s, 0.0))
+
+
+def _along(d0: Array, eta0: Array, v_rel: Array) -> tuple[Array, Array]:
+    return np.sum(eta0 * d0, axis=-1), np.sum(eta0 * v_rel, axis=-1)

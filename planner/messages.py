@@ -1,0 +1,99 @@
+"""Messages the ADMM agents exchange (the zenoh wire format encodes exactly these).
+
+Positions in [m] in the fleet frame, arrays of documented shape; N is the horizon.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Hello:
+    """Start of a round: the sender's measured state and its linearisation trajectory.
+
+    Attributes:
+        p_bar: Linearisation positions p_bar(0..N), (N + 1, 3) [m].
+    """
+
+    sender: int
+    round_id: int
+    position: Array
+    velocity: Array
+    p_bar: Array
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """After the prediction step: the sender's predicted positions p(1..N), (N, 3) [m].
+
+    Attributes:
+        residuals: What the sender knows of the agents' residuals, as
+            (agent, iteration, residual [m]) triples, so every agent of a component reaches
+            the same stopping decision at the same iteration.
+    """
+
+    sender: int
+    round_id: int
+    iteration: int
+    positions: Array
+    residuals: tuple[tuple[int, int, float], ...]
+
+
+@dataclass(frozen=True)
+class Copy:
+    """After the mediation step: the sender's copy w_{sender->receiver} of the receiver's
+    trajectory, (N, 3) [m], and its dual lambda_{sender->receiver}, (N, 3)."""
+
+    sender: int
+    receiver: int
+    round_id: int
+    iteration: int
+    w: Array
+    lam: Array
+
+
+@dataclass(frozen=True)
+class Final:
+    """The sender's candidate plan: positions and velocities (N + 1, 3), accelerations (N, 3)."""
+
+    sender: int
+    round_id: int
+    positions: Array
+    velocities: Array
+    accelerations: Array
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One hop of flooding the component's safety verdict: unsafe if any pair failed."""
+
+    sender: int
+    round_id: int
+    hop: int
+    unsafe: bool
+
+
+Message = Hello | Trajectory | Copy | Final | Verdict
+
+
+def message_key(msg: Message) -> tuple[str, int, int]:
+    """(kind, round_id, step) that identifies which exchange a message belongs to."""
+    if isinstance(msg, Hello):
+        return ("hello", msg.round_id, 0)
+    if isinstance(msg, Trajectory):
+        return ("trajectory", msg.round_id, msg.iteration)
+    if isinstance(msg, Copy):
+        return ("copy", msg.round_id, msg.iteration)
+    if isinstance(msg, Final):
+        return ("final", msg.round_id, 0)
+    return ("verdict", msg.round_id, msg.hop)
+
+
+def same_array(a: Array, b: Array) -> bool:
+    return bool(np.array_equal(a, b))

@@ -1,0 +1,95 @@
+"""The double-integrator model (seed eq. 4 and 6) and its terminal weight Q_N (seed eq. 3).
+
+The three axes are identical and decoupled, so everything here is per axis: the state is
+(position [m], velocity [m/s]) and the input is the acceleration [m/s^2].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import numpy.typing as npt
+import scipy.linalg
+
+from planner.config import PlannerConfig
+from planner.exceptions import ConfigurationError
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DoubleIntegrator:
+    """x(k+1) = A x(k) + B u(k) for one axis.
+
+    Attributes:
+        dt: Step T in [s].
+        exact: True for the zero-order-hold discretisation B = [T^2/2, T] (exact for an
+            acceleration held constant over the step); False for the seed's Euler B = [0, T].
+    """
+
+    dt: float
+    exact: bool = True
+
+    @cached_property
+    def A(self) -> Array:
+        return np.array([[1.0, self.dt], [0.0, 1.0]])
+
+    @cached_property
+    def B(self) -> Array:
+        first = 0.5 * self.dt * self.dt if self.exact else 0.0
+        return np.array([[first], [self.dt]])
+
+    def rollout_matrices(self, horizon: int) -> tuple[Array, Array, Array, Array]:
+        """Matrices of the condensed dynamics over `horizon` steps.
+
+        Returns:
+            (Px, Pu, Vx, Vu) such that for k = 1..N, stacked by row k-1,
+            p = Px @ [p0, v0] + Pu @ u and v = Vx @ [p0, v0] + Vu @ u.
+            Shapes (N, 2), (N, N), (N, 2), (N, N).
+        """
+        n = horizon
+        T = self.dt
+        k = np.arange(1, n + 1, dtype=float)
+        Px = np.column_stack([np.ones(n), k * T])
+        Vx = np.column_stack([np.zeros(n), np.ones(n)])
+        # Effect of u(m) on p(k), v(k) for m < k.
+        kk = np.arange(1, n + 1)[:, None]
+        mm = np.arange(n)[None, :]
+        steps = (kk - mm).astype(float)  # k - m
+        after = kk > mm
+        b_p = self.B[0, 0]
+        Pu = np.where(after, T * T * (steps - 1.0) + b_p, 0.0)
+        Vu = np.where(after, T, 0.0)
+        return Px, Pu, Vx, Vu
+
+    def simulate(self, p0: Array, v0: Array, u: Array) -> tuple[Array, Array]:
+        """Positions and velocities, shape (N + 1, 3), from (3,) p0, v0 and (N, 3) inputs u."""
+        n = u.shape[0]
+        Px, Pu, Vx, Vu = self.rollout_matrices(n)
+        x0 = np.vstack([p0, v0])  # (2, 3)
+        p = np.vstack([p0, Px @ x0 + Pu @ u])
+        v = np.vstack([v0, Vx @ x0 + Vu @ u])
+        return p, v
+
+
+def model_for(config: PlannerConfig) -> DoubleIntegrator:
+    return DoubleIntegrator(dt=config.dt, exact=config.model == "zoh")
+
+
+def stage_weights(config: PlannerConfig) -> tuple[Array, float]:
+    """Per-axis Q (2x2, position and velocity) and R (scalar) of the seed's objective (2)."""
+    return np.diag([config.q_position, config.q_velocity]), config.r_acceleration
+
+
+def terminal_weight(model: DoubleIntegrator, Q: Array, R: float) -> Array:
+    """Q_N, the solution of the discrete algebraic Riccati equation (seed eq. 3), per axis."""
+    try:
+        Q_N = scipy.linalg.solve_discrete_are(model.A, model.B, Q, np.array([[R]]))
+    except (np.linalg.LinAlgError, ValueError) as e:
+        raise ConfigurationError(
+            f"the Riccati equation has no stabilising solution for Q={Q.tolist()}, R={R}: "
+            "use q_position > 0 and r_acceleration > 0"
+        ) from e
+    return np.asarray(0.5 * (Q_N + Q_N.T))

@@ -1,0 +1,117 @@
+"""The MPC loop on the ideal plant: replan every `replan_period` from the current state.
+
+The ideal plant is the planning model itself in continuous time (a double integrator driven by
+the planned accelerations, held over each step), so what is flown is exactly what was planned;
+no MAVLink is involved. `swarm-gcs plan` and the tests use it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.fleet import FleetPlanner
+from planner.graph import adjacency
+from planner.plan import FleetPlan, ReplanRequest
+from planner.scenario import Scenario
+
+Array = npt.NDArray[np.float64]
+
+SAMPLES_PER_STEP = 10
+WAYPOINT_SPEED = 0.1
+"""A drone counts as stopped at a waypoint below this speed in [m/s]."""
+
+
+@dataclass(frozen=True)
+class IdealFlight:
+    """The executed motion of a scenario on the ideal plant.
+
+    Attributes:
+        t: Sample times (K,) [s], SAMPLES_PER_STEP per planning step, t[0] = 0.
+        positions: (K, M, 3) [m]; velocities (K, M, 3) [m/s]; accelerations (K, M, 3)
+            [m/s^2], the command held at each sample.
+        fleet_plans: One FleetPlan per replan.
+    """
+
+    t: Array
+    positions: Array
+    velocities: Array
+    accelerations: Array
+    fleet_plans: tuple[FleetPlan, ...]
+
+
+class Mission:
+    """Goals and waypoints: each drone's current reference position [m].
+
+    A drone moves on from a waypoint when it is within the goal tolerance and slower than
+    WAYPOINT_SPEED, or after `waypoint_period` [s] at it (the seed's future work 7.1).
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.targets = [
+            np.vstack([d.waypoints.reshape(-1, 3), d.goal[None, :]]) for d in scenario.drones
+        ]
+        self.index = [0] * scenario.size
+        self.since = [0.0] * scenario.size
+        self.tolerance = scenario.goal_tolerance
+        self.period = scenario.waypoint_period
+
+    def references(self, t: float, positions: Array, velocities: Array) -> Array:
+        for i, targets in enumerate(self.targets):
+            k = self.index[i]
+            if k + 1 >= len(targets):
+                continue
+            near = np.linalg.norm(positions[i] - targets[k]) <= self.tolerance
+            slow = np.linalg.norm(velocities[i]) <= WAYPOINT_SPEED
+            timed_out = self.period is not None and t - self.since[i] >= self.period
+            if (near and slow) or timed_out:
+                self.index[i] = k + 1
+                self.since[i] = t
+        return np.stack([targets[k] for targets, k in zip(self.targets, self.index)])
+
+
+def fly_ideal(
+    scenario: Scenario, progress: Callable[[int, int], None] | None = None
+) -> IdealFlight:
+    """Fly `scenario` on the ideal plant with the distributed planner."""
+    cfg = scenario.planner
+    m = scenario.size
+    planner = FleetPlanner(cfg)
+    mission = Mission(scenario)
+    n_replans = max(1, math.ceil(scenario.duration / cfg.replan_period - 1e-9))
+    pos = scenario.starts().astype(float)
+    vel = np.zeros((m, 3))
+    h = cfg.dt / SAMPLES_PER_STEP
+    n_samples = int(round(scenario.duration / h)) + 1
+    t_all = np.arange(n_samples) * h
+    P = np.zeros((n_samples, m, 3))
+    V = np.zeros((n_samples, m, 3))
+    A = np.zeros((n_samples, m, 3))
+    fleet_plans = []
+    for r in range(n_replans):
+        t0 = r * cfg.replan_period
+        request = ReplanRequest(
+            round_id=r,
+            t0=t0,
+            positions=pos.copy(),
+            velocities=vel.copy(),
+            references=mission.references(t0, pos, vel),
+            adjacency=adjacency(scenario.graph, r, pos),
+        )
+        fp = planner.plan(request)
+        fleet_plans.append(fp)
+        t1 = min(t0 + cfg.replan_period, scenario.duration)
+        lo = int(round(t0 / h))
+        hi = int(round(t1 / h)) if r < n_replans - 1 else n_samples - 1
+        for s in range(lo, hi + 1):
+            for i, plan in enumerate(fp.plans):
+                assert plan is not None
+                P[s, i], V[s, i], A[s, i] = plan.sample(t_all[s])
+        pos, vel = P[hi].copy(), V[hi].copy()
+        if progress is not None:
+            progress(r + 1, n_replans)
+    return IdealFlight(t_all, P, V, A, tuple(fleet_plans))

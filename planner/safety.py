@@ -1,0 +1,78 @@
+"""Separation of executed motion, in continuous time, and the certificate a plan must pass.
+
+Between two samples the drones fly the zero-order-hold motion p(s) = p + v s + a s^2 / 2. The
+distance of two such motions over a step is bounded from below by cutting the step into
+`substeps` pieces, taking the exact distance from the origin to each chord of the relative
+motion, and subtracting the largest gap between a chord and the arc, |a_rel| h^2 / 8.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+SUBSTEPS = 4
+CERTIFICATE_TOLERANCE = 1e-6
+"""Slack [m] of the certificate, for floating point only."""
+
+
+def segment_distance(d0: Array, d1: Array) -> Array:
+    """Distance from the origin to the segments d0 -> d1, (..., 3) -> (...)."""
+    e = d1 - d0
+    ee = np.sum(e * e, axis=-1)
+    s = np.clip(-np.sum(d0 * e, axis=-1) / np.maximum(ee, 1e-18), 0.0, 1.0)
+    closest = d0 + s[..., None] * e
+    return np.linalg.norm(closest, axis=-1)
+
+
+def clearance(
+    dp: Array, dv: Array, da: Array, dt: float, substeps: int = SUBSTEPS
+) -> Array:
+    """Lower bound of the distance over each step of a relative motion.
+
+    Args:
+        dp: Relative positions at the start of each step, (..., N, 3) [m].
+        dv: Relative velocities at the start of each step, (..., N, 3) [m/s].
+        da: Relative accelerations held over each step, (..., N, 3) [m/s^2].
+        dt: Step T in [s].
+
+    Returns:
+        (..., N) [m]: a lower bound of min over s in [0, T] of |dp + dv s + da s^2 / 2|.
+    """
+    h = dt / substeps
+    s = np.arange(substeps + 1) * h  # (S + 1,)
+    pts = (
+        dp[..., None, :]
+        + dv[..., None, :] * s[:, None]
+        + 0.5 * da[..., None, :] * (s * s)[:, None]
+    )  # (..., N, S + 1, 3)
+    chords = segment_distance(pts[..., :-1, :], pts[..., 1:, :]).min(axis=-1)
+    sag = np.linalg.norm(da, axis=-1) * h * h / 8.0
+    return np.asarray(chords - sag)
+
+
+def plan_clearance(
+    p_i: Array, v_i: Array, a_i: Array, p_j: Array, v_j: Array, a_j: Array, dt: float
+) -> Array:
+    """Per-step distance lower bound (N,) between two planned motions.
+
+    p and v are (N + 1, 3) samples, a is (N, 3); a body without dynamics (an obstacle) passes
+    its velocities and accelerations as zeros.
+    """
+    return clearance(p_i[:-1] - p_j[:-1], v_i[:-1] - v_j[:-1], a_i - a_j, dt)
+
+
+def pairwise_min_distance(positions: Array) -> float:
+    """Smallest distance between two drones over samples (K, M, 3) [m]; inf for M < 2."""
+    m = positions.shape[1]
+    if m < 2:
+        return float("inf")
+    iu, ju = np.triu_indices(m, 1)
+    best = float("inf")
+    for start in range(0, positions.shape[0], 2048):
+        chunk = positions[start : start + 2048]
+        d = np.linalg.norm(chunk[:, iu] - chunk[:, ju], axis=-1)
+        best = min(best, float(d.min()))
+    return best

@@ -1,0 +1,103 @@
+"""How agents reach each other. The ADMM agent never sees this: a runner moves its messages.
+
+`Transport` is the narrow boundary: `send` a message to a set of receivers, `receive` the
+messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
+`LossyTransport` wraps one and drops messages, for tests. The zenoh transport implements the
+same Protocol.
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Iterable
+from typing import Protocol
+
+from planner.exceptions import TransportError
+from planner.messages import Copy, Message, message_key
+
+
+class Transport(Protocol):
+    def send(self, msg: Message, receivers: Iterable[int]) -> None:
+        """Deliver `msg` to each receiver's mailbox (a Copy only to its own receiver)."""
+
+    def receive(
+        self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
+    ) -> dict[int, Message]:
+        """Messages of exchange `key` from `senders`; waits up to `timeout` [s] for all.
+
+        Returns what arrived (a missing sender means a lost message or peer).
+        """
+
+
+class InProcessTransport:
+    """Mailboxes in memory, safe to use from several threads."""
+
+    def __init__(self) -> None:
+        self._boxes: dict[tuple[int, tuple[str, int, int]], dict[int, Message]] = defaultdict(
+            dict
+        )
+        self._cond = threading.Condition()
+        self.sent = 0
+
+    def send(self, msg: Message, receivers: Iterable[int]) -> None:
+        key = message_key(msg)
+        targets = [msg.receiver] if isinstance(msg, Copy) else list(receivers)
+        with self._cond:
+            for r in targets:
+                self._boxes[(r, key)][msg.sender] = msg
+                self.sent += 1
+            self._cond.notify_all()
+
+    def receive(
+        self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
+    ) -> dict[int, Message]:
+        wanted = set(senders)
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                box = self._boxes.get((receiver, key), {})
+                if wanted.issubset(box) or time.monotonic() >= deadline:
+                    break
+                self._cond.wait(max(0.0, deadline - time.monotonic()))
+            box = self._boxes.pop((receiver, key), {})
+        return {s: m for s, m in box.items() if s in wanted}
+
+    def forget_round(self, round_id: int) -> None:
+        """Drop undelivered mail of a finished round."""
+        with self._cond:
+            for k in [k for k in self._boxes if k[1][1] <= round_id]:
+                del self._boxes[k]
+
+
+class LossyTransport:
+    """Wraps a transport and drops each message with probability `loss` (seeded)."""
+
+    def __init__(self, inner: Transport, loss: float, seed: int = 0) -> None:
+        if not 0.0 <= loss <= 1.0:
+            raise TransportError(f"loss must be in [0, 1], got {loss}")
+        self.inner = inner
+        self.loss = loss
+        self._rng = random.Random(seed)
+        self.dropped = 0
+
+    def send(self, msg: Message, receivers: Iterable[int]) -> None:
+        kept = []
+        for r in receivers:
+            if self._rng.random() < self.loss:
+                self.dropped += 1
+            else:
+                kept.append(r)
+        if isinstance(msg, Copy):
+            if msg.receiver in kept:
+                self.inner.send(msg, kept)
+            return
+        if kept:
+            self.inner.send(msg, kept)
+
+    def receive(
+        self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
+    ) -> dict[int, Message]:
+        return self.inner.receive(receiver, key, senders, timeout)
