@@ -3,7 +3,8 @@
 A .tlog is a sequence of records, each an 8-byte big-endian timestamp in [us] since the Unix
 epoch followed by one raw MAVLink packet. `pymavlink.mavutil.mavlink_connection(path)` and
 MAVExplorer read it. `TlogRecorder` listens on a UDP port (e.g. the simulator's second, GCS,
-output) and writes every packet it receives; a datagram holding several packets is split.
+output, shared by every vehicle) and writes every packet it receives, one file per sender's
+system id; a datagram holding several packets is split, bytes that are not MAVLink are dropped.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import asyncio
 import logging
 import struct
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import BinaryIO
 
@@ -76,8 +78,14 @@ class TlogWriter:
             logger.debug("%s: dropped %d bytes that are not MAVLink", self.path.name, dropped)
         stamp = int(time.time() * 1e6) if t_us is None else t_us
         for packet in packets:
-            self._file.write(tlog_record(packet, stamp))
-        self.packets += len(packets)
+            self.write_packet(packet, stamp)
+
+    def write_packet(self, packet: bytes, t_us: int | None = None) -> None:
+        """Write one whole packet."""
+        if self._file is None:
+            return
+        self._file.write(tlog_record(packet, t_us))
+        self.packets += 1
 
     def close(self) -> None:
         if self._file is not None:
@@ -85,49 +93,85 @@ class TlogWriter:
             self._file = None
 
 
+def packet_system_id(packet: bytes) -> int:
+    """The sender's system id of a whole MAVLink v1 or v2 packet."""
+    return packet[5] if packet[0] == _V2_MAGIC else packet[3]
+
+
 class _TlogProtocol(asyncio.DatagramProtocol):
-    def __init__(self, writer: TlogWriter) -> None:
-        self.writer = writer
+    def __init__(self, recorder: TlogRecorder) -> None:
+        self.recorder = recorder
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, int]) -> None:
         try:
-            self.writer.write_datagram(data)
+            self.recorder.record(data)
         except Exception:  # a bad datagram must never stop the recorder
-            logger.exception("%s: could not record a datagram", self.writer.path.name)
+            logger.exception("could not record a datagram from %s", addr)
 
     def error_received(self, exc: Exception) -> None:
-        logger.debug("%s: socket error %s", self.writer.path.name, exc)
+        logger.debug("tlog socket error %s", exc)
 
 
 class TlogRecorder:
-    """Records every MAVLink packet arriving on UDP `host:port` to a .tlog file.
+    """Records every MAVLink packet arriving on UDP `host:port` to .tlog files.
 
-    Owns its socket; `stop()` closes it and the file.
+    Args:
+        paths: One file for everything, or a file per sender system id (packets of other
+            system ids are counted in `foreign` and dropped).
+        port: UDP port to listen on.
+        host: Address to bind.
+
+    Owns its socket; `stop()` closes it and the files.
     """
 
-    def __init__(self, path: str | Path, port: int, host: str = "127.0.0.1") -> None:
-        self.writer = TlogWriter(path)
+    def __init__(
+        self, paths: str | Path | Mapping[int, str | Path], port: int, host: str = "127.0.0.1"
+    ) -> None:
+        if isinstance(paths, Mapping):
+            self.writers: dict[int | None, TlogWriter] = {
+                sysid: TlogWriter(path) for sysid, path in paths.items()
+            }
+        else:
+            self.writers = {None: TlogWriter(paths)}
         self.host = host
         self.port = port
+        self.foreign = 0
+        self.dropped_bytes = 0
         self._transport: asyncio.DatagramTransport | None = None
 
-    @property
-    def packets(self) -> int:
-        return self.writer.packets
+    def packets(self, sysid: int | None = None) -> int:
+        """Packets written (for one system id, or in total)."""
+        if sysid is not None:
+            return self.writers[sysid].packets if sysid in self.writers else 0
+        return sum(w.packets for w in self.writers.values())
+
+    def record(self, data: bytes) -> None:
+        """Write the whole packets of one datagram, each to its sender's file."""
+        stamp = int(time.time() * 1e6)
+        packets, dropped = split_packets(data)
+        self.dropped_bytes += dropped
+        single = self.writers.get(None)
+        for packet in packets:
+            writer = single or self.writers.get(packet_system_id(packet))
+            if writer is None:
+                self.foreign += 1
+                continue
+            writer.write_packet(packet, stamp)
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()
         transport, _ = await loop.create_datagram_endpoint(
-            lambda: _TlogProtocol(self.writer), local_addr=(self.host, self.port)
+            lambda: _TlogProtocol(self), local_addr=(self.host, self.port)
         )
         self._transport = transport
-        logger.debug("recording %s:%d to %s", self.host, self.port, self.writer.path)
+        logger.debug("recording MAVLink from %s:%d", self.host, self.port)
 
     async def stop(self) -> None:
         if self._transport is not None:
             self._transport.close()
             self._transport = None
-        self.writer.close()
+        for writer in self.writers.values():
+            writer.close()
 
     async def __aenter__(self) -> TlogRecorder:
         await self.start()

@@ -1,0 +1,514 @@
+"""The ground station: flies a fleet of MAVLink vehicles on the planner's trajectories.
+
+Per vehicle a `VehicleLink` and a setpoint task (attitude + thrust at `setpoint_rate`, default
+50 Hz); for the fleet one replan task that, every `replan_period`, reads the states at that
+moment, builds a `ReplanRequest` (fleet frame) and runs `FleetPlanner.plan` in a worker thread
+with a deadline (`deadline_fraction * replan_period`). A replan that misses it leaves every
+vehicle on its previous plan; the miss is counted and logged (and the late result dropped).
+
+A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
+(`active` False) and planned around as an obstacle at its last known position (and, for
+`lost_coast` seconds, coasting at its last velocity). A vehicle that leaves offboard by itself
+(its failsafe) is reported, no longer sent setpoints and not switched back; the others plan
+around its current position.
+
+Time: `station.time()` [s] is 0 when every vehicle is in offboard and the flight starts; plans,
+missions and logs use it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.exceptions import GcsError
+from gcs.fleet_config import StationConfig, VehicleConfig
+from gcs.frames import ned_to_fleet, vector_ned_to_fleet
+from gcs.link import LinkState, VehicleLink
+from gcs.mission import Mission
+from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from planner.graph import adjacency
+from planner.plan import FleetPlan, Obstacle, Plan, ReplanRequest
+from planner.scenario import Scenario
+
+Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+STREAM_BEFORE_OFFBOARD = 0.3
+"""[s] Setpoints are streamed this long before asking for offboard (PX4 needs > 2 Hz first)."""
+SLOW_SPEED = 0.2
+"""[m/s] A drone within tolerance and slower than this has reached its waypoint."""
+
+
+class Planner(Protocol):
+    """What the station needs of a planner (planner.fleet.FleetPlanner)."""
+
+    def plan(self, request: ReplanRequest) -> FleetPlan: ...
+
+
+@dataclass(frozen=True)
+class LostEvent:
+    """A vehicle declared lost.
+
+    Attributes:
+        vehicle: Its index.
+        t: Station time of the declaration [s].
+        last_telemetry: Station time of its last telemetry [s].
+        position: Last known position, fleet frame [m].
+        velocity: Last known velocity, fleet frame [m/s].
+    """
+
+    vehicle: int
+    t: float
+    last_telemetry: float
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+
+
+@dataclass
+class StationLog:
+    """What happened during a flight (for summaries and tests).
+
+    Attributes:
+        replans: Replans attempted.
+        plan_times: Wall time of each replan that made its deadline [s].
+        iterations: ADMM iterations of each of those replans.
+        fallbacks: Drones flying a fallback plan, summed over replans.
+        deadline_misses: Replans that missed their deadline (or were skipped because the
+            previous one was still running).
+        min_planned_separation: Smallest planned separation over the replans [m].
+        lost: Vehicles declared lost.
+        failsafes: (vehicle, station time [s], mode) of vehicles that left offboard.
+        setpoint_times: Per vehicle, station times of the setpoints sent [s].
+        commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
+        tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
+    """
+
+    replans: int = 0
+    plan_times: list[float] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+    fallbacks: int = 0
+    deadline_misses: int = 0
+    min_planned_separation: float = math.inf
+    lost: list[LostEvent] = field(default_factory=list)
+    failsafes: list[tuple[int, float, str]] = field(default_factory=list)
+    setpoint_times: list[list[float]] = field(default_factory=list)
+    commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
+    tracking_errors: list[list[float]] = field(default_factory=list)
+
+
+def routes_of(scenario: Scenario) -> list[list[Array]]:
+    """Each drone's waypoints then its goal, fleet frame [m]."""
+    return [[*list(d.waypoints), d.goal] for d in scenario.drones]
+
+
+class GroundStation:
+    """Flies `vehicles` through `scenario`'s missions with `planner`.
+
+    Args:
+        scenario: Planner and graph settings, the drones' goals and waypoints.
+        vehicles: One per drone of the scenario, same order.
+        station: Rates, gains, timeouts.
+        planner: The fleet planner (default: `planner.fleet.FleetPlanner(scenario.planner)`).
+        clock: Monotonic clock [s].
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        vehicles: Sequence[VehicleConfig],
+        station: StationConfig | None = None,
+        *,
+        planner: Planner | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        if len(vehicles) != scenario.size:
+            raise GcsError(
+                f"{len(vehicles)} vehicles for the {scenario.size} drones of {scenario.name!r}; "
+                "give one vehicle per drone"
+            )
+        self.scenario = scenario
+        self.vehicles = tuple(vehicles)
+        self.config = station or StationConfig()
+        self.clock = clock
+        if planner is None:
+            from planner.fleet import FleetPlanner
+
+            planner = FleetPlanner(scenario.planner)
+        self.planner = planner
+        self.gains = FeedbackGains(
+            kp=self.config.kp,
+            kd=self.config.kd,
+            max_acc=self.config.max_acc,
+            max_tilt=math.radians(self.config.max_tilt),
+        )
+        self.mission = Mission(
+            routes_of(scenario),
+            tolerance=scenario.goal_tolerance,
+            waypoint_period=scenario.waypoint_period,
+            slow_speed=SLOW_SPEED,
+        )
+        m = scenario.size
+        self.links = [
+            VehicleLink(
+                i,
+                v.url,
+                v.system_id,
+                lost_timeout=self.config.lost_timeout,
+                connect_timeout=self.config.connect_timeout,
+                clock=clock,
+                on_lost=self._on_lost,
+                on_failsafe=self._on_failsafe,
+            )
+            for i, v in enumerate(self.vehicles)
+        ]
+        self.hover = [HoverThrustEstimator(v.hover_thrust) for v in self.vehicles]
+        self.plans: list[Plan | None] = [None] * m
+        self.hold_positions: list[Array | None] = [None] * m
+        self.log = StationLog(
+            setpoint_times=[[] for _ in range(m)],
+            commanded=[[] for _ in range(m)],
+            tracking_errors=[[] for _ in range(m)],
+        )
+        self.last_plan_time = math.nan
+        self.t_start: float | None = None
+        self._active = np.ones(m, dtype=bool)
+        self._obstacles: dict[int, tuple[Obstacle, ...]] = {}
+        self._tasks: list[asyncio.Task[Any]] = []
+        self._setpoint_tasks: list[asyncio.Task[None]] = []
+        self._planning: asyncio.Task[FleetPlan] | None = None
+        self._round = 0
+        self._state = "idle"
+
+    # --- state -------------------------------------------------------------------------------
+
+    def _set_state(self, state: str) -> None:
+        if state != self._state:
+            logger.info("station: %s -> %s", self._state, state)
+            self._state = state
+
+    @property
+    def state(self) -> str:
+        return self._state
+
+    @property
+    def size(self) -> int:
+        return self.scenario.size
+
+    def time(self) -> float:
+        """Station time [s]: 0 at the start of the flight (negative before)."""
+        if self.t_start is None:
+            return -math.inf
+        return self.clock() - self.t_start
+
+    def active(self) -> Array:
+        """Which vehicles the planner still flies, shape (M,) bool."""
+        return self._active.copy()
+
+    def state_of(self, i: int) -> tuple[Array, Array]:
+        """Vehicle i's latest position [m] and velocity [m/s], fleet frame (NaN without data)."""
+        tel = self.links[i].telemetry
+        offset = self.vehicles[i].offset
+        return ned_to_fleet(tel.position_ned, offset), vector_ned_to_fleet(tel.velocity_ned)
+
+    def states(self) -> tuple[Array, Array]:
+        """All positions [m] and velocities [m/s], fleet frame, shape (M, 3) each."""
+        pairs = [self.state_of(i) for i in range(self.size)]
+        return np.array([p for p, _ in pairs]), np.array([v for _, v in pairs])
+
+    def set_goal(self, i: int, goal: npt.ArrayLike) -> None:
+        """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
+        self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
+
+    # --- flight sequence ---------------------------------------------------------------------
+
+    async def connect(self) -> None:
+        """Connect every vehicle (in parallel)."""
+        self._set_state("connecting")
+        results = await asyncio.gather(
+            *(link.connect() for link in self.links), return_exceptions=True
+        )
+        errors = [r for r in results if isinstance(r, BaseException)]
+        if errors:
+            for e in errors:
+                logger.error("%s", e)
+            raise errors[0]
+
+    async def _prepare(self, i: int) -> None:
+        """Arm and take off to the drone's start height if it is on the ground."""
+        link = self.links[i]
+        if link.airborne:
+            return
+        start = self.scenario.drones[i].start
+        altitude = float(start[2] - self.vehicles[i].offset[2])
+        logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
+        await link.arm()
+        await link.takeoff(max(altitude, 0.5))
+
+    async def start(self) -> None:
+        """Connect, take off where needed, stream setpoints, enter offboard, start planning."""
+        await self.connect()
+        self._set_state("preparing")
+        await asyncio.gather(*(self._prepare(i) for i in range(self.size)))
+        positions, _ = self.states()
+        self.hold_positions = [p.copy() for p in positions]
+        self._set_state("streaming")
+        self.t_start = self.clock() + 1e6  # setpoints hold position until the real start
+        self._setpoint_tasks = [
+            asyncio.create_task(self._stream(i), name=f"setpoints{i}") for i in range(self.size)
+        ]
+        self._tasks.extend(self._setpoint_tasks)
+        await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
+        await asyncio.gather(*(link.start_offboard() for link in self.links))
+        self.t_start = self.clock()
+        self.mission.start(0.0)
+        self._set_state("flying")
+        self._tasks.append(asyncio.create_task(self._replan_loop(), name="replan"))
+
+    async def fly(self, duration: float | None) -> None:
+        """Fly for `duration` [s] of station time (None: until cancelled)."""
+        if duration is None:
+            await asyncio.Event().wait()
+        else:
+            await asyncio.sleep(max(0.0, duration - self.time()))
+
+    async def finish(self, land: bool | None = None) -> None:
+        """End the flight: every vehicle still flown holds (or lands)."""
+        land = self.config.land_at_end if land is None else land
+        self._set_state("finishing")
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+
+        async def end(link: VehicleLink) -> None:
+            if link.state not in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.CONNECTED):
+                return
+            try:
+                await (link.land() if land else link.hold())
+            except GcsError as e:
+                logger.error("%s", e)
+
+        await asyncio.gather(*(end(link) for link in self.links))
+        self._set_state("done")
+
+    async def stop(self) -> None:
+        """Cancel every task and close every link (idempotent)."""
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        if self._planning is not None:
+            try:
+                await asyncio.wait_for(asyncio.shield(self._planning), 5.0)
+            except BaseException:  # a late or failed plan is of no use any more
+                pass
+            self._planning = None
+        await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
+        self._set_state("stopped")
+
+    async def __aenter__(self) -> GroundStation:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()
+
+    # --- setpoints ---------------------------------------------------------------------------
+
+    async def _stream(self, i: int) -> None:
+        """Vehicle i's setpoint task: one attitude + thrust setpoint every 1/setpoint_rate s."""
+        link = self.links[i]
+        period = 1.0 / self.config.setpoint_rate
+        hover = self.hover[i]
+        estimate = self.config.estimate_hover_thrust
+        times = self.log.setpoint_times[i]
+        commanded = self.log.commanded[i]
+        errors = self.log.tracking_errors[i]
+        next_tick = self.clock()
+        while link.state in (LinkState.CONNECTED, LinkState.STREAMING, LinkState.OFFBOARD):
+            t = self.time()
+            p, v = self.state_of(i)
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+                held = self.hold_positions[i]
+                p = held if held is not None else np.zeros(3)
+                v = np.zeros(3)
+            if estimate:
+                hover.observe(link.telemetry.position_time, v)
+            plan = self.plans[i] if t >= 0 else None
+            sp = compute_setpoint(
+                plan, t, p, v, hover.value, self.gains, hold_position=self.hold_positions[i]
+            )
+            if link.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
+                if estimate:
+                    hover.command(self.clock(), sp.thrust)
+                if t >= 0:
+                    times.append(t)
+                    a = sp.acceleration
+                    commanded.append((float(a[0]), float(a[1]), float(a[2])))
+                    errors.append(float(np.linalg.norm(sp.reference - p)))
+            next_tick += period
+            delay = next_tick - self.clock()
+            if delay < -period:  # fell behind: skip the missed ticks instead of bursting
+                next_tick = self.clock()
+                delay = 0.0
+            await asyncio.sleep(max(delay, 0.0))
+        logger.info("vehicle %d: setpoint stream ended (%s)", i, link.state.value)
+
+    # --- planning ----------------------------------------------------------------------------
+
+    def build_request(self, t0: float) -> ReplanRequest:
+        """A replan request from the states read now, at station time t0 [s]."""
+        positions, velocities = self.states()
+        cfg = self.scenario.planner
+        obstacles: list[Obstacle] = []
+        for i, link in enumerate(self.links):
+            if link.state is LinkState.FAILSAFE:
+                # still reporting: plan around where it is now
+                self._active[i] = False
+                p, v = positions[i], velocities[i]
+                obstacles.append(Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, 0.0))
+                if float(np.linalg.norm(v)) > 0.05:
+                    obstacles.append(
+                        Obstacle.constant_velocity(
+                            p, v, cfg.horizon, cfg.dt, self.config.lost_coast
+                        )
+                    )
+            elif i in self._obstacles:
+                obstacles.extend(self._obstacles[i])
+        for i in range(self.size):
+            if not self._active[i] or not np.all(np.isfinite(positions[i])):
+                self._active[i] = self._active[i] and bool(np.all(np.isfinite(positions[i])))
+                if not np.all(np.isfinite(positions[i])):
+                    positions[i] = (
+                        self.hold_positions[i] if self.hold_positions[i] is not None else 0
+                    )
+                    velocities[i] = 0.0
+        self.mission.update(t0, positions, velocities)
+        adj = adjacency(self.scenario.graph, self._round, positions)
+        request = ReplanRequest(
+            round_id=self._round,
+            t0=t0,
+            positions=positions,
+            velocities=np.nan_to_num(velocities),
+            references=self.mission.targets(),
+            adjacency=adj,
+            active=self._active.copy(),
+            obstacles=tuple(obstacles),
+        )
+        self._round += 1
+        return request
+
+    async def _replan_loop(self) -> None:
+        period = self.scenario.planner.replan_period
+        deadline = self.config.deadline_fraction * period
+        k = 0
+        while True:
+            t_k = k * period
+            delay = t_k - self.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            elif delay < -period:  # fell behind by a whole period: skip to the current one
+                k = int(self.time() // period)
+                continue
+            k += 1
+            if not self._active.any():
+                continue
+            self.log.replans += 1
+            if self._planning is not None and not self._planning.done():
+                self.log.deadline_misses += 1
+                logger.warning("replan at t=%.2f s skipped: the previous one is still running", t_k)
+                continue
+            request = self.build_request(self.time())
+            started = time.perf_counter()
+            self._planning = asyncio.create_task(asyncio.to_thread(self.planner.plan, request))
+            done, _ = await asyncio.wait({self._planning}, timeout=deadline)
+            elapsed = time.perf_counter() - started
+            if not done:
+                self.log.deadline_misses += 1
+                logger.warning(
+                    "replan %d missed its deadline (%.0f ms > %.0f ms): flying the previous plans",
+                    request.round_id,
+                    elapsed * 1e3,
+                    deadline * 1e3,
+                )
+                continue
+            try:
+                result = self._planning.result()
+            except Exception:
+                self.log.deadline_misses += 1
+                logger.exception("replan %d failed: flying the previous plans", request.round_id)
+                continue
+            self._install(result, request, elapsed)
+
+    def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
+        for i, plan in enumerate(result.plans):
+            if plan is not None and self._active[i]:
+                self.plans[i] = plan
+        self.last_plan_time = elapsed
+        self.log.plan_times.append(elapsed)
+        self.log.iterations.append(int(result.iterations))
+        self.log.fallbacks += len(result.fallbacks)
+        self.log.min_planned_separation = min(
+            self.log.min_planned_separation, result.min_planned_separation
+        )
+        if result.fallbacks:
+            logger.warning("replan %d: fallback plans for %s", request.round_id, result.fallbacks)
+        logger.debug(
+            "replan %d at t=%.2f: %.1f ms, %d iterations, planned separation %.3f m",
+            request.round_id,
+            request.t0,
+            elapsed * 1e3,
+            result.iterations,
+            result.min_planned_separation,
+        )
+
+    # --- vehicles that drop out --------------------------------------------------------------
+
+    def _on_lost(self, link: VehicleLink) -> None:
+        i = link.index
+        now = self.time()
+        silence = link.silence()
+        p, v = self.state_of(i)
+        self._active[i] = False
+        self.plans[i] = None
+        cfg = self.scenario.planner
+        obstacles = [Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, 0.0)]
+        if float(np.linalg.norm(v)) > 0.05 and self.config.lost_coast > 0:
+            obstacles.append(
+                Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, self.config.lost_coast)
+            )
+        self._obstacles[i] = tuple(obstacles)
+        event = LostEvent(i, now, now - silence, (p[0], p[1], p[2]), (v[0], v[1], v[2]))
+        self.log.lost.append(event)
+        logger.error(
+            "vehicle %d LOST at t=%.2f s (no telemetry for %.2f s); last position %s: "
+            "planning around it",
+            i,
+            now,
+            silence,
+            np.round(p, 3).tolist(),
+        )
+        link.release("lost")
+
+    def _on_failsafe(self, link: VehicleLink, mode: str) -> None:
+        i = link.index
+        self._active[i] = False
+        self.plans[i] = None
+        self.log.failsafes.append((i, self.time(), mode))
+        logger.error(
+            "vehicle %d left offboard for %s at t=%.2f s (its failsafe): not fought, "
+            "planning around it",
+            i,
+            mode,
+            self.time(),
+        )
+        link.release("failsafe")
