@@ -20,6 +20,8 @@ convex problem and its residuals really go to zero.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import logging
 import math
 import time
@@ -43,8 +45,24 @@ logger = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
 
+COUPLING_DISTANCE = 1.0
+"""Pairs whose linearisation trajectories and collision-ignoring intents both stay further
+apart than the planning separation plus this [m] are not coupled in the round's ADMM (their
+plans are still certified)."""
+
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
+
+
+@functools.lru_cache(maxsize=256)
+def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
+    return build_prediction(config, n_copies)
+
+
+@functools.lru_cache(maxsize=256)
+def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
+    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
+    return diameter(adj, list(component))
 
 
 def brake_plan(
@@ -78,20 +96,25 @@ class Agent:
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
         if n_copies not in self._qps:
-            self._qps[n_copies] = build_prediction(self.config, n_copies, self.model)
+            # The matrices are shared between agents; each agent owns its OSQP solver.
+            shared = _shared_prediction(self.config, n_copies)
+            self._qps[n_copies] = dataclasses.replace(shared, _solver=None, box_solves=0)
         return self._qps[n_copies]
 
-    def _residual_table(self) -> tuple[tuple[int, int, float], ...]:
-        out = []
-        for agent, hist in self._hist.items():
-            if hist:
-                s = max(hist)
-                out.append((agent, s, hist[s]))
-        return tuple(out)
+    def _residual_table(self) -> tuple[tuple[int, int, float, int], ...]:
+        """Residual entries to forward: our newest, and what we learned that has not yet
+        travelled `diameter` hops."""
+        out = tuple(self._fresh)
+        self._fresh = []
+        return out
 
-    def _learn_residuals(self, table: Sequence[tuple[int, int, float]]) -> None:
-        for agent, s, value in table:
-            self._hist.setdefault(agent, {})[s] = value
+    def _learn_residuals(self, table: Sequence[tuple[int, int, float, int]]) -> None:
+        for agent, s, value, hops in table:
+            hist = self._hist.setdefault(agent, {})
+            if s not in hist:
+                hist[s] = value
+                if hops + 1 < self.diameter:
+                    self._fresh.append((agent, s, value, hops + 1))
 
     # ------------------------------------------------------------------ phases
     def start(self, request: ReplanRequest) -> Hello:
@@ -109,20 +132,21 @@ class Agent:
         adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
         self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
         self.component = component_of(adj, i, active)
-        self.diameter = diameter(adj, self.component)
+        self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
         self.stopped_early = False
         warm = None
         if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
             warm = self.previous.shifted(self.t0)
-        if warm is not None:
-            p_bar = warm.positions.copy()
-        else:
-            p_bar = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
+        # The collision-ignoring optimum: the first round's linearisation, and the drone's
+        # intent that decides which pairs must be coupled.
+        intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
+        p_bar = warm.positions.copy() if warm is not None else intent.copy()
         p_bar[0] = self.p0
         self.p_bar = p_bar
-        return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar)
+        self.intent = intent
+        return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
 
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
@@ -134,36 +158,48 @@ class Agent:
             logger.warning("agent %d: no hello from %s in round %d; planning without them",
                            i, lost, self.round_id)
             self.neighbours = [j for j in self.neighbours if j in hellos]
-        nb = self.neighbours
-        m = len(nb)
         delta = cfg.planning_separation
-        if m:
-            sign = np.array([1.0 if i < j else -1.0 for j in nb])
-            p_bar_nb = np.stack([hellos[j].p_bar for j in nb])
-            p0_nb = np.stack([hellos[j].position for j in nb])
-            v0_nb = np.stack([hellos[j].velocity for j in nb])
+        comm = self.neighbours
+        self.floors: dict[int, Array] = {}
+        self.coupled: list[int] = []
+        if comm:
+            sign = np.array([1.0 if i < j else -1.0 for j in comm])
+            p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
+            p0_nb = np.stack([hellos[j].position for j in comm])
+            v0_nb = np.stack([hellos[j].velocity for j in comm])
             # Canonical order: lower index first, so both drones of a pair compute one eta.
             d_bar = sign[:, None, None] * (self.p_bar[None] - p_bar_nb)
             d0 = sign[:, None] * (self.p0[None] - p0_nb)
             eta = pair_normals(d_bar, d0, cfg.tilt) * sign[:, None, None]
             v_rel = self.v0[None] - v0_nb
             d0_own = self.p0[None] - p0_nb
-            self.eta = eta[:, 1:]
             eta0 = eta[:, 0]
-            self.delta = separation_schedule(
-                d0_own, eta0, v_rel, delta, cfg.max_acc, cfg.dt, n
-            )[:, 1:]
-            self.floor = separation_floor(
+            floor = separation_floor(
                 d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n
             )
-            self.w_to = p_bar_nb[:, 1:].copy()
-            self.p_nb = p_bar_nb[:, 1:].copy()
+            self.floors = {j: floor[k] for k, j in enumerate(comm)}
+            # Only pairs whose linearisation trajectories come near each other are coupled
+            # in the ADMM; the certificate still checks every communicating pair.
+            intent_nb = np.stack([hellos[j].intent for j in comm])
+            closest = np.minimum(
+                np.linalg.norm(d_bar, axis=-1).min(axis=1),
+                np.linalg.norm(self.intent[None] - intent_nb, axis=-1).min(axis=1),
+            )
+            near = closest <= delta + COUPLING_DISTANCE
+            keep = np.flatnonzero(near)
+            self.coupled = [comm[k] for k in keep]
+            self.eta = eta[keep, 1:]
+            self.delta = separation_schedule(
+                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.max_acc, cfg.dt, n
+            )[:, 1:]
+            self.w_to = p_bar_nb[keep, 1:].copy()
+            self.p_nb = p_bar_nb[keep, 1:].copy()
         else:
             self.eta = np.zeros((0, n, 3))
             self.delta = np.zeros((0, n))
-            self.floor = np.zeros((0, n))
             self.w_to = np.zeros((0, n, 3))
             self.p_nb = np.zeros((0, n, 3))
+        m = len(self.coupled)
         q = len(self.obstacles)
         if q:
             o = np.stack([ob.positions[: n + 1] for ob in self.obstacles])
@@ -189,6 +225,7 @@ class Agent:
         self._warm_duals()
         self.qp = self._qp(0 if self.alone else 1 + m)
         self._hist: dict[int, dict[int, float]] = {}
+        self._fresh: list[tuple[int, int, float, int]] = []
         self.primal = self.dual = 0.0
 
     def _warm_duals(self) -> None:
@@ -208,7 +245,7 @@ class Agent:
             return np.concatenate([x[shift:], np.repeat(x[-1:], shift, axis=0)], axis=0)
 
         self.lam = shifted(saved["lam"])
-        for k, j in enumerate(self.neighbours):
+        for k, j in enumerate(self.coupled):
             if j in saved["lam_to"]:
                 self.lam_to[k] = shifted(saved["lam_to"][j])
             if j in saved["lam_from"]:
@@ -219,8 +256,8 @@ class Agent:
             "round_id": self.round_id,
             "t0": self.t0,
             "lam": self.lam.copy(),
-            "lam_to": {j: self.lam_to[k].copy() for k, j in enumerate(self.neighbours)},
-            "lam_from": {j: self.lam_from[k].copy() for k, j in enumerate(self.neighbours)},
+            "lam_to": {j: self.lam_to[k].copy() for k, j in enumerate(self.coupled)},
+            "lam_from": {j: self.lam_from[k].copy() for k, j in enumerate(self.coupled)},
         }
 
     def predict(self) -> Trajectory:
@@ -231,7 +268,7 @@ class Agent:
             S = None
         else:
             S = self.lam - rho * self.w
-            if self.neighbours:
+            if self.coupled:
                 S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
         self.pred: PredictionResult = solve_prediction(self.qp, self.p0, self.v0, self.r, S)
         msg = Trajectory(
@@ -245,11 +282,12 @@ class Agent:
         """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
         tick = time.perf_counter()
         rho = self.config.rho
-        for k, j in enumerate(self.neighbours):
+        for j, msg in trajectories.items():
+            self._learn_residuals(msg.residuals)
+        for k, j in enumerate(self.coupled):
             msg = trajectories.get(j)
             if msg is not None:
                 self.p_nb[k] = msg.positions
-                self._learn_residuals(msg.residuals)
         # Over-relaxation (Boyd et al. 3.4.3): the coordination and mediation steps see
         # alpha * p + (1 - alpha) * w_old in place of p.
         alpha = RELAXATION
@@ -262,7 +300,7 @@ class Agent:
         else:
             res = coordinate(a, b, self.eta, self.delta)
         dual = float(np.abs(res.w - self.w).max())
-        if len(self.neighbours):
+        if self.coupled:
             dual = max(dual, float(np.abs(res.w_to - self.w_to).max()))
         self.w, self.w_to = res.w, res.w_to
         self.lam = self.lam + rho * (p - self.w)
@@ -270,13 +308,14 @@ class Agent:
         gap = self.pred.positions[1:] - self.w
         gap_to = self.p_nb - self.w_to
         primal = float(np.abs(gap).max())
-        if len(self.neighbours):
+        if self.coupled:
             primal = max(primal, float(np.abs(gap_to).max()))
         self.primal, self.dual = primal, dual
         self._hist.setdefault(self.index, {})[self.iteration] = max(primal, dual)
+        self._fresh.append((self.index, self.iteration, max(primal, dual), 0))
         out = [
             Copy(self.index, j, self.round_id, self.iteration, self.w_to[k], self.lam_to[k])
-            for k, j in enumerate(self.neighbours)
+            for k, j in enumerate(self.coupled)
         ]
         self._elapsed += time.perf_counter() - tick
         return out
@@ -289,7 +328,7 @@ class Agent:
         are exactly what has reached everyone by then), or at the iteration cap.
         """
         tick = time.perf_counter()
-        for k, j in enumerate(self.neighbours):
+        for k, j in enumerate(self.coupled):
             msg = copies.get(j)
             if msg is not None:
                 self.w_from[k] = msg.w
@@ -327,14 +366,14 @@ class Agent:
         if not (np.isfinite(p).all() and np.isfinite(u).all()):
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
             return True
-        for k, j in enumerate(self.neighbours):
+        for j in self.neighbours:
             f = finals.get(j)
             if f is None:
                 logger.warning("agent %d: no final plan from %d in round %d",
                                self.index, j, self.round_id)
                 return True
             gap = plan_clearance(p, v, u, f.positions, f.velocities, f.accelerations, dt)
-            if (gap < self.floor[k] - CERTIFICATE_TOLERANCE).any():
+            if (gap < self.floors[j] - CERTIFICATE_TOLERANCE).any():
                 logger.info("agent %d: pair with %d not certified in round %d (%.4f m)",
                             self.index, j, self.round_id, float(gap.min()))
                 return True

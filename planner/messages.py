@@ -18,7 +18,9 @@ class Hello:
     """Start of a round: the sender's measured state and its linearisation trajectory.
 
     Attributes:
+        position: Measured position [m], (3,); velocity: measured velocity [m/s], (3,).
         p_bar: Linearisation positions p_bar(0..N), (N + 1, 3) [m].
+        intent: The collision-ignoring optimal positions (N + 1, 3) [m].
     """
 
     sender: int
@@ -26,6 +28,7 @@ class Hello:
     position: Array
     velocity: Array
     p_bar: Array
+    intent: Array
 
 
 @dataclass(frozen=True)
@@ -33,16 +36,16 @@ class Trajectory:
     """After the prediction step: the sender's predicted positions p(1..N), (N, 3) [m].
 
     Attributes:
-        residuals: What the sender knows of the agents' residuals, as
-            (agent, iteration, residual [m]) triples, so every agent of a component reaches
-            the same stopping decision at the same iteration.
+        residuals: Residuals the sender forwards, as (agent, iteration, residual [m], hops)
+            entries, so every agent of a component learns each residual within `diameter`
+            iterations and all reach the same stopping decision at the same iteration.
     """
 
     sender: int
     round_id: int
     iteration: int
     positions: Array
-    residuals: tuple[tuple[int, int, float], ...]
+    residuals: tuple[tuple[int, int, float, int], ...]
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,7 @@ def run_lockstep(
                 transport.send(copy, [copy.receiver])
         stopped = []
         for i, agent in running.items():
-            box = transport.receive(i, ("copy", rid, agent.iteration), agent.neighbours, 0.0)
+            box = transport.receive(i, ("copy", rid, agent.iteration), agent.coupled, 0.0)
             if agent.exchange(_typed(box, Copy)):
                 stopped.append(i)
         for i in stopped:
@@ -84,7 +84,7 @@ def run_agent(
         box = transport.receive(i, ("trajectory", rid, agent.iteration), agent.neighbours, timeout)
         for copy in agent.coordinate(_typed(box, Trajectory)):
             transport.send(copy, [copy.receiver])
-        box = transport.receive(i, ("copy", rid, agent.iteration), agent.neighbours, timeout)
+        box = transport.receive(i, ("copy", rid, agent.iteration), agent.coupled, timeout)
         if agent.exchange(_typed(box, Copy)):
             break
     transport.send(agent.final(), agent.neighbours)
