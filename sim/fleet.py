@@ -176,7 +176,6 @@ class SimFleet:
             self._truth_writer.writerow(TRUTH_COLUMNS)
         self._t0 = loop.time() - self.sim_time
         self._set_state("running")
-        self._record_truth()
         self._task = asyncio.create_task(self._run(), name="sim-fleet")
 
     async def stop(self) -> None:
@@ -213,21 +212,27 @@ class SimFleet:
         loop = asyncio.get_running_loop()
         while True:
             now = loop.time() - self._t0
-            self.advance_to(now)
+            self.advance_to(now, MAX_CATCH_UP)
             for v in self.vehicles:
                 v.send_due(self.sim_time)
             await asyncio.sleep(TICK)
 
     # stepping ----------------------------------------------------------------------------
-    def advance_to(self, t: float) -> int:
+    def advance_to(self, t: float, max_catch_up: float | None = None) -> int:
         """Integrate every vehicle in fixed steps up to simulated time ``t`` [s].
 
+        Args:
+            t: Simulated time to reach, in [s].
+            max_catch_up: If set, at most this much simulated time [s] is integrated; the
+                rest is skipped (logged), so a stalled loop does not freeze the vehicles.
+
         Returns the number of steps taken. Used by the real-time task, and directly (without
-        sockets) by benchmarks and offline tests.
+        sockets) by benchmarks and offline tests. A truth row is taken before each step that
+        reaches the next truth time, so a row at time t holds the state at t.
         """
         behind = t - self.sim_time
-        if behind > MAX_CATCH_UP:
-            skipped = behind - MAX_CATCH_UP
+        if max_catch_up is not None and behind > max_catch_up:
+            skipped = behind - max_catch_up
             logger.warning("fleet: loop stalled, skipping %.3f s of simulation", skipped)
             self.skipped_time += skipped
             self.sim_time += skipped
@@ -236,11 +241,11 @@ class SimFleet:
         n = int((t - self.sim_time) / self.dt + 1e-9)
         vehicles = self.vehicles
         for _ in range(n):
+            if self.sim_time + 1e-9 >= self._next_truth:
+                self._record_truth()
             for v in vehicles:
                 v.step()
             self.sim_time += self.dt
-            if self.sim_time + 1e-9 >= self._next_truth:
-                self._record_truth()
         return n
 
     def _record_truth(self) -> None:

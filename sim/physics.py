@@ -41,12 +41,21 @@ class AttitudeCommand:
 
 
 def limit_tilt(roll: float, pitch: float, max_tilt: float) -> tuple[float, float]:
-    """Roll and pitch in [rad] scaled down so the tilt ``acos(cos roll cos pitch)`` <= max_tilt."""
-    tilt = math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch))))
-    if tilt <= max_tilt or tilt == 0.0:
+    """Roll and pitch in [rad] with the tilt ``acos(cos roll cos pitch)`` limited to max_tilt.
+
+    The body z axis keeps its direction of tilt and is brought onto the max_tilt cone.
+    """
+    cr, sr = math.cos(roll), math.sin(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    bx, by, bz = sp * cr, -sr, cp * cr  # body z axis in the heading frame
+    if bz >= math.cos(max_tilt):
         return roll, pitch
-    scale = max_tilt / tilt
-    return roll * scale, pitch * scale
+    h = math.hypot(bx, by)
+    if h == 0.0:  # upside down along the vertical: no direction of tilt, level it
+        return 0.0, 0.0
+    s, c = math.sin(max_tilt), math.cos(max_tilt)
+    bx, by = bx / h * s, by / h * s
+    return -math.asin(by), math.atan2(bx, c)
 
 
 class Quadrotor:

@@ -1,0 +1,96 @@
+"""The fleet: many vehicles in one loop keep their telemetry rate; truth log; lifecycle."""
+
+from __future__ import annotations
+
+import asyncio
+import csv
+import time
+
+import conftest_sim  # noqa: F401  (repo root on sys.path, MAVLINK20=1)
+import pytest
+from conftest_sim import RawClient, free_base_port
+
+from sim.exceptions import SimError, SpawnError
+from sim.fleet import TRUTH_COLUMNS, SimFleet, Spawn, VehicleParams
+
+
+async def test_ten_vehicles_keep_50_hz_telemetry(tmp_path) -> None:
+    n = 10
+    port = free_base_port(n)
+    clients = [await RawClient.open(("127.0.0.1", port + i)) for i in range(n)]
+    log = tmp_path / "truth.csv"
+    spawns = [Spawn((0.0, float(i), -1.0)) for i in range(n)]
+    try:
+        async with SimFleet(spawns, base_port=port, truth_log=log) as fleet:
+            await asyncio.sleep(0.5)
+            t0 = time.monotonic()
+            await asyncio.sleep(2.0)
+            t1 = time.monotonic()
+            rates = []
+            for i, c in enumerate(clients):
+                msgs = [m for t, m in c.messages if t0 <= t < t1]
+                lpn = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+                assert {m.get_srcSystem() for m in msgs} == {i + 1}
+                rates.append(len(lpn) / (t1 - t0))
+                for name in ("ATTITUDE", "ATTITUDE_QUATERNION"):
+                    count = sum(1 for m in msgs if m.get_type() == name)
+                    assert count / (t1 - t0) >= 45.0, (i, name, count)
+            print(f"10 vehicles: LOCAL_POSITION_NED rates at the client {min(rates):.1f}..."
+                  f"{max(rates):.1f} Hz")
+            assert min(rates) >= 45.0, rates
+            duration = fleet.sim_time
+            assert fleet.skipped_time == 0.0
+            for i in range(n):  # everyone still hovering where spawned
+                truth = fleet.truth(i)
+                assert abs(truth.position_ned[1] - i) < 1e-6
+                assert abs(truth.position_ned[2] + 1.0) < 1e-6
+    finally:
+        for c in clients:
+            c.close()
+
+    with open(log, newline="") as f:
+        rows = list(csv.reader(f))
+    assert tuple(rows[0]) == TRUTH_COLUMNS
+    body = rows[1:]
+    per_vehicle = [sum(1 for r in body if r[1] == str(i + 1)) for i in range(n)]
+    assert min(per_vehicle) >= 50.0 * duration * 0.98, (per_vehicle, duration)
+    first = dict(zip(TRUTH_COLUMNS, body[0]))
+    assert first["mode"] == "HOLD" and first["armed"] == "1" and float(first["z"]) == -1.0
+
+
+async def test_truth_rows_in_memory_and_rate() -> None:
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], truth_rate_hz=100.0, base_port=free_base_port())
+    fleet.advance_to(1.0)  # offline stepping, no sockets
+    times = [r[0] for r in fleet.truth_rows]
+    # Rows fall on 250 Hz physics steps: 100 rows per second, each 8 or 12 ms apart.
+    assert len(times) == 100 and times[0] == 0.0
+    assert all(0.0079 < b - a < 0.0121 for a, b in zip(times, times[1:]))
+    assert abs((times[-1] - times[0]) / 99 - 0.01) < 1e-4
+
+
+async def test_lifecycle_and_errors() -> None:
+    port = free_base_port(2)
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0)), Spawn((1.0, 0.0, -1.0))], base_port=port)
+    assert len(fleet) == 2
+    with pytest.raises(SimError, match="call start"):
+        fleet.address(0)
+    await fleet.start()
+    assert fleet.address(0)[0] == "127.0.0.1" and fleet.address(0)[1] != fleet.address(1)[1]
+    with pytest.raises(SimError, match="starts once"):
+        await fleet.start()
+    await fleet.stop()
+    await fleet.stop()  # idempotent
+    assert fleet.state == "stopped"
+
+    with pytest.raises(SpawnError) as e:
+        SimFleet([Spawn((0.0, 0.0, 1.0))])
+    assert e.value.index == 0 and e.value.field == "position_ned"
+    assert "z <= 0" in str(e.value)
+    with pytest.raises(SpawnError, match="finite"):
+        SimFleet([Spawn((0.0, float("nan"), -1.0))])
+    with pytest.raises(SimError, match="one per spawn"):
+        SimFleet([Spawn((0.0, 0.0, -1.0))], params=[VehicleParams(), VehicleParams()])
+    # A landed spawn is put on the ground.
+    fleet = SimFleet([Spawn((1.0, 2.0, -3.0), airborne=False)])
+    truth = fleet.truth(0)
+    assert truth.position_ned == (1.0, 2.0, 0.0) and not truth.armed and truth.landed
