@@ -65,19 +65,23 @@ def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
     return diameter(adj, list(component))
 
 
+def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
+    """Accelerations (steps, 3) [m/s^2] that stop velocity v0 [m/s] as fast as the box allows."""
+    u = np.zeros((steps, 3))
+    v = np.asarray(v0, float).copy()
+    for k in range(steps):
+        u[k] = np.clip(-v / dt, -max_acc, max_acc)
+        v = v + dt * u[k]
+    return u
+
+
 def brake_plan(
     drone: int, round_id: int, t0: float, p0: Array, v0: Array, config: PlannerConfig
 ) -> Plan:
     """Stop as fast as the acceleration bound allows and hold: the fallback of last resort."""
-    model = model_for(config)
-    n, dt = config.horizon, config.dt
-    u = np.zeros((n, 3))
-    v = v0.copy()
-    for k in range(n):
-        u[k] = np.clip(-v / dt, -config.max_acc, config.max_acc)
-        v = v + dt * u[k]
-    p, vel = model.simulate(p0, v0, u)
-    return Plan(drone, round_id, t0, dt, p, vel, u, fallback=True)
+    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    p, vel = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
+    return Plan(drone, round_id, t0, config.dt, p, vel, u, fallback=True)
 
 
 class Agent:
@@ -347,8 +351,14 @@ class Agent:
         return stop
 
     def final(self) -> Final:
-        """The candidate plan: the prediction's u (default) or the seed's second difference of
-        w, clipped to the box, rolled out on the exact model from the measured state."""
+        """The candidate plans: the full plan, and the same until the next replan followed by
+        braking to a stop (certified separately, so a round that did not converge can still
+        make safe progress).
+
+        The full plan's inputs are the prediction's u (default) or the seed's second
+        difference of w, clipped to the box; both are rolled out on the exact model from the
+        measured state.
+        """
         cfg = self.config
         if cfg.commands == "coordination":
             w = np.vstack([self.p0, self.w])
@@ -356,12 +366,23 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self.candidate = (p, v, u)
-        return Final(self.index, self.round_id, p, v, u)
+        k = min(cfg.steps_per_replan, cfg.horizon)
+        u_hold = u.copy()
+        u_hold[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
+        p_hold, v_hold = self.exact.simulate(self.p0, self.v0, u_hold)
+        self.candidates = ((p, v, u), (p_hold, v_hold, u_hold))
+        return Final(self.index, self.round_id, p, v, u, p_hold, v_hold, u_hold)
 
-    def check(self, finals: Mapping[int, Final]) -> bool:
-        """True when the candidate is NOT certified against a neighbour or an obstacle."""
-        p, v, u = self.candidate
+    def check(self, finals: Mapping[int, Final]) -> tuple[bool, bool]:
+        """(full, hold): True where that candidate is NOT certified against every neighbour
+        and obstacle."""
+        return (
+            self._uncertified(0, finals),
+            self._uncertified(1, finals),
+        )
+
+    def _uncertified(self, option: int, finals: Mapping[int, Final]) -> bool:
+        p, v, u = self.candidates[option]
         dt = self.config.dt
         if not (np.isfinite(p).all() and np.isfinite(u).all()):
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
@@ -372,10 +393,11 @@ class Agent:
                 logger.warning("agent %d: no final plan from %d in round %d",
                                self.index, j, self.round_id)
                 return True
-            gap = plan_clearance(p, v, u, f.positions, f.velocities, f.accelerations, dt)
+            other = f.option(option)
+            gap = plan_clearance(p, v, u, *other, dt)
             if (gap < self.floors[j] - CERTIFICATE_TOLERANCE).any():
-                logger.info("agent %d: pair with %d not certified in round %d (%.4f m)",
-                            self.index, j, self.round_id, float(gap.min()))
+                logger.debug("agent %d: option %d with %d not certified in round %d (%.4f m)",
+                             self.index, option, j, self.round_id, float(gap.min()))
                 return True
         for k in range(len(self.obstacles)):
             o = self.o[k]
@@ -385,17 +407,22 @@ class Agent:
                 return True
         return False
 
-    def finish(self, unsafe: bool) -> Plan:
-        """The plan to fly: the certified candidate, or else the fallback (reported)."""
+    def finish(self, unsafe: tuple[bool, bool]) -> Plan:
+        """The plan to fly: the certified full candidate, else the certified hold candidate,
+        else the previous plan's tail (or braking now); the last two are reported."""
         cfg = self.config
         common = dict(
             iterations=self.iteration,
             primal_residual=self.primal,
             dual_residual=self.dual,
         )
-        if not unsafe:
-            p, v, u = self.candidate
-            plan = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u, **common)
+        full_unsafe, hold_unsafe = unsafe
+        if not full_unsafe or not hold_unsafe:
+            p, v, u = self.candidates[0 if not full_unsafe else 1]
+            plan = Plan(
+                self.index, self.round_id, self.t0, cfg.dt, p, v, u,
+                fallback=full_unsafe, **common,
+            )
         elif self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
             prev = self.previous.shifted(self.t0)
             plan = Plan(

@@ -63,23 +63,34 @@ class Copy:
 
 @dataclass(frozen=True)
 class Final:
-    """The sender's candidate plan: positions and velocities (N + 1, 3), accelerations (N, 3)."""
+    """The sender's candidate plans: positions and velocities (N + 1, 3), accelerations (N, 3)
+    of the full plan, and of the "hold" plan (the same until the next replan, then braking)."""
 
     sender: int
     round_id: int
     positions: Array
     velocities: Array
     accelerations: Array
+    hold_positions: Array
+    hold_velocities: Array
+    hold_accelerations: Array
+
+    def option(self, option: int) -> tuple[Array, Array, Array]:
+        """(positions, velocities, accelerations) of option 0 (full) or 1 (hold)."""
+        if option == 0:
+            return self.positions, self.velocities, self.accelerations
+        return self.hold_positions, self.hold_velocities, self.hold_accelerations
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """One hop of flooding the component's safety verdict: unsafe if any pair failed."""
+    """One hop of flooding the component's safety verdicts, one per candidate option
+    (full, hold): unsafe if any pair of the component failed that option."""
 
     sender: int
     round_id: int
     hop: int
-    unsafe: bool
+    unsafe: tuple[bool, bool]
 
 
 Message = Hello | Trajectory | Copy | Final | Verdict

@@ -11,7 +11,8 @@ the drone's trajectory it is pulled towards (its own w plus one w_{j->i} per nei
 
 `build_prediction` returns the QP's matrices and the box-free solution as a linear map;
 `solve_prediction` applies the map and, only on the axes where the box is active, solves the
-box-constrained QP with OSQP (built once, updated in q, warm started).
+box-constrained QP exactly by an active-set method started from the box-free solution, with
+OSQP (built once, updated in q, warm started) as the fallback should it not settle.
 """
 
 from __future__ import annotations
@@ -168,20 +169,63 @@ def solve_prediction(
         g = qp.Gx @ x0 + np.outer(qp.gr, r)
         if S is not None:
             g = g + qp.Ga @ S
-        solver = qp.box_solver()
         for axis in np.flatnonzero(over):
-            # OSQP reads raw memory: columns must be made contiguous.
-            solver.update(q=np.ascontiguousarray(g[:, axis]))
-            solver.warm_start(x=np.ascontiguousarray(np.clip(u[:, axis], -qp.max_acc, qp.max_acc)))
-            res = solver.solve(raise_error=False)
-            if res.info.status_val not in (
-                osqp.SolverStatus.OSQP_SOLVED,
-                osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
-            ) or not np.all(np.isfinite(res.x)):
-                raise SolverError("prediction", str(res.info.status))
-            u[:, axis] = res.x
+            exact = box_active_set(qp.H, g[:, axis], qp.max_acc, u[:, axis])
+            u[:, axis] = exact if exact is not None else _box_osqp(qp, g[:, axis], u[:, axis])
         qp.box_solves += 1
     u = np.clip(u, -qp.max_acc, qp.max_acc)
     p = np.vstack([p0, qp.Px @ x0 + qp.Pu @ u])
     v = np.vstack([v0, qp.Vx @ x0 + qp.Vu @ u])
     return PredictionResult(u=u, positions=p, velocities=v, box_active=bool(over.any()))
+
+
+BOX_ITERATIONS = 20
+
+
+def box_active_set(H: Array, g: Array, bound: float, u0: Array) -> Array | None:
+    """Exact solution of min 1/2 u'Hu + g'u s.t. |u| <= bound by a primal-dual active-set
+    (semismooth Newton) method started from u0; None if it does not settle (then use OSQP).
+
+    Each iteration fixes the variables the current guess pushes past a bound and solves for
+    the others; on termination the KKT conditions are checked, so a returned u is optimal.
+    """
+    d = np.diag(H)
+    u = u0.copy()
+    lower = upper = np.zeros(u.shape, bool)
+    for iteration in range(BOX_ITERATIONS):
+        y = u - (H @ u + g) / d
+        new_lower, new_upper = y < -bound, y > bound
+        settled = np.array_equal(new_lower, lower) and np.array_equal(new_upper, upper)
+        if iteration > 0 and settled:
+            break
+        lower, upper = new_lower, new_upper
+        fixed = lower | upper
+        u = np.where(lower, -bound, np.where(upper, bound, 0.0))
+        free = ~fixed
+        if free.any():
+            rhs = -(g[free] + H[np.ix_(free, fixed)] @ u[fixed])
+            u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+    grad = H @ u + g
+    tol = 1e-7 * (1.0 + float(np.abs(g).max()))
+    free = ~(lower | upper)
+    ok = (
+        np.all(np.abs(u) <= bound * (1 + 1e-9))
+        and np.all(np.abs(grad[free]) <= tol)
+        and np.all(grad[lower] >= -tol)
+        and np.all(grad[upper] <= tol)
+    )
+    return u if ok else None
+
+
+def _box_osqp(qp: PredictionQP, g: Array, u0: Array) -> Array:
+    solver = qp.box_solver()
+    # OSQP reads raw memory: columns must be made contiguous.
+    solver.update(q=np.ascontiguousarray(g))
+    solver.warm_start(x=np.ascontiguousarray(np.clip(u0, -qp.max_acc, qp.max_acc)))
+    res = solver.solve(raise_error=False)
+    if res.info.status_val not in (
+        osqp.SolverStatus.OSQP_SOLVED,
+        osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+    ) or not np.all(np.isfinite(res.x)):
+        raise SolverError("prediction", str(res.info.status))
+    return np.asarray(res.x)

@@ -8,7 +8,7 @@ or machine per drone.
 from __future__ import annotations
 
 import logging
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 from planner.admm import Agent
 from planner.messages import Copy, Final, Hello, Trajectory, Verdict
@@ -20,6 +20,13 @@ logger = logging.getLogger(__name__)
 
 def _typed(box: Mapping[int, object], kind: type) -> dict:
     return {k: v for k, v in box.items() if isinstance(v, kind)}
+
+
+def _merge(unsafe: tuple[bool, bool], verdicts: Iterable[Verdict]) -> tuple[bool, bool]:
+    full, hold = unsafe
+    for v in verdicts:
+        full, hold = full or v.unsafe[0], hold or v.unsafe[1]
+    return full, hold
 
 
 def run_lockstep(
@@ -49,7 +56,7 @@ def run_lockstep(
             del running[i]
     for agent in agents.values():
         transport.send(agent.final(), agent.neighbours)
-    unsafe = {}
+    unsafe: dict[int, tuple[bool, bool]] = {}
     for i, agent in agents.items():
         box = transport.receive(i, ("final", rid, 0), agent.neighbours, 0.0)
         unsafe[i] = agent.check(_typed(box, Final))
@@ -62,7 +69,7 @@ def run_lockstep(
             if hop <= agent.diameter:
                 box = _typed(transport.receive(i, ("verdict", rid, hop), agent.neighbours, 0.0),
                              Verdict)
-                unsafe[i] = unsafe[i] or any(v.unsafe for v in box.values())
+                unsafe[i] = _merge(unsafe[i], box.values())
     return {i: agent.finish(unsafe[i]) for i, agent in agents.items()}
 
 
@@ -93,5 +100,5 @@ def run_agent(
     for hop in range(1, agent.diameter + 1):
         transport.send(Verdict(i, rid, hop, unsafe), agent.neighbours)
         box = transport.receive(i, ("verdict", rid, hop), agent.neighbours, timeout)
-        unsafe = unsafe or any(v.unsafe for v in _typed(box, Verdict).values())
+        unsafe = _merge(unsafe, _typed(box, Verdict).values())
     return agent.finish(unsafe)
