@@ -591,11 +591,9 @@ class SimVehicle:
         previous = self.setpoint.attitude if self.setpoint is not None else None
         if use_attitude:
             roll, pitch, yaw = euler_from_quaternion(q)
-        elif previous is not None:
-            roll, pitch, yaw = previous.roll, previous.pitch, previous.yaw
-        else:
-            p = self.physics
-            roll, pitch, yaw = p.roll, p.pitch, p.yaw
+        else:  # rates move the attitude being tracked now
+            cmd = self.physics.command
+            roll, pitch, yaw = cmd.roll, cmd.pitch, cmd.yaw
         if not use_thrust:
             thrust = previous.thrust if previous is not None else self.params.hover_thrust
         body_rates = None
@@ -621,7 +619,7 @@ class SimVehicle:
         if not (pos_used or vel_used or acc_used):
             self._reject(msg, f"type_mask {mask:#x} ignores position, velocity and accel")
             return
-        if mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
+        if acc_used and mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
             self._reject(msg, "force setpoints are not supported")
             return
         values: list[float] = []

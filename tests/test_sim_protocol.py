@@ -201,3 +201,72 @@ async def test_kill_silences_and_freezes(fleet_and_client) -> None:
     c0.send(c0.mav.command_long_encode(1, 1, 31999, 0, 0, 0, 0, 0, 0, 0, 0), fleet.address(0))
     await asyncio.sleep(0.3)
     assert not c0.of_type("COMMAND_ACK", t)
+
+
+async def test_offboard_position_velocity_and_rates(fleet_and_client) -> None:
+    """SET_POSITION_TARGET_LOCAL_NED (position, velocity) and body-rate SET_ATTITUDE_TARGET."""
+    fleet, c0, _ = fleet_and_client
+    M = c0.mavlink
+    addr = fleet.address(0)
+    setpoint = {"kind": "position"}
+
+    async def stream() -> None:
+        for _ in range(300):  # bounded: 15 s
+            if setpoint["kind"] == "position":
+                c0.send(c0.mav.set_position_target_local_ned_encode(
+                    0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1001_1111_1000,
+                    3.0, 1.0, -2.5, 0, 0, 0, 0, 0, 0, 0.5, 0), addr)
+            elif setpoint["kind"] == "velocity":
+                c0.send(c0.mav.set_position_target_local_ned_encode(
+                    0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0b0000_1101_1100_0111,
+                    0, 0, 0, 0.0, -1.0, 0.0, 0, 0, 0, 0, 0), addr)
+            else:  # yaw rate 0.5 rad/s, level, hover thrust
+                c0.send(c0.mav.set_attitude_target_encode(
+                    0, 1, 1, 0b1000_0011, [1, 0, 0, 0], 0, 0, 0.5, 0.5), addr)
+            await asyncio.sleep(0.05)
+
+    task = asyncio.create_task(stream())
+    try:
+        await asyncio.sleep(0.2)
+        assert await c0.command(1, M.MAV_CMD_DO_SET_MODE, 1, MAIN_OFFBOARD) == ACCEPTED
+        await wait_for(
+            lambda: math.dist(fleet.truth(0).position_ned, (3.0, 1.0, -2.5)) < 0.1
+            and abs(fleet.truth(0).yaw - 0.5) < 0.05,
+            10.0,
+            what="position setpoint reached",
+        )
+        setpoint["kind"] = "velocity"
+        await asyncio.sleep(2.0)
+        v = fleet.truth(0).velocity_ned
+        assert math.dist(v, (0.0, -1.0, 0.0)) < 0.1
+        setpoint["kind"] = "rates"
+        await asyncio.sleep(0.3)
+        yaw0, t0 = fleet.truth(0).yaw, fleet.truth(0).t
+        await asyncio.sleep(1.0)
+        yaw1, t1 = fleet.truth(0).yaw, fleet.truth(0).t
+        assert (yaw1 - yaw0) / (t1 - t0) == pytest.approx(0.5, rel=0.1)
+        assert fleet.truth(0).mode == "OFFBOARD"
+    finally:
+        task.cancel()
+
+
+async def test_set_mode_message_and_gcs_port() -> None:
+    """SET_MODE (#11) is honoured and ACKed; a shared GCS port hears every vehicle."""
+    port = free_base_port(3)
+    gcs = await RawClient.open(("127.0.0.1", port + 2))
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0)), Spawn((0.0, 2.0, -1.0))], base_port=port,
+                     gcs_port=port + 2)
+    try:
+        await fleet.start()
+        await wait_for(lambda: {m.get_srcSystem() for m in gcs.of_type("HEARTBEAT")} == {1, 2},
+                       3.0, what="heartbeats of both vehicles on the GCS port")
+        M = gcs.mavlink
+        t = time.monotonic()
+        gcs.send(gcs.mav.set_mode_encode(2, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 3 << 16),
+                 fleet.address(1))
+        ack = await gcs.wait_message("COMMAND_ACK", 1.0, since=t)
+        assert ack.command == M.MAV_CMD_DO_SET_MODE and ack.result == ACCEPTED
+        assert fleet.truth(1).mode == "POSCTL" and fleet.truth(0).mode == "HOLD"
+    finally:
+        await fleet.stop()
+        gcs.close()
