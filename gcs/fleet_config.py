@@ -18,7 +18,8 @@
     deadline_fraction = 0.8           # a replan must finish within this * replan_period
     takeoff_altitude = 2.0            # [m] default start height above a landed vehicle's origin
     land_at_end = false               # at the end: land (true) or hold (false)
-    zenoh = true                      # listen for goal changes on zenoh (see gcs.commands)
+    zenoh = true                      # listen for goal changes on zenoh (see gcs.remote)
+    shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -90,6 +91,8 @@ class StationConfig:
         takeoff_altitude: Default start height above a landed vehicle's origin [m].
         land_at_end: Land at the end of the flight (else hold).
         zenoh: Listen for goal changes on zenoh (serve only).
+        shared_mavsdk: One MAVSDK instance for every vehicle (cheaper, see gcs.link.MavsdkHub)
+            rather than one per vehicle.
     """
 
     setpoint_rate: float = 50.0
@@ -105,6 +108,7 @@ class StationConfig:
     takeoff_altitude: float = 2.0
     land_at_end: bool = False
     zenoh: bool = True
+    shared_mavsdk: bool = True
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

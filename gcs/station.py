@@ -32,7 +32,7 @@ import numpy.typing as npt
 from gcs.exceptions import GcsError
 from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.frames import ned_to_fleet, vector_ned_to_fleet
-from gcs.link import LinkState, VehicleLink
+from gcs.link import LinkState, MavsdkHub, VehicleLink
 from gcs.mission import Mission
 from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
 from planner.graph import adjacency
@@ -158,6 +158,7 @@ class GroundStation:
             slow_speed=SLOW_SPEED,
         )
         m = scenario.size
+        self.hub = MavsdkHub() if self.config.shared_mavsdk else None
         self.links = [
             VehicleLink(
                 i,
@@ -168,6 +169,7 @@ class GroundStation:
                 clock=clock,
                 on_lost=self._on_lost,
                 on_failsafe=self._on_failsafe,
+                hub=self.hub,
             )
             for i, v in enumerate(self.vehicles)
         ]
@@ -267,12 +269,21 @@ class GroundStation:
             asyncio.create_task(self._stream(i), name=f"setpoints{i}") for i in range(self.size)
         ]
         self._tasks.extend(self._setpoint_tasks)
-        await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
+        # The first plan, from the hovering states, before the clock starts: t = 0 is when
+        # every vehicle is in offboard with a plan to fly (a cold first replan is the slowest).
+        self.mission.start(0.0)
+        first = self.build_request(0.0)
+        started = time.perf_counter()
+        self._planning = asyncio.create_task(asyncio.to_thread(self.planner.plan, first))
+        await asyncio.gather(asyncio.sleep(STREAM_BEFORE_OFFBOARD), asyncio.shield(self._planning))
+        pending = self._planning.result()
+        elapsed = time.perf_counter() - started
         await asyncio.gather(*(link.start_offboard() for link in self.links))
         self.t_start = self.clock()
-        self.mission.start(0.0)
+        self._install(pending, first, elapsed)
+        self.log.replans += 1
         self._set_state("flying")
-        self._tasks.append(asyncio.create_task(self._replan_loop(), name="replan"))
+        self._tasks.append(asyncio.create_task(self._replan_loop(first=1), name="replan"))
 
     async def fly(self, duration: float | None) -> None:
         """Fly for `duration` [s] of station time (None: until cancelled)."""
@@ -314,6 +325,8 @@ class GroundStation:
                 pass
             self._planning = None
         await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
+        if self.hub is not None:
+            self.hub.close()
         self._set_state("stopped")
 
     async def __aenter__(self) -> GroundStation:
@@ -407,10 +420,10 @@ class GroundStation:
         self._round += 1
         return request
 
-    async def _replan_loop(self) -> None:
+    async def _replan_loop(self, first: int = 0) -> None:
         period = self.scenario.planner.replan_period
         deadline = self.config.deadline_fraction * period
-        k = 0
+        k = first
         while True:
             t_k = k * period
             delay = t_k - self.time()
