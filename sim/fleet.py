@@ -153,7 +153,7 @@ class SimFleet:
 
     @property
     def state(self) -> str:
-        """new, running or stopped."""
+        """new, running, stopped, or failed (the stepping task raised; see the log)."""
         return self._state
 
     # lifecycle ---------------------------------------------------------------------------
@@ -177,6 +177,7 @@ class SimFleet:
         self._t0 = loop.time() - self.sim_time
         self._set_state("running")
         self._task = asyncio.create_task(self._run(), name="sim-fleet")
+        self._task.add_done_callback(self._on_task_done)
 
     async def stop(self) -> None:
         """Cancel the stepping task, close every socket, flush and close the truth log."""
@@ -184,7 +185,8 @@ class SimFleet:
             return
         if self._task is not None:
             self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
+            # A task that died was logged by _on_task_done; stopping still cleans up.
+            with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._task
             self._task = None
         for v in self.vehicles:
@@ -207,6 +209,12 @@ class SimFleet:
         tb: TracebackType | None,
     ) -> None:
         await self.stop()
+
+    def _on_task_done(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            error = task.exception()
+            logger.error("fleet: stepping task died; vehicles are frozen", exc_info=error)
+            self._set_state("failed")
 
     async def _run(self) -> None:
         loop = asyncio.get_running_loop()

@@ -94,3 +94,21 @@ async def test_lifecycle_and_errors() -> None:
     fleet = SimFleet([Spawn((1.0, 2.0, -3.0), airborne=False)])
     truth = fleet.truth(0)
     assert truth.position_ned == (1.0, 2.0, 0.0) and not truth.armed and truth.landed
+
+
+async def test_a_dying_stepping_task_is_logged_and_stop_still_cleans_up(caplog) -> None:
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], base_port=free_base_port())
+
+    def broken() -> None:
+        raise RuntimeError("physics bug")
+
+    fleet.vehicles[0].step = broken  # type: ignore[method-assign]
+    await fleet.start()
+    for _ in range(100):
+        if fleet.state == "failed":
+            break
+        await asyncio.sleep(0.01)
+    assert fleet.state == "failed"
+    assert "stepping task died" in caplog.text
+    await fleet.stop()
+    assert fleet.state == "stopped" and fleet.vehicles[0].link.transport is None

@@ -72,6 +72,7 @@ async def test_mavsdk_arm_takeoff_offboard_attitude_failsafe_land() -> None:
             pv = Latest(telemetry.subscribe_position_velocity_ned)
             att = Latest(telemetry.subscribe_attitude_euler)
             landed = Latest(telemetry.subscribe_landed_state)
+            position = Latest(telemetry.subscribe_position)
             try:
                 await wait_for(
                     lambda: pv.value is not None and att.value is not None, 5.0, what="telemetry"
@@ -92,6 +93,10 @@ async def test_mavsdk_arm_takeoff_offboard_attitude_failsafe_land() -> None:
                     lambda: pv.value.position.down_m < -2.2, 8.0, what="takeoff altitude"
                 )
                 assert await telemetry.in_air()
+                # GLOBAL_POSITION_INT agrees with LOCAL_POSITION_NED.
+                assert position.value.relative_altitude_m == pytest.approx(
+                    -pv.value.position.down_m, abs=0.1
+                )
                 await wait_for(
                     lambda: fleet.truth(0).mode == "HOLD"
                     and abs(pv.value.velocity.down_m_s) < 0.05,
@@ -153,7 +158,7 @@ async def test_mavsdk_arm_takeoff_offboard_attitude_failsafe_land() -> None:
                 with pytest.raises(ActionError):
                     await action.land()  # landed and disarmed: DENIED
             finally:
-                for sub in (pv, att, landed):
+                for sub in (pv, att, landed, position):
                     await sub.close()
         finally:
             sdk.destroy()
