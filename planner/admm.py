@@ -230,6 +230,7 @@ class Agent:
         self.qp = self._qp(0 if self.alone else 1 + m)
         self._hist: dict[int, dict[int, float]] = {}
         self._fresh: list[tuple[int, int, float, int]] = []
+        self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
 
     def _warm_duals(self) -> None:
@@ -274,7 +275,10 @@ class Agent:
             S = self.lam - rho * self.w
             if self.coupled:
                 S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
-        self.pred: PredictionResult = solve_prediction(self.qp, self.p0, self.v0, self.r, S)
+        guess = self.pred.u if self.iteration > 0 else None
+        self.pred: PredictionResult = solve_prediction(
+            self.qp, self.p0, self.v0, self.r, S, guess
+        )
         msg = Trajectory(
             self.index, self.round_id, self.iteration, self.pred.positions[1:],
             self._residual_table(),
@@ -300,9 +304,11 @@ class Agent:
         a = p + self.lam / rho
         b = p_nb + self.lam_to / rho
         if self.obstacles:
-            res = coordinate(a, b, self.eta, self.delta, self.eta_o, self.o[:, 1:], self.delta_o)
+            res = coordinate(a, b, self.eta, self.delta, self.eta_o, self.o[:, 1:], self.delta_o,
+                             guess=self._active)
         else:
-            res = coordinate(a, b, self.eta, self.delta)
+            res = coordinate(a, b, self.eta, self.delta, guess=self._active)
+        self._active = res.mu > 0
         dual = float(np.abs(res.w - self.w).max())
         if self.coupled:
             dual = max(dual, float(np.abs(res.w_to - self.w_to).max()))

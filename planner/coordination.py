@@ -46,10 +46,15 @@ class CoordinationResult:
     active: int
 
 
-def _solve_lcp(G: Array, h: Array) -> Array:
-    """mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch (B, c, c), (B, c)."""
+def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -> Array:
+    """mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch (B, c, c), (B, c).
+
+    `guess` is a starting active set (e.g. the previous ADMM iteration's), (B, c).
+    """
     B, c = h.shape
     active = h > _TOL
+    if guess is not None:
+        active = active | guess
     eye = np.eye(c, dtype=bool)
     mu = np.zeros_like(h)
     for _ in range(ACTIVE_SET_ITERATIONS):
@@ -73,6 +78,35 @@ def _solve_lcp(G: Array, h: Array) -> Array:
     return np.maximum(mu, 0.0)
 
 
+def _solve_lcp_neighbours(
+    E: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None
+) -> Array | None:
+    """The LCP of `_solve_lcp` when every constraint couples a neighbour: G = I + E E'.
+
+    E (B, c, 3) has rank at most 3 per step, so by the Woodbury identity each active-set
+    solve is a 3x3 one whatever the number of constraints. Returns None if the active set does
+    not settle (then the general method is used).
+    """
+    active = h > _TOL
+    if guess is not None:
+        active = active | guess
+    eye3 = np.eye(3)
+    mu = np.zeros_like(h)
+    for _ in range(ACTIVE_SET_ITERATIONS):
+        Ea = E * active[..., None]
+        ha = np.where(active, h, 0.0)
+        M = eye3 + np.einsum("bci,bcj->bij", Ea, Ea)
+        x = np.linalg.solve(M, np.einsum("bci,bc->bi", Ea, ha)[..., None])[..., 0]
+        mu = np.where(active, ha - np.einsum("bci,bi->bc", Ea, x), 0.0)
+        slack = mu + np.einsum("bci,bi->bc", E, np.einsum("bci,bc->bi", E, mu)) - h
+        new_active = np.where(active, mu > _TOL, slack < -1e-10)
+        if np.array_equal(new_active, active):
+            ok = (mu >= -1e-9).all() and (slack >= -1e-8).all()
+            return np.maximum(mu, 0.0) if ok else None
+        active = new_active
+    return None
+
+
 def coordinate(
     a: Array,
     b: Array,
@@ -81,6 +115,7 @@ def coordinate(
     eta_obstacles: Array | None = None,
     obstacles: Array | None = None,
     delta_obstacles: Array | None = None,
+    guess: npt.NDArray[np.bool_] | None = None,
 ) -> CoordinationResult:
     """Project (a, b) onto the linearised collision constraints, step by step.
 
@@ -106,11 +141,17 @@ def coordinate(
     violated = (h > _TOL).any(axis=1)
     if violated.any():
         Ev = E[violated]
-        G = np.einsum("kcd,kld->kcl", Ev, Ev)
-        own = np.sum(Ev[:, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
-        idx = np.arange(m)
-        G[:, idx, idx] += own
-        mu[violated] = _solve_lcp(G, h[violated])
+        hint = None if guess is None else guess.T[violated]
+        solved = None
+        if c == m:  # unit normals, no obstacles: G = I + E E'
+            solved = _solve_lcp_neighbours(Ev, h[violated], hint)
+        if solved is None:
+            G = np.einsum("kcd,kld->kcl", Ev, Ev)
+            own = np.sum(Ev[:, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
+            idx = np.arange(m)
+            G[:, idx, idx] += own
+            solved = _solve_lcp(G, h[violated], hint)
+        mu[violated] = solved
     w = a + np.einsum("kc,kcd->kd", mu, E)
     w_to = b - mu[:, :m].T[:, :, None] * eta
     return CoordinationResult(w=w, w_to=w_to, mu=mu.T, active=int((mu > _TOL).sum()))

@@ -36,7 +36,7 @@ class PredictionQP:
     """The condensed prediction QP of one drone, per axis: min 1/2 u'Hu + g'u, |u| <= a_max.
 
     Attributes:
-        H: Hessian, (N, N).
+        H: Hessian, (N, N); H_inv its inverse.
         Mx: Box-free map of the initial state [p0, v0] (2, 3) to u: u += Mx @ x0.
         mr: Box-free map of the reference position r (3,): u += outer(mr, r).
         Ma: Box-free map of S = sum_c (lambda_c - rho c_c), (N, 3): u += Ma @ S.
@@ -47,6 +47,7 @@ class PredictionQP:
     """
 
     H: Array
+    H_inv: Array
     Mx: Array
     mr: Array
     Ma: Array
@@ -133,6 +134,7 @@ def build_prediction(
     H_inv = np.linalg.inv(H)
     return PredictionQP(
         H=H,
+        H_inv=H_inv,
         Mx=-H_inv @ Gx,
         mr=-H_inv @ gr,
         Ma=-H_inv @ Ga,
@@ -149,7 +151,12 @@ def build_prediction(
 
 
 def solve_prediction(
-    qp: PredictionQP, p0: Array, v0: Array, r: Array, S: Array | None = None
+    qp: PredictionQP,
+    p0: Array,
+    v0: Array,
+    r: Array,
+    S: Array | None = None,
+    guess: Array | None = None,
 ) -> PredictionResult:
     """Solve the prediction QP.
 
@@ -158,6 +165,7 @@ def solve_prediction(
         p0, v0: Current position [m] and velocity [m/s], (3,).
         r: Reference position [m], (3,).
         S: sum over copies c of (lambda_c - rho * c), (N, 3); None when n_copies is 0.
+        guess: A previous solution u (N, 3) whose saturated steps seed the box's active set.
     """
     x0 = np.vstack([p0, v0])
     u = qp.Mx @ x0 + np.outer(qp.mr, r)
@@ -170,7 +178,8 @@ def solve_prediction(
         if S is not None:
             g = g + qp.Ga @ S
         for axis in np.flatnonzero(over):
-            exact = box_active_set(qp.H, g[:, axis], qp.max_acc, u[:, axis])
+            seed = None if guess is None else guess[:, axis]
+            exact = box_active_set(qp.H, qp.H_inv, g[:, axis], qp.max_acc, u[:, axis], seed)
             u[:, axis] = exact if exact is not None else _box_osqp(qp, g[:, axis], u[:, axis])
         qp.box_solves += 1
     u = np.clip(u, -qp.max_acc, qp.max_acc)
@@ -182,37 +191,49 @@ def solve_prediction(
 BOX_ITERATIONS = 20
 
 
-def box_active_set(H: Array, g: Array, bound: float, u0: Array) -> Array | None:
+def box_active_set(
+    H: Array,
+    H_inv: Array,
+    g: Array,
+    bound: float,
+    u_free: Array,
+    guess: Array | None = None,
+) -> Array | None:
     """Exact solution of min 1/2 u'Hu + g'u s.t. |u| <= bound by a primal-dual active-set
-    (semismooth Newton) method started from u0; None if it does not settle (then use OSQP).
+    (semismooth Newton) method started from the box-free solution u_free = -H^-1 g; None if
+    it does not settle (then use OSQP).
 
-    Each iteration fixes the variables the current guess pushes past a bound and solves for
-    the others; on termination the KKT conditions are checked, so a returned u is optimal.
+    With the variables in F fixed at their bounds b_F, the solution is
+    u = u_free - H^-1[:, F] mu_F with H^-1[F, F] mu_F = u_free[F] - b_F, a solve of the size
+    of the (small) active set. `guess` (a previous solution) seeds the active set. On
+    termination the KKT conditions are checked, so a returned u is optimal.
     """
     d = np.diag(H)
-    u = u0.copy()
-    lower = upper = np.zeros(u.shape, bool)
-    for iteration in range(BOX_ITERATIONS):
+    if guess is not None:
+        bounds = np.sign(guess) * (np.abs(guess) >= bound * (1 - 1e-12))
+    else:
+        bounds = np.sign(u_free) * (np.abs(u_free) > bound)
+    for _ in range(BOX_ITERATIONS):
+        fixed = np.flatnonzero(bounds)
+        if fixed.size:
+            b = bounds[fixed] * bound
+            mu = np.linalg.solve(H_inv[np.ix_(fixed, fixed)], u_free[fixed] - b)
+            u = u_free - H_inv[:, fixed] @ mu
+            u[fixed] = b
+        else:
+            u = u_free.copy()
         y = u - (H @ u + g) / d
-        new_lower, new_upper = y < -bound, y > bound
-        settled = np.array_equal(new_lower, lower) and np.array_equal(new_upper, upper)
-        if iteration > 0 and settled:
+        new_bounds = np.sign(y) * (np.abs(y) > bound)
+        if np.array_equal(new_bounds, bounds):
             break
-        lower, upper = new_lower, new_upper
-        fixed = lower | upper
-        u = np.where(lower, -bound, np.where(upper, bound, 0.0))
-        free = ~fixed
-        if free.any():
-            rhs = -(g[free] + H[np.ix_(free, fixed)] @ u[fixed])
-            u[free] = np.linalg.solve(H[np.ix_(free, free)], rhs)
+        bounds = new_bounds
     grad = H @ u + g
     tol = 1e-7 * (1.0 + float(np.abs(g).max()))
-    free = ~(lower | upper)
     ok = (
         np.all(np.abs(u) <= bound * (1 + 1e-9))
-        and np.all(np.abs(grad[free]) <= tol)
-        and np.all(grad[lower] >= -tol)
-        and np.all(grad[upper] <= tol)
+        and np.all(np.abs(grad[bounds == 0]) <= tol)
+        and np.all(grad[bounds < 0] >= -tol)
+        and np.all(grad[bounds > 0] <= tol)
     )
     return u if ok else None
 

@@ -33,23 +33,39 @@ class Transport(Protocol):
 
 
 class InProcessTransport:
-    """Mailboxes in memory, safe to use from several threads."""
+    """A message board in memory, safe to use from several threads.
+
+    A message is posted once with the set of its receivers (a broadcast to 23 neighbours is one
+    dictionary write); a receiver reads the messages of one exchange addressed to it.
+    """
 
     def __init__(self) -> None:
-        self._boxes: dict[tuple[int, tuple[str, int, int]], dict[int, Message]] = defaultdict(
-            dict
-        )
+        self._board: dict[tuple[str, int, int], dict[int, list[tuple[Message, frozenset[int]]]]]
+        self._board = defaultdict(lambda: defaultdict(list))
         self._cond = threading.Condition()
         self.sent = 0
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        key = message_key(msg)
-        targets = [msg.receiver] if isinstance(msg, Copy) else list(receivers)
+        targets = frozenset([msg.receiver] if isinstance(msg, Copy) else receivers)
+        if not targets:
+            return
         with self._cond:
-            for r in targets:
-                self._boxes[(r, key)][msg.sender] = msg
-                self.sent += 1
+            self._board[message_key(msg)][msg.sender].append((msg, targets))
+            self.sent += len(targets)
             self._cond.notify_all()
+
+    def _collect(
+        self, receiver: int, key: tuple[str, int, int], wanted: set[int]
+    ) -> dict[int, Message]:
+        got: dict[int, Message] = {}
+        posts = self._board.get(key)
+        if posts is None:
+            return got
+        for sender in wanted:
+            for msg, targets in posts.get(sender, ()):
+                if receiver in targets:
+                    got[sender] = msg
+        return got
 
     def receive(
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
@@ -58,18 +74,16 @@ class InProcessTransport:
         deadline = time.monotonic() + timeout
         with self._cond:
             while True:
-                box = self._boxes.get((receiver, key), {})
-                if wanted.issubset(box) or time.monotonic() >= deadline:
-                    break
+                got = self._collect(receiver, key, wanted)
+                if len(got) == len(wanted) or time.monotonic() >= deadline:
+                    return got
                 self._cond.wait(max(0.0, deadline - time.monotonic()))
-            box = self._boxes.pop((receiver, key), {})
-        return {s: m for s, m in box.items() if s in wanted}
 
     def forget_round(self, round_id: int) -> None:
-        """Drop undelivered mail of a finished round."""
+        """Drop the mail of finished rounds (up to and including `round_id`)."""
         with self._cond:
-            for k in [k for k in self._boxes if k[1][1] <= round_id]:
-                del self._boxes[k]
+            for key in [k for k in self._board if k[1] <= round_id]:
+                del self._board[key]
 
 
 class LossyTransport:
