@@ -656,7 +656,10 @@ class SimVehicle:
 
     # commands ----------------------------------------------------------------------------
     def _ack(self, msg: Any, command: int, result: int, addr: Address, why: str = "") -> None:
-        level = logging.INFO if result == M.MAV_RESULT_ACCEPTED else logging.WARNING
+        level = logging.WARNING
+        informational = (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_SET_MESSAGE_INTERVAL)
+        if result == M.MAV_RESULT_ACCEPTED or command in informational:
+            level = logging.INFO  # GCSs probe for many messages we do not have
         logger.log(
             level,
             "sysid %s: command %s -> %s%s",
@@ -866,6 +869,15 @@ class SimVehicle:
             self.set_params(new)
         self._send_param(index, addr)  # echo the value now in force, as PX4 does
 
+    def _on_mission_request_list(self, msg: Any, addr: Address) -> None:
+        """No missions are flown: answer with an empty list so GCSs stop asking."""
+        self.link.send(
+            self.link.encoder.mission_count_encode(
+                msg.get_srcSystem(), msg.get_srcComponent(), 0, int(msg.mission_type)
+            ),
+            extra=addr,
+        )
+
     def _on_timesync(self, msg: Any, addr: Address) -> None:
         if msg.tc1 == 0:
             now_ns = int(self.time * 1e9)
@@ -881,6 +893,7 @@ class SimVehicle:
         "PARAM_REQUEST_READ": _on_param_request_read,
         "PARAM_SET": _on_param_set,
         "TIMESYNC": _on_timesync,
+        "MISSION_REQUEST_LIST": _on_mission_request_list,
     }
     _commands: dict[int, Callable[[SimVehicle, list[float], Any, Address], None]] = {
         M.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm_disarm,

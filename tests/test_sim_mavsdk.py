@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
+from typing import Any
 
 import conftest_sim  # noqa: F401  (repo root on sys.path)
 import pytest
@@ -27,8 +28,8 @@ class Latest:
     """Keeps the latest value (and a timed history) of a MAVSDK subscription."""
 
     def __init__(self, gen_factory) -> None:
-        self.value = None
-        self.history: list[tuple[float, object]] = []
+        self.value: Any = None
+        self.history: list[tuple[float, Any]] = []
         self._task = asyncio.create_task(self._collect(gen_factory))
 
     async def _collect(self, gen_factory) -> None:

@@ -270,3 +270,17 @@ async def test_set_mode_message_and_gcs_port() -> None:
     finally:
         await fleet.stop()
         gcs.close()
+
+
+async def test_timesync_mission_list_and_param_read_by_index(fleet_and_client) -> None:
+    fleet, c0, _ = fleet_and_client
+    t = time.monotonic()
+    c0.send(c0.mav.timesync_encode(0, 123456789))
+    reply = await c0.wait_message("TIMESYNC", 1.0, since=t, match=lambda m: m.tc1 != 0)
+    assert reply.ts1 == 123456789 and reply.get_srcSystem() == 1
+    c0.send(c0.mav.mission_request_list_encode(1, 1, 0))
+    count = await c0.wait_message("MISSION_COUNT", 1.0, since=t)
+    assert count.count == 0
+    c0.send(c0.mav.param_request_read_encode(1, 1, b"", 0))
+    value = await c0.wait_message("PARAM_VALUE", 1.0, since=t)
+    assert value.param_index == 0 and value.param_id == "MPC_THR_HOVER"
