@@ -90,6 +90,8 @@ class SimFleet:
             QGroundControl).
         truth_log: CSV file written with :data:`TRUTH_COLUMNS` at ``truth_rate_hz``.
         truth_rate_hz: Rate of truth rows in [Hz].
+        bind_host: Address the vehicles' sockets bind to (ephemeral ports); default ``host``
+            when it is a loopback address, else all interfaces (``0.0.0.0``).
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class SimFleet:
         gcs_port: int | None = None,
         truth_log: str | Path | None = None,
         truth_rate_hz: float = 50.0,
+        bind_host: str | None = None,
     ) -> None:
         if isinstance(params, VehicleParams):
             per_vehicle = [params] * len(spawns)
@@ -120,6 +123,9 @@ class SimFleet:
         if not 0 < base_port + len(spawns) - 1 < 65536 or base_port <= 0:
             raise SimError(f"base_port {base_port} + {len(spawns)} vehicles leaves 1..65535")
         self.host = host
+        if bind_host is None:
+            bind_host = host if host.startswith("127.") or host == "localhost" else "0.0.0.0"
+        self.bind_host = bind_host
         self.base_port = base_port
         self.gcs_port = gcs_port
         self.dt = 1.0 / per_vehicle[0].physics_rate_hz if per_vehicle else 1.0 / 250.0
@@ -164,14 +170,23 @@ class SimFleet:
         loop = asyncio.get_running_loop()
         try:
             for v in self.vehicles:
-                await loop.create_datagram_endpoint(_protocol_factory(v), local_addr=(self.host, 0))
+                await loop.create_datagram_endpoint(
+                    _protocol_factory(v), local_addr=(self.bind_host, 0)
+                )
         except OSError as e:
             for v in self.vehicles:
                 v.link.close()
-            raise SimError(f"cannot open a UDP socket on {self.host}: {e}") from e
+            raise SimError(f"cannot open a UDP socket on {self.bind_host}: {e}") from e
         if self._truth_path is not None:
-            self._truth_path.parent.mkdir(parents=True, exist_ok=True)
-            self._truth_file = open(self._truth_path, "w", newline="", encoding="utf-8")  # noqa: SIM115
+            try:
+                self._truth_path.parent.mkdir(parents=True, exist_ok=True)
+                self._truth_file = open(self._truth_path, "w", newline="", encoding="utf-8")
+            except OSError as e:
+                for v in self.vehicles:
+                    v.link.close()
+                raise SimError(
+                    f"cannot write the truth log {self._truth_path}: {e}; pick a writable path"
+                ) from e
             self._truth_writer = csv.writer(self._truth_file)
             self._truth_writer.writerow(TRUTH_COLUMNS)
         self._t0 = loop.time() - self.sim_time

@@ -112,3 +112,13 @@ async def test_a_dying_stepping_task_is_logged_and_stop_still_cleans_up(caplog) 
     assert "stepping task died" in caplog.text
     await fleet.stop()
     assert fleet.state == "stopped" and fleet.vehicles[0].link.transport is None
+
+
+async def test_unwritable_truth_log_is_a_sim_error(tmp_path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], base_port=free_base_port(),
+                     truth_log=blocker / "truth.csv")
+    with pytest.raises(SimError, match="cannot write the truth log"):
+        await fleet.start()
+    assert fleet.vehicles[0].link.transport is None
