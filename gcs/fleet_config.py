@@ -19,6 +19,7 @@
     takeoff_altitude = 2.0            # [m] default start height above a landed vehicle's origin
     land_at_end = false               # at the end: land (true) or hold (false)
     zenoh = true                      # listen for goal changes on zenoh (see gcs.remote)
+    zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
@@ -91,6 +92,8 @@ class StationConfig:
         takeoff_altitude: Default start height above a landed vehicle's origin [m].
         land_at_end: Land at the end of the flight (else hold).
         zenoh: Listen for goal changes on zenoh (serve only).
+        zenoh_listen: Zenoh endpoint the daemon listens on, e.g. "tcp/127.0.0.1:7447"
+            ("" = zenoh's defaults).
         shared_mavsdk: One MAVSDK instance for every vehicle (cheaper, see gcs.link.MavsdkHub)
             rather than one per vehicle.
     """
@@ -108,6 +111,7 @@ class StationConfig:
     takeoff_altitude: float = 2.0
     land_at_end: bool = False
     zenoh: bool = True
+    zenoh_listen: str = ""
     shared_mavsdk: bool = True
 
 
@@ -239,7 +243,13 @@ class _FleetParser:
         for key, raw in value.items():
             full = "station." + key
             default = getattr(defaults, key)
-            if isinstance(default, bool):
+            if isinstance(default, str):
+                if not isinstance(raw, str):
+                    raise self.error(full, "a string", raw)
+                if raw and "/" not in raw:
+                    raise self.error(full, 'a zenoh endpoint such as "tcp/127.0.0.1:7447"', raw)
+                values[key] = raw
+            elif isinstance(default, bool):
                 if not isinstance(raw, bool):
                     raise self.error(full, "true or false", raw)
                 values[key] = raw

@@ -1,0 +1,56 @@
+"""The command lines: bad input is a clear error (exit 2) before any vehicle is touched."""
+
+from __future__ import annotations
+
+import socket
+import time
+from pathlib import Path
+
+import pytest
+
+from gcs.cli import main
+
+
+def test_sim_rejects_a_bad_scenario_before_flying(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "x"\nduration = 5.0\n[[drones]]\nstart = [0, 0]\ngoal = [1, 1, 1]\n')
+    started = time.monotonic()
+    assert main(["sim", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert time.monotonic() - started < 5.0
+    err = capsys.readouterr().err
+    assert f"{bad}: drones[0].start: expected a list of 3 finite numbers" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_sim_rejects_a_bad_override(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
+    assert main(["sim", str(scenario), "--set", "planner.horizont=3"]) == 2
+    assert "<override>: planner.horizont" in capsys.readouterr().err
+
+
+def test_serve_rejects_a_bad_fleet_before_touching_a_vehicle(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a "vehicle" listening where the fleet file points: it must receive nothing
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+        vehicle.bind(("127.0.0.1", 0))
+        port = vehicle.getsockname()[1]
+        vehicle.settimeout(0.3)
+        fleet = tmp_path / "fleet.toml"
+        fleet.write_text(
+            f'[[vehicles]]\nurl = "udpout://127.0.0.1:{port}"\nsystem_id = 1\n'
+            "goal = [1.0, 0.0, 2.0]\n\n[planner]\nreplan_period = 9.0\n"
+        )
+        assert main(["serve", str(fleet)]) == 2
+        with pytest.raises(TimeoutError):
+            vehicle.recvfrom(2048)
+    err = capsys.readouterr().err
+    assert f"{fleet}: planner: expected settings that work together" in err
+    assert "replan_period must not exceed horizon * dt" in err
+
+
+def test_serve_rejects_a_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["serve", str(tmp_path / "nope.toml")]) == 2
+    assert "nope.toml: <file>: expected a readable UTF-8 TOML file" in capsys.readouterr().err

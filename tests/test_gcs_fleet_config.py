@@ -1,0 +1,108 @@
+"""FLEET.toml validation: every mistake names the file, the key and what was expected."""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs.exceptions import FleetConfigError
+from gcs.fleet_config import load_fleet_config, parse_fleet_config
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "config" / "fleet.example.toml"
+
+
+def example() -> dict[str, Any]:
+    return tomllib.loads(EXAMPLE.read_text())
+
+
+def test_the_example_loads() -> None:
+    fleet = load_fleet_config(EXAMPLE)
+    assert fleet.name == "loopback"
+    assert [v.url for v in fleet.vehicles] == [f"udpin://127.0.0.1:{14540 + i}" for i in range(5)]
+    assert [v.system_id for v in fleet.vehicles] == [1, 2, 3, 4, 5]
+    assert fleet.scenario.size == 5
+    assert fleet.scenario.drones[0].waypoints.shape == (1, 3)
+    assert fleet.station.setpoint_rate == 50.0 and fleet.station.lost_timeout == 1.5
+    assert fleet.duration is None
+
+
+def test_defaults_start_above_the_offset() -> None:
+    data = {
+        "vehicles": [{"url": "udpin://0.0.0.0:14540", "system_id": 1, "offset": [1, 2, 0],
+                      "goal": [0, 0, 2]}],
+        "station": {"takeoff_altitude": 3.0},
+    }
+    fleet = parse_fleet_config(data, "f.toml")
+    assert np.allclose(fleet.scenario.starts(), [[1, 2, 3]])
+    assert fleet.name == "f"
+
+
+def edit(path: str, value: Any) -> dict[str, Any]:
+    """The example with one key set (value None: deleted); path like 'vehicles.2.url'."""
+    data = copy.deepcopy(example())
+    *parents, last = path.split(".")
+    target: Any = data
+    for part in parents:
+        target = target[int(part)] if part.isdigit() else target[part]
+    if value is None:
+        del target[int(last) if last.isdigit() else last]
+    else:
+        target[int(last) if last.isdigit() else last] = value
+    return data
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "key", "expected"),
+    [
+        ("vehicles.2.url", "http://x", "vehicles[2].url", "a MAVSDK connection URL"),
+        ("vehicles.1.url", "udpin://127.0.0.1:14540", "vehicles[1].url", "a URL not used by"),
+        ("vehicles.0.system_id", 0, "vehicles[0].system_id", "an integer in 1..255"),
+        ("vehicles.0.system_id", None, "vehicles[0].system_id", "an integer in 1..255"),
+        ("vehicles.3.offset", [0, 0], "vehicles[3].offset", "a list of 3 finite numbers"),
+        ("vehicles.4.hover_thrust", 1.2, "vehicles[4].hover_thrust", "<= 1"),
+        ("vehicles.1.goal", [0, "a", 0], "vehicles[1].goal", "a list of 3 finite numbers"),
+        ("vehicles.1.colour", "red", "vehicles[1].colour", "a known key"),
+        ("station.setpoint_rate", 0, "station.setpoint_rate", "> 2"),
+        ("station.land_at_end", 1, "station.land_at_end", "true or false"),
+        ("station.deadline_fraction", 1.5, "station.deadline_fraction", "<= 1"),
+        ("station.zenoh_listen", "7447", "station.zenoh_listen", "a zenoh endpoint"),
+        ("station.speed", 3, "station.speed", "a known key"),
+        ("planner.horizon", "30", "planner.horizon", "an integer"),
+        ("planner.dt", -0.1, "planner", "settings that work together"),
+        ("graph.kind", "star", "graph.kind", '"complete"'),
+        ("vehicles", [], "vehicles", "at least one [[vehicles]] table"),
+        ("name", "a/b", "name", "a name without '/'"),
+        ("altitude", 3, "altitude", "a known key"),
+    ],
+)
+def test_errors_name_file_key_and_expectation(
+    path: str, value: Any, key: str, expected: str
+) -> None:
+    with pytest.raises(FleetConfigError) as info:
+        parse_fleet_config(edit(path, value), "fleet.toml")
+    error = info.value
+    assert error.path == "fleet.toml"
+    assert error.key == key
+    assert expected in error.expected
+    assert str(error).startswith(f"fleet.toml: {key}: expected ")
+
+
+def test_unreadable_and_malformed_files(tmp_path: Path) -> None:
+    with pytest.raises(FleetConfigError, match="<file>: expected a readable UTF-8 TOML file"):
+        load_fleet_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[[vehicles]\nurl = 1\n")
+    with pytest.raises(FleetConfigError, match="bad.toml: <toml>: expected valid TOML"):
+        load_fleet_config(bad)
+
+
+def test_exact_message() -> None:
+    with pytest.raises(FleetConfigError) as info:
+        parse_fleet_config(edit("vehicles.0.system_id", 300), "lab.toml")
+    assert str(info.value) == "lab.toml: vehicles[0].system_id: expected an integer in 1..255, got 300"

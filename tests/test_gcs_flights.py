@@ -1,0 +1,118 @@
+"""Real-time flights: simulated vehicles (sim.fleet) <-UDP loopback, MAVSDK-> the ground station.
+
+Each flight runs in real time (10-25 s of flight plus a few seconds to connect); ports are
+picked free per flight on 127.0.0.1. Figures are checked on the simulator's TRUE trajectories.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+
+from pymavlink import mavutil  # noqa: E402
+
+from gcs.cli import main  # noqa: E402
+from gcs.sim_cli import Kill, SetGoal, fly_scenario  # noqa: E402
+from planner.scenario import load_scenario, parse_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "config" / "scenarios"
+
+pytestmark = pytest.mark.timeout(150)
+
+
+def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    code = main(["sim", str(SCENARIOS / "seed_custom.toml"), "--out", str(out), "--no-live"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["drones"] == 5 and summary["duration"] == pytest.approx(10.0, abs=0.05)
+    assert summary["min_separation"] >= 0.4
+    assert summary["violations"] == 0
+    assert max(summary["goal_error"]) <= 0.1
+    assert summary["setpoint_rate_hz"] >= 45.0
+    assert summary["deadline_misses"] == 0
+    assert summary["lost_vehicles"] == []
+    assert summary["tracking_error"]["max"] < 0.2
+    for name in ("truth.csv", "trajectories.csv", "trajectories.png", "separation.png",
+                 "acceleration.png"):
+        assert (out / name).stat().st_size > 0, name
+    # the telemetry logs are real MAVLink, readable by pymavlink
+    for i in range(5):
+        log = mavutil.mavlink_connection(str(out / f"vehicle{i}.tlog"))
+        positions = []
+        for _ in range(20000):  # bounded read
+            msg = log.recv_match(type=["LOCAL_POSITION_NED", "HEARTBEAT"])
+            if msg is None:
+                break
+            if msg.get_type() == "LOCAL_POSITION_NED":
+                positions.append(msg)
+                assert msg.get_srcSystem() == i + 1
+        assert len(positions) > 300
+
+
+async def test_seed_no_comm_collides(tmp_path: Path) -> None:
+    scenario = load_scenario(SCENARIOS / "seed_no_comm.toml")
+    summary = await fly_scenario(scenario, tmp_path)
+    assert summary["violations"] > 0
+    assert summary["min_separation"] < 0.4
+
+
+async def test_lost_vehicle_is_reported_and_planned_around(tmp_path: Path) -> None:
+    scenario = load_scenario(SCENARIOS / "seed_custom.toml")
+    summary = await fly_scenario(scenario, tmp_path, events=[Kill(3.0, 2)])
+    lost = summary["lost_vehicles"]
+    assert [e["vehicle"] for e in lost] == [2]
+    assert 0 < lost[0]["detection_s"] <= 2.0
+    # the truth includes the frozen vehicle: no violation against it nor between the others
+    assert summary["violations"] == 0
+    assert summary["min_separation"] >= 0.4
+    others = [e for i, e in enumerate(summary["goal_error"]) if i != 2]
+    assert max(others) <= 0.1
+    assert summary["setpoint_rate_hz"] >= 45.0
+
+
+async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
+    scenario = parse_scenario(
+        {
+            "name": "waypoints",
+            "duration": 13.0,
+            "waypoint_period": 4.0,
+            "goal_tolerance": 0.05,
+            "drones": [
+                {"start": [0.0, 0.0, 0.0], "waypoints": [[1.0, 0.0, 0.0]], "goal": [1.0, 1.0, 0.0]},
+                {"start": [0.0, 1.5, 0.0], "goal": [1.0, 2.0, 0.0]},
+                # a waypoint too far to reach in waypoint_period: left when the period is up
+                {"start": [2.0, 0.0, 0.0], "waypoints": [[5.0, 0.0, 0.0]], "goal": [2.0, 1.0, 0.0]},
+            ],
+        }
+    )
+    new_goal = (0.0, 2.5, 0.5)
+    summary = await fly_scenario(scenario, tmp_path, events=[SetGoal(4.0, 1, new_goal)])
+    assert summary["goal_changes"] == [[pytest.approx(4.0, abs=0.1), 1, list(new_goal)]]
+    assert summary["violations"] == 0
+    assert max(summary["goal_error"]) <= 0.1, summary["goal_error"]
+    trajectories = np.loadtxt(tmp_path / "trajectories.csv", delimiter=",", skiprows=1)
+    d0 = trajectories[trajectories[:, 1] == 0]
+    # drone 0 went through its waypoint before its goal
+    through = np.linalg.norm(d0[:, 2:5] - [1.0, 0.0, 0.0], axis=1).min()
+    assert through <= 0.1
+    d2 = trajectories[trajectories[:, 1] == 2]
+    assert d2[:, 2].max() > 2.5  # headed for the far waypoint, then turned back
+    final = trajectories[trajectories[:, 1] == 1][-1, 2:5]
+    assert np.linalg.norm(final - new_goal) <= 0.1
+
+
+async def test_sphere24_swap(tmp_path: Path) -> None:
+    scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
+    summary = await fly_scenario(scenario, tmp_path)
+    print(json.dumps({k: summary[k] for k in ("min_separation", "plan_time_s",
+                                               "deadline_misses", "cpu", "setpoint_rate_hz")}))
+    assert summary["violations"] == 0
+    assert all(summary["reached"]), summary["goal_error"]
