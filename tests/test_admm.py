@@ -1,0 +1,160 @@
+"""The distributed ADMM against a centralised solve, and its invariants."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import osqp
+import pytest
+import scipy.sparse as sp
+
+from planner.admm import Agent
+from planner.fleet import FleetPlanner
+from planner.plan import ReplanRequest
+from planner.prediction import build_prediction
+from planner.runner import run_agent
+from planner.transport import InProcessTransport, LossyTransport
+
+from planner_problems import CROSSING, HEAD_ON, request, small_config
+
+
+def centralised(cfg, req: ReplanRequest, agents: dict[int, Agent]) -> np.ndarray:
+    """All drones' inputs u (M, N, 3) from one OSQP solve of the round's linearised problem."""
+    m, n = req.size, cfg.horizon
+    qp = build_prediction(cfg, 0)
+    nv = m * n * 3
+
+    def var(i: int, k: int, axis: int) -> int:
+        return (i * n + k) * 3 + axis
+
+    P = sp.lil_matrix((nv, nv))
+    q = np.zeros(nv)
+    for i in range(m):
+        x0 = np.vstack([req.positions[i], req.velocities[i]])
+        g = qp.Gx @ x0 + np.outer(qp.gr, req.references[i])
+        for axis in range(3):
+            ids = [var(i, k, axis) for k in range(n)]
+            P[np.ix_(ids, ids)] = qp.H
+            q[ids] = g[:, axis]
+    rows, lo, hi = [], [], []
+    for i, agent in agents.items():
+        for c, j in enumerate(agent.coupled):
+            if j < i:
+                continue
+            xi = np.vstack([req.positions[i], req.velocities[i]])
+            xj = np.vstack([req.positions[j], req.velocities[j]])
+            for k in range(n):  # constraint on p(k + 1)
+                eta = agent.eta[c, k]
+                row = np.zeros(nv)
+                const = 0.0
+                for axis in range(3):
+                    const += eta[axis] * ((qp.Px[k] @ xi[:, axis]) - (qp.Px[k] @ xj[:, axis]))
+                    for s in range(n):
+                        row[var(i, s, axis)] += eta[axis] * qp.Pu[k, s]
+                        row[var(j, s, axis)] -= eta[axis] * qp.Pu[k, s]
+                rows.append(row)
+                lo.append(agent.delta[c, k] - const)
+                hi.append(np.inf)
+    A = np.vstack(rows + [np.eye(nv)])
+    lo = np.concatenate([lo, -cfg.max_acc * np.ones(nv)])
+    hi = np.concatenate([hi, cfg.max_acc * np.ones(nv)])
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.triu(P.tocsc(), format="csc"), q, sp.csc_matrix(A), lo, hi, verbose=False,
+        eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=200000,
+    )
+    res = solver.solve(raise_error=False)
+    assert res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+    return res.x.reshape(m, n, 3)
+
+
+@pytest.mark.parametrize("problem", [CROSSING, HEAD_ON])
+def test_admm_converges_to_the_centralised_solution(problem) -> None:
+    cfg = small_config(max_iterations=3000, tolerance=1e-7)
+    req = request(*problem)
+    fleet = FleetPlanner(cfg)
+    result = fleet.plan(req)
+    assert result.iterations < cfg.max_iterations  # stopped on residuals
+    assert max(result.primal_residual, result.dual_residual) < 1e-7
+    u_star = centralised(cfg, req, fleet.agents)
+    for i, plan in enumerate(result.plans):
+        assert plan is not None
+        np.testing.assert_allclose(plan.accelerations, u_star[i], atol=2e-4)
+    # The constraints are active: the problem is not the trivial one.
+    assert any(agent.delta.size for agent in fleet.agents.values())
+
+
+def test_both_agents_of_a_pair_use_one_constraint() -> None:
+    cfg = small_config()
+    fleet = FleetPlanner(cfg)
+    fleet.plan(request(*HEAD_ON))
+    a, b = fleet.agents[0], fleet.agents[1]
+    np.testing.assert_allclose(a.eta, -b.eta)
+    np.testing.assert_allclose(a.delta, b.delta)
+
+
+def test_a_component_stops_at_one_iteration() -> None:
+    # Two separate pairs that talk only within the pair.
+    adj = np.zeros((4, 4), bool)
+    adj[0, 1] = adj[1, 0] = adj[2, 3] = adj[3, 2] = True
+    starts = [[-0.5, 0, 0], [0.5, 0, 0], [-1, 5, 0], [1, 5, 0]]
+    goals = [[0.5, 0, 0], [-0.5, 0, 0], [-1, 5.2, 0], [1, 5.2, 0]]
+    fleet = FleetPlanner(small_config(max_iterations=400))
+    result = fleet.plan(request(starts, goals, adjacency=adj))
+    its = [p.iterations for p in result.plans if p is not None]
+    assert its[0] == its[1] and its[2] == its[3]
+    assert its[0] != its[2]  # the easy pair stopped early
+
+
+def test_plans_are_certified_in_continuous_time() -> None:
+    cfg = small_config()
+    result = FleetPlanner(cfg).plan(request(*CROSSING))
+    assert result.min_planned_separation >= cfg.min_separation - 1e-6
+
+
+def test_lost_messages_never_give_an_unsafe_plan() -> None:
+    cfg = small_config()
+    transport = LossyTransport(InProcessTransport(), loss=0.3, seed=4)
+    fleet = FleetPlanner(cfg, transport)
+    req = request(*HEAD_ON)
+    result = fleet.plan(req)
+    assert transport.dropped > 0
+    flown = [p for p in result.plans if p is not None]
+    assert all(np.isfinite(p.positions).all() for p in flown)
+    # Either certified, or reported as a fallback.
+    assert result.min_planned_separation >= cfg.min_separation - 1e-6 or result.fallbacks
+
+
+def test_close_start_separates_without_nan_or_unbounded_duals() -> None:
+    cfg = small_config(min_separation=0.5, max_iterations=200)
+    req = request([[0, 0, 0], [0.2, 0.4, 0]], [[0.2, 0.4, 0], [0, 0, 0]])
+    fleet = FleetPlanner(cfg)
+    result = fleet.plan(req)
+    for agent in fleet.agents.values():
+        assert np.isfinite(agent.lam).all() and np.abs(agent.lam).max() < 1e3
+    plans = [p for p in result.plans if p is not None]
+    d = np.linalg.norm(plans[0].positions - plans[1].positions, axis=1)
+    assert np.isfinite(d).all()
+    assert d[-1] > d[0]  # they move apart
+
+
+def test_threaded_agents_over_a_transport_match_lockstep() -> None:
+    cfg = small_config()
+    req = request(*CROSSING)
+    lockstep = FleetPlanner(cfg).plan(req)
+    transport = InProcessTransport()
+    agents = {i: Agent(i, cfg) for i in range(req.size)}
+    plans: dict[int, object] = {}
+
+    def fly(i: int) -> None:
+        plans[i] = run_agent(agents[i], req, transport, timeout=5.0)
+
+    threads = [threading.Thread(target=fly, args=(i,)) for i in agents]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30)
+    assert not any(t.is_alive() for t in threads)
+    for i in agents:
+        np.testing.assert_allclose(plans[i].accelerations, lockstep.plans[i].accelerations)

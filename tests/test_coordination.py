@@ -1,0 +1,104 @@
+"""The coordination projection (seed eq. 10, 14) against an independent QP solve, and its KKT."""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.coordination import coordinate
+
+
+def reference(a, b, eta, delta, eta_o=None, o=None, delta_o=None):
+    """One OSQP solve of the whole (not split) coordination QP."""
+    m, n, _ = b.shape
+    nz = 3 * (m + 1) * n
+
+    def idx(block: int, k: int) -> slice:  # block 0 = own w, 1 + j = copy of neighbour j
+        start = (block * n + k) * 3
+        return slice(start, start + 3)
+
+    z0 = np.concatenate([a.ravel()] + [b[j].ravel() for j in range(m)])
+    rows, lo = [], []
+    for j in range(m):
+        for k in range(n):
+            row = np.zeros(nz)
+            row[idx(0, k)] = eta[j, k]
+            row[idx(1 + j, k)] = -eta[j, k]
+            rows.append(row)
+            lo.append(delta[j, k])
+    if o is not None:
+        for q in range(o.shape[0]):
+            for k in range(n):
+                row = np.zeros(nz)
+                row[idx(0, k)] = eta_o[q, k]
+                rows.append(row)
+                lo.append(delta_o[q, k] + eta_o[q, k] @ o[q, k])
+    solver = osqp.OSQP()
+    solver.setup(
+        sp.identity(nz, format="csc"), -z0, sp.csc_matrix(np.array(rows)), np.array(lo),
+        np.full(len(lo), np.inf), verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True,
+        max_iter=200000,
+    )
+    x = solver.solve(raise_error=False).x
+    w = x[: 3 * n].reshape(n, 3)
+    w_to = x[3 * n :].reshape(m, n, 3)
+    return w, w_to
+
+
+def random_problem(seed: int, m: int, n: int = 6):
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(n, 3)) * 0.3
+    b = rng.normal(size=(m, n, 3)) * 0.3
+    eta = rng.normal(size=(m, n, 3))
+    eta /= np.linalg.norm(eta, axis=-1, keepdims=True)
+    delta = rng.uniform(0.2, 0.6, size=(m, n))
+    return a, b, eta, delta
+
+
+def test_split_projection_equals_the_whole_qp() -> None:
+    for seed, m in [(0, 1), (1, 3), (2, 6)]:
+        a, b, eta, delta = random_problem(seed, m)
+        res = coordinate(a, b, eta, delta)
+        w, w_to = reference(a, b, eta, delta)
+        np.testing.assert_allclose(res.w, w, atol=1e-6)
+        np.testing.assert_allclose(res.w_to, w_to, atol=1e-6)
+
+
+def test_obstacles_are_respected_exactly() -> None:
+    a, b, eta, delta = random_problem(5, 2)
+    rng = np.random.default_rng(9)
+    o = rng.normal(size=(2, a.shape[0], 3)) * 0.3
+    eta_o = rng.normal(size=o.shape)
+    eta_o /= np.linalg.norm(eta_o, axis=-1, keepdims=True)
+    delta_o = np.full(o.shape[:2], 0.4)
+    res = coordinate(a, b, eta, delta, eta_o, o, delta_o)
+    w, w_to = reference(a, b, eta, delta, eta_o, o, delta_o)
+    np.testing.assert_allclose(res.w, w, atol=1e-6)
+    assert (np.einsum("qkd,qkd->qk", eta_o, res.w[None] - o) >= delta_o - 1e-9).all()
+
+
+def test_feasible_targets_are_left_alone() -> None:
+    a = np.zeros((4, 3))
+    b = np.tile([[[0.0, 0.0, -1.0]]], (1, 4, 1))
+    eta = np.tile([[[0.0, 0.0, 1.0]]], (1, 4, 1))
+    res = coordinate(a, b, eta, np.full((1, 4), 0.4))
+    np.testing.assert_array_equal(res.w, a)
+    np.testing.assert_array_equal(res.w_to, b)
+    assert res.active == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.integers(1, 8))
+def test_projection_is_feasible_and_optimal(seed: int, m: int) -> None:
+    """KKT of the projection: feasible, mu >= 0, complementary, z = z0 + C' mu."""
+    a, b, eta, delta = random_problem(seed, m)
+    res = coordinate(a, b, eta, delta)
+    g = np.einsum("jkd,jkd->jk", eta, res.w[None] - res.w_to) - delta
+    assert (g >= -1e-8).all()
+    assert (res.mu >= 0).all()
+    assert np.abs(res.mu * g).max() < 1e-7
+    np.testing.assert_allclose(res.w - a, np.einsum("jk,jkd->kd", res.mu, eta), atol=1e-9)
+    np.testing.assert_allclose(res.w_to - b, -res.mu[..., None] * eta, atol=1e-9)

@@ -1,0 +1,78 @@
+"""Constraint normals and separation schedules: the seed's failure modes fixed."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.linearisation import (
+    MAX_TURN,
+    pair_normals,
+    separation_floor,
+    separation_schedule,
+    side_directions,
+)
+
+
+def test_crossing_linearisation_points_do_not_flip_the_normal() -> None:
+    # Straight lines through each other: d_bar goes from +x to -x through 0.
+    s = np.linspace(1.0, -1.0, 31)
+    d_bar = np.zeros((1, 31, 3))
+    d_bar[0, :, 0] = s
+    eta = pair_normals(d_bar, d_bar[:, 0], tilt=0.0)
+    cos = np.sum(eta[0, 1:] * eta[0, :-1], axis=-1)
+    assert (cos >= np.cos(MAX_TURN) - 1e-9).all()
+    assert np.isfinite(eta).all()
+    np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0)
+
+
+def test_coincident_points_give_finite_normals() -> None:
+    d_bar = np.zeros((2, 10, 3))
+    eta = pair_normals(d_bar, np.zeros((2, 3)), tilt=0.25)
+    assert np.isfinite(eta).all()
+    np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0)
+
+
+vectors = st.lists(st.floats(-3, 3, allow_nan=False), min_size=3, max_size=3)
+
+
+@settings(max_examples=80, deadline=None)
+@given(d0=vectors, drift=vectors, tilt=st.floats(0.0, 0.5))
+def test_both_drones_of_a_pair_agree(d0: list[float], drift: list[float], tilt: float) -> None:
+    """The tilt must not break antisymmetry: computed from either side, eta_ji = -eta_ij
+    (the agents compute in canonical order and negate, which is what is checked here with
+    the side directions themselves)."""
+    d = np.array(d0)[None, None, :] + np.linspace(0, 1, 5)[None, :, None] * np.array(drift)
+    eta = pair_normals(d, d[:, 0], tilt)
+    np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0, atol=1e-9)
+    side = side_directions(eta)
+    assert np.abs(np.sum(side * eta, axis=-1)).max() < 1e-9
+
+
+def test_tilt_turns_the_normal_to_the_right() -> None:
+    d = np.zeros((1, 2, 3))
+    d[0, :, 0] = 1.0  # the other drone is to the south
+    eta = pair_normals(d, d[:, 0], tilt=0.3)
+    assert eta[0, 1, 0] > 0.9 and abs(eta[0, 1, 1]) > 0.2
+
+
+def test_close_start_schedule_is_reachable_and_reaches_delta() -> None:
+    d0 = np.array([[0.2, 0.4, 0.0]])  # 0.447 m apart, delta 0.5
+    eta0 = d0 / np.linalg.norm(d0)
+    sched = separation_schedule(d0, eta0, np.zeros((1, 3)), 0.5, 1.0, 0.1, 30)
+    assert abs(sched[0, 0] - np.linalg.norm(d0)) < 1e-12
+    assert sched[0, -1] == 0.5
+    # Growth never exceeds what pushing apart at a_sep gives: s0 + a t^2 / 2.
+    t = np.arange(31) * 0.1
+    assert (sched[0] <= np.linalg.norm(d0) + 0.5 * t * t + 1e-12).all()
+    floor = separation_floor(d0, eta0, np.zeros((1, 3)), 0.5, 1.0, 0.1, 30)
+    assert (floor <= sched[0, :-1] + 1e-12).all()
+
+
+def test_approaching_pair_floor_dips_at_the_vertex_inside_a_step() -> None:
+    d0 = np.array([[1.0, 0.0, 0.0]])
+    v = np.array([[-1.05, 0.0, 0.0]])  # vertex at t = 1.05 s, between samples
+    floor = separation_floor(d0, d0, v, 0.9, 1.0, 0.1, 30)
+    s_min = 1.0 - 1.05**2 / 2.0
+    assert abs(floor.min() - s_min) < 1e-12

@@ -1,0 +1,39 @@
+"""The continuous-time separation bound is a true lower bound, and tight."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.safety import clearance, pairwise_min_distance, segment_distance
+
+vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=vec, dv=vec, da=vec)
+def test_clearance_bounds_the_true_minimum(dp, dv, da) -> None:
+    dp, dv, da = (np.array(x)[None] for x in (dp, dv, da))
+    dt = 0.1
+    bound = clearance(dp, dv, da, dt)[0]
+    s = np.linspace(0, dt, 2001)[:, None]
+    true_min = np.linalg.norm(dp + dv * s + 0.5 * da * s * s, axis=1).min()
+    assert bound <= true_min + 1e-12
+    assert true_min - bound <= np.linalg.norm(da) * (dt / 4) ** 2 / 8 + 1e-3 * dt
+
+
+def test_passing_between_samples_is_caught() -> None:
+    # Samples 0.5 m either side of the other drone, but the path goes straight through it.
+    dp = np.array([[-0.5, 0.0, 0.0]])
+    dv = np.array([[10.0, 0.0, 0.0]])
+    assert clearance(dp, dv, np.zeros((1, 3)), 0.1)[0] < 1e-9
+    assert segment_distance(np.array([-0.5, 0, 0]), np.array([0.5, 0, 0])) == 0.0
+
+
+def test_pairwise_min_distance() -> None:
+    pos = np.zeros((5, 3, 3))
+    pos[:, 1, 0] = 1.0
+    pos[:, 2, 1] = np.linspace(3, 0.3, 5)
+    assert abs(pairwise_min_distance(pos) - 0.3) < 1e-12
+    assert pairwise_min_distance(pos[:, :1]) == float("inf")
