@@ -26,6 +26,7 @@ import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -37,7 +38,7 @@ from planner.graph import component_of, diameter
 from planner.linearisation import pair_normals, separation_floor, separation_schedule
 from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
-from planner.plan import Obstacle, Plan, ReplanRequest
+from planner.plan import Plan, ReplanRequest
 from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
 from planner.safety import CERTIFICATE_TOLERANCE, plan_clearance
 
@@ -96,6 +97,8 @@ class Agent:
         self.previous: Plan | None = None
         self.iteration_times: list[float] = []
         self._saved: dict | None = None
+        self._fresh: list[tuple[int, int, float, int]] = []
+        self._hist: dict[int, dict[int, float]] = {}
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -124,7 +127,6 @@ class Agent:
     def start(self, request: ReplanRequest) -> Hello:
         """Begin a round from the request's measured states."""
         i = self.index
-        cfg = self.config
         self.round_id = request.round_id
         self.t0 = request.t0
         self.p0 = np.asarray(request.positions[i], float)
@@ -228,8 +230,8 @@ class Agent:
         self.lam_from = np.zeros((m, n, 3))
         self._warm_duals()
         self.qp = self._qp(0 if self.alone else 1 + m)
-        self._hist: dict[int, dict[int, float]] = {}
-        self._fresh: list[tuple[int, int, float, int]] = []
+        self._hist = {}
+        self._fresh = []
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
 
@@ -290,8 +292,8 @@ class Agent:
         """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
         tick = time.perf_counter()
         rho = self.config.rho
-        for j, msg in trajectories.items():
-            self._learn_residuals(msg.residuals)
+        for traj in trajectories.values():
+            self._learn_residuals(traj.residuals)
         for k, j in enumerate(self.coupled):
             msg = trajectories.get(j)
             if msg is not None:
@@ -417,7 +419,7 @@ class Agent:
         """The plan to fly: the certified full candidate, else the certified hold candidate,
         else the previous plan's tail (or braking now); the last two are reported."""
         cfg = self.config
-        common = dict(
+        common: dict[str, Any] = dict(
             iterations=self.iteration,
             primal_residual=self.primal,
             dual_residual=self.dual,

@@ -74,8 +74,8 @@ def diameter(adj: BoolArray, nodes: list[int]) -> int:
         queue = deque([s])
         while queue:
             u = queue.popleft()
-            for v in np.flatnonzero(adj[u]):
-                v = int(v)
+            for nxt in np.flatnonzero(adj[u]):
+                v = int(nxt)
                 if v in index and v not in dist:
                     dist[v] = dist[u] + 1
                     queue.append(v)

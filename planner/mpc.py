@@ -87,7 +87,7 @@ def fly_ideal(
     vel = np.zeros((m, 3))
     h = cfg.dt / SAMPLES_PER_STEP
     n_samples = int(round(scenario.duration / h)) + 1
-    t_all = np.arange(n_samples) * h
+    t_all = np.arange(n_samples, dtype=np.float64) * h
     P = np.zeros((n_samples, m, 3))
     V = np.zeros((n_samples, m, 3))
     A = np.zeros((n_samples, m, 3))

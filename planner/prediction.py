@@ -131,7 +131,7 @@ def build_prediction(
     Gx = Yu.T @ W @ Y0
     gr = Yu.T @ w_r
     Ga = Pu.T.copy()
-    H_inv = np.linalg.inv(H)
+    H_inv = np.asarray(np.linalg.inv(H), dtype=np.float64)
     return PredictionQP(
         H=H,
         H_inv=H_inv,

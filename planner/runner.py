@@ -69,7 +69,7 @@ def run_lockstep(
             if hop <= agent.diameter:
                 box = _typed(transport.receive(i, ("verdict", rid, hop), agent.neighbours, 0.0),
                              Verdict)
-                unsafe[i] = _merge(unsafe[i], box.values())
+                unsafe[i] = _merge(unsafe[i], box.values())  # type: ignore[arg-type]
     return {i: agent.finish(unsafe[i]) for i, agent in agents.items()}
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
+from planner_problems import CROSSING, HEAD_ON, request, small_config
 
 from planner.admm import Agent
 from planner.fleet import FleetPlanner
@@ -15,8 +16,6 @@ from planner.plan import ReplanRequest
 from planner.prediction import build_prediction
 from planner.runner import run_agent
 from planner.transport import InProcessTransport, LossyTransport
-
-from planner_problems import CROSSING, HEAD_ON, request, small_config
 
 
 def centralised(cfg, req: ReplanRequest, agents: dict[int, Agent]) -> np.ndarray:

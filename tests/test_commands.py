@@ -23,7 +23,9 @@ acc = st.floats(-6.0, 6.0, allow_nan=False)
 
 @settings(max_examples=300, deadline=None)
 @given(ax=acc, ay=acc, az=st.floats(-6.0, 6.0), yaw=st.floats(-math.pi, math.pi))
-def test_round_trip_gives_the_acceleration_back(ax: float, ay: float, az: float, yaw: float) -> None:
+def test_round_trip_gives_the_acceleration_back(
+    ax: float, ay: float, az: float, yaw: float
+) -> None:
     a = np.array([ax, ay, az])
     att = attitude_from_acceleration(a, yaw)
     np.testing.assert_allclose(acceleration_from_attitude(att), a, atol=1e-9)
@@ -45,7 +47,8 @@ def test_matches_the_seeds_equation_15_with_its_labels() -> None:
 
 
 def test_pitch_forward_accelerates_north() -> None:
-    att = Attitude(roll=0.0, pitch=math.radians(-10), yaw=0.0, thrust=GRAVITY / math.cos(math.radians(10)))
+    tilt = math.radians(10)
+    att = Attitude(roll=0.0, pitch=-tilt, yaw=0.0, thrust=GRAVITY / math.cos(tilt))
     a = acceleration_from_attitude(att)
     assert math.isclose(a[0], GRAVITY * math.tan(math.radians(10)), rel_tol=1e-9)
     assert abs(a[2]) < 1e-9

@@ -6,12 +6,11 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
+from planner_problems import small_config
 
 from planner.config import PlannerConfig
 from planner.model import model_for, stage_weights, terminal_weight
 from planner.prediction import build_prediction, solve_prediction
-
-from planner_problems import small_config
 
 
 def seed_form_solution(
@@ -93,7 +92,8 @@ def test_initial_trajectory_goes_to_the_goal_at_rest() -> None:
     res = solve_prediction(qp, np.zeros(3), np.zeros(3), np.array([0.5, -0.3, 0.2]))
     np.testing.assert_allclose(res.positions[0], 0.0)
     # Three seconds of horizon bring it most of the way, slowing down.
-    assert np.linalg.norm(res.positions[-1] - [0.5, -0.3, 0.2]) < 0.2 * np.linalg.norm([0.5, 0.3, 0.2])
+    goal = np.array([0.5, -0.3, 0.2])
+    assert np.linalg.norm(res.positions[-1] - goal) < 0.2 * np.linalg.norm(goal)
     assert np.linalg.norm(res.velocities[-1]) < 0.15
     assert not res.box_active
 
