@@ -94,12 +94,18 @@ def pair_normals(
     first[small] = _unit(fallback[small])[0]
     eta[:, 0] = first
     target, target_norm = _unit(d_bar)
-    for k in range(1, n_steps):
-        prev = eta[:, k - 1]
-        tgt = target[:, k].copy()
-        tiny = target_norm[:, k] < 1e-6
-        tgt[tiny] = prev[tiny]
-        eta[:, k] = _turn_towards(prev, tgt, MAX_TURN)
+    target[:, 0] = first
+    # Fast path: where the targets turn smoothly they are the normals; the sequential
+    # turn-limited walk starts only at a pair's first jump (or coincident point).
+    cos = np.sum(target[:, 1:] * target[:, :-1], axis=-1)
+    jump = (cos < np.cos(MAX_TURN)) | (target_norm[:, 1:] < 1e-6)
+    eta[:] = target
+    for p in np.flatnonzero(jump.any(axis=1)):
+        start = int(np.argmax(jump[p])) + 1
+        for k in range(start, n_steps):
+            prev = eta[p : p + 1, k - 1]
+            tgt = target[p : p + 1, k] if target_norm[p, k] >= 1e-6 else prev
+            eta[p : p + 1, k] = _turn_towards(prev, tgt, MAX_TURN)
     if tilt != 0.0:
         eta = np.cos(tilt) * eta + np.sin(tilt) * side_directions(eta)
     return eta

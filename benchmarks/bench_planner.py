@@ -1,0 +1,96 @@
+"""Planner speed: wall time of one replan of the whole fleet, and of one agent's ADMM iteration.
+
+Flies scenarios on the ideal plant (in-process transport, one thread, BLAS pinned to one core)
+and prints one JSON line per scenario:
+
+    python benchmarks/bench_planner.py [--repeat R] [SCENARIO.toml ...]
+
+Default: the seed's 5-drone scenario (N = 30, up to 45 iterations), 5 repetitions.
+"""
+
+from __future__ import annotations
+
+import os
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+import planner.fleet  # noqa: E402
+from planner.mpc import fly_ideal  # noqa: E402
+from planner.safety import pairwise_min_distance  # noqa: E402
+from planner.scenario import load_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def bench(path: Path, repeat: int) -> dict:
+    scenario = load_scenario(path)
+    fly_ideal(scenario)  # warm-up: imports, QP matrices
+    replan_ms: list[float] = []
+    agent_us: list[float] = []
+    iterations: list[int] = []
+    created: list[planner.fleet.FleetPlanner] = []
+    original = planner.fleet.FleetPlanner.__init__
+
+    def spy(self, *args, **kwargs) -> None:  # keep the planner to read its agents' timers
+        original(self, *args, **kwargs)
+        created.append(self)
+
+    planner.fleet.FleetPlanner.__init__ = spy  # type: ignore[method-assign]
+    tick = time.perf_counter()
+    try:
+        for _ in range(repeat):
+            flight = fly_ideal(scenario)
+            replan_ms += [fp.wall_time * 1e3 for fp in flight.fleet_plans]
+            iterations += [fp.iterations for fp in flight.fleet_plans]
+    finally:
+        planner.fleet.FleetPlanner.__init__ = original  # type: ignore[method-assign]
+    total = time.perf_counter() - tick
+    for fleet in created:
+        for agent in fleet.agents.values():
+            agent_us += [t * 1e6 for t in agent.iteration_times]
+    return {
+        "benchmark": "planner_replan",
+        "scenario": scenario.name,
+        "drones": scenario.size,
+        "horizon": scenario.planner.horizon,
+        "max_iterations": scenario.planner.max_iterations,
+        "replans": len(replan_ms),
+        "replan_ms": {
+            "p50": round(float(np.median(replan_ms)), 2),
+            "p99": round(float(np.percentile(replan_ms, 99)), 2),
+            "max": round(float(np.max(replan_ms)), 2),
+        },
+        "agent_iteration_us": {
+            "p50": round(float(np.median(agent_us)), 1),
+            "p99": round(float(np.percentile(agent_us, 99)), 1),
+        },
+        "admm_iterations": {"mean": round(float(np.mean(iterations)), 1), "max": max(iterations)},
+        "flight_wall_s": round(total / repeat, 3),
+        "flight_s": scenario.duration,
+        "min_separation": round(pairwise_min_distance(flight.positions), 4),
+        "fallbacks": sum(len(fp.fallbacks) for fp in flight.fleet_plans),
+        "python": platform.python_version(),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenarios", nargs="*", type=Path)
+    parser.add_argument("--repeat", type=int, default=5)
+    args = parser.parse_args()
+    paths = args.scenarios or [ROOT / "config" / "scenarios" / "seed_custom.toml"]
+    for path in paths:
+        print(json.dumps(bench(path, args.repeat)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
