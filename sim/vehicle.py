@@ -290,6 +290,7 @@ class SimVehicle:
         logger.info("sysid %s: mode %s -> %s (%s)", self.sysid, self.mode.name, mode.name, reason)
         self.mode = mode
         self._applied = None
+        self._announce()
         if mode in (Mode.HOLD, Mode.POSCTL):
             p = self.physics
             if p.on_ground:
@@ -309,12 +310,19 @@ class SimVehicle:
             self.hold_position = (self.physics.x, self.physics.y, self._takeoff_z)
             self.hold_yaw = self.physics.yaw
 
+    def _announce(self) -> None:
+        """Send a HEARTBEAT (and EXTENDED_SYS_STATE) at the next tick, not a period later."""
+        for msg_id in (M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE):
+            if msg_id in self._next_due:
+                self._next_due[msg_id] = self.time
+
     def _set_armed(self, armed: bool, reason: str) -> None:
         if armed == self.armed:
             return
         logger.info("sysid %s: %s (%s)", self.sysid, "armed" if armed else "disarmed", reason)
         self.armed = armed
         self.physics.motors_on = armed
+        self._announce()
         if armed and self.mode in (Mode.HOLD, Mode.POSCTL):
             self.hold_position = self.position
             self.hold_yaw = self.physics.yaw

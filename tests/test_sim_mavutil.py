@@ -134,7 +134,7 @@ async def test_mavutil_offboard_attitude_and_failsafe() -> None:
             t_stop = time.monotonic()
             await wait_for(
                 lambda: _heartbeat_mode(reader, t_stop) == (MAIN_AUTO, SUB_AUTO_LOITER),
-                1.5,
+                1.0,
                 what="HOLD heartbeat",
             )
             assert fleet.vehicles[0].mode.name == "HOLD"
