@@ -21,6 +21,7 @@
     zenoh = true                      # listen for goal changes on zenoh (see gcs.remote)
     zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
+    planner_process = true            # plan in a worker process (else in a thread)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -96,6 +97,8 @@ class StationConfig:
             ("" = zenoh's defaults).
         shared_mavsdk: One MAVSDK instance for every vehicle (cheaper, see gcs.link.MavsdkHub)
             rather than one per vehicle.
+        planner_process: Run the planner in a worker process (its own GIL and core, see
+            gcs.planner_process) rather than a thread of the station's process.
     """
 
     setpoint_rate: float = 50.0
@@ -113,6 +116,7 @@ class StationConfig:
     zenoh: bool = True
     zenoh_listen: str = ""
     shared_mavsdk: bool = True
+    planner_process: bool = True
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

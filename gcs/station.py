@@ -141,9 +141,14 @@ class GroundStation:
         self.config = station or StationConfig()
         self.clock = clock
         if planner is None:
-            from planner.fleet import FleetPlanner
+            if self.config.planner_process:
+                from gcs.planner_process import ProcessPlanner
 
-            planner = FleetPlanner(scenario.planner)
+                planner = ProcessPlanner(scenario.planner)
+            else:
+                from planner.fleet import FleetPlanner
+
+                planner = FleetPlanner(scenario.planner)
         self.planner = planner
         self.gains = FeedbackGains(
             kp=self.config.kp,
@@ -258,7 +263,11 @@ class GroundStation:
 
     async def start(self) -> None:
         """Connect, take off where needed, stream setpoints, enter offboard, start planning."""
-        await self.connect()
+        wait_ready = getattr(self.planner, "wait_ready", None)
+        if wait_ready is not None:  # the planner process starts while the vehicles connect
+            await asyncio.gather(self.connect(), asyncio.to_thread(wait_ready))
+        else:
+            await self.connect()
         self._set_state("preparing")
         await asyncio.gather(*(self._prepare(i) for i in range(self.size)))
         positions, _ = self.states()
@@ -327,6 +336,9 @@ class GroundStation:
         await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
         if self.hub is not None:
             self.hub.close()
+        close = getattr(self.planner, "close", None)
+        if close is not None:
+            await asyncio.to_thread(close)
         self._set_state("stopped")
 
     async def __aenter__(self) -> GroundStation:
@@ -453,6 +465,7 @@ class GroundStation:
                     elapsed * 1e3,
                     deadline * 1e3,
                 )
+                self._planning.add_done_callback(self._forget_late_plan)
                 continue
             try:
                 result = self._planning.result()
@@ -461,6 +474,14 @@ class GroundStation:
                 logger.exception("replan %d failed: flying the previous plans", request.round_id)
                 continue
             self._install(result, request, elapsed)
+
+    def _forget_late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
+        """A late plan was never flown: the planner must not warm start or fall back from it
+        (its fallback would be the tail of a plan the vehicles are not on), so it forgets."""
+        reset = getattr(self.planner, "reset", None)
+        if reset is not None and not task.cancelled():
+            logger.info("late plan dropped: planner memory reset")
+            reset()
 
     def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         for i, plan in enumerate(result.plans):

@@ -34,8 +34,9 @@ def test_the_example_loads() -> None:
 
 def test_defaults_start_above_the_offset() -> None:
     data = {
-        "vehicles": [{"url": "udpin://0.0.0.0:14540", "system_id": 1, "offset": [1, 2, 0],
-                      "goal": [0, 0, 2]}],
+        "vehicles": [
+            {"url": "udpin://0.0.0.0:14540", "system_id": 1, "offset": [1, 2, 0], "goal": [0, 0, 2]}
+        ],
         "station": {"takeoff_altitude": 3.0},
     }
     fleet = parse_fleet_config(data, "f.toml")
@@ -105,4 +106,6 @@ def test_unreadable_and_malformed_files(tmp_path: Path) -> None:
 def test_exact_message() -> None:
     with pytest.raises(FleetConfigError) as info:
         parse_fleet_config(edit("vehicles.0.system_id", 300), "lab.toml")
-    assert str(info.value) == "lab.toml: vehicles[0].system_id: expected an integer in 1..255, got 300"
+    assert (
+        str(info.value) == "lab.toml: vehicles[0].system_id: expected an integer in 1..255, got 300"
+    )

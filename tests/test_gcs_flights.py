@@ -40,8 +40,13 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     assert summary["deadline_misses"] == 0
     assert summary["lost_vehicles"] == []
     assert summary["tracking_error"]["max"] < 0.2
-    for name in ("truth.csv", "trajectories.csv", "trajectories.png", "separation.png",
-                 "acceleration.png"):
+    for name in (
+        "truth.csv",
+        "trajectories.csv",
+        "trajectories.png",
+        "separation.png",
+        "acceleration.png",
+    ):
         assert (out / name).stat().st_size > 0, name
     # the telemetry logs are real MAVLink, readable by pymavlink
     for i in range(5):
@@ -110,9 +115,26 @@ async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
 
 
 async def test_sphere24_swap(tmp_path: Path) -> None:
-    scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
+    # One 24-drone replan takes about 0.8 s of a whole core here (planner.fleet, measured
+    # alone), the deadline at replan_period 1.0 s is 0.8 s: every replan would miss it. At
+    # 2.0 s (deadline 1.6 s, still inside the 3 s horizon) the planner keeps real time.
+    scenario = load_scenario(
+        SCENARIOS / "sphere24_swap.toml", overrides=["planner.replan_period=2.0"]
+    )
     summary = await fly_scenario(scenario, tmp_path)
-    print(json.dumps({k: summary[k] for k in ("min_separation", "plan_time_s",
-                                               "deadline_misses", "cpu", "setpoint_rate_hz")}))
+    print(
+        json.dumps(
+            {
+                k: summary[k]
+                for k in (
+                    "min_separation",
+                    "plan_time_s",
+                    "deadline_misses",
+                    "cpu",
+                    "setpoint_rate_hz",
+                )
+            }
+        )
+    )
     assert summary["violations"] == 0
     assert all(summary["reached"]), summary["goal_error"]

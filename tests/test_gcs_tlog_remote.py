@@ -89,7 +89,9 @@ async def test_goal_listener_over_zenoh_loopback() -> None:
         port = probe.getsockname()[1]
     got: list[tuple[int, tuple[float, float, float]]] = []
     listener = GoalListener(
-        "lab", 4, lambda i, g: got.append((i, g)),
+        "lab",
+        4,
+        lambda i, g: got.append((i, g)),
         {"listen/endpoints": json.dumps([f"tcp/127.0.0.1:{port}"])},
     )
     listener.start()
