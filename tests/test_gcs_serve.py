@@ -1,0 +1,84 @@
+"""`swarm-gcs serve`: landed vehicles take off and fly, a goal changes over zenoh, they hold."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import socket
+
+import numpy as np
+import pytest
+
+from gcs.fleet_config import parse_fleet_config
+from gcs.serve_cli import serve
+from gcs.sim_cli import free_udp_ports
+
+pytestmark = pytest.mark.timeout(120)
+
+
+async def test_serve_takes_off_flies_changes_goal_and_holds() -> None:
+    import zenoh
+
+    from sim.fleet import SimFleet, Spawn
+
+    base = free_udp_ports(2)
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        zport = probe.getsockname()[1]
+    config = parse_fleet_config(
+        {
+            "name": "test",
+            "station": {"zenoh_listen": f"tcp/127.0.0.1:{zport}", "takeoff_altitude": 1.5},
+            "vehicles": [
+                {
+                    "url": f"udpin://127.0.0.1:{base}",
+                    "system_id": 1,
+                    "start": [0.0, 0.0, 1.5],
+                    "goal": [0.5, 0.0, 1.5],
+                },
+                {
+                    "url": f"udpin://127.0.0.1:{base + 1}",
+                    "system_id": 2,
+                    "start": [0.0, 1.0, 1.5],
+                    "goal": [0.5, 1.0, 1.5],
+                },
+            ],
+        },
+        "test.toml",
+    )
+    spawns = [Spawn((0.0, 0.0, 0.0), airborne=False), Spawn((0.0, 1.0, 0.0), airborne=False)]
+    new_goal = [-0.5, 1.5, 2.0]
+    async with SimFleet(spawns, base_port=base) as fleet:
+        stop = asyncio.Event()
+
+        async def operator() -> None:
+            cfg = zenoh.Config()
+            cfg.insert_json5("scouting/multicast/enabled", "false")
+            cfg.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{zport}"]))
+            session = zenoh.open(cfg)
+            try:
+                for _ in range(400):  # bounded: wait until flying (offboard), at most 40 s
+                    if fleet.truth(1).mode == "OFFBOARD":
+                        break
+                    await asyncio.sleep(0.1)
+                for _ in range(5):
+                    session.put("swarm-gcs/test/goal/1", json.dumps(new_goal))
+                    await asyncio.sleep(0.2)
+            finally:
+                session.close()
+            await asyncio.sleep(6.0)
+            stop.set()  # what SIGINT / SIGTERM do
+
+        task = asyncio.create_task(operator())
+        station = await serve(config, stop=stop)
+        await task
+        await asyncio.sleep(0.3)
+        truth = [fleet.truth(i) for i in range(2)]
+    assert np.allclose(station.mission.goal(1), new_goal)
+    assert station.log.lost == [] and station.log.failsafes == []
+    assert station.log.replans >= 5
+    for state in truth:
+        assert state.armed and state.mode == "HOLD"  # held at the end, not fought, not landed
+        assert -state.position_ned[2] > 1.0  # took off
+    # vehicle 1 went towards the goal sent over zenoh
+    assert truth[1].position_ned[1] > 1.2 and -truth[1].position_ned[2] > 1.6
