@@ -32,7 +32,9 @@ Vec3 = tuple[float, float, float]
 HEARTBEAT_PERIOD = 1.0
 """Seconds between HEARTBEATs."""
 TELEMETRY_PERIOD = 0.02
-"""Seconds between LOCAL_POSITION_NED / ATTITUDE / ATTITUDE_QUATERNION / GLOBAL_POSITION_INT."""
+"""Seconds between LOCAL_POSITION_NED / ATTITUDE / ATTITUDE_QUATERNION."""
+GLOBAL_POSITION_PERIOD = 0.1
+"""Seconds between GLOBAL_POSITION_INT (raise it with SET_MESSAGE_INTERVAL if needed)."""
 MIN_STREAM_INTERVAL = 0.004
 """Fastest stream a client may ask for with SET_MESSAGE_INTERVAL, in [s] (250 Hz)."""
 BRAKE_LEAD = 0.4
@@ -43,6 +45,9 @@ LAND_DISARM_DELAY = 1.0
 """LAND disarms after this many seconds on the ground."""
 LAND_SPEED = 0.7
 """Descent speed of LAND in [m/s]."""
+CONTROL_RATE_HZ = 50.0
+"""Rate of the internal position controller in [Hz] (the attitude and thrust lags and the
+integration run at the physics rate); it also runs at once after a mode or arming change."""
 FORCE_MAGIC = 21196.0
 """MAV_CMD_COMPONENT_ARM_DISARM param2 that forces a disarm in flight (PX4)."""
 
@@ -212,6 +217,9 @@ class SimVehicle:
         self.setpoint: Setpoint | None = None
         self._applied: Setpoint | None = None
         self._landed_since: float | None = None
+        self._control_divider = max(1, round(params.physics_rate_hz / CONTROL_RATE_HZ))
+        self._control_count = 0
+        self._control_dirty = True
         self._takeoff_z = 0.0
         self.streams: dict[int, float] = {}
         self._next_due: dict[int, float] = {}
@@ -233,7 +241,7 @@ class SimVehicle:
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: TELEMETRY_PERIOD,
             M.MAVLINK_MSG_ID_ATTITUDE: TELEMETRY_PERIOD,
             M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: TELEMETRY_PERIOD,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: TELEMETRY_PERIOD,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: GLOBAL_POSITION_PERIOD,
             M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 0.2,
             M.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
@@ -290,6 +298,7 @@ class SimVehicle:
         logger.info("sysid %s: mode %s -> %s (%s)", self.sysid, self.mode.name, mode.name, reason)
         self.mode = mode
         self._applied = None
+        self._control_dirty = True
         self._announce()
         if mode in (Mode.HOLD, Mode.POSCTL):
             p = self.physics
@@ -322,6 +331,7 @@ class SimVehicle:
         logger.info("sysid %s: %s (%s)", self.sysid, "armed" if armed else "disarmed", reason)
         self.armed = armed
         self.physics.motors_on = armed
+        self._control_dirty = True
         self._announce()
         if armed and self.mode in (Mode.HOLD, Mode.POSCTL):
             self.hold_position = self.position
@@ -333,12 +343,21 @@ class SimVehicle:
         self.controller.configure(params.hover_thrust, params.max_tilt)
 
     # physics -----------------------------------------------------------------------------
+    def _control_due(self) -> bool:
+        """True on the steps where the position controller runs (CONTROL_RATE_HZ)."""
+        if self._control_dirty or self._control_count <= 0:
+            self._control_dirty = False
+            self._control_count = self._control_divider
+            return True
+        return False
+
     def step(self) -> None:
         """One fixed physics step: flight-mode logic, control, integration."""
         if not self.alive:
             return
         p = self.physics
         self.time += p.dt
+        self._control_count -= 1
         mode = self.mode
         if mode is Mode.OFFBOARD:
             sp = self.setpoint
@@ -355,7 +374,8 @@ class SimVehicle:
                 if sp is not self._applied:  # body-rate commands integrate in place
                     p.set_command(sp.attitude)
                     self._applied = sp
-            else:
+            elif self._control_due() or sp is not self._applied:
+                self._applied = sp
                 yaw = sp.yaw if sp.yaw is not None else self.hold_yaw
                 p.set_command(
                     self.controller.update(
@@ -387,6 +407,8 @@ class SimVehicle:
                     self._set_armed(False, "landed")
             target = (target[0], target[1], p.z)
             velocity_ff = (0.0, 0.0, LAND_SPEED)
+        if not self._control_due():
+            return
         if not self.armed:
             p.set_command(AttitudeCommand(0.0, 0.0, p.yaw, 0.0))
             return
