@@ -36,6 +36,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default="hover",
         help="hover: airborne, armed, HOLD; ground: landed, disarmed",
     )
+    parser.add_argument(
+        "--origin-altitude",
+        type=float,
+        default=0.0,
+        help="height [m] of the scenario's fleet origin above the simulated ground (default 0)",
+    )
     parser.add_argument("--truth-log", default=None, help="CSV of the true states at 50 Hz")
     parser.add_argument(
         "--duration", type=float, default=None, help="stop after this many seconds (default: run"
@@ -59,7 +65,9 @@ def run(args: argparse.Namespace) -> int:
         if (args.scenario is None) == (args.count is None):
             raise SimError("give either a SCENARIO file or --count M, not both or neither")
         if args.scenario is not None:
-            spawns = spawns_from_scenario(args.scenario, airborne=airborne)
+            spawns = spawns_from_scenario(
+                args.scenario, airborne=airborne, origin_altitude=args.origin_altitude
+            )
         else:
             if args.count < 1:
                 raise SimError(f"--count {args.count}: expected at least 1 vehicle")

@@ -20,8 +20,16 @@ ALTITUDE = 1.0
 """Altitude of airborne ``--count`` spawns in [m]."""
 
 
-def spawns_from_scenario(path: str | Path, *, airborne: bool = True) -> list[Spawn]:
+def spawns_from_scenario(
+    path: str | Path, *, airborne: bool = True, origin_altitude: float = 0.0
+) -> list[Spawn]:
     """One spawn per ``[[drones]]`` entry of a scenario TOML file.
+
+    Args:
+        path: The scenario file.
+        airborne: Spawn hovering (True) or landed (False, the start's z is then ignored).
+        origin_altitude: Height of the fleet origin above the simulated ground in [m]:
+            drone i spawns at NED ``(x, y, -(z + origin_altitude))``.
 
     Raises:
         ScenarioError: The file is missing, not TOML, has no drones, or a start is not
@@ -51,9 +59,13 @@ def spawns_from_scenario(path: str | Path, *, airborne: bool = True) -> list[Spa
                 path, f"drones[{i}].start", f"[x, y, z] of three finite numbers, got {start!r}"
             )
         x, y, z = (float(c) for c in start)
+        z += origin_altitude
         if airborne and z < 0.0:
             raise ScenarioError(
-                path, f"drones[{i}].start", f"z >= 0 (z is up, the ground is 0), got {z}"
+                path,
+                f"drones[{i}].start",
+                f"z >= {-origin_altitude} (z is up, the ground is at {-origin_altitude}), got "
+                f"{z - origin_altitude}",
             )
         spawns.append(Spawn((x, y, -z), airborne=airborne))
     return spawns

@@ -36,6 +36,12 @@ def test_scenario_spawns_fleet_frame_to_ned(tmp_path) -> None:
     assert [s.position_ned for s in spawns] == [(1.0, 2.0, -3.0), (-1.0, 0.5, -1.0)]
     assert all(s.airborne for s in spawns)
     assert not any(s.airborne for s in spawns_from_scenario(path, airborne=False))
+    raised = spawns_from_scenario(path, origin_altitude=2.0)
+    assert [s.position_ned for s in raised] == [(1.0, 2.0, -5.0), (-1.0, 0.5, -3.0)]
+    path.write_text("[[drones]]\nstart = [0, 0, -1.0]\n")
+    with pytest.raises(ScenarioError, match="ground"):
+        spawns_from_scenario(path)
+    assert spawns_from_scenario(path, origin_altitude=1.5)[0].position_ned == (0.0, 0.0, -0.5)
 
 
 def test_repository_scenarios_load() -> None:
