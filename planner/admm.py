@@ -35,7 +35,12 @@ from planner.commands import accelerations_from_positions
 from planner.config import PlannerConfig
 from planner.coordination import coordinate
 from planner.graph import component_of, diameter
-from planner.linearisation import pair_normals, separation_floor, separation_schedule
+from planner.linearisation import (
+    pair_normals,
+    separation_floor,
+    separation_schedule,
+    unavoidable,
+)
 from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
@@ -180,8 +185,11 @@ class Agent:
             v_rel = self.v0[None] - v0_nb
             d0_own = self.p0[None] - p0_nb
             eta0 = eta[:, 0]
+            # Full effort of both drones along eta0: a_max per axis each.
+            a_full = 2.0 * cfg.max_acc * np.abs(eta0).sum(axis=1).min()
+            relaxed = unavoidable(d0_own, eta0, v_rel, cfg.min_separation, a_full)
             floor = separation_floor(
-                d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n
+                d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n, relaxed
             )
             self.floors = {j: floor[k] for k, j in enumerate(comm)}
             # Only pairs whose linearisation trajectories come near each other are coupled
@@ -196,7 +204,8 @@ class Agent:
             self.coupled = [comm[k] for k in keep]
             self.eta = eta[keep, 1:]
             self.delta = separation_schedule(
-                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.max_acc, cfg.dt, n
+                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.max_acc, cfg.dt, n,
+                relaxed[keep],
             )[:, 1:]
             self.w_to = p_bar_nb[keep, 1:].copy()
             self.p_nb = p_bar_nb[keep, 1:].copy()
@@ -214,12 +223,15 @@ class Agent:
             v_rel = self.v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
             eta_o = pair_normals(d_bar, d0, cfg.tilt)
             self.eta_o = eta_o[:, 1:]
+            e0 = eta_o[:, 0]
             half = 0.5 * cfg.max_acc  # only this drone can move away
+            a_full = cfg.max_acc * np.abs(e0).sum(axis=1).min()
+            relaxed_o = unavoidable(d0, e0, v_rel, cfg.min_separation, a_full)
             self.delta_o = separation_schedule(
-                d0, eta_o[:, 0], v_rel, delta, half, cfg.dt, n
+                d0, e0, v_rel, delta, half, cfg.dt, n, relaxed_o
             )[:, 1:]
             self.floor_o = separation_floor(
-                d0, eta_o[:, 0], v_rel, cfg.min_separation, half, cfg.dt, n
+                d0, e0, v_rel, cfg.min_separation, half, cfg.dt, n, relaxed_o
             )
             self.o = o
         self.alone = m == 0 and q == 0

@@ -13,8 +13,9 @@ each step. That has three failure modes this module fixes:
   so pressing against the constraint slides the pair around each other.
 
 The required separation also respects what the dynamics allow: two drones that start closer
-than delta (or approach too fast to stop) get delta_ij(k) = min(delta, s(kT)), where s(t) is the
-distance they reach by pushing apart at a fraction of their acceleration bound.
+than delta (or approach too fast to stop, even both braking at full effort) get
+delta_ij(k) = min(delta, s(kT)), where s(t) is the distance they reach by pushing apart at a
+fraction of their acceleration bound. Every other pair must keep delta, always.
 
 Everything is computed in the canonical order of a pair (lower index first); the other drone of
 the pair uses -eta, so both sides of a pair always agree exactly.
@@ -111,32 +112,64 @@ def pair_normals(
     return eta
 
 
+def unavoidable(
+    d0: Array, eta0: Array, v_rel: Array, delta: float, a_max: float
+) -> npt.NDArray[np.bool_]:
+    """Pairs (P,) that cannot keep `delta` [m] even pushing apart at `a_max` [m/s^2]: they start
+    closer, or close in too fast to stop in time."""
+    s0, s_dot = _along(d0, eta0, v_rel)
+    closest = np.where(s_dot < 0.0, s0 - s_dot * s_dot / (2.0 * a_max), s0)
+    return np.asarray(closest < delta)
+
+
 def separation_schedule(
-    d0: Array, eta0: Array, v_rel: Array, delta: float, a_sep: float, dt: float, horizon: int
+    d0: Array,
+    eta0: Array,
+    v_rel: Array,
+    delta: float,
+    a_sep: float,
+    dt: float,
+    horizon: int,
+    relaxed: npt.NDArray[np.bool_] | None = None,
 ) -> Array:
     """Required separation delta_ij(k), (P, N + 1) [m], for k = 0..N.
 
-    delta_ij(k) = min(delta, s(kT)) with s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2: how far
-    apart along the pair's (tilted) normal eta0 the pair gets by pushing apart at `a_sep`
-    [m/s^2] from its current relative position d0 [m] and velocity v_rel [m/s].
+    delta for a pair that can keep it; for the `relaxed` (unavoidable) ones,
+    min(delta, s(kT)) with s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2: how far apart along
+    the pair's (tilted) normal eta0 the pair gets by pushing apart at `a_sep` [m/s^2] from its
+    relative position d0 [m] and velocity v_rel [m/s] now.
     """
     s0, s_dot = _along(d0, eta0, v_rel)
     t = np.arange(horizon + 1) * dt
     s = s0[:, None] + s_dot[:, None] * t[None, :] + 0.5 * a_sep * t[None, :] ** 2
-    return np.minimum(delta, np.maximum(s, 0.0))
+    out = np.minimum(delta, np.maximum(s, 0.0))
+    if relaxed is not None:
+        out[~relaxed] = delta
+    return out
 
 
 def separation_floor(
-    d0: Array, eta0: Array, v_rel: Array, delta: float, a_sep: float, dt: float, horizon: int
+    d0: Array,
+    eta0: Array,
+    v_rel: Array,
+    delta: float,
+    a_sep: float,
+    dt: float,
+    horizon: int,
+    relaxed: npt.NDArray[np.bool_] | None = None,
 ) -> Array:
-    """Separation the certificate requires over each step, (P, N) [m]: the lowest value of
-    min(delta, s(t)) over [kT, (k+1)T] (the parabola's vertex may fall inside a step)."""
+    """Separation the certificate requires over each step, (P, N) [m]: delta, or for the
+    `relaxed` pairs the lowest value of min(delta, s(t)) over [kT, (k+1)T] (s is the parabola
+    of `separation_schedule`; its vertex may fall inside a step)."""
     s0, s_dot = _along(d0, eta0, v_rel)
     t_lo = np.arange(horizon) * dt
     vertex = -s_dot / a_sep
     t = np.clip(vertex[:, None], t_lo[None, :], t_lo[None, :] + dt)
     s = s0[:, None] + s_dot[:, None] * t + 0.5 * a_sep * t * t
-    return np.minimum(delta, np.maximum(s, 0.0))
+    out = np.minimum(delta, np.maximum(s, 0.0))
+    if relaxed is not None:
+        out[~relaxed] = delta
+    return out
 
 
 def _along(d0: Array, eta0: Array, v_rel: Array) -> tuple[Array, Array]:

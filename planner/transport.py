@@ -11,7 +11,6 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections import defaultdict
 from collections.abc import Iterable
 from typing import Protocol
 
@@ -35,36 +34,50 @@ class Transport(Protocol):
 class InProcessTransport:
     """A message board in memory, safe to use from several threads.
 
-    A message is posted once with the set of its receivers (a broadcast to 23 neighbours is one
-    dictionary write); a receiver reads the messages of one exchange addressed to it.
+    A broadcast is posted once with the set of its receivers (a broadcast to 23 neighbours is
+    one dictionary write); a Copy is filed under its (sender, receiver) pair. A receiver reads
+    the messages of one exchange addressed to it.
     """
 
     def __init__(self) -> None:
-        self._board: dict[tuple[str, int, int], dict[int, list[tuple[Message, frozenset[int]]]]]
-        self._board = defaultdict(lambda: defaultdict(list))
+        Key = tuple[str, int, int]
+        self._broadcast: dict[Key, dict[int, tuple[Message, frozenset[int]]]] = {}
+        self._direct: dict[Key, dict[tuple[int, int], Message]] = {}
         self._cond = threading.Condition()
+        self._waiting = 0
         self.sent = 0
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        targets = frozenset([msg.receiver] if isinstance(msg, Copy) else receivers)
-        if not targets:
-            return
+        key = message_key(msg)
         with self._cond:
-            self._board[message_key(msg)][msg.sender].append((msg, targets))
-            self.sent += len(targets)
-            self._cond.notify_all()
+            if isinstance(msg, Copy):
+                self._direct.setdefault(key, {})[(msg.sender, msg.receiver)] = msg
+                self.sent += 1
+            else:
+                targets = frozenset(receivers)
+                if not targets:
+                    return
+                self._broadcast.setdefault(key, {})[msg.sender] = (msg, targets)
+                self.sent += len(targets)
+            if self._waiting:
+                self._cond.notify_all()
 
     def _collect(
         self, receiver: int, key: tuple[str, int, int], wanted: set[int]
     ) -> dict[int, Message]:
         got: dict[int, Message] = {}
-        posts = self._board.get(key)
-        if posts is None:
-            return got
-        for sender in wanted:
-            for msg, targets in posts.get(sender, ()):
-                if receiver in targets:
+        direct = self._direct.get(key)
+        if direct is not None:
+            for sender in wanted:
+                msg = direct.get((sender, receiver))
+                if msg is not None:
                     got[sender] = msg
+        posts = self._broadcast.get(key)
+        if posts is not None:
+            for sender in wanted:
+                post = posts.get(sender)
+                if post is not None and receiver in post[1]:
+                    got[sender] = post[0]
         return got
 
     def receive(
@@ -75,15 +88,21 @@ class InProcessTransport:
         with self._cond:
             while True:
                 got = self._collect(receiver, key, wanted)
-                if len(got) == len(wanted) or time.monotonic() >= deadline:
+                remaining = deadline - time.monotonic()
+                if len(got) == len(wanted) or remaining <= 0:
                     return got
-                self._cond.wait(max(0.0, deadline - time.monotonic()))
+                self._waiting += 1
+                try:
+                    self._cond.wait(remaining)
+                finally:
+                    self._waiting -= 1
 
     def forget_round(self, round_id: int) -> None:
         """Drop the mail of finished rounds (up to and including `round_id`)."""
         with self._cond:
-            for key in [k for k in self._board if k[1] <= round_id]:
-                del self._board[key]
+            for board in (self._broadcast, self._direct):
+                for key in [k for k in board if k[1] <= round_id]:
+                    del board[key]
 
 
 class LossyTransport:

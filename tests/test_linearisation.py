@@ -12,6 +12,7 @@ from planner.linearisation import (
     separation_floor,
     separation_schedule,
     side_directions,
+    unavoidable,
 )
 
 
@@ -76,3 +77,15 @@ def test_approaching_pair_floor_dips_at_the_vertex_inside_a_step() -> None:
     floor = separation_floor(d0, d0, v, 0.9, 1.0, 0.1, 30)
     s_min = 1.0 - 1.05**2 / 2.0
     assert abs(floor.min() - s_min) < 1e-12
+
+
+def test_only_unavoidable_pairs_are_relaxed() -> None:
+    d0 = np.array([[1.5, 0.0, 0.0], [1.5, 0.0, 0.0], [0.3, 0.0, 0.0]])
+    v = np.array([[-2.0, 0.0, 0.0], [-4.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    eta0 = np.tile([1.0, 0.0, 0.0], (3, 1))
+    # Both braking at 1 m/s^2 each: closing 2 m/s stops in 1 m (avoidable), 4 m/s in 4 m (not).
+    relaxed = unavoidable(d0, eta0, v, 0.4, 2.0)
+    assert relaxed.tolist() == [False, True, True]
+    floor = separation_floor(d0, eta0, v, 0.4, 1.0, 0.1, 30, relaxed)
+    assert (floor[0] == 0.4).all()  # must keep delta, although s(t) with a_sep = 1 dips
+    assert floor[1].min() < 0.4 and floor[2, 0] < 0.4
