@@ -89,6 +89,7 @@ class LinkState(enum.Enum):
     STREAMING = "streaming"  # setpoints flowing, offboard not yet entered
     OFFBOARD = "offboard"
     FAILSAFE = "failsafe"  # left offboard on its own: not fought
+    ENDING = "ending"  # the station is ending the flight: no more setpoints, hold/land next
     HOLD = "hold"  # commanded by us at the end
     LANDING = "landing"
     LOST = "lost"
@@ -490,18 +491,24 @@ class VehicleLink:
             logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
         logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
 
+    def end(self) -> None:
+        """Stop the setpoint stream for the end of the flight; a mode change after this is
+        expected (no failsafe report)."""
+        if self.state in (LinkState.CONNECTED, LinkState.STREAMING, LinkState.OFFBOARD):
+            self._set_state(LinkState.ENDING)
+
     async def hold(self) -> None:
         """End offboard and hold position."""
-        if self.state in (LinkState.LOST, LinkState.STOPPED):
+        if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING):
+        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING):
             await self._command("offboard stop", self._offboard.stop())
         else:
             await self._command("hold", self._action.hold())
         self._set_state(LinkState.HOLD)
 
     async def land(self) -> None:
-        if self.state in (LinkState.LOST, LinkState.STOPPED):
+        if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
         await self._command("land", self._action.land())
         self._set_state(LinkState.LANDING)

@@ -396,6 +396,7 @@ def _results(
         "lost_vehicles": lost,
         "failsafes": [list(f) for f in station.log.failsafes],
         "min_planned_separation": station.log.min_planned_separation,
+        "late_plan_time_s": _stats(station.log.late_plan_times),
         "goal_changes": [[g[0], g[1], list(g[2])] for g in events.goals],
         "cpu": {
             "process_fraction_of_one_core": cpu,

@@ -2,9 +2,13 @@
 
 Per vehicle a `VehicleLink` and a setpoint task (attitude + thrust at `setpoint_rate`, default
 50 Hz); for the fleet one replan task that, every `replan_period`, reads the states at that
-moment, builds a `ReplanRequest` (fleet frame) and runs `FleetPlanner.plan` in a worker thread
-with a deadline (`deadline_fraction * replan_period`). A replan that misses it leaves every
-vehicle on its previous plan; the miss is counted and logged (and the late result dropped).
+moment, builds a `ReplanRequest` (fleet frame) and runs `FleetPlanner.plan` off the event
+loop (a worker process by default, see gcs.planner_process) with a deadline
+(`deadline_fraction * replan_period`). The new plans take over at the deadline, t0 = t_read +
+deadline, from the read states propagated along the current plans to t0 (latency compensation:
+the reference does not jump when a plan that took 0.8 s to compute takes over). A replan that
+misses its deadline leaves every vehicle on its previous plan; the miss is counted and logged,
+the late result dropped and the planner's memory of it reset.
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -91,6 +95,7 @@ class StationLog:
         setpoint_times: Per vehicle, station times of the setpoints sent [s].
         commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
         tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
+        late_plan_times: Planner wall time of the replans that missed their deadline [s].
     """
 
     replans: int = 0
@@ -104,6 +109,7 @@ class StationLog:
     setpoint_times: list[list[float]] = field(default_factory=list)
     commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
     tracking_errors: list[list[float]] = field(default_factory=list)
+    late_plan_times: list[float] = field(default_factory=list)
 
 
 def routes_of(scenario: Scenario) -> list[list[Array]]:
@@ -189,7 +195,9 @@ class GroundStation:
         self.last_plan_time = math.nan
         self.t_start: float | None = None
         self._active = np.ones(m, dtype=bool)
-        self._obstacles: dict[int, tuple[Obstacle, ...]] = {}
+        self.pending: list[Plan | None] = [None] * m
+        # vehicles out of the plan: last position [m], velocity [m/s], time [s] of that state
+        self._dropped: dict[int, tuple[Array, Array, float]] = {}
         self._tasks: list[asyncio.Task[Any]] = []
         self._setpoint_tasks: list[asyncio.Task[None]] = []
         self._planning: asyncio.Task[FleetPlan] | None = None
@@ -305,20 +313,25 @@ class GroundStation:
         """End the flight: every vehicle still flown holds (or lands)."""
         land = self.config.land_at_end if land is None else land
         self._set_state("finishing")
+        flown = [
+            link
+            for link in self.links
+            if link.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.CONNECTED)
+        ]
+        for link in flown:
+            link.end()
         for task in self._tasks:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
         self._tasks.clear()
 
         async def end(link: VehicleLink) -> None:
-            if link.state not in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.CONNECTED):
-                return
             try:
                 await (link.land() if land else link.hold())
             except GcsError as e:
                 logger.error("%s", e)
 
-        await asyncio.gather(*(end(link) for link in self.links))
+        await asyncio.gather(*(end(link) for link in flown))
         self._set_state("done")
 
     async def stop(self) -> None:
@@ -368,6 +381,9 @@ class GroundStation:
                 v = np.zeros(3)
             if estimate:
                 hover.observe(link.telemetry.position_time, v)
+            staged = self.pending[i]
+            if staged is not None and t >= staged.t0:
+                self.plans[i], self.pending[i] = staged, None
             plan = self.plans[i] if t >= 0 else None
             sp = compute_setpoint(
                 plan, t, p, v, hover.value, self.gains, hold_position=self.hold_positions[i]
@@ -390,44 +406,68 @@ class GroundStation:
 
     # --- planning ----------------------------------------------------------------------------
 
-    def build_request(self, t0: float) -> ReplanRequest:
-        """A replan request from the states read now, at station time t0 [s]."""
-        positions, velocities = self.states()
+    def _obstacles_at(self, t0: float) -> list[Obstacle]:
+        """The vehicles that dropped out, as obstacles over the horizon starting at t0 [s]:
+        each at its last known position, and (when it was moving) coasting at its last
+        velocity for `lost_coast` seconds from its last telemetry."""
         cfg = self.scenario.planner
         obstacles: list[Obstacle] = []
+        for p, v, t_last in self._dropped.values():
+            obstacles.append(Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, 0.0))
+            coast = self.config.lost_coast
+            if float(np.linalg.norm(v)) > 0.05 and coast > 0:
+                elapsed = max(t0 - t_last, 0.0)
+                start = p + v * min(elapsed, coast)
+                remaining = max(coast - elapsed, 0.0)
+                obstacles.append(
+                    Obstacle.constant_velocity(start, v, cfg.horizon, cfg.dt, remaining)
+                )
+        return obstacles
+
+    def build_request(self, t_read: float, lead: float = 0.0) -> ReplanRequest:
+        """A replan request from the states read now (station time `t_read` [s]), for plans
+        that take over at t0 = t_read + lead.
+
+        Latency compensation: the planner needs up to `lead` [s] (the deadline), during which
+        the vehicles keep flying their current plans. Each state is propagated along its
+        current plan over `lead` (keeping its measured tracking offset), so the new plan starts
+        where the vehicle will be when it takes over and the reference does not jump.
+        """
+        positions, velocities = self.states()
+        t0 = t_read + lead
         for i, link in enumerate(self.links):
-            if link.state is LinkState.FAILSAFE:
-                # still reporting: plan around where it is now
-                self._active[i] = False
-                p, v = positions[i], velocities[i]
-                obstacles.append(Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, 0.0))
-                if float(np.linalg.norm(v)) > 0.05:
-                    obstacles.append(
-                        Obstacle.constant_velocity(
-                            p, v, cfg.horizon, cfg.dt, self.config.lost_coast
-                        )
-                    )
-            elif i in self._obstacles:
-                obstacles.extend(self._obstacles[i])
+            if link.state is LinkState.FAILSAFE and np.all(np.isfinite(positions[i])):
+                # still reporting: planned around from where it is now
+                self._dropped[i] = (positions[i].copy(), velocities[i].copy(), t_read)
         for i in range(self.size):
-            if not self._active[i] or not np.all(np.isfinite(positions[i])):
-                self._active[i] = self._active[i] and bool(np.all(np.isfinite(positions[i])))
-                if not np.all(np.isfinite(positions[i])):
-                    positions[i] = (
-                        self.hold_positions[i] if self.hold_positions[i] is not None else 0
-                    )
+            finite = bool(np.all(np.isfinite(positions[i])) and np.all(np.isfinite(velocities[i])))
+            if i in self._dropped or not finite:
+                self._active[i] = self._active[i] and finite and i not in self._dropped
+                if not finite:
+                    held = self.hold_positions[i]
+                    positions[i] = held if held is not None else 0.0
                     velocities[i] = 0.0
-        self.mission.update(t0, positions, velocities)
+                continue
+            if lead > 0:
+                plan = self.plans[i]
+                if plan is None:
+                    positions[i] = positions[i] + velocities[i] * lead
+                else:
+                    p_now, v_now, _ = plan.sample(t_read)
+                    p_then, v_then, _ = plan.sample(t0)
+                    positions[i] = positions[i] + (p_then - p_now)
+                    velocities[i] = velocities[i] + (v_then - v_now)
+        self.mission.update(t_read, positions, velocities)
         adj = adjacency(self.scenario.graph, self._round, positions)
         request = ReplanRequest(
             round_id=self._round,
             t0=t0,
             positions=positions,
-            velocities=np.nan_to_num(velocities),
+            velocities=velocities,
             references=self.mission.targets(),
             adjacency=adj,
             active=self._active.copy(),
-            obstacles=tuple(obstacles),
+            obstacles=tuple(self._obstacles_at(t0)),
         )
         self._round += 1
         return request
@@ -452,10 +492,13 @@ class GroundStation:
                 self.log.deadline_misses += 1
                 logger.warning("replan at t=%.2f s skipped: the previous one is still running", t_k)
                 continue
-            request = self.build_request(self.time())
+            t_read = self.time()
+            request = self.build_request(t_read, lead=deadline)
             started = time.perf_counter()
             self._planning = asyncio.create_task(asyncio.to_thread(self.planner.plan, request))
-            done, _ = await asyncio.wait({self._planning}, timeout=deadline)
+            # the plans take over at request.t0: they must be there before
+            remaining = request.t0 - self.time()
+            done, _ = await asyncio.wait({self._planning}, timeout=max(remaining, 0.0))
             elapsed = time.perf_counter() - started
             if not done:
                 self.log.deadline_misses += 1
@@ -478,15 +521,25 @@ class GroundStation:
     def _forget_late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
         """A late plan was never flown: the planner must not warm start or fall back from it
         (its fallback would be the tail of a plan the vehicles are not on), so it forgets."""
+        if task.cancelled():
+            return
+        if task.exception() is None:
+            late = task.result()
+            self.log.late_plan_times.append(late.wall_time)
+            logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
         reset = getattr(self.planner, "reset", None)
-        if reset is not None and not task.cancelled():
-            logger.info("late plan dropped: planner memory reset")
+        if reset is not None:
             reset()
 
     def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
+        """Stage the new plans: each setpoint task switches to its plan at the plan's t0."""
         for i, plan in enumerate(result.plans):
             if plan is not None and self._active[i]:
-                self.plans[i] = plan
+                if plan.t0 <= self.time():
+                    self.plans[i] = plan
+                    self.pending[i] = None
+                else:
+                    self.pending[i] = plan
         self.last_plan_time = elapsed
         self.log.plan_times.append(elapsed)
         self.log.iterations.append(int(result.iterations))
@@ -513,14 +566,8 @@ class GroundStation:
         silence = link.silence()
         p, v = self.state_of(i)
         self._active[i] = False
-        self.plans[i] = None
-        cfg = self.scenario.planner
-        obstacles = [Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, 0.0)]
-        if float(np.linalg.norm(v)) > 0.05 and self.config.lost_coast > 0:
-            obstacles.append(
-                Obstacle.constant_velocity(p, v, cfg.horizon, cfg.dt, self.config.lost_coast)
-            )
-        self._obstacles[i] = tuple(obstacles)
+        self.plans[i] = self.pending[i] = None
+        self._dropped[i] = (p.copy(), v.copy(), now - silence)
         event = LostEvent(i, now, now - silence, (p[0], p[1], p[2]), (v[0], v[1], v[2]))
         self.log.lost.append(event)
         logger.error(
@@ -536,7 +583,7 @@ class GroundStation:
     def _on_failsafe(self, link: VehicleLink, mode: str) -> None:
         i = link.index
         self._active[i] = False
-        self.plans[i] = None
+        self.plans[i] = self.pending[i] = None
         self.log.failsafes.append((i, self.time(), mode))
         logger.error(
             "vehicle %d left offboard for %s at t=%.2f s (its failsafe): not fought, "
