@@ -407,17 +407,24 @@ class Agent:
         if not (np.isfinite(p).all() and np.isfinite(u).all()):
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
             return True
-        for j in self.neighbours:
-            f = finals.get(j)
-            if f is None:
-                logger.warning("agent %d: no final plan from %d in round %d",
-                               self.index, j, self.round_id)
-                return True
-            other = f.option(option)
-            gap = plan_clearance(p, v, u, *other, dt)
-            if (gap < self.floors[j] - CERTIFICATE_TOLERANCE).any():
-                logger.debug("agent %d: option %d with %d not certified in round %d (%.4f m)",
-                             self.index, option, j, self.round_id, float(gap.min()))
+        missing = [j for j in self.neighbours if j not in finals]
+        if missing:
+            logger.warning("agent %d: no final plan from %s in round %d",
+                           self.index, missing, self.round_id)
+            return True
+        if self.neighbours:
+            others = [finals[j].option(option) for j in self.neighbours]
+            gap = plan_clearance(
+                p[None], v[None], u[None],
+                np.stack([o[0] for o in others]),
+                np.stack([o[1] for o in others]),
+                np.stack([o[2] for o in others]),
+                dt,
+            )  # (neighbours, N)
+            floor = np.stack([self.floors[j] for j in self.neighbours])
+            if (gap < floor - CERTIFICATE_TOLERANCE).any():
+                logger.debug("agent %d: option %d not certified in round %d (%.4f m)",
+                             self.index, option, self.round_id, float(gap.min()))
                 return True
         for k in range(len(self.obstacles)):
             o = self.o[k]

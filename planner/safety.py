@@ -56,12 +56,14 @@ def clearance(
 def plan_clearance(
     p_i: Array, v_i: Array, a_i: Array, p_j: Array, v_j: Array, a_j: Array, dt: float
 ) -> Array:
-    """Per-step distance lower bound (N,) between two planned motions.
+    """Per-step distance lower bound (..., N) between planned motions.
 
-    p and v are (N + 1, 3) samples, a is (N, 3); a body without dynamics (an obstacle) passes
-    its velocities and accelerations as zeros.
+    p and v are (..., N + 1, 3) samples, a is (..., N, 3), broadcast against each other; a body
+    without dynamics (an obstacle) passes its velocities and accelerations as zeros.
     """
-    return clearance(p_i[:-1] - p_j[:-1], v_i[:-1] - v_j[:-1], a_i - a_j, dt)
+    return clearance(
+        p_i[..., :-1, :] - p_j[..., :-1, :], v_i[..., :-1, :] - v_j[..., :-1, :], a_i - a_j, dt
+    )
 
 
 def pairwise_min_distance(positions: Array) -> float:
