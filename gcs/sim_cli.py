@@ -241,6 +241,7 @@ async def _live_view(station: Any, scenario: Scenario) -> None:
     from rich.console import Group
     from rich.live import Live
     from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+    from rich.markup import escape
     from rich.table import Table
 
     from gcs.results import min_pairwise_distance
@@ -269,7 +270,7 @@ async def _live_view(station: Any, scenario: Scenario) -> None:
             f"{station.log.deadline_misses}"
         )
         for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
-            table.add_column(column, justify="right")
+            table.add_column(escape(column), justify="right")
         for i, link in enumerate(station.links):
             p = positions[i]
             d = float(np.linalg.norm(p - goals[i])) if np.all(np.isfinite(p)) else math.nan
@@ -491,6 +492,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _print_summary(summary: dict[str, Any], out: Path) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     table = Table(title=f"{summary['scenario']}: flown in the simulator")
@@ -516,7 +518,7 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
         ("lost vehicles", len(summary["lost_vehicles"])),
     ]
     for name, value in rows:
-        table.add_row(name, str(value))
+        table.add_row(escape(name), str(value))
     console = Console()
     console.print(table)
     console.print(f"results in {out}")
