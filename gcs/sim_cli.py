@@ -240,8 +240,8 @@ async def _run_events(station: Any, fleet: Any, events: Sequence[Event], log: _E
 async def _live_view(station: Any, scenario: Scenario) -> None:
     from rich.console import Group
     from rich.live import Live
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.markup import escape
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
     from rich.table import Table
 
     from gcs.results import min_pairwise_distance
