@@ -125,6 +125,7 @@ async def fly_scenario(
     station_config: StationConfig | None = None,
     vehicle_params: Any = None,
     altitude: float = SIM_ALTITUDE,
+    hover_thrust: float | None = None,
 ) -> dict[str, Any]:
     """Fly `scenario` in the simulator with the ground station; write the results; return the
     summary (also written to out_dir/summary.json).
@@ -137,6 +138,8 @@ async def fly_scenario(
         station_config: Ground-station settings (default `StationConfig()`, zenoh off).
         vehicle_params: `sim.params.VehicleParams` for every vehicle (default: the sim's).
         altitude: Height [m] of the fleet origin above the simulated ground (`SIM_ALTITUDE`).
+        hover_thrust: The hover thrust the station is told (default: the simulator's true one),
+            e.g. a wrong one to exercise `station_config.estimate_hover_thrust`.
     """
     from gcs.station import GroundStation
     from gcs.tlog import TlogRecorder
@@ -156,7 +159,12 @@ async def fly_scenario(
         n, e, d = (float(c) for c in fleet_to_ned(start, offset))
         spawns.append(Spawn((n, e, d)))
     vehicles = [
-        VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, params.hover_thrust)
+        VehicleConfig(
+            f"udpin://{HOST}:{base + i}",
+            i + 1,
+            offset,
+            params.hover_thrust if hover_thrust is None else hover_thrust,
+        )
         for i in range(m)
     ]
     fleet = SimFleet(
@@ -405,6 +413,7 @@ def _results(
             "sim_skipped_s": float(getattr(fleet, "skipped_time", 0.0)),
         },
         "tlog_packets": [recorder.packets(i + 1) for i in range(m)],
+        "hover_thrust": [round(h.value, 4) for h in station.hover],
     }
     summary = results.build_summary(
         flown,

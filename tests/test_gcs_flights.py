@@ -138,3 +138,20 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     )
     assert summary["violations"] == 0
     assert all(summary["reached"]), summary["goal_error"]
+
+
+async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:
+    from gcs.fleet_config import StationConfig
+    from sim.params import VehicleParams
+
+    scenario = load_scenario(SCENARIOS / "seed_custom.toml")
+    summary = await fly_scenario(
+        scenario,
+        tmp_path,
+        station_config=StationConfig(estimate_hover_thrust=True),
+        vehicle_params=VehicleParams(hover_thrust=0.6),
+        hover_thrust=0.5,  # what the station is told: 17 % too low
+    )
+    assert summary["hover_thrust"] == pytest.approx([0.6] * 5, abs=0.02)
+    assert max(summary["goal_error"]) <= 0.1
+    assert summary["violations"] == 0
