@@ -115,13 +115,15 @@ async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
 
 
 async def test_sphere24_swap(tmp_path: Path) -> None:
-    # One 24-drone replan takes about 0.8 s of a whole core here (planner.fleet, measured
-    # alone), the deadline at replan_period 1.0 s is 0.8 s: every replan would miss it. At
-    # 2.0 s (deadline 1.6 s, still inside the 3 s horizon) the planner keeps real time.
-    scenario = load_scenario(
-        SCENARIOS / "sphere24_swap.toml", overrides=["planner.replan_period=2.0"]
+    from gcs.fleet_config import StationConfig
+
+    # A warm 24-drone replan takes 0.1-0.9 s here (planner.fleet in its worker process); at the
+    # default deadline (0.8 of the 1 s replan period) the slowest ones miss it, and a planner
+    # reset after a miss makes the next (cold) one miss too. 0.95 of the period keeps up.
+    scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
+    summary = await fly_scenario(
+        scenario, tmp_path, station_config=StationConfig(deadline_fraction=0.95)
     )
-    summary = await fly_scenario(scenario, tmp_path)
     print(
         json.dumps(
             {
@@ -138,6 +140,7 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     )
     assert summary["violations"] == 0
     assert all(summary["reached"]), summary["goal_error"]
+    assert summary["setpoint_rate_hz"] >= 45.0
 
 
 async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:
