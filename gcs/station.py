@@ -7,8 +7,8 @@ loop (a worker process by default, see gcs.planner_process) with a deadline
 (`deadline_fraction * replan_period`). The new plans take over at the deadline, t0 = t_read +
 deadline, from the read states propagated along the current plans to t0 (latency compensation:
 the reference does not jump when a plan that took 0.8 s to compute takes over). A replan that
-misses its deadline leaves every vehicle on its previous plan; the miss is counted and logged,
-the late result dropped and the planner's memory of it reset.
+misses its deadline leaves every vehicle on its previous plan; the miss is counted and logged
+and the late result is not flown.
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -508,7 +508,7 @@ class GroundStation:
                     elapsed * 1e3,
                     deadline * 1e3,
                 )
-                self._planning.add_done_callback(self._forget_late_plan)
+                self._planning.add_done_callback(self._late_plan)
                 continue
             try:
                 result = self._planning.result()
@@ -518,18 +518,19 @@ class GroundStation:
                 continue
             self._install(result, request, elapsed)
 
-    def _forget_late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
-        """A late plan was never flown: the planner must not warm start or fall back from it
-        (its fallback would be the tail of a plan the vehicles are not on), so it forgets."""
-        if task.cancelled():
+    def _late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
+        """Log a plan that missed its deadline (it is not flown).
+
+        The planner keeps it as its warm start: it began at its t0 from the state propagated
+        along the plan the vehicles are still on, so it stays close to that plan. Resetting the
+        planner instead makes the next replan a cold one, slower still: measured with 24
+        drones, one miss then cascaded into a miss at every later replan.
+        """
+        if task.cancelled() or task.exception() is not None:
             return
-        if task.exception() is None:
-            late = task.result()
-            self.log.late_plan_times.append(late.wall_time)
-            logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
-        reset = getattr(self.planner, "reset", None)
-        if reset is not None:
-            reset()
+        late = task.result()
+        self.log.late_plan_times.append(late.wall_time)
+        logger.info("late plan %d (%.0f ms) not flown", late.round_id, late.wall_time * 1e3)
 
     def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         """Stage the new plans: each setpoint task switches to its plan at the plan's t0."""
