@@ -62,12 +62,12 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
         Gm = np.where(both, G, 0.0) + np.where(eye[None] & ~active[:, :, None], 1.0, 0.0)
         mu = np.linalg.solve(Gm, np.where(active, h, 0.0)[..., None])[..., 0]
         mu = np.where(active, mu, 0.0)
-        slack = np.einsum("bij,bj->bi", G, mu) - h
+        slack = (G @ mu[..., None])[..., 0] - h
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
         if np.array_equal(new_active, active):
             break
         active = new_active
-    slack = np.einsum("bij,bj->bi", G, mu) - h
+    slack = (G @ mu[..., None])[..., 0] - h
     bad = (mu < -1e-9).any(axis=1) | (slack < -1e-8).any(axis=1)
     for b in np.flatnonzero(bad):
         # Cycling is possible for a general Gram matrix: solve that step exactly by NNLS on
@@ -91,14 +91,16 @@ def _solve_lcp_neighbours(
     if guess is not None:
         active = active | guess
     eye3 = np.eye(3)
+    Et = E.transpose(0, 2, 1)
     mu = np.zeros_like(h)
+    # matmul rather than einsum: several times faster on these small batched shapes.
     for _ in range(ACTIVE_SET_ITERATIONS):
         Ea = E * active[..., None]
+        Eat = Ea.transpose(0, 2, 1)
         ha = np.where(active, h, 0.0)
-        M = eye3 + np.einsum("bci,bcj->bij", Ea, Ea)
-        x = np.linalg.solve(M, np.einsum("bci,bc->bi", Ea, ha)[..., None])[..., 0]
-        mu = np.where(active, ha - np.einsum("bci,bi->bc", Ea, x), 0.0)
-        slack = mu + np.einsum("bci,bi->bc", E, np.einsum("bci,bc->bi", E, mu)) - h
+        x = np.linalg.solve(eye3 + Eat @ Ea, Eat @ ha[..., None])
+        mu = np.where(active, ha - (Ea @ x)[..., 0], 0.0)
+        slack = mu + (E @ (Et @ mu[..., None]))[..., 0] - h
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
         if np.array_equal(new_active, active):
             ok = (mu >= -1e-9).all() and (slack >= -1e-8).all()
@@ -146,12 +148,12 @@ def coordinate(
         if c == m:  # unit normals, no obstacles: G = I + E E'
             solved = _solve_lcp_neighbours(Ev, h[violated], hint)
         if solved is None:
-            G = np.einsum("kcd,kld->kcl", Ev, Ev)
+            G = Ev @ Ev.transpose(0, 2, 1)
             own = np.sum(Ev[:, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
             idx = np.arange(m)
             G[:, idx, idx] += own
             solved = _solve_lcp(G, h[violated], hint)
         mu[violated] = solved
-    w = a + np.einsum("kc,kcd->kd", mu, E)
+    w = a + (mu[:, None, :] @ E)[:, 0]
     w_to = b - mu[:, :m].T[:, :, None] * eta
     return CoordinationResult(w=w, w_to=w_to, mu=mu.T, active=int((mu > _TOL).sum()))
