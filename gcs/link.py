@@ -104,7 +104,7 @@ class Telemetry:
         position_ned: [m], NaN until the first sample.
         velocity_ned: [m/s].
         position_time: Clock time of the last position sample [s].
-        roll, pitch, yaw: [rad], NaN until the first sample.
+        roll, pitch, yaw: [rad], NaN until the first sample (only with subscribe_attitude).
         flight_mode: MAVSDK FlightMode name, e.g. "OFFBOARD", "HOLD".
         armed: Armed flag.
         landed_state: MAVSDK LandedState name, e.g. "IN_AIR", "ON_GROUND".
@@ -181,6 +181,8 @@ class VehicleLink:
         on_lost: Called once (on the event loop) when the vehicle is declared lost.
         on_failsafe: Called once when it leaves offboard without being asked to.
         hub: A shared MAVSDK instance (then `system_id` is required); None: one of its own.
+        subscribe_attitude: Also follow the attitude (50 Hz more callbacks per vehicle; the
+            station does not need it: it commands yaw 0 and reads position and velocity).
     """
 
     def __init__(
@@ -195,7 +197,9 @@ class VehicleLink:
         on_lost: Callable[[VehicleLink], None] | None = None,
         on_failsafe: Callable[[VehicleLink, str], None] | None = None,
         hub: MavsdkHub | None = None,
+        subscribe_attitude: bool = False,
     ) -> None:
+        self.subscribe_attitude = subscribe_attitude
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.hub = hub
@@ -338,13 +342,15 @@ class VehicleLink:
         def on_landed(state: Any, _user: Any) -> None:
             telemetry.landed_state = getattr(state, "name", str(state))
 
-        for name, callback in (
+        topics: list[tuple[str, Callable[[Any, Any], None]]] = [
             ("position_velocity_ned", on_position_velocity),
-            ("attitude_euler", on_attitude),
             ("flight_mode", on_flight_mode),
             ("armed", on_armed),
             ("landed_state", on_landed),
-        ):
+        ]
+        if self.subscribe_attitude:
+            topics.append(("attitude_euler", on_attitude))
+        for name, callback in topics:
             handle = getattr(t, "subscribe_" + name)(callback)
             self._subscriptions.append((getattr(t, "unsubscribe_" + name), handle))
 
