@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import signal
 import socket
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +15,8 @@ import pytest
 from gcs.fleet_config import parse_fleet_config
 from gcs.serve_cli import serve
 from gcs.sim_cli import free_udp_ports
+
+ROOT = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -82,3 +87,48 @@ async def test_serve_takes_off_flies_changes_goal_and_holds() -> None:
         assert -state.position_ned[2] > 1.0  # took off
     # vehicle 1 went towards the goal sent over zenoh
     assert truth[1].position_ned[1] > 1.2 and -truth[1].position_ned[2] > 1.6
+
+
+async def test_serve_ends_cleanly_on_sigterm(tmp_path: Path) -> None:
+    from sim.fleet import SimFleet, Spawn
+
+    base = free_udp_ports(1)
+    fleet_file = tmp_path / "fleet.toml"
+    fleet_file.write_text(
+        'name = "sigterm"\n[station]\nzenoh = false\n'
+        f'[[vehicles]]\nurl = "udpin://127.0.0.1:{base}"\nsystem_id = 1\n'
+        "start = [0.0, 0.0, 1.0]\ngoal = [0.5, 0.0, 1.0]\n"
+    )
+    async with SimFleet([Spawn((0.0, 0.0, -1.0))], base_port=base) as fleet:
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable,
+            "-m",
+            "gcs.cli",
+            "serve",
+            str(fleet_file),
+            cwd=ROOT,
+            stderr=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.DEVNULL,
+        )
+        try:
+            for _ in range(300):  # bounded: until it flies the vehicle, at most 30 s
+                if fleet.truth(0).mode == "OFFBOARD":
+                    break
+                await asyncio.sleep(0.1)
+            assert fleet.truth(0).mode == "OFFBOARD"
+            await asyncio.sleep(1.0)
+            proc.send_signal(signal.SIGTERM)
+            _, err = await asyncio.wait_for(proc.communicate(), 20.0)
+        finally:
+            if proc.returncode is None:
+                proc.kill()
+                await proc.wait()
+        await asyncio.sleep(0.3)
+        state = fleet.truth(0)
+    assert proc.returncode == 0
+    assert state.mode == "HOLD" and state.armed
+    lines = [json.loads(line) for line in err.decode().splitlines() if line.startswith("{")]
+    messages = [entry["msg"] for entry in lines]
+    assert any("SIGTERM received" in m for m in messages)
+    assert any(m.startswith("done:") for m in messages)
+    assert {"ts", "level", "logger", "msg"} <= set(lines[0])
