@@ -81,12 +81,51 @@ class SetGoal:
     goal: tuple[float, float, float]
 
 
-Event = Kill | SetGoal
+@dataclass(frozen=True)
+class SwitchToHold:
+    """At station time t [s], someone else (a pilot, another GCS) switches vehicle `drone` to
+    HOLD with a MAVLink DO_SET_MODE: for the station, the vehicle left offboard by itself."""
+
+    t: float
+    drone: int
+
+
+Event = Kill | SetGoal | SwitchToHold
+
+PX4_MAIN_AUTO = 4
+PX4_SUB_AUTO_LOITER = 3
+OTHER_GCS_SYSTEM_ID = 250
+
+
+def _send_hold(address: tuple[str, int], system_id: int) -> None:
+    """A DO_SET_MODE (PX4 AUTO.LOITER = HOLD) from another GCS to the vehicle at `address`."""
+    import os
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    mav = mavlink2.MAVLink(None, srcSystem=OTHER_GCS_SYSTEM_ID, srcComponent=190)
+    msg = mavlink2.MAVLink_command_long_message(
+        system_id,
+        1,
+        mavlink2.MAV_CMD_DO_SET_MODE,
+        0,
+        float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+        PX4_MAIN_AUTO,
+        PX4_SUB_AUTO_LOITER,
+        0,
+        0,
+        0,
+        0,
+    )
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.sendto(bytes(msg.pack(mav)), address)
 
 
 @dataclass
 class _EventLog:
     killed: dict[int, float] = field(default_factory=dict)
+    switched: dict[int, float] = field(default_factory=dict)
     goals: list[tuple[float, int, tuple[float, float, float]]] = field(default_factory=list)
 
 
@@ -240,6 +279,12 @@ async def _run_events(station: Any, fleet: Any, events: Sequence[Event], log: _E
             logger.warning("sim: killing vehicle %d at t=%.2f s", event.drone, station.time())
             fleet.kill(event.drone)
             log.killed[event.drone] = station.time()
+        elif isinstance(event, SwitchToHold):
+            logger.warning(
+                "sim: switching vehicle %d to HOLD at t=%.2f s", event.drone, station.time()
+            )
+            _send_hold(fleet.address(event.drone), event.drone + 1)
+            log.switched[event.drone] = station.time()
         else:
             station.set_goal(event.drone, event.goal)
             log.goals.append((station.time(), event.drone, event.goal))
@@ -379,7 +424,7 @@ def _results(
     lost_ids = {e.vehicle for e in station.log.lost} | {f[0] for f in station.log.failsafes}
     rates = []
     for i in range(m):
-        if i in lost_ids or i in events.killed:
+        if i in lost_ids or i in events.killed or i in events.switched:
             continue
         stamps = np.asarray(received[i]) - sim_offset
         inside = np.count_nonzero((stamps >= 0) & (stamps <= scenario.duration))

@@ -18,7 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli import main  # noqa: E402
-from gcs.sim_cli import Kill, SetGoal, fly_scenario  # noqa: E402
+from gcs.sim_cli import Event, Kill, SetGoal, SwitchToHold, fly_scenario  # noqa: E402
 from planner.scenario import load_scenario, parse_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,16 +69,28 @@ async def test_seed_no_comm_collides(tmp_path: Path) -> None:
     assert summary["min_separation"] < 0.4
 
 
-async def test_lost_vehicle_is_reported_and_planned_around(tmp_path: Path) -> None:
+async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_path: Path) -> None:
     scenario = load_scenario(SCENARIOS / "seed_custom.toml")
-    summary = await fly_scenario(scenario, tmp_path, events=[Kill(3.0, 2)])
+    events: list[Event] = [Kill(3.0, 2), SwitchToHold(5.0, 0)]
+    summary = await fly_scenario(scenario, tmp_path, events=events)
     lost = summary["lost_vehicles"]
     assert [e["vehicle"] for e in lost] == [2]
     assert 0 < lost[0]["detection_s"] <= 2.0
+    # vehicle 0 was switched to HOLD by someone else: reported, left alone (not put back
+    # into offboard), planned around
+    assert [f[0] for f in summary["failsafes"]] == [0]
+    assert summary["failsafes"][0][2] == "HOLD"
+    assert 5.0 <= summary["failsafes"][0][1] <= 6.5
+    truth = np.genfromtxt(
+        tmp_path / "truth.csv", delimiter=",", names=True, dtype=None, encoding="utf-8"
+    )
+    modes = list(truth["mode"][truth["sysid"] == 1])
+    last_offboard = max(k for k, mode in enumerate(modes) if mode == "OFFBOARD")
+    assert len(modes) - 1 - last_offboard >= 4 * 50  # out of offboard for its last 4+ s
     # the truth includes the frozen vehicle: no violation against it nor between the others
     assert summary["violations"] == 0
     assert summary["min_separation"] >= 0.4
-    others = [e for i, e in enumerate(summary["goal_error"]) if i != 2]
+    others = [e for i, e in enumerate(summary["goal_error"]) if i not in (0, 2)]
     assert max(others) <= 0.1
     assert summary["setpoint_rate_hz"] >= 45.0
 
