@@ -36,13 +36,14 @@ from planner.config import PlannerConfig
 from planner.coordination import coordinate
 from planner.graph import component_of, diameter
 from planner.linearisation import (
+    full_effort,
     pair_normals,
     separation_floor,
     separation_schedule,
     unavoidable,
 )
 from planner.messages import Copy, Final, Hello, Trajectory
-from planner.model import DoubleIntegrator, model_for
+from planner.model import DoubleIntegrator, brake_inputs, model_for
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
 from planner.safety import CERTIFICATE_TOLERANCE, plan_clearance
@@ -69,16 +70,6 @@ def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
 def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
     adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
     return diameter(adj, list(component))
-
-
-def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
-    """Accelerations (steps, 3) [m/s^2] that stop velocity v0 [m/s] as fast as the box allows."""
-    u = np.zeros((steps, 3))
-    v = np.asarray(v0, float).copy()
-    for k in range(steps):
-        u[k] = np.clip(-v / dt, -max_acc, max_acc)
-        v = v + dt * u[k]
-    return u
 
 
 def brake_plan(
@@ -149,7 +140,7 @@ class Agent:
         self.stopped_early = False
         warm = None
         if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
-            warm = self.previous.shifted(self.t0)
+            warm = self.previous.shifted(self.t0, self.config.max_acc)
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
         intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
@@ -164,15 +155,16 @@ class Agent:
         i = self.index
         cfg = self.config
         n = cfg.horizon
-        lost = [j for j in self.neighbours if j not in hellos]
-        if lost:
-            logger.warning("agent %d: no hello from %s in round %d; planning without them",
-                           i, lost, self.round_id)
-            self.neighbours = [j for j in self.neighbours if j in hellos]
+        self.missing = [j for j in self.neighbours if j not in hellos]
+        if self.missing:
+            # Planned without them, and no candidate can be certified against them.
+            logger.warning("agent %d: no hello from %s in round %d", i, self.missing,
+                           self.round_id)
         delta = cfg.planning_separation
-        comm = self.neighbours
+        comm = [j for j in self.neighbours if j in hellos]
         self.floors: dict[int, Array] = {}
         self.coupled: list[int] = []
+        horizon_time = n * cfg.dt
         if comm:
             sign = np.array([1.0 if i < j else -1.0 for j in comm])
             p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
@@ -185,9 +177,10 @@ class Agent:
             v_rel = self.v0[None] - v0_nb
             d0_own = self.p0[None] - p0_nb
             eta0 = eta[:, 0]
-            # Full effort of both drones along eta0: a_max per axis each.
-            a_full = 2.0 * cfg.max_acc * np.abs(eta0).sum(axis=1).min()
-            relaxed = unavoidable(d0_own, eta0, v_rel, cfg.min_separation, a_full)
+            relaxed = unavoidable(
+                d0_own, v_rel, cfg.min_separation, full_effort(d0_own, cfg.max_acc),
+                horizon_time,
+            )
             floor = separation_floor(
                 d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n, relaxed
             )
@@ -204,8 +197,8 @@ class Agent:
             self.coupled = [comm[k] for k in keep]
             self.eta = eta[keep, 1:]
             self.delta = separation_schedule(
-                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.max_acc, cfg.dt, n,
-                relaxed[keep],
+                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.min_separation,
+                cfg.max_acc, cfg.dt, n, relaxed[keep],
             )[:, 1:]
             self.w_to = p_bar_nb[keep, 1:].copy()
             self.p_nb = p_bar_nb[keep, 1:].copy()
@@ -225,10 +218,12 @@ class Agent:
             self.eta_o = eta_o[:, 1:]
             e0 = eta_o[:, 0]
             half = 0.5 * cfg.max_acc  # only this drone can move away
-            a_full = cfg.max_acc * np.abs(e0).sum(axis=1).min()
-            relaxed_o = unavoidable(d0, e0, v_rel, cfg.min_separation, a_full)
+            relaxed_o = unavoidable(
+                d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1),
+                horizon_time,
+            )
             self.delta_o = separation_schedule(
-                d0, e0, v_rel, delta, half, cfg.dt, n, relaxed_o
+                d0, e0, v_rel, delta, cfg.min_separation, half, cfg.dt, n, relaxed_o
             )[:, 1:]
             self.floor_o = separation_floor(
                 d0, e0, v_rel, cfg.min_separation, half, cfg.dt, n, relaxed_o
@@ -306,6 +301,14 @@ class Agent:
         rho = self.config.rho
         for traj in trajectories.values():
             self._learn_residuals(traj.residuals)
+        if self.alone:
+            # Nothing to coordinate with: the prediction is final at once.
+            self.w = self.pred.positions[1:]
+            self.primal = self.dual = 0.0
+            self._hist.setdefault(self.index, {})[self.iteration] = 0.0
+            self._fresh.append((self.index, self.iteration, 0.0, 0))
+            self._elapsed += time.perf_counter() - tick
+            return []
         for k, j in enumerate(self.coupled):
             msg = trajectories.get(j)
             if msg is not None:
@@ -390,20 +393,31 @@ class Agent:
         u_hold = u.copy()
         u_hold[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
         p_hold, v_hold = self.exact.simulate(self.p0, self.v0, u_hold)
-        self.candidates = ((p, v, u), (p_hold, v_hold, u_hold))
-        return Final(self.index, self.round_id, p, v, u, p_hold, v_hold, u_hold)
-
-    def check(self, finals: Mapping[int, Final]) -> tuple[bool, bool]:
-        """(full, hold): True where that candidate is NOT certified against every neighbour
-        and obstacle."""
-        return (
-            self._uncertified(0, finals),
-            self._uncertified(1, finals),
+        tail = self._tail()
+        self.candidates = (
+            (p, v, u), (p_hold, v_hold, u_hold),
+            (tail.positions, tail.velocities, tail.accelerations),
         )
+        return Final(self.index, self.round_id, *self.candidates)
+
+    def _tail(self) -> Plan:
+        """The fallback candidate: the previous plan's tail (padded by braking), or braking
+        now when there is none left."""
+        cfg = self.config
+        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
+            return self.previous.shifted(self.t0, cfg.max_acc)
+        return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
+
+    def check(self, finals: Mapping[int, Final]) -> tuple[bool, ...]:
+        """One flag per candidate (full, hold, tail): True where it is NOT certified against
+        every neighbour's same candidate and every obstacle."""
+        return tuple(self._uncertified(k, finals) for k in range(len(self.candidates)))
 
     def _uncertified(self, option: int, finals: Mapping[int, Final]) -> bool:
         p, v, u = self.candidates[option]
         dt = self.config.dt
+        if self.missing:
+            return True
         if not (np.isfinite(p).all() and np.isfinite(u).all()):
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
             return True
@@ -434,33 +448,30 @@ class Agent:
                 return True
         return False
 
-    def finish(self, unsafe: tuple[bool, bool]) -> Plan:
-        """The plan to fly: the certified full candidate, else the certified hold candidate,
-        else the previous plan's tail (or braking now); the last two are reported."""
+    def finish(self, unsafe: Sequence[bool]) -> Plan:
+        """The plan to fly: the first certified candidate of (full, hold, tail); when none is,
+        braking now (uncertified, logged). All but the full plan are reported as fallbacks.
+
+        Every agent of a component has the same verdicts (they were flooded), so the whole
+        component flies candidates of the same kind, which were certified against each other.
+        """
         cfg = self.config
         common: dict[str, Any] = dict(
             iterations=self.iteration,
             primal_residual=self.primal,
             dual_residual=self.dual,
         )
-        full_unsafe, hold_unsafe = unsafe
-        if not full_unsafe or not hold_unsafe:
-            p, v, u = self.candidates[0 if not full_unsafe else 1]
-            plan = Plan(
-                self.index, self.round_id, self.t0, cfg.dt, p, v, u,
-                fallback=full_unsafe, **common,
-            )
-        elif self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
-            prev = self.previous.shifted(self.t0)
-            plan = Plan(
-                self.index, self.round_id, prev.t0, cfg.dt, prev.positions, prev.velocities,
-                prev.accelerations, fallback=True, **common,
-            )
-        else:
+        choice = next((k for k, bad in enumerate(unsafe) if not bad), None)
+        if choice is None:
+            logger.warning("agent %d: no certified plan in round %d; braking", self.index,
+                           self.round_id)
             b = brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
-            plan = Plan(
-                self.index, self.round_id, self.t0, cfg.dt, b.positions, b.velocities,
-                b.accelerations, fallback=True, **common,
-            )
+            p, v, u = b.positions, b.velocities, b.accelerations
+            t0 = self.t0
+        else:
+            p, v, u = self.candidates[choice]
+            t0 = self.t0 if choice < 2 else self._tail().t0
+        plan = Plan(self.index, self.round_id, t0, cfg.dt, p, v, u,
+                    fallback=choice != 0, **common)
         self.previous = plan
         return plan

@@ -26,6 +26,7 @@ import scipy.optimize
 Array = npt.NDArray[np.float64]
 
 ACTIVE_SET_ITERATIONS = 25
+RIDGE = 1e-12
 _TOL = 1e-12
 
 
@@ -59,8 +60,15 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
     mu = np.zeros_like(h)
     for _ in range(ACTIVE_SET_ITERATIONS):
         both = active[:, :, None] & active[:, None, :]
+        # A tiny ridge: obstacle rows touch only w_i (3 dimensions), so G is singular when
+        # two obstacle normals are parallel; the NNLS safety net below fixes what it perturbs.
         Gm = np.where(both, G, 0.0) + np.where(eye[None] & ~active[:, :, None], 1.0, 0.0)
-        mu = np.linalg.solve(Gm, np.where(active, h, 0.0)[..., None])[..., 0]
+        Gm = Gm + RIDGE * eye[None]
+        try:
+            mu = np.linalg.solve(Gm, np.where(active, h, 0.0)[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            mu = np.full_like(h, -1.0)  # marks every step for the safety net
+            break
         mu = np.where(active, mu, 0.0)
         slack = (G @ mu[..., None])[..., 0] - h
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
@@ -72,7 +80,9 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
     for b in np.flatnonzero(bad):
         # Cycling is possible for a general Gram matrix: solve that step exactly by NNLS on
         # 1/2 mu'G mu - h'mu = 1/2 ||L'mu - L^-1 h||^2 + const.
-        L = scipy.linalg.cholesky(G[b] + 1e-12 * np.eye(c), lower=True)
+        # (a ridge of 1e-9 keeps a singular G, parallel obstacle normals, factorisable; it
+        # moves the projection by about 1e-9 m)
+        L = scipy.linalg.cholesky(G[b] + 1e-9 * np.eye(c), lower=True)
         rhs = scipy.linalg.solve_triangular(L, h[b], lower=True)
         mu[b], _ = scipy.optimize.nnls(L.T, rhs)
     return np.maximum(mu, 0.0)

@@ -113,39 +113,56 @@ def pair_normals(
 
 
 def unavoidable(
-    d0: Array, eta0: Array, v_rel: Array, delta: float, a_max: float
+    d0: Array, v_rel: Array, delta: float, a_full: Array, horizon_time: float
 ) -> npt.NDArray[np.bool_]:
-    """Pairs (P,) that cannot keep `delta` [m] even pushing apart at `a_max` [m/s^2]: they start
-    closer, or close in too fast to stop in time."""
-    s0, s_dot = _along(d0, eta0, v_rel)
-    closest = np.where(s_dot < 0.0, s0 - s_dot * s_dot / (2.0 * a_max), s0)
-    return np.asarray(closest < delta)
+    """Pairs (P,) that cannot keep `delta` [m]: they are closer already, or coasting brings them
+    closer within `horizon_time` [s] and even braking at full effort along the line of centres,
+    `a_full` (P,) [m/s^2], would not stop them in time.
+
+    Decided on the true geometry (the untilted line of centres), so that a pair sliding past
+    each other is not mistaken for one that closes in.
+    """
+    s0 = np.linalg.norm(d0, axis=-1)
+    u = d0 / np.maximum(s0, _EPS)[:, None]
+    vv = np.sum(v_rel * v_rel, axis=-1)
+    t_star = np.clip(-np.sum(d0 * v_rel, axis=-1) / np.maximum(vv, _EPS), 0.0, horizon_time)
+    coasting = np.linalg.norm(d0 + v_rel * t_star[:, None], axis=-1)
+    s_dot = np.sum(u * v_rel, axis=-1)
+    braking = np.where(s_dot < 0.0, s0 - s_dot * s_dot / (2.0 * a_full), s0)
+    return np.asarray((s0 < delta) | ((coasting < delta) & (braking < delta)))
+
+
+def full_effort(d0: Array, max_acc: float, movers: int = 2) -> Array:
+    """Largest acceleration [m/s^2] (P,) with which `movers` drones, each bounded by `max_acc`
+    per axis, can push apart along the line of centres of d0 (P, 3)."""
+    u = d0 / np.maximum(np.linalg.norm(d0, axis=-1), _EPS)[:, None]
+    return np.asarray(movers * max_acc * np.abs(u).sum(axis=-1))
 
 
 def separation_schedule(
     d0: Array,
     eta0: Array,
     v_rel: Array,
+    delta_plan: float,
     delta: float,
     a_sep: float,
     dt: float,
     horizon: int,
-    relaxed: npt.NDArray[np.bool_] | None = None,
+    relaxed: npt.NDArray[np.bool_],
 ) -> Array:
-    """Required separation delta_ij(k), (P, N + 1) [m], for k = 0..N.
+    """Separation the coordination step requires, delta_ij(k), (P, N + 1) [m], for k = 0..N.
 
-    delta for a pair that can keep it; for the `relaxed` (unavoidable) ones,
-    min(delta, s(kT)) with s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2: how far apart along
-    the pair's (tilted) normal eta0 the pair gets by pushing apart at `a_sep` [m/s^2] from its
-    relative position d0 [m] and velocity v_rel [m/s] now.
+    With s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2, how far apart along the pair's (tilted)
+    normal eta0 the pair gets by pushing apart at `a_sep` [m/s^2] from its relative position d0
+    [m] and velocity v_rel [m/s] now: a pair that can keep delta ramps up to `delta_plan` along
+    s(t) but never below min(delta, s(0)); an unavoidable (`relaxed`) one gets min(delta_plan,
+    s(t)), the best it can do.
     """
     s0, s_dot = _along(d0, eta0, v_rel)
     t = np.arange(horizon + 1) * dt
     s = s0[:, None] + s_dot[:, None] * t[None, :] + 0.5 * a_sep * t[None, :] ** 2
-    out = np.minimum(delta, np.maximum(s, 0.0))
-    if relaxed is not None:
-        out[~relaxed] = delta
-    return out
+    low = np.where(relaxed, 0.0, np.minimum(delta, s0))
+    return np.minimum(delta_plan, np.maximum(s, low[:, None]))
 
 
 def separation_floor(
@@ -156,19 +173,18 @@ def separation_floor(
     a_sep: float,
     dt: float,
     horizon: int,
-    relaxed: npt.NDArray[np.bool_] | None = None,
+    relaxed: npt.NDArray[np.bool_],
 ) -> Array:
-    """Separation the certificate requires over each step, (P, N) [m]: delta, or for the
-    `relaxed` pairs the lowest value of min(delta, s(t)) over [kT, (k+1)T] (s is the parabola
-    of `separation_schedule`; its vertex may fall inside a step)."""
+    """Distance [m] the certificate requires over each step, (P, N): delta for a pair that can
+    keep it; for an unavoidable one, the lowest value of min(delta, s(t)) over [kT, (k+1)T]
+    (s is the parabola of `separation_schedule`; its vertex may fall inside a step)."""
     s0, s_dot = _along(d0, eta0, v_rel)
     t_lo = np.arange(horizon) * dt
     vertex = -s_dot / a_sep
     t = np.clip(vertex[:, None], t_lo[None, :], t_lo[None, :] + dt)
     s = s0[:, None] + s_dot[:, None] * t + 0.5 * a_sep * t * t
     out = np.minimum(delta, np.maximum(s, 0.0))
-    if relaxed is not None:
-        out[~relaxed] = delta
+    out[~relaxed] = delta
     return out
 
 

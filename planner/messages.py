@@ -63,34 +63,30 @@ class Copy:
 
 @dataclass(frozen=True)
 class Final:
-    """The sender's candidate plans: positions and velocities (N + 1, 3), accelerations (N, 3)
-    of the full plan, and of the "hold" plan (the same until the next replan, then braking)."""
+    """The sender's candidate plans, each as (positions (N + 1, 3) [m], velocities
+    (N + 1, 3) [m/s], accelerations (N, 3) [m/s^2]): the full plan, the "hold" plan (the same
+    until the next replan, then braking) and the "tail" (the previous plan's rest)."""
 
     sender: int
     round_id: int
-    positions: Array
-    velocities: Array
-    accelerations: Array
-    hold_positions: Array
-    hold_velocities: Array
-    hold_accelerations: Array
+    full: tuple[Array, Array, Array]
+    hold: tuple[Array, Array, Array]
+    tail: tuple[Array, Array, Array]
 
     def option(self, option: int) -> tuple[Array, Array, Array]:
-        """(positions, velocities, accelerations) of option 0 (full) or 1 (hold)."""
-        if option == 0:
-            return self.positions, self.velocities, self.accelerations
-        return self.hold_positions, self.hold_velocities, self.hold_accelerations
+        """Candidate 0 (full), 1 (hold) or 2 (tail)."""
+        return (self.full, self.hold, self.tail)[option]
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """One hop of flooding the component's safety verdicts, one per candidate option
-    (full, hold): unsafe if any pair of the component failed that option."""
+    """One hop of flooding the component's safety verdicts, one per candidate (full, hold,
+    tail): unsafe if any pair of the component failed that candidate."""
 
     sender: int
     round_id: int
     hop: int
-    unsafe: tuple[bool, bool]
+    unsafe: tuple[bool, ...]
 
 
 Message = Hello | Trajectory | Copy | Final | Verdict

@@ -74,6 +74,17 @@ class DoubleIntegrator:
         return p, v
 
 
+def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
+    """Accelerations (steps, 3) [m/s^2] that stop velocity v0 [m/s] as fast as the per-axis
+    bound `max_acc` [m/s^2] allows, then hold."""
+    u = np.zeros((steps, 3))
+    v = np.asarray(v0, float).copy()
+    for k in range(steps):
+        u[k] = np.clip(-v / dt, -max_acc, max_acc)
+        v = v + dt * u[k]
+    return u
+
+
 def model_for(config: PlannerConfig) -> DoubleIntegrator:
     return DoubleIntegrator(dt=config.dt, exact=config.model == "zoh")
 

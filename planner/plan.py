@@ -121,27 +121,37 @@ class Plan:
         p = self.positions[k] + v * s + 0.5 * a * s * s
         return p, v + a * s, a.copy()
 
-    def shifted(self, t0: float) -> Plan:
-        """This plan re-timed to start at t0 [s] (>= self.t0), padded by holding still.
+    def shifted(self, t0: float, max_acc: float | None = None) -> Plan:
+        """This plan re-timed to start at t0 [s] (>= self.t0) and padded to its horizon.
 
-        Used as the warm start of the next replan and as the fallback when a replan fails.
+        The padding brakes from the last planned state to rest within `max_acc` [m/s^2] per
+        axis (exact zero-order hold), so the padded plan is flyable; without `max_acc` it holds
+        the last position. Used as the warm start of the next replan and as a fallback.
         """
+        from planner.model import DoubleIntegrator, brake_inputs
+
         n = self.horizon
         shift = int(round((t0 - self.t0) / self.dt))
         shift = min(max(shift, 0), n)
-        p_end = self.positions[-1]
-        pos = np.vstack([self.positions[shift:], np.repeat(p_end[None, :], shift, axis=0)])
-        # The padded tail holds the last planned position at rest.
-        vel = np.vstack([self.velocities[shift:], np.zeros((shift, 3))])
-        acc = np.vstack([self.accelerations[shift:], np.zeros((shift, 3))])
+        acc = self.accelerations[shift:]
+        if max_acc is None:
+            pad_u = np.zeros((shift, 3))
+            pad_p = np.repeat(self.positions[-1:], shift, axis=0)
+            pad_v = np.zeros((shift, 3))
+        else:
+            pad_u = brake_inputs(self.velocities[-1], shift, self.dt, max_acc)
+            p, v = DoubleIntegrator(self.dt).simulate(
+                self.positions[-1], self.velocities[-1], pad_u
+            )
+            pad_p, pad_v = p[1:], v[1:]
         return Plan(
             drone=self.drone,
             round_id=self.round_id,
             t0=self.t0 + shift * self.dt,
             dt=self.dt,
-            positions=pos,
-            velocities=vel,
-            accelerations=acc,
+            positions=np.vstack([self.positions[shift:], pad_p]),
+            velocities=np.vstack([self.velocities[shift:], pad_v]),
+            accelerations=np.vstack([acc, pad_u]),
             fallback=self.fallback,
             iterations=self.iterations,
             primal_residual=self.primal_residual,

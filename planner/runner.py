@@ -22,11 +22,11 @@ def _typed(box: Mapping[int, object], kind: type) -> dict:
     return {k: v for k, v in box.items() if isinstance(v, kind)}
 
 
-def _merge(unsafe: tuple[bool, bool], verdicts: Iterable[Verdict]) -> tuple[bool, bool]:
-    full, hold = unsafe
+def _merge(unsafe: tuple[bool, ...], verdicts: Iterable[Verdict]) -> tuple[bool, ...]:
+    out = list(unsafe)
     for v in verdicts:
-        full, hold = full or v.unsafe[0], hold or v.unsafe[1]
-    return full, hold
+        out = [a or b for a, b in zip(out, v.unsafe)]
+    return tuple(out)
 
 
 def run_lockstep(
@@ -40,6 +40,7 @@ def run_lockstep(
         box = transport.receive(i, ("hello", rid, 0), agent.neighbours, 0.0)
         agent.linearise(_typed(box, Hello))
     running = dict(agents)
+    done: set[int] = set()
     while running:
         for agent in running.values():
             transport.send(agent.predict(), agent.neighbours)
@@ -52,11 +53,15 @@ def run_lockstep(
             box = transport.receive(i, ("copy", rid, agent.iteration), agent.coupled, 0.0)
             if agent.exchange(_typed(box, Copy)):
                 stopped.append(i)
+        # An agent also stops once a neighbour has: without lost messages the whole component
+        # stops together anyway; with them, the stop spreads one hop per iteration.
+        stopped += [i for i, a in running.items() if i not in stopped and done & set(a.neighbours)]
+        done.update(stopped)
         for i in stopped:
             del running[i]
     for agent in agents.values():
         transport.send(agent.final(), agent.neighbours)
-    unsafe: dict[int, tuple[bool, bool]] = {}
+    unsafe: dict[int, tuple[bool, ...]] = {}
     for i, agent in agents.items():
         box = transport.receive(i, ("final", rid, 0), agent.neighbours, 0.0)
         unsafe[i] = agent.check(_typed(box, Final))
@@ -93,6 +98,10 @@ def run_agent(
             transport.send(copy, [copy.receiver])
         box = transport.receive(i, ("copy", rid, agent.iteration), agent.coupled, timeout)
         if agent.exchange(_typed(box, Copy)):
+            break
+        # A neighbour that has posted its final plan has stopped: stop too (receive does not
+        # consume, so this peek leaves the plans for the certificate below).
+        if transport.receive(i, ("final", rid, 0), agent.neighbours, 0.0):
             break
     transport.send(agent.final(), agent.neighbours)
     box = transport.receive(i, ("final", rid, 0), agent.neighbours, timeout)

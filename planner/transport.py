@@ -27,7 +27,8 @@ class Transport(Protocol):
     ) -> dict[int, Message]:
         """Messages of exchange `key` from `senders`; waits up to `timeout` [s] for all.
 
-        Returns what arrived (a missing sender means a lost message or peer).
+        Returns what arrived (a missing sender means a lost message or peer). Receiving does
+        not consume: the mail of a round stays readable until the round is forgotten.
         """
 
 

@@ -12,6 +12,7 @@ from planner_problems import CROSSING, HEAD_ON, request, small_config
 
 from planner.admm import Agent
 from planner.fleet import FleetPlanner
+from planner.messages import Hello, Trajectory
 from planner.plan import ReplanRequest
 from planner.prediction import build_prediction
 from planner.runner import run_agent
@@ -157,3 +158,51 @@ def test_threaded_agents_over_a_transport_match_lockstep() -> None:
     assert not any(t.is_alive() for t in threads)
     for i in agents:
         np.testing.assert_allclose(plans[i].accelerations, lockstep.plans[i].accelerations)
+
+
+class DropHellos(InProcessTransport):
+    """The link is down exactly at the start of a round."""
+
+    def send(self, msg, receivers) -> None:
+        if not isinstance(msg, Hello):
+            super().send(msg, receivers)
+
+
+def test_a_lost_hello_is_never_certified() -> None:
+    cfg = small_config()
+    req = request([[0, 0, 0], [1.0, 0.02, 0]], [[1.0, 0, 0], [0, 0, 0]])
+    result = FleetPlanner(cfg, DropHellos()).plan(req)
+    assert set(result.fallbacks) == {0, 1}
+    assert result.min_planned_separation >= cfg.min_separation
+
+
+def test_the_stop_spreads_when_a_message_is_lost() -> None:
+    """Drop one trajectory message: agents may stop an iteration apart, never later."""
+
+    class DropOne(InProcessTransport):
+        dropped = False
+
+        def send(self, msg, receivers) -> None:
+            if isinstance(msg, Trajectory) and msg.sender == 0 and msg.iteration == 1:
+                receivers = [r for r in receivers if r != 1]
+            super().send(msg, receivers)
+
+    adj = np.zeros((3, 3), bool)
+    adj[0, 1] = adj[1, 0] = adj[1, 2] = adj[2, 1] = True
+    req = request([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 0], [1, 1, 0], [2, 1, 0]],
+                  adjacency=adj)
+    result = FleetPlanner(small_config(tolerance=1e-2), DropOne()).plan(req)
+    its = [p.iterations for p in result.plans if p is not None]
+    assert max(its) - min(its) <= 2
+
+
+def test_shifted_plans_brake_instead_of_stopping_dead() -> None:
+    cfg = small_config()
+    plan = FleetPlanner(cfg).plan(request([[0, 0, 0]], [[5, 0, 0]])).plans[0]
+    assert plan is not None and np.abs(plan.velocities[-1]).max() > 0.1
+    tail = plan.shifted(plan.t0 + 6 * cfg.dt, cfg.max_acc)
+    # Flyable: every step follows the exact zero-order-hold dynamics.
+    p, v, a, dt = tail.positions, tail.velocities, tail.accelerations, cfg.dt
+    np.testing.assert_allclose(p[1:], p[:-1] + v[:-1] * dt + 0.5 * a * dt * dt, atol=1e-12)
+    np.testing.assert_allclose(v[1:], v[:-1] + a * dt, atol=1e-12)
+    assert np.abs(a).max() <= cfg.max_acc + 1e-12

@@ -102,3 +102,24 @@ def test_projection_is_feasible_and_optimal(seed: int, m: int) -> None:
     assert np.abs(res.mu * g).max() < 1e-7
     np.testing.assert_allclose(res.w - a, np.einsum("jk,jkd->kd", res.mu, eta), atol=1e-9)
     np.testing.assert_allclose(res.w_to - b, -res.mu[..., None] * eta, atol=1e-9)
+
+
+def test_parallel_obstacle_normals_do_not_break_the_solve() -> None:
+    """Two obstacles on one line from the drone: a singular Gram matrix (a lost vehicle and
+    another one behind it)."""
+    n = 5
+    a = np.zeros((n, 3))
+    o = np.zeros((2, n, 3))
+    o[0, :, 0], o[1, :, 0] = 0.3, 0.5
+    eta_o = np.tile([[-1.0, 0.0, 0.0]], (2, n, 1))
+    delta_o = np.full((2, n), 0.4)
+    res = coordinate(a, np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
+                     eta_o, o, delta_o)
+    assert np.isfinite(res.w).all()
+    # The nearer obstacle binds: w_x <= 0.3 - 0.4 = -0.1 (the other asks w_x <= 0.1).
+    np.testing.assert_allclose(res.w[:, 0], -0.1, atol=1e-6)
+    # The same from the other side of both obstacles' planes.
+    a2 = np.tile([[0.4, 0.0, 0.0]], (n, 1))
+    res2 = coordinate(a2, np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
+                      eta_o, o, delta_o)
+    np.testing.assert_allclose(res2.w[:, 0], -0.1, atol=1e-6)

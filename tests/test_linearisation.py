@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from planner.linearisation import (
     MAX_TURN,
+    full_effort,
     pair_normals,
     separation_floor,
     separation_schedule,
@@ -61,31 +62,42 @@ def test_tilt_turns_the_normal_to_the_right() -> None:
 def test_close_start_schedule_is_reachable_and_reaches_delta() -> None:
     d0 = np.array([[0.2, 0.4, 0.0]])  # 0.447 m apart, delta 0.5
     eta0 = d0 / np.linalg.norm(d0)
-    sched = separation_schedule(d0, eta0, np.zeros((1, 3)), 0.5, 1.0, 0.1, 30)
+    v = np.zeros((1, 3))
+    relaxed = unavoidable(d0, v, 0.5, full_effort(d0, 1.0), 3.0)
+    assert relaxed.tolist() == [True]
+    sched = separation_schedule(d0, eta0, v, 0.53, 0.5, 1.0, 0.1, 30, relaxed)
     assert abs(sched[0, 0] - np.linalg.norm(d0)) < 1e-12
-    assert sched[0, -1] == 0.5
+    assert sched[0, -1] == 0.53
     # Growth never exceeds what pushing apart at a_sep gives: s0 + a t^2 / 2.
     t = np.arange(31) * 0.1
     assert (sched[0] <= np.linalg.norm(d0) + 0.5 * t * t + 1e-12).all()
-    floor = separation_floor(d0, eta0, np.zeros((1, 3)), 0.5, 1.0, 0.1, 30)
+    floor = separation_floor(d0, eta0, v, 0.5, 1.0, 0.1, 30, relaxed)
     assert (floor <= sched[0, :-1] + 1e-12).all()
 
 
-def test_approaching_pair_floor_dips_at_the_vertex_inside_a_step() -> None:
+def test_approaching_unavoidable_pair_floor_dips_at_the_vertex_inside_a_step() -> None:
     d0 = np.array([[1.0, 0.0, 0.0]])
     v = np.array([[-1.05, 0.0, 0.0]])  # vertex at t = 1.05 s, between samples
-    floor = separation_floor(d0, d0, v, 0.9, 1.0, 0.1, 30)
+    floor = separation_floor(d0, d0, v, 0.9, 1.0, 0.1, 30, np.array([True]))
     s_min = 1.0 - 1.05**2 / 2.0
     assert abs(floor.min() - s_min) < 1e-12
 
 
 def test_only_unavoidable_pairs_are_relaxed() -> None:
-    d0 = np.array([[1.5, 0.0, 0.0], [1.5, 0.0, 0.0], [0.3, 0.0, 0.0]])
-    v = np.array([[-2.0, 0.0, 0.0], [-4.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
-    eta0 = np.tile([1.0, 0.0, 0.0], (3, 1))
-    # Both braking at 1 m/s^2 each: closing 2 m/s stops in 1 m (avoidable), 4 m/s in 4 m (not).
-    relaxed = unavoidable(d0, eta0, v, 0.4, 2.0)
-    assert relaxed.tolist() == [False, True, True]
+    d0 = np.array([[1.5, 0.0, 0.0], [1.5, 0.0, 0.0], [0.3, 0.0, 0.0], [0.74, 0.0, 0.0]])
+    v = np.array([[-2.0, 0.0, 0.0], [-4.0, 0.0, 0.0], [0.0, 0.0, 0.0], [-0.97, -1.0, 0.0]])
+    # Both braking at 1 m/s^2 each: closing at 2 m/s stops in 1 m (avoidable), 4 m/s in 4 m
+    # (not); the last pair slides past: coasting keeps 0.53 m, so it is avoidable although
+    # its tilted projection would say it closes in (the reviewer's seed_close_start pair).
+    relaxed = unavoidable(d0, v, 0.5, full_effort(d0, 1.0), 3.0)
+    assert relaxed.tolist() == [False, True, True, False]
+    eta0 = d0 / np.linalg.norm(d0, axis=1, keepdims=True)
     floor = separation_floor(d0, eta0, v, 0.4, 1.0, 0.1, 30, relaxed)
-    assert (floor[0] == 0.4).all()  # must keep delta, although s(t) with a_sep = 1 dips
+    assert (floor[0] == 0.4).all() and (floor[3] == 0.4).all()
     assert floor[1].min() < 0.4 and floor[2, 0] < 0.4
+
+
+def test_full_effort_along_a_diagonal_uses_every_axis() -> None:
+    d0 = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(full_effort(d0, 1.0), [2 * np.sqrt(2), 2.0])
+    np.testing.assert_allclose(full_effort(d0, 1.0, movers=1), [np.sqrt(2), 1.0])

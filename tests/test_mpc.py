@@ -46,10 +46,16 @@ def test_scenarios_fly_safely_to_their_goals(name: str) -> None:
     sc = load_scenario(SCENARIOS / f"{name}.toml")
     flight = fly_ideal(sc)
     if name == "seed_close_start":
-        # Two drones start 0.447 m apart: they must only separate, never get closer.
+        # Drones 0 and 1 start 0.447 m apart: they must only separate, never get closer;
+        # every other pair keeps delta.
         d01 = np.linalg.norm(flight.positions[:, 0] - flight.positions[:, 1], axis=1)
         assert d01.min() >= d01[0] - 1e-9
         assert np.isfinite(flight.positions).all()
+        others = flight.positions.copy()
+        others[:, 1] += 100.0  # take drone 1 out of every other pair but keep 0-1 aside
+        assert violations(others, sc.planner.min_separation) == 0
+        without0 = np.delete(flight.positions, 0, axis=1)
+        assert violations(without0, sc.planner.min_separation) == 0
     else:
         assert violations(flight.positions, sc.planner.min_separation) == 0
     assert (goal_errors(sc, flight.positions) <= sc.goal_tolerance).all()
