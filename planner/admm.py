@@ -10,8 +10,8 @@ sends; a runner (planner/runner.py) moves them. One replan round is
         coordinate(trajectories) -> [Copy]   (seed eq. 10 and the mediation eq. 11)
         exchange(copies) -> stop?        (final communication; consistent stopping rule)
     final -> Final                      (the candidate plan)
-    check(finals) -> unsafe?            (continuous-time separation certificate)
-    flood verdicts over the component (`diameter` hops), then finish(unsafe) -> Plan
+    check(finals) -> margins            (continuous-time certificate of each candidate)
+    flood the margins over the component (`diameter` hops), then finish(margins) -> Plan
 
 The linearisation points are fixed for the round (the previous plan shifted in time, or the
 collision-ignoring initial trajectory on the first round), so each round's ADMM solves one
@@ -26,7 +26,6 @@ import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -374,9 +373,9 @@ class Agent:
         return stop
 
     def final(self) -> Final:
-        """The candidate plans: the full plan, and the same until the next replan followed by
-        braking to a stop (certified separately, so a round that did not converge can still
-        make safe progress).
+        """The candidate plans: the full plan; the same until the next replan followed by
+        braking to a stop (so a round that did not converge can still make safe progress); the
+        previous plan's tail; braking now. Each is certified separately.
 
         The full plan's inputs are the prediction's u (default) or the seed's second
         difference of w, clipped to the box; both are rolled out on the exact model from the
@@ -393,39 +392,44 @@ class Agent:
         u_hold = u.copy()
         u_hold[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
         p_hold, v_hold = self.exact.simulate(self.p0, self.v0, u_hold)
-        tail = self._tail()
+        tail = self._tail_plan = self._tail()
+        brake = brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
         self.candidates = (
             (p, v, u), (p_hold, v_hold, u_hold),
             (tail.positions, tail.velocities, tail.accelerations),
+            (brake.positions, brake.velocities, brake.accelerations),
         )
         return Final(self.index, self.round_id, *self.candidates)
 
     def _tail(self) -> Plan:
-        """The fallback candidate: the previous plan's tail (padded by braking), or braking
-        now when there is none left."""
+        """The first fallback candidate: the previous plan's tail (padded by braking), or
+        braking now when there is none left."""
         cfg = self.config
         if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
             return self.previous.shifted(self.t0, cfg.max_acc)
         return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
 
-    def check(self, finals: Mapping[int, Final]) -> tuple[bool, ...]:
-        """One flag per candidate (full, hold, tail): True where it is NOT certified against
-        every neighbour's same candidate and every obstacle."""
-        return tuple(self._uncertified(k, finals) for k in range(len(self.candidates)))
+    def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
+        """One margin [m] per candidate (full, hold, tail, brake): the smallest excess of the
+        continuous-time distance over the required one, against every neighbour's same
+        candidate and every obstacle. A candidate is certified when its margin is >= 0
+        (-inf: it cannot be judged, e.g. a neighbour's plan is missing)."""
+        return tuple(self._margin(k, finals) for k in range(len(self.candidates)))
 
-    def _uncertified(self, option: int, finals: Mapping[int, Final]) -> bool:
+    def _margin(self, option: int, finals: Mapping[int, Final]) -> float:
         p, v, u = self.candidates[option]
         dt = self.config.dt
         if self.missing:
-            return True
+            return -math.inf
         if not (np.isfinite(p).all() and np.isfinite(u).all()):
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
-            return True
+            return -math.inf
         missing = [j for j in self.neighbours if j not in finals]
         if missing:
             logger.warning("agent %d: no final plan from %s in round %d",
                            self.index, missing, self.round_id)
-            return True
+            return -math.inf
+        margin = math.inf
         if self.neighbours:
             others = [finals[j].option(option) for j in self.neighbours]
             gap = plan_clearance(
@@ -436,42 +440,41 @@ class Agent:
                 dt,
             )  # (neighbours, N)
             floor = np.stack([self.floors[j] for j in self.neighbours])
-            if (gap < floor - CERTIFICATE_TOLERANCE).any():
-                logger.debug("agent %d: option %d not certified in round %d (%.4f m)",
-                             self.index, option, self.round_id, float(gap.min()))
-                return True
+            margin = min(margin, float((gap - floor).min()))
         for k in range(len(self.obstacles)):
             o = self.o[k]
             ov = np.vstack([np.diff(o, axis=0) / dt, np.zeros((1, 3))])
             gap = plan_clearance(p, v, u, o, ov, np.zeros_like(u), dt)
-            if (gap < self.floor_o[k] - CERTIFICATE_TOLERANCE).any():
-                return True
-        return False
+            margin = min(margin, float((gap - self.floor_o[k]).min()))
+        return margin
 
-    def finish(self, unsafe: Sequence[bool]) -> Plan:
-        """The plan to fly: the first certified candidate of (full, hold, tail); when none is,
-        braking now (uncertified, logged). All but the full plan are reported as fallbacks.
+    def finish(self, margins: Sequence[float]) -> Plan:
+        """The plan to fly: the first certified candidate of (full, hold, tail, brake); when
+        none is, the one with the largest margin (logged). All but the full plan are reported
+        as fallbacks.
 
-        Every agent of a component has the same verdicts (they were flooded), so the whole
-        component flies candidates of the same kind, which were certified against each other.
+        Every agent of a component has the same margins (the component's smallest, flooded),
+        so the whole component flies candidates of the same kind, judged against each other.
         """
         cfg = self.config
-        common: dict[str, Any] = dict(
+        certified = [k for k, margin in enumerate(margins) if margin >= -CERTIFICATE_TOLERANCE]
+        if certified:
+            choice = certified[0]
+        else:
+            # Ties (e.g. nothing could be judged: all -inf) go to the more cautious candidate.
+            choice = max(range(len(margins)), key=lambda k: (margins[k], k))
+            logger.warning(
+                "agent %d: no certified plan in round %d; flying candidate %d (margin %.3f m)",
+                self.index, self.round_id, choice, margins[choice],
+            )
+        p, v, u = self.candidates[choice]
+        t0 = self._tail_plan.t0 if choice == 2 else self.t0
+        plan = Plan(
+            self.index, self.round_id, t0, cfg.dt, p, v, u,
+            fallback=choice != 0,
             iterations=self.iteration,
             primal_residual=self.primal,
             dual_residual=self.dual,
         )
-        choice = next((k for k, bad in enumerate(unsafe) if not bad), None)
-        if choice is None:
-            logger.warning("agent %d: no certified plan in round %d; braking", self.index,
-                           self.round_id)
-            b = brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
-            p, v, u = b.positions, b.velocities, b.accelerations
-            t0 = self.t0
-        else:
-            p, v, u = self.candidates[choice]
-            t0 = self.t0 if choice < 2 else self._tail().t0
-        plan = Plan(self.index, self.round_id, t0, cfg.dt, p, v, u,
-                    fallback=choice != 0, **common)
         self.previous = plan
         return plan

@@ -65,28 +65,30 @@ class Copy:
 class Final:
     """The sender's candidate plans, each as (positions (N + 1, 3) [m], velocities
     (N + 1, 3) [m/s], accelerations (N, 3) [m/s^2]): the full plan, the "hold" plan (the same
-    until the next replan, then braking) and the "tail" (the previous plan's rest)."""
+    until the next replan, then braking), the "tail" (the previous plan's rest) and braking
+    now."""
 
     sender: int
     round_id: int
     full: tuple[Array, Array, Array]
     hold: tuple[Array, Array, Array]
     tail: tuple[Array, Array, Array]
+    brake: tuple[Array, Array, Array]
 
     def option(self, option: int) -> tuple[Array, Array, Array]:
-        """Candidate 0 (full), 1 (hold) or 2 (tail)."""
-        return (self.full, self.hold, self.tail)[option]
+        """Candidate 0 (full), 1 (hold), 2 (tail) or 3 (brake)."""
+        return (self.full, self.hold, self.tail, self.brake)[option]
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """One hop of flooding the component's safety verdicts, one per candidate (full, hold,
-    tail): unsafe if any pair of the component failed that candidate."""
+    """One hop of flooding the component's certificate margins [m], one per candidate (full,
+    hold, tail, brake): the smallest the sender knows of in its component."""
 
     sender: int
     round_id: int
     hop: int
-    unsafe: tuple[bool, ...]
+    margins: tuple[float, ...]
 
 
 Message = Hello | Trajectory | Copy | Final | Verdict

@@ -22,10 +22,10 @@ def _typed(box: Mapping[int, object], kind: type) -> dict:
     return {k: v for k, v in box.items() if isinstance(v, kind)}
 
 
-def _merge(unsafe: tuple[bool, ...], verdicts: Iterable[Verdict]) -> tuple[bool, ...]:
-    out = list(unsafe)
+def _merge(margins: tuple[float, ...], verdicts: Iterable[Verdict]) -> tuple[float, ...]:
+    out = list(margins)
     for v in verdicts:
-        out = [a or b for a, b in zip(out, v.unsafe)]
+        out = [min(a, b) for a, b in zip(out, v.margins)]
     return tuple(out)
 
 
@@ -61,21 +61,21 @@ def run_lockstep(
             del running[i]
     for agent in agents.values():
         transport.send(agent.final(), agent.neighbours)
-    unsafe: dict[int, tuple[bool, ...]] = {}
+    margins: dict[int, tuple[float, ...]] = {}
     for i, agent in agents.items():
         box = transport.receive(i, ("final", rid, 0), agent.neighbours, 0.0)
-        unsafe[i] = agent.check(_typed(box, Final))
+        margins[i] = agent.check(_typed(box, Final))
     hops = max((a.diameter for a in agents.values()), default=0)
     for hop in range(1, hops + 1):
         for i, agent in agents.items():
             if hop <= agent.diameter:
-                transport.send(Verdict(i, rid, hop, unsafe[i]), agent.neighbours)
+                transport.send(Verdict(i, rid, hop, margins[i]), agent.neighbours)
         for i, agent in agents.items():
             if hop <= agent.diameter:
                 box = _typed(transport.receive(i, ("verdict", rid, hop), agent.neighbours, 0.0),
                              Verdict)
-                unsafe[i] = _merge(unsafe[i], box.values())  # type: ignore[arg-type]
-    return {i: agent.finish(unsafe[i]) for i, agent in agents.items()}
+                margins[i] = _merge(margins[i], box.values())  # type: ignore[arg-type]
+    return {i: agent.finish(margins[i]) for i, agent in agents.items()}
 
 
 def run_agent(
@@ -105,9 +105,9 @@ def run_agent(
             break
     transport.send(agent.final(), agent.neighbours)
     box = transport.receive(i, ("final", rid, 0), agent.neighbours, timeout)
-    unsafe = agent.check(_typed(box, Final))
+    margins = agent.check(_typed(box, Final))
     for hop in range(1, agent.diameter + 1):
-        transport.send(Verdict(i, rid, hop, unsafe), agent.neighbours)
+        transport.send(Verdict(i, rid, hop, margins), agent.neighbours)
         box = transport.receive(i, ("verdict", rid, hop), agent.neighbours, timeout)
-        unsafe = _merge(unsafe, _typed(box, Verdict).values())
-    return agent.finish(unsafe)
+        margins = _merge(margins, _typed(box, Verdict).values())
+    return agent.finish(margins)
