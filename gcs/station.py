@@ -7,8 +7,8 @@ loop (a worker process by default, see gcs.planner_process) with a deadline
 (`deadline_fraction * replan_period`). The new plans take over at the deadline, t0 = t_read +
 deadline, from the read states propagated along the current plans to t0 (latency compensation:
 the reference does not jump when a plan that took 0.8 s to compute takes over). A replan that
-misses its deadline leaves every vehicle on its previous plan; the miss is counted and logged
-and the late result is not flown.
+misses its deadline leaves every vehicle on its previous plan; the miss is counted and logged,
+the late result is not flown and the planner forgets it (`_late_plan`).
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -49,6 +49,8 @@ logger = logging.getLogger(__name__)
 
 STREAM_BEFORE_OFFBOARD = 0.3
 """[s] Setpoints are streamed this long before asking for offboard (PX4 needs > 2 Hz first)."""
+WARMUP_ROUNDS = 4
+"""Plans computed from the hovering states before the flight starts, until one has no fallback."""
 SLOW_SPEED = 0.2
 """[m/s] A drone within tolerance and slower than this has reached its waypoint."""
 
@@ -287,18 +289,29 @@ class GroundStation:
         ]
         self._tasks.extend(self._setpoint_tasks)
         # The first plan, from the hovering states, before the clock starts: t = 0 is when
-        # every vehicle is in offboard with a plan to fly (a cold first replan is the slowest).
+        # every vehicle is in offboard with a plan to fly. A cold planner is at its slowest and
+        # may only return fallbacks (hold) on its first round; as the vehicles are at rest it
+        # is re-run from the same states (warm) up to WARMUP_ROUNDS times, so the first replan
+        # in flight is a warm one and makes its deadline.
         self.mission.start(0.0)
-        first = self.build_request(0.0)
-        started = time.perf_counter()
-        self._planning = asyncio.create_task(asyncio.to_thread(self.planner.plan, first))
-        await asyncio.gather(asyncio.sleep(STREAM_BEFORE_OFFBOARD), asyncio.shield(self._planning))
-        pending = self._planning.result()
-        elapsed = time.perf_counter() - started
+        await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
+        for warmup in range(WARMUP_ROUNDS):
+            first = self.build_request(0.0)
+            started = time.perf_counter()
+            self._planning = asyncio.create_task(asyncio.to_thread(self.planner.plan, first))
+            pending = await asyncio.shield(self._planning)
+            elapsed = time.perf_counter() - started
+            self.log.replans += 1
+            if not pending.fallbacks:
+                break
+            logger.info(
+                "warm-up plan %d: fallbacks for %d drones, planning again",
+                warmup,
+                len(pending.fallbacks),
+            )
         await asyncio.gather(*(link.start_offboard() for link in self.links))
         self.t_start = self.clock()
         self._install(pending, first, elapsed)
-        self.log.replans += 1
         self._set_state("flying")
         self._tasks.append(asyncio.create_task(self._replan_loop(first=1), name="replan"))
 
@@ -519,18 +532,22 @@ class GroundStation:
             self._install(result, request, elapsed)
 
     def _late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
-        """Log a plan that missed its deadline (it is not flown).
+        """A plan that missed its deadline is never flown: log it, and make the planner forget
+        it, so that it neither warm starts nor falls back from a plan the vehicles are not on.
 
-        The planner keeps it as its warm start: it began at its t0 from the state propagated
-        along the plan the vehicles are still on, so it stays close to that plan. Resetting the
-        planner instead makes the next replan a cold one, slower still: measured with 24
-        drones, one miss then cascaded into a miss at every later replan.
+        Measured with 24 drones on a loaded machine: keeping late plans as the warm start let
+        the planner's fallbacks and certificates refer to unflown plans, and the flown
+        separation fell to 0.28 m; with the reset, misses cost progress (the next replan is
+        cold, slower) but never separation.
         """
         if task.cancelled() or task.exception() is not None:
             return
         late = task.result()
         self.log.late_plan_times.append(late.wall_time)
-        logger.info("late plan %d (%.0f ms) not flown", late.round_id, late.wall_time * 1e3)
+        logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
+        reset = getattr(self.planner, "reset", None)
+        if reset is not None:
+            reset()
 
     def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         """Stage the new plans: each setpoint task switches to its plan at the plan's t0."""
