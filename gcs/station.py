@@ -535,10 +535,12 @@ class GroundStation:
         """A plan that missed its deadline is never flown: log it, and make the planner forget
         it, so that it neither warm starts nor falls back from a plan the vehicles are not on.
 
-        Measured with 24 drones on a loaded machine: keeping late plans as the warm start let
-        the planner's fallbacks and certificates refer to unflown plans, and the flown
-        separation fell to 0.28 m; with the reset, misses cost progress (the next replan is
-        cold, slower) but never separation.
+        Neither choice is right: `FleetPlanner` keeps the last plan it returned as its warm
+        start and fallback and has no way to be told which plan was flown. Kept, the late plan
+        becomes the fallback of plans the vehicles are not on; forgotten, the next replan is
+        cold and has no fallback. With 24 drones on a machine loaded by other work (misses at
+        every third replan) both measured a flown separation of 0.28-0.29 m. See the report:
+        the planner needs to be told the flown plans.
         """
         if task.cancelled() or task.exception() is not None:
             return
