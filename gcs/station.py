@@ -481,6 +481,12 @@ class GroundStation:
             adjacency=adj,
             active=self._active.copy(),
             obstacles=tuple(self._obstacles_at(t0)),
+            # What each vehicle flies when the new plans take over: the planner's warm start
+            # and fallback, whatever happened to late replans.
+            flown=tuple(
+                pending if pending is not None else plan
+                for pending, plan in zip(self.pending, self.plans)
+            ),
         )
         self._round += 1
         return request
@@ -532,24 +538,14 @@ class GroundStation:
             self._install(result, request, elapsed)
 
     def _late_plan(self, task: asyncio.Task[FleetPlan]) -> None:
-        """A plan that missed its deadline is never flown: log it, and make the planner forget
-        it, so that it neither warm starts nor falls back from a plan the vehicles are not on.
-
-        Neither choice is right: `FleetPlanner` keeps the last plan it returned as its warm
-        start and fallback and has no way to be told which plan was flown. Kept, the late plan
-        becomes the fallback of plans the vehicles are not on; forgotten, the next replan is
-        cold and has no fallback. With 24 drones on a machine loaded by other work (misses at
-        every third replan) both measured a flown separation of 0.28-0.29 m. See the report:
-        the planner needs to be told the flown plans.
-        """
+        """A plan that missed its deadline is never flown: it is logged and dropped. The next
+        request names the plans really flown (`ReplanRequest.flown`), so the planner warm starts
+        and falls back from those."""
         if task.cancelled() or task.exception() is not None:
             return
         late = task.result()
         self.log.late_plan_times.append(late.wall_time)
         logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
-        reset = getattr(self.planner, "reset", None)
-        if reset is not None:
-            reset()
 
     def _install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         """Stage the new plans: each setpoint task switches to its plan at the plan's t0."""

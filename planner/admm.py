@@ -56,6 +56,10 @@ COUPLING_DISTANCE = 1.0
 apart than the planning separation plus this [m] are not coupled in the round's ADMM (their
 plans are still certified)."""
 
+UNSHIFTED_AFTER = 2
+"""Candidate index (0 full, 1 hold, 2 tail, 3 brake) from which the next round reuses the
+round's duals unshifted."""
+
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
 
@@ -137,6 +141,8 @@ class Agent:
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
         self.stopped_early = False
+        if request.flown is not None:
+            self.previous = request.flown[i]
         warm = None
         if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
             warm = self.previous.shifted(self.t0, self.config.max_acc)
@@ -250,11 +256,19 @@ class Agent:
         saved = self._saved
         if saved is None or saved["round_id"] >= self.round_id:
             return
+        if self.previous is None or self.previous.round_id != saved["round_id"]:
+            return  # the duals belong to a plan that is not the one being flown
         shift = int(round((self.t0 - saved["t0"]) / self.config.dt))
         if not 0 < shift < self.config.horizon:
             return
+        if saved.get("choice", 0) >= UNSHIFTED_AFTER:
+            # The fleet did not fly that round's plans: the new round's problem is the old one
+            # again, not its continuation, so the duals are reused as they were.
+            shift = 0
 
         def shifted(x: Array) -> Array:
+            if shift == 0:
+                return x.copy()
             return np.concatenate([x[shift:], np.repeat(x[-1:], shift, axis=0)], axis=0)
 
         self.lam = shifted(saved["lam"])
@@ -468,6 +482,8 @@ class Agent:
                 self.index, self.round_id, choice, margins[choice],
             )
         p, v, u = self.candidates[choice]
+        if self._saved is not None and self._saved["round_id"] == self.round_id:
+            self._saved["choice"] = choice
         t0 = self._tail_plan.t0 if choice == 2 else self.t0
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,

@@ -46,6 +46,10 @@ class ReplanRequest:
         adjacency: Communication graph, shape (M, M), symmetric, False on the diagonal.
         active: Which drones plan this round, shape (M,); inactive ones are ignored entirely.
         obstacles: Non-cooperating bodies every active drone must avoid.
+        flown: The plan each drone is flying now, if the caller knows it (None per drone for
+            none). It is the round's warm start and fallback; without it the planner assumes
+            its own last plans are being flown (true on the ideal plant, not when a late
+            replan was dropped).
     """
 
     round_id: int
@@ -56,6 +60,7 @@ class ReplanRequest:
     adjacency: npt.NDArray[np.bool_]
     active: npt.NDArray[np.bool_] | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    flown: tuple[Plan | None, ...] | None = None
 
     @property
     def size(self) -> int:
