@@ -99,6 +99,8 @@ class StationConfig:
             rather than one per vehicle.
         planner_process: Run the planner in a worker process (its own GIL and core, see
             gcs.planner_process) rather than a thread of the station's process.
+        tracking_margin: Distance [m] the planner keeps (and certifies) on top of
+            min_separation, for the vehicles' tracking error.
     """
 
     setpoint_rate: float = 50.0
@@ -117,6 +119,7 @@ class StationConfig:
     zenoh_listen: str = ""
     shared_mavsdk: bool = True
     planner_process: bool = True
+    tracking_margin: float = 0.05
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

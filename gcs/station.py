@@ -27,7 +27,7 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -149,14 +149,20 @@ class GroundStation:
         self.config = station or StationConfig()
         self.clock = clock
         if planner is None:
+            # Real vehicles deviate from their plans: the planner keeps (and certifies) the
+            # tracking margin on top of min_separation, so the flown motion keeps the latter.
+            planned = replace(
+                scenario.planner,
+                min_separation=scenario.planner.min_separation + self.config.tracking_margin,
+            )
             if self.config.planner_process:
                 from gcs.planner_process import ProcessPlanner
 
-                planner = ProcessPlanner(scenario.planner)
+                planner = ProcessPlanner(planned)
             else:
                 from planner.fleet import FleetPlanner
 
-                planner = FleetPlanner(scenario.planner)
+                planner = FleetPlanner(planned)
         self.planner = planner
         self.gains = FeedbackGains(
             kp=self.config.kp,
