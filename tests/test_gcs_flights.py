@@ -129,13 +129,11 @@ async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
 async def test_sphere24_swap(tmp_path: Path) -> None:
     from gcs.fleet_config import StationConfig
 
-    # A warm 24-drone replan takes 0.1-0.9 s here (planner.fleet in its worker process); at the
-    # default deadline (0.8 of the 1 s replan period) the slowest ones miss it, and a planner
-    # reset after a miss makes the next (cold) one miss too. 0.95 of the period keeps up.
+    # Default station settings: a 24-drone round takes 0.1-0.8 s here (the planner in its
+    # worker process); a miss keeps the vehicles on the plans they fly, which the next request
+    # names, so a late round costs progress, never separation.
     scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
-    summary = await fly_scenario(
-        scenario, tmp_path, station_config=StationConfig(deadline_fraction=0.95)
-    )
+    summary = await fly_scenario(scenario, tmp_path, station_config=StationConfig())
     print(
         json.dumps(
             {
