@@ -502,22 +502,9 @@ def _cpu_count() -> int:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("scenario", type=Path, help="scenario TOML file (see config/scenarios/)")
-    parser.add_argument(
-        "--out",
-        type=Path,
-        default=None,
-        metavar="DIR",
-        help="output directory (default: runs/<name>-<YYYYmmdd-HHMMSS>/)",
-    )
-    parser.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="override a scenario value (repeatable), e.g. --set graph.kind=none",
-    )
+    from gcs.plan_cli import configure as scenario_arguments
+
+    scenario_arguments(parser)  # SCENARIO, --out, --set: the same as `swarm-gcs plan`
     parser.add_argument(
         "--no-live", action="store_true", help="no live terminal view (for logs and CI)"
     )
