@@ -44,7 +44,6 @@ errors reported against the fleet file's keys (drones[i] -> vehicles[i]).
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -55,7 +54,7 @@ import numpy.typing as npt
 
 from gcs.exceptions import FleetConfigError
 from planner.exceptions import ScenarioError
-from planner.scenario import Scenario, parse_scenario
+from planner.scenario import Scenario, parse_scenario, read_toml
 
 Array = npt.NDArray[np.float64]
 
@@ -169,17 +168,11 @@ def load_fleet_config(path: str | Path) -> FleetConfig:
     Raises:
         FleetConfigError: naming the file, the key and what was expected.
     """
-    source = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
-        raise FleetConfigError(source, "<file>", "a readable UTF-8 TOML file", reason) from e
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise FleetConfigError(source, "<toml>", "valid TOML", str(e)) from e
-    return parse_fleet_config(data, source)
+        data = read_toml(path)
+    except ScenarioError as e:
+        raise FleetConfigError(e.path, e.key, e.expected, e.got) from e
+    return parse_fleet_config(data, str(path))
 
 
 def parse_fleet_config(data: Mapping[str, Any], source: str = "<memory>") -> FleetConfig:

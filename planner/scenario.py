@@ -149,6 +149,11 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     Raises:
         ScenarioError: The file is missing, not TOML, or not a valid scenario.
     """
+    return parse_scenario(read_toml(path), source=str(path), overrides=overrides)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The TOML document in `path`; ScenarioError (key "<file>" or "<toml>") if unreadable."""
     source = str(path)
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -156,10 +161,9 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
         reason = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
         raise ScenarioError(source, "<file>", "a readable UTF-8 TOML file", reason) from e
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(source, "<toml>", "valid TOML", str(e)) from e
-    return parse_scenario(data, source=source, overrides=overrides)
 
 
 def parse_scenario(
