@@ -251,6 +251,7 @@ class SimVehicle:
         for msg_id, period in self._default_streams.items():
             self._set_stream(msg_id, period)
         self.rejected_messages = 0
+        self.dropped_messages = 0
 
     # state -------------------------------------------------------------------------------
     @property
@@ -446,7 +447,11 @@ class SimVehicle:
                 if due < now - period:  # fell behind (stalled loop): do not burst
                     due = now + period
                 self._next_due[msg_id] = due
-                self.link.send(self._builders[msg_id]())
+                try:
+                    self.link.send(self._builders[msg_id]())
+                except Exception:  # one unencodable message must not stop the fleet's loop
+                    self.dropped_messages += 1
+                    logger.exception("sysid %s: telemetry message %d not sent", self.sysid, msg_id)
 
     @property
     def time_boot_ms(self) -> int:
@@ -543,7 +548,8 @@ class SimVehicle:
 
     def _gps_raw_int(self) -> Any:
         lat, lon, alt = self._lat_lon_alt(*self.position)
-        speed = int(round(math.hypot(self.physics.vx, self.physics.vy) * 100.0))
+        # uint16 [cm/s], 65535 meaning unknown: a runaway vehicle must not break the encoder
+        speed = min(int(round(math.hypot(self.physics.vx, self.physics.vy) * 100.0)), 65534)
         return self.link.encoder.gps_raw_int_encode(
             int(self.time * 1e6), M.GPS_FIX_TYPE_3D_FIX, lat, lon, alt, 80, 120, speed, 65535, 14
         )

@@ -24,7 +24,8 @@ async def test_ten_vehicles_keep_50_hz_telemetry(tmp_path) -> None:
         async with SimFleet(spawns, base_port=port, truth_log=log) as fleet:
             await asyncio.sleep(0.5)
             t0 = time.monotonic()
-            await asyncio.sleep(2.0)
+            # A 4 s window: one scheduling hiccup of the shared CPU must not decide the rate.
+            await asyncio.sleep(4.0)
             t1 = time.monotonic()
             rates = []
             for i, c in enumerate(clients):

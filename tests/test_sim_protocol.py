@@ -284,3 +284,24 @@ async def test_timesync_mission_list_and_param_read_by_index(fleet_and_client) -
     c0.send(c0.mav.param_request_read_encode(1, 1, b"", 0))
     value = await c0.wait_message("PARAM_VALUE", 1.0, since=t)
     assert value.param_index == 0 and value.param_id == "MPC_THR_HOVER"
+
+
+async def test_a_runaway_vehicle_never_stops_the_fleet() -> None:
+    """Telemetry that cannot be encoded (a vehicle 1e12 m away at 1 km/s: int32 and uint16
+    overflow) is logged and dropped; the other vehicles keep flying and talking."""
+    port = free_base_port(2)
+    client = await RawClient.open(("127.0.0.1", port + 1))
+    try:
+        async with SimFleet([Spawn((0.0, 0.0, -1.0)), Spawn((0.0, 1.0, -1.0))],
+                            base_port=port) as fleet:
+            runaway = fleet.vehicles[0].physics
+            runaway.x, runaway.vx = 1e12, 1000.0
+            t_before = fleet.sim_time
+            await asyncio.sleep(1.2)
+            assert fleet.state == "running"
+            assert fleet.sim_time - t_before > 1.0
+            assert fleet.vehicles[0].dropped_messages > 0
+            recent = [m for t, m in client.messages if t > time.monotonic() - 0.5]
+            assert any(m.get_type() == "LOCAL_POSITION_NED" for m in recent)
+    finally:
+        client.close()
