@@ -149,6 +149,12 @@ async def serve(
             len(station.log.failsafes),
         )
     finally:
+        if station.state not in ("finishing", "done"):
+            # A start or flight failure: whatever was flown holds before the links close.
+            try:
+                await station.finish()
+            except Exception:
+                logger.exception("holding the fleet after a failure failed")
         if listener is not None:
             listener.stop()
         await station.stop()

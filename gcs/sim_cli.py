@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import math
 import random
@@ -216,11 +217,16 @@ async def fly_scenario(
     )
     recorder = TlogRecorder({i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST)
     received = _count_setpoints(fleet)
-    station = GroundStation(scenario, vehicles, config)
     event_log = _EventLog()
-    await recorder.start()
-    await fleet.start()
-    try:
+    # Whatever fails, everything started so far is stopped (the station first: no setpoints
+    # into a stopped simulator), and the planner's worker process with it.
+    async with contextlib.AsyncExitStack() as started:
+        await recorder.start()
+        started.push_async_callback(recorder.stop)
+        await fleet.start()
+        started.push_async_callback(fleet.stop)
+        station = GroundStation(scenario, vehicles, config)
+        started.push_async_callback(station.stop)
         logger.info("sim: %d vehicles on %s:%d.., planner and GCS starting", m, HOST, base)
         await station.start()
         sim_offset = fleet.sim_time - station.time()  # sim time = station time + sim_offset
@@ -237,10 +243,6 @@ async def fly_scenario(
         cpu = (time.process_time() - cpu0) / max(time.perf_counter() - wall0, 1e-9)
         await station.finish()
         await asyncio.sleep(SETTLE_AFTER)
-    finally:
-        await station.stop()
-        await fleet.stop()
-        await recorder.stop()
     summary = _results(
         scenario, station, fleet, received, sim_offset, event_log, out, cpu, recorder, offset
     )
@@ -522,9 +524,11 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or default_run_dir(scenario.name)
     live = not getattr(args, "no_live", False) and sys.stdout.isatty()
+    from sim.exceptions import SimError
+
     try:
         summary = asyncio.run(fly_scenario(scenario, out, live=live))
-    except (GcsError, PlannerError) as e:
+    except (GcsError, PlannerError, SimError) as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR
     _print_summary(summary, out)

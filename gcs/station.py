@@ -291,7 +291,8 @@ class GroundStation:
         self._set_state("streaming")
         self.t_start = self.clock() + 1e6  # setpoints hold position until the real start
         self._setpoint_tasks = [
-            asyncio.create_task(self._stream(i), name=f"setpoints{i}") for i in range(self.size)
+            asyncio.create_task(self._stream_safely(i), name=f"setpoints{i}")
+            for i in range(self.size)
         ]
         self._tasks.extend(self._setpoint_tasks)
         # The first plan, from the hovering states, before the clock starts: t = 0 is when
@@ -315,11 +316,26 @@ class GroundStation:
                 warmup,
                 len(pending.fallbacks),
             )
-        await asyncio.gather(*(link.start_offboard() for link in self.links))
+        switched = await asyncio.gather(
+            *(link.start_offboard() for link in self.links), return_exceptions=True
+        )
+        for i, outcome in enumerate(switched):
+            if isinstance(outcome, BaseException):
+                # Not fought: it stays in its own mode, and the others fly around it.
+                logger.error("vehicle %d did not enter offboard (%s): planned around", i, outcome)
+                p, v = self.state_of(i)
+                self._active[i] = False
+                self.links[i].release("no offboard")
+                if np.all(np.isfinite(p)):
+                    self._dropped[i] = (p.copy(), v.copy(), self.time())
+        if not self._active.any():
+            raise GcsError("no vehicle entered offboard: nothing to fly")
         self.t_start = self.clock()
         self._install(pending, first, elapsed)
         self._set_state("flying")
-        self._tasks.append(asyncio.create_task(self._replan_loop(first=1), name="replan"))
+        replan = asyncio.create_task(self._replan_loop(first=1), name="replan")
+        replan.add_done_callback(self._replan_ended)
+        self._tasks.append(replan)
 
     async def fly(self, duration: float | None) -> None:
         """Fly for `duration` [s] of station time (None: until cancelled)."""
@@ -422,6 +438,28 @@ class GroundStation:
                 delay = 0.0
             await asyncio.sleep(max(delay, 0.0))
         logger.info("vehicle %d: setpoint stream ended (%s)", i, link.state.value)
+
+    async def _stream_safely(self, i: int) -> None:
+        """The setpoint stream of vehicle i; should it fail, the vehicle is put in hold, not
+        left on the last setpoint (which MAVSDK would keep re-sending)."""
+        try:
+            await self._stream(i)
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            logger.exception("vehicle %d: setpoint stream failed: holding it", i)
+            self._active[i] = False
+            try:
+                await self.links[i].hold()
+            except Exception:
+                logger.exception("vehicle %d: hold after a failed stream failed too", i)
+
+    def _replan_ended(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            logger.error(
+                "replan loop failed: the vehicles fly their last plans to rest",
+                exc_info=task.exception(),
+            )
 
     # --- planning ----------------------------------------------------------------------------
 
