@@ -214,6 +214,7 @@ async def fly_scenario(
         base_port=base,
         gcs_port=gcs_port,
         truth_log=out / "truth.csv",
+        truth_memory=None,  # the summary is computed from every row of the flight
     )
     recorder = TlogRecorder({i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST)
     received = _count_setpoints(fleet)

@@ -89,6 +89,8 @@ class SimFleet:
         gcs_port: If set, every vehicle also sends to ``host:gcs_port`` (e.g. 14550 for
             QGroundControl).
         truth_log: CSV file written with :data:`TRUTH_COLUMNS` at ``truth_rate_hz``.
+        truth_memory: Truth rows kept in ``truth_rows`` (None: all); beyond it the oldest go,
+            with a warning.
         truth_rate_hz: Rate of truth rows in [Hz].
         bind_host: Address the vehicles' sockets bind to (ephemeral ports); default ``host``
             when it is a loopback address, else all interfaces (``0.0.0.0``).
@@ -105,6 +107,7 @@ class SimFleet:
         truth_log: str | Path | None = None,
         truth_rate_hz: float = 50.0,
         bind_host: str | None = None,
+        truth_memory: int | None = TRUTH_MEMORY,
     ) -> None:
         if isinstance(params, VehicleParams):
             per_vehicle = [params] * len(spawns)
@@ -141,7 +144,10 @@ class SimFleet:
         self.sim_time = 0.0
         self.truth_period = 1.0 / truth_rate_hz
         self._next_truth = 0.0
-        self.truth_rows: deque[TruthRow] = deque(maxlen=TRUTH_MEMORY)
+        # None keeps every row; a bound drops the oldest, with a warning (the truth log file,
+        # if any, keeps them all).
+        self.truth_rows: deque[TruthRow] = deque(maxlen=truth_memory)
+        self._warned_memory = False
         self._truth_path = Path(truth_log) if truth_log is not None else None
         self._truth_file: IO[str] | None = None
         self._truth_writer: Any = None
@@ -294,6 +300,13 @@ class SimFleet:
                 v.mode.name,
                 int(v.armed),
             )
+            if len(self.truth_rows) == self.truth_rows.maxlen and not self._warned_memory:
+                self._warned_memory = True
+                logger.warning(
+                    "fleet: more than %d truth rows; the oldest are dropped from memory%s",
+                    self.truth_rows.maxlen,
+                    " (the truth log keeps them)" if self._truth_path else "",
+                )
             self.truth_rows.append(row)
             if writer is not None:
                 writer.writerow(row)

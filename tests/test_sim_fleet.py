@@ -123,3 +123,14 @@ async def test_unwritable_truth_log_is_a_sim_error(tmp_path) -> None:
     with pytest.raises(SimError, match="cannot write the truth log"):
         await fleet.start()
     assert fleet.vehicles[0].link.transport is None
+
+
+async def test_truth_rows_beyond_the_memory_bound_are_dropped_with_a_warning(caplog) -> None:
+    fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], truth_memory=10, base_port=free_base_port())
+    with caplog.at_level("WARNING", logger="sim.fleet"):
+        fleet.advance_to(1.0)  # offline: 50 rows wanted, 10 kept
+    assert len(fleet.truth_rows) == 10
+    assert "oldest are dropped" in caplog.text
+    unbounded = SimFleet([Spawn((0.0, 0.0, -1.0))], truth_memory=None, base_port=free_base_port())
+    unbounded.advance_to(1.0)
+    assert len(unbounded.truth_rows) >= 50
