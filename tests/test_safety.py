@@ -20,7 +20,10 @@ def test_clearance_bounds_the_true_minimum(dp, dv, da) -> None:
     s = np.linspace(0, dt, 2001)[:, None]
     true_min = np.linalg.norm(dp + dv * s + 0.5 * da * s * s, axis=1).min()
     assert bound <= true_min + 1e-12
-    assert true_min - bound <= np.linalg.norm(da) * (dt / 4) ** 2 / 8 + 1e-3 * dt
+    # Tight: the arc is within one sag of each chord, so the bound loses at most two sags
+    # (plus the resolution of the sampled "true" minimum).
+    sag = np.linalg.norm(da) * (dt / 4) ** 2 / 8
+    assert true_min - bound <= 2 * sag + 1e-4
 
 
 def test_passing_between_samples_is_caught() -> None:
