@@ -82,7 +82,8 @@ class Plan:
         positions: Shape (N + 1, 3) [m]; positions[0] is the state the plan started from.
         velocities: Shape (N + 1, 3) [m/s].
         accelerations: Shape (N, 3) [m/s^2]; accelerations[k] is held over [t0+kT, t0+(k+1)T).
-        fallback: True when this is not a fresh ADMM result but the previous safe plan's tail.
+        fallback: True when this is not the round's full ADMM plan but a fallback candidate
+            (the plan until the next replan then braking, the previous plan's tail, or braking).
         iterations: ADMM iterations used.
         primal_residual: Largest gap between predicted and coordinated positions in [m].
         dual_residual: Largest change of the coordinated positions in the last iteration in [m].
@@ -174,7 +175,7 @@ class FleetPlan:
         iterations: ADMM iterations used (the largest over agents).
         primal_residual: Largest primal residual over agents in [m].
         dual_residual: Largest dual residual over agents in [m].
-        fallbacks: Drones that fly their previous plan's tail.
+        fallbacks: Drones that fly a fallback candidate (see Plan.fallback).
         wall_time: Wall time of the replan in [s].
         min_planned_separation: Smallest distance between two planned trajectories in [m],
             continuous in time (inf with fewer than two drones).
