@@ -44,7 +44,7 @@ errors reported against the fleet file's keys (drones[i] -> vehicles[i]).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
@@ -54,7 +54,7 @@ import numpy.typing as npt
 
 from gcs.exceptions import FleetConfigError
 from planner.exceptions import ScenarioError
-from planner.scenario import Scenario, parse_scenario, read_toml
+from planner.scenario import Scenario, TableParser, parse_scenario, read_toml
 
 Array = npt.NDArray[np.float64]
 
@@ -180,19 +180,11 @@ def parse_fleet_config(data: Mapping[str, Any], source: str = "<memory>") -> Fle
     return _FleetParser(source).fleet(data)
 
 
-class _FleetParser:
-    def __init__(self, source: str) -> None:
-        self.source = source
-
+class _FleetParser(TableParser):
     def error(self, key: str, expected: str, got: object = None) -> FleetConfigError:
         return FleetConfigError(self.source, key, expected, got)
 
-    def check_keys(self, table: Mapping[str, Any], valid: Sequence[str], prefix: str) -> None:
-        for key in table:
-            if key not in valid:
-                raise self.error(prefix + key, "a known key (valid: " + ", ".join(valid) + ")")
-
-    def number(
+    def bounded(
         self,
         value: Any,
         key: str,
@@ -215,17 +207,6 @@ class _FleetParser:
         raise self.error(
             key, "a finite number" + (" " + " and ".join(bounds) if bounds else ""), value
         )
-
-    def vector(self, value: Any, key: str) -> Array:
-        expected = "a list of 3 finite numbers [x, y, z] in [m]"
-        if not isinstance(value, list) or len(value) != 3:
-            raise self.error(key, expected, value)
-        for item in value:
-            if isinstance(item, bool) or not isinstance(item, (int, float)):
-                raise self.error(key, expected, value)
-            if not math.isfinite(item):
-                raise self.error(key, expected, value)
-        return np.array(value, dtype=float)
 
     def station(self, value: Any) -> StationConfig:
         if not isinstance(value, Mapping):
@@ -254,15 +235,15 @@ class _FleetParser:
                     raise self.error(full, "true or false", raw)
                 values[key] = raw
             elif key == "deadline_fraction":
-                values[key] = self.number(raw, full, 0.0, 1.0, low_open=True)
+                values[key] = self.bounded(raw, full, 0.0, 1.0, low_open=True)
             elif key == "max_tilt":
-                values[key] = self.number(raw, full, 0.0, 80.0, low_open=True)
+                values[key] = self.bounded(raw, full, 0.0, 80.0, low_open=True)
             elif key == "setpoint_rate":
-                values[key] = self.number(raw, full, 2.0, 500.0, low_open=True)
+                values[key] = self.bounded(raw, full, 2.0, 500.0, low_open=True)
             elif key in positive:
-                values[key] = self.number(raw, full, 0.0, low_open=True)
+                values[key] = self.bounded(raw, full, 0.0, low_open=True)
             else:
-                values[key] = self.number(raw, full, 0.0)
+                values[key] = self.bounded(raw, full, 0.0)
         return replace(defaults, **values)
 
     def vehicles(
@@ -300,7 +281,7 @@ class _FleetParser:
                 raise self.error(prefix + ".system_id", "a system id unique on its link", sysid)
             seen_ids[sysid] = n
             offset = self.vector(item.get("offset", [0.0, 0.0, 0.0]), prefix + ".offset")
-            hover = self.number(
+            hover = self.bounded(
                 item.get("hover_thrust", 0.5), prefix + ".hover_thrust", 0.0, 1.0, low_open=True
             )
             if hover >= 1.0:
@@ -330,7 +311,7 @@ class _FleetParser:
             )
         duration: float | None = None
         if "duration" in data:
-            duration = self.number(data["duration"], "duration", 0.0)
+            duration = self.bounded(data["duration"], "duration", 0.0)
             duration = duration or None
         station = self.station(data.get("station", {}))
         vehicles, drones = self.vehicles(data.get("vehicles"), station)

@@ -294,33 +294,37 @@ def _list(keys: Sequence[str]) -> str:
     return ", ".join(keys)
 
 
+def known_key_expected(bad: str, valid: Sequence[str], prefix: str) -> str:
+    """What an unknown key should have been: the valid keys, and the closest one."""
+    close = difflib.get_close_matches(bad, valid, n=1, cutoff=0.6)
+    hint = f"did you mean '{prefix}{close[0]}'? " if close else ""
+    return f"a known key ({hint}valid: {_list(valid)})"
+
+
 def _unknown_key(
     source: str, full_key: str, bad: str, valid: Sequence[str], prefix: str
 ) -> ScenarioError:
-    close = difflib.get_close_matches(bad, valid, n=1, cutoff=0.6)
-    hint = f"did you mean '{prefix}{close[0]}'? " if close else ""
-    return ScenarioError(source, full_key, f"a known key ({hint}valid: {_list(valid)})")
+    return ScenarioError(source, full_key, known_key_expected(bad, valid, prefix))
 
 
 # --------------------------------------------------------------------------------------------
 # Validation
 
 
-class _Parser:
-    """Validates one scenario document, naming `source` in every error."""
+class TableParser:
+    """Leaf validators of a TOML document, naming `source` in every error; shared with the
+    ground station's fleet-file parser, which makes its own exception in `error`."""
 
     def __init__(self, source: str) -> None:
         self.source = source
 
-    def error(self, key: str, expected: str, got: object = None) -> ScenarioError:
+    def error(self, key: str, expected: str, got: object = None) -> Exception:
         return ScenarioError(self.source, key, expected, got)
-
-    # --- leaves ------------------------------------------------------------------------------
 
     def check_keys(self, table: Mapping[str, Any], valid: Sequence[str], prefix: str) -> None:
         for key in table:
             if key not in valid:
-                raise _unknown_key(self.source, prefix + key, key, valid, prefix)
+                raise self.error(prefix + key, known_key_expected(key, valid, prefix))
 
     def table(self, value: Any, key: str) -> Mapping[str, Any]:
         if not isinstance(value, Mapping):
@@ -365,7 +369,10 @@ class _Parser:
                 raise self.error(key, expected, value)
         return np.array(value, dtype=float)
 
-    # --- sections ----------------------------------------------------------------------------
+
+
+class _Parser(TableParser):
+    """Validates one scenario document."""
 
     def scenario(self, data: Mapping[str, Any]) -> Scenario:
         self.check_keys(data, TOP_KEYS, "")
