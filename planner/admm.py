@@ -104,7 +104,7 @@ class Agent:
         if n_copies not in self._qps:
             # The matrices are shared between agents; each agent owns its OSQP solver.
             shared = _shared_prediction(self.config, n_copies)
-            self._qps[n_copies] = dataclasses.replace(shared, _solver=None, box_solves=0)
+            self._qps[n_copies] = dataclasses.replace(shared, _solver=None)
         return self._qps[n_copies]
 
     def _residual_table(self) -> tuple[tuple[int, int, float, int], ...]:
@@ -140,7 +140,6 @@ class Agent:
         self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
-        self.stopped_early = False
         if request.flown is not None:
             self.previous = request.flown[i]
         warm = None
@@ -379,7 +378,6 @@ class Agent:
         if not stop and s >= 0:
             tol = self.config.tolerance
             stop = all(self._hist.get(l, {}).get(s, math.inf) < tol for l in self.component)
-            self.stopped_early = stop
         self.iteration += 1
         if stop:
             self._save_duals()

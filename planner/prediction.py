@@ -61,7 +61,6 @@ class PredictionQP:
     max_acc: float
     n_copies: int
     _solver: osqp.OSQP | None = field(default=None, repr=False)
-    box_solves: int = 0
 
     def box_solver(self) -> osqp.OSQP:
         if self._solver is None:
@@ -181,7 +180,6 @@ def solve_prediction(
             seed = None if guess is None else guess[:, axis]
             exact = box_active_set(qp.H, qp.H_inv, g[:, axis], qp.max_acc, u[:, axis], seed)
             u[:, axis] = exact if exact is not None else _box_osqp(qp, g[:, axis], u[:, axis])
-        qp.box_solves += 1
     u = np.clip(u, -qp.max_acc, qp.max_acc)
     p = np.vstack([p0, qp.Px @ x0 + qp.Pu @ u])
     v = np.vstack([v0, qp.Vx @ x0 + qp.Vu @ u])

@@ -2,8 +2,8 @@
 
 `Transport` is the narrow boundary: `send` a message to a set of receivers, `receive` the
 messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
-`LossyTransport` wraps one and drops messages, for tests. The zenoh transport implements the
-same Protocol.
+`LossyTransport` wraps one and drops messages, for tests. A network transport (zenoh, to
+come) implements the same Protocol.
 """
 
 from __future__ import annotations
