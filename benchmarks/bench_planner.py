@@ -24,8 +24,8 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import planner.fleet  # noqa: E402
+from gcs.results import min_pairwise_distance  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
-from planner.safety import pairwise_min_distance  # noqa: E402
 from planner.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,7 +76,7 @@ def bench(path: Path, repeat: int) -> dict:
         "admm_iterations": {"mean": round(float(np.mean(iterations)), 1), "max": max(iterations)},
         "flight_wall_s": round(total / repeat, 3),
         "flight_s": scenario.duration,
-        "min_separation": round(pairwise_min_distance(flight.positions), 4),
+        "min_separation": round(float(min_pairwise_distance(flight.positions).min()), 4),
         "fallbacks": sum(len(fp.fallbacks) for fp in flight.fleet_plans),
         "python": platform.python_version(),
     }

@@ -65,16 +65,3 @@ def plan_clearance(
         p_i[..., :-1, :] - p_j[..., :-1, :], v_i[..., :-1, :] - v_j[..., :-1, :], a_i - a_j, dt
     )
 
-
-def pairwise_min_distance(positions: Array) -> float:
-    """Smallest distance between two drones over samples (K, M, 3) [m]; inf for M < 2."""
-    m = positions.shape[1]
-    if m < 2:
-        return float("inf")
-    iu, ju = np.triu_indices(m, 1)
-    best = float("inf")
-    for start in range(0, positions.shape[0], 2048):
-        chunk = positions[start : start + 2048]
-        d = np.linalg.norm(chunk[:, iu] - chunk[:, ju], axis=-1)
-        best = min(best, float(d.min()))
-    return best

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcs.results import count_violations as violations
+from gcs.results import min_pairwise_distance
 from planner.mpc import fly_ideal
-from planner.safety import pairwise_min_distance
 from planner.scenario import Scenario, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
@@ -18,11 +19,8 @@ def goal_errors(scenario: Scenario, positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(positions[-1] - scenario.goals(), axis=1)
 
 
-def violations(positions: np.ndarray, delta: float) -> int:
-    m = positions.shape[1]
-    iu, ju = np.triu_indices(m, 1)
-    d = np.linalg.norm(positions[:, iu] - positions[:, ju], axis=-1)
-    return int((d < delta).sum())
+def pairwise_min_distance(positions: np.ndarray) -> float:
+    return float(min_pairwise_distance(positions).min())
 
 
 def test_seed_custom_never_closer_than_delta_and_reaches_goals() -> None:

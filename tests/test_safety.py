@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.safety import clearance, pairwise_min_distance, segment_distance
+from planner.safety import clearance, segment_distance
 
 vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
 
@@ -33,10 +33,3 @@ def test_passing_between_samples_is_caught() -> None:
     assert clearance(dp, dv, np.zeros((1, 3)), 0.1)[0] < 1e-9
     assert segment_distance(np.array([-0.5, 0, 0]), np.array([0.5, 0, 0])) == 0.0
 
-
-def test_pairwise_min_distance() -> None:
-    pos = np.zeros((5, 3, 3))
-    pos[:, 1, 0] = 1.0
-    pos[:, 2, 1] = np.linspace(3, 0.3, 5)
-    assert abs(pairwise_min_distance(pos) - 0.3) < 1e-12
-    assert pairwise_min_distance(pos[:, :1]) == float("inf")
