@@ -61,17 +61,3 @@ class VehicleCommandError(GcsError):
         self.command = command
         self.reason = reason
         super().__init__(f"vehicle {vehicle}: {command} failed: {reason}")
-
-
-class VehicleLost(GcsError):
-    """A vehicle sent no telemetry for longer than the lost timeout.
-
-    Attributes:
-        vehicle: Index of the vehicle in the fleet.
-        silence: Time since its last telemetry in [s].
-    """
-
-    def __init__(self, vehicle: int, silence: float) -> None:
-        self.vehicle = vehicle
-        self.silence = silence
-        super().__init__(f"vehicle {vehicle}: no telemetry for {silence:.2f} s, treated as lost")

@@ -6,15 +6,18 @@ Measured on this 2-core machine: a 24-drone replan takes about 0.8 s on an idle 
 fleet, because both want the GIL. In its own process it has a core to itself.
 
 The worker keeps one `planner.fleet.FleetPlanner` for its whole life (its warm starts and
-fallbacks live there). `plan(request)` is blocking and meant for `asyncio.to_thread`; one
-request at a time.
+fallbacks live there). The pipe carries typed messages: to the worker a `ReplanRequest` or
+`Stop`; back `Ready` once, then one `Planned` or `Failed` per request. One request at a time;
+the station's deadline rule decides what a late answer is worth.
 """
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import multiprocessing as mp
 import threading
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -30,29 +33,64 @@ STOP_TIMEOUT = 5.0
 """[s] for the worker to exit before it is terminated."""
 
 
+@dataclass(frozen=True)
+class Ready:
+    """The worker has built its planner."""
+
+
+@dataclass(frozen=True)
+class Stop:
+    """The worker is to exit."""
+
+
+@dataclass(frozen=True)
+class Planned:
+    """The plans of one request."""
+
+    result: FleetPlan
+
+
+@dataclass(frozen=True)
+class Failed:
+    """The planner raised on one request.
+
+    Attributes:
+        error: "<exception type>: <message>".
+    """
+
+    error: str
+
+
+ToWorker = ReplanRequest | Stop
+FromWorker = Ready | Planned | Failed
+
+
+def answer(planner: Any, request: ReplanRequest) -> Planned | Failed:
+    """The worker's reply to one request (an exception becomes `Failed`)."""
+    try:
+        return Planned(planner.plan(request))
+    except Exception as e:  # reported to the station, which keeps the previous plans
+        return Failed(f"{type(e).__name__}: {e}")
+
+
 def _worker(config: PlannerConfig, conn: Connection) -> None:
     from planner.fleet import FleetPlanner
 
     planner = FleetPlanner(config)
-    conn.send("ready")
+    conn.send(Ready())
     while True:
         try:
-            message = conn.recv()
+            message: ToWorker = conn.recv()
         except (EOFError, OSError):
             return
-        if message is None:
+        if isinstance(message, Stop):
             return
-        if message == "reset":
-            planner.reset()
-            continue
-        try:
-            conn.send(("ok", planner.plan(message)))
-        except Exception as e:  # reported to the station, which keeps the previous plans
-            conn.send(("error", f"{type(e).__name__}: {e}"))
+        conn.send(answer(planner, message))
 
 
 class ProcessPlanner:
-    """A `FleetPlanner` running in a child process (spawned: no fork of MAVSDK's threads)."""
+    """A `FleetPlanner` running in a child process (spawned: no fork of MAVSDK's threads);
+    a `gcs.planners.Planner`."""
 
     def __init__(self, config: PlannerConfig) -> None:
         ctx = mp.get_context("spawn")
@@ -65,39 +103,51 @@ class ProcessPlanner:
         self._lock = threading.Lock()
         self._ready = False
 
+    def _receive(self, timeout: float | None = None) -> FromWorker:
+        if timeout is not None and not self._conn.poll(timeout):
+            raise GcsError(f"the planner process did not start within {timeout:g} s")
+        try:
+            message: FromWorker = self._conn.recv()
+        except (EOFError, OSError) as e:
+            raise GcsError(f"the planner process is gone ({e})") from e
+        return message
+
     def wait_ready(self, timeout: float = START_TIMEOUT) -> None:
         """Block until the worker has imported the planner."""
         if self._ready:
             return
-        if not self._conn.poll(timeout):
-            raise GcsError(f"the planner process did not start within {timeout:g} s")
-        if self._conn.recv() != "ready":
-            raise GcsError("the planner process sent an unexpected greeting")
+        message = self._receive(timeout)
+        if not isinstance(message, Ready):
+            raise GcsError(f"the planner process greeted with {message!r}, not Ready")
         self._ready = True
 
-    def plan(self, request: ReplanRequest) -> FleetPlan:
+    def plan_blocking(self, request: ReplanRequest) -> FleetPlan:
+        """Send `request` and wait for its plans."""
         with self._lock:
             self.wait_ready()
             try:
                 self._conn.send(request)
-                status, value = self._conn.recv()
             except (EOFError, OSError) as e:
                 raise GcsError(f"the planner process is gone ({e})") from e
-        if status != "ok":
-            raise GcsError(f"the planner failed: {value}")
-        result: FleetPlan = value
-        return result
+            reply = self._receive()
+        if isinstance(reply, Failed):
+            raise GcsError(f"the planner failed: {reply.error}")
+        if not isinstance(reply, Planned):
+            raise GcsError(f"the planner process answered {reply!r} to a request")
+        return reply.result
 
-    def reset(self) -> None:
-        with self._lock:
-            self._conn.send("reset")
+    async def start(self) -> None:
+        await asyncio.to_thread(self.wait_ready)
 
-    def close(self) -> None:
+    async def plan(self, request: ReplanRequest) -> FleetPlan:
+        return await asyncio.to_thread(self.plan_blocking, request)
+
+    def close_blocking(self) -> None:
         """Stop the worker (waits for a replan in progress, up to `STOP_TIMEOUT`)."""
         if self._process is None:
             return
         try:
-            self._conn.send(None)
+            self._conn.send(Stop())
         except (OSError, BrokenPipeError):
             pass
         self._process.join(STOP_TIMEOUT)
@@ -107,3 +157,6 @@ class ProcessPlanner:
             self._process.join(STOP_TIMEOUT)
         self._conn.close()
         self._process = None
+
+    async def close(self) -> None:
+        await asyncio.to_thread(self.close_blocking)

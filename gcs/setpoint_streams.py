@@ -1,0 +1,130 @@
+"""The setpoint streams: per vehicle, one attitude + thrust setpoint every 1/rate seconds.
+
+Each setpoint is the plan the vehicle flies at that moment (`FleetState.plan_at`) plus feedback
+on the measured state (`gcs.setpoints.compute_setpoint`); without a plan, or before the start,
+the vehicle holds where the flight began. A stream ends when its session leaves the flown
+states (lost, failsafe, end of flight); should it fail, the vehicle is put in hold rather than
+left on its last setpoint (which MAVSDK would keep re-sending).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from gcs.fleet_state import FleetState
+from gcs.session import FLOWN_STATES
+from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from gcs.station_log import StationLog
+
+logger = logging.getLogger(__name__)
+
+
+class SetpointStreams:
+    """Owns one setpoint task per vehicle.
+
+    Args:
+        fleet: States, plans and sessions.
+        hover: Per vehicle, its hover thrust (estimate).
+        gains: Tracking law.
+        rate: Setpoints per second [Hz].
+        estimate_hover_thrust: Refine the hover thrusts from the observed accelerations.
+        log: Where the setpoints sent are recorded (from station time 0 on).
+        clock: Monotonic clock [s] (the event loop's time base).
+        time: Station time [s].
+    """
+
+    def __init__(
+        self,
+        fleet: FleetState,
+        hover: Sequence[HoverThrustEstimator],
+        gains: FeedbackGains,
+        rate: float,
+        estimate_hover_thrust: bool,
+        log: StationLog,
+        clock: Callable[[], float],
+        time: Callable[[], float],
+    ) -> None:
+        self.fleet = fleet
+        self.hover = hover
+        self.gains = gains
+        self.period = 1.0 / rate
+        self.estimate = estimate_hover_thrust
+        self.log = log
+        self.clock = clock
+        self.time = time
+        self._tasks: list[asyncio.Task[None]] = []
+
+    def start(self) -> None:
+        self._tasks = [
+            asyncio.create_task(self._stream_safely(i), name=f"setpoints{i}")
+            for i in range(self.fleet.size)
+        ]
+
+    async def stop(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+
+    def send(self, i: int) -> bool:
+        """Compute and send vehicle i's setpoint for now; True when it was sent."""
+        session = self.fleet.sessions[i]
+        hover = self.hover[i]
+        t = self.time()
+        p, v = self.fleet.state_of(i)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+            held = self.fleet.hold_positions[i]
+            p = held if held is not None else np.zeros(3)
+            v = np.zeros(3)
+        if self.estimate:
+            hover.observe(session.telemetry.position_time, v)
+        sp = compute_setpoint(
+            self.fleet.plan_at(i, t),
+            t,
+            p,
+            v,
+            hover.value,
+            self.gains,
+            hold_position=self.fleet.hold_positions[i],
+        )
+        if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
+            return False
+        if self.estimate:
+            hover.command(self.clock(), sp.thrust)
+        if t >= 0:
+            self.log.setpoint_times[i].append(t)
+            a = sp.acceleration
+            self.log.commanded[i].append((float(a[0]), float(a[1]), float(a[2])))
+            self.log.tracking_errors[i].append(float(np.linalg.norm(sp.reference - p)))
+        return True
+
+    async def _stream(self, i: int) -> None:
+        session = self.fleet.sessions[i]
+        period = self.period
+        next_tick = self.clock()
+        while session.state in FLOWN_STATES:
+            self.send(i)
+            next_tick += period
+            delay = next_tick - self.clock()
+            if delay < -period:  # fell behind: skip the missed ticks instead of bursting
+                next_tick = self.clock()
+                delay = 0.0
+            await asyncio.sleep(max(delay, 0.0))
+        logger.info("vehicle %d: setpoint stream ended (%s)", i, session.state.value)
+
+    async def _stream_safely(self, i: int) -> None:
+        try:
+            await self._stream(i)
+        except asyncio.CancelledError:
+            raise
+        except Exception:
+            logger.exception("vehicle %d: setpoint stream failed: holding it", i)
+            self.fleet.on_stream_failed(i)
+            try:
+                await self.fleet.sessions[i].hold()
+            except Exception:
+                logger.exception("vehicle %d: hold after a failed stream failed too", i)
