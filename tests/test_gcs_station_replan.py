@@ -1,0 +1,126 @@
+"""GroundStation's replan loop on virtual time: plans take over at their deadline, a late plan
+is never flown, a plan that never arrives leaves the fleet on its last plan, goals change."""
+
+from __future__ import annotations
+
+import numpy as np
+from station_fakes import (
+    ScriptedPlanner,
+    VirtualClock,
+    fake_station,
+    flown_round,
+    line_scenario,
+    run_virtual,
+    wait_until,
+)
+
+PERIOD = 0.5  # line_scenario's replan period [s]
+DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]
+
+
+def test_plans_take_over_at_their_deadline_from_propagated_states() -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner)
+    measured: list[np.ndarray] = []
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            assert [flown_round(gcs, i) for i in range(3)] == [0, 0, 0]
+            await wait_until(gcs, 1.0 - 1e-6)
+            measured.append(gcs.state_of(0)[0])  # what the replan at t = 1.0 reads
+            await wait_until(gcs, 1.0 + DEADLINE - 0.01)
+            assert flown_round(gcs, 0) == 1  # round 2 (read at t = 1.0) is staged, not flown
+            await wait_until(gcs, 1.0 + DEADLINE + 0.01)
+            assert flown_round(gcs, 0) == 2
+            await gcs.finish()
+        request = planner.requests[2]
+        assert np.isclose(request.t0, 1.0 + DEADLINE, atol=1e-6)
+        # latency compensation: the state read at 1.0, moved along plan 1 to t0
+        plan1 = planner.results[1].plans[0]
+        assert plan1 is not None
+        expected = measured[0] + plan1.sample(request.t0)[0] - plan1.sample(1.0)[0]
+        assert np.allclose(request.positions[0], expected, atol=0.012)  # one 20 ms sample
+        assert not np.allclose(request.positions[0], measured[0], atol=0.1)
+        assert gcs.log.deadline_misses == 0
+        assert gcs.log.late_plan_times == []
+
+    run_virtual(main)
+
+
+def test_a_late_plan_is_counted_logged_and_never_flown() -> None:
+    scenario = line_scenario()
+    late = DEADLINE + 0.05  # round 2 arrives 50 ms after its deadline, before the next replan
+    planner = ScriptedPlanner(scenario.planner, delays={2: late})
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 1.0 + late + 0.02)
+            assert 2 in planner.results  # it did arrive...
+            assert [flown_round(gcs, i) for i in range(3)] == [1, 1, 1]  # ...and is not flown
+            await wait_until(gcs, 1.5 + DEADLINE + 0.01)
+            assert [flown_round(gcs, i) for i in range(3)] == [3, 3, 3]
+            await gcs.finish()
+        assert gcs.log.deadline_misses == 1
+        assert gcs.log.late_plan_times == [late]
+        # round 3 warm starts from what was really flown: round 1, not the dropped round 2
+        flown = planner.requests[3].flown
+        assert flown is not None
+        assert all(p is planner.results[1].plans[i] for i, p in enumerate(flown))
+        assert len(gcs.log.plan_times) == len(planner.results) - 1
+
+    run_virtual(main)
+
+
+def test_a_plan_that_never_arrives_leaves_the_fleet_on_its_last_plan_then_holding() -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner, never=(2,))
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, fakes = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 2.6)
+            assert [flown_round(gcs, i) for i in range(3)] == [1, 1, 1]
+            # due at 1.0 (missed), 1.5, 2.0, 2.5 (skipped: the planner is still busy)
+            assert gcs.log.deadline_misses == 4
+            assert [r.round_id for r in planner.requests] == [0, 1, 2]
+            await wait_until(gcs, 5.0)  # plan 1 ended at 0.9 + 2.0 s: holding its end
+            plan1 = planner.results[1].plans[0]
+            assert plan1 is not None
+            position, velocity = gcs.state_of(0)
+            assert np.linalg.norm(position - plan1.positions[-1]) < 0.02
+            assert np.linalg.norm(velocity) < 0.02
+            assert [f.setpoints > 0 for f in fakes] == [True] * 3
+            await gcs.finish()
+        assert gcs.log.late_plan_times == []
+        assert planner.closed
+
+    run_virtual(main)
+
+
+def test_a_goal_change_is_the_next_request_s_reference_and_is_flown_to() -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner)
+    new_goal = np.array([0.0, -1.0, 1.5])
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 1.2)
+            gcs.set_goal(0, new_goal)
+            await wait_until(gcs, 8.0)
+            position, _ = gcs.state_of(0)
+            await gcs.finish()
+        before, after = planner.requests[2], planner.requests[3]  # read at 1.0 and 1.5 s
+        assert np.allclose(before.references[0], scenario.drones[0].goal)
+        assert np.allclose(after.references[0], new_goal)
+        assert np.allclose(after.references[1:], before.references[1:])
+        assert np.allclose(gcs.mission.goal(0), new_goal)
+        assert np.linalg.norm(position - new_goal) < 0.05
+
+    run_virtual(main)
