@@ -232,9 +232,7 @@ class FakeVehicles:
         self.made: list[FakeVehicle] = []
         self.closed = False
 
-    def create(
-        self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]
-    ) -> FakeVehicle:
+    def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> FakeVehicle:
         start = self.scenario.drones[index].start
         session = FakeVehicle(index, vehicle, clock, start, index in self.refuse_offboard)
         self.made.append(session)
@@ -366,4 +364,3 @@ def flown_round(gcs: GroundStation, i: int) -> int | None:
     """Round id of the plan vehicle i flies now (None: none)."""
     plan = gcs.fleet.plan_at(i, gcs.time())
     return None if plan is None else plan.round_id
-

@@ -73,7 +73,8 @@ def test_a_failsafe_is_reported_not_fought_and_planned_around() -> None:
             where, _ = gcs.state_of(2)
             await gcs.finish()
         [(vehicle, t, mode)] = gcs.log.failsafes
-        assert (vehicle, mode) == (2, "LAND") and 1.2 <= t < 1.2 + 0.02 + 0.05  # a telemetry sample, a health check
+        assert (vehicle, mode) == (2, "LAND")
+        assert 1.2 <= t < 1.2 + 0.02 + 0.05  # within a telemetry sample and a health check
         assert LinkState.FAILSAFE in fakes[2].states and fakes[2].released == ["failsafe"]
         # not fought: never switched back to offboard, nor to hold at the end
         assert fakes[2].commands == ["offboard"] and fakes[2].mode == "LAND"
