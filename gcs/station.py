@@ -142,7 +142,8 @@ class GroundStation:
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
             clock, self.time,
         )  # fmt: skip
-        self._tasks: list[asyncio.Task[Any]] = []
+        self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
+        self._health: asyncio.Task[None] | None = None
         self._state = "idle"
 
     # --- state -------------------------------------------------------------------------------
@@ -205,7 +206,7 @@ class GroundStation:
             for e in errors:
                 logger.error("%s", e)
             raise errors[0]
-        self._spawn(self.health.run(), "fleet-health")
+        self._health = self._spawn(self.health.run(), "fleet-health")
 
     async def _prepare(self, i: int) -> None:
         """Arm and take off to the drone's start height if it is on the ground."""
@@ -252,12 +253,12 @@ class GroundStation:
         else:
             await asyncio.sleep(max(0.0, duration - self.time()))
 
-    async def _cancel_tasks(self) -> None:
-        await self.streams.stop()
-        for task in self._tasks:
+    async def _cancel(self, tasks: list[asyncio.Task[Any]]) -> None:
+        for task in tasks:
             task.cancel()
-        await asyncio.gather(*self._tasks, return_exceptions=True)
-        self._tasks.clear()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        for task in tasks:
+            self._tasks.remove(task)
 
     async def finish(self, land: bool | None = None) -> None:
         """End the flight: every vehicle still flown holds (or lands)."""
@@ -266,7 +267,9 @@ class GroundStation:
         flown = [link for link in self.links if link.state in FLOWN_STATES]
         for link in flown:
             link.end()
-        await self._cancel_tasks()
+        await self.streams.stop()
+        # the health task stays: a vehicle lost while it holds or lands is still reported
+        await self._cancel([t for t in self._tasks if t is not self._health])
 
         async def end(link: VehicleSession) -> None:
             try:
@@ -279,7 +282,8 @@ class GroundStation:
 
     async def stop(self) -> None:
         """Cancel every task, close every session and the planner (idempotent)."""
-        await self._cancel_tasks()
+        await self.streams.stop()
+        await self._cancel(list(self._tasks))
         await self.replanner.settle()
         await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
         self.sessions.close()
