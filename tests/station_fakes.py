@@ -97,6 +97,7 @@ class FakeVehicle:
         clock: The station's clock [s].
         start: Where it hovers at first, fleet frame [m].
         refuse_offboard: `start_offboard` fails (the vehicle stays in its own mode).
+        ignore_offboard: `start_offboard` is acknowledged but the vehicle stays in HOLD.
     """
 
     def __init__(
@@ -106,6 +107,7 @@ class FakeVehicle:
         clock: Callable[[], float],
         start: np.ndarray,
         refuse_offboard: bool = False,
+        ignore_offboard: bool = False,
     ) -> None:
         self.index = index
         self.vehicle = vehicle
@@ -117,6 +119,7 @@ class FakeVehicle:
         self.acceleration = np.zeros(3)  # NED [m/s^2], what the last setpoint commands
         self.mode = "HOLD"
         self.refuse_offboard = refuse_offboard
+        self.ignore_offboard = ignore_offboard
         self.silent = False
         self.setpoints = 0
         self.released: list[str] = []
@@ -191,7 +194,8 @@ class FakeVehicle:
         self.commands.append("offboard")
         if self.refuse_offboard:
             raise VehicleCommandError(self.index, "offboard start", "refused by the test")
-        self.mode = "OFFBOARD"
+        if not self.ignore_offboard:
+            self.mode = "OFFBOARD"
         self.set_state(LinkState.OFFBOARD)
 
     def release(self, reason: str) -> None:
@@ -226,15 +230,28 @@ class FakeVehicle:
 class FakeVehicles:
     """A `SessionFactory` of `FakeVehicle`s starting at the scenario's starts."""
 
-    def __init__(self, scenario: Scenario, refuse_offboard: tuple[int, ...] = ()) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        refuse_offboard: tuple[int, ...] = (),
+        ignore_offboard: tuple[int, ...] = (),
+    ) -> None:
         self.scenario = scenario
         self.refuse_offboard = refuse_offboard
+        self.ignore_offboard = ignore_offboard
         self.made: list[FakeVehicle] = []
         self.closed = False
 
     def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> FakeVehicle:
         start = self.scenario.drones[index].start
-        session = FakeVehicle(index, vehicle, clock, start, index in self.refuse_offboard)
+        session = FakeVehicle(
+            index,
+            vehicle,
+            clock,
+            start,
+            refuse_offboard=index in self.refuse_offboard,
+            ignore_offboard=index in self.ignore_offboard,
+        )
         self.made.append(session)
         return session
 
@@ -339,11 +356,12 @@ def fake_station(
     clock: VirtualClock,
     planner: Any,
     refuse_offboard: tuple[int, ...] = (),
+    ignore_offboard: tuple[int, ...] = (),
     **station: Any,
 ) -> tuple[GroundStation, list[FakeVehicle]]:
     """A station on fake vehicles (hover thrust 0.5, no offsets) and `planner`."""
     vehicles = [VehicleConfig(url=f"fake://{i}", system_id=i + 1) for i in range(scenario.size)]
-    factory = FakeVehicles(scenario, refuse_offboard)
+    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard)
     gcs = GroundStation(
         scenario,
         vehicles,

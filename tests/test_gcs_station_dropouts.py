@@ -14,6 +14,7 @@ from station_fakes import (
     wait_until,
 )
 
+from gcs.fleet_health import HEALTH_PERIOD, OFFBOARD_CONFIRM_TIMEOUT
 from gcs.session import LinkState
 
 LOST_TIMEOUT = 1.5  # StationConfig's default [s]
@@ -104,5 +105,26 @@ def test_a_vehicle_that_refuses_offboard_is_flown_around() -> None:
         request = planner.requests[-1]
         assert request.active is not None and not request.active[0]
         assert np.allclose(request.obstacles[0].positions[0], scenario.drones[0].start, atol=0.02)
+
+    run_virtual(main)
+
+
+def test_a_vehicle_that_never_reports_offboard_is_a_failsafe_after_the_confirm_timeout() -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner)
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, fakes = fake_station(scenario, clock, planner, ignore_offboard=(1,))
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, OFFBOARD_CONFIRM_TIMEOUT - 0.1)
+            assert gcs.log.failsafes == [] and gcs.active()[1]  # its heartbeat may be late
+            await wait_until(gcs, OFFBOARD_CONFIRM_TIMEOUT + 0.1)
+            await gcs.finish()
+        [(vehicle, t, mode)] = gcs.log.failsafes
+        assert (vehicle, mode) == (1, "HOLD")
+        # first seen in offboard at a health check, declared at one after the timeout
+        assert OFFBOARD_CONFIRM_TIMEOUT <= t <= OFFBOARD_CONFIRM_TIMEOUT + 2 * HEALTH_PERIOD + 1e-6
+        assert fakes[1].released == ["failsafe"]
 
     run_virtual(main)
