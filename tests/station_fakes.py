@@ -1,8 +1,7 @@
 """Fakes for ground-station unit tests: virtual time, in-memory vehicles, a scripted planner.
 
-- `run_virtual(main)` runs `main(clock)` on an event loop whose time is `clock`: whenever every
-  task is waiting, the clock jumps to the next timer, so a 10 s flight takes milliseconds and
-  every run is the same. Nothing here may use threads (their results would race the jumps).
+- Time is virtual (`virtual_time.run_virtual`): nothing here may use threads (their results
+  would race the clock's jumps).
 - `FakeVehicle` is a `gcs.session.VehicleSession` that flies the commanded acceleration
   exactly (attitude + thrust turned back into an acceleration with the configured hover thrust)
   and reports 50 Hz telemetry; `kill()` silences it, `failsafe(mode)` makes it leave offboard.
@@ -13,11 +12,11 @@
 from __future__ import annotations
 
 import asyncio
-import selectors
 from collections.abc import Callable, Coroutine, Mapping
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
+from virtual_time import VirtualClock
 
 from gcs.exceptions import VehicleCommandError
 from gcs.fleet_config import StationConfig, VehicleConfig
@@ -29,60 +28,8 @@ from planner.config import PlannerConfig
 from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenario import Scenario, parse_scenario
 
-T = TypeVar("T")
-
 TELEMETRY_PERIOD = 0.02
 """[s] Telemetry (and integration) period of a fake vehicle."""
-EPOCH = 1000.0
-"""[s] Virtual clock at the start of a run."""
-
-
-# --- virtual time --------------------------------------------------------------------------
-
-
-class VirtualClock:
-    """A monotonic clock [s] that only moves when the event loop is idle."""
-
-    def __init__(self, now: float = EPOCH) -> None:
-        self.now = now
-
-    def __call__(self) -> float:
-        return self.now
-
-
-class _JumpingSelector(selectors.DefaultSelector):
-    """Polls instead of waiting, and advances the clock by the time it would have waited."""
-
-    def __init__(self, clock: VirtualClock) -> None:
-        super().__init__()
-        self.clock = clock
-
-    def select(self, timeout: float | None = None) -> list[Any]:
-        events = super().select(0)
-        if not events and timeout is not None and timeout > 0:
-            self.clock.now += timeout
-        return events
-
-
-class VirtualTimeLoop(asyncio.SelectorEventLoop):
-    """An event loop on a `VirtualClock`."""
-
-    def __init__(self, clock: VirtualClock) -> None:
-        super().__init__(_JumpingSelector(clock))
-        self.clock = clock
-
-    def time(self) -> float:
-        return self.clock.now
-
-
-def run_virtual(main: Callable[[VirtualClock], Coroutine[Any, Any, T]]) -> T:
-    """Run `main(clock)` to completion on a fresh virtual-time loop."""
-    clock = VirtualClock()
-    loop = VirtualTimeLoop(clock)
-    try:
-        return loop.run_until_complete(main(clock))
-    finally:
-        loop.close()
 
 
 # --- vehicles ------------------------------------------------------------------------------

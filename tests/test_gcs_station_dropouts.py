@@ -6,13 +6,12 @@ from __future__ import annotations
 import numpy as np
 from station_fakes import (
     ScriptedPlanner,
-    VirtualClock,
     fake_station,
     flown_round,
     line_scenario,
-    run_virtual,
     wait_until,
 )
+from virtual_time import VirtualClock, run_virtual
 
 from gcs.fleet_health import HEALTH_PERIOD, OFFBOARD_CONFIRM_TIMEOUT
 from gcs.session import LinkState

@@ -6,13 +6,12 @@ from __future__ import annotations
 import numpy as np
 from station_fakes import (
     ScriptedPlanner,
-    VirtualClock,
     fake_station,
     flown_round,
     line_scenario,
-    run_virtual,
     wait_until,
 )
+from virtual_time import VirtualClock, run_virtual
 
 PERIOD = 0.5  # line_scenario's replan period [s]
 DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]

@@ -8,13 +8,12 @@ from pathlib import Path
 import numpy as np
 from station_fakes import (
     ScriptedPlanner,
-    VirtualClock,
     fake_station,
     flown_round,
     line_scenario,
-    run_virtual,
     wait_until,
 )
+from virtual_time import VirtualClock, run_virtual
 
 from gcs.warmup import WARMUP_ROUNDS
 from planner.fleet import FleetPlanner
