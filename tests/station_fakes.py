@@ -233,7 +233,7 @@ def straight_plan(request: ReplanRequest, i: int, config: PlannerConfig) -> Plan
 class ScriptedPlanner:
     """Answers each round after `delays[round_id]` [s] (default 0); never for `never` rounds.
 
-    Rounds in `fallbacks` report every drone as flying a fallback.
+    Rounds in `fallbacks` report every drone as flying a fallback; rounds in `failures` raise.
     """
 
     def __init__(
@@ -242,8 +242,10 @@ class ScriptedPlanner:
         delays: Mapping[int, float] | None = None,
         never: tuple[int, ...] = (),
         fallbacks: tuple[int, ...] = (),
+        failures: tuple[int, ...] = (),
     ) -> None:
         self.config = config
+        self.failures = failures
         self.delays = dict(delays or {})
         self.never = never
         self.fallbacks = fallbacks
@@ -259,6 +261,8 @@ class ScriptedPlanner:
         if request.round_id in self.never:
             await asyncio.get_running_loop().create_future()  # never set
         await asyncio.sleep(self.delays.get(request.round_id, 0.0))
+        if request.round_id in self.failures:
+            raise RuntimeError(f"round {request.round_id} fails on purpose")
         fallback = request.round_id in self.fallbacks
         plans = tuple(
             straight_plan(request, i, self.config) if request.is_active(i) else None

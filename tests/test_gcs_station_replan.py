@@ -123,3 +123,22 @@ def test_a_goal_change_is_the_next_request_s_reference_and_is_flown_to() -> None
         assert np.linalg.norm(position - new_goal) < 0.05
 
     run_virtual(main)
+
+
+def test_a_failed_replan_is_a_miss_and_the_fleet_flies_on_its_previous_plans() -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner, failures=(2,))
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 1.0 + DEADLINE + 0.01)
+            assert [flown_round(gcs, i) for i in range(3)] == [1, 1, 1]
+            await wait_until(gcs, 1.5 + DEADLINE + 0.01)
+            assert [flown_round(gcs, i) for i in range(3)] == [3, 3, 3]
+            await gcs.finish()
+        assert gcs.log.deadline_misses == 1
+        assert gcs.log.late_plan_times == []
+
+    run_virtual(main)
