@@ -9,13 +9,20 @@ sends; a runner (planner/runner.py) moves them. One replan round is
         predict -> Trajectory           (seed eq. 9, communicated to neighbours)
         coordinate(trajectories) -> [Copy]   (seed eq. 10 and the mediation eq. 11)
         exchange(copies) -> stop?        (final communication; consistent stopping rule)
-    final -> Final                      (the candidate plan)
-    check(finals) -> margins            (continuous-time certificate of each candidate)
-    flood the margins over the component (`diameter` hops), then finish(margins) -> Plan
+    final -> Final                      (the candidate plans)
+    check(finals) -> margins            (planner/certificate.py: decided by this drone alone)
+    finish(margins) -> Plan
 
 The linearisation points are fixed for the round (the previous plan shifted in time, or the
 collision-ignoring initial trajectory on the first round), so each round's ADMM solves one
 convex problem and its residuals really go to zero.
+
+Only the neighbours of the round's graph exchange messages, and any message may be lost; what
+every drone knows without one (planner/commitment.py) keeps every other pair safe: the plan
+avoids the neighbours' committed plans and keeps to its side of the separating planes of the
+drones it does not talk to, and the certificate accepts only what is safe whatever the others
+choose. A lost Hello is rebuilt from the request; a lost Trajectory or Copy leaves the last one
+in use; a lost Final makes that neighbour count as not talking.
 """
 
 from __future__ import annotations
@@ -30,7 +37,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from planner import certificate
 from planner.commands import accelerations_from_positions
+from planner.commitment import Motion, committed_motions, pair_knowledge
 from planner.config import PlannerConfig
 from planner.coordination import coordinate
 from planner.graph import component_of, diameter
@@ -45,7 +54,6 @@ from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, brake_inputs, model_for
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
-from planner.safety import CERTIFICATE_TOLERANCE, plan_clearance
 
 logger = logging.getLogger(__name__)
 
@@ -53,12 +61,9 @@ Array = npt.NDArray[np.float64]
 
 COUPLING_DISTANCE = 1.0
 """Pairs whose linearisation trajectories and collision-ignoring intents both stay further
-apart than the planning separation plus this [m] are not coupled in the round's ADMM (their
-plans are still certified)."""
-
-UNSHIFTED_AFTER = 2
-"""Candidate index (0 full, 1 hold, 2 tail, 3 brake) from which the next round reuses the
-round's duals unshifted."""
+apart than the planning separation plus this [m] are not coupled in the round's ADMM, and
+drones this far from another's committed plan or separating plane do not plan against it
+(the certificate still checks every pair)."""
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
@@ -75,13 +80,17 @@ def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
     return diameter(adj, list(component))
 
 
-def brake_plan(
-    drone: int, round_id: int, t0: float, p0: Array, v0: Array, config: PlannerConfig
-) -> Plan:
-    """Stop as fast as the acceleration bound allows and hold: the fallback of last resort."""
-    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
-    p, vel = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
-    return Plan(drone, round_id, t0, config.dt, p, vel, u, fallback=True)
+_committed_cache: list[tuple[ReplanRequest, PlannerConfig, dict[int, Motion]]] = []
+
+
+def _committed(request: ReplanRequest, config: PlannerConfig) -> dict[int, Motion]:
+    """committed_motions, computed once per request for all agents of a process."""
+    for req, cfg, out in _committed_cache:
+        if req is request and cfg == config:
+            return out
+    out = committed_motions(request, config)
+    _committed_cache[:] = [(request, config, out)]
+    return out
 
 
 class Agent:
@@ -94,6 +103,7 @@ class Agent:
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
+        self._ahead: Plan | None = None  # the last full plan past the replan, for warm starts
         self.iteration_times: list[float] = []
         self._saved: dict | None = None
         self._fresh: list[tuple[int, int, float, int]] = []
@@ -126,6 +136,7 @@ class Agent:
     def start(self, request: ReplanRequest) -> Hello:
         """Begin a round from the request's measured states."""
         i = self.index
+        self.request = request
         self.round_id = request.round_id
         self.t0 = request.t0
         self.p0 = np.asarray(request.positions[i], float)
@@ -142,9 +153,17 @@ class Agent:
         self.iteration = 0
         if request.flown is not None:
             self.previous = request.flown[i]
+        self.committed = _committed(request, self.config)
+        self.others = [j for j in self.committed if j != i]
         warm = None
-        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
-            warm = self.previous.shifted(self.t0, self.config.max_acc)
+        basis = self.previous
+        ahead = self._ahead
+        if basis is not None and ahead is not None and ahead.round_id == basis.round_id:
+            # The committed plan brakes after the replan; the plan it was cut from goes on
+            # towards the goal and is the better linearisation.
+            basis = ahead
+        if basis is not None and basis.t_end > self.t0 + 1e-9:
+            warm = basis.shifted(self.t0, self.config.max_acc)
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
         intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
@@ -154,19 +173,32 @@ class Agent:
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
 
+    def _rebuilt_hello(self, j: int) -> Hello:
+        """A neighbour's Hello from what the request says of it (its own is lost)."""
+        req = self.request
+        p0 = np.asarray(req.positions[j], float)
+        v0 = np.asarray(req.velocities[j], float)
+        intent = solve_prediction(self._qp(0), p0, v0, np.asarray(req.references[j], float))
+        plan = req.flown[j] if req.flown is not None else None
+        if plan is not None and plan.t_end > self.t0 + 1e-9:
+            p_bar = self.committed[j].positions.copy()
+        else:
+            p_bar = intent.positions.copy()
+        p_bar[0] = p0
+        return Hello(j, self.round_id, p0, v0, p_bar, intent.positions)
+
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
         i = self.index
         cfg = self.config
         n = cfg.horizon
-        self.missing = [j for j in self.neighbours if j not in hellos]
-        if self.missing:
-            # Planned without them, and no candidate can be certified against them.
-            logger.warning("agent %d: no hello from %s in round %d", i, self.missing,
-                           self.round_id)
+        self.rebuilt = [j for j in self.neighbours if j not in hellos]
+        if self.rebuilt:
+            logger.debug("agent %d: hello from %s rebuilt in round %d", i, self.rebuilt,
+                         self.round_id)
+            hellos = {**hellos, **{j: self._rebuilt_hello(j) for j in self.rebuilt}}
         delta = cfg.planning_separation
-        comm = [j for j in self.neighbours if j in hellos]
-        self.floors: dict[int, Array] = {}
+        comm = list(self.neighbours)
         self.coupled: list[int] = []
         horizon_time = n * cfg.dt
         if comm:
@@ -185,12 +217,8 @@ class Agent:
                 d0_own, v_rel, cfg.min_separation, full_effort(d0_own, cfg.max_acc),
                 horizon_time,
             )
-            floor = separation_floor(
-                d0_own, eta0, v_rel, cfg.min_separation, cfg.max_acc, cfg.dt, n, relaxed
-            )
-            self.floors = {j: floor[k] for k, j in enumerate(comm)}
             # Only pairs whose linearisation trajectories come near each other are coupled
-            # in the ADMM; the certificate still checks every communicating pair.
+            # in the ADMM; the certificate still checks every pair.
             intent_nb = np.stack([hellos[j].intent for j in comm])
             closest = np.minimum(
                 np.linalg.norm(d_bar, axis=-1).min(axis=1),
@@ -211,29 +239,9 @@ class Agent:
             self.delta = np.zeros((0, n))
             self.w_to = np.zeros((0, n, 3))
             self.p_nb = np.zeros((0, n, 3))
+        self._fixed_constraints()
         m = len(self.coupled)
-        q = len(self.obstacles)
-        if q:
-            o = np.stack([ob.positions[: n + 1] for ob in self.obstacles])
-            d_bar = self.p_bar[None] - o
-            d0 = self.p0[None] - o[:, 0]
-            v_rel = self.v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
-            eta_o = pair_normals(d_bar, d0, cfg.tilt)
-            self.eta_o = eta_o[:, 1:]
-            e0 = eta_o[:, 0]
-            half = 0.5 * cfg.max_acc  # only this drone can move away
-            relaxed_o = unavoidable(
-                d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1),
-                horizon_time,
-            )
-            self.delta_o = separation_schedule(
-                d0, e0, v_rel, delta, cfg.min_separation, half, cfg.dt, n, relaxed_o
-            )[:, 1:]
-            self.floor_o = separation_floor(
-                d0, e0, v_rel, cfg.min_separation, half, cfg.dt, n, relaxed_o
-            )
-            self.o = o
-        self.alone = m == 0 and q == 0
+        self.alone = m == 0 and self.fixed_o.shape[0] == 0
         self.w = self.p_bar[1:].copy()
         self.lam = np.zeros((n, 3))
         self.lam_to = np.zeros((m, n, 3))
@@ -245,6 +253,63 @@ class Agent:
         self._fresh = []
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
+
+    def _fixed_constraints(self) -> None:
+        """The constraints on this drone alone, eta' (w(k) - o(k)) >= delta(k), k = 1..N:
+        lost vehicles, and its side of the separating planes of the drones it does not talk
+        to and comes near. (The neighbours' committed plans are left to the certificate:
+        as constraints they slowed the ADMM down more than they saved fallbacks.)"""
+        cfg = self.config
+        n = cfg.horizon
+        delta = cfg.planning_separation
+        bodies = [ob.positions[: n + 1] for ob in self.obstacles]
+        n_lost = len(bodies)
+        eta_parts, o_parts, delta_parts = [], [], []
+        if bodies:
+            o = np.stack(bodies)
+            d_bar = self.p_bar[None] - o
+            d0 = self.p0[None] - o[:, 0]
+            v_rel = self.v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
+            eta_o = pair_normals(d_bar, d0, cfg.tilt)
+            e0 = eta_o[:, 0]
+            half = 0.5 * cfg.max_acc  # only this drone can move away
+            relaxed_o = unavoidable(
+                d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1),
+                n * cfg.dt,
+            )
+            eta_parts.append(eta_o[:, 1:])
+            o_parts.append(o[:, 1:])
+            delta_parts.append(separation_schedule(
+                d0, e0, v_rel, delta, cfg.min_separation, half, cfg.dt, n, relaxed_o
+            )[:, 1:])
+            self._lost_geometry = (d0[:n_lost], e0[:n_lost], v_rel[:n_lost], relaxed_o[:n_lost])
+            self.o = o[:n_lost]
+        own = self.committed[self.index].extended(n + 1, cfg.dt, cfg.max_acc)
+        talking = set(self.neighbours)
+        for j in self.others:
+            if j in talking:
+                continue
+            t_j = self.committed[j].extended(n + 1, cfg.dt, cfg.max_acc)
+            lo, hi = (own, t_j) if self.index < j else (t_j, own)
+            pair = pair_knowledge(lo, hi, cfg.min_separation, cfg.dt)
+            sign = 1.0 if self.index < j else -1.0
+            normal = sign * pair.normal[1 : n + 1]
+            mid = pair.mid.positions[1 : n + 1]
+            need = 0.5 * pair.floor[1 : n + 1] + 0.5 * cfg.safety_margin
+            slack = min(np.sum(normal * (self.p_bar[1:] - mid), axis=-1).min(),
+                        np.sum(normal * (self.intent[1:] - mid), axis=-1).min())
+            if slack <= float(need.max()) + COUPLING_DISTANCE:
+                eta_parts.append(normal[None])
+                o_parts.append(mid[None])
+                delta_parts.append(need[None])
+        if eta_parts:
+            self.fixed_eta = np.concatenate(eta_parts)
+            self.fixed_o = np.concatenate(o_parts)
+            self.fixed_delta = np.concatenate(delta_parts)
+        else:
+            self.fixed_eta = np.zeros((0, n, 3))
+            self.fixed_o = np.zeros((0, n, 3))
+            self.fixed_delta = np.zeros((0, n))
 
     def _warm_duals(self) -> None:
         """Start from the previous round's duals, shifted in time like the plan.
@@ -260,7 +325,7 @@ class Agent:
         shift = int(round((self.t0 - saved["t0"]) / self.config.dt))
         if not 0 < shift < self.config.horizon:
             return
-        if saved.get("choice", 0) >= UNSHIFTED_AFTER:
+        if saved.get("choice", 0) == certificate.TAIL:
             # The fleet did not fly that round's plans: the new round's problem is the old one
             # again, not its continuation, so the duals are reused as they were.
             shift = 0
@@ -332,9 +397,9 @@ class Agent:
         p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
         a = p + self.lam / rho
         b = p_nb + self.lam_to / rho
-        if self.obstacles:
-            res = coordinate(a, b, self.eta, self.delta, self.eta_o, self.o[:, 1:], self.delta_o,
-                             guess=self._active)
+        if self.fixed_o.shape[0]:
+            res = coordinate(a, b, self.eta, self.delta, self.fixed_eta, self.fixed_o,
+                             self.fixed_delta, guess=self._active)
         else:
             res = coordinate(a, b, self.eta, self.delta, guess=self._active)
         self._active = res.mu > 0
@@ -385,13 +450,13 @@ class Agent:
         return stop
 
     def final(self) -> Final:
-        """The candidate plans: the full plan; the same until the next replan followed by
-        braking to a stop (so a round that did not converge can still make safe progress); the
-        previous plan's tail; braking now. Each is certified separately.
+        """The round's plan, the candidate the neighbours certify against: the ADMM's plan
+        until the next replan, then braking to rest, so that it is a safe stopping plan to
+        fall back on later (the other candidate, the committed plan's tail, every drone knows
+        from the request). What is flown until the next replan is the ADMM's plan itself.
 
-        The full plan's inputs are the prediction's u (default) or the seed's second
-        difference of w, clipped to the box; both are rolled out on the exact model from the
-        measured state.
+        Its inputs are the prediction's u (default) or the seed's second difference of w,
+        clipped to the box; both are rolled out on the exact model from the measured state.
         """
         cfg = self.config
         if cfg.commands == "coordination":
@@ -400,95 +465,98 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
+        self._ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
         k = min(cfg.steps_per_replan, cfg.horizon)
-        u_hold = u.copy()
-        u_hold[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
-        p_hold, v_hold = self.exact.simulate(self.p0, self.v0, u_hold)
-        tail = self._tail_plan = self._tail()
-        brake = brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
-        self.candidates = (
-            (p, v, u), (p_hold, v_hold, u_hold),
-            (tail.positions, tail.velocities, tail.accelerations),
-            (brake.positions, brake.velocities, brake.accelerations),
-        )
-        return Final(self.index, self.round_id, *self.candidates)
-
-    def _tail(self) -> Plan:
-        """The first fallback candidate: the previous plan's tail (padded by braking), or
-        braking now when there is none left."""
-        cfg = self.config
-        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
-            return self.previous.shifted(self.t0, cfg.max_acc)
-        return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
+        u = u.copy()
+        u[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
+        p, v = self.exact.simulate(self.p0, self.v0, u)
+        self.full = (p, v, u)
+        return Final(self.index, self.round_id, p, v, u)
 
     def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
-        """One margin [m] per candidate (full, hold, tail, brake): the smallest excess of the
-        continuous-time distance over the required one, against every neighbour's same
-        candidate and every obstacle. A candidate is certified when its margin is >= 0
-        (-inf: it cannot be judged, e.g. a neighbour's plan is missing)."""
-        return tuple(self._margin(k, finals) for k in range(len(self.candidates)))
-
-    def _margin(self, option: int, finals: Mapping[int, Final]) -> float:
-        p, v, u = self.candidates[option]
-        dt = self.config.dt
-        if self.missing:
-            return -math.inf
-        if not (np.isfinite(p).all() and np.isfinite(u).all()):
+        """One margin [m] per candidate (full, tail), >= 0 when certified
+        (planner/certificate.py); a neighbour whose Final is missing counts as not talking."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        own = Motion(*self.full)
+        finite = np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all()
+        theirs = {j: Motion(*f.full) for j, f in finals.items()
+                  if j in self.committed and j != self.index}
+        lost = [self._lost_motion(k) for k in range(len(self.obstacles))]
+        everything = [own, *self.committed.values(), *lost, *theirs.values()]
+        if not finite:
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
-            return -math.inf
-        missing = [j for j in self.neighbours if j not in finals]
-        if missing:
-            logger.warning("agent %d: no final plan from %s in round %d",
-                           self.index, missing, self.round_id)
-            return -math.inf
-        margin = math.inf
-        if self.neighbours:
-            others = [finals[j].option(option) for j in self.neighbours]
-            gap = plan_clearance(
-                p[None], v[None], u[None],
-                np.stack([o[0] for o in others]),
-                np.stack([o[1] for o in others]),
-                np.stack([o[2] for o in others]),
-                dt,
-            )  # (neighbours, N)
-            floor = np.stack([self.floors[j] for j in self.neighbours])
-            margin = min(margin, float((gap - floor).min()))
-        for k in range(len(self.obstacles)):
-            o = self.o[k]
-            ov = np.vstack([np.diff(o, axis=0) / dt, np.zeros((1, 3))])
-            gap = plan_clearance(p, v, u, o, ov, np.zeros_like(u), dt)
-            margin = min(margin, float((gap - self.floor_o[k]).min()))
-        return margin
+            everything = everything[1:]
+        length = certificate.certificate_length(everything, cfg.horizon, dt, a)
+        tail = self.committed[self.index].extended(length, dt, a)
+        own = own.extended(length, dt, a) if finite else tail
+        committed = {j: self.committed[j].extended(length, dt, a) for j in self.others}
+        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
+        obstacles = [
+            certificate.Obstacle(m.extended(length, dt, a), self._lost_floor(k, length))
+            for k, m in enumerate(lost)
+        ]
+        self.missing_finals = [j for j in self.neighbours if j not in theirs]
+        margins = certificate.margins(
+            self.index, own, tail, committed, theirs, obstacles, cfg.min_separation, dt
+        )
+        return margins if finite else (-math.inf, margins[1])
+
+    def _lost_motion(self, k: int) -> Motion:
+        """Lost vehicle k's predicted motion: straight lines between its positions."""
+        o = self.o[k]
+        v = np.vstack([np.diff(o, axis=0) / self.config.dt, np.zeros((1, 3))])
+        return Motion(o, v, np.zeros((o.shape[0] - 1, 3)))
+
+    def _lost_floor(self, k: int, length: int) -> Array:
+        d0, e0, v_rel, relaxed = (x[k : k + 1] for x in self._lost_geometry)
+        cfg = self.config
+        return separation_floor(
+            d0, e0, v_rel, cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, length, relaxed
+        )[0]
 
     def finish(self, margins: Sequence[float]) -> Plan:
-        """The plan to fly: the first certified candidate of (full, hold, tail, brake); when
-        none is, the one with the largest margin (logged). All but the full plan are reported
-        as fallbacks.
-
-        Every agent of a component has the same margins (the component's smallest, flooded),
-        so the whole component flies candidates of the same kind, judged against each other.
-        """
+        """The plan to fly: the full plan if certified, else the committed plan's tail; when
+        neither is (only a lost vehicle can cause it), the one with the larger margin, flown
+        as an uncertified plan and logged. The tail is a fallback."""
         cfg = self.config
-        certified = [k for k, margin in enumerate(margins) if margin >= -CERTIFICATE_TOLERANCE]
-        if certified:
-            choice = certified[0]
-        else:
-            # Ties (e.g. nothing could be judged: all -inf) go to the more cautious candidate.
-            choice = max(range(len(margins)), key=lambda k: (margins[k], k))
+        choice, certified = certificate.choose(margins)
+        if not certified:
             logger.warning(
-                "agent %d: no certified plan in round %d; flying candidate %d (margin %.3f m)",
-                self.index, self.round_id, choice, margins[choice],
+                "agent %d: no certified plan in round %d; flying %s (margin %.3f m)",
+                self.index, self.round_id, certificate.CANDIDATES[choice], margins[choice],
             )
-        p, v, u = self.candidates[choice]
+        if choice == certificate.TAIL:
+            tail = self._tail()
+            t0, p, v, u = tail.t0, tail.positions, tail.velocities, tail.accelerations
+        else:
+            t0 = self.t0
+            p, v, u = self.full
         if self._saved is not None and self._saved["round_id"] == self.round_id:
             self._saved["choice"] = choice
-        t0 = self._tail_plan.t0 if choice == 2 else self.t0
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
-            fallback=choice != 0,
+            candidate=certificate.CANDIDATES[choice],
+            certified=certified,
             iterations=self.iteration,
             primal_residual=self.primal,
             dual_residual=self.dual,
         )
         self.previous = plan
         return plan
+
+    def _tail(self) -> Plan:
+        """The committed plan re-timed to now (padded by braking), or braking now."""
+        cfg = self.config
+        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
+            return self.previous.shifted(self.t0, cfg.max_acc)
+        return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
+
+
+def brake_plan(
+    drone: int, round_id: int, t0: float, p0: Array, v0: Array, config: PlannerConfig
+) -> Plan:
+    """Stop as fast as the acceleration bound allows and hold."""
+    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    p, vel = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
+    return Plan(drone, round_id, t0, config.dt, p, vel, u, candidate="tail")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -26,9 +27,6 @@ class FleetPlanner:
         self.transport: Transport = transport or InProcessTransport()
         self.agents: dict[int, Agent] = {}
 
-    def reset(self) -> None:
-        self.agents.clear()
-
     def plan(self, request: ReplanRequest) -> FleetPlan:
         """Plan every active drone of `request`; synchronous and CPU-bound."""
         tick = time.perf_counter()
@@ -37,6 +35,13 @@ class FleetPlanner:
             if i not in self.agents:
                 self.agents[i] = Agent(i, self.config)
         agents = {i: self.agents[i] for i in active}
+        if request.flown is None:
+            # The committed plans every agent must know: in one process, the agents' own.
+            flown = tuple(
+                self.agents[i].previous if i in self.agents else None for i in range(request.size)
+            )
+            request = dataclasses.replace(request, flown=flown)
+        lost_before = getattr(self.transport, "dropped", 0)
         plans = run_lockstep(agents, request, self.transport)
         forget = getattr(self.transport, "forget_round", None)
         if forget is not None:
@@ -53,6 +58,8 @@ class FleetPlanner:
             fallbacks=tuple(p.drone for p in flown if p.fallback),
             wall_time=wall,
             min_planned_separation=min_plan_separation(flown),
+            uncertified=tuple(p.drone for p in flown if not p.certified),
+            messages_lost=getattr(self.transport, "dropped", 0) - lost_before,
         )
 
 

@@ -63,35 +63,22 @@ class Copy:
 
 @dataclass(frozen=True)
 class Final:
-    """The sender's candidate plans, each as (positions (N + 1, 3) [m], velocities
-    (N + 1, 3) [m/s], accelerations (N, 3) [m/s^2]): the full plan, the "hold" plan (the same
-    until the next replan, then braking), the "tail" (the previous plan's rest) and braking
-    now."""
+    """The sender's full plan of the round: positions (N + 1, 3) [m], velocities (N + 1, 3)
+    [m/s], accelerations (N, 3) [m/s^2]. (Its only other candidate, the committed plan's tail,
+    every drone knows from the request.)"""
 
     sender: int
     round_id: int
-    full: tuple[Array, Array, Array]
-    hold: tuple[Array, Array, Array]
-    tail: tuple[Array, Array, Array]
-    brake: tuple[Array, Array, Array]
+    positions: Array
+    velocities: Array
+    accelerations: Array
 
-    def option(self, option: int) -> tuple[Array, Array, Array]:
-        """Candidate 0 (full), 1 (hold), 2 (tail) or 3 (brake)."""
-        return (self.full, self.hold, self.tail, self.brake)[option]
-
-
-@dataclass(frozen=True)
-class Verdict:
-    """One hop of flooding the component's certificate margins [m], one per candidate (full,
-    hold, tail, brake): the smallest the sender knows of in its component."""
-
-    sender: int
-    round_id: int
-    hop: int
-    margins: tuple[float, ...]
+    @property
+    def full(self) -> tuple[Array, Array, Array]:
+        return (self.positions, self.velocities, self.accelerations)
 
 
-Message = Hello | Trajectory | Copy | Final | Verdict
+Message = Hello | Trajectory | Copy | Final
 
 
 def message_key(msg: Message) -> tuple[str, int, int]:
@@ -102,10 +89,4 @@ def message_key(msg: Message) -> tuple[str, int, int]:
         return ("trajectory", msg.round_id, msg.iteration)
     if isinstance(msg, Copy):
         return ("copy", msg.round_id, msg.iteration)
-    if isinstance(msg, Final):
-        return ("final", msg.round_id, 0)
-    return ("verdict", msg.round_id, msg.hop)
-
-
-def same_array(a: Array, b: Array) -> bool:
-    return bool(np.array_equal(a, b))
+    return ("final", msg.round_id, 0)

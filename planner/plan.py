@@ -6,7 +6,7 @@ accelerations in [m/s^2], times in [s].
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -82,8 +82,11 @@ class Plan:
         positions: Shape (N + 1, 3) [m]; positions[0] is the state the plan started from.
         velocities: Shape (N + 1, 3) [m/s].
         accelerations: Shape (N, 3) [m/s^2]; accelerations[k] is held over [t0+kT, t0+(k+1)T).
-        fallback: True when this is not the round's full ADMM plan but a fallback candidate
-            (the plan until the next replan then braking, the previous plan's tail, or braking).
+        candidate: Which candidate this is: "full" (the round's ADMM plan), "hold" (the same
+            until the next replan, then braking), "brake" (braking now) or "tail" (the
+            committed plan's rest); all but "full" are fallbacks.
+        certified: False when no candidate passed the certificate and this one was flown
+            anyway (the one of largest margin): a reported event, never silent.
         iterations: ADMM iterations used.
         primal_residual: Largest gap between predicted and coordinated positions in [m].
         dual_residual: Largest change of the coordinated positions in the last iteration in [m].
@@ -96,10 +99,16 @@ class Plan:
     positions: Array
     velocities: Array
     accelerations: Array
-    fallback: bool = False
+    candidate: str = "full"
+    certified: bool = True
     iterations: int = 0
     primal_residual: float = 0.0
     dual_residual: float = 0.0
+
+    @property
+    def fallback(self) -> bool:
+        """True when this is not the round's full ADMM plan."""
+        return self.candidate != "full"
 
     @property
     def horizon(self) -> int:
@@ -158,7 +167,8 @@ class Plan:
             positions=np.vstack([self.positions[shift:], pad_p]),
             velocities=np.vstack([self.velocities[shift:], pad_v]),
             accelerations=np.vstack([acc, pad_u]),
-            fallback=self.fallback,
+            candidate=self.candidate,
+            certified=self.certified,
             iterations=self.iterations,
             primal_residual=self.primal_residual,
             dual_residual=self.dual_residual,
@@ -176,6 +186,9 @@ class FleetPlan:
         primal_residual: Largest primal residual over agents in [m].
         dual_residual: Largest dual residual over agents in [m].
         fallbacks: Drones that fly a fallback candidate (see Plan.fallback).
+        uncertified: Drones that fly a plan no certificate passed (see Plan.certified).
+        messages_lost: Messages between agents lost in this round (as far as the transport
+            can tell; 0 when it cannot).
         wall_time: Wall time of the replan in [s].
         min_planned_separation: Smallest distance between two planned trajectories in [m],
             continuous in time (inf with fewer than two drones).
@@ -189,4 +202,5 @@ class FleetPlan:
     fallbacks: tuple[int, ...] = ()
     wall_time: float = 0.0
     min_planned_separation: float = float("inf")
-    notes: tuple[str, ...] = field(default_factory=tuple)
+    uncertified: tuple[int, ...] = ()
+    messages_lost: int = 0

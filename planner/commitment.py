@@ -1,0 +1,163 @@
+"""What every drone knows of every other without a message: the committed plans.
+
+The safety argument of a round (README, "The guarantee") rests on one invariant: the plans the
+fleet is flying when a round starts (the *committed* plans, `ReplanRequest.flown`, each
+extended by braking to rest and holding there) are pairwise at least their floor apart. Every
+drone can compute every other drone's committed motion from the request alone, so a pair that
+exchanges no message this round still shares:
+
+- the committed motions T_i and T_j (the flown plan re-timed to t0, or braking from the
+  measured state when there is none);
+- the pair's floor f_ij(k) = min(delta, clearance(T_i, T_j)(k)), what the certificate demands:
+  delta for every pair whose committed plans keep it, and "never closer than the committed
+  plans bring you" for a pair that started closer (close starts, fast head-on starts);
+- a separating plane per step: the normal n_k of T_lo(k) - T_hi(k) and the mid-motion
+  m(t) = (T_lo(t) + T_hi(t)) / 2. A drone whose plan keeps f_ij(k) / 2 on its own side of
+  (n_k, m(t)) over the whole step is at least f_ij(k) from any plan of the other drone that
+  does the same, whatever that plan is: n_k' (x_i - x_j) >= f_ij(k) implies |x_i - x_j| >=
+  f_ij(k).
+
+Everything is computed in the pair's canonical order (lower index first) from the same floats,
+so both drones of a pair get exactly the same planes and floors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.config import PlannerConfig
+from planner.model import DoubleIntegrator, brake_inputs
+from planner.plan import ReplanRequest
+from planner.safety import clearance
+
+Array = npt.NDArray[np.float64]
+
+_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A zero-order-hold motion sampled every dt.
+
+    Attributes:
+        positions: (L + 1, 3) [m]; velocities: (L + 1, 3) [m/s]; accelerations: (L, 3)
+            [m/s^2], accelerations[k] held over [kT, (k + 1)T).
+    """
+
+    positions: Array
+    velocities: Array
+    accelerations: Array
+
+    @property
+    def steps(self) -> int:
+        return int(self.accelerations.shape[0])
+
+    def steps_to_rest(self, dt: float, max_acc: float) -> int:
+        """Steps of braking at `max_acc` [m/s^2] per axis that bring the end to rest."""
+        speed = float(np.abs(self.velocities[-1]).max())
+        return int(math.ceil(speed / (max_acc * dt) - 1e-9))
+
+    def extended(self, steps: int, dt: float, max_acc: float) -> Motion:
+        """This motion followed by braking to rest at `max_acc` per axis (then holding), to
+        `steps` steps in all (no change when it is that long already)."""
+        pad = steps - self.steps
+        if pad <= 0:
+            return self
+        u = brake_inputs(self.velocities[-1], pad, dt, max_acc)
+        p, v = DoubleIntegrator(dt, exact=True).simulate(
+            self.positions[-1], self.velocities[-1], u
+        )
+        return Motion(
+            np.vstack([self.positions, p[1:]]),
+            np.vstack([self.velocities, v[1:]]),
+            np.vstack([self.accelerations, u]),
+        )
+
+
+def braking_motion(p0: Array, v0: Array, config: PlannerConfig) -> Motion:
+    """Stop from (p0, v0) as fast as the acceleration bound allows, over the horizon."""
+    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    p, v = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
+    return Motion(p, v, u)
+
+
+def committed_motions(request: ReplanRequest, config: PlannerConfig) -> dict[int, Motion]:
+    """The committed motion of every active drone of `request`, over the horizon.
+
+    A drone's flown plan re-timed to the request's t0 (padded by braking), or braking from its
+    measured state when the request has no plan for it that still covers t0.
+    """
+    out: dict[int, Motion] = {}
+    flown = request.flown
+    for j in range(request.size):
+        if not request.is_active(j):
+            continue
+        plan = flown[j] if flown is not None else None
+        if plan is not None and plan.t_end > request.t0 + 1e-9:
+            s = plan.shifted(request.t0, config.max_acc)
+            out[j] = Motion(s.positions, s.velocities, s.accelerations)
+        else:
+            out[j] = braking_motion(
+                np.asarray(request.positions[j], float),
+                np.asarray(request.velocities[j], float),
+                config,
+            )
+    return out
+
+
+def motion_clearance(x: Motion, y: Motion, dt: float) -> Array:
+    """Per-step lower bound (L,) [m] of the distance between two motions of L steps."""
+    return clearance(
+        x.positions[:-1] - y.positions[:-1],
+        x.velocities[:-1] - y.velocities[:-1],
+        x.accelerations - y.accelerations,
+        dt,
+    )
+
+
+@dataclass(frozen=True)
+class PairKnowledge:
+    """What both drones of pair (i, j) share, over L steps, in canonical order (lo < hi).
+
+    Attributes:
+        floor: f(k) [m], (L,): the separation the certificate requires over step k.
+        normal: n_k, (L, 3), unit vectors from hi's side to lo's side.
+        mid: The mid-motion m(t) of the two committed motions.
+    """
+
+    floor: Array
+    normal: Array
+    mid: Motion
+
+
+def pair_knowledge(t_lo: Motion, t_hi: Motion, delta: float, dt: float) -> PairKnowledge:
+    """Floors and separating planes of a pair from its committed motions (same length L)."""
+    floor = np.minimum(delta, motion_clearance(t_lo, t_hi, dt))
+    d = t_lo.positions[:-1] - t_hi.positions[:-1]
+    norm = np.linalg.norm(d, axis=-1, keepdims=True)
+    normal = np.where(norm > _EPS, d / np.maximum(norm, _EPS), np.array([1.0, 0.0, 0.0]))
+    mid = Motion(
+        0.5 * (t_lo.positions + t_hi.positions),
+        0.5 * (t_lo.velocities + t_hi.velocities),
+        0.5 * (t_lo.accelerations + t_hi.accelerations),
+    )
+    return PairKnowledge(floor, normal, mid)
+
+
+def plane_gap(x: Motion, normal: Array, mid: Motion, sign: float, dt: float) -> Array:
+    """Exact smallest signed distance (L,) [m] of motion x from the planes over each step.
+
+    Over step k, sign * n_k' (x(s) - m(s)) is a quadratic in s in [0, T]; its minimum is at an
+    end or at the vertex. `sign` is +1 for the pair's lower index, -1 for the higher.
+    """
+    g0 = sign * np.sum(normal * (x.positions[:-1] - mid.positions[:-1]), axis=-1)
+    g1 = sign * np.sum(normal * (x.velocities[:-1] - mid.velocities[:-1]), axis=-1)
+    g2 = sign * np.sum(normal * (x.accelerations - mid.accelerations), axis=-1)
+    end = g0 + g1 * dt + 0.5 * g2 * dt * dt
+    s = np.where(g2 > _EPS, np.clip(-g1 / np.where(g2 > _EPS, g2, 1.0), 0.0, dt), 0.0)
+    vertex = g0 + g1 * s + 0.5 * g2 * s * s
+    return np.asarray(np.minimum(np.minimum(g0, end), vertex))
