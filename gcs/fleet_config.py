@@ -43,7 +43,6 @@ errors reported against the fleet file's keys (drones[i] -> vehicles[i]).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -54,7 +53,8 @@ import numpy.typing as npt
 
 from gcs.exceptions import FleetConfigError
 from planner.exceptions import ScenarioError
-from planner.scenario import Scenario, TableParser, parse_scenario, read_toml
+from planner.scenario import Scenario, parse_scenario
+from planner.toml_tables import TableParser, read_toml
 
 Array = npt.NDArray[np.float64]
 
@@ -183,30 +183,6 @@ def parse_fleet_config(data: Mapping[str, Any], source: str = "<memory>") -> Fle
 class _FleetParser(TableParser):
     def error(self, key: str, expected: str, got: object = None) -> FleetConfigError:
         return FleetConfigError(self.source, key, expected, got)
-
-    def bounded(
-        self,
-        value: Any,
-        key: str,
-        low: float | None = None,
-        high: float | None = None,
-        low_open: bool = False,
-    ) -> float:
-        ok = not isinstance(value, bool) and isinstance(value, (int, float))
-        number = float(value) if ok else math.nan
-        if ok and math.isfinite(number):
-            below = low is not None and (number <= low if low_open else number < low)
-            above = high is not None and number > high
-            if not below and not above:
-                return number
-        bounds = []
-        if low is not None:
-            bounds.append((">" if low_open else ">=") + f" {low:g}")
-        if high is not None:
-            bounds.append(f"<= {high:g}")
-        raise self.error(
-            key, "a finite number" + (" " + " and ".join(bounds) if bounds else ""), value
-        )
 
     def station(self, value: Any) -> StationConfig:
         if not isinstance(value, Mapping):

@@ -107,3 +107,20 @@ class GraphConfig:
     sequence: tuple[npt.NDArray[np.bool_], ...] = field(default_factory=tuple)
     update_every: int = 1
     range: float = 3.0
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """The radio links between the drones, as a scenario describes them (its [network] table).
+
+    Attributes:
+        loss: Probability in [0, 1] that a message between two agents is lost.
+        seed: Seed of the random draws that decide which messages are lost.
+    """
+
+    loss: float = 0.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.loss <= 1.0:  # also false for NaN
+            raise ConfigurationError(f"loss must be a probability in [0, 1], got {self.loss!r}")
