@@ -14,8 +14,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.config import GraphConfig, PlannerConfig
-from planner.exceptions import ScenarioError
+from planner.config import GraphConfig, NetworkConfig, PlannerConfig
+from planner.exceptions import ConfigurationError, ScenarioError
 from planner.scenario import (
     PLANNER_KEYS,
     Scenario,
@@ -159,6 +159,7 @@ def test_defaults() -> None:
     assert scenario.graph == GraphConfig()
     assert scenario.goal_tolerance == 0.05
     assert scenario.waypoint_period is None
+    assert scenario.network == NetworkConfig(loss=0.0, seed=0)
     assert scenario.source == "<memory>"
     assert scenario.drones[0].waypoints.shape == (0, 3)
 
@@ -649,6 +650,79 @@ def test_override_values_are_toml_or_bare_strings() -> None:
     assert result["drones"][0]["waypoints"] == [[1, 2, 3]]
 
 
+# --- network ------------------------------------------------------------------------------------
+
+
+def test_network_table() -> None:
+    data = minimal()
+    data["network"] = {"loss": 0.25, "seed": 7}
+    assert parse_scenario(data).network == NetworkConfig(loss=0.25, seed=7)
+    data["network"] = {"loss": 1}  # an int is fine; 1 loses every message
+    assert parse_scenario(data).network == NetworkConfig(loss=1.0, seed=0)
+
+
+def test_network_overrides() -> None:
+    scenario = parse_scenario(minimal(), overrides=["network.loss=0.1", "network.seed=3"])
+    assert scenario.network == NetworkConfig(loss=0.1, seed=3)
+
+
+LOSS = "a finite number >= 0 and <= 1"
+
+
+@pytest.mark.parametrize(
+    ("value", "expected"),
+    [
+        (-0.1, LOSS),
+        (1.5, LOSS),
+        (float("nan"), LOSS),
+        (float("inf"), LOSS),
+        ("lots", LOSS),
+        (True, LOSS),
+    ],
+)
+def test_bad_network_loss_in_file(value: Any, expected: str) -> None:
+    data = minimal()
+    data["network"] = {"loss": value}
+    e = error_of(data)
+    assert (e.path, e.key, e.expected) == ("scn.toml", "network.loss", expected)
+
+
+@pytest.mark.parametrize("value", ["-0.1", "1.01", "nan", "inf", "lots", "true", "[0.1]"])
+def test_bad_network_loss_override(value: str) -> None:
+    e = error_of(minimal(), overrides=[f"network.loss={value}"])
+    assert (e.path, e.key, e.expected) == ("<override>", "network.loss", LOSS)
+    assert str(e).startswith(f"<override>: network.loss: expected {LOSS}, got ")
+
+
+@pytest.mark.parametrize(
+    ("network", "key", "expected_start"),
+    [
+        ({"seed": 0.5}, "network.seed", "an integer"),
+        ({"seed": True}, "network.seed", "an integer"),
+        ({"los": 0.1}, "network.los", "a known key (did you mean 'network.loss'?"),
+        (0.1, "network", "a table"),
+    ],
+)
+def test_bad_network_table(network: Any, key: str, expected_start: str) -> None:
+    data = minimal()
+    data["network"] = network
+    e = error_of(data)
+    assert (e.path, e.key) == ("scn.toml", key)
+    assert e.expected.startswith(expected_start)
+
+
+def test_bad_network_override_key() -> None:
+    e = error_of(minimal(), overrides=["network.lost=0.1"])
+    assert (e.path, e.key) == ("<override>", "network.lost")
+    assert e.expected.startswith("a known key (did you mean 'network.loss'?")
+
+
+@pytest.mark.parametrize("loss", [-1e-9, 1.0 + 1e-9, float("nan")])
+def test_network_config_refuses_a_loss_outside_0_1(loss: float) -> None:
+    with pytest.raises(ConfigurationError, match=r"loss must be a probability in \[0, 1\]"):
+        NetworkConfig(loss=loss)
+
+
 # --- round trip ---------------------------------------------------------------------------------
 
 
@@ -673,7 +747,7 @@ def toml_value(value: Any) -> str:
 
 def to_toml(data: dict[str, Any]) -> str:
     lines = [f"{k} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, (dict, list))]
-    for section in ("planner", "graph"):
+    for section in ("planner", "graph", "network"):
         if section in data:
             lines.append(f"[{section}]")
             lines += [f"{k} = {toml_value(v)}" for k, v in data[section].items()]
@@ -736,6 +810,8 @@ def scenario_dicts(draw: st.DrawFn) -> dict[str, Any]:
     }
     if draw(st.booleans()):
         data["waypoint_period"] = draw(positive)
+    if draw(st.booleans()):
+        data["network"] = {"loss": draw(st.floats(0, 1)), "seed": draw(st.integers(0, 2**31))}
     return data
 
 
@@ -750,6 +826,7 @@ def test_round_trip(data: dict[str, Any]) -> None:
     assert scenario.duration == data["duration"]
     assert scenario.goal_tolerance == data["goal_tolerance"]
     assert scenario.waypoint_period == data.get("waypoint_period")
+    assert scenario.network == NetworkConfig(**data.get("network", {}))
     for key, value in data["planner"].items():
         assert getattr(scenario.planner, key) == value
     assert scenario.graph.kind == data["graph"]["kind"]
