@@ -16,14 +16,13 @@ import numpy.typing as npt
 
 from planner.fleet import FleetPlanner
 from planner.graph import adjacency
+from planner.mission import Mission
 from planner.plan import FleetPlan, ReplanRequest
 from planner.scenario import Scenario
 
 Array = npt.NDArray[np.float64]
 
 SAMPLES_PER_STEP = 10
-WAYPOINT_SPEED = 0.1
-"""A drone counts as stopped at a waypoint below this speed in [m/s]."""
 
 
 @dataclass(frozen=True)
@@ -44,36 +43,6 @@ class IdealFlight:
     fleet_plans: tuple[FleetPlan, ...]
 
 
-class Mission:
-    """Goals and waypoints: each drone's current reference position [m].
-
-    A drone moves on from a waypoint when it is within the goal tolerance and slower than
-    WAYPOINT_SPEED, or after `waypoint_period` [s] at it (the seed's future work 7.1).
-    """
-
-    def __init__(self, scenario: Scenario) -> None:
-        self.targets = [
-            np.vstack([d.waypoints.reshape(-1, 3), d.goal[None, :]]) for d in scenario.drones
-        ]
-        self.index = [0] * scenario.size
-        self.since = [0.0] * scenario.size
-        self.tolerance = scenario.goal_tolerance
-        self.period = scenario.waypoint_period
-
-    def references(self, t: float, positions: Array, velocities: Array) -> Array:
-        for i, targets in enumerate(self.targets):
-            k = self.index[i]
-            if k + 1 >= len(targets):
-                continue
-            near = np.linalg.norm(positions[i] - targets[k]) <= self.tolerance
-            slow = np.linalg.norm(velocities[i]) <= WAYPOINT_SPEED
-            timed_out = self.period is not None and t - self.since[i] >= self.period
-            if (near and slow) or timed_out:
-                self.index[i] = k + 1
-                self.since[i] = t
-        return np.stack([targets[k] for targets, k in zip(self.targets, self.index)])
-
-
 def fly_ideal(
     scenario: Scenario, progress: Callable[[int, int], None] | None = None
 ) -> IdealFlight:
@@ -81,7 +50,7 @@ def fly_ideal(
     cfg = scenario.planner
     m = scenario.size
     planner = FleetPlanner(cfg)
-    mission = Mission(scenario)
+    mission = Mission.from_scenario(scenario)
     n_replans = max(1, math.ceil(scenario.duration / cfg.replan_period - 1e-9))
     pos = scenario.starts().astype(float)
     vel = np.zeros((m, 3))
@@ -94,12 +63,13 @@ def fly_ideal(
     fleet_plans = []
     for r in range(n_replans):
         t0 = r * cfg.replan_period
+        mission.update(t0, pos, vel)
         request = ReplanRequest(
             round_id=r,
             t0=t0,
             positions=pos.copy(),
             velocities=vel.copy(),
-            references=mission.references(t0, pos, vel),
+            references=mission.targets(),
             adjacency=adjacency(scenario.graph, r, pos),
         )
         fp = planner.plan(request)
