@@ -16,7 +16,7 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("gcs.plan_cli", "fly a scenario on the ideal plant (the planning model, no MAVLink)"),
     "sim": ("gcs.sim_cli", "fly a scenario with simulated vehicles and the GCS on loopback"),
-    "vehicles": ("sim.cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
+    "vehicles": ("gcs.vehicles_cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
     "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
 }
 

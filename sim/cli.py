@@ -6,19 +6,25 @@
 Vehicle i has system id i + 1 and sends to ``H:P+i`` (connect with ``udpin://H:P+i``).
 SIGINT or SIGTERM stop it cleanly (sockets closed, truth log flushed). Heavy modules are
 imported in :func:`run`, so the dispatcher can build its parser cheaply.
+
+The simulator reads no scenario files: ``swarm-gcs vehicles SCENARIO`` (``gcs.vehicles_cli``)
+reads the scenario and calls :func:`run` with its start positions; ``python -m sim.cli`` takes
+``--count M`` only.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     """Add the ``vehicles`` arguments to ``parser``."""
     parser.add_argument(
-        "scenario", nargs="?", help="scenario TOML: vehicle i spawns at [[drones]] i's start"
+        "scenario",
+        nargs="?",
+        help="scenario TOML: vehicle i spawns at [[drones]] i's start (read by swarm-gcs vehicles)",
     )
     parser.add_argument(
         "--count", type=int, help="number of vehicles without a scenario (grid 1 m apart)"
@@ -50,14 +56,20 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="seed of gusts and noise")
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the fleet; returns the exit code (0 on a clean stop, 2 on bad arguments)."""
+def run(args: argparse.Namespace, starts: Iterable[Sequence[float]] | None = None) -> int:
+    """Run the fleet; returns the exit code (0 on a clean stop, 2 on bad arguments).
+
+    Args:
+        args: The parsed ``vehicles`` arguments.
+        starts: With a SCENARIO, its start positions [m] in the fleet frame (x north, y east,
+            z up), read by the caller; vehicle i spawns at start i.
+    """
     import asyncio
     import logging
 
     from .exceptions import SimError
     from .fleet import SimFleet, VehicleParams
-    from .spawns import grid_spawns, spawns_from_scenario
+    from .spawns import grid_spawns, spawns_from_starts
 
     log = logging.getLogger("sim.cli")
     airborne = args.spawn == "hover"
@@ -65,8 +77,13 @@ def run(args: argparse.Namespace) -> int:
         if (args.scenario is None) == (args.count is None):
             raise SimError("give either a SCENARIO file or --count M, not both or neither")
         if args.scenario is not None:
-            spawns = spawns_from_scenario(
-                args.scenario, airborne=airborne, origin_altitude=args.origin_altitude
+            if starts is None:
+                raise SimError(
+                    f"{args.scenario}: the simulator reads no scenario files; run "
+                    f"`swarm-gcs vehicles {args.scenario}`, or give --count M"
+                )
+            spawns = spawns_from_starts(
+                starts, airborne=airborne, origin_altitude=args.origin_altitude
             )
         else:
             if args.count < 1:

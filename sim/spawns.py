@@ -1,17 +1,17 @@
-"""Spawns from a scenario file or a count.
+"""Where the vehicles of ``swarm-gcs vehicles`` spawn: at given start positions, or on a grid.
 
-A scenario's ``[[drones]] start = [x, y, z]`` is in the fleet frame (x north, y east, z up);
-vehicle i spawns at NED ``(x, y, -z)`` of drone i's start. Only that field is read, with
-``tomllib``, so the simulator does not depend on the planner's scenario types.
+The simulator reads no scenario files: ``swarm-gcs vehicles SCENARIO`` reads the scenario on
+the ground side (``gcs.vehicles_cli``) and hands its start positions here. A start is in the
+fleet frame (x north, y east, z up) [m]; vehicle i spawns at NED
+``(x, y, -(z + origin_altitude))`` of start i, hovering or landed (the spawn mode).
+:class:`sim.fleet.SimFleet` refuses a hovering spawn below the ground.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
-from pathlib import Path
+from collections.abc import Iterable, Sequence
 
-from .exceptions import ScenarioError
 from .fleet import Spawn
 
 SPACING = 1.0
@@ -20,55 +20,20 @@ ALTITUDE = 1.0
 """Altitude of airborne ``--count`` spawns in [m]."""
 
 
-def spawns_from_scenario(
-    path: str | Path, *, airborne: bool = True, origin_altitude: float = 0.0
+def spawns_from_starts(
+    starts: Iterable[Sequence[float]], *, airborne: bool = True, origin_altitude: float = 0.0
 ) -> list[Spawn]:
-    """One spawn per ``[[drones]]`` entry of a scenario TOML file.
+    """One spawn per start position.
 
     Args:
-        path: The scenario file.
+        starts: Start positions [x, y, z] in [m], fleet frame (x north, y east, z up).
         airborne: Spawn hovering (True) or landed (False, the start's z is then ignored).
-        origin_altitude: Height of the fleet origin above the simulated ground in [m]:
-            drone i spawns at NED ``(x, y, -(z + origin_altitude))``.
-
-    Raises:
-        ScenarioError: The file is missing, not TOML, has no drones, or a start is not
-            three finite numbers.
+        origin_altitude: Height of the fleet origin above the simulated ground in [m].
     """
-    path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError as e:
-        raise ScenarioError(path, "(file)", "an existing scenario TOML file") from e
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(path, "(file)", f"valid TOML ({e})") from e
-    drones = data.get("drones")
-    if not isinstance(drones, list) or not drones:
-        raise ScenarioError(path, "drones", "one or more [[drones]] tables with a start")
-    spawns = []
-    for i, drone in enumerate(drones):
-        start = drone.get("start") if isinstance(drone, dict) else None
-        if (
-            not isinstance(start, list)
-            or len(start) != 3
-            or not all(isinstance(c, int | float) and not isinstance(c, bool) for c in start)
-            or not all(math.isfinite(c) for c in start)
-        ):
-            raise ScenarioError(
-                path, f"drones[{i}].start", f"[x, y, z] of three finite numbers, got {start!r}"
-            )
-        x, y, z = (float(c) for c in start)
-        z += origin_altitude
-        if airborne and z < 0.0:
-            raise ScenarioError(
-                path,
-                f"drones[{i}].start",
-                f"z >= {-origin_altitude} (z is up, the ground is at {-origin_altitude}), got "
-                f"{z - origin_altitude}",
-            )
-        spawns.append(Spawn((x, y, -z), airborne=airborne))
-    return spawns
+    return [
+        Spawn((float(x), float(y), -(float(z) + origin_altitude)), airborne=airborne)
+        for x, y, z in starts
+    ]
 
 
 def grid_spawns(count: int, *, airborne: bool = True) -> list[Spawn]:

@@ -16,53 +16,13 @@ import pytest
 from conftest_sim import ROOT, free_base_port
 
 from sim import cli
-from sim.exceptions import ScenarioError
-from sim.spawns import grid_spawns, spawns_from_scenario
+from sim.spawns import grid_spawns
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
     cli.configure(parser)
     return parser.parse_args(argv)
-
-
-def test_scenario_spawns_fleet_frame_to_ned(tmp_path) -> None:
-    path = tmp_path / "s.toml"
-    path.write_text(
-        'name = "t"\n[[drones]]\nstart = [1.0, 2.0, 3.0]\ngoal = [0, 0, 1]\n'
-        "[[drones]]\nstart = [-1, 0.5, 1]\n"
-    )
-    spawns = spawns_from_scenario(path)
-    assert [s.position_ned for s in spawns] == [(1.0, 2.0, -3.0), (-1.0, 0.5, -1.0)]
-    assert all(s.airborne for s in spawns)
-    assert not any(s.airborne for s in spawns_from_scenario(path, airborne=False))
-    raised = spawns_from_scenario(path, origin_altitude=2.0)
-    assert [s.position_ned for s in raised] == [(1.0, 2.0, -5.0), (-1.0, 0.5, -3.0)]
-    path.write_text("[[drones]]\nstart = [0, 0, -1.0]\n")
-    with pytest.raises(ScenarioError, match="ground"):
-        spawns_from_scenario(path)
-    assert spawns_from_scenario(path, origin_altitude=1.5)[0].position_ned == (0.0, 0.0, -0.5)
-
-
-def test_repository_scenarios_load() -> None:
-    for path in sorted((ROOT / "config" / "scenarios").glob("*.toml")):
-        assert spawns_from_scenario(path), path
-
-
-def test_scenario_errors_name_file_and_field(tmp_path) -> None:
-    path = tmp_path / "bad.toml"
-    path.write_text("[[drones]]\nstart = [1.0, 2.0]\n")
-    with pytest.raises(ScenarioError) as e:
-        spawns_from_scenario(path)
-    assert e.value.field == "drones[0].start" and str(path) in str(e.value)
-    path.write_text("name = 'x'\n")
-    with pytest.raises(ScenarioError, match="drones"):
-        spawns_from_scenario(path)
-    path.write_text("[[drones]\n")
-    with pytest.raises(ScenarioError, match="valid TOML"):
-        spawns_from_scenario(path)
-    with pytest.raises(ScenarioError, match="existing"):
-        spawns_from_scenario(tmp_path / "missing.toml")
 
 
 def test_grid_spawns() -> None:
