@@ -185,8 +185,7 @@ class _FleetParser(TableParser):
         return FleetConfigError(self.source, key, expected, got)
 
     def station(self, value: Any) -> StationConfig:
-        if not isinstance(value, Mapping):
-            raise self.error("station", "a table", value)
+        value = self.table(value, "station")
         self.check_keys(value, STATION_KEYS, "station.")
         defaults = StationConfig()
         values: dict[str, Any] = {}

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from planner.scenario import Scenario
+from planner.scenario import DEFAULT_GOAL_TOLERANCE, Scenario
 
 Array = npt.NDArray[np.float64]
 
@@ -47,7 +47,7 @@ class Mission:
     def __init__(
         self,
         routes: Sequence[Sequence[npt.ArrayLike]],
-        tolerance: float = 0.05,
+        tolerance: float = DEFAULT_GOAL_TOLERANCE,
         waypoint_period: float | None = None,
         slow_speed: float = WAYPOINT_SPEED,
     ) -> None:

@@ -107,10 +107,10 @@ class Scenario:
         planner: Planner settings.
         graph: Communication graph.
         drones: The fleet, in index order.
-        network: The radio links between agents (message loss).
         goal_tolerance: A drone within this distance of its goal has reached it, in [m].
         waypoint_period: Time in [s] given to each waypoint before moving on; None lets the
             mission advance when a waypoint is reached.
+        network: The radio links between agents (message loss).
         source: The file the scenario came from, or "<memory>".
         warnings: Non-fatal findings (e.g. drones starting closer than min_separation).
     """
