@@ -83,9 +83,13 @@ class Mission:
         """All current targets, shape (M, 3) [m]: the planner's references."""
         return np.array([self.target(i) for i in range(self.size)])
 
+    def goal(self, i: int) -> Array:
+        """Drone i's final goal [m]."""
+        return self._routes[i][-1].copy()
+
     def goals(self) -> Array:
         """All final goals, shape (M, 3) [m]."""
-        return np.array([route[-1] for route in self._routes])
+        return np.array([self.goal(i) for i in range(self.size)])
 
     def remaining(self, i: int) -> int:
         """Targets after the current one for drone i."""

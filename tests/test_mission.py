@@ -54,6 +54,7 @@ def test_set_goal_drops_the_remaining_route() -> None:
     assert m.remaining(0) == 0
     assert np.allclose(m.target(1), [0, 0, 1])
     assert np.allclose(m.goals(), [[5, 5, 5], [0, 0, 1]])
+    assert np.allclose(m.goal(0), [5, 5, 5])
     with pytest.raises(IndexError, match="drone 7 is not in this mission of 2 drones"):
         m.set_goal(7, [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="must be finite"):
