@@ -103,7 +103,7 @@ class Agent:
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
-        self._ahead: Plan | None = None  # the last full plan past the replan, for warm starts
+        self.ahead: Plan | None = None  # the last full plan past the replan, for warm starts
         self.iteration_times: list[float] = []
         self._saved: dict | None = None
         self._fresh: list[tuple[int, int, float, int]] = []
@@ -154,10 +154,11 @@ class Agent:
         if request.flown is not None:
             self.previous = request.flown[i]
         self.committed = _committed(request, self.config)
-        self.others = [j for j in self.committed if j != i]
+        # The seed's no-communication demonstration ignores the others altogether.
+        self.others = [] if request.independent else [j for j in self.committed if j != i]
         warm = None
         basis = self.previous
-        ahead = self._ahead
+        ahead = self.ahead
         if basis is not None and ahead is not None and ahead.round_id == basis.round_id:
             # The committed plan brakes after the replan; the plan it was cut from goes on
             # towards the goal and is the better linearisation.
@@ -465,7 +466,7 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self._ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
+        self.ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
         k = min(cfg.steps_per_replan, cfg.horizon)
         u = u.copy()
         u[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
@@ -509,10 +510,12 @@ class Agent:
         return Motion(o, v, np.zeros((o.shape[0] - 1, 3)))
 
     def _lost_floor(self, k: int, length: int) -> Array:
-        d0, e0, v_rel, relaxed = (x[k : k + 1] for x in self._lost_geometry)
+        d0, e0, v_rel, relaxed = self._lost_geometry
+        k1 = slice(k, k + 1)
         cfg = self.config
         return separation_floor(
-            d0, e0, v_rel, cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, length, relaxed
+            d0[k1], e0[k1], v_rel[k1], cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, length,
+            relaxed[k1],
         )[0]
 
     def finish(self, margins: Sequence[float]) -> Plan:

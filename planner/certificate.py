@@ -32,7 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.commitment import Motion, pair_knowledge, plane_gap
-from planner.safety import CERTIFICATE_TOLERANCE, clearance
+from planner.safety import CERTIFICATE_TOLERANCE, clearance_margin
 
 Array = npt.NDArray[np.float64]
 
@@ -49,16 +49,22 @@ class Obstacle:
     floor: Array
 
 
-def _pair_clearance(x: Sequence[Motion], y: Sequence[Motion], dt: float) -> Array:
-    """(len(x), len(y), L) lower bounds of the distance of every x against every y."""
+def _pair_margin(x: Sequence[Motion], y: Sequence[Motion], floor: Array, dt: float) -> Array:
+    """(len(x), len(y), L): distance bound of every x against every y less the floor (L,)."""
     px = np.stack([m.positions for m in x])[:, None]
     vx = np.stack([m.velocities for m in x])[:, None]
     ax = np.stack([m.accelerations for m in x])[:, None]
     py = np.stack([m.positions for m in y])[None]
     vy = np.stack([m.velocities for m in y])[None]
     ay = np.stack([m.accelerations for m in y])[None]
-    return clearance(px[..., :-1, :] - py[..., :-1, :], vx[..., :-1, :] - vy[..., :-1, :],
-                     ax - ay, dt)
+    shape = (len(x), len(y), floor.shape[-1])
+    return clearance_margin(
+        np.broadcast_to(px[..., :-1, :] - py[..., :-1, :], (*shape, 3)),
+        np.broadcast_to(vx[..., :-1, :] - vy[..., :-1, :], (*shape, 3)),
+        np.broadcast_to(ax - ay, (*shape, 3)),
+        dt,
+        np.broadcast_to(floor, shape),
+    )
 
 
 def certificate_length(
@@ -99,14 +105,14 @@ def margins(
         pair = pair_knowledge(lo, hi, delta, dt)
         sign = 1.0 if index < j else -1.0
         others = [t_j] if j not in finals else [t_j, finals[j]]
-        gaps = (_pair_clearance([full], others, dt)[0] - pair.floor).min(axis=-1)
+        gaps = _pair_margin([full], others, pair.floor, dt)[0].min(axis=-1)
         planes = 2.0 * float((plane_gap(full, pair.normal, pair.mid, sign, dt)
                               - 0.5 * pair.floor).min())
         best = max(planes, float(gaps[1])) if j in finals else planes
         margin = min(margin, float(gaps[0]), best)
     tail_margin = math.inf
     for ob in obstacles:
-        worst = (_pair_clearance([full, tail], [ob.motion], dt)[:, 0] - ob.floor).min(axis=-1)
+        worst = _pair_margin([full, tail], [ob.motion], ob.floor, dt)[:, 0].min(axis=-1)
         margin = min(margin, float(worst[0]))
         tail_margin = min(tail_margin, float(worst[1]))
     return margin, tail_margin

@@ -37,10 +37,10 @@ class FleetPlanner:
         agents = {i: self.agents[i] for i in active}
         if request.flown is None:
             # The committed plans every agent must know: in one process, the agents' own.
-            flown = tuple(
+            committed = tuple(
                 self.agents[i].previous if i in self.agents else None for i in range(request.size)
             )
-            request = dataclasses.replace(request, flown=flown)
+            request = dataclasses.replace(request, flown=committed)
         lost_before = getattr(self.transport, "dropped", 0)
         plans = run_lockstep(agents, request, self.transport)
         forget = getattr(self.transport, "forget_round", None)

@@ -19,6 +19,7 @@ from planner.graph import adjacency
 from planner.mission import Mission
 from planner.plan import FleetPlan, ReplanRequest
 from planner.scenario import Scenario
+from planner.transport import Transport, network_transport
 
 Array = npt.NDArray[np.float64]
 
@@ -44,12 +45,15 @@ class IdealFlight:
 
 
 def fly_ideal(
-    scenario: Scenario, progress: Callable[[int, int], None] | None = None
+    scenario: Scenario,
+    progress: Callable[[int, int], None] | None = None,
+    transport: Transport | None = None,
 ) -> IdealFlight:
-    """Fly `scenario` on the ideal plant with the distributed planner."""
+    """Fly `scenario` on the ideal plant with the distributed planner, its messages carried by
+    `transport` (default: in process, losing them as the scenario's [network] says)."""
     cfg = scenario.planner
     m = scenario.size
-    planner = FleetPlanner(cfg)
+    planner = FleetPlanner(cfg, transport or network_transport(scenario.network))
     mission = Mission.from_scenario(scenario)
     n_replans = max(1, math.ceil(scenario.duration / cfg.replan_period - 1e-9))
     pos = scenario.starts().astype(float)
@@ -71,6 +75,7 @@ def fly_ideal(
             velocities=vel.copy(),
             references=mission.targets(),
             adjacency=adjacency(scenario.graph, r, pos),
+            independent=scenario.graph.kind == "none",
         )
         fp = planner.plan(request)
         fleet_plans.append(fp)

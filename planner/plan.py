@@ -50,6 +50,9 @@ class ReplanRequest:
             none). It is the round's warm start and fallback; without it the planner assumes
             its own last plans are being flown (true on the ideal plant, not when a late
             replan was dropped).
+        independent: True for the graph kind "none", the seed's demonstration: every drone
+            plans alone and ignores the others (so they collide). Otherwise every pair is
+            certified, talking or not.
     """
 
     round_id: int
@@ -61,6 +64,7 @@ class ReplanRequest:
     active: npt.NDArray[np.bool_] | None = None
     obstacles: tuple[Obstacle, ...] = ()
     flown: tuple[Plan | None, ...] | None = None
+    independent: bool = False
 
     @property
     def size(self) -> int:

@@ -17,6 +17,15 @@ SUBSTEPS = 4
 CERTIFICATE_TOLERANCE = 1e-6
 """Slack [m] of the certificate, for floating point only."""
 
+REFINED_SUBSTEPS = 64
+"""Substeps of the second look at a step whose bound falls just short of what is required:
+its sag, |a_rel| (T / 64)^2 / 8, is below the tolerance for any relative acceleration the
+bounds allow (a pair pushing apart from exactly its floor passes instead of failing by the
+first look's sag)."""
+
+REFINE_BAND = 0.02
+"""How far short [m] a step's first bound may fall for it to get the second look."""
+
 
 def segment_distance(d0: Array, d1: Array) -> Array:
     """Distance from the origin to the segments d0 -> d1, (..., 3) -> (...)."""
@@ -65,3 +74,17 @@ def plan_clearance(
         p_i[..., :-1, :] - p_j[..., :-1, :], v_i[..., :-1, :] - v_j[..., :-1, :], a_i - a_j, dt
     )
 
+
+
+def clearance_margin(dp: Array, dv: Array, da: Array, dt: float, floor: Array) -> Array:
+    """clearance(...) - floor, (..., N) [m], with a finer second look at the steps that fall
+    just short (within REFINE_BAND), so near-misses are judged on a bound within tolerance."""
+    margin = clearance(dp, dv, da, dt) - floor
+    close = (margin < -CERTIFICATE_TOLERANCE) & (margin > -REFINE_BAND)
+    if close.any():
+        dp_b, dv_b, da_b = (np.broadcast_to(x, (*margin.shape, 3)) for x in (dp, dv, da))
+        floor_b = np.broadcast_to(floor, margin.shape)
+        fine = clearance(dp_b[close], dv_b[close], da_b[close], dt, REFINED_SUBSTEPS)
+        margin = margin.copy()
+        margin[close] = np.maximum(margin[close], fine - floor_b[close])
+    return np.asarray(margin)

@@ -2,8 +2,8 @@
 
 `Transport` is the narrow boundary: `send` a message to a set of receivers, `receive` the
 messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
-`LossyTransport` wraps one and drops messages, for tests. A network transport (zenoh, to
-come) implements the same Protocol.
+`LossyTransport` wraps one and drops messages (a scenario's [network] loss, and tests). A
+network transport (zenoh, to come) implements the same Protocol.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import time
 from collections.abc import Iterable
 from typing import Protocol
 
+from planner.config import NetworkConfig
 from planner.exceptions import TransportError
 from planner.messages import Copy, Message, message_key
 
@@ -135,3 +136,16 @@ class LossyTransport:
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
     ) -> dict[int, Message]:
         return self.inner.receive(receiver, key, senders, timeout)
+
+    def forget_round(self, round_id: int) -> None:
+        forget = getattr(self.inner, "forget_round", None)
+        if forget is not None:
+            forget(round_id)
+
+
+def network_transport(network: NetworkConfig) -> Transport:
+    """The in-process board, losing messages as the scenario's [network] table says."""
+    board = InProcessTransport()
+    if network.loss == 0.0:
+        return board
+    return LossyTransport(board, network.loss, network.seed)

@@ -48,3 +48,54 @@ VERTICAL = (
     [[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
     [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]],
 )
+
+
+def _positions(plan, ts: np.ndarray) -> np.ndarray:
+    """A plan's positions (len(ts), 3) at times ts [s]: the zero-order-hold motion between its
+    samples, at rest at its last position after its horizon (as it is flown)."""
+    tau = np.clip(ts - plan.t0, 0.0, None)
+    n = plan.horizon
+    k = np.minimum((tau / plan.dt).astype(int), n - 1)
+    s = np.minimum(tau - k * plan.dt, plan.dt)[:, None]
+    p = plan.positions[k] + plan.velocities[k] * s + 0.5 * plan.accelerations[k] * s * s
+    return np.where((tau >= n * plan.dt)[:, None], plan.positions[-1], p)
+
+
+def sampled_min_distance(plans, t_start: float, t_end: float, rate: float = 1000.0) -> float:
+    """Smallest distance [m] between any two of `plans` flown over [t_start, t_end], from
+    their motion sampled at `rate` [Hz]: independent of the planner's own certificate, which
+    bounds the distance between samples analytically."""
+    ts = np.linspace(t_start, t_end, max(2, int(round((t_end - t_start) * rate)) + 1))
+    p = np.stack([_positions(plan, ts) for plan in plans], axis=1)  # (K, M, 3)
+    return float(_pair_min(p).min())
+
+
+def _pair_min(p: np.ndarray) -> np.ndarray:
+    """Smallest distance of each pair (P,) over samples p (K, M, 3), pairs as pdist's."""
+    i, j = np.triu_indices(p.shape[1], 1)
+    return np.linalg.norm(p[:, i] - p[:, j], axis=-1).min(axis=0)
+
+
+def flown_min_distances(flight, rate: float = 1000.0) -> np.ndarray:
+    """Smallest distance [m] of each pair (M, M) over an ideal flight (planner.mpc), from
+    each round's plans resampled at `rate` [Hz] over the time they were flown."""
+    plans = flight.fleet_plans
+    m = len(plans[0].plans)
+    best = np.full(m * (m - 1) // 2, np.inf)
+    t_final = float(flight.t[-1])
+    for r, fp in enumerate(plans):
+        # A round is flown from its t0 to the next round's.
+        start = _round_start(fp)
+        end = _round_start(plans[r + 1]) if r + 1 < len(plans) else t_final
+        ts = np.linspace(start, end, max(2, int(round((end - start) * rate)) + 1))
+        p = np.stack([_positions(plan, ts) for plan in fp.plans], axis=1)
+        best = np.minimum(best, _pair_min(p))
+    out = np.full((m, m), np.inf)
+    i, j = np.triu_indices(m, 1)
+    out[i, j] = out[j, i] = best
+    return out
+
+
+def _round_start(fp) -> float:
+    """A round's plans start at its request's t0 (a tail may be timed a little earlier)."""
+    return max(p.t0 for p in fp.plans if p is not None)

@@ -8,7 +8,7 @@ import numpy as np
 import osqp
 import pytest
 import scipy.sparse as sp
-from planner_problems import CROSSING, HEAD_ON, request, small_config
+from planner_problems import CROSSING, HEAD_ON, request, sampled_min_distance, small_config
 
 from planner.admm import Agent
 from planner.fleet import FleetPlanner
@@ -79,8 +79,11 @@ def test_admm_converges_to_the_centralised_solution(problem) -> None:
     assert max(result.primal_residual, result.dual_residual) < 1e-7
     u_star = centralised(cfg, req, fleet.agents)
     for i, plan in enumerate(result.plans):
-        assert plan is not None
-        np.testing.assert_allclose(plan.accelerations, u_star[i], atol=2e-4)
+        assert plan is not None and plan.candidate == "full"
+        # The ADMM's plan; what is flown is the same until the next replan, then brakes.
+        np.testing.assert_allclose(fleet.agents[i].ahead.accelerations, u_star[i], atol=2e-4)
+        k = cfg.steps_per_replan
+        np.testing.assert_allclose(plan.accelerations[:k], u_star[i][:k], atol=2e-4)
     # The constraints are active: the problem is not the trivial one.
     assert any(agent.delta.size for agent in fleet.agents.values())
 
@@ -110,20 +113,21 @@ def test_a_component_stops_at_one_iteration() -> None:
 def test_plans_are_certified_in_continuous_time() -> None:
     cfg = small_config()
     result = FleetPlanner(cfg).plan(request(*CROSSING))
-    assert result.min_planned_separation >= cfg.min_separation - 1e-6
+    assert not result.fallbacks and not result.uncertified
+    assert sampled_min_distance(result.plans, 0.0, 3.0) >= cfg.min_separation - 1e-6
 
 
-def test_lost_messages_never_give_an_unsafe_plan() -> None:
+@pytest.mark.parametrize("seed", range(6))
+def test_lost_messages_never_give_an_unsafe_plan(seed: int) -> None:
     cfg = small_config()
-    transport = LossyTransport(InProcessTransport(), loss=0.3, seed=4)
+    transport = LossyTransport(InProcessTransport(), loss=0.3, seed=seed)
     fleet = FleetPlanner(cfg, transport)
-    req = request(*HEAD_ON)
-    result = fleet.plan(req)
-    assert transport.dropped > 0
+    result = fleet.plan(request(*HEAD_ON))
+    assert transport.dropped > 0 and result.messages_lost == transport.dropped
     flown = [p for p in result.plans if p is not None]
-    assert all(np.isfinite(p.positions).all() for p in flown)
-    # Either certified, or reported as a fallback.
-    assert result.min_planned_separation >= cfg.min_separation - 1e-6 or result.fallbacks
+    assert all(p.certified for p in flown)
+    # Checked on the motion itself, sampled densely, over the plans and their braking to rest.
+    assert sampled_min_distance(flown, 0.0, 3 * cfg.horizon * cfg.dt) >= cfg.min_separation - 1e-6
 
 
 def test_close_start_separates_without_nan_or_unbounded_duals() -> None:
@@ -168,12 +172,16 @@ class DropHellos(InProcessTransport):
             super().send(msg, receivers)
 
 
-def test_a_lost_hello_is_never_certified() -> None:
+def test_a_lost_hello_is_rebuilt_from_the_request() -> None:
     cfg = small_config()
     req = request([[0, 0, 0], [1.0, 0.02, 0]], [[1.0, 0, 0], [0, 0, 0]])
     result = FleetPlanner(cfg, DropHellos()).plan(req)
-    assert set(result.fallbacks) == {0, 1}
-    assert result.min_planned_separation >= cfg.min_separation
+    # Everything a Hello says is in the request: the round goes on as if it had arrived.
+    clean = FleetPlanner(cfg).plan(req)
+    for got, want in zip(result.plans, clean.plans):
+        assert got is not None and want is not None and got.candidate == want.candidate
+        np.testing.assert_allclose(got.accelerations, want.accelerations, atol=1e-9)
+    assert sampled_min_distance(result.plans, 0.0, 3.0) >= cfg.min_separation - 1e-6
 
 
 def test_the_stop_spreads_when_a_message_is_lost() -> None:
@@ -196,10 +204,23 @@ def test_the_stop_spreads_when_a_message_is_lost() -> None:
     assert max(its) - min(its) <= 2
 
 
+def test_flown_plans_are_stopping_plans() -> None:
+    cfg = small_config(horizon=30, replan_period=1.0)
+    fleet = FleetPlanner(cfg)
+    plan = fleet.plan(request([[0, 0, 0]], [[5, 0, 0]])).plans[0]
+    ahead = fleet.agents[0].ahead
+    assert plan is not None and np.abs(ahead.velocities[-1]).max() > 0.1
+    k = cfg.steps_per_replan
+    np.testing.assert_array_equal(plan.accelerations[:k], ahead.accelerations[:k])
+    np.testing.assert_allclose(plan.velocities[-1], 0.0, atol=1e-12)  # at rest by the end
+
+
 def test_shifted_plans_brake_instead_of_stopping_dead() -> None:
     cfg = small_config()
-    plan = FleetPlanner(cfg).plan(request([[0, 0, 0]], [[5, 0, 0]])).plans[0]
-    assert plan is not None and np.abs(plan.velocities[-1]).max() > 0.1
+    fleet = FleetPlanner(cfg)
+    fleet.plan(request([[0, 0, 0]], [[5, 0, 0]]))
+    plan = fleet.agents[0].ahead
+    assert np.abs(plan.velocities[-1]).max() > 0.1
     tail = plan.shifted(plan.t0 + 6 * cfg.dt, cfg.max_acc)
     # Flyable: every step follows the exact zero-order-hold dynamics.
     p, v, a, dt = tail.positions, tail.velocities, tail.accelerations, cfg.dt

@@ -1,0 +1,218 @@
+"""Safety under imperfect communication: lost messages of every kind, graphs that change each
+replan, range graphs, close starts. Every check is on the flown motion, resampled at 1 kHz
+(tests/planner_problems.py), never on the planner's own certificate."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from planner_problems import flown_min_distances
+
+from planner.messages import Copy, Final, Hello, Trajectory
+from planner.mpc import fly_ideal
+from planner.scenario import Scenario, load_scenario, parse_scenario
+from planner.transport import InProcessTransport, LossyTransport
+
+TOL = 1e-6
+
+
+def scenario(starts, goals, *, duration=10.0, delta=0.4, graph=None, **planner) -> Scenario:
+    data = {
+        "name": "test", "duration": duration,
+        "planner": {"min_separation": delta, **planner},
+        "graph": graph or {"kind": "complete"},
+        "drones": [{"start": list(map(float, s)), "goal": list(map(float, g))}
+                   for s, g in zip(starts, goals)],
+    }
+    return parse_scenario(data)
+
+
+def pairings(m: int) -> list[list[list[int]]]:
+    """The seed's varying_comm for m drones: each replan a different perfect matching."""
+    out = []
+    for shift in range(1, m):
+        adj = np.zeros((m, m), int)
+        for i in range(m):
+            j = (shift - i) % m
+            if j != i:
+                adj[i, j] = adj[j, i] = 1
+        out.append(adj.tolist())
+    return out
+
+
+def min_distance(flight) -> float:
+    return float(flown_min_distances(flight).min())
+
+
+def goal_errors(flight, sc: Scenario) -> np.ndarray:
+    return np.linalg.norm(flight.positions[-1] - sc.goals(), axis=-1)
+
+
+class DropKind(InProcessTransport):
+    """A link that loses every message of one kind."""
+
+    def __init__(self, kind: type) -> None:
+        super().__init__()
+        self.kind = kind
+        self.dropped = 0
+
+    def send(self, msg, receivers) -> None:
+        receivers = list(receivers)
+        if isinstance(msg, self.kind):
+            self.dropped += len(receivers)
+            return
+        super().send(msg, receivers)
+
+
+SEED = load_scenario("config/scenarios/seed_custom.toml")
+
+
+@pytest.mark.parametrize("kind", [Hello, Trajectory, Copy, Final])
+def test_losing_every_message_of_one_kind_is_safe(kind: type) -> None:
+    transport = DropKind(kind)
+    flight = fly_ideal(SEED, transport=transport)
+    assert transport.dropped > 0
+    assert min_distance(flight) >= SEED.planner.min_separation - TOL
+    plans = [p for fp in flight.fleet_plans for p in fp.plans]
+    assert all(p.certified for p in plans)
+    if kind is Hello:
+        # Everything a Hello says is in the request: nothing is lost with it.
+        assert sum(p.fallback for p in plans) <= 5
+    assert goal_errors(flight, SEED).max() < 0.5 or kind in (Trajectory, Copy, Final)
+
+
+@pytest.mark.parametrize("loss", [0.05, 0.1, 0.3])
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_seed_scenario_under_random_loss(loss: float, seed: int) -> None:
+    transport = LossyTransport(InProcessTransport(), loss, seed)
+    flight = fly_ideal(SEED, transport=transport)
+    assert transport.dropped > 0
+    assert min_distance(flight) >= SEED.planner.min_separation - TOL
+    assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_ten_percent_loss_still_gets_there_within_20_s(seed: int) -> None:
+    sc = parse_scenario({**_as_dict(SEED), "duration": 20.0})
+    flight = fly_ideal(sc, transport=LossyTransport(InProcessTransport(), 0.1, seed))
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
+    plans = [p for fp in flight.fleet_plans for p in fp.plans]
+    assert sum(p.fallback for p in plans) <= 0.2 * len(plans)  # fallbacks stay the exception
+
+
+def _as_dict(sc: Scenario) -> dict:
+    return {
+        "name": sc.name, "duration": sc.duration, "goal_tolerance": sc.goal_tolerance,
+        "planner": {"min_separation": sc.planner.min_separation},
+        "drones": [{"start": d.start.tolist(), "goal": d.goal.tolist()} for d in sc.drones],
+    }
+
+
+@pytest.mark.parametrize("m", [4, 5])
+def test_seed_varying_comm_pairings(m: int) -> None:
+    # Drones on a circle swapping to the antipode: every pair is in conflict, and each talks
+    # only one replan in m - 1.
+    angle = 2 * np.pi * np.arange(m) / m
+    starts = np.stack([1.2 * np.cos(angle), 1.2 * np.sin(angle), np.ones(m)], axis=1)
+    sc = scenario(starts, -starts * [1, 1, 0] + [0, 0, 1], duration=16.0, delta=0.5,
+                  graph={"kind": "sequence", "sequence": pairings(m)})
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= 0.5 - TOL
+
+
+def test_the_seed_sequence_scenario_keeps_delta() -> None:
+    sc = load_scenario("config/scenarios/seed_sequence.toml")
+    assert min_distance(fly_ideal(sc)) >= sc.planner.min_separation - TOL
+
+
+def test_a_graph_that_toggles_between_linked_and_empty() -> None:
+    linked = [[0, 1], [1, 0]]
+    empty = [[0, 0], [0, 0]]
+    sc = scenario([[-2, 0, 1], [2, 0.05, 1]], [[2, 0, 1], [-2, 0.05, 1]], duration=16.0,
+                  graph={"kind": "sequence", "sequence": [linked, empty]})
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= sc.planner.min_separation - TOL
+    assert goal_errors(flight, sc).max() < 0.2
+
+
+@pytest.mark.parametrize("comm_range", [1.0, 2.0, 3.0])
+def test_head_on_pairs_under_range_graphs(comm_range: float) -> None:
+    sc = scenario([[-3, 0, 1], [3, 0, 1]], [[3, 0, 1], [-3, 0, 1]], duration=20.0,
+                  graph={"kind": "range", "range": comm_range})
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= sc.planner.min_separation - TOL
+    assert goal_errors(flight, sc).max() < 0.2  # and they do pass each other
+
+
+def test_sixteen_random_drones_under_a_range_graph() -> None:
+    rng = np.random.default_rng(7)
+    starts = _spread(rng, 16, 6.0, 0.9)
+    goals = _spread(rng, 16, 6.0, 0.9)
+    sc = scenario(starts, goals, duration=12.0, delta=0.6,
+                  graph={"kind": "range", "range": 3.0})
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= 0.6 - TOL
+
+
+def _spread(rng, m: int, size: float, gap: float) -> np.ndarray:
+    """m points in a size-wide box, pairwise at least gap apart."""
+    out: list[np.ndarray] = []
+    while len(out) < m:
+        p = rng.uniform([0, 0, 0.5], [size, size, 2.5])
+        if all(np.linalg.norm(p - q) >= gap for q in out):
+            out.append(p)
+    return np.stack(out)
+
+
+def test_graph_none_is_the_seeds_demonstration() -> None:
+    sc = load_scenario("config/scenarios/seed_no_comm.toml")
+    assert min_distance(fly_ideal(sc)) < sc.planner.min_separation  # they ignore each other
+
+
+def test_a_close_start_never_gets_closer_and_separates() -> None:
+    sc = scenario([[0, 0, 1], [0.25, 0, 1], [3, 0, 1]], [[0.25, 0, 1], [0, 0, 1], [3, 1, 1]],
+                  duration=8.0, delta=0.5)
+    flight = fly_ideal(sc)
+    d = flown_min_distances(flight)
+    assert d[0, 1] >= 0.25 - TOL
+    assert min(d[0, 2], d[1, 2]) >= 0.5 - TOL
+    final = np.linalg.norm(flight.positions[-1, 0] - flight.positions[-1, 1])
+    assert final >= 0.5 - TOL
+
+
+def test_a_pair_starting_at_delta_never_goes_below_it() -> None:
+    sc = scenario([[0, 0, 1], [0.5, 0, 1]], [[0.5, 0, 1], [0, 0, 1]], duration=12.0, delta=0.5)
+    assert min_distance(fly_ideal(sc)) >= 0.5 - TOL
+
+
+@st.composite
+def fleets(draw):
+    m = draw(st.integers(2, 4))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    delta = draw(st.sampled_from([0.4, 0.5, 0.6]))
+    starts = _spread(rng, m, 3.0, delta)
+    goals = _spread(rng, m, 3.0, delta)
+    mats = []
+    for _ in range(draw(st.integers(1, 3))):
+        adj = np.zeros((m, m), int)
+        for i, j in itertools.combinations(range(m), 2):
+            adj[i, j] = adj[j, i] = int(rng.random() < 0.5)
+        mats.append(adj.tolist())
+    loss = draw(st.sampled_from([0.0, 0.1, 0.3, 0.6]))
+    return starts, goals, delta, mats, loss, draw(st.integers(0, 1000))
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fleets())
+def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
+    starts, goals, delta, mats, loss, seed = case
+    sc = scenario(starts, goals, duration=5.0, delta=delta,
+                  graph={"kind": "sequence", "sequence": mats})
+    transport = LossyTransport(InProcessTransport(), loss, seed)
+    flight = fly_ideal(sc, transport=transport)
+    assert min_distance(flight) >= delta - TOL
+    assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
