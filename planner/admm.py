@@ -160,8 +160,9 @@ class Agent:
         basis = self.previous
         ahead = self.ahead
         if basis is not None and ahead is not None and ahead.round_id == basis.round_id:
-            # The committed plan brakes after the replan; the plan it was cut from goes on
-            # towards the goal and is the better linearisation.
+            # The committed plan brakes after the replan (and a tail brakes now); the ADMM's
+            # last plan goes on towards the goal and is the better linearisation, even when
+            # the round fell back to the tail.
             basis = ahead
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)

@@ -18,14 +18,18 @@ from planner.linearisation import (
 
 
 def test_crossing_linearisation_points_do_not_flip_the_normal() -> None:
-    # Straight lines through each other: d_bar goes from +x to -x through 0.
-    s = np.linspace(1.0, -1.0, 31)
-    d_bar = np.zeros((1, 31, 3))
+    # Straight lines through each other, just off centre: d_bar goes from +x to -x.
+    s = np.linspace(1.0, -1.0, 30)
+    d_bar = np.zeros((1, 30, 3))
     d_bar[0, :, 0] = s
+    d_bar[0, :, 1] = 1e-3
+    naive = d_bar / np.linalg.norm(d_bar, axis=-1, keepdims=True)  # the seed's normals
+    naive_cos = np.sum(naive[0, 1:] * naive[0, :-1], axis=-1)
+    assert naive_cos.min() < -0.9  # the seed's normal flips in one step: the data is a crossing
     eta = pair_normals(d_bar, d_bar[:, 0], tilt=0.0)
     cos = np.sum(eta[0, 1:] * eta[0, :-1], axis=-1)
     assert (cos >= np.cos(MAX_TURN) - 1e-9).all()
-    assert np.isfinite(eta).all()
+    np.testing.assert_allclose(eta[0, 0], naive[0, 0])  # from the measured side
     np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0)
 
 
@@ -39,17 +43,25 @@ def test_coincident_points_give_finite_normals() -> None:
 vectors = st.lists(st.floats(-3, 3, allow_nan=False), min_size=3, max_size=3)
 
 
-@settings(max_examples=80, deadline=None)
-@given(d0=vectors, drift=vectors, tilt=st.floats(0.0, 0.5))
-def test_both_drones_of_a_pair_agree(d0: list[float], drift: list[float], tilt: float) -> None:
-    """The tilt must not break antisymmetry: computed from either side, eta_ji = -eta_ij
-    (the agents compute in canonical order and negate, which is what is checked here with
-    the side directions themselves)."""
-    d = np.array(d0)[None, None, :] + np.linspace(0, 1, 5)[None, :, None] * np.array(drift)
-    eta = pair_normals(d, d[:, 0], tilt)
-    np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0, atol=1e-9)
-    side = side_directions(eta)
-    assert np.abs(np.sum(side * eta, axis=-1)).max() < 1e-9
+@settings(max_examples=40, deadline=None)
+@given(start=vectors, goal_a=vectors, goal_b=vectors, velocity=vectors, tilt=st.floats(0, 0.5))
+def test_both_drones_of_a_pair_agree(start, goal_a, goal_b, velocity, tilt) -> None:
+    """The two agents of a pair, each computing from its own side, hold one constraint:
+    eta_ji = -eta_ij and delta_ji = delta_ij, whatever the states and the tilt."""
+    from planner_problems import request, small_config
+
+    from planner.fleet import FleetPlanner
+
+    p_b = np.array(start) * 0.3 + [0.6, 0.0, 0.0]
+    req = request([[0.0, 0.0, 0.0], p_b.tolist()], [goal_a, goal_b],
+                  velocities=[[0.0, 0.0, 0.0], velocity])
+    fleet = FleetPlanner(small_config(tilt=tilt, max_iterations=1))
+    fleet.plan(req)
+    a, b = fleet.agents[0], fleet.agents[1]
+    assert (a.coupled == [1]) == (b.coupled == [0])  # coupled from both sides, or neither
+    np.testing.assert_array_equal(a.eta, -b.eta)
+    np.testing.assert_array_equal(a.delta, b.delta)
+    np.testing.assert_allclose(np.linalg.norm(a.eta, axis=-1), 1.0, atol=1e-9)
 
 
 def test_tilt_turns_the_normal_to_the_right() -> None:
