@@ -65,6 +65,10 @@ apart than the planning separation plus this [m] are not coupled in the round's 
 drones this far from another's committed plan or separating plane do not plan against it
 (the certificate still checks every pair)."""
 
+AVOID_ROUNDS = 3
+"""Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
+around as well as coupled."""
+
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
 
@@ -108,6 +112,8 @@ class Agent:
         self._saved: dict | None = None
         self._fresh: list[tuple[int, int, float, int]] = []
         self._hist: dict[int, dict[int, float]] = {}
+        self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
+        self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -159,10 +165,10 @@ class Agent:
         warm = None
         basis = self.previous
         ahead = self.ahead
-        if basis is not None and ahead is not None and ahead.round_id == basis.round_id:
-            # The committed plan brakes after the replan (and a tail brakes now); the ADMM's
-            # last plan goes on towards the goal and is the better linearisation, even when
-            # the round fell back to the tail.
+        if (basis is not None and basis.candidate != "tail" and ahead is not None
+                and ahead.round_id == basis.round_id):
+            # The committed plan brakes after the replan; the ADMM's plan it was cut from
+            # goes on towards the goal and is the better linearisation.
             basis = ahead
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)
@@ -266,6 +272,14 @@ class Agent:
         delta = cfg.planning_separation
         bodies = [ob.positions[: n + 1] for ob in self.obstacles]
         n_lost = len(bodies)
+        # A neighbour whose committed plan blocked our last full plan: plan around that plan
+        # too (it may fall back to it), or both may keep falling back in turn.
+        for j in self.blocking:
+            self._avoid[j] = self.round_id
+        self._avoid = {j: r for j, r in self._avoid.items() if self.round_id - r <= AVOID_ROUNDS}
+        for j in sorted(self._avoid):
+            if j in self.committed and j in self.neighbours:
+                bodies.append(self.committed[j].positions[: n + 1])
         eta_parts, o_parts, delta_parts = [], [], []
         if bodies:
             o = np.stack(bodies)
@@ -469,21 +483,45 @@ class Agent:
         p, v = self.exact.simulate(self.p0, self.v0, u)
         self.ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
         k = min(cfg.steps_per_replan, cfg.horizon)
+        self.full = self._braking_after(u, v, k)
+        self.short = False
+        if self.others:
+            # What needs no message can be checked before the Final goes out: if the plan runs
+            # into a committed plan (or a plane), commit to less of it (brake sooner) rather
+            # than fall back to the tail. The neighbours then certify against what is sent.
+            for cut in _shorter(k):
+                if self._margins(Motion(*self.full), {}, pending=self.neighbours)[0] >= \
+                        -certificate.CERTIFICATE_TOLERANCE:
+                    break
+                self.full = self._braking_after(u, v, cut)
+                self.short = True
+        p, v, u = self.full
+        return Final(self.index, self.round_id, p, v, u)
+
+    def _braking_after(self, u: Array, v: Array, k: int) -> tuple[Array, Array, Array]:
+        """The plan of inputs u (velocities v) for k steps, then braking to rest."""
+        cfg = self.config
         u = u.copy()
         u[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self.full = (p, v, u)
-        return Final(self.index, self.round_id, p, v, u)
+        return p, v, u
 
     def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
         """One margin [m] per candidate (full, tail), >= 0 when certified
         (planner/certificate.py); a neighbour whose Final is missing counts as not talking."""
-        cfg = self.config
-        dt, a = cfg.dt, cfg.max_acc
-        own = Motion(*self.full)
-        finite = np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all()
         theirs = {j: Motion(*f.full) for j, f in finals.items()
                   if j in self.committed and j != self.index}
+        self.missing_finals = [j for j in self.neighbours if j not in theirs]
+        self.blocking = []
+        return self._margins(Motion(*self.full), theirs, blocking=self.blocking)
+
+    def _margins(
+        self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
+        pending: Sequence[int] = (),
+    ) -> tuple[float, float]:
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        finite = bool(np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all())
         lost = [self._lost_motion(k) for k in range(len(self.obstacles))]
         everything = [own, *self.committed.values(), *lost, *theirs.values()]
         if not finite:
@@ -498,9 +536,9 @@ class Agent:
             certificate.Obstacle(m.extended(length, dt, a), self._lost_floor(k, length))
             for k, m in enumerate(lost)
         ]
-        self.missing_finals = [j for j in self.neighbours if j not in theirs]
         margins = certificate.margins(
-            self.index, own, tail, committed, theirs, obstacles, cfg.min_separation, dt
+            self.index, own, tail, committed, theirs, obstacles, cfg.min_separation, dt,
+            blocking, pending,
         )
         return margins if finite else (-math.inf, margins[1])
 
@@ -540,7 +578,8 @@ class Agent:
             self._saved["choice"] = choice
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
-            candidate=certificate.CANDIDATES[choice],
+            candidate="short" if choice == certificate.FULL and self.short
+            else certificate.CANDIDATES[choice],
             certified=certified,
             iterations=self.iteration,
             primal_residual=self.primal,
@@ -555,6 +594,11 @@ class Agent:
         if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
             return self.previous.shifted(self.t0, cfg.max_acc)
         return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
+
+
+def _shorter(k: int) -> list[int]:
+    """Shorter commitments to try after k steps: three quarters, half, a quarter, none."""
+    return sorted({max(0, (k * q) // 4) for q in (3, 2, 1, 0)} - {k}, reverse=True)
 
 
 def brake_plan(

@@ -25,14 +25,14 @@ candidates keep the rule exact and the fleet moving.)
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from planner.commitment import Motion, pair_knowledge, plane_gap
-from planner.safety import CERTIFICATE_TOLERANCE, clearance_margin
+from planner.commitment import Motion, plane_gap
+from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_margin
 
 Array = npt.NDArray[np.float64]
 
@@ -47,24 +47,6 @@ class Obstacle:
 
     motion: Motion
     floor: Array
-
-
-def _pair_margin(x: Sequence[Motion], y: Sequence[Motion], floor: Array, dt: float) -> Array:
-    """(len(x), len(y), L): distance bound of every x against every y less the floor (L,)."""
-    px = np.stack([m.positions for m in x])[:, None]
-    vx = np.stack([m.velocities for m in x])[:, None]
-    ax = np.stack([m.accelerations for m in x])[:, None]
-    py = np.stack([m.positions for m in y])[None]
-    vy = np.stack([m.velocities for m in y])[None]
-    ay = np.stack([m.accelerations for m in y])[None]
-    shape = (len(x), len(y), floor.shape[-1])
-    return clearance_margin(
-        np.broadcast_to(px[..., :-1, :] - py[..., :-1, :], (*shape, 3)),
-        np.broadcast_to(vx[..., :-1, :] - vy[..., :-1, :], (*shape, 3)),
-        np.broadcast_to(ax - ay, (*shape, 3)),
-        dt,
-        np.broadcast_to(floor, shape),
-    )
 
 
 def certificate_length(
@@ -86,6 +68,8 @@ def margins(
     obstacles: Sequence[Obstacle],
     delta: float,
     dt: float,
+    blocking: list[int] | None = None,
+    pending: Collection[int] = (),
 ) -> tuple[float, float]:
     """The margins [m] of the full plan and of the tail: certified when >= 0.
 
@@ -98,24 +82,67 @@ def margins(
         obstacles: Lost vehicles.
         delta: min_separation [m].
         dt: Step T [s].
+        blocking: If given, receives the drones whose committed motion the full plan fails.
+        pending: Drones whose plane-or-Final part is left out (judged once their Final is in):
+            what can be checked before any Final is sent.
     """
     margin = math.inf
-    for j, t_j in committed.items():
-        lo, hi = (tail, t_j) if index < j else (t_j, tail)
-        pair = pair_knowledge(lo, hi, delta, dt)
-        sign = 1.0 if index < j else -1.0
-        others = [t_j] if j not in finals else [t_j, finals[j]]
-        gaps = _pair_margin([full], others, pair.floor, dt)[0].min(axis=-1)
-        planes = 2.0 * float((plane_gap(full, pair.normal, pair.mid, sign, dt)
-                              - 0.5 * pair.floor).min())
-        best = max(planes, float(gaps[1])) if j in finals else planes
-        margin = min(margin, float(gaps[0]), best)
+    others = list(committed)
+    if others:
+        T = _stack([committed[j] for j in others])  # (J, L + 1, 3) ...
+        # The pair's floors and planes (planner/commitment.py), for all pairs at once; tail - T
+        # is the canonical T_lo - T_hi up to a sign, which changes no value used here.
+        d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
+        floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))  # (J, L)
+        norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
+        sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
+        north = np.array([1.0, 0.0, 0.0])
+        normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
+        mid = Motion(*(0.5 * (x + y) for x, y in zip(_stack([tail]), T)))
+        planes = 2.0 * (_plane_gap(full, normal, mid, dt) - 0.5 * floor).min(axis=-1)
+        x = _stack([full])
+        vs_tail = _margin(x, T, floor, dt)
+        best = planes
+        heard = [k for k, j in enumerate(others) if j in finals]
+        if heard:
+            F = _stack([finals[others[k]] for k in heard])
+            vs_full = _margin(x, F, floor[heard], dt)
+            best = best.copy()
+            best[heard] = np.maximum(planes[heard], vs_full)
+        later = [k for k, j in enumerate(others) if j in pending]
+        if later:
+            best = best.copy()
+            best[later] = math.inf
+        margin = float(np.minimum(vs_tail, best).min())
+        if blocking is not None:
+            blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
     tail_margin = math.inf
     for ob in obstacles:
-        worst = _pair_margin([full, tail], [ob.motion], ob.floor, dt)[:, 0].min(axis=-1)
-        margin = min(margin, float(worst[0]))
-        tail_margin = min(tail_margin, float(worst[1]))
+        o = _stack([ob.motion])
+        margin = min(margin, float(_margin(_stack([full]), o, ob.floor[None], dt)[0]))
+        tail_margin = min(tail_margin, float(_margin(_stack([tail]), o, ob.floor[None], dt)[0]))
     return margin, tail_margin
+
+
+_EPS = 1e-9
+
+
+def _stack(motions: Sequence[Motion]) -> tuple[Array, Array, Array]:
+    return (np.stack([m.positions for m in motions]),
+            np.stack([m.velocities for m in motions]),
+            np.stack([m.accelerations for m in motions]))
+
+
+def _margin(x: tuple[Array, Array, Array], y: tuple[Array, Array, Array], floor: Array,
+            dt: float) -> Array:
+    """Smallest excess (J,) [m] of the distance of motion x (1, ...) over each y's floor."""
+    dp, dv, da = (a - b for a, b in zip(x, y))
+    return clearance_margin(dp[:, :-1], dv[:, :-1], da, dt, floor).min(axis=-1)
+
+
+def _plane_gap(x: Motion, normal: Array, mid: Motion, dt: float) -> Array:
+    """plane_gap of x against J planes at once, (J, L) [m] (normals already signed)."""
+    return plane_gap(x, normal, mid, 1.0, dt)
 
 
 def choose(margins: Sequence[float]) -> tuple[int, bool]:

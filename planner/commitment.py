@@ -149,13 +149,15 @@ def pair_knowledge(t_lo: Motion, t_hi: Motion, delta: float, dt: float) -> PairK
 
 
 def plane_gap(x: Motion, normal: Array, mid: Motion, sign: float, dt: float) -> Array:
-    """Exact smallest signed distance (L,) [m] of motion x from the planes over each step.
+    """Exact smallest signed distance (..., L) [m] of motion x from the planes over each step
+    (motions and normals may carry leading axes that broadcast).
 
     Over step k, sign * n_k' (x(s) - m(s)) is a quadratic in s in [0, T]; its minimum is at an
     end or at the vertex. `sign` is +1 for the pair's lower index, -1 for the higher.
     """
-    g0 = sign * np.sum(normal * (x.positions[:-1] - mid.positions[:-1]), axis=-1)
-    g1 = sign * np.sum(normal * (x.velocities[:-1] - mid.velocities[:-1]), axis=-1)
+    g0 = sign * np.sum(normal * (x.positions[..., :-1, :] - mid.positions[..., :-1, :]), axis=-1)
+    g1 = sign * np.sum(normal * (x.velocities[..., :-1, :] - mid.velocities[..., :-1, :]),
+                       axis=-1)
     g2 = sign * np.sum(normal * (x.accelerations - mid.accelerations), axis=-1)
     end = g0 + g1 * dt + 0.5 * g2 * dt * dt
     s = np.where(g2 > _EPS, np.clip(-g1 / np.where(g2 > _EPS, g2, 1.0), 0.0, dt), 0.0)

@@ -77,12 +77,15 @@ class DoubleIntegrator:
 def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
     """Accelerations (steps, 3) [m/s^2] that stop velocity v0 [m/s] as fast as the per-axis
     bound `max_acc` [m/s^2] allows, then hold."""
-    u = np.zeros((steps, 3))
-    v = np.asarray(v0, float).copy()
-    for k in range(steps):
-        u[k] = np.clip(-v / dt, -max_acc, max_acc)
-        v = v + dt * u[k]
-    return u
+    # Per axis: full braking for as many whole steps as the speed allows, the remainder in
+    # the next step, then nothing (what u(k) = clip(-v(k) / T, -a, a) step by step gives).
+    v = np.asarray(v0, float)
+    speed = np.abs(v)
+    whole = np.floor(speed / (max_acc * dt))
+    k = np.arange(steps, dtype=float)[:, None]
+    rest = (speed - whole * max_acc * dt) / dt
+    u = np.where(k < whole, max_acc, np.where(k == whole, rest, 0.0))
+    return np.asarray(-np.sign(v) * u)
 
 
 def model_for(config: PlannerConfig) -> DoubleIntegrator:

@@ -86,9 +86,10 @@ class Plan:
         positions: Shape (N + 1, 3) [m]; positions[0] is the state the plan started from.
         velocities: Shape (N + 1, 3) [m/s].
         accelerations: Shape (N, 3) [m/s^2]; accelerations[k] is held over [t0+kT, t0+(k+1)T).
-        candidate: Which candidate this is: "full" (the round's ADMM plan), "hold" (the same
-            until the next replan, then braking), "brake" (braking now) or "tail" (the
-            committed plan's rest); all but "full" are fallbacks.
+        candidate: Which candidate this is: "full" (the round's ADMM plan until the next
+            replan, then braking to rest: the plan it commits to), "short" (the same, braking
+            sooner, because the full one ran into another drone's committed plan) or "tail"
+            (the committed plan's rest); all but "full" are fallbacks.
         certified: False when no candidate passed the certificate and this one was flown
             anyway (the one of largest margin): a reported event, never silent.
         iterations: ADMM iterations used.
