@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from gcs import results
+    from gcs import plots, results
     from planner import mpc
 
     out = args.out if args.out is not None else results.default_run_dir(scenario.name)
@@ -102,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
         flight.velocities,
         flight.accelerations,
     )
-    results.plot_trajectories(out / "trajectories.png", scenario, flight.positions, delta)
-    results.plot_separation(out / "separation.png", flight.t, flight.positions, delta)
+    plots.plot_trajectories(out / "trajectories.png", scenario, flight.positions, delta)
+    plots.plot_separation(out / "separation.png", flight.t, flight.positions, delta)
 
     Console().print(summary_table(summary))
     print(f"wrote summary.json, trajectories.csv, trajectories.png, separation.png to {out}")

@@ -1,101 +1,85 @@
 """MAVLink telemetry logs (.tlog): what a vehicle sent, as QGroundControl and MAVProxy record it.
 
 A .tlog is a sequence of records, each an 8-byte big-endian timestamp in [us] since the Unix
-epoch followed by one raw MAVLink packet. `pymavlink.mavutil.mavlink_connection(path)` and
-MAVExplorer read it. `TlogRecorder` listens on a UDP port (e.g. the simulator's second, GCS,
-output, shared by every vehicle) and writes every packet it receives, one file per sender's
-system id; a datagram holding several packets is split, bytes that are not MAVLink are dropped.
+epoch followed by one MAVLink packet; `pymavlink.mavutil.mavlink_connection(path)` and
+MAVExplorer read it. Packets are parsed with pymavlink's codec before they are written, exactly
+as pymavlink's own logger does (`mavfile.recv_msg` with `setup_logfile`): only messages whose
+CRC checks out reach the file, each as its original bytes (`get_msgbuf()`), with the two low bits
+of the timestamp cleared (pymavlink keeps its link id there). `TlogRecorder` listens on a UDP
+port (e.g. the simulator's second, GCS, output, shared by every vehicle) and writes one file per
+sender's system id.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import struct
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 logger = logging.getLogger(__name__)
 
-_V1_MAGIC = 0xFE
-_V2_MAGIC = 0xFD
-_V2_SIGNED = 0x01
+
+class PacketParser:
+    """pymavlink's MAVLink 2 codec, one datagram at a time: garbage, bad CRCs and a truncated
+    tail are counted in `rejected` and dropped without touching the next datagram."""
+
+    def __init__(self) -> None:
+        self._mav = mavlink2.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.rejected = 0
+
+    def parse(self, data: bytes) -> list[Any]:
+        """The valid messages of one datagram, in order."""
+        mav = self._mav
+        mav.buf = bytearray()  # a datagram never continues the previous one
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        try:
+            messages = mav.parse_buffer(data) or []
+        except mavlink2.MAVError:
+            self.rejected += 1
+            return []
+        good = [m for m in messages if m.get_type() != "BAD_DATA"]
+        self.rejected += len(messages) - len(good)
+        if len(mav.buf) - mav.buf_index > 0:
+            self.rejected += 1  # a truncated packet at the end
+        return good
 
 
-def split_packets(data: bytes) -> tuple[list[bytes], int]:
-    """Split a datagram into whole MAVLink (v1 or v2) packets.
-
-    Returns the packets and the number of bytes dropped (garbage or a truncated tail).
-    """
-    packets: list[bytes] = []
-    dropped = 0
-    i = 0
-    n = len(data)
-    while i < n:
-        magic = data[i]
-        if magic == _V2_MAGIC and i + 3 <= n:
-            size = 12 + data[i + 1] + (13 if data[i + 2] & _V2_SIGNED else 0)
-        elif magic == _V1_MAGIC and i + 2 <= n:
-            size = 8 + data[i + 1]
-        else:
-            dropped += 1
-            i += 1
-            continue
-        if i + size > n:
-            dropped += n - i
-            break
-        packets.append(data[i : i + size])
-        i += size
-    return packets, dropped
-
-
-def tlog_record(packet: bytes, t_us: int | None = None) -> bytes:
-    """One .tlog record: timestamp [us since epoch] (now when None) + the packet."""
-    if t_us is None:
-        t_us = int(time.time() * 1e6)
-    return struct.pack(">Q", t_us) + packet
+def timestamp_us(t: float | None = None) -> int:
+    """A .tlog timestamp [us since the epoch] of time `t` [s] (now when None)."""
+    return int((time.time() if t is None else t) * 1e6) & ~3
 
 
 class TlogWriter:
-    """Appends MAVLink packets to a .tlog file."""
+    """Appends MAVLink messages (parsed by pymavlink) to a .tlog file."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file: BinaryIO | None = open(self.path, "wb")  # noqa: SIM115 - closed in close()
         self.packets = 0
-        self.dropped_bytes = 0
 
-    def write_datagram(self, data: bytes, t_us: int | None = None) -> None:
-        """Write every whole packet of a datagram; garbage is counted and dropped."""
+    def write(self, message: Any, t_us: int | None = None) -> None:
+        """Write one message, stamped `t_us` [us since the epoch] (now when None)."""
         if self._file is None:
             return
-        packets, dropped = split_packets(data)
-        if dropped:
-            self.dropped_bytes += dropped
-            logger.debug("%s: dropped %d bytes that are not MAVLink", self.path.name, dropped)
-        stamp = int(time.time() * 1e6) if t_us is None else t_us
-        for packet in packets:
-            self.write_packet(packet, stamp)
-
-    def write_packet(self, packet: bytes, t_us: int | None = None) -> None:
-        """Write one whole packet."""
-        if self._file is None:
-            return
-        self._file.write(tlog_record(packet, t_us))
+        stamp = timestamp_us() if t_us is None else t_us
+        self._file.write(struct.pack(">Q", stamp) + bytes(message.get_msgbuf()))
         self.packets += 1
 
     def close(self) -> None:
         if self._file is not None:
             self._file.close()
             self._file = None
-
-
-def packet_system_id(packet: bytes) -> int:
-    """The sender's system id of a whole MAVLink v1 or v2 packet."""
-    return packet[5] if packet[0] == _V2_MAGIC else packet[3]
 
 
 class _TlogProtocol(asyncio.DatagramProtocol):
@@ -113,15 +97,16 @@ class _TlogProtocol(asyncio.DatagramProtocol):
 
 
 class TlogRecorder:
-    """Records every MAVLink packet arriving on UDP `host:port` to .tlog files.
+    """Records every valid MAVLink message arriving on UDP `host:port` to .tlog files.
 
     Args:
-        paths: One file for everything, or a file per sender system id (packets of other
+        paths: One file for everything, or a file per sender system id (messages of other
             system ids are counted in `foreign` and dropped).
         port: UDP port to listen on.
         host: Address to bind.
 
-    Owns its socket; `stop()` closes it and the files.
+    Owns its socket; `stop()` closes it and the files. `rejected` counts what pymavlink's codec
+    refused (garbage, bad CRCs, truncated packets).
     """
 
     def __init__(
@@ -136,8 +121,12 @@ class TlogRecorder:
         self.host = host
         self.port = port
         self.foreign = 0
-        self.dropped_bytes = 0
+        self._parser = PacketParser()
         self._transport: asyncio.DatagramTransport | None = None
+
+    @property
+    def rejected(self) -> int:
+        return self._parser.rejected
 
     def packets(self, sysid: int | None = None) -> int:
         """Packets written (for one system id, or in total)."""
@@ -146,17 +135,15 @@ class TlogRecorder:
         return sum(w.packets for w in self.writers.values())
 
     def record(self, data: bytes) -> None:
-        """Write the whole packets of one datagram, each to its sender's file."""
-        stamp = int(time.time() * 1e6)
-        packets, dropped = split_packets(data)
-        self.dropped_bytes += dropped
+        """Write the valid messages of one datagram, each to its sender's file."""
+        stamp = timestamp_us()
         single = self.writers.get(None)
-        for packet in packets:
-            writer = single or self.writers.get(packet_system_id(packet))
+        for message in self._parser.parse(data):
+            writer = single or self.writers.get(message.get_srcSystem())
             if writer is None:
                 self.foreign += 1
                 continue
-            writer.write_packet(packet, stamp)
+            writer.write(message, stamp)
 
     async def start(self) -> None:
         loop = asyncio.get_running_loop()

@@ -16,7 +16,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from gcs.remote import GoalListener, goal_key, parse_goal  # noqa: E402
-from gcs.tlog import TlogRecorder, TlogWriter, split_packets  # noqa: E402
+from gcs.tlog import PacketParser, TlogRecorder, TlogWriter, timestamp_us  # noqa: E402
 
 
 def packet(sysid: int, t_ms: int) -> bytes:
@@ -25,19 +25,31 @@ def packet(sysid: int, t_ms: int) -> bytes:
     return bytes(msg.pack(mav))
 
 
-def test_split_packets_drops_garbage_and_truncated_tails() -> None:
+def corrupt_crc(data: bytes) -> bytes:
+    """The same packet with its CRC's last byte flipped."""
+    return data[:-1] + bytes([data[-1] ^ 0xFF])
+
+
+def test_parser_keeps_valid_packets_and_rejects_garbage_bad_crc_and_tails() -> None:
     a, b = packet(1, 10), packet(2, 20)
-    packets, dropped = split_packets(b"\x00\x01" + a + b + a[:7])
-    assert packets == [a, b]
-    assert dropped == 2 + 7
+    parser = PacketParser()
+    messages = parser.parse(b"\x00\x01" + a + corrupt_crc(b) + b + a[:7])
+    assert [(m.get_srcSystem(), m.time_boot_ms) for m in messages] == [(1, 10), (2, 20)]
+    assert [bytes(m.get_msgbuf()) for m in messages] == [a, b]
+    assert parser.rejected >= 3  # the garbage, the bad CRC and the truncated tail
+    # a truncated tail never swallows the next datagram's first packet
+    assert [m.time_boot_ms for m in parser.parse(b)] == [20]
 
 
 def test_tlog_is_read_back_by_pymavlink(tmp_path: Path) -> None:
     path = tmp_path / "vehicle0.tlog"
     writer = TlogWriter(path)
+    parser = PacketParser()
     for k in range(5):
-        writer.write_datagram(packet(1, 100 * k), t_us=1_700_000_000_000_000 + k * 20_000)
+        (message,) = parser.parse(packet(1, 100 * k))
+        writer.write(message, t_us=1_700_000_000_000_000 + k * 20_000)
     writer.close()
+    assert writer.packets == 5
     log = mavutil.mavlink_connection(str(path))
     messages = []
     while (msg := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
@@ -47,7 +59,12 @@ def test_tlog_is_read_back_by_pymavlink(tmp_path: Path) -> None:
     assert messages[1]._timestamp == pytest.approx(1_700_000_000.02)
 
 
-async def test_recorder_splits_by_system_id(tmp_path: Path) -> None:
+def test_tlog_timestamps_leave_pymavlinks_link_bits_clear() -> None:
+    assert timestamp_us(1_700_000_000.000003) % 4 == 0
+    assert timestamp_us(1_700_000_000.5) == 1_700_000_000_500_000
+
+
+async def test_recorder_splits_by_system_id_and_drops_bad_packets(tmp_path: Path) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
         port = probe.getsockname()[1]
@@ -58,14 +75,21 @@ async def test_recorder_splits_by_system_id(tmp_path: Path) -> None:
             tx.sendto(packet(1, k), ("127.0.0.1", port))
             tx.sendto(packet(2, k) + packet(9, k), ("127.0.0.1", port))
             tx.sendto(b"garbage", ("127.0.0.1", port))
+            tx.sendto(corrupt_crc(packet(1, 100 + k)), ("127.0.0.1", port))
         for _ in range(100):  # bounded wait for the datagrams
-            if recorder.packets() == 6:
+            if recorder.packets() == 6 and recorder.rejected >= 6:
                 break
             await asyncio.sleep(0.01)
     await recorder.stop()
     assert recorder.packets(1) == 3 and recorder.packets(2) == 3
     assert recorder.foreign == 3
+    assert recorder.rejected >= 6  # three garbage datagrams, three bad CRCs
     assert (tmp_path / "v1.tlog").stat().st_size == 3 * (8 + len(packet(2, 0)))
+    log = mavutil.mavlink_connection(str(tmp_path / "v0.tlog"))
+    times = []
+    while (msg := log.recv_match(type="LOCAL_POSITION_NED")) is not None:
+        times.append(msg.time_boot_ms)
+    assert times == [0, 1, 2]  # none of the corrupted packets reached the file
 
 
 def test_parse_goal() -> None:

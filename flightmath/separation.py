@@ -1,0 +1,80 @@
+"""Separation of sampled fleet motion: pairwise distances, violations, nearest neighbours.
+
+Positions are arrays of shape (K, M, 3) in [m] (K samples of M drones, any common frame).
+Distances are computed in chunks of samples so that long flights of many drones stay within
+`CHUNK_BYTES` of memory. Only numpy: the planner's tests and benchmarks use these without
+loading the ground station or matplotlib.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import numpy.typing as npt
+
+Array = npt.NDArray[np.float64]
+
+CHUNK_BYTES = 32 * 1024 * 1024
+"""Memory bound of one chunk of pairwise distances (M=24, K=20000 is about 130 MB at once)."""
+
+
+def check_positions(positions: npt.ArrayLike) -> Array:
+    """`positions` as a float array of shape (K, M, 3); ValueError naming the shape otherwise."""
+    array = np.asarray(positions, dtype=float)
+    if array.ndim != 3 or array.shape[2] != 3:
+        raise ValueError(f"positions must have shape (K, M, 3), got {array.shape}")
+    return array
+
+
+def _pair_distance_chunks(positions: Array) -> Iterator[tuple[slice, Array]]:
+    """Yield (samples, distances) with distances (k, P) for the P = M(M-1)/2 pairs i < j."""
+    count, size, _ = positions.shape
+    i, j = np.triu_indices(size, k=1)
+    per_sample = max(1, i.size * 3 * 8)
+    step = max(1, CHUNK_BYTES // per_sample)
+    for begin in range(0, count, step):
+        chunk = positions[begin : begin + step]
+        diff = chunk[:, i, :] - chunk[:, j, :]
+        yield slice(begin, begin + chunk.shape[0]), np.sqrt(np.einsum("kpc,kpc->kp", diff, diff))
+
+
+def min_pairwise_distance(positions: npt.ArrayLike) -> Array:
+    """Smallest distance between two drones at each sample.
+
+    Args:
+        positions: Shape (K, M, 3) [m].
+
+    Returns:
+        Shape (K,) [m]; inf everywhere when M < 2.
+    """
+    array = check_positions(positions)
+    result = np.full(array.shape[0], np.inf)
+    if array.shape[1] < 2:
+        return result
+    for samples, distances in _pair_distance_chunks(array):
+        result[samples] = distances.min(axis=1)
+    return result
+
+
+def count_violations(positions: npt.ArrayLike, delta: float) -> int:
+    """Number of (pair, sample) combinations closer than delta [m]."""
+    array = check_positions(positions)
+    if array.shape[1] < 2:
+        return 0
+    return int(sum(int(np.count_nonzero(d < delta)) for _, d in _pair_distance_chunks(array)))
+
+
+def nearest_neighbour_distance(positions: npt.ArrayLike) -> Array:
+    """Distance from each drone to its closest other drone, shape (K, M) [m] (inf if M < 2)."""
+    array = check_positions(positions)
+    count, size, _ = array.shape
+    result = np.full((count, size), np.inf)
+    if size < 2:
+        return result
+    i, j = np.triu_indices(size, k=1)
+    pairs_of = [np.flatnonzero((i == m) | (j == m)) for m in range(size)]
+    for samples, distances in _pair_distance_chunks(array):
+        for m, pairs in enumerate(pairs_of):
+            result[samples, m] = distances[:, pairs].min(axis=1)
+    return result
