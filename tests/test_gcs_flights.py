@@ -18,7 +18,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli import main  # noqa: E402
-from gcs.sim_cli import Event, Kill, SetGoal, SwitchToHold, fly_scenario  # noqa: E402
+from gcs.sim_events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
+from gcs.sim_flight import fly_scenario  # noqa: E402
 from planner.scenario import load_scenario, parse_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
