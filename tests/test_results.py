@@ -1,9 +1,12 @@
-"""Results: separation metrics on known arrays, the summary.json contract, the CSV, the plots."""
+"""Results: separation metrics on known arrays, the summary.json contract, the CSV, the plots
+(their axes and line data, and the PNG files as images)."""
 
 from __future__ import annotations
 
 import csv
 import json
+import subprocess
+import sys
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -11,21 +14,23 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs import results
-from gcs.results import (
-    build_summary,
+from flightmath import separation
+from flightmath.separation import (
     count_violations,
-    default_run_dir,
     min_pairwise_distance,
     nearest_neighbour_distance,
+)
+from gcs import results
+from gcs.plots import (
+    acceleration_figure,
     plot_acceleration,
     plot_separation,
     plot_trajectories,
-    write_trajectories_csv,
+    separation_figure,
+    trajectories_figure,
 )
+from gcs.results import build_summary, default_run_dir, write_trajectories_csv
 from planner.scenario import Scenario, parse_scenario
-
-PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def two_drones(gaps: list[float]) -> np.ndarray:
@@ -87,7 +92,7 @@ def test_chunking_matches_direct(monkeypatch: pytest.MonkeyPatch) -> None:
     distances = np.linalg.norm(diff, axis=3) + np.where(np.eye(6, dtype=bool), np.inf, 0.0)
     direct_min = distances.min(axis=(1, 2))
     direct_count = int((np.triu(distances < 0.8, k=1)).sum())
-    monkeypatch.setattr(results, "CHUNK_BYTES", 1000)  # a few samples per chunk
+    monkeypatch.setattr(separation, "CHUNK_BYTES", 1000)  # a few samples per chunk
     np.testing.assert_allclose(min_pairwise_distance(positions), direct_min)
     assert count_violations(positions, 0.8) == direct_count
     np.testing.assert_allclose(nearest_neighbour_distance(positions), distances.min(axis=2))
@@ -197,40 +202,133 @@ def test_trajectories_csv_shape_mismatch(tmp_path: Path) -> None:
         write_trajectories_csv(tmp_path / "x.csv", np.zeros(3), p, p, p)
 
 
-def assert_png(path: Path) -> None:
-    data = path.read_bytes()
-    assert data.startswith(PNG_MAGIC)
-    assert len(data) > 5000
+def read_png(path: Path) -> np.ndarray:
+    """The PNG as an (H, W, channels) array of floats in [0, 1]."""
+    from matplotlib import image
+
+    return image.imread(path)
 
 
-def test_plots(tmp_path: Path) -> None:
+def red_pixels(rgb: np.ndarray) -> int:
+    """Pixels of red or its light shade (the diamonds, the delta line, the violation shading),
+    not of an orange path: red well above green and blue, green and blue alike."""
+    r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
+    return int(np.count_nonzero((r - np.maximum(g, b) > 0.25) & (np.abs(g - b) < 0.1)))
+
+
+def crossing_drones() -> tuple[np.ndarray, np.ndarray]:
+    """Two drones that pass 0.1 m apart at t = 0.5 s: times (50,), positions (50, 2, 3)."""
     t = np.linspace(0.0, 1.0, 50)
     positions = np.zeros((50, 2, 3))
     positions[:, 0, 0] = t
     positions[:, 1, 0] = 1.0 - t
-    positions[:, 1, 1] = 0.1  # they pass 0.1 m apart: red diamonds and a shaded dip
+    positions[:, 1, 1] = 0.1
+    return t, positions
+
+
+def test_trajectories_figure_draws_each_path_and_the_close_points() -> None:
+    t, positions = crossing_drones()
+    fig = trajectories_figure(scenario(), positions, 0.4)
+    (ax,) = fig.axes
+    assert ax.name == "3d"
+    paths = ax.get_lines()
+    assert len(paths) == 2
+    for m, line in enumerate(paths):
+        x, y, z = line.get_data_3d()
+        np.testing.assert_allclose(np.stack([x, y, z], axis=1), positions[:, m])
+    close = nearest_neighbour_distance(positions)[:, 0] < 0.4
+    assert 0 < close.sum() < len(t)
+    # per drone: start, goal, final position, and its close points as red diamonds
+    diamonds = [c for c in ax.collections if c.get_offsets().shape[0] == close.sum()]
+    assert len(diamonds) == 2
+    assert f"{int(close.sum())} of 50 samples < delta" in ax.get_title()
+    assert [text.get_text() for text in ax.get_legend().get_texts()] == [
+        "start",
+        "goal",
+        "final position",
+        "closer than 0.4 m",
+    ]
+
+
+def test_separation_figure_plots_the_minimum_distance_and_delta() -> None:
+    t, positions = crossing_drones()
+    fig = separation_figure(t, positions, 0.4)
+    (ax,) = fig.axes
+    curve, delta_line = ax.get_lines()
+    np.testing.assert_allclose(curve.get_xdata(), t)
+    np.testing.assert_allclose(curve.get_ydata(), min_pairwise_distance(positions))
+    assert list(delta_line.get_ydata()) == [0.4, 0.4]
+    assert len(ax.collections) == 1  # the violation shading
+    low = min_pairwise_distance(positions).min()
+    assert ax.get_title() == f"minimum separation {low:.3f} m (required 0.4 m)"
+    assert ax.get_ylim()[0] == 0.0
+
+
+def test_acceleration_figure_has_a_row_per_drone_and_both_curves() -> None:
+    t, commanded = crossing_drones()
+    actual = commanded * 0.9
+    fig = acceleration_figure(t, commanded, actual)
+    assert len(fig.axes) == 2 * 3
+    for r in range(2):
+        for c in range(3):
+            ax = fig.axes[3 * r + c]
+            cmd, act = ax.get_lines()
+            np.testing.assert_allclose(cmd.get_ydata(), commanded[:, r, c])
+            np.testing.assert_allclose(act.get_ydata(), actual[:, r, c])
+            assert ax.get_ylabel() == f"drone {r} a{'xyz'[c]} [m/s²]"
+    one = acceleration_figure(t, commanded, actual[::2], drones=[1], t_actual=t[::2])
+    assert len(one.axes) == 3
+    cmd, act = one.axes[0].get_lines()
+    np.testing.assert_allclose(act.get_xdata(), t[::2])
+    np.testing.assert_allclose(act.get_ydata(), actual[::2, 1, 0])
+    with pytest.raises(ValueError, match="no drone to plot"):
+        acceleration_figure(t, commanded, actual, drones=[])
+
+
+def test_plot_files_are_images_of_the_figures(tmp_path: Path) -> None:
+    t, positions = crossing_drones()
     plot_trajectories(tmp_path / "trajectories.png", scenario(), positions, 0.4)
     plot_separation(tmp_path / "separation.png", t, positions, 0.4)
     plot_acceleration(tmp_path / "acc_all.png", t, positions, positions * 0.9)
-    plot_acceleration(
-        tmp_path / "acc_one.png",
-        t,
-        positions,
-        positions[::2],
-        drones=[1],
-        t_actual=t[::2],
-    )
+    plot_acceleration(tmp_path / "acc_one.png", t, positions, positions, drones=[1])
     for name in ("trajectories", "separation", "acc_all", "acc_one"):
-        assert_png(tmp_path / f"{name}.png")
+        image = read_png(tmp_path / f"{name}.png")
+        height, width = image.shape[:2]
+        assert width > 600 and height > 200, name  # the figure's size at its dpi, not a stub
+        assert image[..., :3].std() > 0.05, name  # drawn on, not blank
+    # the close approach is drawn in red: compared with the same drones 1 m apart, where only
+    # the legend's diamond and the delta line are red
+    far = positions.copy()
+    far[:, 1, 1] = 1.0
+    plot_trajectories(tmp_path / "far_trajectories.png", scenario(), far, 0.4)
+    plot_separation(tmp_path / "far_separation.png", t, far, 0.4)
+    for name, more in (("trajectories", 100), ("separation", 1000)):
+        close = red_pixels(read_png(tmp_path / f"{name}.png")[..., :3])
+        apart = red_pixels(read_png(tmp_path / f"far_{name}.png")[..., :3])
+        assert close > apart + more, (name, close, apart)
+    # one row of the grid is shorter than two
+    assert read_png(tmp_path / "acc_one.png").shape[0] < read_png(tmp_path / "acc_all.png").shape[0]
 
 
 def test_plot_single_drone(tmp_path: Path) -> None:
     positions = np.zeros((3, 1, 3))
     positions[:, 0, 2] = [0.0, 0.5, 1.0]
+    fig = trajectories_figure(scenario(1), positions, 0.4)
+    (line,) = fig.axes[0].get_lines()
+    np.testing.assert_allclose(line.get_data_3d()[2], [0.0, 0.5, 1.0])
+    assert "0 of 3 samples < delta" in fig.axes[0].get_title()
+    sep = separation_figure(np.arange(3.0), positions, 0.4)
+    assert np.all(np.isinf(sep.axes[0].get_lines()[0].get_ydata()))
     plot_trajectories(tmp_path / "one.png", scenario(1), positions, 0.4)
     plot_separation(tmp_path / "sep.png", np.arange(3.0), positions, 0.4)
-    assert_png(tmp_path / "one.png")
-    assert_png(tmp_path / "sep.png")
+    for name in ("one", "sep"):
+        assert read_png(tmp_path / f"{name}.png")[..., :3].std() > 0.05, name
+
+
+def test_results_and_separation_do_not_load_matplotlib() -> None:
+    code = "import sys, gcs.results, flightmath.separation; print('matplotlib' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_default_run_dir() -> None:
