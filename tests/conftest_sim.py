@@ -1,7 +1,9 @@
-"""Helpers shared by the sim tests (imported by them; not a pytest conftest).
+"""Helpers shared by the sim tests: free UDP ports, polling with a timeout, a raw MAVLink client.
 
-Importing this module also puts the repository root on ``sys.path`` when the project is not
-installed (``make`` installs it editable; a bare ``.venv/bin/pytest`` does not).
+A plain module the tests import (`from conftest_sim import RawClient`), found because pytest
+puts this directory on `sys.path` for test modules outside a package; the project itself is
+installed (editable) by `make`, so nothing here touches `sys.path`. MAVLink 2 is set for every
+test by `conftest.py`.
 """
 
 from __future__ import annotations
@@ -9,17 +11,13 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-
-os.environ["MAVLINK20"] = "1"
+"""The repository root (config/, the scenarios)."""
 
 _next_port = 20000 + (os.getpid() * 37) % 20000
 

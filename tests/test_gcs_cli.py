@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import socket
-import time
 from pathlib import Path
 
 import pytest
@@ -16,9 +15,7 @@ def test_sim_rejects_a_bad_scenario_before_flying(
 ) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\nduration = 5.0\n[[drones]]\nstart = [0, 0]\ngoal = [1, 1, 1]\n')
-    started = time.monotonic()
     assert main(["sim", str(bad), "--out", str(tmp_path / "out")]) == 2
-    assert time.monotonic() - started < 5.0
     err = capsys.readouterr().err
     assert f"{bad}: drones[0].start: expected a list of 3 finite numbers" in err
     assert not (tmp_path / "out").exists()

@@ -18,6 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli import main  # noqa: E402
+from gcs.fleet_config import StationConfig  # noqa: E402
 from gcs.sim_events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
 from gcs.sim_flight import fly_scenario  # noqa: E402
 from planner.scenario import load_scenario, parse_scenario  # noqa: E402
@@ -26,6 +27,10 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
 
 pytestmark = pytest.mark.timeout(150)
+
+TRACKING_MARGIN = StationConfig().tracking_margin
+"""[m] What the planner keeps on top of min_separation for the vehicles' tracking error: the
+flown motion is only certified to keep min_separation while |planned - flown| stays below it."""
 
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
@@ -40,7 +45,7 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     assert summary["setpoint_rate_hz"] >= 45.0
     assert summary["deadline_misses"] == 0
     assert summary["lost_vehicles"] == []
-    assert summary["tracking_error"]["max"] < 0.2
+    assert summary["tracking_error"]["max"] <= TRACKING_MARGIN
     for name in (
         "truth.csv",
         "trajectories.csv",
@@ -128,34 +133,25 @@ async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
 
 
 async def test_sphere24_swap(tmp_path: Path) -> None:
-    from gcs.fleet_config import StationConfig
-
     # Default station settings: a 24-drone round takes 0.1-0.8 s here (the planner in its
     # worker process); a miss keeps the vehicles on the plans they fly, which the next request
     # names, so a late round costs progress, never separation.
     scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
     summary = await fly_scenario(scenario, tmp_path, station_config=StationConfig())
-    print(
-        json.dumps(
-            {
-                k: summary[k]
-                for k in (
-                    "min_separation",
-                    "plan_time_s",
-                    "deadline_misses",
-                    "cpu",
-                    "setpoint_rate_hz",
-                )
-            }
-        )
-    )
     assert summary["violations"] == 0
+    assert summary["min_separation"] >= scenario.planner.min_separation
+    assert summary["min_planned_separation"] >= scenario.planner.min_separation + TRACKING_MARGIN
     assert all(summary["reached"]), summary["goal_error"]
     assert summary["setpoint_rate_hz"] >= 45.0
+    # Not the max: the station measures |planned - measured| and, with 24 vehicles on two
+    # shared cores, telemetry reaches it up to ~0.1 s late, when the drones cross at ~1.5 m/s;
+    # the max then spikes to 0.06-0.08 m for a few setpoints, of which up to 0.06 m is the
+    # measured position lagging the simulator's truth (not the vehicle leaving its plan).
+    assert summary["tracking_error"]["p50"] <= TRACKING_MARGIN / 4
+    assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
 
 
 async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:
-    from gcs.fleet_config import StationConfig
     from sim.params import VehicleParams
 
     scenario = load_scenario(SCENARIOS / "seed_custom.toml")

@@ -11,10 +11,10 @@ import subprocess
 import sys
 import time
 
-import conftest_sim  # noqa: F401  (repo root on sys.path)
 import pytest
 from conftest_sim import ROOT, free_base_port
 
+from gcs.cli import main
 from sim import cli
 from sim.exceptions import ScenarioError
 from sim.spawns import grid_spawns, spawns_from_scenario
@@ -138,9 +138,5 @@ def test_signal_stops_cleanly(tmp_path, sig: signal.Signals) -> None:
 
 def test_dispatcher_runs_vehicles() -> None:
     """`swarm-gcs vehicles ...` through the dispatcher (gcs.cli.main)."""
-    try:
-        from gcs.cli import main
-    except ImportError as e:  # the ground-station package is not importable yet
-        pytest.skip(f"gcs.cli cannot be imported: {e}")
     port = free_base_port(2)
     assert main(["vehicles", "--count", "2", "--base-port", str(port), "--duration", "0.3"]) == 0

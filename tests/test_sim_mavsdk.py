@@ -8,20 +8,19 @@ import time
 from typing import Any
 
 import conftest_sim  # noqa: F401  (repo root on sys.path)
+import mavsdk.asyncio as mavsdk
 import pytest
 from conftest_sim import free_base_port, wait_for
-
-from sim.fleet import SimFleet, Spawn
-from sim.params import GRAVITY
-
-mavsdk = pytest.importorskip("mavsdk.asyncio")
-from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402
-from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, OffboardError  # noqa: E402
-from mavsdk.asyncio.plugins.telemetry import (  # noqa: E402
+from mavsdk.asyncio.plugins.action import ActionAsync, ActionError
+from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync, OffboardError
+from mavsdk.asyncio.plugins.telemetry import (
     FlightMode,
     LandedState,
     TelemetryAsync,
 )
+
+from sim.fleet import SimFleet, Spawn
+from sim.params import GRAVITY
 
 
 class Latest:
