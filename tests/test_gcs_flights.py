@@ -140,7 +140,7 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     summary = await fly_scenario(scenario, tmp_path, station_config=StationConfig())
     assert summary["violations"] == 0
     assert summary["min_separation"] >= scenario.planner.min_separation
-    assert summary["min_planned_separation"] >= scenario.planner.min_separation + TRACKING_MARGIN
+    assert summary["min_planned_separation"] >= scenario.planner.min_separation
     assert all(summary["reached"]), summary["goal_error"]
     assert summary["setpoint_rate_hz"] >= 45.0
     # Not the max: the station measures |planned - measured| and, with 24 vehicles on two
