@@ -1,7 +1,8 @@
-"""The `swarm-gcs` command line: wires planner, simulator and ground station together.
+"""The `swarm-gcs` command line: one subcommand per job, dispatched to the module that owns it.
 
-Each subcommand lives in the module that owns it and exposes `configure(parser)` and
-`run(args) -> int`; they are imported lazily so `swarm-gcs plan` does not load MAVSDK.
+Each subcommand module exposes `configure(parser)` and `run(args) -> int`; they are imported
+lazily so `swarm-gcs plan` does not load MAVSDK. `swarm-gcs sim` is the one that needs the
+simulator, the station and the planner at once: `gcs.sim_flight` composes them.
 """
 
 from __future__ import annotations
