@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from gcs.fleet_config import parse_fleet_config
+from gcs.ports import free_udp_ports
 from gcs.serve_cli import serve
-from gcs.sim_cli import free_udp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 
