@@ -91,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         iterations=[fp.iterations for fp in plans],
         fallbacks=sum(len(fp.fallbacks) for fp in plans),
         replans=len(plans),
+        uncertified=sum(len(fp.uncertified) for fp in plans),
+        messages_lost=sum(fp.messages_lost for fp in plans),
     )
     out.mkdir(parents=True, exist_ok=True)
     delta = scenario.planner.min_separation
@@ -152,5 +154,8 @@ def summary_table(summary: dict[str, Any]) -> Any:
         f"{fmt(iterations['mean'], 1)} / {fmt(iterations['max'], 0)}",
     )
     colour = "green" if summary["fallbacks"] == 0 else "yellow"
-    add("fallbacks", f"[{colour}]{summary['fallbacks']}[/]")
+    add("fallbacks (drone-rounds)", f"[{colour}]{summary['fallbacks']}[/]")
+    colour = "green" if summary.get("uncertified", 0) == 0 else "red"
+    add("uncertified (drone-rounds)", f"[{colour}]{summary.get('uncertified', 0)}[/]")
+    add("messages lost", str(summary.get("messages_lost", 0)))
     return table

@@ -66,7 +66,9 @@ class Summary:
         replans: Number of replans of the fleet.
         plan_time_s: Wall time of one fleet replan in [s]: {"p50", "p99", "max"}.
         admm_iterations: ADMM iterations per replan: {"mean", "max"}.
-        fallbacks: Number of plans that were a previous plan's tail.
+        fallbacks: Drone-rounds that flew a fallback (a shortened plan or the committed tail).
+        uncertified: Drone-rounds flown without a certificate (see planner Plan.certified).
+        messages_lost: Messages between the planner's agents that were lost.
         extra: More keys merged at the top level (e.g. the simulator's tracking error).
     """
 
@@ -82,6 +84,8 @@ class Summary:
     plan_time_s: dict[str, float | None]
     admm_iterations: dict[str, float | None]
     fallbacks: int
+    uncertified: int = 0
+    messages_lost: int = 0
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -128,6 +132,8 @@ def make_summary(
     fallbacks: int,
     replans: int,
     extra: Mapping[str, Any] | None = None,
+    uncertified: int = 0,
+    messages_lost: int = 0,
 ) -> Summary:
     """The `Summary` of a flight; see `build_summary`."""
     array = check_positions(positions)
@@ -150,6 +156,8 @@ def make_summary(
         plan_time_s=stats(plan_times_s, ("p50", "p99", "max")),
         admm_iterations=stats([float(i) for i in iterations], ("mean", "max")),
         fallbacks=int(fallbacks),
+        uncertified=int(uncertified),
+        messages_lost=int(messages_lost),
         extra=dict(extra or {}),
     )
 
@@ -163,6 +171,8 @@ def build_summary(
     fallbacks: int,
     replans: int,
     extra: Mapping[str, Any] | None = None,
+    uncertified: int = 0,
+    messages_lost: int = 0,
 ) -> dict[str, Any]:
     """The summary.json object of a flight.
 
@@ -175,14 +185,17 @@ def build_summary(
         fallbacks: Number of fallback plans flown.
         replans: Number of replans.
         extra: Keys merged at the top level (they may not replace the contract's keys).
+        uncertified: Drone-rounds flown without a certificate.
+        messages_lost: Messages between the planner's agents that were lost.
 
     Returns:
         scenario, drones, duration, min_separation, min_separation_required, violations,
         goal_error, reached, replans, plan_time_s {p50, p99, max}, admm_iterations {mean, max},
-        fallbacks, then the extra keys.
+        fallbacks, uncertified, messages_lost, then the extra keys.
     """
     summary = make_summary(
-        scenario, t, positions, plan_times_s, iterations, fallbacks, replans, extra
+        scenario, t, positions, plan_times_s, iterations, fallbacks, replans, extra,
+        uncertified, messages_lost,
     )
     clash = set(summary.extra) & {f for f in Summary.__dataclass_fields__ if f != "extra"}
     if clash:

@@ -28,7 +28,19 @@ SUMMARY_KEYS = {
     "plan_time_s",
     "admm_iterations",
     "fallbacks",
+    "uncertified",
+    "messages_lost",
 }
+
+
+def test_plan_flies_the_messages_through_the_scenarios_loss(tmp_path: Path) -> None:
+    rc = main(["plan", str(SEED_CUSTOM), "--out", str(tmp_path),
+               "--set", "network.loss=0.1", "--set", "network.seed=3"])
+    assert rc == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["messages_lost"] > 0
+    assert summary["uncertified"] == 0 and summary["violations"] == 0
+    assert all(summary["reached"])
 
 
 def test_plan_seed_custom(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -138,9 +150,12 @@ def test_summary_table_renders() -> None:
         "plan_time_s": {"p50": None, "p99": None, "max": None},
         "admm_iterations": {"mean": None, "max": None},
         "fallbacks": 0,
+        "uncertified": 2,
+        "messages_lost": 31,
     }
     console = Console(record=True, width=100)
     console.print(plan_cli.summary_table(summary))
     text = console.export_text()
     assert "duration [s]" in text  # units survive rich markup
     assert "replan wall time [ms]" in text
+    assert "uncertified (drone-rounds)" in text and "messages lost" in text and "31" in text

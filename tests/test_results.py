@@ -127,6 +127,8 @@ def test_summary_keys_and_values() -> None:
         "plan_time_s",
         "admm_iterations",
         "fallbacks",
+        "uncertified",
+        "messages_lost",
         "tracking_error",
     ]
     assert summary["scenario"] == "known"
