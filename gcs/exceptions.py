@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from flightmath.errors import ConfigFileError, SwarmGcsError
 
-class GcsError(Exception):
+
+class GcsError(SwarmGcsError):
     """Base class of every error the gcs package raises."""
 
 
-class FleetConfigError(GcsError):
+class FleetConfigError(ConfigFileError, GcsError):
     """A fleet file (FLEET.toml) is malformed.
 
     Attributes:
@@ -16,16 +18,6 @@ class FleetConfigError(GcsError):
         expected: What the key should hold.
         got: The value found, or None when the key is missing.
     """
-
-    def __init__(self, path: str, key: str, expected: str, got: object = None) -> None:
-        self.path = path
-        self.key = key
-        self.expected = expected
-        self.got = got
-        detail = f"{path}: {key}: expected {expected}"
-        if got is not None:
-            detail += f", got {got!r}"
-        super().__init__(detail)
 
 
 class VehicleConnectionError(GcsError):

@@ -6,7 +6,7 @@ x north, y east, z up). The commanded acceleration is
     a = clip(a_ref + Kp (p_ref - p) + Kd (v_ref - v), -max_acc, max_acc)     (per axis)
 
 so that tracking errors do not eat the separation margin. It is turned into an attitude and a
-specific thrust f [m/s^2] by the seed's eq. 15 (`planner.commands.attitude_from_acceleration`),
+specific thrust f [m/s^2] by the seed's eq. 15 (`flightmath.attitude.attitude_from_acceleration`),
 and f into the autopilot's normalised thrust with the vehicle's hover thrust h (the normalised
 thrust that holds altitude): thrust = clip(h * f / g, 0, 1).
 """
@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planner.commands import GRAVITY, attitude_from_acceleration
+from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
 from planner.plan import Plan
 
 Array = npt.NDArray[np.float64]
@@ -85,7 +85,7 @@ def setpoint_from_acceleration(
     att = attitude_from_acceleration(acceleration, yaw)
     roll = float(np.clip(att.roll, -gains.max_tilt, gains.max_tilt))
     pitch = float(np.clip(att.pitch, -gains.max_tilt, gains.max_tilt))
-    thrust = float(np.clip(hover_thrust * att.thrust / GRAVITY, 0.0, 1.0))
+    thrust = normalised_thrust(att.thrust, hover_thrust)
     return Setpoint(t, roll, pitch, yaw, thrust, np.asarray(acceleration, float), reference)
 
 

@@ -2,29 +2,22 @@
 
 from __future__ import annotations
 
+from flightmath.errors import ConfigFileError, SwarmGcsError
 
-class PlannerError(Exception):
+
+class PlannerError(SwarmGcsError):
     """Base class of every error the planner package raises."""
 
 
-class ScenarioError(PlannerError):
+class ScenarioError(ConfigFileError, PlannerError):
     """A scenario file (or a --set override) is malformed.
 
     Attributes:
         path: The scenario file, or "<override>" for a --set value.
         key: The dotted key at fault, e.g. "planner.horizon" or "drones[2].goal".
         expected: What the key should hold.
+        got: The value found, or None when the key is missing.
     """
-
-    def __init__(self, path: str, key: str, expected: str, got: object = None) -> None:
-        self.path = path
-        self.key = key
-        self.expected = expected
-        self.got = got
-        detail = f"{path}: {key}: expected {expected}"
-        if got is not None:
-            detail += f", got {got!r}"
-        super().__init__(detail)
 
 
 class ConfigurationError(PlannerError):

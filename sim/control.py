@@ -2,7 +2,8 @@
 
 A cascade like PX4's multicopter position control: position error -> velocity setpoint
 (P, limited speed) -> acceleration setpoint (P on velocity error plus feed-forward, limited
-tilt) -> attitude and normalised thrust. All vectors in NED [m], [m/s], [m/s^2].
+tilt) -> attitude and normalised thrust (:mod:`flightmath.attitude`, the same conversion the
+station uses). All vectors in NED [m], [m/s], [m/s^2].
 """
 
 from __future__ import annotations
@@ -10,7 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .params import GRAVITY
+from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
+
 from .physics import AttitudeCommand
 
 Vec3 = tuple[float, float, float]
@@ -38,28 +40,6 @@ class ControllerGains:
     max_descent: float = 1.0
     max_accel_z: float = 4.0
     tilt_margin: float = 0.9
-
-
-def attitude_from_acceleration(
-    accel_ned: Vec3, yaw: float, hover_thrust: float
-) -> tuple[float, float, float]:
-    """Roll, pitch [rad] and normalised thrust that produce ``accel_ned`` at heading ``yaw``.
-
-    The thrust vector must supply the specific force ``f = a - [0, 0, g]``; body -z points
-    along f, and the normalised thrust is ``hover_thrust * |f| / g``.
-    """
-    fx, fy, fz = accel_ned[0], accel_ned[1], accel_ned[2] - GRAVITY
-    norm = math.sqrt(fx * fx + fy * fy + fz * fz)
-    if norm < 1e-6:
-        return 0.0, 0.0, 0.0
-    # Body z axis in NED, then expressed in the yaw-rotated (heading) frame.
-    bx, by, bz = -fx / norm, -fy / norm, -fz / norm
-    cy, sy = math.cos(yaw), math.sin(yaw)
-    bx_h = cy * bx + sy * by
-    by_h = -sy * bx + cy * by
-    roll = -math.asin(max(-1.0, min(1.0, by_h)))
-    pitch = math.atan2(bx_h, bz)
-    return roll, pitch, hover_thrust * norm / GRAVITY
 
 
 def _limit_norm2(x: float, y: float, limit: float) -> tuple[float, float]:
@@ -121,5 +101,7 @@ class PositionController:
         az = g.kv_z * (vz_sp - velocity[2]) + target_acceleration[2]
         ax, ay = _limit_norm2(ax, ay, self.max_accel_xy)
         az = min(g.max_accel_z, max(-g.max_accel_z, az))
-        roll, pitch, thrust = attitude_from_acceleration((ax, ay, az), yaw, self.hover_thrust)
-        return AttitudeCommand(roll, pitch, yaw, min(1.0, max(0.0, thrust)))
+        att = attitude_from_acceleration((ax, ay, -az), yaw)  # NED -> z up
+        return AttitudeCommand(
+            att.roll, att.pitch, yaw, normalised_thrust(att.thrust, self.hover_thrust)
+        )

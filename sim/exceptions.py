@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from flightmath.errors import ConfigFileError, SwarmGcsError
 
-class SimError(Exception):
+
+class SimError(SwarmGcsError):
     """Base class of every error the simulator raises."""
 
 
@@ -43,17 +45,15 @@ class ParamsError(SimError, ValueError):
         super().__init__(f"vehicle parameter {name} = {value!r}, expected {expected}")
 
 
-class ScenarioError(SimError, ValueError):
+class ScenarioError(ConfigFileError, SimError, ValueError):
     """A scenario file cannot be read into spawns.
 
     Attributes:
         path: The scenario file.
-        field: The TOML field at fault (e.g. ``drones[2].start``).
+        key: The TOML field at fault (e.g. ``drones[2].start``).
         expected: What the field should hold.
+        got: The value found, or None when not shown.
     """
 
-    def __init__(self, path: str | Path, field: str, expected: str) -> None:
-        self.path = Path(path)
-        self.field = field
-        self.expected = expected
-        super().__init__(f"{self.path}: {field}: expected {expected}")
+    def __init__(self, path: str | Path, key: str, expected: str, got: object = None) -> None:
+        super().__init__(Path(path), key, expected, got)

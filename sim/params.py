@@ -10,10 +10,6 @@ from dataclasses import dataclass, fields
 
 from .exceptions import ParamsError
 
-GRAVITY = 9.80665
-"""Standard gravity in [m/s^2]."""
-
-
 @dataclass(frozen=True)
 class VehicleParams:
     """Everything that shapes one vehicle's flight; the defaults fly clean (no wind, no noise).

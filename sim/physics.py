@@ -18,8 +18,10 @@ import math
 import random
 from dataclasses import dataclass
 
-from .params import GRAVITY, VehicleParams
-from .quaternion import wrap_pi
+from flightmath.attitude import GRAVITY
+from flightmath.quaternion import wrap_pi
+
+from .params import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,9 @@
-"""Small attitude helpers: unit quaternions [w, x, y, z] (body -> NED) and ZYX Euler angles.
+"""Unit quaternions [w, x, y, z] (body -> NED) and ZYX Euler angles [rad], as MAVLink sends them.
 
-Kept here rather than shared so that ``sim`` depends on neither ``gcs`` nor ``planner``.
+Written out rather than through ``scipy.spatial.transform.Rotation``: the simulator converts on
+every ATTITUDE_QUATERNION it sends and every SET_ATTITUDE_TARGET it reads (50 Hz per vehicle),
+and these closed forms take about 1 us where a ``Rotation`` takes about 30 us. The tests check
+them against ``Rotation``.
 """
 
 from __future__ import annotations
@@ -31,6 +34,9 @@ def euler_from_quaternion(q: Sequence[float]) -> tuple[float, float, float]:
     """ZYX Euler angles (roll, pitch, yaw) in [rad] of a quaternion [w, x, y, z].
 
     The quaternion is normalised first; pitch is clamped to [-pi/2, pi/2] at the singularity.
+
+    Raises:
+        ValueError: The quaternion is zero or not finite.
     """
     w, x, y, z = (float(c) for c in q)
     n = math.sqrt(w * w + x * x + y * y + z * z)

@@ -1,0 +1,97 @@
+"""Attitude + thrust from an acceleration (the seed's eq. 15), and the forward model back.
+
+The acceleration is in the fleet frame (x north, y east, z up) in [m/s^2]; a NED caller flips
+z. Angles are the PX4 / NED body convention: roll about body x (forward), pitch about body y
+(right), yaw about down, ZYX order, in [rad]. The seed's eq. 15 labels its first angle Phi, but
+that angle is the pitch.
+
+Both the station (setpoints from a plan) and the simulator (its own position controller) turn
+accelerations into attitude + thrust with :func:`attitude_from_acceleration`, and a specific
+thrust into a PX4 normalised thrust with :func:`normalised_thrust`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy and scipy load only where the forward model runs (see below)
+    import numpy as np
+    import numpy.typing as npt
+
+    Array = npt.NDArray[np.float64]
+    Vector = Sequence[float] | Array
+
+GRAVITY = 9.80665
+"""Standard gravity in [m/s^2]."""
+
+MIN_LIFT = 1e-3
+"""Smallest vertical specific force, as a fraction of g, that the thrust is asked to give: an
+acceleration downwards faster than gravity is clipped rather than flown upside down."""
+
+
+@dataclass(frozen=True)
+class Attitude:
+    """An attitude + thrust command.
+
+    Attributes:
+        roll: [rad], positive right wing down.
+        pitch: [rad], positive nose up (so a negative pitch accelerates north at yaw 0).
+        yaw: [rad], from north towards east.
+        thrust: Specific thrust (thrust force over mass) in [m/s^2], >= 0.
+    """
+
+    roll: float
+    pitch: float
+    yaw: float
+    thrust: float
+
+
+def attitude_from_acceleration(a: Vector, yaw: float = 0.0, g: float = GRAVITY) -> Attitude:
+    """Attitude and specific thrust that produce acceleration `a` [m/s^2] (fleet frame) at `yaw`.
+
+    Exact for any yaw: the body z axis is aligned with the specific force a - g_vec. The
+    vertical component is clipped to at least ``MIN_LIFT * g`` so the thrust never has to pull
+    downwards.
+
+    Args:
+        a: Acceleration (x north, y east, z up) in [m/s^2].
+        yaw: Heading in [rad], from north towards east.
+        g: Gravity in [m/s^2].
+    """
+    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+    fz = max(az + g, MIN_LIFT * g)
+    c, s = math.cos(yaw), math.sin(yaw)
+    forward = c * ax + s * ay  # acceleration along the heading
+    right = -s * ax + c * ay  # acceleration to the right of the heading
+    pitch = math.atan2(-forward, fz)
+    roll = math.atan2(right, math.hypot(forward, fz))
+    thrust = math.sqrt(ax * ax + ay * ay + fz * fz)
+    return Attitude(roll=roll, pitch=pitch, yaw=yaw, thrust=thrust)
+
+
+def acceleration_from_attitude(att: Attitude, g: float = GRAVITY) -> Array:
+    """The forward model: acceleration [m/s^2] (fleet frame, z up) that `att` produces.
+
+    The specific thrust acts along body -z; the body-to-NED rotation is the ZYX Euler one.
+    Off the hot paths (tests check :func:`attitude_from_acceleration` against it), so the
+    rotation is scipy's rather than written out. Imported here: ``scipy.spatial`` takes about
+    0.3 s to load, which the simulator, flying on the inverse only, need not pay.
+    """
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    body_to_ned = Rotation.from_euler("ZYX", [att.yaw, att.pitch, att.roll])
+    north, east, down = body_to_ned.apply([0.0, 0.0, -att.thrust]) + np.array([0.0, 0.0, g])
+    return np.array([north, east, -down])
+
+
+def normalised_thrust(specific_thrust: float, hover_thrust: float, g: float = GRAVITY) -> float:
+    """PX4 normalised thrust in [0, 1] for a specific thrust [m/s^2].
+
+    With a thrust linear in the normalised command, ``hover_thrust`` (the command that holds
+    altitude) gives g, so the command is ``hover_thrust * specific_thrust / g``, clipped.
+    """
+    return min(1.0, max(0.0, hover_thrust * specific_thrust / g))
