@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(BIN)/swarm-gcs sim config/scenarios/seed_custom.toml
 
 lint: $(STAMP)
-	$(BIN)/ruff check gcs planner sim tests benchmarks
+	$(BIN)/ruff check flightmath gcs planner sim tests benchmarks
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

@@ -50,10 +50,15 @@ class ScenarioError(ConfigFileError, SimError, ValueError):
 
     Attributes:
         path: The scenario file.
-        key: The TOML field at fault (e.g. ``drones[2].start``).
+        key: The TOML field at fault (e.g. ``drones[2].start``), also as ``field``.
         expected: What the field should hold.
         got: The value found, or None when not shown.
     """
 
     def __init__(self, path: str | Path, key: str, expected: str, got: object = None) -> None:
         super().__init__(Path(path), key, expected, got)
+
+    @property
+    def field(self) -> str:
+        """The TOML field at fault: :attr:`key`, by the name this error gave it first."""
+        return self.key

@@ -10,6 +10,7 @@ from dataclasses import dataclass, fields
 
 from .exceptions import ParamsError
 
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Everything that shapes one vehicle's flight; the defaults fly clean (no wind, no noise).

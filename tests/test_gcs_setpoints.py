@@ -8,6 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
+from flightmath.attitude import GRAVITY, Attitude, acceleration_from_attitude
 from gcs.setpoints import (
     FeedbackGains,
     HoverThrustEstimator,
@@ -15,7 +16,6 @@ from gcs.setpoints import (
     setpoint_from_acceleration,
     tracking_acceleration,
 )
-from planner.commands import GRAVITY, Attitude, acceleration_from_attitude
 from planner.plan import Plan
 
 

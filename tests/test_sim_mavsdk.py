@@ -11,8 +11,8 @@ import conftest_sim  # noqa: F401  (repo root on sys.path)
 import pytest
 from conftest_sim import free_base_port, wait_for
 
+from flightmath.attitude import GRAVITY
 from sim.fleet import SimFleet, Spawn
-from sim.params import GRAVITY
 
 mavsdk = pytest.importorskip("mavsdk.asyncio")
 from mavsdk.asyncio.plugins.action import ActionAsync, ActionError  # noqa: E402

@@ -12,11 +12,11 @@ import conftest_sim  # noqa: F401  (repo root on sys.path, MAVLINK20=1)
 from conftest_sim import free_base_port, wait_for
 from pymavlink import mavutil
 
+from flightmath.attitude import GRAVITY
+from flightmath.quaternion import quaternion_from_euler
 from sim.fleet import SimFleet, Spawn
 from sim.modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LOITER, decode_custom_mode
-from sim.params import GRAVITY
-from sim.quaternion import quaternion_from_euler
-from sim.vehicle import PARAMS
+from sim.param_protocol import PARAMS
 
 M = mavutil.mavlink
 

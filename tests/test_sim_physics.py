@@ -1,4 +1,4 @@
-"""Physics, control, modes and attitude helpers, offline (no sockets)."""
+"""Physics, control and modes, offline (no sockets)."""
 
 from __future__ import annotations
 
@@ -9,18 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.control import PositionController, attitude_from_acceleration
+from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
+from sim.control import PositionController
 from sim.exceptions import ParamsError
 from sim.fleet import SimFleet, Spawn
+from sim.link import mavlink as M
 from sim.modes import Mode, decode_custom_mode, encode_custom_mode, mode_from_px4
-from sim.params import GRAVITY, VehicleParams
+from sim.params import VehicleParams
 from sim.physics import AttitudeCommand, Quadrotor, limit_tilt
-from sim.quaternion import (
-    euler_from_quaternion,
-    is_unit_quaternion,
-    quaternion_from_euler,
-    wrap_pi,
-)
 
 CLEAN = VehicleParams(drag=0.0)
 
@@ -119,8 +115,8 @@ def test_noise_only_in_telemetry_and_seeded() -> None:
     p = VehicleParams(position_noise_std=0.1, seed=3)
     fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], params=p)
     v = fleet.vehicles[0]
-    a = v._local_position_ned()
-    b = v._local_position_ned()
+    a = v.telemetry.build(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+    b = v.telemetry.build(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
     assert a.x != b.x and abs(a.x) < 1.0
     assert fleet.truth(0).position_ned == (0.0, 0.0, -1.0)
 
@@ -130,29 +126,15 @@ def test_noise_only_in_telemetry_and_seeded() -> None:
 )
 @settings(max_examples=200, deadline=None)
 def test_attitude_from_acceleration_round_trip(ax: float, ay: float, az: float, yaw: float) -> None:
-    """The attitude + thrust the controller picks gives the asked acceleration in the physics."""
-    roll, pitch, thrust = attitude_from_acceleration((ax, ay, az), yaw, 0.5)
+    """The attitude + thrust the controller picks (flightmath's conversion, NED flipped to z up)
+    gives the asked NED acceleration in the physics."""
+    att = attitude_from_acceleration((ax, ay, -az), yaw)
+    roll, pitch, thrust = att.roll, att.pitch, normalised_thrust(att.thrust, 0.5)
     quad = Quadrotor(VehicleParams(drag=0.0, max_tilt=1.4), (0.0, 0.0, -100.0), yaw=yaw)
     quad.roll, quad.pitch, quad.thrust = roll, pitch, thrust
     quad.set_command(AttitudeCommand(roll, pitch, yaw, thrust))
     quad.step()
     assert (quad.ax, quad.ay, quad.az) == pytest.approx((ax, ay, az), abs=1e-6)
-
-
-@given(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1))
-def test_quaternion_euler_round_trip(roll: float, pitch: float, yaw: float) -> None:
-    q = quaternion_from_euler(roll, pitch, yaw)
-    assert is_unit_quaternion(q)
-    r, p, y = euler_from_quaternion(q)
-    assert (r, p, wrap_pi(y - yaw)) == pytest.approx((roll, pitch, 0.0), abs=1e-6)
-
-
-def test_quaternion_checks() -> None:
-    assert not is_unit_quaternion([math.nan, 0, 0, 0])
-    assert not is_unit_quaternion([1.1, 0, 0, 0])
-    assert not is_unit_quaternion([1.0, 0, 0])
-    with pytest.raises(ValueError, match="no direction"):
-        euler_from_quaternion([0.0, 0.0, 0.0, 0.0])
 
 
 @given(st.integers(0, 255), st.integers(0, 255))

@@ -1,0 +1,140 @@
+"""The MAVLink parameter protocol of one vehicle: PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET.
+
+Each parameter is bound to a :class:`sim.params.VehicleParams` field (PX4 names where PX4 has
+one, SIM_* otherwise), so a PARAM_SET changes the physics and the controller in flight. Values
+are REAL32; every PARAM_SET is answered with the value now in force, as PX4 does, whether it
+was taken or refused.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, replace
+from typing import Any
+
+from .exceptions import ParamsError
+from .firmware import Firmware
+from .link import Address, MavlinkLink
+from .link import mavlink as M
+from .rejections import MessageRejected
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter of the parameter protocol, bound to a :class:`VehicleParams` field.
+
+    Attributes:
+        name: MAVLink parameter id (at most 16 characters).
+        field: The VehicleParams field it reads and writes, or None for read-only values.
+        scale: Parameter value = field value * scale (e.g. rad -> deg).
+        read_only_value: Value of a read-only parameter.
+    """
+
+    name: str
+    field: str | None
+    scale: float = 1.0
+    read_only_value: float = 0.0
+
+
+PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("MPC_THR_HOVER", "hover_thrust"),
+    ParamSpec("SIM_MASS", "mass"),
+    ParamSpec("SIM_ATT_TAU", "attitude_tau"),
+    ParamSpec("SIM_THR_TAU", "thrust_tau"),
+    ParamSpec("SIM_DRAG", "drag"),
+    ParamSpec("SIM_GUST_STD", "gust_std"),
+    ParamSpec("MPC_TILTMAX_AIR", "max_tilt", scale=180.0 / math.pi),
+    ParamSpec("COM_OF_LOSS_T", "offboard_timeout"),
+    ParamSpec("MIS_TAKEOFF_ALT", "takeoff_altitude"),
+    ParamSpec("MAV_SYS_ID", None),
+)
+"""Every parameter, in PARAM_VALUE index order."""
+
+
+def param_name(raw: Any) -> str:
+    """A param_id as text: bytes decoded, cut at the first NUL (ids of 16 characters have none)."""
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", errors="replace")
+    return str(raw).split("\x00", 1)[0]
+
+
+def find_param(name: str) -> int | None:
+    """Index of parameter ``name`` in :data:`PARAMS`, or None."""
+    for index, spec in enumerate(PARAMS):
+        if spec.name == name:
+            return index
+    return None
+
+
+class ParameterProtocol:
+    """Answers the parameter messages of one vehicle.
+
+    Args:
+        sysid: MAVLink system id (the value of MAV_SYS_ID), for the logs too.
+        link: Where PARAM_VALUEs are sent.
+        firmware: Holds the parameters in force and takes new ones.
+    """
+
+    def __init__(self, sysid: int, link: MavlinkLink, firmware: Firmware) -> None:
+        self.sysid = sysid
+        self.link = link
+        self.firmware = firmware
+
+    def value(self, spec: ParamSpec) -> float:
+        """The parameter's value now, in its MAVLink units."""
+        if spec.field is None:
+            return float(self.sysid) if spec.name == "MAV_SYS_ID" else spec.read_only_value
+        return float(getattr(self.firmware.params, spec.field)) * spec.scale
+
+    def _send(self, index: int, addr: Address) -> None:
+        spec = PARAMS[index]
+        self.link.send(
+            self.link.encoder.param_value_encode(
+                spec.name.encode(), self.value(spec), M.MAV_PARAM_TYPE_REAL32, len(PARAMS), index
+            ),
+            extra=addr,
+        )
+
+    def on_request_list(self, msg: Any, addr: Address) -> None:
+        """PARAM_REQUEST_LIST: every parameter, in index order."""
+        for index in range(len(PARAMS)):
+            self._send(index, addr)
+
+    def on_request_read(self, msg: Any, addr: Address) -> None:
+        """PARAM_REQUEST_READ, by index or (index -1) by name."""
+        index = int(msg.param_index)
+        if index < 0:
+            found = find_param(param_name(msg.param_id))
+            if found is None:
+                raise MessageRejected(f"unknown parameter {param_name(msg.param_id)!r}")
+            index = found
+        if index >= len(PARAMS):
+            raise MessageRejected(f"parameter index {index} >= {len(PARAMS)}")
+        self._send(index, addr)
+
+    def on_set(self, msg: Any, addr: Address) -> None:
+        """PARAM_SET: take the value if VehicleParams accepts it, then echo what is in force."""
+        name = param_name(msg.param_id)
+        index = find_param(name)
+        if index is None:
+            raise MessageRejected(f"unknown parameter {name!r}")
+        spec = PARAMS[index]
+        value = float(msg.param_value)
+        try:
+            if spec.field is None:
+                raise ParamsError(name, value, "nothing: the parameter is read-only")
+            if int(msg.param_type) != M.MAV_PARAM_TYPE_REAL32:
+                raise ParamsError(name, value, "param_type MAV_PARAM_TYPE_REAL32")
+            if not math.isfinite(value):
+                raise ParamsError(name, value, "a finite number")
+            changes: dict[str, Any] = {spec.field: value / spec.scale}
+            new = replace(self.firmware.params, **changes)
+        except (ParamsError, TypeError) as e:
+            self._send(index, addr)  # the refused value is answered with the one in force
+            raise MessageRejected(str(e)) from e
+        logger.info("sysid %s: param %s = %s", self.sysid, name, value)
+        self.firmware.set_params(new)
+        self._send(index, addr)
