@@ -181,8 +181,3 @@ class Quadrotor:
             roll, pitch, wrap_pi(cmd.yaw + yaw_dot * dt), cmd.thrust, cmd.body_rates
         )
         return self.command
-
-    @property
-    def speed(self) -> float:
-        """Ground speed magnitude in [m/s]."""
-        return math.sqrt(self.vx * self.vx + self.vy * self.vy + self.vz * self.vz)

@@ -19,12 +19,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from .commands import Commands
-from .control import PositionController
 from .firmware import Firmware, Setpoint
 from .link import Address, MavlinkLink
 from .modes import Mode
 from .offboard import setpoint_from_attitude_target, setpoint_from_position_target
-from .param_protocol import ParameterProtocol, ParamSpec
+from .param_protocol import ParameterProtocol
 from .params import VehicleParams
 from .physics import Quadrotor
 from .rejections import MessageRejected
@@ -139,10 +138,6 @@ class SimVehicle:
         return self.firmware.params
 
     @property
-    def controller(self) -> PositionController:
-        return self.firmware.controller
-
-    @property
     def mode(self) -> Mode:
         return self.firmware.mode
 
@@ -156,43 +151,12 @@ class SimVehicle:
         return self.firmware.setpoint
 
     @property
-    def hold_position(self) -> Vec3:
-        """Where HOLD, POSCTL, TAKEOFF and LAND steer to, NED [m]."""
-        return self.firmware.hold_position
-
-    @property
-    def hold_yaw(self) -> float:
-        return self.firmware.hold_yaw
-
-    @property
-    def streams(self) -> dict[int, float]:
-        """Message id -> period [s] of every telemetry stream."""
-        return self.telemetry.streams
-
-    @property
     def dropped_messages(self) -> int:
         """Telemetry messages that could not be encoded."""
         return self.telemetry.dropped_messages
 
-    @property
-    def position(self) -> Vec3:
-        p = self.physics
-        return (p.x, p.y, p.z)
-
-    @property
-    def velocity(self) -> Vec3:
-        p = self.physics
-        return (p.vx, p.vy, p.vz)
-
-    @property
-    def landed(self) -> bool:
-        return self.physics.on_ground
-
-    @property
-    def time_boot_ms(self) -> int:
-        return self.telemetry.time_boot_ms
-
     def truth(self) -> TruthState:
+        """The true state now (no sensor noise)."""
         p = self.physics
         return TruthState(
             t=self.time,
@@ -209,13 +173,6 @@ class SimVehicle:
             landed=p.on_ground,
             alive=self.alive,
         )
-
-    def param_value(self, spec: ParamSpec) -> float:
-        """A parameter's value now, in its MAVLink units."""
-        return self.parameters.value(spec)
-
-    def set_params(self, params: VehicleParams) -> None:
-        self.firmware.set_params(params)
 
     def kill(self) -> None:
         """Go silent at once and freeze in place: the lost vehicle."""

@@ -21,6 +21,11 @@ from sim.physics import AttitudeCommand, Quadrotor, limit_tilt
 CLEAN = VehicleParams(drag=0.0)
 
 
+def speed(quad: Quadrotor) -> float:
+    """Speed magnitude in [m/s]."""
+    return math.sqrt(quad.vx**2 + quad.vy**2 + quad.vz**2)
+
+
 def fly(quad: Quadrotor, seconds: float) -> None:
     for _ in range(int(round(seconds / quad.dt))):
         quad.step()
@@ -30,7 +35,7 @@ def test_hover_thrust_holds_altitude() -> None:
     quad = Quadrotor(VehicleParams(), (0.0, 0.0, -5.0))
     quad.set_command(AttitudeCommand(0.0, 0.0, 0.0, 0.5))
     fly(quad, 3.0)
-    assert quad.z == pytest.approx(-5.0, abs=1e-9) and quad.speed < 1e-9
+    assert quad.z == pytest.approx(-5.0, abs=1e-9) and speed(quad) < 1e-9
 
 
 def test_pitch_at_level_flight_thrust_accelerates_g_tan_pitch() -> None:
@@ -89,7 +94,7 @@ def test_ground_and_disarmed() -> None:
     assert not quad.on_ground and quad.z < -0.5
     quad.motors_on = False  # motors off: it falls and stops on the ground
     fly(quad, 3.0)
-    assert quad.on_ground and quad.z == 0.0 and quad.speed == 0.0
+    assert quad.on_ground and quad.z == 0.0 and speed(quad) == 0.0
 
 
 def test_drag_and_wind() -> None:
@@ -165,7 +170,7 @@ def test_hold_controller_returns_to_target() -> None:
         )
         quad.step()
     assert math.dist((quad.x, quad.y, quad.z), (0.0, 0.0, -2.0)) < 0.05
-    assert quad.speed < 0.05
+    assert speed(quad) < 0.05
 
 
 def test_params_validation() -> None:
