@@ -61,15 +61,26 @@ def attitude_from_acceleration(a: Vector, yaw: float = 0.0, g: float = GRAVITY) 
         yaw: Heading in [rad], from north towards east.
         g: Gravity in [m/s^2].
     """
-    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+    roll, pitch, thrust = tilt_and_thrust(float(a[0]), float(a[1]), float(a[2]), yaw, g)
+    return Attitude(roll=roll, pitch=pitch, yaw=yaw, thrust=thrust)
+
+
+def tilt_and_thrust(
+    ax: float, ay: float, az: float, yaw: float, g: float = GRAVITY
+) -> tuple[float, float, float]:
+    """Roll, pitch [rad] and specific thrust [m/s^2] of :func:`attitude_from_acceleration`.
+
+    The same conversion on plain floats (acceleration x north, y east, z up in [m/s^2]),
+    without building an :class:`Attitude`: the simulator runs it in every vehicle's 50 Hz
+    position controller.
+    """
     fz = max(az + g, MIN_LIFT * g)
     c, s = math.cos(yaw), math.sin(yaw)
     forward = c * ax + s * ay  # acceleration along the heading
     right = -s * ax + c * ay  # acceleration to the right of the heading
     pitch = math.atan2(-forward, fz)
     roll = math.atan2(right, math.hypot(forward, fz))
-    thrust = math.sqrt(ax * ax + ay * ay + fz * fz)
-    return Attitude(roll=roll, pitch=pitch, yaw=yaw, thrust=thrust)
+    return roll, pitch, math.sqrt(ax * ax + ay * ay + fz * fz)
 
 
 def acceleration_from_attitude(att: Attitude, g: float = GRAVITY) -> Array:

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
+from flightmath.attitude import GRAVITY, normalised_thrust, tilt_and_thrust
 
 from .physics import AttitudeCommand
 
@@ -101,7 +101,5 @@ class PositionController:
         az = g.kv_z * (vz_sp - velocity[2]) + target_acceleration[2]
         ax, ay = _limit_norm2(ax, ay, self.max_accel_xy)
         az = min(g.max_accel_z, max(-g.max_accel_z, az))
-        att = attitude_from_acceleration((ax, ay, -az), yaw)  # NED -> z up
-        return AttitudeCommand(
-            att.roll, att.pitch, yaw, normalised_thrust(att.thrust, self.hover_thrust)
-        )
+        roll, pitch, specific = tilt_and_thrust(ax, ay, -az, yaw)  # NED -> z up
+        return AttitudeCommand(roll, pitch, yaw, normalised_thrust(specific, self.hover_thrust))

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
+from flightmath.attitude import GRAVITY, normalised_thrust, tilt_and_thrust
 from sim.control import PositionController
 from sim.exceptions import ParamsError
 from sim.fleet import SimFleet, Spawn
@@ -133,8 +133,8 @@ def test_noise_only_in_telemetry_and_seeded() -> None:
 def test_attitude_from_acceleration_round_trip(ax: float, ay: float, az: float, yaw: float) -> None:
     """The attitude + thrust the controller picks (flightmath's conversion, NED flipped to z up)
     gives the asked NED acceleration in the physics."""
-    att = attitude_from_acceleration((ax, ay, -az), yaw)
-    roll, pitch, thrust = att.roll, att.pitch, normalised_thrust(att.thrust, 0.5)
+    roll, pitch, specific = tilt_and_thrust(ax, ay, -az, yaw)
+    thrust = normalised_thrust(specific, 0.5)
     quad = Quadrotor(VehicleParams(drag=0.0, max_tilt=1.4), (0.0, 0.0, -100.0), yaw=yaw)
     quad.roll, quad.pitch, quad.thrust = roll, pitch, thrust
     quad.set_command(AttitudeCommand(roll, pitch, yaw, thrust))
