@@ -5,9 +5,10 @@ z. Angles are the PX4 / NED body convention: roll about body x (forward), pitch 
 (right), yaw about down, ZYX order, in [rad]. The seed's eq. 15 labels its first angle Phi, but
 that angle is the pitch.
 
-Both the station (setpoints from a plan) and the simulator (its own position controller) turn
-accelerations into attitude + thrust with :func:`attitude_from_acceleration`, and a specific
-thrust into a PX4 normalised thrust with :func:`normalised_thrust`.
+Both the station (setpoints from a plan, :func:`attitude_from_acceleration`) and the simulator
+(its own position controller, the same conversion on plain floats: :func:`tilt_and_thrust`)
+turn accelerations into attitude + thrust, and a specific thrust into a PX4 normalised thrust
+with :func:`normalised_thrust`.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # numpy and scipy load only where the forward model runs (see below)
+if TYPE_CHECKING:  # numpy loads only where the forward model runs (see below)
     import numpy as np
     import numpy.typing as npt
 
@@ -86,17 +87,20 @@ def tilt_and_thrust(
 def acceleration_from_attitude(att: Attitude, g: float = GRAVITY) -> Array:
     """The forward model: acceleration [m/s^2] (fleet frame, z up) that `att` produces.
 
-    The specific thrust acts along body -z; the body-to-NED rotation is the ZYX Euler one.
-    Off the hot paths (tests check :func:`attitude_from_acceleration` against it), so the
-    rotation is scipy's rather than written out. Imported here: ``scipy.spatial`` takes about
-    0.3 s to load, which the simulator, flying on the inverse only, need not pay.
+    The specific thrust acts along body -z, whose direction in NED is -R e3 for the ZYX
+    body-to-NED rotation R. Written out (about 2 us) rather than through scipy's ``Rotation``
+    (about 50 us): fake vehicles in the tests integrate it at every step; the tests check it
+    against ``Rotation``.
     """
-    import numpy as np
-    from scipy.spatial.transform import Rotation
+    import numpy as np  # here, so that the simulator, which never calls it, loads no numpy
 
-    body_to_ned = Rotation.from_euler("ZYX", [att.yaw, att.pitch, att.roll])
-    north, east, down = body_to_ned.apply([0.0, 0.0, -att.thrust]) + np.array([0.0, 0.0, g])
-    return np.array([north, east, -down])
+    cr, sr = math.cos(att.roll), math.sin(att.roll)
+    cp, sp = math.cos(att.pitch), math.sin(att.pitch)
+    cy, sy = math.cos(att.yaw), math.sin(att.yaw)
+    north = -att.thrust * (cy * sp * cr + sy * sr)
+    east = -att.thrust * (sy * sp * cr - cy * sr)
+    up = att.thrust * cp * cr - g
+    return np.array([north, east, up])
 
 
 def normalised_thrust(specific_thrust: float, hover_thrust: float, g: float = GRAVITY) -> float:

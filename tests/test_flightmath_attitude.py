@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
 
 from flightmath.attitude import (
     GRAVITY,
@@ -40,6 +41,22 @@ def test_tuples_and_arrays_give_the_same_attitude(
     assert attitude_from_acceleration((ax, ay, az), yaw) == attitude_from_acceleration(
         np.array([ax, ay, az]), yaw
     )
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    roll=st.floats(-1.5, 1.5),
+    pitch=st.floats(-1.5, 1.5),
+    yaw=st.floats(-math.pi, math.pi),
+    thrust=st.floats(0.0, 30.0),
+)
+def test_forward_model_is_thrust_along_body_minus_z_rotated_by_scipy(
+    roll: float, pitch: float, yaw: float, thrust: float
+) -> None:
+    body_to_ned = Rotation.from_euler("ZYX", [yaw, pitch, roll])
+    north, east, down = body_to_ned.apply([0.0, 0.0, -thrust]) + [0.0, 0.0, GRAVITY]
+    a = acceleration_from_attitude(Attitude(roll, pitch, yaw, thrust))
+    np.testing.assert_allclose(a, [north, east, -down], atol=1e-9)
 
 
 def test_matches_the_seeds_equation_15_with_its_labels() -> None:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import conftest_sim  # noqa: F401  (repo root on sys.path, MAVLINK20=1)
 import pytest
 
 from sim.firmware import LAND_DISARM_DELAY, LAND_SPEED, Firmware, Setpoint
