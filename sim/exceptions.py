@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from flightmath.errors import ConfigFileError, SwarmGcsError
+from flightmath.errors import SwarmGcsError
 
 
 class SimError(SwarmGcsError):
@@ -43,22 +41,3 @@ class ParamsError(SimError, ValueError):
         self.value = value
         self.expected = expected
         super().__init__(f"vehicle parameter {name} = {value!r}, expected {expected}")
-
-
-class ScenarioError(ConfigFileError, SimError, ValueError):
-    """A scenario file cannot be read into spawns.
-
-    Attributes:
-        path: The scenario file.
-        key: The TOML field at fault (e.g. ``drones[2].start``), also as ``field``.
-        expected: What the field should hold.
-        got: The value found, or None when not shown.
-    """
-
-    def __init__(self, path: str | Path, key: str, expected: str, got: object = None) -> None:
-        super().__init__(Path(path), key, expected, got)
-
-    @property
-    def field(self) -> str:
-        """The TOML field at fault: :attr:`key`, by the name this error gave it first."""
-        return self.key

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
 import gcs.exceptions
@@ -24,7 +22,6 @@ def test_message_names_the_file_the_key_and_what_was_expected() -> None:
     [
         (planner.exceptions.ScenarioError("s.toml", "k", "x", 1), planner.exceptions.PlannerError),
         (gcs.exceptions.FleetConfigError("f.toml", "k", "x", 1), gcs.exceptions.GcsError),
-        (sim.exceptions.ScenarioError("s.toml", "k", "x"), sim.exceptions.SimError),
     ],
 )
 def test_config_errors_of_every_package_share_the_base(
@@ -47,10 +44,3 @@ def test_every_package_base_is_a_swarm_gcs_error() -> None:
         gcs.exceptions.VehicleCommandError(1, "arm", "denied"),
     ]
     assert all(isinstance(e, SwarmGcsError) for e in leaves)
-
-
-def test_the_simulators_scenario_error_keeps_its_path_and_value_error() -> None:
-    e = sim.exceptions.ScenarioError("runs/scn.toml", "drones[2].start", "three numbers")
-    assert e.path == Path("runs/scn.toml") and e.field == e.key == "drones[2].start"
-    assert isinstance(e, ValueError)
-    assert str(e) == "runs/scn.toml: drones[2].start: expected three numbers"
