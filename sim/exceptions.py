@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from flightmath.errors import SwarmGcsError
 
 
-class SimError(Exception):
+class SimError(SwarmGcsError):
     """Base class of every error the simulator raises."""
 
 
@@ -41,19 +41,3 @@ class ParamsError(SimError, ValueError):
         self.value = value
         self.expected = expected
         super().__init__(f"vehicle parameter {name} = {value!r}, expected {expected}")
-
-
-class ScenarioError(SimError, ValueError):
-    """A scenario file cannot be read into spawns.
-
-    Attributes:
-        path: The scenario file.
-        field: The TOML field at fault (e.g. ``drones[2].start``).
-        expected: What the field should hold.
-    """
-
-    def __init__(self, path: str | Path, field: str, expected: str) -> None:
-        self.path = Path(path)
-        self.field = field
-        self.expected = expected
-        super().__init__(f"{self.path}: {field}: expected {expected}")

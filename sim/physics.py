@@ -18,8 +18,10 @@ import math
 import random
 from dataclasses import dataclass
 
-from .params import GRAVITY, VehicleParams
-from .quaternion import wrap_pi
+from flightmath.attitude import GRAVITY
+from flightmath.quaternion import wrap_pi
+
+from .params import VehicleParams
 
 
 @dataclass(frozen=True)
@@ -179,8 +181,3 @@ class Quadrotor:
             roll, pitch, wrap_pi(cmd.yaw + yaw_dot * dt), cmd.thrust, cmd.body_rates
         )
         return self.command
-
-    @property
-    def speed(self) -> float:
-        """Ground speed magnitude in [m/s]."""
-        return math.sqrt(self.vx * self.vx + self.vy * self.vy + self.vz * self.vz)

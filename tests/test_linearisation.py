@@ -12,7 +12,6 @@ from planner.linearisation import (
     pair_normals,
     separation_floor,
     separation_schedule,
-    side_directions,
     unavoidable,
 )
 

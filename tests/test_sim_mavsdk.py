@@ -7,7 +7,6 @@ import math
 import time
 from typing import Any
 
-import conftest_sim  # noqa: F401  (repo root on sys.path)
 import mavsdk.asyncio as mavsdk
 import pytest
 from conftest_sim import free_base_port, wait_for
@@ -19,8 +18,8 @@ from mavsdk.asyncio.plugins.telemetry import (
     TelemetryAsync,
 )
 
+from flightmath.attitude import GRAVITY
 from sim.fleet import SimFleet, Spawn
-from sim.params import GRAVITY
 
 
 class Latest:

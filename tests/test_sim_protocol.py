@@ -7,7 +7,6 @@ import logging
 import math
 import time
 
-import conftest_sim  # noqa: F401  (repo root on sys.path, MAVLINK20=1)
 import pytest
 from conftest_sim import RawClient, free_base_port, wait_for
 
