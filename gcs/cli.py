@@ -1,7 +1,8 @@
-"""The `swarm-gcs` command line: wires planner, simulator and ground station together.
+"""The `swarm-gcs` command line: one subcommand per job, dispatched to the module that owns it.
 
-Each subcommand lives in the module that owns it and exposes `configure(parser)` and
-`run(args) -> int`; they are imported lazily so `swarm-gcs plan` does not load MAVSDK.
+Each subcommand module exposes `configure(parser)` and `run(args) -> int`; they are imported
+lazily so `swarm-gcs plan` does not load MAVSDK. `swarm-gcs sim` is the one that needs the
+simulator, the station and the planner at once: `gcs.sim_flight` composes them.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from collections.abc import Sequence
 COMMANDS: dict[str, tuple[str, str]] = {
     "plan": ("gcs.plan_cli", "fly a scenario on the ideal plant (the planning model, no MAVLink)"),
     "sim": ("gcs.sim_cli", "fly a scenario with simulated vehicles and the GCS on loopback"),
-    "vehicles": ("sim.cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
+    "vehicles": ("gcs.vehicles_cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
     "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
 }
 

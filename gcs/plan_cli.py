@@ -55,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from gcs import results
+    from gcs import plots, results
     from planner import mpc
 
     out = args.out if args.out is not None else results.default_run_dir(scenario.name)
@@ -91,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         iterations=[fp.iterations for fp in plans],
         fallbacks=sum(len(fp.fallbacks) for fp in plans),
         replans=len(plans),
+        uncertified=sum(len(fp.uncertified) for fp in plans),
+        messages_lost=sum(fp.messages_lost for fp in plans),
     )
     out.mkdir(parents=True, exist_ok=True)
     delta = scenario.planner.min_separation
@@ -102,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
         flight.velocities,
         flight.accelerations,
     )
-    results.plot_trajectories(out / "trajectories.png", scenario, flight.positions, delta)
-    results.plot_separation(out / "separation.png", flight.t, flight.positions, delta)
+    plots.plot_trajectories(out / "trajectories.png", scenario, flight.positions, delta)
+    plots.plot_separation(out / "separation.png", flight.t, flight.positions, delta)
 
     Console().print(summary_table(summary))
     print(f"wrote summary.json, trajectories.csv, trajectories.png, separation.png to {out}")
@@ -152,5 +154,8 @@ def summary_table(summary: dict[str, Any]) -> Any:
         f"{fmt(iterations['mean'], 1)} / {fmt(iterations['max'], 0)}",
     )
     colour = "green" if summary["fallbacks"] == 0 else "yellow"
-    add("fallbacks", f"[{colour}]{summary['fallbacks']}[/]")
+    add("fallbacks (drone-rounds)", f"[{colour}]{summary['fallbacks']}[/]")
+    colour = "green" if summary.get("uncertified", 0) == 0 else "red"
+    add("uncertified (drone-rounds)", f"[{colour}]{summary.get('uncertified', 0)}[/]")
+    add("messages lost", str(summary.get("messages_lost", 0)))
     return table

@@ -6,7 +6,6 @@ import asyncio
 import csv
 import time
 
-import conftest_sim  # noqa: F401  (repo root on sys.path, MAVLINK20=1)
 import pytest
 from conftest_sim import RawClient, free_base_port
 

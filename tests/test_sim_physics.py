@@ -1,28 +1,28 @@
-"""Physics, control, modes and attitude helpers, offline (no sockets)."""
+"""Physics, control and modes, offline (no sockets)."""
 
 from __future__ import annotations
 
 import math
 
-import conftest_sim  # noqa: F401  (repo root on sys.path)
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim.control import PositionController, attitude_from_acceleration
+from flightmath.attitude import GRAVITY, normalised_thrust, tilt_and_thrust
+from sim.control import PositionController
 from sim.exceptions import ParamsError
 from sim.fleet import SimFleet, Spawn
+from sim.link import mavlink as M
 from sim.modes import Mode, decode_custom_mode, encode_custom_mode, mode_from_px4
-from sim.params import GRAVITY, VehicleParams
+from sim.params import VehicleParams
 from sim.physics import AttitudeCommand, Quadrotor, limit_tilt
-from sim.quaternion import (
-    euler_from_quaternion,
-    is_unit_quaternion,
-    quaternion_from_euler,
-    wrap_pi,
-)
 
 CLEAN = VehicleParams(drag=0.0)
+
+
+def speed(quad: Quadrotor) -> float:
+    """Speed magnitude in [m/s]."""
+    return math.sqrt(quad.vx**2 + quad.vy**2 + quad.vz**2)
 
 
 def fly(quad: Quadrotor, seconds: float) -> None:
@@ -34,7 +34,7 @@ def test_hover_thrust_holds_altitude() -> None:
     quad = Quadrotor(VehicleParams(), (0.0, 0.0, -5.0))
     quad.set_command(AttitudeCommand(0.0, 0.0, 0.0, 0.5))
     fly(quad, 3.0)
-    assert quad.z == pytest.approx(-5.0, abs=1e-9) and quad.speed < 1e-9
+    assert quad.z == pytest.approx(-5.0, abs=1e-9) and speed(quad) < 1e-9
 
 
 def test_pitch_at_level_flight_thrust_accelerates_g_tan_pitch() -> None:
@@ -93,7 +93,7 @@ def test_ground_and_disarmed() -> None:
     assert not quad.on_ground and quad.z < -0.5
     quad.motors_on = False  # motors off: it falls and stops on the ground
     fly(quad, 3.0)
-    assert quad.on_ground and quad.z == 0.0 and quad.speed == 0.0
+    assert quad.on_ground and quad.z == 0.0 and speed(quad) == 0.0
 
 
 def test_drag_and_wind() -> None:
@@ -119,8 +119,8 @@ def test_noise_only_in_telemetry_and_seeded() -> None:
     p = VehicleParams(position_noise_std=0.1, seed=3)
     fleet = SimFleet([Spawn((0.0, 0.0, -1.0))], params=p)
     v = fleet.vehicles[0]
-    a = v._local_position_ned()
-    b = v._local_position_ned()
+    a = v.telemetry.build(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
+    b = v.telemetry.build(M.MAVLINK_MSG_ID_LOCAL_POSITION_NED)
     assert a.x != b.x and abs(a.x) < 1.0
     assert fleet.truth(0).position_ned == (0.0, 0.0, -1.0)
 
@@ -130,29 +130,15 @@ def test_noise_only_in_telemetry_and_seeded() -> None:
 )
 @settings(max_examples=200, deadline=None)
 def test_attitude_from_acceleration_round_trip(ax: float, ay: float, az: float, yaw: float) -> None:
-    """The attitude + thrust the controller picks gives the asked acceleration in the physics."""
-    roll, pitch, thrust = attitude_from_acceleration((ax, ay, az), yaw, 0.5)
+    """The attitude + thrust the controller picks (flightmath's conversion, NED flipped to z up)
+    gives the asked NED acceleration in the physics."""
+    roll, pitch, specific = tilt_and_thrust(ax, ay, -az, yaw)
+    thrust = normalised_thrust(specific, 0.5)
     quad = Quadrotor(VehicleParams(drag=0.0, max_tilt=1.4), (0.0, 0.0, -100.0), yaw=yaw)
     quad.roll, quad.pitch, quad.thrust = roll, pitch, thrust
     quad.set_command(AttitudeCommand(roll, pitch, yaw, thrust))
     quad.step()
     assert (quad.ax, quad.ay, quad.az) == pytest.approx((ax, ay, az), abs=1e-6)
-
-
-@given(st.floats(-3.1, 3.1), st.floats(-1.5, 1.5), st.floats(-3.1, 3.1))
-def test_quaternion_euler_round_trip(roll: float, pitch: float, yaw: float) -> None:
-    q = quaternion_from_euler(roll, pitch, yaw)
-    assert is_unit_quaternion(q)
-    r, p, y = euler_from_quaternion(q)
-    assert (r, p, wrap_pi(y - yaw)) == pytest.approx((roll, pitch, 0.0), abs=1e-6)
-
-
-def test_quaternion_checks() -> None:
-    assert not is_unit_quaternion([math.nan, 0, 0, 0])
-    assert not is_unit_quaternion([1.1, 0, 0, 0])
-    assert not is_unit_quaternion([1.0, 0, 0])
-    with pytest.raises(ValueError, match="no direction"):
-        euler_from_quaternion([0.0, 0.0, 0.0, 0.0])
 
 
 @given(st.integers(0, 255), st.integers(0, 255))
@@ -183,7 +169,7 @@ def test_hold_controller_returns_to_target() -> None:
         )
         quad.step()
     assert math.dist((quad.x, quad.y, quad.z), (0.0, 0.0, -2.0)) < 0.05
-    assert quad.speed < 0.05
+    assert speed(quad) < 0.05
 
 
 def test_params_validation() -> None:

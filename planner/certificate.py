@@ -1,0 +1,154 @@
+"""The round's certificate: whether a drone may fly its new plan, decided by itself alone.
+
+Each drone has two candidates: its full plan of the round (the ADMM's), and the tail of its
+committed plan (planner/commitment.py). It flies the full plan when that is certified, else the
+tail. No drone learns what another chose, so the rule must be safe for every combination of
+choices, under any pattern of lost messages. The full plan of drone i is certified when, for
+every other drone j,
+
+- it keeps its floor from j's committed motion T_j (known without a message), and
+- either it keeps i's side of the pair's separating planes (no message needed), or j's Final
+  arrived and it keeps its floor from j's full plan.
+
+Take i and j. Both fly tails: the invariant (each floor is at most the tails' clearance). One
+flies a tail: the other checked its full plan against that tail. Both fly full plans: if either
+checked the other's, fine; if neither did, both kept their sides of the same planes, which are
+f apart. So every pair is covered whatever each drone chose; and the tail needs no check but
+against lost vehicles (obstacles), which no invariant covers.
+
+(An intermediate candidate, such as "the full plan until the next replan, then braking", would
+have to be checked against every candidate of the other drone that it might fly by the plane
+rule: the full plan against the other's braking plans, which fails in every swap. Two
+candidates keep the rule exact and the fleet moving.)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.commitment import Motion, plane_gap
+from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_margin
+
+Array = npt.NDArray[np.float64]
+
+CANDIDATES = ("full", "tail")
+FULL, TAIL = 0, 1
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A lost vehicle's predicted motion and the floor [m] the certificate requires from it,
+    one per step, both over the certificate's length."""
+
+    motion: Motion
+    floor: Array
+
+
+def certificate_length(
+    motions: Sequence[Motion], horizon: int, dt: float, max_acc: float
+) -> int:
+    """Steps the certificate covers: the horizon, then braking until every motion is at rest,
+    then one step at rest (from where the distances stay constant)."""
+    rest = max((m.steps_to_rest(dt, max_acc) for m in motions), default=0)
+    longest = max((m.steps for m in motions), default=horizon)
+    return max(horizon, longest) + rest + 1
+
+
+def margins(
+    index: int,
+    full: Motion,
+    tail: Motion,
+    committed: Mapping[int, Motion],
+    finals: Mapping[int, Motion],
+    obstacles: Sequence[Obstacle],
+    delta: float,
+    dt: float,
+    blocking: list[int] | None = None,
+    pending: Collection[int] = (),
+) -> tuple[float, float]:
+    """The margins [m] of the full plan and of the tail: certified when >= 0.
+
+    Args:
+        index: This drone.
+        full: Its full plan, of the certificate's length L like every motion passed here.
+        tail: Its committed motion.
+        committed: The committed motion of every other drone to be certified against.
+        finals: The full plans of the drones whose Final arrived.
+        obstacles: Lost vehicles.
+        delta: min_separation [m].
+        dt: Step T [s].
+        blocking: If given, receives the drones whose committed motion the full plan fails.
+        pending: Drones whose plane-or-Final part is left out (judged once their Final is in):
+            what can be checked before any Final is sent.
+    """
+    margin = math.inf
+    others = list(committed)
+    if others:
+        T = _stack([committed[j] for j in others])  # (J, L + 1, 3) ...
+        # The pair's floors and planes (planner/commitment.py), for all pairs at once; tail - T
+        # is the canonical T_lo - T_hi up to a sign, which changes no value used here.
+        d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
+        floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))  # (J, L)
+        norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
+        sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
+        north = np.array([1.0, 0.0, 0.0])
+        normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
+        mid = Motion(*(0.5 * (x + y) for x, y in zip(_stack([tail]), T)))
+        planes = 2.0 * (_plane_gap(full, normal, mid, dt) - 0.5 * floor).min(axis=-1)
+        x = _stack([full])
+        vs_tail = _margin(x, T, floor, dt)
+        best = planes
+        heard = [k for k, j in enumerate(others) if j in finals]
+        if heard:
+            F = _stack([finals[others[k]] for k in heard])
+            vs_full = _margin(x, F, floor[heard], dt)
+            best = best.copy()
+            best[heard] = np.maximum(planes[heard], vs_full)
+        later = [k for k, j in enumerate(others) if j in pending]
+        if later:
+            best = best.copy()
+            best[later] = math.inf
+        margin = float(np.minimum(vs_tail, best).min())
+        if blocking is not None:
+            blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
+    tail_margin = math.inf
+    for ob in obstacles:
+        o = _stack([ob.motion])
+        margin = min(margin, float(_margin(_stack([full]), o, ob.floor[None], dt)[0]))
+        tail_margin = min(tail_margin, float(_margin(_stack([tail]), o, ob.floor[None], dt)[0]))
+    return margin, tail_margin
+
+
+_EPS = 1e-9
+
+
+def _stack(motions: Sequence[Motion]) -> tuple[Array, Array, Array]:
+    return (np.stack([m.positions for m in motions]),
+            np.stack([m.velocities for m in motions]),
+            np.stack([m.accelerations for m in motions]))
+
+
+def _margin(x: tuple[Array, Array, Array], y: tuple[Array, Array, Array], floor: Array,
+            dt: float) -> Array:
+    """Smallest excess (J,) [m] of the distance of motion x (1, ...) over each y's floor."""
+    dp, dv, da = (a - b for a, b in zip(x, y))
+    return clearance_margin(dp[:, :-1], dv[:, :-1], da, dt, floor).min(axis=-1)
+
+
+def _plane_gap(x: Motion, normal: Array, mid: Motion, dt: float) -> Array:
+    """plane_gap of x against J planes at once, (J, L) [m] (normals already signed)."""
+    return plane_gap(x, normal, mid, 1.0, dt)
+
+
+def choose(margins: Sequence[float]) -> tuple[int, bool]:
+    """The candidate to fly and whether it is certified: the first certified one; with none,
+    the one of larger margin (a tie to the tail)."""
+    for k, margin in enumerate(margins):
+        if margin >= -CERTIFICATE_TOLERANCE:
+            return k, True
+    return max(range(len(margins)), key=lambda k: (margins[k], k)), False
