@@ -18,12 +18,12 @@ from typing import Any
 import numpy as np
 from virtual_time import VirtualClock
 
+from flightmath.attitude import GRAVITY, Attitude, acceleration_from_attitude
 from gcs.exceptions import VehicleCommandError
 from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.frames import fleet_to_ned, vector_fleet_to_ned
 from gcs.session import LinkState, Telemetry
 from gcs.station import GroundStation
-from planner.commands import GRAVITY, Attitude, acceleration_from_attitude
 from planner.config import PlannerConfig
 from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenario import Scenario, parse_scenario

@@ -90,10 +90,10 @@ class InlinePlanner:
         return None
 
 
-def test_warm_up_rounds_of_the_real_planner_warm_start_and_improve() -> None:
-    # Five ADMM iterations are too few for the seed's case from cold: every round is a
-    # fallback, and only warm starts carry the work of one round into the next.
-    scenario = load_scenario(SEED, ["planner.max_iterations=5"])
+def test_warm_up_rounds_of_the_real_planner_warm_start_and_converge() -> None:
+    # Eight ADMM iterations are too few for the seed's case from cold (a fallback in round 0);
+    # only warm starts carry the work of one round into the next, until a round has none.
+    scenario = load_scenario(SEED, ["planner.max_iterations=8"])
     planner = InlinePlanner(FleetPlanner(scenario.planner))
 
     async def main(clock: VirtualClock) -> None:
@@ -103,10 +103,10 @@ def test_warm_up_rounds_of_the_real_planner_warm_start_and_improve() -> None:
             await gcs.finish()
 
     run_virtual(main)
-    rounds = planner.results[:WARMUP_ROUNDS]
-    assert all(r.fallbacks for r in rounds)
+    rounds = planner.results
+    assert rounds[0].fallbacks and not rounds[-1].fallbacks
+    assert 1 < len(rounds) < WARMUP_ROUNDS
     first = [np.stack([p.accelerations for p in r.plans if p is not None]) for r in rounds]
     for a, b in zip(first, first[1:]):
         assert np.abs(a - b).max() > 1e-3  # not the same plan again
-    residuals = [r.primal_residual for r in rounds]
-    assert residuals[-1] < 0.7 * residuals[0]
+    assert rounds[-1].primal_residual < 0.7 * rounds[0].primal_residual
