@@ -56,7 +56,8 @@ class LiveView:
             title=f"{scenario.name}: t = {t:5.1f} s   min separation so far "
             f"{self.min_separation:.3f} m (delta {scenario.planner.min_separation:g})   replan "
             f"{station.last_plan_time * 1e3:.1f} ms   misses "
-            f"{station.log.deadline_misses}"
+            f"{station.log.deadline_misses}   uncertified {station.log.uncertified}   "
+            f"messages lost {station.log.messages_lost}"
         )
         for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
             table.add_column(escape(column), justify="right")

@@ -22,7 +22,7 @@ from multiprocessing.connection import Connection
 from typing import Any
 
 from gcs.exceptions import GcsError
-from planner.config import PlannerConfig
+from planner.config import NetworkConfig, PlannerConfig
 from planner.plan import FleetPlan, ReplanRequest
 
 logger = logging.getLogger(__name__)
@@ -73,10 +73,11 @@ def answer(planner: Any, request: ReplanRequest) -> Planned | Failed:
         return Failed(f"{type(e).__name__}: {e}")
 
 
-def _worker(config: PlannerConfig, conn: Connection) -> None:
+def _worker(config: PlannerConfig, network: NetworkConfig, conn: Connection) -> None:
     from planner.fleet import FleetPlanner
+    from planner.transport import network_transport
 
-    planner = FleetPlanner(config)
+    planner = FleetPlanner(config, network_transport(network))
     conn.send(Ready())
     while True:
         try:
@@ -92,11 +93,12 @@ class ProcessPlanner:
     """A `FleetPlanner` running in a child process (spawned: no fork of MAVSDK's threads);
     a `gcs.planners.Planner`."""
 
-    def __init__(self, config: PlannerConfig) -> None:
+    def __init__(self, config: PlannerConfig, network: NetworkConfig | None = None) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._process: Any = ctx.Process(
-            target=_worker, args=(config, child), name="fleet-planner", daemon=True
+            target=_worker, args=(config, network or NetworkConfig(), child),
+            name="fleet-planner", daemon=True,
         )
         self._process.start()
         child.close()

@@ -63,7 +63,8 @@ def default_planner(scenario: Scenario, station: StationConfig) -> Planner:
     """The scenario's planner, in a worker process unless `station.planner_process` is off.
 
     Real vehicles deviate from their plans: the planner keeps (and certifies) the tracking
-    margin on top of min_separation, so the flown motion keeps the latter.
+    margin on top of min_separation, so the flown motion keeps the latter. The agents'
+    messages are lost as the scenario's [network] says.
     """
     planned = replace(
         scenario.planner,
@@ -72,7 +73,8 @@ def default_planner(scenario: Scenario, station: StationConfig) -> Planner:
     if station.planner_process:
         from gcs.planner_process import ProcessPlanner
 
-        return ProcessPlanner(planned)
+        return ProcessPlanner(planned, scenario.network)
     from planner.fleet import FleetPlanner
+    from planner.transport import network_transport
 
-    return InThread(FleetPlanner(planned))
+    return InThread(FleetPlanner(planned, network_transport(scenario.network)))

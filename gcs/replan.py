@@ -88,6 +88,7 @@ class Replanner:
             active=self.fleet.active(),
             obstacles=tuple(self.fleet.obstacles_at(t0)),
             flown=self.fleet.flown() if flown is None else flown,
+            independent=self.scenario.graph.kind == "none",
         )
         self._round += 1
         return request
@@ -107,11 +108,16 @@ class Replanner:
         self.log.plan_times.append(elapsed)
         self.log.iterations.append(int(result.iterations))
         self.log.fallbacks += len(result.fallbacks)
+        self.log.uncertified += len(result.uncertified)
+        self.log.messages_lost += result.messages_lost
         self.log.min_planned_separation = min(
             self.log.min_planned_separation, result.min_planned_separation
         )
-        if result.fallbacks:
-            logger.warning("replan %d: fallback plans for %s", request.round_id, result.fallbacks)
+        if result.uncertified:
+            logger.error("replan %d: no certified plan for %s: flying the largest margin",
+                         request.round_id, result.uncertified)
+        elif result.fallbacks:
+            logger.info("replan %d: fallback plans for %s", request.round_id, result.fallbacks)
         logger.debug(
             "replan %d at t=%.2f: %.1f ms, %d iterations, planned separation %.3f m",
             request.round_id,

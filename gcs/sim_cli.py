@@ -92,6 +92,9 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
             f"{summary['plan_time_s']['p50'] * 1e3:.1f}/{summary['plan_time_s']['max'] * 1e3:.1f}",
         ),
         ("lost vehicles", len(summary["lost_vehicles"])),
+        ("fallbacks / uncertified (drone-rounds)",
+         f"{summary['fallbacks']} / {summary['uncertified']}"),
+        ("planner messages lost", summary["messages_lost"]),
     ]
     for name, value in rows:
         table.add_row(escape(name), str(value))

@@ -162,7 +162,8 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "hover_thrust": flight.hover_thrust,
     }
     summary = results.build_summary(
-        flown, t_w, p_w, log.plan_times, log.iterations, log.fallbacks, log.replans, extra
+        flown, t_w, p_w, log.plan_times, log.iterations, log.fallbacks, log.replans, extra,
+        uncertified=log.uncertified, messages_lost=log.messages_lost,
     )
     results.write_summary_json(out / "summary.json", summary)
     results.write_trajectories_csv(out / "trajectories.csv", t_w, p_w, v_w, accel)

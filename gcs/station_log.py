@@ -34,6 +34,8 @@ class StationLog:
         plan_times: Wall time of each replan that made its deadline [s].
         iterations: ADMM iterations of each of those replans.
         fallbacks: Drones flying a fallback plan, summed over replans.
+        uncertified: Drones flying a plan no certificate passed, summed over replans.
+        messages_lost: Messages between the planner's agents that were lost.
         deadline_misses: Replans that missed their deadline (or were skipped because the
             previous one was still running).
         min_planned_separation: Smallest planned separation over the replans [m].
@@ -49,6 +51,8 @@ class StationLog:
     plan_times: list[float] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
     fallbacks: int = 0
+    uncertified: int = 0
+    messages_lost: int = 0
     deadline_misses: int = 0
     min_planned_separation: float = math.inf
     lost: list[LostEvent] = field(default_factory=list)

@@ -21,7 +21,9 @@ class FakeStation:
     goals: np.ndarray
     now: float = 1.5
     last_plan_time: float = 0.0123
-    log: SimpleNamespace = field(default_factory=lambda: SimpleNamespace(deadline_misses=2))
+    log: SimpleNamespace = field(
+        default_factory=lambda: SimpleNamespace(deadline_misses=2, uncertified=1, messages_lost=7)
+    )
 
     def __post_init__(self) -> None:
         self.mission = SimpleNamespace(goals=lambda: self.goals)
@@ -68,6 +70,7 @@ def test_live_view_rows_and_the_smallest_separation_seen() -> None:
     text = text_of(view)
     assert "t = 1.5 s" in text and "min separation so far 0.600 m (delta 0.4)" in text
     assert "replan 12.3 ms" in text and "misses 2" in text
+    assert "uncertified 1" in text and "messages lost 7" in text
     assert "to goal [m]" in text  # units survive rich markup
     assert "1.000" in text and "0.400" in text  # drone 0 and 1 distances to their goals
     assert text.count("OFFBOARD") == 3

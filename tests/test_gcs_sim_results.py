@@ -127,6 +127,8 @@ def two_drone_flight(duration: float = 1.0) -> SimFlight:
 def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
     summary = write_sim_results(two_drone_flight(), tmp_path)
     assert list(summary)[12:] == [
+        "uncertified",
+        "messages_lost",
         "tracking_error",
         "setpoint_rate_hz",
         "deadline_misses",
