@@ -84,15 +84,33 @@ def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
     return diameter(adj, list(component))
 
 
-_committed_cache: list[tuple[ReplanRequest, PlannerConfig, dict[int, Motion]]] = []
+class _Committed(dict[int, Motion]):
+    """The committed motions of a request, and their extensions by length (shared by all the
+    agents of a process: each is the same for every agent)."""
+
+    def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
+        super().__init__(motions)
+        self._config = config
+        self._extended: dict[int, dict[int, Motion]] = {}
+
+    def extended(self, length: int) -> dict[int, Motion]:
+        if length not in self._extended:
+            cfg = self._config
+            self._extended[length] = {
+                j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()
+            }
+        return self._extended[length]
 
 
-def _committed(request: ReplanRequest, config: PlannerConfig) -> dict[int, Motion]:
+_committed_cache: list[tuple[ReplanRequest, PlannerConfig, _Committed]] = []
+
+
+def _committed(request: ReplanRequest, config: PlannerConfig) -> _Committed:
     """committed_motions, computed once per request for all agents of a process."""
     for req, cfg, out in _committed_cache:
         if req is request and cfg == config:
             return out
-    out = committed_motions(request, config)
+    out = _Committed(committed_motions(request, config), config)
     _committed_cache[:] = [(request, config, out)]
     return out
 
@@ -114,6 +132,8 @@ class Agent:
         self._hist: dict[int, dict[int, float]] = {}
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+        self._against: tuple[tuple[int, int], certificate.Pairs] | None = None
+        self._part: tuple[tuple[int, int], Array, tuple[Array, Array] | None] | None = None
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -300,12 +320,13 @@ class Agent:
             )[:, 1:])
             self._lost_geometry = (d0[:n_lost], e0[:n_lost], v_rel[:n_lost], relaxed_o[:n_lost])
             self.o = o[:n_lost]
-        own = self.committed[self.index].extended(n + 1, cfg.dt, cfg.max_acc)
+        ahead = self.committed.extended(n + 1)
+        own = ahead[self.index]
         talking = set(self.neighbours)
         for j in self.others:
             if j in talking:
                 continue
-            t_j = self.committed[j].extended(n + 1, cfg.dt, cfg.max_acc)
+            t_j = ahead[j]
             lo, hi = (own, t_j) if self.index < j else (t_j, own)
             pair = pair_knowledge(lo, hi, cfg.min_separation, cfg.dt)
             sign = 1.0 if self.index < j else -1.0
@@ -495,6 +516,7 @@ class Agent:
                     break
                 self.full = self._braking_after(u, v, cut)
                 self.short = True
+        self._full_motion = Motion(*self.full)
         p, v, u = self.full
         return Final(self.index, self.round_id, p, v, u)
 
@@ -513,7 +535,7 @@ class Agent:
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
         self.blocking = []
-        return self._margins(Motion(*self.full), theirs, blocking=self.blocking)
+        return self._margins(self._full_motion, theirs, blocking=self.blocking)
 
     def _margins(
         self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
@@ -528,17 +550,27 @@ class Agent:
             logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
             everything = everything[1:]
         length = certificate.certificate_length(everything, cfg.horizon, dt, a)
-        tail = self.committed[self.index].extended(length, dt, a)
-        own = own.extended(length, dt, a) if finite else tail
-        committed = {j: self.committed[j].extended(length, dt, a) for j in self.others}
-        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
+        extended = self.committed.extended(length)
+        tail = extended[self.index]
+        full = own.extended(length, dt, a) if finite else tail
+        key = (self.round_id, length)
+        if self._against is None or self._against[0] != key:
+            committed = {j: extended[j] for j in self.others}
+            self._against = (key, certificate.pairs(self.index, tail, committed,
+                                                    cfg.min_separation, dt))
+        against = self._against[1]
+        # The part against the committed plans is the same for the pre-Final check and the
+        # certificate when the plan did not change in between.
+        if self._part is None or self._part[0] != key or self._part[1] is not own.positions:
+            self._part = (key, own.positions, certificate.committed_part(full, against, dt)
+                          if against.others else None)
         obstacles = [
             certificate.Obstacle(m.extended(length, dt, a), self._lost_floor(k, length))
             for k, m in enumerate(lost)
         ]
+        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
         margins = certificate.margins(
-            self.index, own, tail, committed, theirs, obstacles, cfg.min_separation, dt,
-            blocking, pending,
+            full, tail, against, theirs, obstacles, dt, blocking, pending, self._part[2],
         )
         return margins if finite else (-math.inf, margins[1])
 

@@ -59,60 +59,82 @@ def certificate_length(
     return max(horizon, longest) + rest + 1
 
 
+@dataclass(frozen=True)
+class Pairs:
+    """What a drone is certified against (planner/commitment.py), for all other drones at once
+    over the certificate's length L: their committed motions T (stacked (J, L + 1, 3) ...),
+    the pairs' floors f (J, L) [m], and the separating planes' normals (J, L, 3), oriented to
+    this drone's side, and mid-motions."""
+
+    others: tuple[int, ...]
+    T: tuple[Array, Array, Array]
+    floor: Array
+    normal: Array
+    mid: Motion
+
+
+def pairs(
+    index: int, tail: Motion, committed: Mapping[int, Motion], delta: float, dt: float
+) -> Pairs:
+    """The floors and planes of `index` against every drone of `committed` (tail - T_j is the
+    canonical T_lo - T_hi up to a sign, which changes no value used here)."""
+    others = tuple(committed)
+    T = _stack([committed[j] for j in others])
+    d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
+    floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))
+    norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
+    sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
+    north = np.array([1.0, 0.0, 0.0])
+    normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
+    mid = Motion(*(0.5 * (x + y) for x, y in zip(_stack([tail]), T)))
+    return Pairs(others, T, floor, normal, mid)
+
+
+def committed_part(full: Motion, against: Pairs, dt: float) -> tuple[Array, Array]:
+    """The full plan's margins (J,) [m] against each committed motion, and by the planes."""
+    x = _stack([full])
+    vs_tail = _margin(x, against.T, against.floor, dt)
+    planes = 2.0 * (plane_gap(full, against.normal, against.mid, 1.0, dt)
+                    - 0.5 * against.floor).min(axis=-1)
+    return vs_tail, planes
+
+
 def margins(
-    index: int,
     full: Motion,
     tail: Motion,
-    committed: Mapping[int, Motion],
+    against: Pairs,
     finals: Mapping[int, Motion],
     obstacles: Sequence[Obstacle],
-    delta: float,
     dt: float,
     blocking: list[int] | None = None,
     pending: Collection[int] = (),
+    part: tuple[Array, Array] | None = None,
 ) -> tuple[float, float]:
     """The margins [m] of the full plan and of the tail: certified when >= 0.
 
     Args:
-        index: This drone.
-        full: Its full plan, of the certificate's length L like every motion passed here.
+        full: The drone's full plan, of the certificate's length L like every motion here.
         tail: Its committed motion.
-        committed: The committed motion of every other drone to be certified against.
+        against: The other drones (`pairs`).
         finals: The full plans of the drones whose Final arrived.
         obstacles: Lost vehicles.
-        delta: min_separation [m].
         dt: Step T [s].
         blocking: If given, receives the drones whose committed motion the full plan fails.
         pending: Drones whose plane-or-Final part is left out (judged once their Final is in):
             what can be checked before any Final is sent.
+        part: `committed_part(full, against)` if already computed.
     """
     margin = math.inf
-    others = list(committed)
+    others = against.others
     if others:
-        T = _stack([committed[j] for j in others])  # (J, L + 1, 3) ...
-        # The pair's floors and planes (planner/commitment.py), for all pairs at once; tail - T
-        # is the canonical T_lo - T_hi up to a sign, which changes no value used here.
-        d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
-        floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))  # (J, L)
-        norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
-        sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
-        north = np.array([1.0, 0.0, 0.0])
-        normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
-        mid = Motion(*(0.5 * (x + y) for x, y in zip(_stack([tail]), T)))
-        planes = 2.0 * (_plane_gap(full, normal, mid, dt) - 0.5 * floor).min(axis=-1)
-        x = _stack([full])
-        vs_tail = _margin(x, T, floor, dt)
-        best = planes
+        vs_tail, planes = part if part is not None else committed_part(full, against, dt)
+        best = planes.copy()
         heard = [k for k, j in enumerate(others) if j in finals]
         if heard:
             F = _stack([finals[others[k]] for k in heard])
-            vs_full = _margin(x, F, floor[heard], dt)
-            best = best.copy()
+            vs_full = _margin(_stack([full]), F, against.floor[heard], dt)
             best[heard] = np.maximum(planes[heard], vs_full)
-        later = [k for k, j in enumerate(others) if j in pending]
-        if later:
-            best = best.copy()
-            best[later] = math.inf
+        best[[k for k, j in enumerate(others) if j in pending]] = math.inf
         margin = float(np.minimum(vs_tail, best).min())
         if blocking is not None:
             blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
@@ -138,11 +160,6 @@ def _margin(x: tuple[Array, Array, Array], y: tuple[Array, Array, Array], floor:
     """Smallest excess (J,) [m] of the distance of motion x (1, ...) over each y's floor."""
     dp, dv, da = (a - b for a, b in zip(x, y))
     return clearance_margin(dp[:, :-1], dv[:, :-1], da, dt, floor).min(axis=-1)
-
-
-def _plane_gap(x: Motion, normal: Array, mid: Motion, dt: float) -> Array:
-    """plane_gap of x against J planes at once, (J, L) [m] (normals already signed)."""
-    return plane_gap(x, normal, mid, 1.0, dt)
 
 
 def choose(margins: Sequence[float]) -> tuple[int, bool]:

@@ -6,6 +6,7 @@ The three axes are identical and decoupled, so everything here is per axis: the 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -42,6 +43,9 @@ class DoubleIntegrator:
         return np.array([[first], [self.dt]])
 
     def rollout_matrices(self, horizon: int) -> tuple[Array, Array, Array, Array]:
+        return _rollout_matrices(self.dt, self.exact, horizon)
+
+    def _rollout_matrices(self, horizon: int) -> tuple[Array, Array, Array, Array]:
         """Matrices of the condensed dynamics over `horizon` steps.
 
         Returns:
@@ -72,6 +76,14 @@ class DoubleIntegrator:
         p = np.vstack([p0, Px @ x0 + Pu @ u])
         v = np.vstack([v0, Vx @ x0 + Vu @ u])
         return p, v
+
+
+@functools.lru_cache(maxsize=64)
+def _rollout_matrices(dt: float, exact: bool, horizon: int) -> tuple[Array, Array, Array, Array]:
+    out = DoubleIntegrator._rollout_matrices(DoubleIntegrator(dt, exact), horizon)
+    for matrix in out:
+        matrix.setflags(write=False)  # shared between callers
+    return out
 
 
 def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
