@@ -38,20 +38,17 @@ import numpy as np
 import numpy.typing as npt
 
 from planner import certificate
+from planner.candidates import commit, tail_plan
 from planner.commands import accelerations_from_positions
-from planner.commitment import Motion, committed_motions, pair_knowledge
+from planner.commitment import Motion, committed_for
 from planner.config import PlannerConfig
+from planner.constraints import fixed_constraints
 from planner.coordination import coordinate
+from planner.duals import DualMemory
 from planner.graph import component_of, diameter
-from planner.linearisation import (
-    full_effort,
-    pair_normals,
-    separation_floor,
-    separation_schedule,
-    unavoidable,
-)
+from planner.linearisation import full_effort, pair_normals, separation_schedule, unavoidable
 from planner.messages import Copy, Final, Hello, Trajectory
-from planner.model import DoubleIntegrator, brake_inputs, model_for
+from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
 
@@ -84,37 +81,6 @@ def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
     return diameter(adj, list(component))
 
 
-class _Committed(dict[int, Motion]):
-    """The committed motions of a request, and their extensions by length (shared by all the
-    agents of a process: each is the same for every agent)."""
-
-    def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
-        super().__init__(motions)
-        self._config = config
-        self._extended: dict[int, dict[int, Motion]] = {}
-
-    def extended(self, length: int) -> dict[int, Motion]:
-        if length not in self._extended:
-            cfg = self._config
-            self._extended[length] = {
-                j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()
-            }
-        return self._extended[length]
-
-
-_committed_cache: list[tuple[ReplanRequest, PlannerConfig, _Committed]] = []
-
-
-def _committed(request: ReplanRequest, config: PlannerConfig) -> _Committed:
-    """committed_motions, computed once per request for all agents of a process."""
-    for req, cfg, out in _committed_cache:
-        if req is request and cfg == config:
-            return out
-    out = _Committed(committed_motions(request, config), config)
-    _committed_cache[:] = [(request, config, out)]
-    return out
-
-
 class Agent:
     """The planner of drone `index`; keeps its last flown plan between rounds."""
 
@@ -127,13 +93,11 @@ class Agent:
         self.previous: Plan | None = None
         self.ahead: Plan | None = None  # the last full plan past the replan, for warm starts
         self.iteration_times: list[float] = []
-        self._saved: dict | None = None
+        self.duals = DualMemory()
         self._fresh: list[tuple[int, int, float, int]] = []
         self._hist: dict[int, dict[int, float]] = {}
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
-        self._against: tuple[tuple[int, int], certificate.Pairs] | None = None
-        self._part: tuple[tuple[int, int], Array, tuple[Array, Array] | None] | None = None
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -179,7 +143,7 @@ class Agent:
         self.iteration = 0
         if request.flown is not None:
             self.previous = request.flown[i]
-        self.committed = _committed(request, self.config)
+        self.committed = committed_for(request, self.config)
         # The seed's no-communication demonstration ignores the others altogether.
         self.others = [] if request.independent else [j for j in self.committed if j != i]
         warm = None
@@ -269,13 +233,16 @@ class Agent:
             self.p_nb = np.zeros((0, n, 3))
         self._fixed_constraints()
         m = len(self.coupled)
-        self.alone = m == 0 and self.fixed_o.shape[0] == 0
+        self.alone = m == 0 and self.fixed.o.shape[0] == 0
         self.w = self.p_bar[1:].copy()
         self.lam = np.zeros((n, 3))
         self.lam_to = np.zeros((m, n, 3))
         self.w_from = np.repeat(self.p_bar[None, 1:], m, axis=0)
         self.lam_from = np.zeros((m, n, 3))
-        self._warm_duals()
+        self.duals.warm(
+            self.round_id, self.t0, None if self.previous is None else self.previous.round_id,
+            cfg.dt, n, self.lam, self.lam_to, self.lam_from, self.coupled,
+        )
         self.qp = self._qp(0 if self.alone else 1 + m)
         self._hist = {}
         self._fresh = []
@@ -283,110 +250,25 @@ class Agent:
         self.primal = self.dual = 0.0
 
     def _fixed_constraints(self) -> None:
-        """The constraints on this drone alone, eta' (w(k) - o(k)) >= delta(k), k = 1..N:
-        lost vehicles, and its side of the separating planes of the drones it does not talk
-        to and comes near. (The neighbours' committed plans are left to the certificate:
-        as constraints they slowed the ADMM down more than they saved fallbacks.)"""
+        """Lost vehicles, neighbours' committed plans that blocked us, separating planes
+        (planner/constraints.py)."""
         cfg = self.config
         n = cfg.horizon
-        delta = cfg.planning_separation
-        bodies = [ob.positions[: n + 1] for ob in self.obstacles]
-        n_lost = len(bodies)
-        # A neighbour whose committed plan blocked our last full plan: plan around that plan
-        # too (it may fall back to it), or both may keep falling back in turn.
         for j in self.blocking:
             self._avoid[j] = self.round_id
         self._avoid = {j: r for j, r in self._avoid.items() if self.round_id - r <= AVOID_ROUNDS}
-        for j in sorted(self._avoid):
-            if j in self.committed and j in self.neighbours:
-                bodies.append(self.committed[j].positions[: n + 1])
-        eta_parts, o_parts, delta_parts = [], [], []
-        if bodies:
-            o = np.stack(bodies)
-            d_bar = self.p_bar[None] - o
-            d0 = self.p0[None] - o[:, 0]
-            v_rel = self.v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
-            eta_o = pair_normals(d_bar, d0, cfg.tilt)
-            e0 = eta_o[:, 0]
-            half = 0.5 * cfg.max_acc  # only this drone can move away
-            relaxed_o = unavoidable(
-                d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1),
-                n * cfg.dt,
-            )
-            eta_parts.append(eta_o[:, 1:])
-            o_parts.append(o[:, 1:])
-            delta_parts.append(separation_schedule(
-                d0, e0, v_rel, delta, cfg.min_separation, half, cfg.dt, n, relaxed_o
-            )[:, 1:])
-            self._lost_geometry = (d0[:n_lost], e0[:n_lost], v_rel[:n_lost], relaxed_o[:n_lost])
-            self.o = o[:n_lost]
+        avoid = [self.committed[j].positions[: n + 1] for j in sorted(self._avoid)
+                 if j in self.committed and j in self.neighbours]
         ahead = self.committed.extended(n + 1)
-        own = ahead[self.index]
         talking = set(self.neighbours)
-        for j in self.others:
-            if j in talking:
-                continue
-            t_j = ahead[j]
-            lo, hi = (own, t_j) if self.index < j else (t_j, own)
-            pair = pair_knowledge(lo, hi, cfg.min_separation, cfg.dt)
-            sign = 1.0 if self.index < j else -1.0
-            normal = sign * pair.normal[1 : n + 1]
-            mid = pair.mid.positions[1 : n + 1]
-            need = 0.5 * pair.floor[1 : n + 1] + 0.5 * cfg.safety_margin
-            slack = min(np.sum(normal * (self.p_bar[1:] - mid), axis=-1).min(),
-                        np.sum(normal * (self.intent[1:] - mid), axis=-1).min())
-            if slack <= float(need.max()) + COUPLING_DISTANCE:
-                eta_parts.append(normal[None])
-                o_parts.append(mid[None])
-                delta_parts.append(need[None])
-        if eta_parts:
-            self.fixed_eta = np.concatenate(eta_parts)
-            self.fixed_o = np.concatenate(o_parts)
-            self.fixed_delta = np.concatenate(delta_parts)
-        else:
-            self.fixed_eta = np.zeros((0, n, 3))
-            self.fixed_o = np.zeros((0, n, 3))
-            self.fixed_delta = np.zeros((0, n))
-
-    def _warm_duals(self) -> None:
-        """Start from the previous round's duals, shifted in time like the plan.
-
-        Both drones of a pair shift by the same number of steps, so the duals each holds of
-        the other stay consistent; a new neighbour starts from zero.
-        """
-        saved = self._saved
-        if saved is None or saved["round_id"] >= self.round_id:
-            return
-        if self.previous is None or self.previous.round_id != saved["round_id"]:
-            return  # the duals belong to a plan that is not the one being flown
-        shift = int(round((self.t0 - saved["t0"]) / self.config.dt))
-        if not 0 < shift < self.config.horizon:
-            return
-        if saved.get("choice", 0) == certificate.TAIL:
-            # The fleet did not fly that round's plans: the new round's problem is the old one
-            # again, not its continuation, so the duals are reused as they were.
-            shift = 0
-
-        def shifted(x: Array) -> Array:
-            if shift == 0:
-                return x.copy()
-            return np.concatenate([x[shift:], np.repeat(x[-1:], shift, axis=0)], axis=0)
-
-        self.lam = shifted(saved["lam"])
-        for k, j in enumerate(self.coupled):
-            if j in saved["lam_to"]:
-                self.lam_to[k] = shifted(saved["lam_to"][j])
-            if j in saved["lam_from"]:
-                self.lam_from[k] = shifted(saved["lam_from"][j])
-
-    def _save_duals(self) -> None:
-        self._saved = {
-            "round_id": self.round_id,
-            "t0": self.t0,
-            "lam": self.lam.copy(),
-            "lam_to": {j: self.lam_to[k].copy() for k, j in enumerate(self.coupled)},
-            "lam_from": {j: self.lam_from[k].copy() for k, j in enumerate(self.coupled)},
-        }
+        silent = {j: (ahead[self.index], ahead[j]) for j in self.others if j not in talking}
+        self.fixed = fixed_constraints(
+            self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
+            [ob.positions[: n + 1] for ob in self.obstacles], avoid, silent, COUPLING_DISTANCE,
+        )
+        self.certifier = certificate.Certifier(
+            self.index, cfg, self.committed, self.others, self.fixed.lost
+        )
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
@@ -434,9 +316,9 @@ class Agent:
         p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
         a = p + self.lam / rho
         b = p_nb + self.lam_to / rho
-        if self.fixed_o.shape[0]:
-            res = coordinate(a, b, self.eta, self.delta, self.fixed_eta, self.fixed_o,
-                             self.fixed_delta, guess=self._active)
+        if self.fixed.o.shape[0]:
+            res = coordinate(a, b, self.eta, self.delta, self.fixed.eta, self.fixed.o,
+                             self.fixed.delta, guess=self._active)
         else:
             res = coordinate(a, b, self.eta, self.delta, guess=self._active)
         self._active = res.mu > 0
@@ -482,15 +364,14 @@ class Agent:
             stop = all(self._hist.get(l, {}).get(s, math.inf) < tol for l in self.component)
         self.iteration += 1
         if stop:
-            self._save_duals()
+            self.duals.save(self.round_id, self.t0, self.lam, self.lam_to, self.lam_from,
+                            self.coupled)
         self.iteration_times.append(self._elapsed + time.perf_counter() - tick)
         return stop
 
     def final(self) -> Final:
-        """The round's plan, the candidate the neighbours certify against: the ADMM's plan
-        until the next replan, then braking to rest, so that it is a safe stopping plan to
-        fall back on later (the other candidate, the committed plan's tail, every drone knows
-        from the request). What is flown until the next replan is the ADMM's plan itself.
+        """The plan this drone commits to (planner/candidates.py), the one its neighbours
+        certify against (its other candidate, the committed plan's tail, every drone knows).
 
         Its inputs are the prediction's u (default) or the seed's second difference of w,
         clipped to the box; both are rolled out on the exact model from the measured state.
@@ -503,30 +384,16 @@ class Agent:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
         self.ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
-        k = min(cfg.steps_per_replan, cfg.horizon)
-        self.full = self._braking_after(u, v, k)
-        self.short = False
-        if self.others:
-            # What needs no message can be checked before the Final goes out: if the plan runs
-            # into a committed plan (or a plane), commit to less of it (brake sooner) rather
-            # than fall back to the tail. The neighbours then certify against what is sent.
-            for cut in _shorter(k):
-                if self._margins(Motion(*self.full), {}, pending=self.neighbours)[0] >= \
-                        -certificate.CERTIFICATE_TOLERANCE:
-                    break
-                self.full = self._braking_after(u, v, cut)
-                self.short = True
-        self._full_motion = Motion(*self.full)
-        p, v, u = self.full
-        return Final(self.index, self.round_id, p, v, u)
 
-    def _braking_after(self, u: Array, v: Array, k: int) -> tuple[Array, Array, Array]:
-        """The plan of inputs u (velocities v) for k steps, then braking to rest."""
-        cfg = self.config
-        u = u.copy()
-        u[k:] = brake_inputs(v[k], cfg.horizon - k, cfg.dt, cfg.max_acc)
-        p, v = self.exact.simulate(self.p0, self.v0, u)
-        return p, v, u
+        def margin(plan: Motion) -> float:
+            return self.certifier.margins(plan, {}, pending=self.neighbours)[0]
+
+        self.full, self.short = commit(self.p0, self.v0, u, cfg, margin if self.others else None)
+        return Final(self.index, self.round_id, *self.full_arrays)
+
+    @property
+    def full_arrays(self) -> tuple[Array, Array, Array]:
+        return self.full.positions, self.full.velocities, self.full.accelerations
 
     def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
         """One margin [m] per candidate (full, tail), >= 0 when certified
@@ -535,59 +402,7 @@ class Agent:
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
         self.blocking = []
-        return self._margins(self._full_motion, theirs, blocking=self.blocking)
-
-    def _margins(
-        self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
-        pending: Sequence[int] = (),
-    ) -> tuple[float, float]:
-        cfg = self.config
-        dt, a = cfg.dt, cfg.max_acc
-        finite = bool(np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all())
-        lost = [self._lost_motion(k) for k in range(len(self.obstacles))]
-        everything = [own, *self.committed.values(), *lost, *theirs.values()]
-        if not finite:
-            logger.warning("agent %d: non-finite plan in round %d", self.index, self.round_id)
-            everything = everything[1:]
-        length = certificate.certificate_length(everything, cfg.horizon, dt, a)
-        extended = self.committed.extended(length)
-        tail = extended[self.index]
-        full = own.extended(length, dt, a) if finite else tail
-        key = (self.round_id, length)
-        if self._against is None or self._against[0] != key:
-            committed = {j: extended[j] for j in self.others}
-            self._against = (key, certificate.pairs(self.index, tail, committed,
-                                                    cfg.min_separation, dt))
-        against = self._against[1]
-        # The part against the committed plans is the same for the pre-Final check and the
-        # certificate when the plan did not change in between.
-        if self._part is None or self._part[0] != key or self._part[1] is not own.positions:
-            self._part = (key, own.positions, certificate.committed_part(full, against, dt)
-                          if against.others else None)
-        obstacles = [
-            certificate.Obstacle(m.extended(length, dt, a), self._lost_floor(k, length))
-            for k, m in enumerate(lost)
-        ]
-        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
-        margins = certificate.margins(
-            full, tail, against, theirs, obstacles, dt, blocking, pending, self._part[2],
-        )
-        return margins if finite else (-math.inf, margins[1])
-
-    def _lost_motion(self, k: int) -> Motion:
-        """Lost vehicle k's predicted motion: straight lines between its positions."""
-        o = self.o[k]
-        v = np.vstack([np.diff(o, axis=0) / self.config.dt, np.zeros((1, 3))])
-        return Motion(o, v, np.zeros((o.shape[0] - 1, 3)))
-
-    def _lost_floor(self, k: int, length: int) -> Array:
-        d0, e0, v_rel, relaxed = self._lost_geometry
-        k1 = slice(k, k + 1)
-        cfg = self.config
-        return separation_floor(
-            d0[k1], e0[k1], v_rel[k1], cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, length,
-            relaxed[k1],
-        )[0]
+        return self.certifier.margins(self.full, theirs, blocking=self.blocking)
 
     def finish(self, margins: Sequence[float]) -> Plan:
         """The plan to fly: the full plan if certified, else the committed plan's tail; when
@@ -601,13 +416,13 @@ class Agent:
                 self.index, self.round_id, certificate.CANDIDATES[choice], margins[choice],
             )
         if choice == certificate.TAIL:
-            tail = self._tail()
+            tail = tail_plan(self.previous, self.index, self.round_id, self.t0, self.p0,
+                             self.v0, cfg)
             t0, p, v, u = tail.t0, tail.positions, tail.velocities, tail.accelerations
+            self.duals.fell_back(self.round_id)
         else:
             t0 = self.t0
-            p, v, u = self.full
-        if self._saved is not None and self._saved["round_id"] == self.round_id:
-            self._saved["choice"] = choice
+            p, v, u = self.full_arrays
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
             candidate="short" if choice == certificate.FULL and self.short
@@ -619,24 +434,3 @@ class Agent:
         )
         self.previous = plan
         return plan
-
-    def _tail(self) -> Plan:
-        """The committed plan re-timed to now (padded by braking), or braking now."""
-        cfg = self.config
-        if self.previous is not None and self.previous.t_end > self.t0 + 1e-9:
-            return self.previous.shifted(self.t0, cfg.max_acc)
-        return brake_plan(self.index, self.round_id, self.t0, self.p0, self.v0, cfg)
-
-
-def _shorter(k: int) -> list[int]:
-    """Shorter commitments to try after k steps: three quarters, half, a quarter, none."""
-    return sorted({max(0, (k * q) // 4) for q in (3, 2, 1, 0)} - {k}, reverse=True)
-
-
-def brake_plan(
-    drone: int, round_id: int, t0: float, p0: Array, v0: Array, config: PlannerConfig
-) -> Plan:
-    """Stop as fast as the acceleration bound allows and hold."""
-    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
-    p, vel = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
-    return Plan(drone, round_id, t0, config.dt, p, vel, u, candidate="tail")

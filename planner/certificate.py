@@ -24,6 +24,7 @@ candidates keep the rule exact and the fleet moving.)
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass
@@ -31,10 +32,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planner.commitment import Motion, plane_gap
+from planner.commitment import CommittedMotions, Motion, plane_gap
+from planner.config import PlannerConfig
+from planner.constraints import LostVehicles
 from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_margin
 
 Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
 
 CANDIDATES = ("full", "tail")
 FULL, TAIL = 0, 1
@@ -79,6 +84,10 @@ def pairs(
     """The floors and planes of `index` against every drone of `committed` (tail - T_j is the
     canonical T_lo - T_hi up to a sign, which changes no value used here)."""
     others = tuple(committed)
+    if not others:  # a drone alone: nothing to be certified against
+        none = _stack([tail])
+        p, v, a = (x[:0] for x in none)
+        return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
     T = _stack([committed[j] for j in others])
     d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
     floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))
@@ -160,6 +169,59 @@ def _margin(x: tuple[Array, Array, Array], y: tuple[Array, Array, Array], floor:
     """Smallest excess (J,) [m] of the distance of motion x (1, ...) over each y's floor."""
     dp, dv, da = (a - b for a, b in zip(x, y))
     return clearance_margin(dp[:, :-1], dv[:, :-1], da, dt, floor).min(axis=-1)
+
+
+class Certifier:
+    """One drone's certificate for one round: its pairs and committed part are computed once
+    per certificate length and plan, and shared by the pre-Final check and the certificate."""
+
+    def __init__(
+        self, index: int, config: PlannerConfig, committed: CommittedMotions,
+        others: Sequence[int], lost: LostVehicles | None,
+    ) -> None:
+        self.index = index
+        self.config = config
+        self.committed = committed
+        self.others = list(others)
+        self.lost = lost
+        self._pairs: dict[int, Pairs] = {}
+        self._part: tuple[int, Array, tuple[Array, Array] | None] | None = None
+
+    def margins(
+        self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
+        pending: Collection[int] = (),
+    ) -> tuple[float, float]:
+        """`margins` of plan `own` (N steps) against the others' committed motions and the
+        full plans `theirs` (those whose Final arrived)."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        finite = bool(np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all())
+        q = 0 if self.lost is None else self.lost.positions.shape[0]
+        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
+        everything = [own, *self.committed.values(), *lost, *theirs.values()]
+        if not finite:
+            logger.warning("agent %d: non-finite plan", self.index)
+            everything = everything[1:]
+        length = certificate_length(everything, cfg.horizon, dt, a)
+        extended = self.committed.extended(length)
+        tail = extended[self.index]
+        full = own.extended(length, dt, a) if finite else tail
+        if length not in self._pairs:
+            self._pairs[length] = pairs(
+                self.index, tail, {j: extended[j] for j in self.others}, cfg.min_separation, dt
+            )
+        against = self._pairs[length]
+        if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
+            part = committed_part(full, against, dt) if against.others else None
+            self._part = (length, own.positions, part)
+        obstacles = [
+            Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
+            for k, m in enumerate(lost) if self.lost is not None
+        ]
+        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
+        out = margins(full, tail, against, theirs, obstacles, dt, blocking, pending,
+                      self._part[2])
+        return out if finite else (-math.inf, out[1])
 
 
 def choose(margins: Sequence[float]) -> tuple[int, bool]:

@@ -109,6 +109,38 @@ def committed_motions(request: ReplanRequest, config: PlannerConfig) -> dict[int
     return out
 
 
+class CommittedMotions(dict[int, Motion]):
+    """The committed motions of a request, and their extensions by length (the same for every
+    agent: computed once per process)."""
+
+    def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
+        super().__init__(motions)
+        self._config = config
+        self._extended: dict[int, dict[int, Motion]] = {}
+
+    def extended(self, length: int) -> dict[int, Motion]:
+        """Every motion extended to `length` steps (Motion.extended)."""
+        if length not in self._extended:
+            cfg = self._config
+            self._extended[length] = {
+                j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()
+            }
+        return self._extended[length]
+
+
+_last: list[tuple[ReplanRequest, PlannerConfig, CommittedMotions]] = []
+
+
+def committed_for(request: ReplanRequest, config: PlannerConfig) -> CommittedMotions:
+    """committed_motions of `request`, computed once for all the agents of a process."""
+    for req, cfg, out in _last:
+        if req is request and cfg == config:
+            return out
+    out = CommittedMotions(committed_motions(request, config), config)
+    _last[:] = [(request, config, out)]
+    return out
+
+
 def motion_clearance(x: Motion, y: Motion, dt: float) -> Array:
     """Per-step lower bound (L,) [m] of the distance between two motions of L steps."""
     return clearance(

@@ -1,0 +1,72 @@
+"""A drone's two candidates of a round (planner/certificate.py): the plan it commits to, and the
+tail of the plan it committed to before.
+
+The committed plan is the ADMM's plan until the next replan, then braking to rest at the
+acceleration bound: a safe stopping plan to fall back on later. What is flown until the next
+replan is the ADMM's plan itself. If that plan runs into another drone's committed plan (or a
+separating plane), which needs no message to find out, the drone commits to less of it, braking
+sooner, rather than fall back to its tail.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.commitment import Motion
+from planner.config import PlannerConfig
+from planner.model import DoubleIntegrator, brake_inputs
+from planner.plan import Plan
+from planner.safety import CERTIFICATE_TOLERANCE
+
+Array = npt.NDArray[np.float64]
+
+
+def braking_after(p0: Array, v0: Array, u: Array, k: int, config: PlannerConfig) -> Motion:
+    """The motion from (p0 [m], v0 [m/s]) of inputs u (N, 3) [m/s^2] for k steps, then
+    braking to rest at max_acc per axis (exact zero-order hold)."""
+    model = DoubleIntegrator(config.dt, exact=True)
+    _, v = model.simulate(p0, v0, u[:k]) if k else (None, np.asarray(v0, float)[None])
+    u = u.copy()
+    u[k:] = brake_inputs(v[-1], config.horizon - k, config.dt, config.max_acc)
+    p, v = model.simulate(p0, v0, u)
+    return Motion(p, v, u)
+
+
+def shorter(k: int) -> list[int]:
+    """Shorter commitments to try after k steps: three quarters, half, a quarter, none."""
+    return sorted({max(0, (k * q) // 4) for q in (3, 2, 1, 0)} - {k}, reverse=True)
+
+
+def commit(
+    p0: Array, v0: Array, u: Array, config: PlannerConfig,
+    margin: Callable[[Motion], float] | None,
+) -> tuple[Motion, bool]:
+    """The plan to commit to from the ADMM's inputs u, and whether it was cut short: the
+    longest of (until the next replan, then `shorter` ones) whose `margin` (what can be
+    certified before any Final is sent) is >= 0; the last tried when none is."""
+    k = min(config.steps_per_replan, config.horizon)
+    plan = braking_after(p0, v0, u, k, config)
+    if margin is None:
+        return plan, False
+    short = False
+    for cut in shorter(k):
+        if margin(plan) >= -CERTIFICATE_TOLERANCE:
+            break
+        plan, short = braking_after(p0, v0, u, cut, config), True
+    return plan, short
+
+
+def tail_plan(
+    previous: Plan | None, drone: int, round_id: int, t0: float, p0: Array, v0: Array,
+    config: PlannerConfig,
+) -> Plan:
+    """The committed plan re-timed to t0 [s] (padded by braking), or braking now from
+    (p0, v0) when there is none left."""
+    if previous is not None and previous.t_end > t0 + 1e-9:
+        return previous.shifted(t0, config.max_acc)
+    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    p, v = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
+    return Plan(drone, round_id, t0, config.dt, p, v, u, candidate="tail")

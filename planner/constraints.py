@@ -1,0 +1,136 @@
+"""The constraints on one drone alone, eta(k)' (w(k) - o(k)) >= delta(k) for k = 1..N: what its
+coordination step enforces besides the ADMM coupling with its neighbours.
+
+- Lost vehicles (obstacles), at their predicted positions.
+- The committed plans of neighbours that blocked its last full plans (each may fall back to
+  its own at any time: planning around it too keeps the pair from falling back in turn).
+- Its own side of the separating planes (planner/commitment.py) of the drones it does not
+  talk to this round and comes near: half the pair's floor each, plus half the safety margin.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.commitment import Motion, pair_knowledge
+from planner.config import PlannerConfig
+from planner.linearisation import (
+    full_effort,
+    pair_normals,
+    separation_floor,
+    separation_schedule,
+    unavoidable,
+)
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class LostVehicles:
+    """Lost vehicles as the certificate judges them.
+
+    Attributes:
+        positions: Predicted positions (q, N + 1, 3) [m].
+        d0, eta0, v_rel: Relative position [m], normal, relative velocity [m/s] now, (q, 3).
+        relaxed: Which cannot be kept at min_separation even at full effort (q,).
+    """
+
+    positions: Array
+    d0: Array
+    eta0: Array
+    v_rel: Array
+    relaxed: npt.NDArray[np.bool_]
+
+    def motion(self, k: int, dt: float) -> Motion:
+        """Vehicle k's predicted motion: straight lines between its positions."""
+        o = self.positions[k]
+        v = np.vstack([np.diff(o, axis=0) / dt, np.zeros((1, 3))])
+        return Motion(o, v, np.zeros((o.shape[0] - 1, 3)))
+
+    def floor(self, k: int, length: int, config: PlannerConfig) -> Array:
+        """The distance [m] required from vehicle k over each of `length` steps (only this
+        drone can move away, at half its acceleration bound)."""
+        s = slice(k, k + 1)
+        return separation_floor(
+            self.d0[s], self.eta0[s], self.v_rel[s], config.min_separation,
+            0.5 * config.max_acc, config.dt, length, self.relaxed[s],
+        )[0]
+
+
+@dataclass(frozen=True)
+class FixedConstraints:
+    """eta (Q, N, 3), o (Q, N, 3) [m], delta (Q, N) [m], and the lost vehicles among them."""
+
+    eta: Array
+    o: Array
+    delta: Array
+    lost: LostVehicles | None
+
+
+def fixed_constraints(
+    index: int,
+    config: PlannerConfig,
+    p0: Array,
+    v0: Array,
+    p_bar: Array,
+    intent: Array,
+    lost: Sequence[Array],
+    avoid: Sequence[Array],
+    silent: Mapping[int, tuple[Motion, Motion]],
+    reach: float,
+) -> FixedConstraints:
+    """The constraints of drone `index` at state (p0 [m], v0 [m/s]) linearised around p_bar.
+
+    Args:
+        lost: Lost vehicles' predicted positions, each (N + 1, 3) [m].
+        avoid: Committed positions of neighbours to plan around, each (N + 1, 3) [m].
+        silent: For each drone not talked to, (own committed motion, its committed motion),
+            each over N + 1 steps.
+        reach: Planes further than this [m] from p_bar and the intent are left out.
+    """
+    cfg = config
+    n = cfg.horizon
+    delta = cfg.planning_separation
+    bodies = [*lost, *avoid]
+    eta_parts, o_parts, delta_parts = [], [], []
+    lost_vehicles = None
+    if bodies:
+        o = np.stack(bodies)
+        d_bar = p_bar[None] - o
+        d0 = p0[None] - o[:, 0]
+        v_rel = v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
+        eta_o = pair_normals(d_bar, d0, cfg.tilt)
+        e0 = eta_o[:, 0]
+        relaxed = unavoidable(
+            d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1), n * cfg.dt,
+        )
+        eta_parts.append(eta_o[:, 1:])
+        o_parts.append(o[:, 1:])
+        delta_parts.append(separation_schedule(
+            d0, e0, v_rel, delta, cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, n, relaxed
+        )[:, 1:])
+        q = len(lost)
+        if q:
+            lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q])
+    for j, (own, theirs) in silent.items():
+        lo, hi = (own, theirs) if index < j else (theirs, own)
+        pair = pair_knowledge(lo, hi, cfg.min_separation, cfg.dt)
+        sign = 1.0 if index < j else -1.0
+        normal = sign * pair.normal[1 : n + 1]
+        mid = pair.mid.positions[1 : n + 1]
+        need = 0.5 * pair.floor[1 : n + 1] + 0.5 * cfg.safety_margin
+        slack = min(np.sum(normal * (p_bar[1:] - mid), axis=-1).min(),
+                    np.sum(normal * (intent[1:] - mid), axis=-1).min())
+        if slack <= float(need.max()) + reach:
+            eta_parts.append(normal[None])
+            o_parts.append(mid[None])
+            delta_parts.append(need[None])
+    if not eta_parts:
+        return FixedConstraints(np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
+                                lost_vehicles)
+    return FixedConstraints(np.concatenate(eta_parts), np.concatenate(o_parts),
+                            np.concatenate(delta_parts), lost_vehicles)
