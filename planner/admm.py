@@ -40,7 +40,7 @@ import numpy.typing as npt
 from planner import certificate
 from planner.candidates import commit, tail_plan
 from planner.commands import accelerations_from_positions
-from planner.commitment import Motion, committed_for
+from planner.commitment import Motion, committed_for, final_motion
 from planner.config import PlannerConfig
 from planner.constraints import fixed_constraints
 from planner.coordination import coordinate
@@ -388,7 +388,11 @@ class Agent:
         def margin(plan: Motion) -> float:
             return self.certifier.margins(plan, {}, pending=self.neighbours)[0]
 
-        self.full, self.short = commit(self.p0, self.v0, u, cfg, margin if self.others else None)
+        def margins(plans: list[Motion]) -> Array:
+            return self.certifier.before_finals(plans, self.neighbours)
+
+        self.full, self.short = commit(self.p0, self.v0, u, cfg,
+                                       margin if self.others else None, margins)
         return Final(self.index, self.round_id, *self.full_arrays)
 
     @property
@@ -398,7 +402,7 @@ class Agent:
     def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
         """One margin [m] per candidate (full, tail), >= 0 when certified
         (planner/certificate.py); a neighbour whose Final is missing counts as not talking."""
-        theirs = {j: Motion(*f.full) for j, f in finals.items()
+        theirs = {j: final_motion(f) for j, f in finals.items()
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
         self.blocking = []

@@ -43,20 +43,20 @@ def shorter(k: int) -> list[int]:
 def commit(
     p0: Array, v0: Array, u: Array, config: PlannerConfig,
     margin: Callable[[Motion], float] | None,
+    margins: Callable[[list[Motion]], Array] | None = None,
 ) -> tuple[Motion, bool]:
     """The plan to commit to from the ADMM's inputs u, and whether it was cut short: the
-    longest of (until the next replan, then `shorter` ones) whose `margin` (what can be
-    certified before any Final is sent) is >= 0; the last tried when none is."""
+    longest of (until the next replan, then `shorter` ones) whose margin (what can be
+    certified before any Final is sent: `margin` of one plan, `margins` of the shorter ones
+    all at once) is >= 0; the shortest when none is."""
     k = min(config.steps_per_replan, config.horizon)
     plan = braking_after(p0, v0, u, k, config)
-    if margin is None:
+    if margin is None or margin(plan) >= -CERTIFICATE_TOLERANCE:
         return plan, False
-    short = False
-    for cut in shorter(k):
-        if margin(plan) >= -CERTIFICATE_TOLERANCE:
-            break
-        plan, short = braking_after(p0, v0, u, cut, config), True
-    return plan, short
+    plans = [braking_after(p0, v0, u, cut, config) for cut in shorter(k)]
+    judged = margins(plans) if margins is not None else np.array([margin(p) for p in plans])
+    good = np.flatnonzero(judged >= -CERTIFICATE_TOLERANCE)
+    return plans[int(good[0]) if good.size else -1], True
 
 
 def tail_plan(

@@ -224,6 +224,48 @@ class Certifier:
         return out if finite else (-math.inf, out[1])
 
 
+    def before_finals(self, plans: Sequence[Motion], pending: Collection[int]) -> Array:
+        """For each of `plans` (N steps), its margin [m] from what needs no message: the
+        others' committed motions, the planes of the drones not in `pending`, lost vehicles;
+        all plans at once (a non-finite plan gets -inf)."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        finite = np.array([bool(np.isfinite(m.positions).all()
+                                and np.isfinite(m.accelerations).all()) for m in plans])
+        ok = [m for m, f in zip(plans, finite) if f]
+        q = 0 if self.lost is None else self.lost.positions.shape[0]
+        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
+        length = certificate_length([*ok, *self.committed.values(), *lost], cfg.horizon, dt, a)
+        extended = self.committed.extended(length)
+        tail = extended[self.index]
+        X = _stack([m.extended(length, dt, a) if f else tail for m, f in zip(plans, finite)])
+        out = np.full(len(plans), math.inf)
+        if self.others:
+            if length not in self._pairs:
+                self._pairs[length] = pairs(self.index, tail, {j: extended[j] for j in self.others},
+                                            cfg.min_separation, dt)
+            against = self._pairs[length]
+            shape = (len(plans), len(against.others), length)
+            dp, dv, da = (np.broadcast_to(x[:, None] - y[None], (*shape[:2], *y.shape[1:]))
+                          for x, y in zip(X, against.T))
+            floor = np.broadcast_to(against.floor, shape)
+            vs_tail = clearance_margin(dp[..., :-1, :], dv[..., :-1, :], da, dt, floor).min(-1)
+            planes = 2.0 * (plane_gap(Motion(*(x[:, None] for x in X)), against.normal,
+                                      against.mid, 1.0, dt) - 0.5 * floor).min(axis=-1)
+            later = np.array([j in pending for j in against.others])
+            planes[:, later] = math.inf
+            out = np.minimum(vs_tail, planes).min(axis=-1)
+        for k, m in enumerate(lost):
+            assert self.lost is not None
+            o = _stack([m.extended(length, dt, a)])
+            floor_o = self.lost.floor(k, length, cfg)
+            dp, dv, da = (x - y for x, y in zip(X, o))
+            gap = clearance_margin(dp[:, :-1], dv[:, :-1], da, dt,
+                                   np.broadcast_to(floor_o, (len(plans), length)))
+            out = np.minimum(out, gap.min(axis=-1))
+        return np.where(finite, out, -math.inf)
+
+
 def choose(margins: Sequence[float]) -> tuple[int, bool]:
     """The candidate to fly and whether it is certified: the first certified one; with none,
     the one of larger margin (a tie to the tail)."""

@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.config import PlannerConfig
+from planner.messages import Final
 from planner.model import DoubleIntegrator, brake_inputs
 from planner.plan import ReplanRequest
 from planner.safety import clearance
@@ -67,6 +68,14 @@ class Motion:
         pad = steps - self.steps
         if pad <= 0:
             return self
+        cache = self.__dict__.setdefault("_memo", {})  # a memo: the motion is immutable
+        key = (steps, dt, max_acc)
+        if key in cache:
+            return cache[key]
+        cache[key] = out = self._braked(pad, dt, max_acc)
+        return out
+
+    def _braked(self, pad: int, dt: float, max_acc: float) -> Motion:
         u = brake_inputs(self.velocities[-1], pad, dt, max_acc)
         p, v = DoubleIntegrator(dt, exact=True).simulate(
             self.positions[-1], self.velocities[-1], u
@@ -139,6 +148,22 @@ def committed_for(request: ReplanRequest, config: PlannerConfig) -> CommittedMot
     out = CommittedMotions(committed_motions(request, config), config)
     _last[:] = [(request, config, out)]
     return out
+
+
+_finals: dict[int, tuple[object, Motion]] = {}
+
+
+def final_motion(final: Final) -> Motion:
+    """A Final's plan as a Motion, one object per Final (and so one extension per length) for
+    all the agents of a process that receive it."""
+    hit = _finals.get(id(final))
+    if hit is not None and hit[0] is final:
+        return hit[1]
+    if len(_finals) > 4096:
+        _finals.clear()
+    motion = Motion(*final.full)
+    _finals[id(final)] = (final, motion)  # holding `final` keeps its id from being reused
+    return motion
 
 
 def motion_clearance(x: Motion, y: Motion, dt: float) -> Array:
