@@ -66,6 +66,9 @@ AVOID_ROUNDS = 3
 """Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
 around as well as coupled."""
 
+AHEADS = 4
+"""Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
+
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
 
@@ -92,6 +95,7 @@ class Agent:
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
         self.ahead: Plan | None = None  # the last full plan past the replan, for warm starts
+        self._aheads: dict[int, Plan] = {}  # the last few, by round: a late plan is not flown
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
         self._fresh: list[tuple[int, int, float, int]] = []
@@ -148,9 +152,8 @@ class Agent:
         self.others = [] if request.independent else [j for j in self.committed if j != i]
         warm = None
         basis = self.previous
-        ahead = self.ahead
-        if (basis is not None and basis.candidate != "tail" and ahead is not None
-                and ahead.round_id == basis.round_id):
+        ahead = None if basis is None else self._aheads.get(basis.round_id)
+        if basis is not None and basis.candidate != "tail" and ahead is not None:
             # The committed plan brakes after the replan; the ADMM's plan it was cut from
             # goes on towards the goal and is the better linearisation.
             basis = ahead
@@ -384,9 +387,15 @@ class Agent:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
         self.ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
+        self._aheads = {r: a for r, a in self._aheads.items() if r > self.round_id - AHEADS}
+        self._aheads[self.round_id] = self.ahead
+
+        self.blocking = []
 
         def margin(plan: Motion) -> float:
-            return self.certifier.margins(plan, {}, pending=self.neighbours)[0]
+            # The drones whose committed plans block the full plan are planned around in
+            # the next rounds (even when a shorter commitment gets past them now).
+            return self.certifier.margins(plan, {}, self.blocking, pending=self.neighbours)[0]
 
         def margins(plans: list[Motion]) -> Array:
             return self.certifier.before_finals(plans, self.neighbours)
@@ -405,8 +414,10 @@ class Agent:
         theirs = {j: final_motion(f) for j, f in finals.items()
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
-        self.blocking = []
-        return self.certifier.margins(self.full, theirs, blocking=self.blocking)
+        blocking: list[int] = []
+        margins = self.certifier.margins(self.full, theirs, blocking=blocking)
+        self.blocking = sorted(set(self.blocking) | set(blocking))
+        return margins
 
     def finish(self, margins: Sequence[float]) -> Plan:
         """The plan to fly: the full plan if certified, else the committed plan's tail; when
