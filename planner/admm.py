@@ -30,7 +30,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
-import math
 import time
 from collections.abc import Mapping, Sequence
 
@@ -51,6 +50,7 @@ from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
+from planner.stopping import StoppingRule
 
 logger = logging.getLogger(__name__)
 
@@ -98,8 +98,6 @@ class Agent:
         self._aheads: dict[int, Plan] = {}  # the last few, by round: a late plan is not flown
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
-        self._fresh: list[tuple[int, int, float, int]] = []
-        self._hist: dict[int, dict[int, float]] = {}
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
 
@@ -110,21 +108,6 @@ class Agent:
             shared = _shared_prediction(self.config, n_copies)
             self._qps[n_copies] = dataclasses.replace(shared, _solver=None)
         return self._qps[n_copies]
-
-    def _residual_table(self) -> tuple[tuple[int, int, float, int], ...]:
-        """Residual entries to forward: our newest, and what we learned that has not yet
-        travelled `diameter` hops."""
-        out = tuple(self._fresh)
-        self._fresh = []
-        return out
-
-    def _learn_residuals(self, table: Sequence[tuple[int, int, float, int]]) -> None:
-        for agent, s, value, hops in table:
-            hist = self._hist.setdefault(agent, {})
-            if s not in hist:
-                hist[s] = value
-                if hops + 1 < self.diameter:
-                    self._fresh.append((agent, s, value, hops + 1))
 
     # ------------------------------------------------------------------ phases
     def start(self, request: ReplanRequest) -> Hello:
@@ -247,8 +230,7 @@ class Agent:
             cfg.dt, n, self.lam, self.lam_to, self.lam_from, self.coupled,
         )
         self.qp = self._qp(0 if self.alone else 1 + m)
-        self._hist = {}
-        self._fresh = []
+        self.stopping = StoppingRule(self.index, self.component, self.diameter)
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
 
@@ -289,7 +271,7 @@ class Agent:
         )
         msg = Trajectory(
             self.index, self.round_id, self.iteration, self.pred.positions[1:],
-            self._residual_table(),
+            self.stopping.table(),
         )
         self._elapsed = time.perf_counter() - self._tick
         return msg
@@ -299,13 +281,12 @@ class Agent:
         tick = time.perf_counter()
         rho = self.config.rho
         for traj in trajectories.values():
-            self._learn_residuals(traj.residuals)
+            self.stopping.learn(traj.residuals)
         if self.alone:
             # Nothing to coordinate with: the prediction is final at once.
             self.w = self.pred.positions[1:]
             self.primal = self.dual = 0.0
-            self._hist.setdefault(self.index, {})[self.iteration] = 0.0
-            self._fresh.append((self.index, self.iteration, 0.0, 0))
+            self.stopping.record(self.iteration, 0.0)
             self._elapsed += time.perf_counter() - tick
             return []
         for k, j in enumerate(self.coupled):
@@ -337,8 +318,7 @@ class Agent:
         if self.coupled:
             primal = max(primal, float(np.abs(gap_to).max()))
         self.primal, self.dual = primal, dual
-        self._hist.setdefault(self.index, {})[self.iteration] = max(primal, dual)
-        self._fresh.append((self.index, self.iteration, max(primal, dual), 0))
+        self.stopping.record(self.iteration, max(primal, dual))
         out = [
             Copy(self.index, j, self.round_id, self.iteration, self.w_to[k], self.lam_to[k])
             for k, j in enumerate(self.coupled)
@@ -347,24 +327,17 @@ class Agent:
         return out
 
     def exchange(self, copies: Mapping[int, Copy]) -> bool:
-        """Final communication: take w_{j->i} and lambda_{j->i}; True when the round stops.
-
-        Every agent of a component stops at the same iteration: after iteration t when all of
-        the component's residuals of iteration t - diameter are below the tolerance (those
-        are exactly what has reached everyone by then), or at the iteration cap.
-        """
+        """Final communication: take w_{j->i} and lambda_{j->i}; True when the round stops
+        (planner/stopping.py: the whole component at one iteration)."""
         tick = time.perf_counter()
         for k, j in enumerate(self.coupled):
             msg = copies.get(j)
             if msg is not None:
                 self.w_from[k] = msg.w
                 self.lam_from[k] = msg.lam
-        t = self.iteration
-        stop = t + 1 >= self.config.max_iterations
-        s = t - self.diameter
-        if not stop and s >= 0:
-            tol = self.config.tolerance
-            stop = all(self._hist.get(l, {}).get(s, math.inf) < tol for l in self.component)
+        stop = self.stopping.stop_after(
+            self.iteration, self.config.max_iterations, self.config.tolerance
+        )
         self.iteration += 1
         if stop:
             self.duals.save(self.round_id, self.t0, self.lam, self.lam_to, self.lam_from,

@@ -109,4 +109,6 @@ def test_warm_up_rounds_of_the_real_planner_warm_start_and_converge() -> None:
     first = [np.stack([p.accelerations for p in r.plans if p is not None]) for r in rounds]
     for a, b in zip(first, first[1:]):
         assert np.abs(a - b).max() > 1e-3  # not the same plan again
-    assert rounds[-1].primal_residual < 0.7 * rounds[0].primal_residual
+    # The last round's plans are all full plans, certified (not merely less residual: a
+    # round's residual may rise while its plans get past the others' committed ones).
+    assert all(p.candidate == "full" and p.certified for p in rounds[-1].plans if p)
