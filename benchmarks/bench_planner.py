@@ -24,7 +24,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 import planner.fleet  # noqa: E402
-from gcs.results import min_pairwise_distance  # noqa: E402
+from flightmath.separation import min_pairwise_distance  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
 from planner.scenario import load_scenario  # noqa: E402
 

@@ -3,10 +3,10 @@ and range-based (the seed's future work 7.2), plus the connected components the 
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 import numpy.typing as npt
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, shortest_path
 
 from planner.config import GraphConfig
 from planner.exceptions import ConfigurationError
@@ -54,30 +54,16 @@ def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -
 def component_of(adj: BoolArray, node: int, active: BoolArray | None = None) -> list[int]:
     """Sorted nodes of the connected component of `node` among the active nodes."""
     ok = np.ones(adj.shape[0], bool) if active is None else np.asarray(active, bool)
-    seen = {node}
-    queue = deque([node])
-    while queue:
-        u = queue.popleft()
-        for v in np.flatnonzero(adj[u] & ok):
-            if int(v) not in seen:
-                seen.add(int(v))
-                queue.append(int(v))
-    return sorted(seen)
+    keep = np.asarray(adj, bool) & ok[None, :] & ok[:, None]
+    _, labels = connected_components(csr_matrix(keep), directed=False)
+    members = np.flatnonzero(labels == labels[node])
+    return sorted(int(j) for j in members if ok[j] or j == node)
 
 
 def diameter(adj: BoolArray, nodes: list[int]) -> int:
     """Largest hop distance between two nodes of a connected node set."""
-    best = 0
-    index = set(nodes)
-    for s in nodes:
-        dist = {s: 0}
-        queue = deque([s])
-        while queue:
-            u = queue.popleft()
-            for nxt in np.flatnonzero(adj[u]):
-                v = int(nxt)
-                if v in index and v not in dist:
-                    dist[v] = dist[u] + 1
-                    queue.append(v)
-        best = max(best, max(dist.values()))
-    return best
+    if len(nodes) < 2:
+        return 0
+    sub = np.asarray(adj, bool)[np.ix_(nodes, nodes)]
+    hops = shortest_path(csr_matrix(sub), unweighted=True, directed=False)
+    return int(hops[np.isfinite(hops)].max())

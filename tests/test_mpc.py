@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.results import count_violations as violations
-from gcs.results import min_pairwise_distance
+from flightmath.separation import count_violations as violations
+from flightmath.separation import min_pairwise_distance
 from planner.mpc import fly_ideal
 from planner.scenario import Scenario, load_scenario, parse_scenario
 
