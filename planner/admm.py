@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner import certificate
-from planner.candidates import commit, tail_plan
+from planner.candidates import commit, escape, tail_plan
 from planner.commands import accelerations_from_positions
 from planner.commitment import Motion, committed_for, final_motion
 from planner.config import PlannerConfig
@@ -69,6 +69,10 @@ around as well as coupled."""
 AHEADS = 4
 """Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
 
+JAM_ROUNDS = 2
+"""Rounds in a row without its full plan after which a drone at rest steps away from the
+crowd (planner/candidates.py, `escape`)."""
+
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
 
@@ -94,6 +98,7 @@ class Agent:
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
+        self._stuck = 0  # rounds in a row without the full plan
         self.ahead: Plan | None = None  # the last full plan past the replan, for warm starts
         self._aheads: dict[int, Plan] = {}  # the last few, by round: a late plan is not flown
         self.iteration_times: list[float] = []
@@ -375,6 +380,15 @@ class Agent:
 
         self.full, self.short = commit(self.p0, self.v0, u, cfg,
                                        margin if self.others else None, margins)
+        if self.short and self._stuck >= JAM_ROUNDS:
+            # Stuck at rest for rounds: step away from the crowd instead, if that is safe.
+            near = np.stack([self.committed[j].positions[0] for j in self.others])
+            out = escape(self.p0, self.v0, near, cfg)
+            if out is not None:
+                plan, short = commit(self.p0, self.v0, out, cfg, margin, margins)
+                if float(np.abs(plan.accelerations).max()) > 0 and margin(plan) >= \
+                        -certificate.CERTIFICATE_TOLERANCE:
+                    self.full, self.short = plan, True
         return Final(self.index, self.round_id, *self.full_arrays)
 
     @property
@@ -411,6 +425,7 @@ class Agent:
         else:
             t0 = self.t0
             p, v, u = self.full_arrays
+        self._stuck = self._stuck + 1 if choice == certificate.TAIL or self.short else 0
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
             candidate="short" if choice == certificate.FULL and self.short

@@ -59,6 +59,24 @@ def commit(
     return plans[int(good[0]) if good.size else -1], True
 
 
+def escape(p0: Array, v0: Array, others: Array, config: PlannerConfig) -> Array | None:
+    """Inputs (N, 3) [m/s^2] that move a drone at rest away from the others' committed
+    positions `others` (J, 3) [m] within twice the separation: the way out of a jam, where
+    every drone's plan runs into another one's stopping place. None when nothing is near."""
+    d = p0[None] - others
+    dist = np.linalg.norm(d, axis=-1)
+    near = dist < 2.0 * config.planning_separation
+    if not near.any() or float(np.abs(v0).max()) > 0.1:
+        return None
+    push = (d[near] / np.maximum(dist[near], 1e-9)[:, None] ** 2).sum(axis=0)
+    norm = float(np.linalg.norm(push))
+    if norm < 1e-9:
+        return None
+    u = np.zeros((config.horizon, 3))
+    u[:] = 0.5 * config.max_acc * push / norm / np.abs(push / norm).max()
+    return u
+
+
 def tail_plan(
     previous: Plan | None, drone: int, round_id: int, t0: float, p0: Array, v0: Array,
     config: PlannerConfig,

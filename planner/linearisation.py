@@ -101,12 +101,15 @@ def pair_normals(
     cos = np.sum(target[:, 1:] * target[:, :-1], axis=-1)
     jump = (cos < np.cos(MAX_TURN)) | (target_norm[:, 1:] < 1e-6)
     eta[:] = target
-    for p in np.flatnonzero(jump.any(axis=1)):
-        start = int(np.argmax(jump[p])) + 1
-        for k in range(start, n_steps):
-            prev = eta[p : p + 1, k - 1]
-            tgt = target[p : p + 1, k] if target_norm[p, k] >= 1e-6 else prev
-            eta[p : p + 1, k] = _turn_towards(prev, tgt, MAX_TURN)
+    walking = np.flatnonzero(jump.any(axis=1))
+    if walking.size:
+        # Step by step for all walking pairs at once; each walks from its first jump on.
+        start = np.argmax(jump[walking], axis=1) + 1
+        for k in range(int(start.min()), n_steps):
+            rows = walking[start <= k]
+            prev = eta[rows, k - 1]
+            tgt = np.where((target_norm[rows, k] >= 1e-6)[:, None], target[rows, k], prev)
+            eta[rows, k] = _turn_towards(prev, tgt, MAX_TURN)
     if tilt != 0.0:
         eta = np.cos(tilt) * eta + np.sin(tilt) * side_directions(eta)
     return eta

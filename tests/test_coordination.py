@@ -123,3 +123,25 @@ def test_parallel_obstacle_normals_do_not_break_the_solve() -> None:
     res2 = coordinate(a2, np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
                       eta_o, o, delta_o)
     np.testing.assert_allclose(res2.w[:, 0], -0.1, atol=1e-6)
+
+
+def test_the_mixed_solve_matches_the_general_one() -> None:
+    """Neighbour rows with obstacle rows (G = E E' + D): the (3 + q)-sized active-set solve
+    finds the general method's multipliers, or hands over to it."""
+    from planner.coordination import _solve_lcp, _solve_lcp_mixed
+
+    rng = np.random.default_rng(1)
+    settled = 0
+    for _ in range(200):
+        b, m, q = int(rng.integers(1, 6)), int(rng.integers(0, 6)), int(rng.integers(1, 4))
+        E = rng.normal(size=(b, m + q, 3))
+        E /= np.linalg.norm(E, axis=-1, keepdims=True)
+        h = rng.normal(size=(b, m + q))
+        G = E @ E.transpose(0, 2, 1)
+        G[:, np.arange(m), np.arange(m)] += 1.0
+        mixed = _solve_lcp_mixed(E, h, m)
+        if mixed is None:
+            continue
+        settled += 1
+        np.testing.assert_allclose(mixed, _solve_lcp(G, h), atol=1e-6)
+    assert settled > 150

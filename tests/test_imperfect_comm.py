@@ -216,3 +216,12 @@ def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
     flight = fly_ideal(sc, transport=transport)
     assert min_distance(flight) >= delta - TOL
     assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
+
+
+def test_a_jammed_dense_swap_unjams() -> None:
+    # At 0.45 m (what the station plans with) the 24-drone sphere swap jams at its centre if
+    # nobody steps aside: each stopped drone blocks the others' committed plans.
+    sc = load_scenario("config/scenarios/sphere24_swap.toml", ["planner.min_separation=0.45"])
+    flight = fly_ideal(sc)
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
+    assert float(flown_min_distances(flight, rate=200.0).min()) >= 0.45 - TOL
