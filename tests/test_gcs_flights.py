@@ -154,10 +154,12 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
     if not all(summary["reached"]):
         # Known (issue 7's closing note): at the station's 0.45 m (min_separation plus the
-        # tracking margin) the centre of the sphere jams. Every plan must keep clear of the
-        # others' committed stopping plans, since any drone may fall back to its own when a
-        # message is lost, and a stopped crowd blocks itself. Safe, but not there.
-        pytest.xfail(f"sphere24 jams at the centre: goal errors {summary['goal_error']}")
+        # tracking margin) the crowd at the sphere's centre takes rounds of 0.6-0.9 s of
+        # planning to untangle (every plan must keep clear of the others' committed stopping
+        # plans, since any drone may fall back to its own when a message is lost); on two
+        # shared cores they miss the 0.8 s deadline, and late plans are not flown. Safe, and
+        # the ideal plant gets there (test_imperfect_comm), but not within 25 s here.
+        pytest.xfail(f"sphere24 misses its deadlines at the centre: {summary['goal_error']}")
 
 
 async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:
