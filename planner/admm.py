@@ -373,7 +373,7 @@ class Agent:
         def margin(plan: Motion) -> float:
             # The drones whose committed plans block the full plan are planned around in
             # the next rounds (even when a shorter commitment gets past them now).
-            return self.certifier.margins(plan, {}, self.blocking, pending=self.neighbours)[0]
+            return float(self.certifier.before_finals([plan], self.neighbours, self.blocking)[0])
 
         def margins(plans: list[Motion]) -> Array:
             return self.certifier.before_finals(plans, self.neighbours)

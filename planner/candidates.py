@@ -43,7 +43,7 @@ def shorter(k: int) -> list[int]:
 def commit(
     p0: Array, v0: Array, u: Array, config: PlannerConfig,
     margin: Callable[[Motion], float] | None,
-    margins: Callable[[list[Motion]], Array] | None = None,
+    margins: Callable[[list[Motion]], Array],
 ) -> tuple[Motion, bool]:
     """The plan to commit to from the ADMM's inputs u, and whether it was cut short: the
     longest of (until the next replan, then `shorter` ones) whose margin (what can be
@@ -54,8 +54,7 @@ def commit(
     if margin is None or margin(plan) >= -CERTIFICATE_TOLERANCE:
         return plan, False
     plans = [braking_after(p0, v0, u, cut, config) for cut in shorter(k)]
-    judged = margins(plans) if margins is not None else np.array([margin(p) for p in plans])
-    good = np.flatnonzero(judged >= -CERTIFICATE_TOLERANCE)
+    good = np.flatnonzero(margins(plans) >= -CERTIFICATE_TOLERANCE)
     return plans[int(good[0]) if good.size else -1], True
 
 

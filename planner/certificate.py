@@ -99,12 +99,12 @@ def pairs(
     return Pairs(others, T, floor, normal, mid)
 
 
-def committed_part(full: Motion, against: Pairs, dt: float) -> tuple[Array, Array]:
-    """The full plan's margins (J,) [m] against each committed motion, and by the planes."""
-    x = _stack([full])
-    vs_tail = _margin(x, against.T, against.floor, dt)
-    planes = 2.0 * (plane_gap(full, against.normal, against.mid, 1.0, dt)
-                    - 0.5 * against.floor).min(axis=-1)
+def committed_part(X: Stack, against: Pairs, dt: float) -> tuple[Array, Array]:
+    """The margins (V, J) [m] of V stacked plans X against each committed motion, and by
+    each pair's planes."""
+    vs_tail = _many(X, against.T, against.floor, dt)
+    gap = plane_gap(Motion(*(x[:, None] for x in X)), against.normal, against.mid, 1.0, dt)
+    planes = 2.0 * (gap - 0.5 * against.floor).min(axis=-1)
     return vs_tail, planes
 
 
@@ -116,7 +116,6 @@ def margins(
     obstacles: Sequence[Obstacle],
     dt: float,
     blocking: list[int] | None = None,
-    pending: Collection[int] = (),
     part: tuple[Array, Array] | None = None,
 ) -> tuple[float, float]:
     """The margins [m] of the full plan and of the tail: certified when >= 0.
@@ -129,46 +128,58 @@ def margins(
         obstacles: Lost vehicles.
         dt: Step T [s].
         blocking: If given, receives the drones whose committed motion the full plan fails.
-        pending: Drones whose plane-or-Final part is left out (judged once their Final is in):
-            what can be checked before any Final is sent.
-        part: `committed_part(full, against)` if already computed.
+        part: `committed_part` of the full plan, (J,) each, if already computed.
     """
     margin = math.inf
     others = against.others
+    x = _stack([full])
     if others:
-        vs_tail, planes = part if part is not None else committed_part(full, against, dt)
+        if part is None:
+            vs_tail, planes = (p[0] for p in committed_part(x, against, dt))
+        else:
+            vs_tail, planes = part
         best = planes.copy()
         heard = [k for k, j in enumerate(others) if j in finals]
         if heard:
             F = _stack([finals[others[k]] for k in heard])
-            vs_full = _margin(_stack([full]), F, against.floor[heard], dt)
+            vs_full = _many(x, F, against.floor[heard], dt)[0]
             best[heard] = np.maximum(planes[heard], vs_full)
-        best[[k for k, j in enumerate(others) if j in pending]] = math.inf
         margin = float(np.minimum(vs_tail, best).min())
         if blocking is not None:
             blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
-    tail_margin = math.inf
-    for ob in obstacles:
-        o = _stack([ob.motion])
-        margin = min(margin, float(_margin(_stack([full]), o, ob.floor[None], dt)[0]))
-        tail_margin = min(tail_margin, float(_margin(_stack([tail]), o, ob.floor[None], dt)[0]))
-    return margin, tail_margin
+    if obstacles:
+        margin = min(margin, float(_vs_obstacles(x, obstacles, dt)[0]))
+    return margin, float(_vs_obstacles(_stack([tail]), obstacles, dt)[0])
 
 
 _EPS = 1e-9
 
+Stack = tuple[Array, Array, Array]
+"""Positions, velocities, accelerations of V motions, stacked: (V, L + 1, 3), ..., (V, L, 3)."""
 
-def _stack(motions: Sequence[Motion]) -> tuple[Array, Array, Array]:
+
+def _stack(motions: Sequence[Motion]) -> Stack:
     return (np.stack([m.positions for m in motions]),
             np.stack([m.velocities for m in motions]),
             np.stack([m.accelerations for m in motions]))
 
 
-def _margin(x: tuple[Array, Array, Array], y: tuple[Array, Array, Array], floor: Array,
-            dt: float) -> Array:
-    """Smallest excess (J,) [m] of the distance of motion x (1, ...) over each y's floor."""
-    dp, dv, da = (a - b for a, b in zip(x, y))
-    return clearance_margin(dp[:, :-1], dv[:, :-1], da, dt, floor).min(axis=-1)
+def _many(x: Stack, y: Stack, floor: Array, dt: float) -> Array:
+    """Smallest excess (V, J) [m] of the distance of each of V motions x over each of J
+    motions y's floor (J, L)."""
+    V, J, L = x[0].shape[0], y[0].shape[0], floor.shape[-1]
+    dp, dv, da = (np.broadcast_to(a[:, None] - b[None], (V, J, *b.shape[1:]))
+                  for a, b in zip(x, y))
+    return clearance_margin(dp[..., :-1, :], dv[..., :-1, :], da, dt,
+                            np.broadcast_to(floor, (V, J, L))).min(axis=-1)
+
+
+def _vs_obstacles(x: Stack, obstacles: Sequence[Obstacle], dt: float) -> Array:
+    """Smallest excess (V,) [m] of each of V motions over every lost vehicle's floor."""
+    out = np.full(x[0].shape[0], math.inf)
+    for ob in obstacles:
+        out = np.minimum(out, _many(x, _stack([ob.motion]), ob.floor[None], dt)[:, 0])
+    return out
 
 
 class Certifier:
@@ -185,85 +196,83 @@ class Certifier:
         self.others = list(others)
         self.lost = lost
         self._pairs: dict[int, Pairs] = {}
-        self._part: tuple[int, Array, tuple[Array, Array] | None] | None = None
+        self._part: tuple[int, Array, tuple[Array, Array]] | None = None
+
+    def _setup(
+        self, plans: Sequence[Motion], finite: Sequence[bool], more: Sequence[Motion] = ()
+    ) -> tuple[int, Motion, Pairs, list[Obstacle]]:
+        """The certificate's length for `plans` (the finite ones) and `more`, this drone's
+        tail, its pairs and the lost vehicles, all over that length."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        q = 0 if self.lost is None else self.lost.positions.shape[0]
+        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
+        ok = [m for m, f in zip(plans, finite) if f]
+        length = certificate_length([*ok, *self.committed.values(), *lost, *more],
+                                    cfg.horizon, dt, a)
+        extended = self.committed.extended(length)
+        tail = extended[self.index]
+        if length not in self._pairs:
+            self._pairs[length] = pairs(
+                self.index, tail, {j: extended[j] for j in self.others}, cfg.min_separation, dt
+            )
+        obstacles = [
+            Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
+            for k, m in enumerate(lost) if self.lost is not None
+        ]
+        return length, tail, self._pairs[length], obstacles
 
     def margins(
         self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
-        pending: Collection[int] = (),
     ) -> tuple[float, float]:
         """`margins` of plan `own` (N steps) against the others' committed motions and the
         full plans `theirs` (those whose Final arrived)."""
         cfg = self.config
         dt, a = cfg.dt, cfg.max_acc
-        finite = bool(np.isfinite(own.positions).all() and np.isfinite(own.accelerations).all())
-        q = 0 if self.lost is None else self.lost.positions.shape[0]
-        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
-        everything = [own, *self.committed.values(), *lost, *theirs.values()]
+        finite = _finite(own)
         if not finite:
             logger.warning("agent %d: non-finite plan", self.index)
-            everything = everything[1:]
-        length = certificate_length(everything, cfg.horizon, dt, a)
-        extended = self.committed.extended(length)
-        tail = extended[self.index]
+        length, tail, against, obstacles = self._setup([own], [finite], list(theirs.values()))
         full = own.extended(length, dt, a) if finite else tail
-        if length not in self._pairs:
-            self._pairs[length] = pairs(
-                self.index, tail, {j: extended[j] for j in self.others}, cfg.min_separation, dt
-            )
-        against = self._pairs[length]
-        if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
-            part = committed_part(full, against, dt) if against.others else None
-            self._part = (length, own.positions, part)
-        obstacles = [
-            Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
-            for k, m in enumerate(lost) if self.lost is not None
-        ]
+        part = None
+        if against.others:
+            if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
+                vs_tail, planes = committed_part(_stack([full]), against, dt)
+                self._part = (length, own.positions, (vs_tail[0], planes[0]))
+            part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
-        out = margins(full, tail, against, theirs, obstacles, dt, blocking, pending,
-                      self._part[2])
+        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part)
         return out if finite else (-math.inf, out[1])
 
-
-    def before_finals(self, plans: Sequence[Motion], pending: Collection[int]) -> Array:
+    def before_finals(
+        self, plans: Sequence[Motion], pending: Collection[int],
+        blocking: list[int] | None = None,
+    ) -> Array:
         """For each of `plans` (N steps), its margin [m] from what needs no message: the
         others' committed motions, the planes of the drones not in `pending`, lost vehicles;
-        all plans at once (a non-finite plan gets -inf)."""
+        all plans at once (a non-finite plan gets -inf). `blocking` receives the drones
+        whose committed motion blocks the first plan."""
         cfg = self.config
-        dt, a = cfg.dt, cfg.max_acc
-        finite = np.array([bool(np.isfinite(m.positions).all()
-                                and np.isfinite(m.accelerations).all()) for m in plans])
-        ok = [m for m, f in zip(plans, finite) if f]
-        q = 0 if self.lost is None else self.lost.positions.shape[0]
-        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
-        length = certificate_length([*ok, *self.committed.values(), *lost], cfg.horizon, dt, a)
-        extended = self.committed.extended(length)
-        tail = extended[self.index]
-        X = _stack([m.extended(length, dt, a) if f else tail for m, f in zip(plans, finite)])
+        finite = [_finite(m) for m in plans]
+        length, tail, against, obstacles = self._setup(plans, finite)
+        X = _stack([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
+                    for m, f in zip(plans, finite)])
         out = np.full(len(plans), math.inf)
-        if self.others:
-            if length not in self._pairs:
-                self._pairs[length] = pairs(self.index, tail, {j: extended[j] for j in self.others},
-                                            cfg.min_separation, dt)
-            against = self._pairs[length]
-            shape = (len(plans), len(against.others), length)
-            dp, dv, da = (np.broadcast_to(x[:, None] - y[None], (*shape[:2], *y.shape[1:]))
-                          for x, y in zip(X, against.T))
-            floor = np.broadcast_to(against.floor, shape)
-            vs_tail = clearance_margin(dp[..., :-1, :], dv[..., :-1, :], da, dt, floor).min(-1)
-            planes = 2.0 * (plane_gap(Motion(*(x[:, None] for x in X)), against.normal,
-                                      against.mid, 1.0, dt) - 0.5 * floor).min(axis=-1)
-            later = np.array([j in pending for j in against.others])
-            planes[:, later] = math.inf
+        if against.others:
+            vs_tail, planes = committed_part(X, against, cfg.dt)
+            # The certificate reuses this part when the first plan is the one sent.
+            self._part = (length, plans[0].positions, (vs_tail[0], planes[0].copy()))
+            if blocking is not None:
+                blocking.extend(against.others[k] for k in
+                                np.flatnonzero(vs_tail[0] < -CERTIFICATE_TOLERANCE))
+            planes[:, [j in pending for j in against.others]] = math.inf
             out = np.minimum(vs_tail, planes).min(axis=-1)
-        for k, m in enumerate(lost):
-            assert self.lost is not None
-            o = _stack([m.extended(length, dt, a)])
-            floor_o = self.lost.floor(k, length, cfg)
-            dp, dv, da = (x - y for x, y in zip(X, o))
-            gap = clearance_margin(dp[:, :-1], dv[:, :-1], da, dt,
-                                   np.broadcast_to(floor_o, (len(plans), length)))
-            out = np.minimum(out, gap.min(axis=-1))
+        out = np.minimum(out, _vs_obstacles(X, obstacles, cfg.dt))
         return np.where(finite, out, -math.inf)
+
+
+def _finite(m: Motion) -> bool:
+    return bool(np.isfinite(m.positions).all() and np.isfinite(m.accelerations).all())
 
 
 def choose(margins: Sequence[float]) -> tuple[int, bool]:
