@@ -88,47 +88,16 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
     return np.maximum(mu, 0.0)
 
 
-def _solve_lcp_neighbours(
-    E: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None
-) -> Array | None:
-    """The LCP of `_solve_lcp` when every constraint couples a neighbour: G = I + E E'.
-
-    E (B, c, 3) has rank at most 3 per step, so by the Woodbury identity each active-set
-    solve is a 3x3 one whatever the number of constraints. Returns None if the active set does
-    not settle (then the general method is used).
-    """
-    active = h > _TOL
-    if guess is not None:
-        active = active | guess
-    eye3 = np.eye(3)
-    Et = E.transpose(0, 2, 1)
-    mu = np.zeros_like(h)
-    # matmul rather than einsum: several times faster on these small batched shapes.
-    for _ in range(ACTIVE_SET_ITERATIONS):
-        Ea = E * active[..., None]
-        Eat = Ea.transpose(0, 2, 1)
-        ha = np.where(active, h, 0.0)
-        x = np.linalg.solve(eye3 + Eat @ Ea, Eat @ ha[..., None])
-        mu = np.where(active, ha - (Ea @ x)[..., 0], 0.0)
-        slack = mu + (E @ (Et @ mu[..., None]))[..., 0] - h
-        new_active = np.where(active, mu > _TOL, slack < -1e-10)
-        if np.array_equal(new_active, active):
-            ok = (mu >= -1e-9).all() and (slack >= -1e-8).all()
-            return np.maximum(mu, 0.0) if ok else None
-        active = new_active
-    return None
-
-
-def _solve_lcp_mixed(
+def _solve_lcp_rank3(
     E: Array, h: Array, m: int, guess: npt.NDArray[np.bool_] | None = None
 ) -> Array | None:
-    """The LCP of `_solve_lcp` with m neighbour rows first and obstacle rows after:
+    """The LCP of `_solve_lcp` with m neighbour rows first and q obstacle rows after:
     G = E E' + D, D = 1 on the neighbour rows, 0 on the obstacle rows.
 
-    With x = E_a' mu_a, an active neighbour row gives mu_j = h_j - eta_j' x and an active
-    obstacle row eta_o' x = h_o, so each active-set solve is one of size 3 + q (q obstacle
-    rows) whatever the number of neighbours. Returns None if the active set does not settle
-    (then the general method is used).
+    E (B, c, 3) has rank at most 3 per step. With x = E_a' mu_a, an active neighbour row
+    gives mu_j = h_j - eta_j' x (Woodbury) and an active obstacle row eta_o' x = h_o, so each
+    active-set solve is one of size 3 + q whatever the number of neighbours. Returns None if
+    the active set does not settle (then the general method is used).
     """
     B, c = h.shape
     q = c - m
@@ -136,32 +105,40 @@ def _solve_lcp_mixed(
     if guess is not None:
         active = active | guess
     En, Eo = E[:, :m], E[:, m:]
+    Et = E.transpose(0, 2, 1)
+    neighbour = np.arange(c) < m
     eye3 = np.eye(3)
     mu = np.zeros_like(h)
-    K = np.zeros((B, 3 + q, 3 + q))
-    rhs = np.zeros((B, 3 + q))
+    # matmul rather than einsum: several times faster on these small batched shapes.
+    eye_q = np.eye(q, dtype=bool)[None]
     for _ in range(ACTIVE_SET_ITERATIONS):
         an, ao = active[:, :m], active[:, m:]
         Ena = En * an[..., None]
-        Eoa = Eo * ao[..., None]
-        K[:, :3, :3] = eye3 + Ena.transpose(0, 2, 1) @ Ena
-        K[:, :3, 3:] = -Eoa.transpose(0, 2, 1)
-        K[:, 3:, :3] = Eoa
-        K[:, 3:, 3:] = np.where(ao[:, :, None] & np.eye(q, dtype=bool)[None], -RIDGE, 0.0) + \
-            np.where(~ao[:, :, None] & np.eye(q, dtype=bool)[None], 1.0, 0.0)
-        rhs[:, :3] = (Ena.transpose(0, 2, 1) @ np.where(an, h[:, :m], 0.0)[..., None])[..., 0]
-        rhs[:, 3:] = np.where(ao, h[:, m:], 0.0)
+        EnaT = Ena.transpose(0, 2, 1)
+        M = eye3 + EnaT @ Ena
+        r = EnaT @ np.where(an, h[:, :m], 0.0)[..., None]
         try:
-            sol = np.linalg.solve(K, rhs[..., None])[..., 0]
+            if q == 0:  # neighbours only: a 3x3 solve
+                x = np.linalg.solve(M, r)[..., 0]
+            else:
+                Eoa = Eo * ao[..., None]
+                K = np.zeros((B, 3 + q, 3 + q))
+                K[:, :3, :3] = M
+                K[:, :3, 3:] = -Eoa.transpose(0, 2, 1)
+                K[:, 3:, :3] = Eoa
+                K[:, 3:, 3:] = np.where(ao[:, :, None] & eye_q, -RIDGE, 0.0) + \
+                    np.where(~ao[:, :, None] & eye_q, 1.0, 0.0)
+                rhs = np.concatenate([r[..., 0], np.where(ao, h[:, m:], 0.0)], axis=1)
+                sol = np.linalg.solve(K, rhs[..., None])[..., 0]
+                x = sol[:, :3]
         except np.linalg.LinAlgError:
             return None
-        x = sol[:, :3]
         mu = np.zeros_like(h)
         mu[:, :m] = np.where(an, h[:, :m] - (En @ x[..., None])[..., 0], 0.0)
-        mu[:, m:] = np.where(ao, sol[:, 3:], 0.0)
+        if q:
+            mu[:, m:] = np.where(ao, sol[:, 3:], 0.0)
         # slack = G mu - h with G = E E' + D
-        slack = (E @ (E.transpose(0, 2, 1) @ mu[..., None]))[..., 0] - h
-        slack[:, :m] += mu[:, :m]
+        slack = np.where(neighbour, mu, 0.0) + (E @ (Et @ mu[..., None]))[..., 0] - h
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
         if np.array_equal(new_active, active):
             ok = (mu >= -1e-9).all() and (slack >= -1e-8).all()
@@ -205,11 +182,7 @@ def coordinate(
     if violated.any():
         Ev = E[violated]
         hint = None if guess is None else guess.T[violated]
-        solved = None
-        if c == m:  # unit normals, no obstacles: G = I + E E'
-            solved = _solve_lcp_neighbours(Ev, h[violated], hint)
-        else:
-            solved = _solve_lcp_mixed(Ev, h[violated], m, hint)
+        solved = _solve_lcp_rank3(Ev, h[violated], m, hint)
         if solved is None:
             G = Ev @ Ev.transpose(0, 2, 1)
             own = np.sum(Ev[:, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block

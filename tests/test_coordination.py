@@ -126,20 +126,20 @@ def test_parallel_obstacle_normals_do_not_break_the_solve() -> None:
 
 
 def test_the_mixed_solve_matches_the_general_one() -> None:
-    """Neighbour rows with obstacle rows (G = E E' + D): the (3 + q)-sized active-set solve
-    finds the general method's multipliers, or hands over to it."""
-    from planner.coordination import _solve_lcp, _solve_lcp_mixed
+    """Neighbour rows with obstacle rows, or none (G = E E' + D): the (3 + q)-sized
+    active-set solve finds the general method's multipliers, or hands over to it."""
+    from planner.coordination import _solve_lcp, _solve_lcp_rank3
 
     rng = np.random.default_rng(1)
     settled = 0
     for _ in range(200):
-        b, m, q = int(rng.integers(1, 6)), int(rng.integers(0, 6)), int(rng.integers(1, 4))
+        b, m, q = int(rng.integers(1, 6)), int(rng.integers(1, 6)), int(rng.integers(0, 4))
         E = rng.normal(size=(b, m + q, 3))
         E /= np.linalg.norm(E, axis=-1, keepdims=True)
         h = rng.normal(size=(b, m + q))
         G = E @ E.transpose(0, 2, 1)
         G[:, np.arange(m), np.arange(m)] += 1.0
-        mixed = _solve_lcp_mixed(E, h, m)
+        mixed = _solve_lcp_rank3(E, h, m)
         if mixed is None:
             continue
         settled += 1
