@@ -99,12 +99,18 @@ class Agent:
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
         self._stuck = 0  # rounds in a row without the full plan
-        self.ahead: Plan | None = None  # the last full plan past the replan, for warm starts
-        self._aheads: dict[int, Plan] = {}  # the last few, by round: a late plan is not flown
+        # The last few full plans past the replan, by round, for warm starts (the station may
+        # fly one a few rounds old: a late plan is not flown).
+        self._aheads: dict[int, Plan] = {}
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+
+    @property
+    def ahead(self) -> Plan | None:
+        """The ADMM's full plan of the last round, past the replan (not braking)."""
+        return self._aheads[max(self._aheads)] if self._aheads else None
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -364,9 +370,8 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self.ahead = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
         self._aheads = {r: a for r, a in self._aheads.items() if r > self.round_id - AHEADS}
-        self._aheads[self.round_id] = self.ahead
+        self._aheads[self.round_id] = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
 
         self.blocking = []
 
@@ -378,16 +383,16 @@ class Agent:
         def margins(plans: list[Motion]) -> Array:
             return self.certifier.before_finals(plans, self.neighbours)
 
-        self.full, self.short = commit(self.p0, self.v0, u, cfg,
-                                       margin if self.others else None, margins)
+        self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
+                                          margin if self.others else None, margins)
         if self.short and self._stuck >= JAM_ROUNDS:
             # Stuck at rest for rounds: step away from the crowd instead, if that is safe.
             near = np.stack([self.committed[j].positions[0] for j in self.others])
             out = escape(self.p0, self.v0, near, cfg)
             if out is not None:
-                plan, short = commit(self.p0, self.v0, out, cfg, margin, margins)
-                if float(np.abs(plan.accelerations).max()) > 0 and margin(plan) >= \
-                        -certificate.CERTIFICATE_TOLERANCE:
+                plan, _, passed = commit(self.p0, self.v0, out, cfg,
+                                         lambda m: float(margins([m])[0]), margins)
+                if passed and float(np.abs(plan.accelerations).max()) > 0:
                     self.full, self.short = plan, True
         return Final(self.index, self.round_id, *self.full_arrays)
 

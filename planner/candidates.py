@@ -44,18 +44,20 @@ def commit(
     p0: Array, v0: Array, u: Array, config: PlannerConfig,
     margin: Callable[[Motion], float] | None,
     margins: Callable[[list[Motion]], Array],
-) -> tuple[Motion, bool]:
-    """The plan to commit to from the ADMM's inputs u, and whether it was cut short: the
-    longest of (until the next replan, then `shorter` ones) whose margin (what can be
+) -> tuple[Motion, bool, bool]:
+    """The plan to commit to from inputs u, whether it was cut short, and whether it passed:
+    the longest of (until the next replan, then `shorter` ones) whose margin (what can be
     certified before any Final is sent: `margin` of one plan, `margins` of the shorter ones
-    all at once) is >= 0; the shortest when none is."""
+    all at once) is >= 0; the shortest when none is. Without `margin`, the longest."""
     k = min(config.steps_per_replan, config.horizon)
     plan = braking_after(p0, v0, u, k, config)
-    if margin is None or margin(plan) >= -CERTIFICATE_TOLERANCE:
-        return plan, False
+    if margin is None:
+        return plan, False, True
+    if margin(plan) >= -CERTIFICATE_TOLERANCE:
+        return plan, False, True
     plans = [braking_after(p0, v0, u, cut, config) for cut in shorter(k)]
     good = np.flatnonzero(margins(plans) >= -CERTIFICATE_TOLERANCE)
-    return plans[int(good[0]) if good.size else -1], True
+    return plans[int(good[0]) if good.size else -1], True, bool(good.size)
 
 
 def escape(p0: Array, v0: Array, others: Array, config: PlannerConfig) -> Array | None:
