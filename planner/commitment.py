@@ -119,22 +119,17 @@ def committed_motions(request: ReplanRequest, config: PlannerConfig) -> dict[int
 
 
 class CommittedMotions(dict[int, Motion]):
-    """The committed motions of a request, and their extensions by length (the same for every
-    agent: computed once per process)."""
+    """The committed motions of a request (the same for every agent: computed once per
+    process), and their extensions by length (each memoised by its motion)."""
 
     def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
         super().__init__(motions)
         self._config = config
-        self._extended: dict[int, dict[int, Motion]] = {}
 
     def extended(self, length: int) -> dict[int, Motion]:
         """Every motion extended to `length` steps (Motion.extended)."""
-        if length not in self._extended:
-            cfg = self._config
-            self._extended[length] = {
-                j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()
-            }
-        return self._extended[length]
+        cfg = self._config
+        return {j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()}
 
 
 _last: list[tuple[ReplanRequest, PlannerConfig, CommittedMotions]] = []

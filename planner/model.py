@@ -43,30 +43,14 @@ class DoubleIntegrator:
         return np.array([[first], [self.dt]])
 
     def rollout_matrices(self, horizon: int) -> tuple[Array, Array, Array, Array]:
-        return _rollout_matrices(self.dt, self.exact, horizon)
-
-    def _rollout_matrices(self, horizon: int) -> tuple[Array, Array, Array, Array]:
         """Matrices of the condensed dynamics over `horizon` steps.
 
         Returns:
             (Px, Pu, Vx, Vu) such that for k = 1..N, stacked by row k-1,
             p = Px @ [p0, v0] + Pu @ u and v = Vx @ [p0, v0] + Vu @ u.
-            Shapes (N, 2), (N, N), (N, 2), (N, N).
+            Shapes (N, 2), (N, N), (N, 2), (N, N), read-only (shared between callers).
         """
-        n = horizon
-        T = self.dt
-        k = np.arange(1, n + 1, dtype=float)
-        Px = np.column_stack([np.ones(n), k * T])
-        Vx = np.column_stack([np.zeros(n), np.ones(n)])
-        # Effect of u(m) on p(k), v(k) for m < k.
-        kk = np.arange(1, n + 1)[:, None]
-        mm = np.arange(n)[None, :]
-        steps = (kk - mm).astype(float)  # k - m
-        after = kk > mm
-        b_p = self.B[0, 0]
-        Pu = np.where(after, T * T * (steps - 1.0) + b_p, 0.0)
-        Vu = np.where(after, T, 0.0)
-        return Px, Pu, Vx, Vu
+        return _rollout_matrices(self.dt, float(self.B[0, 0]), horizon)
 
     def simulate(self, p0: Array, v0: Array, u: Array) -> tuple[Array, Array]:
         """Positions and velocities, shape (N + 1, 3), from (3,) p0, v0 and (N, 3) inputs u."""
@@ -79,11 +63,21 @@ class DoubleIntegrator:
 
 
 @functools.lru_cache(maxsize=64)
-def _rollout_matrices(dt: float, exact: bool, horizon: int) -> tuple[Array, Array, Array, Array]:
-    out = DoubleIntegrator._rollout_matrices(DoubleIntegrator(dt, exact), horizon)
-    for matrix in out:
-        matrix.setflags(write=False)  # shared between callers
-    return out
+def _rollout_matrices(T: float, b_p: float, n: int) -> tuple[Array, Array, Array, Array]:
+    """DoubleIntegrator.rollout_matrices for step T [s], position gain b_p of B, n steps."""
+    k = np.arange(1, n + 1, dtype=float)
+    Px = np.column_stack([np.ones(n), k * T])
+    Vx = np.column_stack([np.zeros(n), np.ones(n)])
+    # Effect of u(m) on p(k), v(k) for m < k.
+    kk = np.arange(1, n + 1)[:, None]
+    mm = np.arange(n)[None, :]
+    steps = (kk - mm).astype(float)  # k - m
+    after = kk > mm
+    Pu = np.where(after, T * T * (steps - 1.0) + b_p, 0.0)
+    Vu = np.where(after, T, 0.0)
+    for matrix in (Px, Pu, Vx, Vu):
+        matrix.setflags(write=False)
+    return Px, Pu, Vx, Vu
 
 
 def brake_inputs(v0: Array, steps: int, dt: float, max_acc: float) -> Array:
