@@ -29,6 +29,10 @@ logger = logging.getLogger(__name__)
 
 STOP_WAIT = 5.0
 """[s] `settle` waits this long for a replan in progress before giving up on it."""
+ITERATION_SHARE = 0.5
+"""The share of the deadline the agents may spend iterating (`ReplanRequest.iteration_budget`);
+the rest is for the round's start, the certificate and the trip to and from the planner. A
+24-drone round spends about 0.25 s outside its iterations on two shared cores."""
 
 
 class Replanner:
@@ -89,6 +93,7 @@ class Replanner:
             obstacles=tuple(self.fleet.obstacles_at(t0)),
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
+            iteration_budget=ITERATION_SHARE * self.deadline,
         )
         self._round += 1
         return request

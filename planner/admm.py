@@ -106,6 +106,7 @@ class Agent:
         self.duals = DualMemory()
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+        self._stop_by: float | None = None  # time.monotonic() [s] to stop iterating by
 
     @property
     def ahead(self) -> Plan | None:
@@ -139,6 +140,8 @@ class Agent:
         self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
+        budget = request.iteration_budget
+        self._stop_by = None if budget is None else time.monotonic() + budget
         if request.flown is not None:
             self.previous = request.flown[i]
         self.committed = committed_for(request, self.config)
@@ -348,7 +351,7 @@ class Agent:
                 self.lam_from[k] = msg.lam
         stop = self.stopping.stop_after(
             self.iteration, self.config.max_iterations, self.config.tolerance
-        )
+        ) or (self._stop_by is not None and time.monotonic() >= self._stop_by)
         self.iteration += 1
         if stop:
             self.duals.save(self.round_id, self.t0, self.lam, self.lam_to, self.lam_from,

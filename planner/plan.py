@@ -53,6 +53,10 @@ class ReplanRequest:
         independent: True for the graph kind "none", the seed's demonstration: every drone
             plans alone and ignores the others (so they collide). Otherwise every pair is
             certified, talking or not.
+        iteration_budget: Wall time [s] the agents may spend from the round's start before
+            they stop iterating, as at the iteration cap (None: no limit, so the plans depend
+            only on the request). The station sets it from its replan deadline: a plan that
+            is late is not flown, one of fewer iterations still is, certified or fallen back.
     """
 
     round_id: int
@@ -65,6 +69,7 @@ class ReplanRequest:
     obstacles: tuple[Obstacle, ...] = ()
     flown: tuple[Plan | None, ...] | None = None
     independent: bool = False
+    iteration_budget: float | None = None
 
     @property
     def size(self) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 
 import numpy as np
@@ -108,6 +109,24 @@ def test_a_component_stops_at_one_iteration() -> None:
     its = [p.iterations for p in result.plans if p is not None]
     assert its[0] == its[1] and its[2] == its[3]
     assert its[0] != its[2]  # the easy pair stopped early
+
+
+def test_an_iteration_budget_stops_the_round_early_and_safely() -> None:
+    # A budget already spent: every agent stops after its first iteration, as at a cap of 1,
+    # and what it flies is still certified against the others (checked on the motion).
+    cfg = small_config(max_iterations=400)
+    req = request(*HEAD_ON)
+    unlimited = FleetPlanner(cfg).plan(req)
+    assert unlimited.iterations > 1
+    result = FleetPlanner(cfg).plan(dataclasses.replace(req, iteration_budget=0.0))
+    flown = [p for p in result.plans if p is not None]
+    assert [p.iterations for p in flown] == [1, 1]
+    assert all(p.certified for p in flown)
+    assert sampled_min_distance(flown, 0.0, 3 * cfg.horizon * cfg.dt) >= cfg.min_separation - 1e-6
+    # A budget that is never reached changes nothing.
+    ample = FleetPlanner(cfg).plan(dataclasses.replace(req, iteration_budget=60.0))
+    assert ample.iterations == unlimited.iterations
+    assert np.allclose(ample.plans[0].positions, unlimited.plans[0].positions)
 
 
 def test_plans_are_certified_in_continuous_time() -> None:

@@ -136,7 +136,7 @@ async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
 
 
 async def test_sphere24_swap(tmp_path: Path) -> None:
-    # Default station settings: a 24-drone round takes 0.1-0.8 s here (the planner in its
+    # Default station settings: a 24-drone round takes 0.1-0.7 s here (the planner in its
     # worker process); a miss keeps the vehicles on the plans they fly, which the next request
     # names, so a late round costs progress, never separation.
     scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
@@ -152,14 +152,10 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # measured position lagging the simulator's truth (not the vehicle leaving its plan).
     assert summary["tracking_error"]["p50"] <= TRACKING_MARGIN / 4
     assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
-    if not all(summary["reached"]):
-        # Known (issue 7's closing note): at the station's 0.45 m (min_separation plus the
-        # tracking margin) the crowd at the sphere's centre takes rounds of 0.6-0.9 s of
-        # planning to untangle (every plan must keep clear of the others' committed stopping
-        # plans, since any drone may fall back to its own when a message is lost); on two
-        # shared cores they miss the 0.8 s deadline, and late plans are not flown. Safe, and
-        # the ideal plant gets there (test_imperfect_comm), but not within 25 s here.
-        pytest.xfail(f"sphere24 misses its deadlines at the centre: {summary['goal_error']}")
+    # The crowd at the sphere's centre would take rounds of 0.6-0.9 s of planning here; the
+    # request's iteration budget (gcs.replan.ITERATION_SHARE) stops the agents in time, so
+    # the rounds make their deadline and the fleet gets through.
+    assert all(summary["reached"]), summary["goal_error"]
 
 
 async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:

@@ -13,6 +13,8 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
+from gcs.replan import ITERATION_SHARE
+
 PERIOD = 0.5  # line_scenario's replan period [s]
 DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]
 
@@ -44,6 +46,8 @@ def test_plans_take_over_at_their_deadline_from_propagated_states() -> None:
         assert not np.allclose(request.positions[0], measured[0], atol=0.1)
         assert gcs.log.deadline_misses == 0
         assert gcs.log.late_plan_times == []
+        # The agents are told to stop iterating in time to meet the deadline.
+        assert request.iteration_budget == ITERATION_SHARE * DEADLINE
 
     run_virtual(main)
 
