@@ -19,6 +19,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("gcs.sim_cli", "fly a scenario with simulated vehicles and the GCS on loopback"),
     "vehicles": ("gcs.vehicles_cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
     "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
+    "agent": ("gcs.agent_cli", "run the planner agents of some drones over zenoh until stopped"),
+    "router": ("gcs.router_cli", "a zenoh router for planner agents on several machines"),
 }
 
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.exceptions import GcsError
 from planner.exceptions import PlannerError, ScenarioError
 
 EXIT_OK = 0
@@ -37,6 +38,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="override a scenario value (repeatable), e.g. --set graph.kind=none",
+    )
+    parser.add_argument(
+        "--planners",
+        choices=("inprocess", "processes"),
+        default="inprocess",
+        help="where the agents run: all in this process (default), or one `swarm-gcs agent` "
+        "process per drone over zenoh on loopback",
     )
 
 
@@ -77,8 +85,11 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         with progress:
-            flight = mpc.fly_ideal(scenario, progress=on_progress)
-    except PlannerError as e:
+            if getattr(args, "planners", "inprocess") == "processes":
+                flight = fly_with_agent_processes(scenario, on_progress)
+            else:
+                flight = mpc.fly_ideal(scenario, progress=on_progress)
+    except (PlannerError, GcsError) as e:
         print(f"swarm-gcs plan: planner error: {e}", file=sys.stderr)
         return EXIT_PLANNER_ERROR
 
@@ -110,6 +121,28 @@ def run(args: argparse.Namespace) -> int:
     Console().print(summary_table(summary))
     print(f"wrote summary.json, trajectories.csv, trajectories.png, separation.png to {out}")
     return EXIT_OK
+
+
+IDEAL_BUDGET = 30.0
+"""[s] The agents' time per round on the ideal plant, where time does not run while planning:
+long enough that no wait is ever cut, so the plans are the in-process ones."""
+
+
+def fly_with_agent_processes(scenario: Any, progress: Any = None,
+                             budget: float = IDEAL_BUDGET) -> Any:
+    """`planner.mpc.fly_ideal` with one agent process per drone over zenoh on loopback; the
+    processes are stopped at the end, however it ends."""
+    from gcs.agent_processes import loopback_fleet
+    from planner import mpc
+
+    fleet, processes = loopback_fleet(scenario.planner, "plan", scenario.size, budget)
+    try:
+        processes.start()
+        fleet.wait_for_agents()
+        return mpc.fly_ideal(scenario, progress=progress, planner=fleet)
+    finally:
+        processes.stop()
+        fleet.close_blocking()
 
 
 def summary_table(summary: dict[str, Any]) -> Any:

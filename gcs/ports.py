@@ -32,3 +32,11 @@ def free_udp_ports(count: int, host: str = HOST, attempts: int = 50) -> int:
                 s.close()
         return base
     raise GcsError(f"no {count} consecutive free UDP ports on {host} after {attempts} tries")
+
+
+def free_tcp_port(host: str = HOST) -> int:
+    """A TCP port on `host` that was free a moment ago (the kernel's pick), e.g. for a zenoh
+    router on loopback."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])

@@ -37,3 +37,16 @@ class SolverError(PlannerError):
 
 class TransportError(PlannerError):
     """A message between agents was lost or did not arrive before its deadline."""
+
+
+class WireError(TransportError):
+    """A message on the wire that cannot be taken (planner/wire.py): it is dropped and counted.
+
+    Attributes:
+        reason: One word for the drop counters: "magic", "version", "kind", "fleet", "shape",
+            "nan", "malformed", "neighbour", "stale".
+    """
+
+    def __init__(self, reason: str, detail: str) -> None:
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}")

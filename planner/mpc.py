@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -17,13 +18,19 @@ import numpy.typing as npt
 from planner.fleet import FleetPlanner
 from planner.graph import adjacency
 from planner.mission import Mission
-from planner.plan import FleetPlan, ReplanRequest
+from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenario import Scenario
 from planner.transport import Transport, network_transport
 
 Array = npt.NDArray[np.float64]
 
 SAMPLES_PER_STEP = 10
+
+
+class FleetPlanning(Protocol):
+    """A blocking fleet planner: `planner.fleet.FleetPlanner`, or agents elsewhere."""
+
+    def plan(self, request: ReplanRequest) -> FleetPlan: ...
 
 
 @dataclass(frozen=True)
@@ -48,12 +55,16 @@ def fly_ideal(
     scenario: Scenario,
     progress: Callable[[int, int], None] | None = None,
     transport: Transport | None = None,
+    planner: FleetPlanning | None = None,
 ) -> IdealFlight:
     """Fly `scenario` on the ideal plant with the distributed planner, its messages carried by
-    `transport` (default: in process, losing them as the scenario's [network] says)."""
+    `transport` (default: in process, losing them as the scenario's [network] says), or with
+    `planner` (e.g. agents over zenoh). A drone without a plan keeps flying its last one."""
     cfg = scenario.planner
     m = scenario.size
-    planner = FleetPlanner(cfg, transport or network_transport(scenario.network))
+    if planner is None:
+        planner = FleetPlanner(cfg, transport or network_transport(scenario.network))
+    flying: list[Plan | None] = [None] * m
     mission = Mission.from_scenario(scenario)
     n_replans = max(1, math.ceil(scenario.duration / cfg.replan_period - 1e-9))
     pos = scenario.starts().astype(float)
@@ -82,10 +93,14 @@ def fly_ideal(
         t1 = min(t0 + cfg.replan_period, scenario.duration)
         lo = int(round(t0 / h))
         hi = int(round(t1 / h)) if r < n_replans - 1 else n_samples - 1
+        for i, plan in enumerate(fp.plans):
+            flying[i] = plan or flying[i]
         for s in range(lo, hi + 1):
-            for i, plan in enumerate(fp.plans):
-                assert plan is not None
-                P[s, i], V[s, i], A[s, i] = plan.sample(t_all[s])
+            for i, plan in enumerate(flying):
+                if plan is None:  # no plan yet: holds where it starts
+                    P[s, i], V[s, i], A[s, i] = pos[i], 0.0, 0.0
+                else:
+                    P[s, i], V[s, i], A[s, i] = plan.sample(t_all[s])
         pos, vel = P[hi].copy(), V[hi].copy()
         if progress is not None:
             progress(r + 1, n_replans)

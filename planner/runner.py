@@ -2,9 +2,17 @@
 
 `run_round` drives any set of agents through one replan round, phase by phase: each phase first
 sends what every agent of the set has to say, then lets each receive what arrived. With the
-whole fleet in the set and no waiting (`run_lockstep`) it is the in-process fleet; with one
-agent and a timeout per receive (`run_agent`) it is one thread, process or machine per drone.
-Both run the same code, so "threaded plans equal lockstep plans" is a test, not a hope.
+whole fleet in the set and no waiting (`run_lockstep`) it is the in-process fleet; with the
+agents of one process and a round deadline it is one thread, process or machine per drone
+(planner/agent_host.py). Both run the same code, so "plans over zenoh equal lockstep plans" is a
+test, not a hope.
+
+The round has a deadline, not per-receive timeouts: each receive waits at most its fair share of
+the time left (the time left over the receives the round may still need), and returns at once
+when every sender has answered. So a round in which everyone answers costs no waiting, and a
+silent neighbour costs the round its deadline, never more (with a 0.2 s timeout per receive it
+cost 2 x 45 x 0.2 = 18 s). Once the iterating time is up (the deadline less a share kept for
+the Finals and the certificate) the agents stop iterating where they are.
 
 No message is needed for safety (planner/certificate.py): a lost Hello is rebuilt from the
 request, a lost Trajectory or Copy leaves the last one in use, and a lost Final makes its
@@ -14,14 +22,60 @@ that costs the receiver its full plan.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
 
 from planner.admm import Agent
-from planner.messages import Copy, Final, Hello, Trajectory
+from planner.messages import Copy, Final, Hello, Message, Trajectory
 from planner.plan import Plan, ReplanRequest
 from planner.transport import Transport
 
 FINAL_COPIES = 2
+
+FINISH_SHARE = 0.2
+"""Share of a round's time kept for the Finals, the certificate and the plan's way back: the
+agents stop iterating when only this share of the time to the deadline is left."""
+
+
+@dataclass
+class RoundStats:
+    """What one round of a set of agents saw of the network.
+
+    Attributes:
+        missing: Messages waited for that had not arrived when the wait ended (lost, late, or a
+            silent neighbour).
+        cut: True when the iterating time ran out before the stopping rule stopped every agent.
+    """
+
+    missing: int = 0
+    cut: bool = False
+    waits: list[float] = field(default_factory=list)
+
+
+class _Clock:
+    """The round's time budget: how long the next receive may wait."""
+
+    def __init__(self, deadline: float | None, clock: Callable[[], float],
+                 max_iterations: int) -> None:
+        self.deadline = deadline
+        self.clock = clock
+        self.max_iterations = max_iterations
+        now = clock()
+        reserve = 0.0 if deadline is None else FINISH_SHARE * max(deadline - now, 0.0)
+        self.iterate_until = None if deadline is None else deadline - reserve
+
+    def share(self, iteration: int) -> float:
+        """[s] the receive of an agent at `iteration` may wait: the time left over the
+        receives still to come (two per iteration left, and the Finals)."""
+        if self.deadline is None:
+            return 0.0
+        left = self.deadline - self.clock()
+        phases = 2 * max(self.max_iterations - iteration, 0) + 2
+        return max(left, 0.0) / phases
+
+    def iterating(self) -> bool:
+        return self.iterate_until is None or self.clock() < self.iterate_until
 
 
 def _typed(box: Mapping[int, object], kind: type) -> dict:
@@ -29,28 +83,47 @@ def _typed(box: Mapping[int, object], kind: type) -> dict:
 
 
 def run_round(
-    agents: Mapping[int, Agent], request: ReplanRequest, transport: Transport,
-    timeout: float = 0.0,
+    agents: Mapping[int, Agent],
+    request: ReplanRequest,
+    transport: Transport,
+    deadline: float | None = None,
+    clock: Callable[[], float] = time.monotonic,
+    stats: RoundStats | None = None,
 ) -> dict[int, Plan]:
-    """One replan round of `agents`; each receive waits up to `timeout` [s] for its senders."""
+    """One replan round of `agents`, done by `deadline` (on `clock` [s]; None: no waiting).
+
+    Every agent finishes the round by the deadline whatever arrives; what did not arrive is
+    handled by the rules above (and counted in `stats`).
+    """
     rid = request.round_id
+    stats = stats if stats is not None else RoundStats()
+    cap = min((a.config.max_iterations for a in agents.values()), default=0)
+    budget = _Clock(deadline, clock, cap)
+
+    def receive(i: int, key: tuple[str, int, int], senders: Iterable[int],
+                iteration: int) -> dict[int, Message]:
+        wanted = list(senders)
+        box = transport.receive(i, key, wanted, budget.share(iteration))
+        stats.missing += sum(1 for j in wanted if j not in box)
+        return box
+
     for agent in agents.values():
         transport.send(agent.start(request), agent.neighbours)
     for i, agent in agents.items():
-        box = transport.receive(i, ("hello", rid, 0), agent.neighbours, timeout)
+        box = receive(i, ("hello", rid, 0), agent.neighbours, 0)
         agent.linearise(_typed(box, Hello))
     running = dict(agents)
     while running:
         for agent in running.values():
             transport.send(agent.predict(), agent.neighbours)
         for i, agent in running.items():
-            box = transport.receive(i, ("trajectory", rid, agent.iteration), agent.neighbours,
-                                    timeout)
+            box = receive(i, ("trajectory", rid, agent.iteration), agent.neighbours,
+                          agent.iteration)
             for copy in agent.coordinate(_typed(box, Trajectory)):
                 transport.send(copy, [copy.receiver])
         stopped = []
         for i, agent in running.items():
-            box = transport.receive(i, ("copy", rid, agent.iteration), agent.coupled, timeout)
+            box = receive(i, ("copy", rid, agent.iteration), agent.coupled, agent.iteration)
             if agent.exchange(_typed(box, Copy)):
                 stopped.append(i)
         # An agent also stops once a neighbour has posted its Final: without lost messages the
@@ -60,6 +133,11 @@ def run_round(
             i for i, agent in running.items()
             if i not in stopped and transport.receive(i, ("final", rid, 0), agent.neighbours, 0.0)
         ]
+        if not budget.iterating() and len(stopped) < len(running):
+            # Out of iterating time: stop where we are (the plan is still certified or not
+            # flown, planner/certificate.py).
+            stats.cut = True
+            stopped += [i for i in running if i not in stopped]
         for i in stopped:
             agent = running.pop(i)
             final = agent.final()
@@ -67,7 +145,7 @@ def run_round(
                 transport.send(final, agent.neighbours)
     plans = {}
     for i, agent in agents.items():
-        box = transport.receive(i, ("final", rid, 0), agent.neighbours, timeout)
+        box = receive(i, ("final", rid, 0), agent.neighbours, cap)
         plans[i] = agent.finish(agent.check(_typed(box, Final)))
     return plans
 
@@ -76,11 +154,14 @@ def run_lockstep(
     agents: Mapping[int, Agent], request: ReplanRequest, transport: Transport
 ) -> dict[int, Plan]:
     """One replan round of all `agents`, phase by phase in this thread, without waiting."""
-    return run_round(agents, request, transport, 0.0)
+    return run_round(agents, request, transport)
 
 
 def run_agent(
-    agent: Agent, request: ReplanRequest, transport: Transport, timeout: float = 0.2
+    agent: Agent, request: ReplanRequest, transport: Transport, budget: float = 1.0,
+    clock: Callable[[], float] = time.monotonic,
 ) -> Plan:
-    """One replan round of a single agent; each receive waits up to `timeout` [s]."""
-    return run_round({agent.index: agent}, request, transport, timeout)[agent.index]
+    """One replan round of a single agent, done within `budget` [s] from now."""
+    return run_round({agent.index: agent}, request, transport, clock() + budget, clock)[
+        agent.index
+    ]

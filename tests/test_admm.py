@@ -171,7 +171,7 @@ def test_threaded_agents_over_a_transport_match_lockstep() -> None:
     plans: dict[int, object] = {}
 
     def fly(i: int) -> None:
-        plans[i] = run_agent(agents[i], req, transport, timeout=5.0)
+        plans[i] = run_agent(agents[i], req, transport, budget=20.0)
 
     threads = [threading.Thread(target=fly, args=(i,)) for i in agents]
     for t in threads:

@@ -1,0 +1,357 @@
+"""The zenoh wire format: what the ADMM messages, the replan request and the plans look like
+as bytes. Compact, versioned and checked.
+
+Every message is a 22-byte header and float64 arrays of shapes the header fixes (little endian):
+
+    magic b"SG" | version u8 | kind u8 | fleet id u32 (CRC-32 of the fleet name) | round u32 |
+    step u32 (the iteration; the plan's ADMM iterations) | sender u16 | receiver u16 |
+    horizon N u16
+
+`receiver` is NOBODY (0xFFFF) for broadcasts, `sender` is STATION for the station's request.
+The bodies, with N the horizon:
+
+    HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
+    TRAJECTORY  positions (N, 3), then count u16 and count residual entries
+                (agent u16, iteration u32, residual f64 [m], hops u16)
+    COPY        w (N, 3) lam (N, 3)
+    FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
+    PLAN        a plan record (below) and the agent's count of missing messages u32
+    REQUEST     drones M u16, obstacles K u16, independent u8, budget f64 [s], t0 f64 [s],
+                planner settings (JSON, u16 length), positions/velocities/references (M, 3),
+                adjacency (M, M) u8, active (M) u8, obstacles (K, N+1, 3), then per drone
+                u8 (1 when a flown plan follows) and its plan record
+
+    plan record: drone u16, round u32, horizon L u16, t0 f64, dt f64, candidate u8
+                 (full/short/tail), certified u8, iterations u16, primal f64, dual f64,
+                 positions (L+1, 3), velocities (L+1, 3), accelerations (L, 3)
+
+`decode` raises `planner.exceptions.WireError` (with a one-word reason for the drop counters)
+for anything else: another magic or version, an unknown kind, another fleet, a length or
+horizon that does not fit, a NaN or infinity, values out of range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import struct
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.config import PlannerConfig
+from planner.exceptions import ConfigurationError, WireError
+from planner.messages import Copy, Final, Hello, Message, Trajectory
+from planner.plan import Obstacle, Plan, ReplanRequest
+
+Array = npt.NDArray[np.float64]
+
+VERSION = 1
+MAGIC = b"SG"
+HEADER = struct.Struct("<2sBBIIIHHH")
+NOBODY = 0xFFFF
+STATION = 0xFFFE
+
+HELLO, TRAJECTORY, COPY, FINAL, PLAN, REQUEST = 1, 2, 3, 4, 5, 6
+KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", COPY: "copy", FINAL: "final",
+              PLAN: "plan", REQUEST: "request"}
+CANDIDATES = ("full", "short", "tail")
+RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8"),
+                     ("hops", "<u2")])
+
+
+def fleet_id(fleet: str) -> int:
+    """The header's fleet field: CRC-32 of the fleet name (UTF-8)."""
+    return zlib.crc32(fleet.encode("utf-8"))
+
+
+@dataclass(frozen=True)
+class Header:
+    kind: int
+    fleet: int
+    round_id: int
+    step: int
+    sender: int
+    receiver: int
+    horizon: int
+
+
+@dataclass(frozen=True)
+class PlanReport:
+    """An agent's plan of one round, as the station receives it.
+
+    Attributes:
+        plan: The plan the drone is to fly.
+        missing: Messages the agent waited for in that round that did not arrive.
+    """
+
+    plan: Plan
+    missing: int = 0
+
+
+@dataclass(frozen=True)
+class RequestEnvelope:
+    """A replan request as the station publishes it.
+
+    Attributes:
+        request: The request (its `flown` filled in: agents know only what it says).
+        config: The planner settings the agents plan with.
+        budget: [s] from the request's arrival by which the agents' plans must be sent.
+    """
+
+    request: ReplanRequest
+    config: PlannerConfig
+    budget: float
+
+
+class _Writer:
+    def __init__(self) -> None:
+        self.parts: list[bytes] = []
+
+    def pack(self, fmt: str, *values: object) -> None:
+        self.parts.append(struct.pack("<" + fmt, *values))
+
+    def array(self, a: npt.ArrayLike, shape: tuple[int, ...], dtype: str = "<f8") -> None:
+        arr = np.asarray(a)
+        if arr.shape != shape:
+            raise WireError("shape", f"array of shape {arr.shape}, expected {shape}")
+        self.parts.append(np.ascontiguousarray(arr, dtype=dtype).tobytes())
+
+    def bytes(self) -> bytes:
+        return b"".join(self.parts)
+
+
+class _Reader:
+    def __init__(self, data: bytes, offset: int) -> None:
+        self.data = memoryview(data)
+        self.offset = offset
+
+    def unpack(self, fmt: str) -> tuple:
+        s = struct.Struct("<" + fmt)
+        if self.offset + s.size > len(self.data):
+            raise WireError("shape", f"message ends at byte {len(self.data)}, expected more")
+        out = s.unpack_from(self.data, self.offset)
+        self.offset += s.size
+        return out
+
+    def array(self, shape: tuple[int, ...], dtype: str | np.dtype = "<f8") -> npt.NDArray:
+        dt = np.dtype(dtype)
+        count = int(np.prod(shape)) if shape else 1
+        end = self.offset + count * dt.itemsize
+        if end > len(self.data):
+            raise WireError("shape", f"message ends at byte {len(self.data)}, expected {end}")
+        arr = np.frombuffer(self.data[self.offset:end], dtype=dt).reshape(shape)
+        self.offset = end
+        if dt.kind == "f" and not np.isfinite(arr).all():
+            raise WireError("nan", "an array holds NaN or infinity")
+        return arr.copy()  # owns its memory (the buffer is zenoh's)
+
+    def finite(self, fmt: str) -> tuple:
+        values = self.unpack(fmt)
+        if not all(np.isfinite(v) for v in values):
+            raise WireError("nan", "a value is NaN or infinity")
+        return values
+
+    def done(self) -> None:
+        if self.offset != len(self.data):
+            raise WireError("shape", f"{len(self.data) - self.offset} bytes past the message end")
+
+
+def _header(kind: int, fleet: str, round_id: int, step: int, sender: int, receiver: int,
+            horizon: int) -> bytes:
+    return HEADER.pack(MAGIC, VERSION, kind, fleet_id(fleet), round_id, step, sender, receiver,
+                       horizon)
+
+
+def _write_plan(w: _Writer, plan: Plan) -> None:
+    n = plan.horizon
+    w.pack("HIHddBBHdd", plan.drone, plan.round_id, n, plan.t0, plan.dt,
+           CANDIDATES.index(plan.candidate), int(plan.certified), plan.iterations,
+           plan.primal_residual, plan.dual_residual)
+    w.array(plan.positions, (n + 1, 3))
+    w.array(plan.velocities, (n + 1, 3))
+    w.array(plan.accelerations, (n, 3))
+
+
+def _read_plan(r: _Reader) -> Plan:
+    drone, round_id, n = r.unpack("HIH")
+    t0, dt = r.finite("dd")
+    candidate, certified, iterations = r.unpack("BBH")
+    primal, dual = r.finite("dd")
+    if candidate >= len(CANDIDATES) or certified > 1 or n < 1 or dt <= 0:
+        raise WireError("malformed", f"plan of drone {drone}: candidate {candidate}, "
+                        f"certified {certified}, horizon {n}, dt {dt}")
+    return Plan(drone, round_id, t0, dt, r.array((n + 1, 3)), r.array((n + 1, 3)),
+                r.array((n, 3)), CANDIDATES[candidate], bool(certified), iterations, primal,
+                dual)
+
+
+def encode(msg: Message, fleet: str) -> bytes:
+    """The bytes of an ADMM message of fleet `fleet`."""
+    if isinstance(msg, Hello):
+        n = msg.p_bar.shape[0] - 1
+        w = _Writer()
+        w.array(msg.position, (3,))
+        w.array(msg.velocity, (3,))
+        w.array(msg.p_bar, (n + 1, 3))
+        w.array(msg.intent, (n + 1, 3))
+        head = _header(HELLO, fleet, msg.round_id, 0, msg.sender, NOBODY, n)
+    elif isinstance(msg, Trajectory):
+        n = msg.positions.shape[0]
+        w = _Writer()
+        w.array(msg.positions, (n, 3))
+        w.pack("H", len(msg.residuals))
+        w.parts.append(np.array(list(msg.residuals), dtype=RESIDUAL).tobytes())
+        head = _header(TRAJECTORY, fleet, msg.round_id, msg.iteration, msg.sender, NOBODY, n)
+    elif isinstance(msg, Copy):
+        n = msg.w.shape[0]
+        w = _Writer()
+        w.array(msg.w, (n, 3))
+        w.array(msg.lam, (n, 3))
+        head = _header(COPY, fleet, msg.round_id, msg.iteration, msg.sender, msg.receiver, n)
+    else:
+        n = msg.accelerations.shape[0]
+        w = _Writer()
+        w.array(msg.positions, (n + 1, 3))
+        w.array(msg.velocities, (n + 1, 3))
+        w.array(msg.accelerations, (n, 3))
+        head = _header(FINAL, fleet, msg.round_id, 0, msg.sender, NOBODY, n)
+    return head + w.bytes()
+
+
+def encode_plan(report: PlanReport, fleet: str) -> bytes:
+    """The bytes of an agent's plan for the station."""
+    plan = report.plan
+    w = _Writer()
+    _write_plan(w, plan)
+    w.pack("I", report.missing)
+    return _header(PLAN, fleet, plan.round_id, plan.iterations, plan.drone, STATION,
+                   plan.horizon) + w.bytes()
+
+
+def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
+    """The bytes of the station's replan request."""
+    req, cfg = envelope.request, envelope.config
+    m, n = req.size, cfg.horizon
+    settings = json.dumps(dataclasses.asdict(cfg), separators=(",", ":")).encode("utf-8")
+    w = _Writer()
+    w.pack("HHBdd", m, len(req.obstacles), int(req.independent), envelope.budget, req.t0)
+    w.pack("H", len(settings))
+    w.parts.append(settings)
+    for a in (req.positions, req.velocities, req.references):
+        w.array(a, (m, 3))
+    w.array(req.adjacency, (m, m), "u1")
+    active = np.ones(m, bool) if req.active is None else req.active
+    w.array(active, (m,), "u1")
+    for ob in req.obstacles:
+        w.array(ob.positions, (n + 1, 3))
+    flown = req.flown if req.flown is not None else (None,) * m
+    for plan in flown:
+        w.pack("B", int(plan is not None))
+        if plan is not None:
+            _write_plan(w, plan)
+    return _header(REQUEST, fleet, req.round_id, 0, STATION, NOBODY, n) + w.bytes()
+
+
+def decode_header(data: bytes, fleet: str) -> Header:
+    """The header of `data`, checked (magic, version, kind, fleet)."""
+    if len(data) < HEADER.size:
+        raise WireError("shape", f"{len(data)} bytes, shorter than the {HEADER.size}-byte header")
+    magic, version, kind, fid, round_id, step, sender, receiver, n = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise WireError("magic", f"magic {magic!r}, expected {MAGIC!r}")
+    if version != VERSION:
+        raise WireError("version", f"wire version {version}, this build speaks {VERSION}")
+    if kind not in KIND_NAMES:
+        raise WireError("kind", f"unknown kind {kind}")
+    if fid != fleet_id(fleet):
+        raise WireError("fleet", f"fleet id {fid:#x} is not fleet {fleet!r}")
+    return Header(kind, fid, round_id, step, sender, receiver, n)
+
+
+def decode(data: bytes, fleet: str, horizon: int | None = None) -> Message:
+    """The ADMM message in `data`; its horizon must be `horizon` when given."""
+    h = decode_header(data, fleet)
+    n = h.horizon
+    if horizon is not None and n != horizon:
+        raise WireError("shape", f"horizon {n}, this fleet plans over {horizon}")
+    if n < 1:
+        raise WireError("shape", f"horizon {n}")
+    r = _Reader(data, HEADER.size)
+    msg: Message
+    if h.kind == HELLO:
+        msg = Hello(h.sender, h.round_id, r.array((3,)), r.array((3,)), r.array((n + 1, 3)),
+                    r.array((n + 1, 3)))
+    elif h.kind == TRAJECTORY:
+        positions = r.array((n, 3))
+        (count,) = r.unpack("H")
+        table = r.array((count,), RESIDUAL)
+        if not np.isfinite(table["residual"]).all():
+            raise WireError("nan", "a forwarded residual is NaN or infinity")
+        residuals = tuple(
+            (int(e["agent"]), int(e["iteration"]), float(e["residual"]), int(e["hops"]))
+            for e in table
+        )
+        msg = Trajectory(h.sender, h.round_id, h.step, positions, residuals)
+    elif h.kind == COPY:
+        msg = Copy(h.sender, h.receiver, h.round_id, h.step, r.array((n, 3)), r.array((n, 3)))
+    elif h.kind == FINAL:
+        msg = Final(h.sender, h.round_id, r.array((n + 1, 3)), r.array((n + 1, 3)),
+                    r.array((n, 3)))
+    else:
+        raise WireError("kind", f"a {KIND_NAMES[h.kind]} where an ADMM message was expected")
+    r.done()
+    if h.kind != COPY and h.receiver != NOBODY:
+        raise WireError("malformed", f"a broadcast addressed to {h.receiver}")
+    return msg
+
+
+def decode_plan(data: bytes, fleet: str) -> PlanReport:
+    """An agent's plan for the station."""
+    h = decode_header(data, fleet)
+    if h.kind != PLAN:
+        raise WireError("kind", f"a {KIND_NAMES[h.kind]} where a plan was expected")
+    r = _Reader(data, HEADER.size)
+    plan = _read_plan(r)
+    (missing,) = r.unpack("I")
+    r.done()
+    if (plan.drone, plan.round_id, plan.horizon) != (h.sender, h.round_id, h.horizon):
+        raise WireError("malformed", "the plan record does not match its header")
+    return PlanReport(plan, missing)
+
+
+def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
+    """The station's replan request."""
+    h = decode_header(data, fleet)
+    if h.kind != REQUEST:
+        raise WireError("kind", f"a {KIND_NAMES[h.kind]} where a request was expected")
+    r = _Reader(data, HEADER.size)
+    m, k, independent = r.unpack("HHB")
+    budget, t0 = r.finite("dd")
+    (length,) = r.unpack("H")
+    raw = bytes(r.array((length,), "u1"))
+    try:
+        settings = json.loads(raw.decode("utf-8"))
+        config = PlannerConfig(**settings)
+    except (UnicodeDecodeError, ValueError, TypeError, ConfigurationError) as e:
+        raise WireError("malformed", f"planner settings: {e}") from e
+    n = config.horizon
+    if n != h.horizon or budget < 0 or independent > 1:
+        raise WireError("malformed", f"horizon {h.horizon} / settings {n}, budget {budget}")
+    positions, velocities, references = (r.array((m, 3)) for _ in range(3))
+    adjacency = r.array((m, m), "u1").astype(bool)
+    active = r.array((m,), "u1").astype(bool)
+    obstacles = tuple(Obstacle(r.array((n + 1, 3))) for _ in range(k))
+    flown: list[Plan | None] = []
+    for j in range(m):
+        (present,) = r.unpack("B")
+        plan = _read_plan(r) if present else None
+        if plan is not None and plan.drone != j:
+            raise WireError("malformed", f"flown plan {j} is drone {plan.drone}'s")
+        flown.append(plan)
+    r.done()
+    request = ReplanRequest(h.round_id, t0, positions, velocities, references, adjacency,
+                            active, obstacles, tuple(flown), bool(independent))
+    return RequestEnvelope(request, config, budget)
