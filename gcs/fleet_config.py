@@ -22,6 +22,12 @@
     zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
     planner_process = true            # plan in a worker process (else in a thread)
+    planners = "inprocess"            # "inprocess" (as planner_process says), "processes" (one
+                                      # agent process per drone here) or "zenoh" (external
+                                      # `swarm-gcs agent`s; the station waits for them)
+    planners_zenoh = ""               # zenoh JSON5 for the agents' session ("" = a router on
+                                      # planners_listen, multicast scouting off)
+    planners_listen = "tcp/127.0.0.1:7448"  # where that router listens
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -100,6 +106,13 @@ class StationConfig:
             gcs.planner_process) rather than a thread of the station's process.
         tracking_margin: Distance [m] the planner keeps (and certifies) on top of
             min_separation, for the vehicles' tracking error.
+        planners: Where the agents run: "inprocess" (one FleetPlanner, in a worker process as
+            `planner_process` says), "processes" (one `swarm-gcs agent` process per drone on
+            loopback, started and stopped by the station) or "zenoh" (external agents over
+            zenoh: the station waits for their liveliness tokens, gcs/zenoh_planner.py).
+        planners_zenoh: Path of the zenoh JSON5 config of the station's planner session
+            ("" = a router listening on `planners_listen`, multicast scouting off).
+        planners_listen: Endpoint of that router, e.g. "tcp/0.0.0.0:7448".
     """
 
     setpoint_rate: float = 50.0
@@ -119,7 +132,13 @@ class StationConfig:
     shared_mavsdk: bool = True
     planner_process: bool = True
     tracking_margin: float = 0.05
+    planners: str = "inprocess"
+    planners_zenoh: str = ""
+    planners_listen: str = "tcp/127.0.0.1:7448"
 
+
+PLANNERS = ("inprocess", "processes", "zenoh")
+"""Where the planner agents run (`StationConfig.planners`)."""
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))
 
@@ -199,7 +218,15 @@ class _FleetParser(TableParser):
         for key, raw in value.items():
             full = "station." + key
             default = getattr(defaults, key)
-            if isinstance(default, str):
+            if key == "planners":
+                if raw not in PLANNERS:
+                    raise self.error(full, " or ".join(f'"{p}"' for p in PLANNERS), raw)
+                values[key] = raw
+            elif key == "planners_zenoh":
+                if not isinstance(raw, str):
+                    raise self.error(full, "the path of a zenoh JSON5 file", raw)
+                values[key] = raw
+            elif isinstance(default, str):
                 if not isinstance(raw, str):
                     raise self.error(full, "a string", raw)
                 if raw and "/" not in raw:

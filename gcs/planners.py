@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import inspect
 from dataclasses import replace
+from pathlib import Path
 from typing import Protocol
 
 from gcs.fleet_config import StationConfig
@@ -59,8 +60,21 @@ def as_planner(planner: Planner | BlockingPlanner) -> Planner:
     return InThread(planner)  # type: ignore[arg-type]
 
 
-def default_planner(scenario: Scenario, station: StationConfig) -> Planner:
-    """The scenario's planner, in a worker process unless `station.planner_process` is off.
+def agents_budget(scenario: Scenario, station: StationConfig) -> float:
+    """[s] The agents' time per round: the station's deadline less the plans' way back."""
+    from gcs.zenoh_planner import RETURN_MARGIN
+
+    deadline = station.deadline_fraction * scenario.planner.replan_period
+    return max(deadline - 2 * RETURN_MARGIN, 0.5 * deadline)
+
+
+def default_planner(
+    scenario: Scenario, station: StationConfig, fleet: str = "sim",
+    log_dir: str | Path | None = None,
+) -> Planner:
+    """The scenario's planner where `station.planners` says: in a worker process (or a thread,
+    without `station.planner_process`), in one agent process per drone over zenoh on loopback
+    (their logs in `log_dir`), or in external agents of fleet `fleet` over zenoh.
 
     Real vehicles deviate from their plans: the planner keeps (and certifies) the tracking
     margin on top of min_separation, so the flown motion keeps the latter. The agents'
@@ -70,6 +84,20 @@ def default_planner(scenario: Scenario, station: StationConfig) -> Planner:
         scenario.planner,
         min_separation=scenario.planner.min_separation + station.tracking_margin,
     )
+    if station.planners in ("processes", "zenoh"):
+        from gcs.agent_processes import loopback_fleet
+        from gcs.zenoh_planner import AgentsPlanner, ZenohFleet
+
+        budget = agents_budget(scenario, station)
+        if station.planners == "processes":
+            zfleet, processes = loopback_fleet(planned, fleet, scenario.size, budget, log_dir)
+            return AgentsPlanner(zfleet, processes)
+        settings: dict[str, object] = {}
+        if not station.planners_zenoh:
+            settings = {"mode": "router", "listen/endpoints": [station.planners_listen]}
+        zfleet = ZenohFleet(planned, fleet, budget, scenario.size,
+                            station.planners_zenoh or None, settings)
+        return AgentsPlanner(zfleet, None, timeout=float("inf"))
     if station.planner_process:
         from gcs.planner_process import ProcessPlanner
 

@@ -112,7 +112,10 @@ async def serve(
             installed.append(sig)
         except (NotImplementedError, RuntimeError):  # not the main thread
             pass
-    station = GroundStation(config.scenario, config.vehicles, config.station)
+    from gcs.planners import default_planner
+
+    planner = default_planner(config.scenario, config.station, config.name)
+    station = GroundStation(config.scenario, config.vehicles, config.station, planner=planner)
     listener: GoalListener | None = None
     logger.info(
         "serving fleet %r: %d vehicles from %s", config.name, len(config.vehicles), config.source

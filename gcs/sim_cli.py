@@ -37,7 +37,7 @@ EXIT_SCENARIO_ERROR = 2
 def configure(parser: argparse.ArgumentParser) -> None:
     from gcs.plan_cli import configure as scenario_arguments
 
-    scenario_arguments(parser)  # SCENARIO, --out, --set: the same as `swarm-gcs plan`
+    scenario_arguments(parser)  # SCENARIO, --out, --set, --planners: as `swarm-gcs plan`
     parser.add_argument(
         "--no-live", action="store_true", help="no live terminal view (for logs and CI)"
     )
@@ -55,10 +55,12 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or default_run_dir(scenario.name)
     live = not getattr(args, "no_live", False) and sys.stdout.isatty()
+    from gcs.fleet_config import StationConfig
     from gcs.sim_flight import FLIGHT_ERRORS, fly_scenario
 
+    station = StationConfig(planners=getattr(args, "planners", "inprocess"))
     try:
-        summary = asyncio.run(fly_scenario(scenario, out, live=live))
+        summary = asyncio.run(fly_scenario(scenario, out, live=live, station_config=station))
     except FLIGHT_ERRORS as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR

@@ -145,6 +145,9 @@ class ZenohFleet:
         end = time.monotonic() + timeout
         with self._cond:
             while not wanted <= self._alive:
+                if self.session is None:
+                    raise GcsError("the planner's zenoh session was closed while waiting "
+                                   "for its agents")
                 left = end - time.monotonic()
                 if left <= 0:
                     missing = sorted(wanted - self._alive)
@@ -153,7 +156,7 @@ class ZenohFleet:
                         f"{timeout:g} s; start them with `swarm-gcs agent --fleet {self.fleet} "
                         f"--drones ...` on the same zenoh network"
                     )
-                self._cond.wait(left)
+                self._cond.wait(min(left, 0.5))  # slices: close_blocking can end the wait
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: ReplanRequest) -> FleetPlan:
@@ -221,7 +224,9 @@ class ZenohFleet:
                 logger.debug("undeclare: %s", e)
         if self._own_session and self.session is not None:
             self.session.close()
-        self.session = None
+        with self._cond:
+            self.session = None
+            self._cond.notify_all()
 
 
 class AgentsPlanner:

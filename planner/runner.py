@@ -8,11 +8,12 @@ agents of one process and a round deadline it is one thread, process or machine 
 test, not a hope.
 
 The round has a deadline, not per-receive timeouts: each receive waits at most its fair share of
-the time left (the time left over the receives the round may still need), and returns at once
-when every sender has answered. So a round in which everyone answers costs no waiting, and a
-silent neighbour costs the round its deadline, never more (with a 0.2 s timeout per receive it
-cost 2 x 45 x 0.2 = 18 s). Once the iterating time is up (the deadline less a share kept for
-the Finals and the certificate) the agents stop iterating where they are.
+the time left (the time left over the receives the round may still need, and at least GRACE),
+and returns at once when every sender has answered; a neighbour that has posted its Final is
+not waited for. So a round in which everyone answers costs no waiting, and a silent neighbour
+costs the round its deadline, never more (with a 0.2 s timeout per receive it cost
+2 x 45 x 0.2 = 18 s). Once the iterating time is up (the deadline less a share kept for the
+Finals and the certificate) the agents stop iterating where they are.
 
 No message is needed for safety (planner/certificate.py): a lost Hello is rebuilt from the
 request, a lost Trajectory or Copy leaves the last one in use, and a lost Final makes its
@@ -32,6 +33,11 @@ from planner.plan import Plan, ReplanRequest
 from planner.transport import Transport
 
 FINAL_COPIES = 2
+
+GRACE = 0.05
+"""[s] A receive waits at least this long (within the iterating time) before it counts a
+message as missing: on a loaded machine a neighbour's answer can take a few scheduler slices,
+and the fair share alone is short early in a round (it assumes every iteration is needed)."""
 
 FINISH_SHARE = 0.2
 """Share of a round's time kept for the Finals, the certificate and the plan's way back: the
@@ -67,12 +73,16 @@ class _Clock:
 
     def share(self, iteration: int) -> float:
         """[s] the receive of an agent at `iteration` may wait: the time left over the
-        receives still to come (two per iteration left, and the Finals)."""
-        if self.deadline is None:
+        receives still to come (two per iteration left, and the Finals), at least GRACE but
+        within the iterating time (the Finals' receive: half the time left)."""
+        if self.deadline is None or self.iterate_until is None:
             return 0.0
-        left = self.deadline - self.clock()
+        now = self.clock()
+        if iteration >= self.max_iterations:
+            return max(self.deadline - now, 0.0) / 2
         phases = 2 * max(self.max_iterations - iteration, 0) + 2
-        return max(left, 0.0) / phases
+        share = max(max(self.deadline - now, 0.0) / phases, GRACE)
+        return max(min(share, self.iterate_until - now), 0.0)
 
     def iterating(self) -> bool:
         return self.iterate_until is None or self.clock() < self.iterate_until
@@ -103,6 +113,10 @@ def run_round(
     def receive(i: int, key: tuple[str, int, int], senders: Iterable[int],
                 iteration: int) -> dict[int, Message]:
         wanted = list(senders)
+        if key[0] in ("trajectory", "copy") and wanted and deadline is not None:
+            # A neighbour that has stopped sends no more of this round: do not wait for it.
+            done = transport.receive(i, ("final", rid, 0), wanted, 0.0)
+            wanted = [j for j in wanted if j not in done]
         box = transport.receive(i, key, wanted, budget.share(iteration))
         stats.missing += sum(1 for j in wanted if j not in box)
         return box

@@ -295,8 +295,8 @@ class ZenohTransport:
             for board in self._board.values():
                 for key in [k for k in board if k[1] <= round_id]:
                     del board[key]
-            for key in [k for k in self._neighbours if k[1] <= round_id]:
-                del self._neighbours[key]
+            for pair in [p for p in self._neighbours if p[1] <= round_id]:
+                del self._neighbours[pair]
 
     def close(self) -> None:
         """Undeclare the subscribers and publishers (the session stays the caller's)."""
