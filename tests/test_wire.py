@@ -1,0 +1,157 @@
+"""The zenoh wire format: every message round-trips exactly; anything else is a WireError with
+the reason the drop counters use."""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from planner import wire
+from planner.config import PlannerConfig
+from planner.exceptions import WireError
+from planner.messages import Copy, Final, Hello, Trajectory
+from planner.plan import Obstacle, Plan, ReplanRequest
+
+FLEET = "lab"
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+ids = st.integers(0, 500)
+rounds = st.integers(0, 2**32 - 1)
+
+
+def arrays(*shape: int) -> st.SearchStrategy[np.ndarray]:
+    return hnp.arrays(np.float64, shape, elements=finite)
+
+
+@st.composite
+def hellos(draw: st.DrawFn, n: int = 4) -> Hello:
+    return Hello(draw(ids), draw(rounds), draw(arrays(3)), draw(arrays(3)),
+                 draw(arrays(n + 1, 3)), draw(arrays(n + 1, 3)))
+
+
+@st.composite
+def trajectories(draw: st.DrawFn, n: int = 4) -> Trajectory:
+    entry = st.tuples(ids, st.integers(0, 2**32 - 1), finite, st.integers(0, 60))
+    return Trajectory(draw(ids), draw(rounds), draw(st.integers(0, 1000)), draw(arrays(n, 3)),
+                      tuple(draw(st.lists(entry, max_size=6))))
+
+
+@st.composite
+def copies(draw: st.DrawFn, n: int = 4) -> Copy:
+    return Copy(draw(ids), draw(ids), draw(rounds), draw(st.integers(0, 1000)),
+                draw(arrays(n, 3)), draw(arrays(n, 3)))
+
+
+@st.composite
+def finals(draw: st.DrawFn, n: int = 4) -> Final:
+    return Final(draw(ids), draw(rounds), draw(arrays(n + 1, 3)), draw(arrays(n + 1, 3)),
+                 draw(arrays(n, 3)))
+
+
+@st.composite
+def plans(draw: st.DrawFn, drone: int | None = None, n: int = 4) -> Plan:
+    return Plan(
+        draw(ids) if drone is None else drone, draw(rounds), draw(finite),
+        draw(st.floats(1e-3, 1.0)), draw(arrays(n + 1, 3)), draw(arrays(n + 1, 3)),
+        draw(arrays(n, 3)), draw(st.sampled_from(wire.CANDIDATES)), draw(st.booleans()),
+        draw(st.integers(0, 1000)), draw(finite), draw(finite),
+    )
+
+
+def same(a: object, b: object) -> None:
+    assert type(a) is type(b)
+    for name, value in vars(a).items():
+        other = getattr(b, name)
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(value, other)
+        else:
+            assert value == other, name
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.one_of(hellos(), trajectories(), copies(), finals()))
+def test_admm_messages_round_trip(msg) -> None:
+    same(wire.decode(wire.encode(msg, FLEET), FLEET, horizon=4), msg)
+
+
+@settings(max_examples=25, deadline=None)
+@given(plans(), st.integers(0, 10_000))
+def test_plans_round_trip(plan: Plan, missing: int) -> None:
+    report = wire.decode_plan(wire.encode_plan(wire.PlanReport(plan, missing), FLEET), FLEET)
+    same(report.plan, plan)
+    assert report.missing == missing
+
+
+@st.composite
+def requests(draw: st.DrawFn) -> ReplanRequest:
+    m = draw(st.integers(1, 5))
+    adj = draw(hnp.arrays(np.bool_, (m, m)))
+    adj = (adj | adj.T) & ~np.eye(m, dtype=bool)
+    flown = tuple(draw(st.one_of(st.none(), plans(drone=j))) for j in range(m))
+    obstacles = tuple(Obstacle(draw(arrays(5, 3))) for _ in range(draw(st.integers(0, 2))))
+    return ReplanRequest(draw(rounds), draw(finite), draw(arrays(m, 3)), draw(arrays(m, 3)),
+                         draw(arrays(m, 3)), adj, draw(hnp.arrays(np.bool_, (m,))), obstacles,
+                         flown, draw(st.booleans()))
+
+
+@settings(max_examples=25, deadline=None)
+@given(requests(), st.floats(0.0, 100.0))
+def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
+    config = PlannerConfig(horizon=4, replan_period=0.4, rho=12.5)
+    got = wire.decode_request(wire.encode_request(wire.RequestEnvelope(request, config, budget),
+                                                  FLEET), FLEET)
+    assert got.config == config and got.budget == budget
+    r = got.request
+    for name in ("round_id", "t0", "independent"):
+        assert getattr(r, name) == getattr(request, name)
+    for name in ("positions", "velocities", "references", "adjacency", "active"):
+        np.testing.assert_array_equal(getattr(r, name), getattr(request, name))
+    assert len(r.obstacles) == len(request.obstacles)
+    assert r.flown is not None and request.flown is not None
+    for a, b in zip(r.flown, request.flown, strict=True):
+        assert (a is None) == (b is None)
+        if a is not None:
+            same(a, b)
+
+
+def a_copy() -> Copy:
+    return Copy(1, 2, 7, 3, np.ones((4, 3)), np.zeros((4, 3)))
+
+
+def reason(data: bytes, horizon: int | None = 4) -> str:
+    with pytest.raises(WireError) as e:
+        wire.decode(data, FLEET, horizon)
+    return e.value.reason
+
+
+def test_other_versions_fleets_and_magic_are_refused() -> None:
+    data = bytearray(wire.encode(a_copy(), FLEET))
+    other = bytearray(data)
+    other[2] = wire.VERSION + 1
+    assert reason(bytes(other)) == "version"
+    assert reason(wire.encode(a_copy(), "other-fleet")) == "fleet"
+    assert reason(b"XX" + bytes(data[2:])) == "magic"
+    other = bytearray(data)
+    other[3] = 99
+    assert reason(bytes(other)) == "kind"
+
+
+def test_wrong_shapes_truncation_and_nan_are_refused() -> None:
+    data = wire.encode(a_copy(), FLEET)
+    assert reason(data, horizon=5) == "shape"  # another fleet's horizon
+    assert reason(data[:-8]) == "shape"  # truncated
+    assert reason(data + b"\0" * 8) == "shape"  # trailing bytes
+    assert reason(data[:10]) == "shape"  # not even a header
+    nan = data[:-8] + struct.pack("<d", float("nan"))
+    assert reason(nan) == "nan"
+    inf = Copy(1, 2, 7, 3, np.full((4, 3), np.inf), np.zeros((4, 3)))
+    assert reason(wire.encode(inf, FLEET)) == "nan"
+
+
+def test_the_header_is_22_bytes_and_arrays_are_float64() -> None:
+    assert wire.HEADER.size == 22
+    assert len(wire.encode(a_copy(), FLEET)) == 22 + 2 * 4 * 3 * 8

@@ -1,0 +1,196 @@
+"""Planner agents over zenoh on loopback, in this process: the same plans as in-process, bad
+messages dropped and counted, membership by liveliness, authentication."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs.ports import HOST, free_tcp_port
+from gcs.zenoh_planner import ZenohFleet
+from planner import wire
+from planner.agent_host import AgentHost
+from planner.config import PlannerConfig
+from planner.exceptions import TransportError
+from planner.fleet import FleetPlanner
+from planner.messages import Hello
+from planner.plan import ReplanRequest
+from planner.zenoh_transport import admm_key, open_session, request_key
+
+FLEET = "test"
+CONFIG = PlannerConfig(horizon=10, dt=0.1, replan_period=0.5, max_iterations=30)
+
+
+def wait_until(condition: Any, timeout: float = 5.0) -> bool:
+    """Poll `condition` every 10 ms for at most `timeout` [s]."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return bool(condition())
+
+
+@pytest.fixture
+def endpoint() -> str:
+    return f"tcp/{HOST}:{free_tcp_port()}"
+
+
+@pytest.fixture
+def router(endpoint: str) -> Iterator[Any]:
+    session = open_session(None, {"mode": "router", "listen/endpoints": [endpoint]})
+    yield session
+    session.close()
+
+
+def crossing(round_id: int = 0, t0: float = 0.0) -> ReplanRequest:
+    """Three drones swapping places on a line (complete graph)."""
+    starts = np.array([[0.0, 0.0, 1.0], [1.2, 0.0, 1.0], [0.6, 0.8, 1.0]])
+    goals = np.array([[1.2, 0.0, 1.0], [0.0, 0.0, 1.0], [0.6, -0.8, 1.0]])
+    return ReplanRequest(round_id, t0, starts, np.zeros((3, 3)), goals, ~np.eye(3, dtype=bool))
+
+
+class Hosts:
+    """AgentHosts in threads of this process, each with its own session (as processes would)."""
+
+    def __init__(self, endpoint: str, groups: list[list[int]]) -> None:
+        self.stop = threading.Event()
+        self.sessions = [open_session(None, {"connect/endpoints": [endpoint]}) for _ in groups]
+        self.hosts = [AgentHost(s, FLEET, g) for s, g in zip(self.sessions, groups)]
+        self.threads = [threading.Thread(target=h.serve, args=(self.stop,), daemon=True)
+                        for h in self.hosts]
+        for t in self.threads:
+            t.start()
+
+    def close(self) -> None:
+        self.stop.set()
+        for t in self.threads:
+            t.join(5.0)
+        for h, s in zip(self.hosts, self.sessions):
+            h.close()
+            s.close()
+
+
+def test_agents_over_zenoh_plan_as_in_process(router: Any, endpoint: str) -> None:
+    hosts = Hosts(endpoint, [[0, 1], [2]])  # two drones in one process, one in another
+    fleet = ZenohFleet(CONFIG, FLEET, budget=20.0, size=3, session=router)
+    try:
+        fleet.wait_for_agents(timeout=10.0)
+        here = FleetPlanner(CONFIG)
+        for r in range(3):
+            req = crossing(r, r * CONFIG.replan_period)
+            if r:  # fly the first plans for one period, on both sides alike
+                req = ReplanRequest(r, req.t0, positions, velocities, req.references,
+                                    req.adjacency)
+            got, want = fleet.plan(req), here.plan(req)
+            assert got.iterations == want.iterations
+            for a, b in zip(got.plans, want.plans):
+                assert a is not None and b is not None
+                np.testing.assert_allclose(a.positions, b.positions, atol=1e-9, rtol=0)
+                assert a.candidate == b.candidate
+            samples = [p.sample((r + 1) * CONFIG.replan_period) for p in want.plans if p]
+            positions = np.array([s[0] for s in samples])
+            velocities = np.array([s[1] for s in samples])
+        sent = sum(h.transport.sent_bytes for h in hosts.hosts)
+        assert sent > 0
+        for h in hosts.hosts:  # only late second copies of Finals, after their round
+            assert set(h.transport.drops.counts) <= {"stale"}
+    finally:
+        hosts.close()
+        fleet.close_blocking()
+
+
+def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> None:
+    hosts = Hosts(endpoint, [[0]])
+    host = hosts.hosts[0]
+    sender = open_session(None, {"connect/endpoints": [endpoint]})
+    try:
+        host.transport.horizon = CONFIG.horizon
+        host.transport.expect(0, 5, [1])  # in round 5, drone 0 talks to drone 1 only
+        n = CONFIG.horizon
+        good = Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)), np.zeros((n + 1, 3)))
+        data = wire.encode(good, FLEET)
+        other_version = data[:2] + bytes([wire.VERSION + 1]) + data[3:]
+        nan = wire.encode(Hello(1, 5, np.full(3, np.nan), np.zeros(3), np.zeros((n + 1, 3)),
+                                np.zeros((n + 1, 3))), FLEET)
+        stranger = wire.encode(Hello(3, 5, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)),
+                                     np.zeros((n + 1, 3))), FLEET)
+        short = wire.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
+                                  np.zeros((n, 3))), FLEET)
+        sender.put(admm_key(FLEET, 0, "hello", 1), b"garbage")
+        sender.put(admm_key(FLEET, 0, "hello", 1), other_version)
+        sender.put(admm_key(FLEET, 0, "hello", 1), nan)
+        sender.put(admm_key(FLEET, 0, "hello", 1), short)
+        sender.put(admm_key(FLEET, 0, "hello", 3), stranger)
+        sender.put(admm_key(FLEET, 0, "hello", 2), data)  # the key says 2, the header 1
+        sender.put(request_key(FLEET), b"not a request")
+        sender.put(admm_key(FLEET, 0, "hello", 1), data)  # the one good message
+        counts = host.transport.drops.counts
+        assert wait_until(lambda: host.transport.received == 1 and sum(counts.values()) == 6)
+        assert dict(counts) == {"shape": 2, "version": 1, "nan": 1, "neighbour": 1,
+                                "malformed": 1}
+        assert wait_until(lambda: host.request_drops.total == 1)
+        got = host.transport.receive(0, ("hello", 5, 0), [1], 0.0)
+        assert set(got) == {1}
+    finally:
+        sender.close()
+        hosts.close()
+
+
+def test_liveliness_says_which_agents_are_alive(router: Any, endpoint: str) -> None:
+    fleet = ZenohFleet(CONFIG, FLEET, budget=1.0, size=3, session=router)
+    hosts = Hosts(endpoint, [[0], [2]])
+    try:
+        fleet.wait_for_agents([0, 2], timeout=10.0)
+        with pytest.raises(Exception, match=r"no planner agent for drones \[1\]"):
+            fleet.wait_for_agents(timeout=0.2)
+        hosts.hosts[1].close()
+        assert wait_until(lambda: fleet.alive() == {0})
+    finally:
+        hosts.close()
+        fleet.close_blocking()
+
+
+def test_a_peer_with_wrong_credentials_cannot_publish_into_the_fleet(
+    tmp_path: Path, endpoint: str
+) -> None:
+    users = tmp_path / "users.txt"
+    users.write_text("station:station-secret\nagent:agent-secret\n")
+
+    def auth(user: str, password: str) -> dict[str, object]:
+        return {"transport/auth/usrpwd/user": user, "transport/auth/usrpwd/password": password}
+
+    router = open_session(None, {"mode": "router", "listen/endpoints": [endpoint],
+                                 "transport/auth/usrpwd/dictionary_file": str(users),
+                                 **auth("station", "station-secret")})
+    got: list[bytes] = []
+    sub = router.declare_subscriber(request_key(FLEET), lambda s: got.append(s.payload.to_bytes()))
+    try:
+        for mode in ("client", "peer"):
+            try:
+                intruder = open_session(None, {"mode": mode, "connect/endpoints": [endpoint],
+                                               **auth("agent", "wrong")})
+            except TransportError:
+                continue  # refused at once (a client must reach its router)
+            try:
+                intruder.put(request_key(FLEET), b"intruder " + mode.encode())
+            finally:
+                intruder.close()
+        agent = open_session(None, {"mode": "peer", "connect/endpoints": [endpoint],
+                                    **auth("agent", "agent-secret")})
+        try:
+            agent.put(request_key(FLEET), b"agent")
+            assert wait_until(lambda: b"agent" in got)
+        finally:
+            agent.close()
+        time.sleep(0.2)  # anything the intruders could have sent has had its time
+        assert got == [b"agent"]
+    finally:
+        sub.undeclare()
+        router.close()
