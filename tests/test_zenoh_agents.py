@@ -157,33 +157,36 @@ def test_liveliness_says_which_agents_are_alive(router: Any, endpoint: str) -> N
         fleet.close_blocking()
 
 
+ZENOH_CONFIGS = Path(__file__).resolve().parent.parent / "config" / "zenoh"
+
+
 def test_a_peer_with_wrong_credentials_cannot_publish_into_the_fleet(
     tmp_path: Path, endpoint: str
 ) -> None:
+    """The shipped multi-machine configs, pointed at loopback: the router with its users'
+    dictionary, an agent with its password, intruders with a wrong one."""
     users = tmp_path / "users.txt"
-    users.write_text("station:station-secret\nagent:agent-secret\n")
-
-    def auth(user: str, password: str) -> dict[str, object]:
-        return {"transport/auth/usrpwd/user": user, "transport/auth/usrpwd/password": password}
-
-    router = open_session(None, {"mode": "router", "listen/endpoints": [endpoint],
-                                 "transport/auth/usrpwd/dictionary_file": str(users),
-                                 **auth("station", "station-secret")})
+    users.write_text((ZENOH_CONFIGS / "users.example.txt").read_text())
+    router = open_session(ZENOH_CONFIGS / "router.json5", {
+        "listen/endpoints": [endpoint], "transport/auth/usrpwd/dictionary_file": str(users),
+    })
     got: list[bytes] = []
     sub = router.declare_subscriber(request_key(FLEET), lambda s: got.append(s.payload.to_bytes()))
+    agent_file = ZENOH_CONFIGS / "agent-remote.json5"
     try:
         for mode in ("client", "peer"):
             try:
-                intruder = open_session(None, {"mode": mode, "connect/endpoints": [endpoint],
-                                               **auth("agent", "wrong")})
+                intruder = open_session(agent_file, {
+                    "mode": mode, "connect/endpoints": [endpoint],
+                    "transport/auth/usrpwd/password": "wrong",
+                })
             except TransportError:
                 continue  # refused at once (a client must reach its router)
             try:
                 intruder.put(request_key(FLEET), b"intruder " + mode.encode())
             finally:
                 intruder.close()
-        agent = open_session(None, {"mode": "peer", "connect/endpoints": [endpoint],
-                                    **auth("agent", "agent-secret")})
+        agent = open_session(agent_file, {"connect/endpoints": [endpoint]})
         try:
             agent.put(request_key(FLEET), b"agent")
             assert wait_until(lambda: b"agent" in got)

@@ -1,0 +1,167 @@
+"""Planner agents over zenoh against in-process: replan time, message latency, bytes per round.
+
+Flies `seed_custom` on the ideal plant twice: all agents in this process (`FleetPlanner`), then
+one `swarm-gcs agent` process per drone over zenoh on loopback (the station's session is the
+router). Prints one JSON object:
+
+    python benchmarks/bench_zenoh.py [--repeat R] [--scenario FILE.toml]
+
+- replan_ms_inprocess / replan_ms_zenoh: {"p50", "p99"} of the station's replan wall time;
+- iterations_mean: ADMM iterations per round (the same in both);
+- one_way_latency_ms: median one-way time of a Trajectory-sized message between two zenoh
+  sessions over loopback TCP (ping-pong between this process and a child process, halved);
+- bytes_per_round_per_drone: ADMM message bytes (payloads, all kinds) per round and drone,
+  counted by a subscriber on the router; request_bytes_per_round and plan_bytes_per_drone;
+- target_ms and within_target: the issue's target, p50 over zenoh within
+  2 x in-process p50 + iterations x 2 x latency.
+"""
+
+from __future__ import annotations
+
+import os
+
+for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(var, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import multiprocessing as mp  # noqa: E402
+import platform  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from gcs.agent_processes import loopback_fleet  # noqa: E402
+from gcs.ports import HOST, free_tcp_port  # noqa: E402
+from planner import wire  # noqa: E402
+from planner.messages import Trajectory  # noqa: E402
+from planner.mpc import fly_ideal  # noqa: E402
+from planner.scenario import load_scenario  # noqa: E402
+from planner.zenoh_transport import fleet_key, open_session  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PINGS = 300
+
+
+def percentiles(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values) * 1e3
+    return {"p50": round(float(np.percentile(a, 50)), 2),
+            "p99": round(float(np.percentile(a, 99)), 2)}
+
+
+def _echo(endpoint: str, ready: Any) -> None:
+    session = open_session(None, {"connect/endpoints": [endpoint]})
+    pub = session.declare_publisher("bench/pong", express=True)
+    sub = session.declare_subscriber("bench/ping", lambda s: pub.put(s.payload.to_bytes()))
+    ready.set()
+    time.sleep(60)  # the parent terminates it
+    sub.undeclare()
+    session.close()
+
+
+def one_way_latency(horizon: int) -> float:
+    """[s] Median one-way time of a Trajectory of `horizon` steps over loopback TCP."""
+    endpoint = f"tcp/{HOST}:{free_tcp_port()}"
+    session = open_session(None, {"mode": "router", "listen/endpoints": [endpoint]})
+    ctx = mp.get_context("spawn")
+    ready = ctx.Event()
+    child = ctx.Process(target=_echo, args=(endpoint, ready), daemon=True)
+    child.start()
+    try:
+        ready.wait(60)
+        payload = wire.encode(Trajectory(0, 0, 0, np.zeros((horizon, 3)), ((0, 0, 0.1, 0),)), "b")
+        back = threading.Event()
+        sub = session.declare_subscriber("bench/pong", lambda s: back.set())
+        pub = session.declare_publisher("bench/ping", express=True)
+        time.sleep(0.5)  # the child's subscriber is routed
+        rtts = []
+        for _ in range(PINGS):
+            back.clear()
+            t = time.perf_counter()
+            pub.put(payload)
+            if back.wait(1.0):
+                rtts.append(time.perf_counter() - t)
+        sub.undeclare()
+        pub.undeclare()
+    finally:
+        child.terminate()
+        child.join(5)
+        session.close()
+    return float(np.median(rtts)) / 2
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--scenario", type=Path,
+                        default=ROOT / "config" / "scenarios" / "seed_custom.toml")
+    args = parser.parse_args()
+    scenario = load_scenario(args.scenario)
+    m = scenario.size
+
+    fly_ideal(scenario)  # warm-up
+    here: list[float] = []
+    iterations: list[int] = []
+    for _ in range(args.repeat):
+        flight = fly_ideal(scenario)
+        here += [fp.wall_time for fp in flight.fleet_plans]
+        iterations += [fp.iterations for fp in flight.fleet_plans]
+
+    fleet, processes = loopback_fleet(scenario.planner, "bench", m, budget=30.0)
+    counted = {"bytes": 0, "messages": 0}
+    lock = threading.Lock()
+
+    def count(sample: Any) -> None:
+        with lock:
+            counted["bytes"] += len(sample.payload.to_bytes())
+            counted["messages"] += 1
+
+    tap = fleet.session.declare_subscriber(fleet_key("bench", "admm", "**"), count)
+    over: list[float] = []
+    rounds = 0
+    plan_bytes = 0
+    try:
+        processes.start()
+        fleet.wait_for_agents(timeout=120.0)
+        fly_ideal(scenario, planner=fleet)  # warm-up of the agents
+        fleet.request_bytes = 0
+        with lock:
+            counted.update(bytes=0, messages=0)
+        for _ in range(args.repeat):
+            flight = fly_ideal(scenario, planner=fleet)
+            over += [fp.wall_time for fp in flight.fleet_plans]
+            rounds += len(flight.fleet_plans)
+            plan_bytes = len(wire.encode_plan(wire.PlanReport(flight.fleet_plans[0].plans[0]),
+                                              "bench"))
+        time.sleep(0.2)
+    finally:
+        tap.undeclare()
+        processes.stop()
+        fleet.close_blocking()
+    latency = one_way_latency(scenario.planner.horizon)
+    p50_here = float(np.median(here))
+    mean_it = float(np.mean(iterations))
+    target = 2 * p50_here + mean_it * 2 * latency
+    print(json.dumps({
+        "scenario": scenario.name,
+        "drones": m,
+        "rounds": rounds,
+        "replan_ms_inprocess": percentiles(here),
+        "replan_ms_zenoh": percentiles(over),
+        "iterations_mean": round(mean_it, 1),
+        "one_way_latency_ms": round(latency * 1e3, 3),
+        "bytes_per_round_per_drone": round(counted["bytes"] / max(rounds, 1) / m),
+        "messages_per_round_per_drone": round(counted["messages"] / max(rounds, 1) / m, 1),
+        "request_bytes_per_round": round(fleet.request_bytes / max(rounds, 1)),
+        "plan_bytes_per_drone": plan_bytes,
+        "target_ms": round(target * 1e3, 2),
+        "within_target": bool(float(np.median(over)) <= target),
+        "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
+    }))
+
+
+if __name__ == "__main__":
+    main()
