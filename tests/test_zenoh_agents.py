@@ -83,20 +83,20 @@ def test_agents_over_zenoh_plan_as_in_process(router: Any, endpoint: str) -> Non
     try:
         fleet.wait_for_agents(timeout=10.0)
         here = FleetPlanner(CONFIG)
+        req = crossing()
         for r in range(3):
-            req = crossing(r, r * CONFIG.replan_period)
-            if r:  # fly the first plans for one period, on both sides alike
-                req = ReplanRequest(r, req.t0, positions, velocities, req.references,
-                                    req.adjacency)
             got, want = fleet.plan(req), here.plan(req)
             assert got.iterations == want.iterations
             for a, b in zip(got.plans, want.plans):
                 assert a is not None and b is not None
                 np.testing.assert_allclose(a.positions, b.positions, atol=1e-9, rtol=0)
                 assert a.candidate == b.candidate
-            samples = [p.sample((r + 1) * CONFIG.replan_period) for p in want.plans if p]
-            positions = np.array([s[0] for s in samples])
-            velocities = np.array([s[1] for s in samples])
+            # fly the plans for one period, on both sides alike
+            t1 = (r + 1) * CONFIG.replan_period
+            samples = [p.sample(t1) for p in want.plans if p]
+            req = ReplanRequest(r + 1, t1, np.array([s[0] for s in samples]),
+                                np.array([s[1] for s in samples]), req.references,
+                                req.adjacency)
         sent = sum(h.transport.sent_bytes for h in hosts.hosts)
         assert sent > 0
         for h in hosts.hosts:  # only late second copies of Finals, after their round
