@@ -24,10 +24,12 @@ EXIT_USAGE = 2
 
 
 def zenoh_arguments(parser: argparse.ArgumentParser) -> None:
-    """--zenoh FILE, --connect and --listen (repeatable), as zenoh's own examples have them."""
+    """--zenoh FILE, --mode, --connect and --listen (repeatable), as zenoh's examples have them."""
     parser.add_argument("--zenoh", type=Path, default=None, metavar="FILE.json5",
                         help="zenoh config (default: config/zenoh/loopback.json5's settings: "
                         "peer, multicast scouting off)")
+    parser.add_argument("--mode", choices=("peer", "client", "router"), default=None,
+                        help="zenoh mode (default: the config's, else peer)")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                         help="zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447")
     parser.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
@@ -36,6 +38,8 @@ def zenoh_arguments(parser: argparse.ArgumentParser) -> None:
 
 def zenoh_settings(args: argparse.Namespace) -> dict[str, object]:
     settings: dict[str, object] = {}
+    if getattr(args, "mode", None):
+        settings["mode"] = args.mode
     if args.connect:
         settings["connect/endpoints"] = list(args.connect)
     if args.listen:

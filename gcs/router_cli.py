@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from planner.exceptions import TransportError
     from planner.zenoh_transport import open_session
 
-    settings = {"mode": "router", **zenoh_settings(args)}
+    settings = {**zenoh_settings(args), "mode": "router"}
     if args.zenoh is None and not args.listen:
         settings["listen/endpoints"] = [DEFAULT_LISTEN]
     stop = threading.Event()

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from gcs.agent_processes import loopback_fleet
 from gcs.cli import main
@@ -79,3 +80,17 @@ def test_a_killed_agent_holds_its_vehicle_and_rejoins_when_restarted(tmp_path: P
     assert gaps.min() >= scenario.planner.min_separation - 1e-6
     errors = np.linalg.norm(p[-1] - scenario.goals(), axis=1)
     assert (errors <= scenario.goal_tolerance).all(), errors
+
+
+@pytest.mark.timeout(150)
+def test_sim_with_agent_processes_flies_without_violation(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    code = main(["sim", str(SEED), "--planners", "processes", "--out", str(out), "--no-live"])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["violations"] == 0 and summary["min_separation"] >= 0.4
+    assert max(summary["goal_error"]) <= 0.1
+    assert summary["replans"] - summary["deadline_misses"] >= 8  # the agents' plans flew
+    assert sorted(p.name for p in (out / "agents").iterdir()) == [
+        f"agent-{i}.log" for i in range(5)
+    ]
