@@ -1,0 +1,177 @@
+"""Several hosts: the station, a zenoh router and the agents in network namespaces of their own,
+10 % of the packets into one agents' namespace dropped (nftables), a scenario flown on the ideal
+plant: no violation, every goal reached.
+
+    station (this process, root namespace) 10.77.1.1 --- 10.77.1.2 router (sgzr)
+    agents 0-2 (sgza) 10.77.2.2 ------------------------- 10.77.2.1 router
+    agents 3-4 (sgzb) 10.77.3.2 --- 10 % input loss ----- 10.77.3.1 router
+
+Needs root, `ip` (iproute2) and `nft` (nftables); skipped with the reason otherwise. Every
+namespace and process it makes is removed at the end.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcs.zenoh_planner import ZenohFleet
+from planner.mpc import fly_ideal
+from planner.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SEED = ROOT / "config" / "scenarios" / "seed_custom.toml"
+PORT = 7447
+PREFIX = "sgz"  # namespace and link names of this test
+FLEET = "netns"
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def why_not() -> str | None:
+    """Why this machine cannot run the test (None when it can)."""
+    if sys.platform != "linux":
+        return "network namespaces are Linux only"
+    if os.geteuid() != 0:
+        return "needs root for ip netns and veth links"
+    for tool, package in (("ip", "iproute2"), ("nft", "nftables")):
+        if shutil.which(tool) is None:
+            return f"needs `{tool}` (apt-get install {package})"
+    probe = f"{PREFIX}probe"
+    made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
+    if made.returncode != 0:
+        return f"ip netns add fails here: {made.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True)
+    return None
+
+
+def sh(*cmd: str) -> None:
+    subprocess.run(cmd, check=True, capture_output=True, timeout=10)
+
+
+def in_ns(ns: str, *cmd: str) -> None:
+    sh("ip", "netns", "exec", ns, *cmd)
+
+
+class Network:
+    """The three namespaces and their links."""
+
+    names = (f"{PREFIX}r", f"{PREFIX}a", f"{PREFIX}b")
+
+    def __init__(self) -> None:
+        self.made: list[str] = []
+
+    def build(self) -> None:
+        router, air_a, air_b = self.names
+        for ns in self.names:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)  # an old run's
+            sh("ip", "netns", "add", ns)
+            self.made.append(ns)
+            in_ns(ns, "ip", "link", "set", "lo", "up")
+        self.link("", "10.77.1.1", router, "10.77.1.2", "0")
+        self.link(air_a, "10.77.2.2", router, "10.77.2.1", "1")
+        self.link(air_b, "10.77.3.2", router, "10.77.3.1", "2")
+        # 10 % of what reaches agents 3-4 is lost (zenoh's TCP resends it, late)
+        in_ns(air_b, "nft", "add", "table", "inet", "loss")
+        in_ns(air_b, "nft", "add", "chain", "inet", "loss", "input",
+              "{ type filter hook input priority 0 ; }")
+        in_ns(air_b, "nft", "add", "rule", "inet", "loss", "input", "iifname", f"{PREFIX}2x",
+              "numgen", "random", "mod", "10", "0", "counter", "drop")
+
+    def link(self, ns_x: str, ip_x: str, ns_y: str, ip_y: str, tag: str) -> None:
+        """A veth pair <PREFIX><tag>x (in ns_x, "" = the root namespace) -- <PREFIX><tag>y."""
+        x, y = f"{PREFIX}{tag}x", f"{PREFIX}{tag}y"
+        subprocess.run(["ip", "link", "del", x], capture_output=True)
+        sh("ip", "link", "add", x, "type", "veth", "peer", "name", y)
+        for dev, ns, ip in ((x, ns_x, ip_x), (y, ns_y, ip_y)):
+            if ns:
+                sh("ip", "link", "set", dev, "netns", ns)
+                in_ns(ns, "ip", "addr", "add", f"{ip}/24", "dev", dev)
+                in_ns(ns, "ip", "link", "set", dev, "up")
+            else:
+                sh("ip", "addr", "add", f"{ip}/24", "dev", dev)
+                sh("ip", "link", "set", dev, "up")
+
+    def dropped(self) -> int:
+        out = subprocess.run(["ip", "netns", "exec", self.names[2], "nft", "list", "table",
+                              "inet", "loss"], capture_output=True, text=True).stdout
+        words = out.split()
+        return int(words[words.index("packets") + 1]) if "packets" in words else 0
+
+    def remove(self) -> None:
+        subprocess.run(["ip", "link", "del", f"{PREFIX}0x"], capture_output=True)
+        for ns in self.made:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+        self.made = []
+
+
+@pytest.fixture
+def network() -> Iterator[Network]:
+    reason = why_not()
+    if reason is not None:
+        pytest.skip(reason)
+    net = Network()
+    try:
+        net.build()
+        yield net
+    finally:
+        net.remove()
+
+
+def spawn(ns: str, *args: str, log: Path) -> subprocess.Popen[bytes]:
+    with open(log, "wb") as err:
+        return subprocess.Popen(
+            ["ip", "netns", "exec", ns, sys.executable, "-m", "gcs.cli", *args],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+
+
+def test_agents_in_namespaces_with_loss_on_one_link_fly_safely(
+    network: Network, tmp_path: Path
+) -> None:
+    router, air_a, air_b = network.names
+    scenario = load_scenario(SEED)
+    procs = [spawn(router, "router", "--listen", f"tcp/0.0.0.0:{PORT}", log=tmp_path / "r.log")]
+    fleet = None
+    try:
+        time.sleep(0.5)  # the router listens
+        procs.append(spawn(air_a, "agent", "--fleet", FLEET, "--drones", "0-2", "--mode",
+                           "client", "--connect", f"tcp/10.77.2.1:{PORT}",
+                           log=tmp_path / "a.log"))
+        procs.append(spawn(air_b, "agent", "--fleet", FLEET, "--drones", "3,4", "--mode",
+                           "client", "--connect", f"tcp/10.77.3.1:{PORT}",
+                           log=tmp_path / "b.log"))
+        fleet = ZenohFleet(scenario.planner, FLEET, budget=0.8, size=scenario.size,
+                           zenoh_settings={"mode": "client",
+                                           "connect/endpoints": [f"tcp/10.77.1.2:{PORT}"]})
+        fleet.wait_for_agents(timeout=90.0)
+        flight = fly_ideal(scenario, planner=fleet)
+    finally:
+        if fleet is not None:
+            fleet.close_blocking()
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(10)
+    p = flight.positions
+    gaps = np.linalg.norm(p[:, :, None, :] - p[:, None, :, :], axis=-1)
+    gaps[:, np.arange(scenario.size), np.arange(scenario.size)] = np.inf
+    assert gaps.min() >= scenario.planner.min_separation - 1e-6
+    errors = np.linalg.norm(p[-1] - scenario.goals(), axis=1)
+    assert (errors <= scenario.goal_tolerance).all(), errors
+    assert network.dropped() > 0  # the loss really happened
+    planned = [fp for fp in flight.fleet_plans if all(x is not None for x in fp.plans)]
+    assert len(planned) >= len(flight.fleet_plans) // 2  # most rounds had every plan
