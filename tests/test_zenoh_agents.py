@@ -109,7 +109,9 @@ def test_agents_over_zenoh_plan_as_in_process(router: Any, endpoint: str) -> Non
 def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> None:
     hosts = Hosts(endpoint, [[0]])
     host = hosts.hosts[0]
-    sender = open_session(None, {"connect/endpoints": [endpoint]})
+    # a client: through the router only (a peer may be switching to a direct link to the
+    # agents' peer, which loses what is sent meanwhile)
+    sender = open_session(None, {"mode": "client", "connect/endpoints": [endpoint]})
     try:
         host.transport.horizon = CONFIG.horizon
         host.transport.expect(0, 5, [1])  # in round 5, drone 0 talks to drone 1 only
@@ -123,16 +125,24 @@ def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> Non
                                      np.zeros((n + 1, 3))), FLEET)
         short = wire.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
                                   np.zeros((n, 3))), FLEET)
-        sender.put(admm_key(FLEET, 0, "hello", 1), b"garbage")
-        sender.put(admm_key(FLEET, 0, "hello", 1), other_version)
-        sender.put(admm_key(FLEET, 0, "hello", 1), nan)
-        sender.put(admm_key(FLEET, 0, "hello", 1), short)
-        sender.put(admm_key(FLEET, 0, "hello", 3), stranger)
-        sender.put(admm_key(FLEET, 0, "hello", 2), data)  # the key says 2, the header 1
-        sender.put(request_key(FLEET), b"not a request")
-        sender.put(admm_key(FLEET, 0, "hello", 1), data)  # the one good message
+        puts = [
+            (admm_key(FLEET, 0, "hello", 1), b"garbage"),
+            (admm_key(FLEET, 0, "hello", 1), other_version),
+            (admm_key(FLEET, 0, "hello", 1), nan),
+            (admm_key(FLEET, 0, "hello", 1), short),
+            (admm_key(FLEET, 0, "hello", 3), stranger),
+            (admm_key(FLEET, 0, "hello", 2), data),  # the key says 2, the header 1
+            (request_key(FLEET), b"not a request"),
+            (admm_key(FLEET, 0, "hello", 1), data),  # the one good message
+        ]
+        publishers = {key: sender.declare_publisher(key) for key, _ in puts}
+        # a put before the subscriber's declaration has reached the sender goes nowhere
+        assert wait_until(lambda: all(p.matching_status for p in publishers.values()))
+        for key, payload in puts:
+            publishers[key].put(payload)
         counts = host.transport.drops.counts
-        assert wait_until(lambda: host.transport.received == 1 and sum(counts.values()) == 6)
+        assert wait_until(lambda: host.transport.received == 1 and sum(counts.values()) == 6), (
+            host.transport.received, dict(counts))
         assert dict(counts) == {"shape": 2, "version": 1, "nan": 1, "neighbour": 1,
                                 "malformed": 1}
         assert wait_until(lambda: host.request_drops.total == 1)
@@ -197,3 +207,39 @@ def test_a_peer_with_wrong_credentials_cannot_publish_into_the_fleet(
     finally:
         sub.undeclare()
         router.close()
+
+
+async def test_the_station_with_planners_zenoh_waits_for_external_agents() -> None:
+    import asyncio
+    from dataclasses import replace
+
+    from gcs.fleet_config import StationConfig
+    from gcs.planners import default_planner
+    from planner.scenario import parse_scenario
+
+    scenario = parse_scenario({
+        "name": "pair", "duration": 2.0,
+        "planner": {"horizon": 10, "dt": 0.1, "replan_period": 0.5},
+        "drones": [{"start": [0.0, 0.0, 1.0], "goal": [1.0, 0.0, 1.0]},
+                   {"start": [0.0, 1.0, 1.0], "goal": [1.0, 1.0, 1.0]}],
+    })
+    endpoint = f"tcp/{HOST}:{free_tcp_port()}"
+    station = replace(StationConfig(), planners="zenoh", planners_listen=endpoint)
+    planner = default_planner(scenario, station, FLEET)
+    starting = asyncio.create_task(planner.start())
+    hosts = None
+    try:
+        await asyncio.sleep(0.5)
+        assert not starting.done()  # no agent yet: it waits
+        hosts = Hosts(endpoint, [[0, 1]])
+        await asyncio.wait_for(starting, 10.0)
+        starts = scenario.starts()
+        request = ReplanRequest(0, 0.0, starts, np.zeros_like(starts), scenario.goals(),
+                                ~np.eye(2, dtype=bool))
+        result = await planner.plan(request)
+        assert all(p is not None for p in result.plans)
+    finally:
+        starting.cancel()
+        if hosts is not None:
+            hosts.close()
+        await planner.close()
