@@ -21,6 +21,8 @@ logger = logging.getLogger(__name__)
 EXIT_OK = 0
 EXIT_ZENOH_ERROR = 1
 EXIT_USAGE = 2
+SWITCH_INTERVAL = 0.0005
+"""[s] The interpreter's thread switch interval in an agent process (Python's default 5 ms)."""
 
 
 def zenoh_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,6 +67,8 @@ def run(args: argparse.Namespace) -> int:
     except TransportError as e:
         print(f"swarm-gcs agent: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    # zenoh's threads hand each message to Python: let them in quickly while an agent computes
+    sys.setswitchinterval(SWITCH_INTERVAL)
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
