@@ -31,6 +31,7 @@ from planner import wire
 from planner.config import PlannerConfig
 from planner.exceptions import WireError
 from planner.fleet import min_plan_separation
+from planner.graph import topology
 from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.zenoh_transport import (
     DropLog,
@@ -170,7 +171,10 @@ class ZenohFleet:
         active = np.ones(request.size, bool) if request.active is None else request.active
         dead = np.array([i not in alive for i in range(request.size)])
         adjacency = np.asarray(request.adjacency, bool) & ~dead[None, :] & ~dead[:, None]
-        request = replace(request, adjacency=adjacency)
+        # computed once here, so that no agent needs the whole graph for its stopping rule
+        components, diameters = topology(adjacency, active)
+        request = replace(request, adjacency=adjacency, components=components,
+                          diameters=diameters)
         expected = {i for i in range(request.size) if active[i] and not dead[i]}
         payload = wire.encode_request(
             wire.RequestEnvelope(request, self.config, self.budget), self.fleet

@@ -136,8 +136,14 @@ class Agent:
         )
         adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
         self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
-        self.component = component_of(adj, i, active)
-        self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
+        if request.components is not None and request.diameters is not None:
+            # computed once by the station: only our own adjacency row is needed here
+            label = request.components[i]
+            self.component = [j for j, c in enumerate(request.components) if c == label]
+            self.diameter = request.diameters[i]
+        else:
+            self.component = component_of(adj, i, active)
+            self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
         budget = request.iteration_budget

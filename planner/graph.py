@@ -67,3 +67,24 @@ def diameter(adj: BoolArray, nodes: list[int]) -> int:
     sub = np.asarray(adj, bool)[np.ix_(nodes, nodes)]
     hops = shortest_path(csr_matrix(sub), unweighted=True, directed=False)
     return int(hops[np.isfinite(hops)].max())
+
+
+def topology(
+    adj: BoolArray, active: BoolArray | None = None
+) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Each node's component label (the smallest index of its component among the active
+    nodes; an inactive node is alone) and that component's hop diameter, computed once for
+    the whole graph (`ReplanRequest.components`, `.diameters`)."""
+    m = adj.shape[0]
+    ok = np.ones(m, bool) if active is None else np.asarray(active, bool)
+    keep = np.asarray(adj, bool) & ok[None, :] & ok[:, None]
+    _, labels = connected_components(csr_matrix(keep), directed=False)
+    first: dict[int, int] = {}
+    for j in range(m):
+        first.setdefault(int(labels[j]), j)
+    members: dict[int, list[int]] = {}
+    for j in range(m):
+        members.setdefault(first[int(labels[j])], []).append(j)
+    sizes = {c: diameter(keep, nodes) for c, nodes in members.items()}
+    components = tuple(first[int(labels[j])] for j in range(m))
+    return components, tuple(sizes[c] for c in components)

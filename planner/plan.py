@@ -57,6 +57,11 @@ class ReplanRequest:
             they stop iterating, as at the iteration cap (None: no limit, so the plans depend
             only on the request). The station sets it from its replan deadline: a plan that
             is late is not flown, one of fewer iterations still is, certified or fallen back.
+        components: Each drone's connected component of the round's graph (among the active
+            drones), as a label per drone: the smallest index of its component, shape (M,).
+            Computed once by the station (`planner.graph.topology`) so that no agent needs the
+            whole fleet's adjacency for it; None: each agent computes its own from `adjacency`.
+        diameters: The hop diameter of each drone's component, shape (M,) (with `components`).
     """
 
     round_id: int
@@ -70,6 +75,8 @@ class ReplanRequest:
     flown: tuple[Plan | None, ...] | None = None
     independent: bool = False
     iteration_budget: float | None = None
+    components: tuple[int, ...] | None = None
+    diameters: tuple[int, ...] | None = None
 
     @property
     def size(self) -> int:

@@ -16,10 +16,12 @@ The bodies, with N the horizon:
     COPY        w (N, 3) lam (N, 3)
     FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
     PLAN        a plan record (below) and the agent's count of missing messages u32
-    REQUEST     drones M u16, obstacles K u16, independent u8, budget f64 [s], t0 f64 [s],
+    REQUEST     drones M u16, obstacles K u16, flags u8 (1 independent, 2 an iteration
+                budget, 4 the topology), budget f64 [s], t0 f64 [s], iteration budget f64 [s],
                 planner settings (JSON, u16 length), positions/velocities/references (M, 3),
-                adjacency (M, M) u8, active (M) u8, obstacles (K, N+1, 3), then per drone
-                u8 (1 when a flown plan follows) and its plan record
+                adjacency (M, M) u8, active (M) u8, with the topology components (M) u16
+                and diameters (M) u16, obstacles (K, N+1, 3), then per drone u8 (1 when a
+                flown plan follows) and its plan record
 
     plan record: drone u16, round u32, horizon L u16, t0 f64, dt f64, candidate u8
                  (full/short/tail), certified u8, iterations u16, primal f64, dual f64,
@@ -58,6 +60,7 @@ HELLO, TRAJECTORY, COPY, FINAL, PLAN, REQUEST = 1, 2, 3, 4, 5, 6
 KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", COPY: "copy", FINAL: "final",
               PLAN: "plan", REQUEST: "request"}
 CANDIDATES = ("full", "short", "tail")
+INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY = 1, 2, 4  # the request's flags
 RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8"),
                      ("hops", "<u2")])
 
@@ -236,8 +239,12 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
     req, cfg = envelope.request, envelope.config
     m, n = req.size, cfg.horizon
     settings = json.dumps(dataclasses.asdict(cfg), separators=(",", ":")).encode("utf-8")
+    topology = req.components is not None and req.diameters is not None
+    flags = (INDEPENDENT * req.independent | HAS_ITERATION_BUDGET * (req.iteration_budget is
+             not None) | HAS_TOPOLOGY * topology)
     w = _Writer()
-    w.pack("HHBdd", m, len(req.obstacles), int(req.independent), envelope.budget, req.t0)
+    w.pack("HHBddd", m, len(req.obstacles), flags, envelope.budget, req.t0,
+           0.0 if req.iteration_budget is None else req.iteration_budget)
     w.pack("H", len(settings))
     w.parts.append(settings)
     for a in (req.positions, req.velocities, req.references):
@@ -245,6 +252,9 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
     w.array(req.adjacency, (m, m), "u1")
     active = np.ones(m, bool) if req.active is None else req.active
     w.array(active, (m,), "u1")
+    if req.components is not None and req.diameters is not None:
+        w.array(req.components, (m,), "<u2")
+        w.array(req.diameters, (m,), "<u2")
     for ob in req.obstacles:
         w.array(ob.positions, (n + 1, 3))
     flown = req.flown if req.flown is not None else (None,) * m
@@ -328,8 +338,8 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     if h.kind != REQUEST:
         raise WireError("kind", f"a {KIND_NAMES[h.kind]} where a request was expected")
     r = _Reader(data, HEADER.size)
-    m, k, independent = r.unpack("HHB")
-    budget, t0 = r.finite("dd")
+    m, k, flags = r.unpack("HHB")
+    budget, t0, iteration_budget = r.finite("ddd")
     (length,) = r.unpack("H")
     raw = bytes(r.array((length,), "u1"))
     try:
@@ -338,11 +348,19 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     except (UnicodeDecodeError, ValueError, TypeError, ConfigurationError) as e:
         raise WireError("malformed", f"planner settings: {e}") from e
     n = config.horizon
-    if n != h.horizon or budget < 0 or independent > 1:
-        raise WireError("malformed", f"horizon {h.horizon} / settings {n}, budget {budget}")
+    if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_TOPOLOGY:
+        raise WireError("malformed", f"horizon {h.horizon} / settings {n}, budget {budget}, "
+                        f"iteration budget {iteration_budget}, flags {flags}")
     positions, velocities, references = (r.array((m, 3)) for _ in range(3))
     adjacency = r.array((m, m), "u1").astype(bool)
     active = r.array((m,), "u1").astype(bool)
+    components = diameters = None
+    if flags & HAS_TOPOLOGY:
+        labels, hops = r.array((m,), "<u2"), r.array((m,), "<u2")
+        if (labels >= m).any() or (hops >= max(m, 1)).any():
+            raise WireError("malformed", "a component label or diameter beyond the fleet")
+        components = tuple(int(c) for c in labels)
+        diameters = tuple(int(d) for d in hops)
     obstacles = tuple(Obstacle(r.array((n + 1, 3))) for _ in range(k))
     flown: list[Plan | None] = []
     for j in range(m):
@@ -352,6 +370,9 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
             raise WireError("malformed", f"flown plan {j} is drone {plan.drone}'s")
         flown.append(plan)
     r.done()
-    request = ReplanRequest(h.round_id, t0, positions, velocities, references, adjacency,
-                            active, obstacles, tuple(flown), bool(independent))
+    request = ReplanRequest(
+        h.round_id, t0, positions, velocities, references, adjacency, active, obstacles,
+        tuple(flown), bool(flags & INDEPENDENT),
+        iteration_budget if flags & HAS_ITERATION_BUDGET else None, components, diameters,
+    )
     return RequestEnvelope(request, config, budget)

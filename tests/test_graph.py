@@ -7,7 +7,7 @@ import pytest
 
 from planner.config import GraphConfig
 from planner.exceptions import ConfigurationError
-from planner.graph import adjacency, component_of, diameter
+from planner.graph import adjacency, component_of, diameter, topology
 
 
 def test_complete_and_none() -> None:
@@ -45,3 +45,19 @@ def test_diameter_of_a_path() -> None:
         adj[i, i + 1] = adj[i + 1, i] = True
     assert diameter(adj, [0, 1, 2, 3]) == 3
     assert diameter(~np.eye(4, dtype=bool), [0, 1, 2, 3]) == 1
+
+
+def test_topology_gives_every_agent_its_component_and_diameter() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        m = int(rng.integers(1, 9))
+        adj = rng.random((m, m)) < 0.3
+        adj = (adj | adj.T) & ~np.eye(m, dtype=bool)
+        active = rng.random(m) < 0.8
+        components, diameters = topology(adj, active)
+        keep = adj & active[None, :] & active[:, None]
+        for i in range(m):
+            members = component_of(adj, i, active)
+            assert [j for j in range(m) if components[j] == components[i]] == members
+            assert components[i] == members[0]
+            assert diameters[i] == diameter(keep, members)

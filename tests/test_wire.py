@@ -93,9 +93,14 @@ def requests(draw: st.DrawFn) -> ReplanRequest:
     adj = (adj | adj.T) & ~np.eye(m, dtype=bool)
     flown = tuple(draw(st.one_of(st.none(), plans(drone=j))) for j in range(m))
     obstacles = tuple(Obstacle(draw(arrays(5, 3))) for _ in range(draw(st.integers(0, 2))))
+    topology = draw(st.one_of(st.none(), st.tuples(
+        st.tuples(*[st.integers(0, m - 1)] * m), st.tuples(*[st.integers(0, m - 1)] * m))))
+    components, diameters = (None, None) if topology is None else topology
     return ReplanRequest(draw(rounds), draw(finite), draw(arrays(m, 3)), draw(arrays(m, 3)),
                          draw(arrays(m, 3)), adj, draw(hnp.arrays(np.bool_, (m,))), obstacles,
-                         flown, draw(st.booleans()))
+                         flown, draw(st.booleans()),
+                         draw(st.one_of(st.none(), st.floats(0.0, 10.0))), components,
+                         diameters)
 
 
 @settings(max_examples=25, deadline=None)
@@ -106,7 +111,8 @@ def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
                                                   FLEET), FLEET)
     assert got.config == config and got.budget == budget
     r = got.request
-    for name in ("round_id", "t0", "independent"):
+    for name in ("round_id", "t0", "independent", "iteration_budget", "components",
+                 "diameters"):
         assert getattr(r, name) == getattr(request, name)
     for name in ("positions", "velocities", "references", "adjacency", "active"):
         np.testing.assert_array_equal(getattr(r, name), getattr(request, name))
