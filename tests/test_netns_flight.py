@@ -1,10 +1,12 @@
 """Several hosts: the station, a zenoh router and the agents in network namespaces of their own,
-10 % of the packets into one agents' namespace dropped (nftables), a scenario flown on the ideal
-plant: no violation, every goal reached.
+10 % of the packets into one agents' namespace dropped (nftables) and 20 ms added each way on
+its link (a userspace relay, tests/delay_relay.py), a scenario flown on the ideal plant: no
+violation, every goal reached.
 
     station (this process, root namespace) 10.77.1.1 --- 10.77.1.2 router (sgzr)
     agents 0-2 (sgza) 10.77.2.2 ------------------------- 10.77.2.1 router
-    agents 3-4 (sgzb) 10.77.3.2 --- 10 % input loss ----- 10.77.3.1 router
+    agents 3-4 (sgzb) 10.77.3.2 --- 10 % input loss ----- 10.77.3.1:7448 relay, +20 ms
+                                                                  -> router
 
 Needs root, `ip` (iproute2) and `nft` (nftables); skipped with the reason otherwise. Every
 namespace and process it makes is removed at the end.
@@ -30,6 +32,9 @@ from planner.scenario import load_scenario
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "scenarios" / "seed_custom.toml"
 PORT = 7447
+RELAY_PORT = 7448
+DELAY = 0.02
+"""[s] Added each way on the lossy link."""
 PREFIX = "sgz"  # namespace and link names of this test
 FLEET = "netns"
 
@@ -126,10 +131,25 @@ def network() -> Iterator[Network]:
         net.remove()
 
 
-def spawn(ns: str, *args: str, log: Path) -> subprocess.Popen[bytes]:
+def wait_port(ns: str | None, host: str, port: int, timeout: float = 60.0) -> None:
+    """Until a TCP connection to host:port from namespace `ns` (None: this one) succeeds."""
+    probe = (f"import socket; socket.create_connection(({host!r}, {port}), timeout=1).close()")
+    cmd = [sys.executable, "-c", probe]
+    if ns is not None:
+        cmd = ["ip", "netns", "exec", ns, *cmd]
+    end = time.monotonic() + timeout
+    while subprocess.run(cmd, capture_output=True, timeout=10).returncode != 0:
+        if time.monotonic() > end:
+            raise AssertionError(f"nothing listens on {host}:{port} after {timeout:g} s")
+        time.sleep(0.2)
+
+
+def spawn(ns: str, *args: str, log: Path, module: bool = True) -> subprocess.Popen[bytes]:
+    """`swarm-gcs ARGS` (or `python ARGS`, module False) in namespace `ns`."""
+    python = [sys.executable, "-m", "gcs.cli"] if module else [sys.executable]
     with open(log, "wb") as err:
         return subprocess.Popen(
-            ["ip", "netns", "exec", ns, sys.executable, "-m", "gcs.cli", *args],
+            ["ip", "netns", "exec", ns, *python, *args],
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
@@ -140,15 +160,18 @@ def test_agents_in_namespaces_with_loss_on_one_link_fly_safely(
 ) -> None:
     router, air_a, air_b = network.names
     scenario = load_scenario(SEED)
-    procs = [spawn(router, "router", "--listen", f"tcp/0.0.0.0:{PORT}", log=tmp_path / "r.log")]
+    procs = [spawn(router, "router", "--listen", f"tcp/0.0.0.0:{PORT}", log=tmp_path / "r.log"),
+             spawn(router, str(ROOT / "tests" / "delay_relay.py"), "10.77.3.1", str(RELAY_PORT),
+                   "127.0.0.1", str(PORT), str(DELAY), log=tmp_path / "relay.log", module=False)]
     fleet = None
     try:
-        time.sleep(0.5)  # the router listens
+        wait_port(None, "10.77.1.2", PORT)  # the router listens
+        wait_port(air_b, "10.77.3.1", RELAY_PORT)  # and the relay in front of it
         procs.append(spawn(air_a, "agent", "--fleet", FLEET, "--drones", "0-2", "--mode",
                            "client", "--connect", f"tcp/10.77.2.1:{PORT}",
                            log=tmp_path / "a.log"))
         procs.append(spawn(air_b, "agent", "--fleet", FLEET, "--drones", "3,4", "--mode",
-                           "client", "--connect", f"tcp/10.77.3.1:{PORT}",
+                           "client", "--connect", f"tcp/10.77.3.1:{RELAY_PORT}",
                            log=tmp_path / "b.log"))
         fleet = ZenohFleet(scenario.planner, FLEET, budget=0.8, size=scenario.size,
                            zenoh_settings={"mode": "client",
