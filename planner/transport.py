@@ -2,8 +2,9 @@
 
 `Transport` is the narrow boundary: `send` a message to a set of receivers, `receive` the
 messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
-`LossyTransport` wraps one and drops messages (a scenario's [network] loss, and tests). A
-network transport (zenoh, to come) implements the same Protocol.
+`LossyTransport` wraps one and drops messages (a scenario's [network] loss, and tests).
+`planner.zenoh_transport.ZenohTransport` implements the same Protocol across processes and
+machines.
 """
 
 from __future__ import annotations
