@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from planner.admm import Agent
 from planner.messages import Copy, Final, Hello, Message, Trajectory
@@ -56,7 +56,6 @@ class RoundStats:
 
     missing: int = 0
     cut: bool = False
-    waits: list[float] = field(default_factory=list)
 
 
 class _Clock:

@@ -243,3 +243,12 @@ async def test_the_station_with_planners_zenoh_waits_for_external_agents() -> No
         if hosts is not None:
             hosts.close()
         await planner.close()
+
+
+def test_agent_command_refuses_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
+    from gcs.cli import main
+
+    assert main(["agent", "--fleet", "a/b", "--drones", "0"]) == 2
+    assert "cannot be a zenoh key part" in capsys.readouterr().err
+    assert main(["agent", "--fleet", "lab", "--drones", "x"]) == 2
+    assert "expected indices such as 0,1,4 or 0-3" in capsys.readouterr().err
