@@ -21,6 +21,7 @@ from gcs.ports import HOST, free_tcp_port
 
 logger = logging.getLogger(__name__)
 
+BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 STOP_TIMEOUT = 5.0
 """[s] for an agent process to exit after SIGINT before it is killed."""
 
@@ -44,9 +45,10 @@ class AgentProcesses:
         self.zenoh_file = zenoh_file
         self.log_dir = None if log_dir is None else Path(log_dir)
         self.processes: dict[int, subprocess.Popen[bytes]] = {}
+        self.verbosity: list[str] = []  # e.g. ["-v", "-v"] for the agents' debug log
 
     def command(self, group: Sequence[int]) -> list[str]:
-        cmd = [sys.executable, "-m", "gcs.cli", "agent", "--fleet", self.fleet,
+        cmd = [sys.executable, "-m", "gcs.cli", *self.verbosity, "agent", "--fleet", self.fleet,
                "--drones", ",".join(str(i) for i in group), "--connect", self.connect]
         if self.zenoh_file is not None:
             cmd += ["--zenoh", str(self.zenoh_file)]
@@ -67,7 +69,9 @@ class AgentProcesses:
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             err = open(self.log_dir / f"agent-{group[0]}.log", "ab")  # noqa: SIM115
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        # One thread of BLAS per agent: several agents share the cores, and idle BLAS
+        # threads spin.
+        env = {**{v: "1" for v in BLAS_THREADS}, **os.environ, "PYTHONUNBUFFERED": "1"}
         self.processes[k] = subprocess.Popen(
             self.command(group), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=err, env=env,

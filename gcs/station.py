@@ -74,8 +74,8 @@ class GroundStation:
         vehicles: One per drone of the scenario, same order.
         station: Rates, gains, timeouts.
         planner: The fleet planner, awaited (`gcs.planners.Planner`) or blocking (run in a
-            thread); default: the scenario's `FleetPlanner` (in a worker process unless
-            `station.planner_process` is off).
+            thread); default: `gcs.planners.default_planner`, the scenario's `FleetPlanner`
+            in a worker process, or agents over zenoh as `station.planners` says.
         clock: Monotonic clock [s], the event loop's time base.
         sessions: Makes the vehicle sessions (default: MAVSDK links).
     """

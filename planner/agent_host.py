@@ -133,6 +133,7 @@ class AgentHost:
             agents[i] = self.agents[i]
             self.transport.expect(i, rid, (int(j) for j in np.flatnonzero(adj[i])))
         stats = RoundStats()
+        started = time.monotonic()
         plans = run_round(agents, request, self.transport, arrived + envelope.budget,
                           stats=stats)
         for i, plan in plans.items():
@@ -141,6 +142,10 @@ class AgentHost:
         self.last_round = rid
         self.last_stats = stats
         self.rounds += 1
+        logger.debug("round %d of agents %s: %.1f ms after the request arrived (%.1f ms "
+                     "waiting, %.1f ms queued), %d missing", rid, local,
+                     1e3 * (time.monotonic() - arrived), 1e3 * stats.waited,
+                     1e3 * (started - arrived), stats.missing)
         if stats.cut:
             logger.warning("round %d of agents %s cut at its deadline (%d messages missing)",
                            rid, local, stats.missing)

@@ -52,10 +52,12 @@ class RoundStats:
         missing: Messages waited for that had not arrived when the wait ended (lost, late, or a
             silent neighbour).
         cut: True when the iterating time ran out before the stopping rule stopped every agent.
+        waited: [s] spent blocked in receives (the rest of the round is the agents' work).
     """
 
     missing: int = 0
     cut: bool = False
+    waited: float = 0.0
 
 
 class _Clock:
@@ -116,7 +118,9 @@ def run_round(
             # A neighbour that has stopped sends no more of this round: do not wait for it.
             done = transport.receive(i, ("final", rid, 0), wanted, 0.0)
             wanted = [j for j in wanted if j not in done]
+        tick = time.perf_counter()
         box = transport.receive(i, key, wanted, budget.share(iteration))
+        stats.waited += time.perf_counter() - tick
         stats.missing += sum(1 for j in wanted if j not in box)
         return box
 

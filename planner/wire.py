@@ -35,6 +35,7 @@ horizon that does not fit, a NaN or infinity, values out of range.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import struct
 import zlib
@@ -65,6 +66,7 @@ RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8")
                      ("hops", "<u2")])
 
 
+@functools.lru_cache(maxsize=64)
 def fleet_id(fleet: str) -> int:
     """The header's fleet field: CRC-32 of the fleet name (UTF-8)."""
     return zlib.crc32(fleet.encode("utf-8"))
@@ -128,7 +130,7 @@ class _Writer:
 
 class _Reader:
     def __init__(self, data: bytes, offset: int) -> None:
-        self.data = memoryview(data)
+        self.data = data
         self.offset = offset
 
     def unpack(self, fmt: str) -> tuple:
@@ -145,7 +147,7 @@ class _Reader:
         end = self.offset + count * dt.itemsize
         if end > len(self.data):
             raise WireError("shape", f"message ends at byte {len(self.data)}, expected {end}")
-        arr = np.frombuffer(self.data[self.offset:end], dtype=dt).reshape(shape)
+        arr = np.frombuffer(self.data, dtype=dt, count=count, offset=self.offset).reshape(shape)
         self.offset = end
         if dt.kind == "f" and not np.isfinite(arr).all():
             raise WireError("nan", "an array holds NaN or infinity")
