@@ -2,9 +2,8 @@
 
 The station awaits `Planner.plan`; a blocking planner (`planner.fleet.FleetPlanner`) runs in a
 thread (`InThread`), `gcs.planner_process.ProcessPlanner` in a worker process, and
-`gcs.zenoh_planner.AgentsPlanner` talks to agent processes over zenoh
-(`[station] planners`). Tests hand in
-async fakes whose lateness is measured on the event loop's (virtual) clock.
+`gcs.zenoh_planner.AgentsPlanner` talks to agent processes over zenoh (`[station] planners`).
+Tests hand in async fakes whose lateness is measured on the event loop's (virtual) clock.
 """
 
 from __future__ import annotations
