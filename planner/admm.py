@@ -42,14 +42,21 @@ from planner.commands import accelerations_from_positions
 from planner.commitment import Motion, committed_for, final_motion
 from planner.config import PlannerConfig
 from planner.constraints import fixed_constraints
-from planner.coordination import coordinate
+from planner.coordination import CoordinationResult, Projection, coordinate_many
 from planner.duals import DualMemory
 from planner.graph import component_of, diameter
 from planner.linearisation import full_effort, pair_normals, separation_schedule, unavoidable
 from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
-from planner.prediction import PredictionQP, PredictionResult, build_prediction, solve_prediction
+from planner.prediction import (
+    PredictionCall,
+    PredictionQP,
+    PredictionResult,
+    build_prediction,
+    solve_prediction,
+    solve_predictions,
+)
 from planner.stopping import StoppingRule
 
 logger = logging.getLogger(__name__)
@@ -271,7 +278,15 @@ class Agent:
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
-        self._tick = time.perf_counter()
+        call = self.prediction_call()
+        tick = time.perf_counter()
+        result = solve_predictions([call])[0]
+        return self.predicted(result, time.perf_counter() - tick)
+
+    def prediction_call(self) -> PredictionCall:
+        """The first half of `predict`: this iteration's prediction QP (`solve_predictions`
+        may solve several agents' at once)."""
+        tick = time.perf_counter()
         rho = self.config.rho
         if self.alone:
             S = None
@@ -280,29 +295,44 @@ class Agent:
             if self.coupled:
                 S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
         guess = self.pred.u if self.iteration > 0 else None
-        self.pred: PredictionResult = solve_prediction(
-            self.qp, self.p0, self.v0, self.r, S, guess
-        )
+        self._elapsed = time.perf_counter() - tick
+        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess)
+
+    def predicted(self, result: PredictionResult, solve_time: float = 0.0) -> Trajectory:
+        """The second half of `predict`: keep the solution, and the Trajectory to send.
+        `solve_time` [s] is this agent's share of the solve (for `iteration_times`)."""
+        tick = time.perf_counter()
+        self.pred = result
         msg = Trajectory(
             self.index, self.round_id, self.iteration, self.pred.positions[1:],
             self.stopping.table(),
         )
-        self._elapsed = time.perf_counter() - self._tick
+        self._elapsed += solve_time + time.perf_counter() - tick
         return msg
 
     def coordinate(self, trajectories: Mapping[int, Trajectory]) -> list[Copy]:
         """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
+        problem = self.projection(trajectories)
+        if problem is None:
+            return []
+        tick = time.perf_counter()
+        res = coordinate_many([problem])[0]
+        return self.mediate(res, time.perf_counter() - tick)
+
+    def projection(self, trajectories: Mapping[int, Trajectory]) -> Projection | None:
+        """The first half of `coordinate`: take the neighbours' trajectories and build the
+        coordination QP (None when there is nothing to coordinate with: the prediction is
+        then final at once). `coordinate_many` may solve several agents' at once."""
         tick = time.perf_counter()
         rho = self.config.rho
         for traj in trajectories.values():
             self.stopping.learn(traj.residuals)
         if self.alone:
-            # Nothing to coordinate with: the prediction is final at once.
             self.w = self.pred.positions[1:]
             self.primal = self.dual = 0.0
             self.stopping.record(self.iteration, 0.0)
             self._elapsed += time.perf_counter() - tick
-            return []
+            return None
         for k, j in enumerate(self.coupled):
             msg = trajectories.get(j)
             if msg is not None:
@@ -310,15 +340,22 @@ class Agent:
         # Over-relaxation (Boyd et al. 3.4.3): the coordination and mediation steps see
         # alpha * p + (1 - alpha) * w_old in place of p.
         alpha = RELAXATION
-        p = alpha * self.pred.positions[1:] + (1.0 - alpha) * self.w
-        p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
-        a = p + self.lam / rho
-        b = p_nb + self.lam_to / rho
+        self._p = alpha * self.pred.positions[1:] + (1.0 - alpha) * self.w
+        self._p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
+        a = self._p + self.lam / rho
+        b = self._p_nb + self.lam_to / rho
+        self._elapsed += time.perf_counter() - tick
         if self.fixed.o.shape[0]:
-            res = coordinate(a, b, self.eta, self.delta, self.fixed.eta, self.fixed.o,
-                             self.fixed.delta, guess=self._active)
-        else:
-            res = coordinate(a, b, self.eta, self.delta, guess=self._active)
+            return Projection(a, b, self.eta, self.delta, self.fixed.eta, self.fixed.o,
+                              self.fixed.delta, self._active)
+        return Projection(a, b, self.eta, self.delta, guess=self._active)
+
+    def mediate(self, res: CoordinationResult, solve_time: float = 0.0) -> list[Copy]:
+        """The second half of `coordinate`: the multipliers' update from the projection's
+        solution, the residuals, and the copies to send (`solve_time` as in `predicted`)."""
+        tick = time.perf_counter()
+        rho = self.config.rho
+        p, p_nb = self._p, self._p_nb
         self._active = res.mu > 0
         dual = float(np.abs(res.w - self.w).max())
         if self.coupled:
@@ -337,7 +374,7 @@ class Agent:
             Copy(self.index, j, self.round_id, self.iteration, self.w_to[k], self.lam_to[k])
             for k, j in enumerate(self.coupled)
         ]
-        self._elapsed += time.perf_counter() - tick
+        self._elapsed += solve_time + time.perf_counter() - tick
         return out
 
     def exchange(self, copies: Mapping[int, Copy]) -> bool:

@@ -16,6 +16,7 @@ exact on termination, with scipy's NNLS as a per-step safety net.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,61 +91,163 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
 
 def _solve_lcp_rank3(
     E: Array, h: Array, m: int, guess: npt.NDArray[np.bool_] | None = None
-) -> Array | None:
+) -> tuple[Array, npt.NDArray[np.bool_]]:
     """The LCP of `_solve_lcp` with m neighbour rows first and q obstacle rows after:
     G = E E' + D, D = 1 on the neighbour rows, 0 on the obstacle rows.
 
     E (B, c, 3) has rank at most 3 per step. With x = E_a' mu_a, an active neighbour row
     gives mu_j = h_j - eta_j' x (Woodbury) and an active obstacle row eta_o' x = h_o, so each
-    active-set solve is one of size 3 + q whatever the number of neighbours. Returns None if
-    the active set does not settle (then the general method is used).
+    active-set solve is one of size 3 + q whatever the number of neighbours. Each step
+    iterates until its own active set settles (the settled ones drop out of the batch).
+    Returns mu and which steps settled on a valid solution (the others go to the general
+    method).
     """
     B, c = h.shape
     q = c - m
     active = h > _TOL
     if guess is not None:
         active = active | guess
-    En, Eo = E[:, :m], E[:, m:]
-    Et = E.transpose(0, 2, 1)
     neighbour = np.arange(c) < m
     eye3 = np.eye(3)
-    mu = np.zeros_like(h)
-    # matmul rather than einsum: several times faster on these small batched shapes.
     eye_q = np.eye(q, dtype=bool)[None]
+    mu_out = np.zeros_like(h)
+    ok_out = np.zeros(B, dtype=bool)
+    todo = np.arange(B)  # steps still iterating
+    Ew, hw = E, h
     for _ in range(ACTIVE_SET_ITERATIONS):
+        b = todo.size
+        En, Eo = Ew[:, :m], Ew[:, m:]
         an, ao = active[:, :m], active[:, m:]
+        # matmul rather than einsum: several times faster on these small batched shapes.
         Ena = En * an[..., None]
         EnaT = Ena.transpose(0, 2, 1)
         M = eye3 + EnaT @ Ena
-        r = EnaT @ np.where(an, h[:, :m], 0.0)[..., None]
+        r = EnaT @ np.where(an, hw[:, :m], 0.0)[..., None]
         try:
             if q == 0:  # neighbours only: a 3x3 solve
                 x = np.linalg.solve(M, r)[..., 0]
             else:
                 Eoa = Eo * ao[..., None]
-                K = np.zeros((B, 3 + q, 3 + q))
+                K = np.zeros((b, 3 + q, 3 + q))
                 K[:, :3, :3] = M
                 K[:, :3, 3:] = -Eoa.transpose(0, 2, 1)
                 K[:, 3:, :3] = Eoa
                 K[:, 3:, 3:] = np.where(ao[:, :, None] & eye_q, -RIDGE, 0.0) + \
                     np.where(~ao[:, :, None] & eye_q, 1.0, 0.0)
-                rhs = np.concatenate([r[..., 0], np.where(ao, h[:, m:], 0.0)], axis=1)
+                rhs = np.concatenate([r[..., 0], np.where(ao, hw[:, m:], 0.0)], axis=1)
                 sol = np.linalg.solve(K, rhs[..., None])[..., 0]
                 x = sol[:, :3]
         except np.linalg.LinAlgError:
-            return None
-        mu = np.zeros_like(h)
-        mu[:, :m] = np.where(an, h[:, :m] - (En @ x[..., None])[..., 0], 0.0)
+            return np.maximum(mu_out, 0.0), ok_out
+        mu = np.zeros_like(hw)
+        mu[:, :m] = np.where(an, hw[:, :m] - (En @ x[..., None])[..., 0], 0.0)
         if q:
             mu[:, m:] = np.where(ao, sol[:, 3:], 0.0)
-        # slack = G mu - h with G = E E' + D
-        slack = np.where(neighbour, mu, 0.0) + (E @ (Et @ mu[..., None]))[..., 0] - h
+        # slack = G mu - h with G = E E' + D, and E' mu = x on the active rows
+        slack = np.where(neighbour, mu, 0.0) + (Ew @ x[..., None])[..., 0] - hw
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
-        if np.array_equal(new_active, active):
-            ok = (mu >= -1e-9).all() and (slack >= -1e-8).all()
-            return np.maximum(mu, 0.0) if ok else None
-        active = new_active
-    return None
+        settled = (new_active == active).all(axis=1)
+        if settled.any():
+            done = todo[settled]
+            mu_out[done] = mu[settled]
+            ok_out[done] = (mu[settled] >= -1e-9).all(axis=1) & \
+                (slack[settled] >= -1e-8).all(axis=1)
+            keep = ~settled
+            todo, Ew, hw, active = todo[keep], Ew[keep], hw[keep], new_active[keep]
+            if not todo.size:
+                break
+        else:
+            active = new_active
+    return np.maximum(mu_out, 0.0), ok_out
+
+
+@dataclass(frozen=True)
+class Projection:
+    """One agent's coordination QP (see the module docstring).
+
+    Attributes:
+        a: Own target, (N, 3) [m].
+        b: Neighbours' targets, (m, N, 3) [m].
+        eta: Unit normals eta_ij(k), oriented from neighbour j to this drone, (m, N, 3).
+        delta: Required separations, (m, N) [m].
+        eta_obstacles, obstacles, delta_obstacles: The same for q obstacles with fixed
+            positions o(k), (q, N, 3), (q, N, 3), (q, N).
+        guess: A starting active set (the previous iteration's mu > 0), (m + q, N).
+    """
+
+    a: Array
+    b: Array
+    eta: Array
+    delta: Array
+    eta_obstacles: Array | None = None
+    obstacles: Array | None = None
+    delta_obstacles: Array | None = None
+    guess: npt.NDArray[np.bool_] | None = None
+
+    def rows(self) -> tuple[Array, Array, Array, Array]:
+        """Neighbour and obstacle rows per step: E (N, m, 3), h (N, m), E_o (N, q, 3),
+        h_o (N, q), with h = d - C z0 at z0 = (a, b)."""
+        En = self.eta.transpose(1, 0, 2)
+        hn = (self.delta - np.einsum("jkd,jkd->jk", self.eta, self.a[None] - self.b)).T
+        n = self.a.shape[0]
+        if self.obstacles is None or self.eta_obstacles is None \
+                or self.delta_obstacles is None:
+            return En, hn, np.zeros((n, 0, 3)), np.zeros((n, 0))
+        Eo = self.eta_obstacles.transpose(1, 0, 2)
+        ho = (self.delta_obstacles - np.einsum(
+            "okd,okd->ok", self.eta_obstacles, self.a[None] - self.obstacles)).T
+        return En, hn, Eo, ho
+
+
+def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
+    """Solve several agents' projections at once (the same results as one by one: each step
+    is its own small problem; stacking them only shares the numpy calls).
+
+    Every agent's rows are padded to the largest numbers of neighbours and obstacles with
+    rows that can never be active (zero normal, h = -1).
+    """
+    if not problems:
+        return []
+    rows = [pr.rows() for pr in problems]
+    n = problems[0].a.shape[0]
+    m_max = max(r[1].shape[1] for r in rows)
+    q_max = max(r[3].shape[1] for r in rows)
+    K, c = len(problems), m_max + q_max
+    E = np.zeros((K, n, c, 3))
+    h = np.full((K, n, c), -1.0)
+    guess = np.zeros((K, n, c), dtype=bool)
+    for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
+        m, q = hn.shape[1], ho.shape[1]
+        E[k, :, :m], h[k, :, :m] = En, hn
+        E[k, :, m_max:m_max + q], h[k, :, m_max:m_max + q] = Eo, ho
+        if pr.guess is not None:
+            guess[k, :, :m] = pr.guess[:m].T
+            guess[k, :, m_max:m_max + q] = pr.guess[m:].T
+    E, h, guess = E.reshape(K * n, c, 3), h.reshape(K * n, c), guess.reshape(K * n, c)
+    mu = np.zeros((K * n, c))
+    violated = np.flatnonzero((h > _TOL).any(axis=1))
+    if violated.size:
+        Ev, hv, gv = E[violated], h[violated], guess[violated]
+        solved, ok = _solve_lcp_rank3(Ev, hv, m_max, gv)
+        if not ok.all():
+            bad = ~ok
+            G = Ev[bad] @ Ev[bad].transpose(0, 2, 1)
+            own = np.sum(Ev[bad, :m_max] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
+            idx = np.arange(m_max)
+            G[:, idx, idx] += own
+            solved[bad] = _solve_lcp(G, hv[bad], gv[bad])
+        mu[violated] = solved
+    mu = mu.reshape(K, n, c)
+    out = []
+    for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
+        m, q = hn.shape[1], ho.shape[1]
+        mu_k = np.concatenate([mu[k, :, :m], mu[k, :, m_max:m_max + q]], axis=1)  # (N, m + q)
+        E_k = np.concatenate([En, Eo], axis=1)
+        w = pr.a + (mu_k[:, None, :] @ E_k)[:, 0]
+        w_to = pr.b - mu_k[:, :m].T[:, :, None] * pr.eta
+        out.append(CoordinationResult(w=w, w_to=w_to, mu=mu_k.T,
+                                      active=int((mu_k > _TOL).sum())))
+    return out
 
 
 def coordinate(
@@ -157,39 +260,8 @@ def coordinate(
     delta_obstacles: Array | None = None,
     guess: npt.NDArray[np.bool_] | None = None,
 ) -> CoordinationResult:
-    """Project (a, b) onto the linearised collision constraints, step by step.
-
-    Args:
-        a: Own target, (N, 3) [m].
-        b: Neighbours' targets, (m, N, 3) [m].
-        eta: Unit normals eta_ij(k), oriented from neighbour j to this drone, (m, N, 3).
-        delta: Required separations, (m, N) [m].
-        eta_obstacles, obstacles, delta_obstacles: The same for q obstacles with fixed
-            positions o(k), (q, N, 3), (q, N, 3), (q, N).
-    """
-    m = b.shape[0]
-    normals = [eta]
-    # h = d - C z0 at z0 = (a, b).
-    parts = [delta - np.einsum("jkd,jkd->jk", eta, a[None] - b)]
-    if obstacles is not None and eta_obstacles is not None and delta_obstacles is not None:
-        normals.append(eta_obstacles)
-        parts.append(delta_obstacles - np.einsum("okd,okd->ok", eta_obstacles, a[None] - obstacles))
-    E = np.concatenate(normals, axis=0).transpose(1, 0, 2)  # (N, c, 3)
-    h = np.concatenate(parts, axis=0).T  # (N, c)
-    n_steps, c = h.shape
-    mu = np.zeros((n_steps, c))
-    violated = (h > _TOL).any(axis=1)
-    if violated.any():
-        Ev = E[violated]
-        hint = None if guess is None else guess.T[violated]
-        solved = _solve_lcp_rank3(Ev, h[violated], m, hint)
-        if solved is None:
-            G = Ev @ Ev.transpose(0, 2, 1)
-            own = np.sum(Ev[:, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
-            idx = np.arange(m)
-            G[:, idx, idx] += own
-            solved = _solve_lcp(G, h[violated], hint)
-        mu[violated] = solved
-    w = a + (mu[:, None, :] @ E)[:, 0]
-    w_to = b - mu[:, :m].T[:, :, None] * eta
-    return CoordinationResult(w=w, w_to=w_to, mu=mu.T, active=int((mu > _TOL).sum()))
+    """Project (a, b) onto the linearised collision constraints, step by step (the fields
+    are those of `Projection`)."""
+    return coordinate_many(
+        [Projection(a, b, eta, delta, eta_obstacles, obstacles, delta_obstacles, guess)]
+    )[0]

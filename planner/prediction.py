@@ -17,6 +17,7 @@ OSQP (built once, updated in q, warm started) as the fallback should it not sett
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,6 +150,18 @@ def build_prediction(
     )
 
 
+@dataclass(frozen=True)
+class PredictionCall:
+    """The data of one prediction solve (see `solve_prediction`)."""
+
+    qp: PredictionQP
+    p0: Array
+    v0: Array
+    r: Array
+    S: Array | None = None
+    guess: Array | None = None
+
+
 def solve_prediction(
     qp: PredictionQP,
     p0: Array,
@@ -166,24 +179,54 @@ def solve_prediction(
         S: sum over copies c of (lambda_c - rho * c), (N, 3); None when n_copies is 0.
         guess: A previous solution u (N, 3) whose saturated steps seed the box's active set.
     """
-    x0 = np.vstack([p0, v0])
-    u = qp.Mx @ x0 + np.outer(qp.mr, r)
-    if S is not None:
-        u = u + qp.Ma @ S
-    limit = qp.max_acc * (1.0 + 1e-9)
-    over = np.abs(u).max(axis=0) > limit
-    if over.any():
-        g = qp.Gx @ x0 + np.outer(qp.gr, r)
+    return solve_predictions([PredictionCall(qp, p0, v0, r, S, guess)])[0]
+
+
+def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]:
+    """Several prediction QPs at once (the same results as one by one): the box-free maps
+    per call, then the axes where the box is active all in one batched active-set solve."""
+    us: list[Array] = []
+    box: list[tuple[int, int, Array]] = []  # (call, axis, gradient g of that axis)
+    for c, call in enumerate(calls):
+        qp, S = call.qp, call.S
+        x0 = np.vstack([call.p0, call.v0])
+        u = qp.Mx @ x0 + np.outer(qp.mr, call.r)
         if S is not None:
-            g = g + qp.Ga @ S
-        for axis in np.flatnonzero(over):
-            seed = None if guess is None else guess[:, axis]
-            exact = box_active_set(qp.H, qp.H_inv, g[:, axis], qp.max_acc, u[:, axis], seed)
-            u[:, axis] = exact if exact is not None else _box_osqp(qp, g[:, axis], u[:, axis])
-    u = np.clip(u, -qp.max_acc, qp.max_acc)
-    p = np.vstack([p0, qp.Px @ x0 + qp.Pu @ u])
-    v = np.vstack([v0, qp.Vx @ x0 + qp.Vu @ u])
-    return PredictionResult(u=u, positions=p, velocities=v, box_active=bool(over.any()))
+            u = u + qp.Ma @ S
+        us.append(u)
+        limit = qp.max_acc * (1.0 + 1e-9)
+        over = np.flatnonzero(np.abs(u).max(axis=0) > limit)
+        if over.size:
+            g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+            if S is not None:
+                g = g + qp.Ga @ S
+            box += [(c, int(axis), g[:, axis]) for axis in over]
+    if box:
+        qps = [calls[c].qp for c, _, _ in box]
+        guesses = [calls[c].guess for c, _, _ in box]
+        n = us[0].shape[0]
+        seed = np.zeros((len(box), n))
+        has_seed = np.zeros(len(box), dtype=bool)
+        for b, ((_, axis, _), guess) in enumerate(zip(box, guesses)):
+            if guess is not None:
+                seed[b], has_seed[b] = guess[:, axis], True
+        exact, ok = box_active_set_many(
+            np.stack([qp.H for qp in qps]), np.stack([qp.H_inv for qp in qps]),
+            np.stack([g for _, _, g in box]), calls[box[0][0]].qp.max_acc,
+            np.stack([us[c][:, axis] for c, axis, _ in box]), seed, has_seed,
+        )
+        for b, (c, axis, g) in enumerate(box):
+            us[c][:, axis] = exact[b] if ok[b] else _box_osqp(calls[c].qp, g, us[c][:, axis])
+    boxed = {c for c, _, _ in box}
+    out = []
+    for c, (call, u) in enumerate(zip(calls, us)):
+        qp = call.qp
+        x0 = np.vstack([call.p0, call.v0])
+        u = np.clip(u, -qp.max_acc, qp.max_acc)
+        p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
+        v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed))
+    return out
 
 
 BOX_ITERATIONS = 20
@@ -199,41 +242,74 @@ def box_active_set(
 ) -> Array | None:
     """Exact solution of min 1/2 u'Hu + g'u s.t. |u| <= bound by a primal-dual active-set
     (semismooth Newton) method started from the box-free solution u_free = -H^-1 g; None if
-    it does not settle (then use OSQP).
+    it does not settle (then use OSQP). One problem of `box_active_set_many`."""
+    seed = np.zeros_like(u_free) if guess is None else guess
+    u, ok = box_active_set_many(
+        H[None], H_inv[None], g[None], bound, u_free[None], seed[None],
+        np.array([guess is not None]),
+    )
+    return u[0] if ok[0] else None
+
+
+def box_active_set_many(
+    H: Array,
+    H_inv: Array,
+    g: Array,
+    bound: float,
+    u_free: Array,
+    guess: Array,
+    has_guess: npt.NDArray[np.bool_],
+) -> tuple[Array, npt.NDArray[np.bool_]]:
+    """`box_active_set` for a batch of P problems: H, H_inv (P, N, N), g, u_free, guess
+    (P, N); returns u (P, N) and which problems it solved (KKT checked).
 
     With the variables in F fixed at their bounds b_F, the solution is
-    u = u_free - H^-1[:, F] mu_F with H^-1[F, F] mu_F = u_free[F] - b_F, a solve of the size
-    of the (small) active set. `guess` (a previous solution) seeds the active set. On
-    termination the KKT conditions are checked, so a returned u is optimal.
+    u = u_free - H^-1[:, F] mu_F with H^-1[F, F] mu_F = u_free[F] - b_F. Here that solve is
+    of full size with identity rows outside F, so problems with different active sets share
+    one batched solve; each problem iterates until its own active set settles. `guess` (a
+    previous solution, where `has_guess`) seeds the active set.
     """
-    d = np.diag(H)
-    if guess is not None:
-        bounds = np.sign(guess) * (np.abs(guess) >= bound * (1 - 1e-12))
-    else:
-        bounds = np.sign(u_free) * (np.abs(u_free) > bound)
-    for _ in range(BOX_ITERATIONS):
-        fixed = np.flatnonzero(bounds)
-        if fixed.size:
-            b = bounds[fixed] * bound
-            mu = np.linalg.solve(H_inv[np.ix_(fixed, fixed)], u_free[fixed] - b)
-            u = u_free - H_inv[:, fixed] @ mu
-            u[fixed] = b
-        else:
-            u = u_free.copy()
-        y = u - (H @ u + g) / d
+    P, n = u_free.shape
+    d = np.diagonal(H, axis1=1, axis2=2)
+    from_guess = np.sign(guess) * (np.abs(guess) >= bound * (1 - 1e-12))
+    from_free = np.sign(u_free) * (np.abs(u_free) > bound)
+    bounds = np.where(has_guess[:, None], from_guess, from_free)
+    u_out = np.zeros_like(u_free)
+    bounds_out = np.zeros_like(u_free)
+    todo = np.arange(P)
+    eye = np.eye(n, dtype=bool)[None]
+    Hw, Hiw, gw, uf, dw = H, H_inv, g, u_free, d
+    u = u_free
+    for it in range(BOX_ITERATIONS):
+        F = bounds != 0
+        A = np.where(F[:, :, None] & F[:, None, :], Hiw, 0.0) + (eye & ~F[:, :, None])
+        b = bounds * bound
+        mu = np.linalg.solve(A, np.where(F, uf - b, 0.0)[..., None])[..., 0]
+        u = np.where(F, b, uf - (Hiw @ mu[..., None])[..., 0])
+        y = u - ((Hw @ u[..., None])[..., 0] + gw) / dw
         new_bounds = np.sign(y) * (np.abs(y) > bound)
-        if np.array_equal(new_bounds, bounds):
-            break
-        bounds = new_bounds
-    grad = H @ u + g
-    tol = 1e-7 * (1.0 + float(np.abs(g).max()))
+        settled = (new_bounds == bounds).all(axis=1)
+        last = it == BOX_ITERATIONS - 1
+        done = settled | last
+        if done.any():
+            u_out[todo[done]] = u[done]
+            bounds_out[todo[done]] = bounds[done]
+            keep = ~done
+            todo, Hw, Hiw, gw, uf, dw = (x[keep] for x in (todo, Hw, Hiw, gw, uf, dw))
+            bounds = new_bounds[keep]
+            if not todo.size:
+                break
+        else:
+            bounds = new_bounds
+    grad = (H @ u_out[..., None])[..., 0] + g
+    tol = 1e-7 * (1.0 + np.abs(g).max(axis=1))[:, None]
     ok = (
-        np.all(np.abs(u) <= bound * (1 + 1e-9))
-        and np.all(np.abs(grad[bounds == 0]) <= tol)
-        and np.all(grad[bounds < 0] >= -tol)
-        and np.all(grad[bounds > 0] <= tol)
+        (np.abs(u_out) <= bound * (1 + 1e-9)).all(axis=1)
+        & np.where(bounds_out == 0, np.abs(grad) <= tol, True).all(axis=1)
+        & np.where(bounds_out < 0, grad >= -tol, True).all(axis=1)
+        & np.where(bounds_out > 0, grad <= tol, True).all(axis=1)
     )
-    return u if ok else None
+    return u_out, np.asarray(ok, dtype=bool)
 
 
 def _box_osqp(qp: PredictionQP, g: Array, u0: Array) -> Array:

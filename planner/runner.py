@@ -14,11 +14,14 @@ that costs the receiver its full plan.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 
 from planner.admm import Agent
+from planner.coordination import coordinate_many
 from planner.messages import Copy, Final, Hello, Trajectory
 from planner.plan import Plan, ReplanRequest
+from planner.prediction import solve_predictions
 from planner.transport import Transport
 
 FINAL_COPIES = 2
@@ -41,12 +44,27 @@ def run_round(
         agent.linearise(_typed(box, Hello))
     running = dict(agents)
     while running:
-        for agent in running.values():
-            transport.send(agent.predict(), agent.neighbours)
+        # Like the coordination below, the prediction QPs are solved in one batch.
+        calls = [agent.prediction_call() for agent in running.values()]
+        tick = time.perf_counter()
+        predictions = solve_predictions(calls)
+        share = (time.perf_counter() - tick) / len(calls)
+        for agent, result in zip(running.values(), predictions):
+            transport.send(agent.predicted(result, share), agent.neighbours)
+        # The coordination QPs of all agents in the set are solved in one batch (the same
+        # results as one by one; it shares the numpy calls between agents).
+        problems = {}
         for i, agent in running.items():
             box = transport.receive(i, ("trajectory", rid, agent.iteration), agent.neighbours,
                                     timeout)
-            for copy in agent.coordinate(_typed(box, Trajectory)):
+            problem = agent.projection(_typed(box, Trajectory))
+            if problem is not None:
+                problems[i] = problem
+        tick = time.perf_counter()
+        results = coordinate_many(list(problems.values()))
+        share = (time.perf_counter() - tick) / max(len(problems), 1)
+        for i, projected in zip(problems, results):
+            for copy in running[i].mediate(projected, share):
                 transport.send(copy, [copy.receiver])
         stopped = []
         for i, agent in running.items():

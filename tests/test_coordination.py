@@ -139,9 +139,35 @@ def test_the_mixed_solve_matches_the_general_one() -> None:
         h = rng.normal(size=(b, m + q))
         G = E @ E.transpose(0, 2, 1)
         G[:, np.arange(m), np.arange(m)] += 1.0
-        mixed = _solve_lcp_rank3(E, h, m)
-        if mixed is None:
-            continue
-        settled += 1
-        np.testing.assert_allclose(mixed, _solve_lcp(G, h), atol=1e-6)
-    assert settled > 150
+        mixed, ok = _solve_lcp_rank3(E, h, m)
+        settled += int(ok.sum())
+        np.testing.assert_allclose(mixed[ok], _solve_lcp(G, h)[ok], atol=1e-6)
+    assert settled > 450  # of about 600 steps
+
+
+def test_agents_solved_in_one_batch_get_their_own_solutions() -> None:
+    """coordinate_many pads agents with different numbers of neighbours and obstacles into
+    one batch; each must get what it gets alone."""
+    from planner.coordination import Projection, coordinate_many
+
+    rng = np.random.default_rng(3)
+    n = 6
+    problems = []
+    for m, q in [(1, 0), (3, 2), (0, 1), (2, 0)]:
+        eta = rng.normal(size=(m, n, 3))
+        eta /= np.linalg.norm(eta, axis=-1, keepdims=True)
+        eta_o = rng.normal(size=(q, n, 3))
+        eta_o /= np.linalg.norm(eta_o, axis=-1, keepdims=True)
+        problems.append(Projection(
+            rng.normal(size=(n, 3)), rng.normal(size=(m, n, 3)), eta,
+            rng.uniform(0.2, 1.0, size=(m, n)), eta_o if q else None,
+            rng.normal(size=(q, n, 3)) if q else None,
+            rng.uniform(0.2, 1.0, size=(q, n)) if q else None,
+        ))
+    together = coordinate_many(problems)
+    for pr, res in zip(problems, together):
+        alone = coordinate(pr.a, pr.b, pr.eta, pr.delta, pr.eta_obstacles, pr.obstacles,
+                           pr.delta_obstacles)
+        np.testing.assert_allclose(res.w, alone.w, atol=1e-9)
+        np.testing.assert_allclose(res.w_to, alone.w_to, atol=1e-9)
+        np.testing.assert_allclose(res.mu, alone.mu, atol=1e-9)

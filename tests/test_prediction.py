@@ -105,3 +105,24 @@ def test_far_goal_saturates_the_box_exactly() -> None:
     assert res.box_active
     assert res.u[0, 0] == pytest.approx(cfg.max_acc)
     assert np.abs(res.u).max() <= cfg.max_acc
+
+
+def test_predictions_solved_in_one_batch_match_one_by_one() -> None:
+    """solve_predictions batches the box-constrained axes of several agents (with different
+    numbers of copies); each gets what it gets alone, box active or not."""
+    from planner.prediction import PredictionCall, solve_predictions
+
+    cfg = small_config()
+    rng = np.random.default_rng(5)
+    calls = []
+    for n_copies, far in [(0, 0.1), (1, 3.0), (3, 3.0), (1, 0.1)]:
+        qp = build_prediction(cfg, n_copies)
+        S = None if n_copies == 0 else rng.normal(scale=far, size=(cfg.horizon, 3))
+        calls.append(PredictionCall(qp, np.zeros(3), np.zeros(3),
+                                    rng.normal(scale=far, size=3), S))
+    together = solve_predictions(calls)
+    assert any(r.box_active for r in together) and not all(r.box_active for r in together)
+    for call, res in zip(calls, together):
+        alone = solve_prediction(call.qp, call.p0, call.v0, call.r, call.S)
+        np.testing.assert_allclose(res.u, alone.u, atol=1e-9)
+        np.testing.assert_allclose(res.positions, alone.positions, atol=1e-9)
