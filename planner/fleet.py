@@ -11,7 +11,7 @@ from planner.admm import Agent
 from planner.config import PlannerConfig
 from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.runner import run_lockstep
-from planner.safety import plan_clearance
+from planner.safety import clearance
 from planner.transport import InProcessTransport, Transport
 
 
@@ -63,16 +63,19 @@ class FleetPlanner:
         )
 
 
-def min_plan_separation(plans: list[Plan]) -> float:
-    """Smallest continuous-time distance [m] between any two plans (inf for fewer than two)."""
+def min_plan_separation(plans: list[Plan], chunk: int = 4096) -> float:
+    """Smallest continuous-time distance [m] between any two plans (inf for fewer than two),
+    over their common steps; all pairs as arrays, `chunk` pairs at a time."""
+    if len(plans) < 2:
+        return float("inf")
+    n = min(p.horizon for p in plans)
+    P = np.stack([p.positions[:n] for p in plans])
+    V = np.stack([p.velocities[:n] for p in plans])
+    A = np.stack([p.accelerations[:n] for p in plans])
+    lo, hi = np.triu_indices(len(plans), k=1)
     best = float("inf")
-    for a in range(len(plans)):
-        for b in range(a + 1, len(plans)):
-            pa, pb = plans[a], plans[b]
-            n = min(pa.horizon, pb.horizon)
-            gap = plan_clearance(
-                pa.positions[: n + 1], pa.velocities[: n + 1], pa.accelerations[:n],
-                pb.positions[: n + 1], pb.velocities[: n + 1], pb.accelerations[:n], pa.dt,
-            )
-            best = min(best, float(np.min(gap)))
+    for s in range(0, lo.size, chunk):
+        a, b = lo[s:s + chunk], hi[s:s + chunk]
+        gap = clearance(P[a] - P[b], V[a] - V[b], A[a] - A[b], plans[0].dt)
+        best = min(best, float(gap.min()))
     return best

@@ -6,6 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.model import DoubleIntegrator
 from planner.safety import clearance, segment_distance
 
 vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
@@ -33,3 +34,23 @@ def test_passing_between_samples_is_caught() -> None:
     assert clearance(dp, dv, np.zeros((1, 3)), 0.1)[0] < 1e-9
     assert segment_distance(np.array([-0.5, 0, 0]), np.array([0.5, 0, 0])) == 0.0
 
+
+
+def test_the_fleet_s_planned_separation_is_the_smallest_pairwise_clearance() -> None:
+    from planner.fleet import min_plan_separation
+    from planner.plan import Plan
+    from planner.safety import plan_clearance
+
+    rng = np.random.default_rng(7)
+    plans = []
+    for i in range(7):
+        u = rng.uniform(-1, 1, size=(10, 3))
+        p, v = DoubleIntegrator(0.1, exact=True).simulate(rng.normal(size=3), np.zeros(3), u)
+        plans.append(Plan(i, 0, 0.0, 0.1, p, v, u))
+    loop = min(
+        float(plan_clearance(a.positions, a.velocities, a.accelerations,
+                             b.positions, b.velocities, b.accelerations, 0.1).min())
+        for k, a in enumerate(plans) for b in plans[k + 1:]
+    )
+    assert min_plan_separation(plans, chunk=4) == loop
+    assert min_plan_separation(plans[:1]) == float("inf")
