@@ -14,6 +14,7 @@ misses): the planner takes one request at a time.
 from __future__ import annotations
 
 import asyncio
+import collections
 import logging
 from collections.abc import Callable
 
@@ -30,9 +31,15 @@ logger = logging.getLogger(__name__)
 STOP_WAIT = 5.0
 """[s] `settle` waits this long for a replan in progress before giving up on it."""
 ITERATION_SHARE = 0.5
-"""The share of the deadline the agents may spend iterating (`ReplanRequest.iteration_budget`);
-the rest is for the round's start, the certificate and the trip to and from the planner. A
-24-drone round spends about 0.25 s outside its iterations on two shared cores."""
+"""The share of the deadline the agents may spend iterating (`ReplanRequest.iteration_budget`)
+before the station has measured what a round costs besides its iterations."""
+FINISH_BY = 0.85
+"""The share of the deadline by which a round should be done: the iteration budget is this
+share less the largest fixed cost (round trip, start, certificate) of the last
+`COST_MEMORY` rounds. A 24-drone round's fixed cost is 0.15-0.5 s on two shared cores."""
+MIN_SHARE = 0.1
+"""The least share of the deadline given to the iterations, whatever the fixed cost."""
+COST_MEMORY = 3
 
 
 class Replanner:
@@ -72,6 +79,7 @@ class Replanner:
         self.last_plan_time = float("nan")
         self.planning: asyncio.Task[FleetPlan] | None = None
         self._round = 0
+        self._fixed_costs: collections.deque[float] = collections.deque(maxlen=COST_MEMORY)
 
     def build_request(
         self, t_read: float, lead: float = 0.0, flown: tuple[Plan | None, ...] | None = None
@@ -93,10 +101,22 @@ class Replanner:
             obstacles=tuple(self.fleet.obstacles_at(t0)),
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
-            iteration_budget=ITERATION_SHARE * self.deadline,
+            iteration_budget=self.iteration_budget(),
         )
         self._round += 1
         return request
+
+    def iteration_budget(self) -> float:
+        """[s] the agents may iterate in the next round so that it is done by FINISH_BY of
+        the deadline, from the fixed cost of the last rounds (ITERATION_SHARE before any)."""
+        if not self._fixed_costs:
+            return ITERATION_SHARE * self.deadline
+        budget = FINISH_BY * self.deadline - max(self._fixed_costs)
+        return max(budget, MIN_SHARE * self.deadline)
+
+    def _learn_cost(self, result: FleetPlan, elapsed: float) -> None:
+        if result.iteration_time is not None:
+            self._fixed_costs.append(max(elapsed - result.iteration_time, 0.0))
 
     async def plan(self, request: ReplanRequest) -> tuple[FleetPlan, float]:
         """The plans of `request`, however long they take, and that time [s]."""
@@ -109,6 +129,7 @@ class Replanner:
     def install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         """Stage `result` (each vehicle switches at its plan's t0) and log it."""
         self.fleet.stage(result.plans)
+        self._learn_cost(result, elapsed)
         self.last_plan_time = elapsed
         self.log.plan_times.append(elapsed)
         self.log.iterations.append(int(result.iterations))
@@ -186,6 +207,7 @@ class Replanner:
         if task.cancelled() or task.exception() is not None:
             return
         late = task.result()
+        self._learn_cost(late, late.wall_time)  # its round trip is unknown: at least this
         self.log.late_plan_times.append(late.wall_time)
         logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
 

@@ -114,6 +114,8 @@ class Agent:
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
         self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
         self._stop_by: float | None = None  # time.monotonic() [s] to stop iterating by
+        self.iteration_span: tuple[float, float] | None = None
+        """time.monotonic() [s] of this round's first iteration and of its stop (at final)."""
 
     @property
     def ahead(self) -> Plan | None:
@@ -147,6 +149,7 @@ class Agent:
         self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
+        self.iteration_span = None
         budget = request.iteration_budget
         self._stop_by = None if budget is None else time.monotonic() + budget
         if request.flown is not None:
@@ -254,6 +257,7 @@ class Agent:
         self.stopping = StoppingRule(self.index, self.component, self.diameter)
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
+        self._iterating_from = time.monotonic()
 
     def _fixed_constraints(self) -> None:
         """Lost vehicles, neighbours' committed plans that blocked us, separating planes
@@ -403,6 +407,7 @@ class Agent:
         Its inputs are the prediction's u (default) or the seed's second difference of w,
         clipped to the box; both are rolled out on the exact model from the measured state.
         """
+        self.iteration_span = (self._iterating_from, time.monotonic())
         cfg = self.config
         if cfg.commands == "coordination":
             w = np.vstack([self.p0, self.w])

@@ -47,6 +47,8 @@ class FleetPlanner:
         if forget is not None:
             forget(request.round_id)
         wall = time.perf_counter() - tick
+        spans = [s for a in agents.values() if (s := a.iteration_span) is not None]
+        iterating = max(s[1] for s in spans) - min(s[0] for s in spans) if spans else 0.0
         ordered: list[Plan | None] = [plans.get(i) for i in range(request.size)]
         flown = [p for p in ordered if p is not None]
         return FleetPlan(
@@ -60,6 +62,7 @@ class FleetPlanner:
             min_planned_separation=min_plan_separation(flown),
             uncertified=tuple(p.drone for p in flown if not p.certified),
             messages_lost=getattr(self.transport, "dropped", 0) - lost_before,
+            iteration_time=iterating,
         )
 
 

@@ -200,6 +200,9 @@ class FleetPlan:
         messages_lost: Messages between agents lost in this round (as far as the transport
             can tell; 0 when it cannot).
         wall_time: Wall time of the replan in [s].
+        iteration_time: Wall time [s] the agents spent iterating, from the first one's first
+            iteration to the last one's stop (None when unknown); the rest of `wall_time`
+            is the round's fixed cost, which the station's iteration budget allows for.
         min_planned_separation: Smallest distance between two planned trajectories in [m],
             continuous in time (inf with fewer than two drones).
     """
@@ -214,3 +217,4 @@ class FleetPlan:
     min_planned_separation: float = float("inf")
     uncertified: tuple[int, ...] = ()
     messages_lost: int = 0
+    iteration_time: float | None = None

@@ -233,7 +233,8 @@ def straight_plan(request: ReplanRequest, i: int, config: PlannerConfig) -> Plan
 class ScriptedPlanner:
     """Answers each round after `delays[round_id]` [s] (default 0); never for `never` rounds.
 
-    Rounds in `fallbacks` report every drone as flying a fallback; rounds in `failures` raise.
+    Rounds in `fallbacks` report every drone as flying a fallback; rounds in `failures` raise;
+    rounds in `iterating` report that many seconds of their delay as iterations.
     """
 
     def __init__(
@@ -243,9 +244,11 @@ class ScriptedPlanner:
         never: tuple[int, ...] = (),
         fallbacks: tuple[int, ...] = (),
         failures: tuple[int, ...] = (),
+        iterating: Mapping[int, float] | None = None,
     ) -> None:
         self.config = config
         self.failures = failures
+        self.iterating = dict(iterating or {})
         self.delays = dict(delays or {})
         self.never = never
         self.fallbacks = fallbacks
@@ -276,6 +279,7 @@ class ScriptedPlanner:
             dual_residual=0.0,
             fallbacks=tuple(i for i, p in enumerate(plans) if p is not None) if fallback else (),
             wall_time=self.delays.get(request.round_id, 0.0),
+            iteration_time=self.iterating.get(request.round_id),
         )
         self.results[request.round_id] = result
         return result

@@ -13,7 +13,7 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.replan import ITERATION_SHARE
+from gcs.replan import FINISH_BY, ITERATION_SHARE, MIN_SHARE
 
 PERIOD = 0.5  # line_scenario's replan period [s]
 DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]
@@ -50,6 +50,29 @@ def test_plans_take_over_at_their_deadline_from_propagated_states() -> None:
         assert request.iteration_budget == ITERATION_SHARE * DEADLINE
 
     run_virtual(main)
+
+
+def test_the_iteration_budget_leaves_room_for_the_round_s_fixed_cost() -> None:
+    # Rounds 3 and 4 take 0.30 s of which 0.10 s iterating: 0.20 s of fixed cost. Round 5
+    # costs more than the deadline's FINISH_BY share outside its iterations.
+    scenario = line_scenario()
+    delays = {3: 0.30, 4: 0.30, 5: 0.39}
+    planner = ScriptedPlanner(scenario.planner, delays=delays,
+                              iterating={0: 0.0, 1: 0.0, 2: 0.0, 3: 0.10, 4: 0.10, 5: 0.0})
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 3.0 + 0.01)
+            await gcs.finish()
+
+    run_virtual(main)
+    budgets = {r.round_id: r.iteration_budget for r in planner.requests}
+    assert budgets[0] == ITERATION_SHARE * DEADLINE  # nothing measured yet
+    assert abs(budgets[5] - (FINISH_BY * DEADLINE - 0.20)) < 0.02
+    # after round 5 the fixed cost exceeds what the deadline leaves: the floor
+    assert budgets[6] == MIN_SHARE * DEADLINE
 
 
 def test_a_late_plan_is_counted_logged_and_never_flown() -> None:
