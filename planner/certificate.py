@@ -55,12 +55,14 @@ class Obstacle:
 
 
 def certificate_length(
-    motions: Sequence[Motion], horizon: int, dt: float, max_acc: float
+    motions: Sequence[Motion], horizon: int, dt: float, max_acc: float,
+    also: tuple[int, int] = (0, 0),
 ) -> int:
     """Steps the certificate covers: the horizon, then braking until every motion is at rest,
-    then one step at rest (from where the distances stay constant)."""
-    rest = max((m.steps_to_rest(dt, max_acc) for m in motions), default=0)
-    longest = max((m.steps for m in motions), default=horizon)
+    then one step at rest (from where the distances stay constant). `also` is the (longest,
+    steps to rest) of motions counted elsewhere (`CommittedMotions.extent`)."""
+    rest = max([also[1], *(m.steps_to_rest(dt, max_acc) for m in motions)])
+    longest = max([also[0], *(m.steps for m in motions)])
     return max(horizon, longest) + rest + 1
 
 
@@ -208,8 +210,8 @@ class Certifier:
         q = 0 if self.lost is None else self.lost.positions.shape[0]
         lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
         ok = [m for m, f in zip(plans, finite) if f]
-        length = certificate_length([*ok, *self.committed.values(), *lost, *more],
-                                    cfg.horizon, dt, a)
+        length = certificate_length([*ok, *lost, *more], cfg.horizon, dt, a,
+                                    self.committed.extent)
         extended = self.committed.extended(length)
         tail = extended[self.index]
         if length not in self._pairs:

@@ -125,6 +125,12 @@ class CommittedMotions(dict[int, Motion]):
     def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
         super().__init__(motions)
         self._config = config
+        #: (longest, most steps to rest) of the motions, for the certificate's length.
+        self.extent = (
+            max((m.steps for m in motions.values()), default=0),
+            max((m.steps_to_rest(config.dt, config.max_acc) for m in motions.values()),
+                default=0),
+        )
 
     def extended(self, length: int) -> dict[int, Motion]:
         """Every motion extended to `length` steps (Motion.extended)."""

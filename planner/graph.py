@@ -3,6 +3,8 @@ and range-based (the seed's future work 7.2), plus the connected components the 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import numpy.typing as npt
 from scipy.sparse import csr_matrix
@@ -55,9 +57,17 @@ def component_of(adj: BoolArray, node: int, active: BoolArray | None = None) -> 
     """Sorted nodes of the connected component of `node` among the active nodes."""
     ok = np.ones(adj.shape[0], bool) if active is None else np.asarray(active, bool)
     keep = np.asarray(adj, bool) & ok[None, :] & ok[:, None]
-    _, labels = connected_components(csr_matrix(keep), directed=False)
+    labels = _labels(keep.tobytes(), keep.shape[0])
     members = np.flatnonzero(labels == labels[node])
     return sorted(int(j) for j in members if ok[j] or j == node)
+
+
+@functools.lru_cache(maxsize=8)
+def _labels(adj_bytes: bytes, m: int) -> npt.NDArray[np.int32]:
+    # Every agent of a round asks about the same graph: label its components once.
+    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
+    _, labels = connected_components(csr_matrix(adj), directed=False)
+    return np.asarray(labels, dtype=np.int32)
 
 
 def diameter(adj: BoolArray, nodes: list[int]) -> int:
