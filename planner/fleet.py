@@ -11,7 +11,7 @@ from planner.admm import Agent
 from planner.config import PlannerConfig
 from planner.plan import FleetPlan, Plan, ReplanRequest
 from planner.runner import run_lockstep
-from planner.safety import plan_clearance
+from planner.safety import clearance
 from planner.transport import InProcessTransport, Transport
 
 
@@ -47,6 +47,8 @@ class FleetPlanner:
         if forget is not None:
             forget(request.round_id)
         wall = time.perf_counter() - tick
+        spans = [s for a in agents.values() if (s := a.iteration_span) is not None]
+        iterating = max(s[1] for s in spans) - min(s[0] for s in spans) if spans else 0.0
         ordered: list[Plan | None] = [plans.get(i) for i in range(request.size)]
         flown = [p for p in ordered if p is not None]
         return FleetPlan(
@@ -60,19 +62,23 @@ class FleetPlanner:
             min_planned_separation=min_plan_separation(flown),
             uncertified=tuple(p.drone for p in flown if not p.certified),
             messages_lost=getattr(self.transport, "dropped", 0) - lost_before,
+            iteration_time=iterating,
         )
 
 
-def min_plan_separation(plans: list[Plan]) -> float:
-    """Smallest continuous-time distance [m] between any two plans (inf for fewer than two)."""
+def min_plan_separation(plans: list[Plan], chunk: int = 4096) -> float:
+    """Smallest continuous-time distance [m] between any two plans (inf for fewer than two),
+    over their common steps; all pairs as arrays, `chunk` pairs at a time."""
+    if len(plans) < 2:
+        return float("inf")
+    n = min(p.horizon for p in plans)
+    P = np.stack([p.positions[:n] for p in plans])
+    V = np.stack([p.velocities[:n] for p in plans])
+    A = np.stack([p.accelerations[:n] for p in plans])
+    lo, hi = np.triu_indices(len(plans), k=1)
     best = float("inf")
-    for a in range(len(plans)):
-        for b in range(a + 1, len(plans)):
-            pa, pb = plans[a], plans[b]
-            n = min(pa.horizon, pb.horizon)
-            gap = plan_clearance(
-                pa.positions[: n + 1], pa.velocities[: n + 1], pa.accelerations[:n],
-                pb.positions[: n + 1], pb.velocities[: n + 1], pb.accelerations[:n], pa.dt,
-            )
-            best = min(best, float(np.min(gap)))
+    for s in range(0, lo.size, chunk):
+        a, b = lo[s:s + chunk], hi[s:s + chunk]
+        gap = clearance(P[a] - P[b], V[a] - V[b], A[a] - A[b], plans[0].dt)
+        best = min(best, float(gap.min()))
     return best
