@@ -217,6 +217,8 @@ class ZenohFleet:
             uncertified=tuple(p.drone for p in got if not p.certified),
             # what the agents waited for in vain, each message counted by its receiver
             messages_lost=sum(r.missing for r in reports.values()),
+            # the longest agent's (their clocks differ: only durations travel)
+            iteration_time=max((r.iterating for r in reports.values()), default=None),
         )
 
     def close_blocking(self) -> None:

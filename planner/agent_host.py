@@ -137,7 +137,10 @@ class AgentHost:
         plans = run_round(agents, request, self.transport, arrived + envelope.budget,
                           stats=stats)
         for i, plan in plans.items():
-            self._plans[i].put(wire.encode_plan(wire.PlanReport(plan, stats.missing), self.fleet))
+            span = agents[i].iteration_span
+            iterating = 0.0 if span is None else span[1] - span[0]
+            report = wire.PlanReport(plan, stats.missing, iterating)
+            self._plans[i].put(wire.encode_plan(report, self.fleet))
         self.transport.forget_round(rid)
         self.last_round = rid
         self.last_stats = stats

@@ -15,7 +15,8 @@ The bodies, with N the horizon:
                 (agent u16, iteration u32, residual f64 [m], hops u16)
     COPY        w (N, 3) lam (N, 3)
     FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
-    PLAN        a plan record (below) and the agent's count of missing messages u32
+    PLAN        a plan record (below), the agent's count of missing messages u32 and the
+                time it spent iterating f64 [s]
     REQUEST     drones M u16, obstacles K u16, flags u8 (1 independent, 2 an iteration
                 budget, 4 the topology), budget f64 [s], t0 f64 [s], iteration budget f64 [s],
                 planner settings (JSON, u16 length), positions/velocities/references (M, 3),
@@ -90,10 +91,12 @@ class PlanReport:
     Attributes:
         plan: The plan the drone is to fly.
         missing: Messages the agent waited for in that round that did not arrive.
+        iterating: [s] from the agent's first iteration to its stop in that round.
     """
 
     plan: Plan
     missing: int = 0
+    iterating: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -231,7 +234,7 @@ def encode_plan(report: PlanReport, fleet: str) -> bytes:
     plan = report.plan
     w = _Writer()
     _write_plan(w, plan)
-    w.pack("I", report.missing)
+    w.pack("Id", report.missing, report.iterating)
     return _header(PLAN, fleet, plan.round_id, plan.iterations, plan.drone, STATION,
                    plan.horizon) + w.bytes()
 
@@ -328,10 +331,11 @@ def decode_plan(data: bytes, fleet: str) -> PlanReport:
     r = _Reader(data, HEADER.size)
     plan = _read_plan(r)
     (missing,) = r.unpack("I")
+    (iterating,) = r.finite("d")
     r.done()
     if (plan.drone, plan.round_id, plan.horizon) != (h.sender, h.round_id, h.horizon):
         raise WireError("malformed", "the plan record does not match its header")
-    return PlanReport(plan, missing)
+    return PlanReport(plan, missing, iterating)
 
 
 def decode_request(data: bytes, fleet: str) -> RequestEnvelope:

@@ -79,11 +79,12 @@ def test_admm_messages_round_trip(msg) -> None:
 
 
 @settings(max_examples=25, deadline=None)
-@given(plans(), st.integers(0, 10_000))
-def test_plans_round_trip(plan: Plan, missing: int) -> None:
-    report = wire.decode_plan(wire.encode_plan(wire.PlanReport(plan, missing), FLEET), FLEET)
+@given(plans(), st.integers(0, 10_000), st.floats(0.0, 10.0))
+def test_plans_round_trip(plan: Plan, missing: int, iterating: float) -> None:
+    data = wire.encode_plan(wire.PlanReport(plan, missing, iterating), FLEET)
+    report = wire.decode_plan(data, FLEET)
     same(report.plan, plan)
-    assert report.missing == missing
+    assert (report.missing, report.iterating) == (missing, iterating)
 
 
 @st.composite
