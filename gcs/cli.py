@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("gcs.sim_cli", "fly a scenario with simulated vehicles and the GCS on loopback"),
     "vehicles": ("gcs.vehicles_cli", "run a fleet of simulated MAVLink vehicles until interrupted"),
     "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
+    "scenario": ("gcs.scenario_cli", "write a generated scenario (sphere, circle, grid, random)"),
 }
 
 

@@ -37,3 +37,19 @@ class SolverError(PlannerError):
 
 class TransportError(PlannerError):
     """A message between agents was lost or did not arrive before its deadline."""
+
+
+class GeneratorError(PlannerError):
+    """A scenario generator was asked for something it cannot make (planner/generator.py).
+
+    Attributes:
+        parameter: The generator's parameter at fault, e.g. "drones" or "min_separation".
+        value: The value given.
+        expected: What the parameter should hold.
+    """
+
+    def __init__(self, parameter: str, value: object, expected: str) -> None:
+        self.parameter = parameter
+        self.value = value
+        self.expected = expected
+        super().__init__(f"{parameter} = {value!r}: expected {expected}")
