@@ -3,7 +3,8 @@
     swarm-gcs vehicles (SCENARIO | --count M) [--host H] [--base-port P] [--spawn hover|ground]
                        [--truth-log FILE.csv] [--gcs-port Q]
 
-Vehicle i has system id i + 1 and sends to ``H:P+i`` (connect with ``udpin://H:P+i``).
+Vehicle i has system id ``i % 254 + 1`` (ids repeat from vehicle 254 on; each vehicle has its
+own port) and sends to ``H:P+i`` (connect with ``udpin://H:P+i``).
 SIGINT or SIGTERM stop it cleanly (sockets closed, truth log flushed). Heavy modules are
 imported in :func:`run`, so the dispatcher can build its parser cheaply.
 
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace, starts: Iterable[Sequence[float]] | None = Non
     from .exceptions import SimError
     from .fleet import SimFleet, VehicleParams
     from .spawns import grid_spawns, spawns_from_starts
+    from .vehicle import SYSTEM_IDS
 
     log = logging.getLogger("sim.cli")
     airborne = args.spawn == "hover"
@@ -111,7 +113,7 @@ def run(args: argparse.Namespace, starts: Iterable[Sequence[float]] | None = Non
         try:
             async with fleet:
                 print(
-                    f"{len(fleet)} vehicles: sysid 1..{len(fleet)} -> "
+                    f"{len(fleet)} vehicles: sysid 1..{min(len(fleet), SYSTEM_IDS)} -> "
                     f"udp {args.host}:{args.base_port}..{args.base_port + len(fleet) - 1}"
                     + (f" and :{args.gcs_port}" if args.gcs_port else ""),
                     flush=True,

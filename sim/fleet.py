@@ -28,7 +28,7 @@ from typing import IO, Any
 from .exceptions import SimError, SpawnError
 from .link import MavlinkLink
 from .params import VehicleParams
-from .vehicle import SimVehicle, TruthState
+from .vehicle import SYSTEM_IDS, SimVehicle, TruthState
 
 __all__ = ["SimFleet", "Spawn", "TruthRow", "TruthState", "VehicleParams", "TRUTH_COLUMNS"]
 
@@ -82,12 +82,13 @@ class SimFleet:
     """Many simulated vehicles sharing one event loop.
 
     Args:
-        spawns: One spawn per vehicle; vehicle i has system id i + 1.
+        spawns: One spawn per vehicle; vehicle i has system id ``i % 254 + 1``
+            (`sim.vehicle.system_id`: ids repeat from vehicle 254 on, each on its own port).
         params: Parameters for every vehicle, or one per vehicle.
         host: Where the vehicles send (and bind their sockets).
         base_port: Vehicle i sends to ``host:base_port + i``.
         gcs_port: If set, every vehicle also sends to ``host:gcs_port`` (e.g. 14550 for
-            QGroundControl).
+            QGroundControl); one port carries one system id each, so at most 254 vehicles.
         truth_log: CSV file written with :data:`TRUTH_COLUMNS` at ``truth_rate_hz``.
         truth_memory: Truth rows kept in ``truth_rows`` (None: all); beyond it the oldest go,
             with a warning.
@@ -125,6 +126,11 @@ class SimFleet:
             raise SimError(f"truth_rate_hz = {truth_rate_hz!r}, expected > 0")
         if not 0 < base_port + len(spawns) - 1 < 65536 or base_port <= 0:
             raise SimError(f"base_port {base_port} + {len(spawns)} vehicles leaves 1..65535")
+        if gcs_port is not None and len(spawns) > SYSTEM_IDS:
+            raise SimError(
+                f"{len(spawns)} vehicles on one gcs_port {gcs_port}: system ids repeat after "
+                f"{SYSTEM_IDS} vehicles; use at most {SYSTEM_IDS} with a shared port, or none"
+            )
         self.host = host
         if bind_host is None:
             bind_host = host if host.startswith("127.") or host == "localhost" else "0.0.0.0"

@@ -36,6 +36,16 @@ Vec3 = tuple[float, float, float]
 COMPONENT_ID = 1
 """MAVLink component id of the autopilot (MAV_COMP_ID_AUTOPILOT1)."""
 
+SYSTEM_IDS = 254
+"""Vehicle system ids are 1..254 (a MAVLink id is one byte; 255 is the ground station's by
+convention, e.g. QGroundControl's). Every vehicle has a port of its own, so ids repeat from
+vehicle 254 on: vehicle i is system ``system_id(i)``."""
+
+
+def system_id(index: int) -> int:
+    """The MAVLink system id of vehicle `index` (0-based): ``index % SYSTEM_IDS + 1``."""
+    return index % SYSTEM_IDS + 1
+
 
 @dataclass(frozen=True)
 class TruthState:
@@ -72,7 +82,7 @@ class SimVehicle:
     """One simulated PX4-like multicopter.
 
     Args:
-        index: 0-based index in the fleet; the MAVLink system id is ``index + 1``.
+        index: 0-based index in the fleet; the MAVLink system id is ``system_id(index)``.
         position_ned: Spawn position in the local NED frame [m]; ground is z = 0.
         yaw: Spawn heading in [rad].
         airborne: True spawns hovering, armed, in HOLD; False landed and disarmed.
@@ -99,7 +109,7 @@ class SimVehicle:
         destinations: list[Address],
     ) -> None:
         self.index = index
-        self.sysid = index + 1
+        self.sysid = system_id(index)
         seed = None if params.seed is None else params.seed + index
         self.rng = random.Random(seed)
         self.physics = Quadrotor(params, position_ned, yaw, airborne=airborne, rng=self.rng)

@@ -100,3 +100,11 @@ def test_dispatcher_runs_vehicles() -> None:
     """`swarm-gcs vehicles ...` through the dispatcher (gcs.cli.main)."""
     port = free_base_port(2)
     assert main(["vehicles", "--count", "2", "--base-port", str(port), "--duration", "0.3"]) == 0
+
+
+def test_300_vehicles_run(capsys) -> None:
+    # System ids wrap past 254 (each vehicle has its own port), so vehicle 255 does not crash.
+    port = free_base_port(300)
+    assert cli.run(_parse(["--count", "300", "--base-port", str(port), "--duration", "0.2"])) == 0
+    out = capsys.readouterr().out
+    assert f"300 vehicles: sysid 1..254 -> udp 127.0.0.1:{port}..{port + 299}" in out

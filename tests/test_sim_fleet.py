@@ -11,6 +11,8 @@ from conftest_sim import RawClient, free_base_port
 
 from sim.exceptions import SimError, SpawnError
 from sim.fleet import TRUTH_COLUMNS, SimFleet, Spawn, VehicleParams
+from sim.spawns import grid_spawns
+from sim.vehicle import SYSTEM_IDS, system_id
 
 
 async def test_ten_vehicles_keep_50_hz_telemetry(tmp_path) -> None:
@@ -133,3 +135,24 @@ async def test_truth_rows_beyond_the_memory_bound_are_dropped_with_a_warning(cap
     unbounded = SimFleet([Spawn((0.0, 0.0, -1.0))], truth_memory=None, base_port=free_base_port())
     unbounded.advance_to(1.0)
     assert len(unbounded.truth_rows) >= 50
+
+
+def test_system_ids_wrap_past_254_vehicles_each_on_its_own_port() -> None:
+    # Built, not flown: ids and ports are fixed at construction.
+    count = 300
+    fleet = SimFleet(grid_spawns(count), base_port=20000)
+    ids = [v.sysid for v in fleet.vehicles]
+    assert ids[:3] == [1, 2, 3] and ids[253] == 254 and ids[254] == 1 and ids[299] == 46
+    assert ids == [system_id(i) for i in range(count)] and max(ids) == SYSTEM_IDS
+    ports = [v.link.destinations[0][1] for v in fleet.vehicles]
+    assert ports == list(range(20000, 20000 + count))
+    # Every vehicle's codec packs its frames (a system id above 255 could not be packed).
+    last = fleet.vehicles[-1].link.encoder
+    frame = last.heartbeat_encode(2, 12, 0, 0, 0).pack(last)
+    assert frame[5] == 46  # MAVLink 2: byte 5 is the sender's system id
+
+
+def test_a_shared_gcs_port_carries_at_most_254_vehicles() -> None:
+    SimFleet(grid_spawns(SYSTEM_IDS), base_port=20000, gcs_port=14550)
+    with pytest.raises(SimError, match="system ids repeat after 254 vehicles"):
+        SimFleet(grid_spawns(SYSTEM_IDS + 1), base_port=20000, gcs_port=14550)
