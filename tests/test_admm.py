@@ -6,68 +6,23 @@ import dataclasses
 import threading
 
 import numpy as np
-import osqp
 import pytest
-import scipy.sparse as sp
 from planner_problems import CROSSING, HEAD_ON, request, sampled_min_distance, small_config
 
 from planner.admm import Agent
+from planner.centralised import build_centralised, solve_centralised
 from planner.fleet import FleetPlanner
 from planner.messages import Hello, Trajectory
-from planner.plan import ReplanRequest
-from planner.prediction import build_prediction
 from planner.runner import run_agent
 from planner.transport import InProcessTransport, LossyTransport
 
 
-def centralised(cfg, req: ReplanRequest, agents: dict[int, Agent]) -> np.ndarray:
-    """All drones' inputs u (M, N, 3) from one OSQP solve of the round's linearised problem."""
-    m, n = req.size, cfg.horizon
-    qp = build_prediction(cfg, 0)
-    nv = m * n * 3
-
-    def var(i: int, k: int, axis: int) -> int:
-        return (i * n + k) * 3 + axis
-
-    P = sp.lil_matrix((nv, nv))
-    q = np.zeros(nv)
-    for i in range(m):
-        x0 = np.vstack([req.positions[i], req.velocities[i]])
-        g = qp.Gx @ x0 + np.outer(qp.gr, req.references[i])
-        for axis in range(3):
-            ids = [var(i, k, axis) for k in range(n)]
-            P[np.ix_(ids, ids)] = qp.H
-            q[ids] = g[:, axis]
-    rows, lo, hi = [], [], []
-    for i, agent in agents.items():
-        for c, j in enumerate(agent.coupled):
-            if j < i:
-                continue
-            xi = np.vstack([req.positions[i], req.velocities[i]])
-            xj = np.vstack([req.positions[j], req.velocities[j]])
-            for k in range(n):  # constraint on p(k + 1)
-                eta = agent.eta[c, k]
-                row = np.zeros(nv)
-                const = 0.0
-                for axis in range(3):
-                    const += eta[axis] * ((qp.Px[k] @ xi[:, axis]) - (qp.Px[k] @ xj[:, axis]))
-                    for s in range(n):
-                        row[var(i, s, axis)] += eta[axis] * qp.Pu[k, s]
-                        row[var(j, s, axis)] -= eta[axis] * qp.Pu[k, s]
-                rows.append(row)
-                lo.append(agent.delta[c, k] - const)
-                hi.append(np.inf)
-    A = np.vstack(rows + [np.eye(nv)])
-    lo = np.concatenate([lo, -cfg.max_acc * np.ones(nv)])
-    hi = np.concatenate([hi, cfg.max_acc * np.ones(nv)])
-    solver = osqp.OSQP()
-    solver.setup(
-        sp.triu(P.tocsc(), format="csc"), q, sp.csc_matrix(A), lo, hi, verbose=False,
-        eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=200000,
-    )
-    res = solver.solve(raise_error=False)
-    assert res.info.status_val == osqp.SolverStatus.OSQP_SOLVED
-    return res.x.reshape(m, n, 3)
+def centralised(cfg, agents: dict[int, Agent]) -> np.ndarray:
+    """All drones' inputs u (M, N, 3) from one OSQP solve of the round's linearised problem
+    (planner/centralised.py), solved tightly."""
+    result = solve_centralised(build_centralised(cfg, agents), eps=1e-9)
+    assert result.status == "solved"
+    return result.u
 
 
 @pytest.mark.parametrize("problem", [CROSSING, HEAD_ON])
@@ -78,7 +33,7 @@ def test_admm_converges_to_the_centralised_solution(problem) -> None:
     result = fleet.plan(req)
     assert result.iterations < cfg.max_iterations  # stopped on residuals
     assert max(result.primal_residual, result.dual_residual) < 1e-7
-    u_star = centralised(cfg, req, fleet.agents)
+    u_star = centralised(cfg, fleet.agents)
     for i, plan in enumerate(result.plans):
         assert plan is not None and plan.candidate == "full"
         # The ADMM's plan; what is flown is the same until the next replan, then brakes.
