@@ -73,8 +73,12 @@ def nearest_neighbour_distance(positions: npt.ArrayLike) -> Array:
     if size < 2:
         return result
     i, j = np.triu_indices(size, k=1)
-    pairs_of = [np.flatnonzero((i == m) | (j == m)) for m in range(size)]
+    # Each chunk's pair distances scattered into (k, M, M) matrices (inf on the diagonal), so
+    # every drone's nearest neighbour is one row minimum: O(K M^2), not a scan of the pairs
+    # per drone (O(M^3) per chunk). The matrix is smaller than the chunk's differences.
     for samples, distances in _pair_distance_chunks(array):
-        for m, pairs in enumerate(pairs_of):
-            result[samples, m] = distances[:, pairs].min(axis=1)
+        matrix = np.full((distances.shape[0], size, size), np.inf)
+        matrix[:, i, j] = distances
+        matrix[:, j, i] = distances
+        result[samples] = matrix.min(axis=2)
     return result

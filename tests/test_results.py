@@ -340,3 +340,13 @@ def test_default_run_dir() -> None:
     name = default_run_dir("seed-custom").name
     assert name.startswith("seed-custom-")
     datetime.strptime(name.removeprefix("seed-custom-"), "%Y%m%d-%H%M%S")
+
+
+def test_nearest_neighbours_of_a_large_fleet_match_the_pairwise_minimum() -> None:
+    # The same distances, so the same minima exactly (not merely close).
+    rng = np.random.default_rng(3)
+    positions = rng.uniform(-5, 5, size=(40, 120, 3))
+    diff = positions[:, :, None, :] - positions[:, None, :, :]
+    distances = np.sqrt(np.einsum("kmnc,kmnc->kmn", diff, diff))
+    distances[:, np.arange(120), np.arange(120)] = np.inf
+    np.testing.assert_array_equal(nearest_neighbour_distance(positions), distances.min(axis=2))
