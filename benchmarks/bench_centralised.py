@@ -94,8 +94,9 @@ class ComparedPlanner(FleetPlanner):
         record["cost_admm"] = qp.cost(admm_u)
         record["violation"] = qp.violation(admm_u)
         record["cost_flown"] = sum(
-            prediction_cost(cfg, a.p0, a.v0, a.r, fp.plans[i].accelerations)  # type: ignore[union-attr]
-            for i, a in active.items()
+            (prediction_cost(cfg, a.p0, a.v0, a.r, fp.plans[i].accelerations)  # type: ignore[union-attr]
+             for i, a in active.items()),
+            0.0,
         )
         record["pairs"] = len(qp.pairs)
         try:

@@ -49,21 +49,29 @@ class LinearisedAgent(Protocol):
     on p(1..N) from its side; fixed: its own constraints (eta, o [m], delta [m]).
     """
 
-    p0: Array
-    v0: Array
-    r: Array
-    coupled: list[int]
-    eta: Array
-    delta: Array
-
+    @property
+    def p0(self) -> Array: ...
+    @property
+    def v0(self) -> Array: ...
+    @property
+    def r(self) -> Array: ...
+    @property
+    def coupled(self) -> Sequence[int]: ...
+    @property
+    def eta(self) -> Array: ...
+    @property
+    def delta(self) -> Array: ...
     @property
     def fixed(self) -> _Fixed: ...
 
 
 class _Fixed(Protocol):
-    eta: Array
-    o: Array
-    delta: Array
+    @property
+    def eta(self) -> Array: ...
+    @property
+    def o(self) -> Array: ...
+    @property
+    def delta(self) -> Array: ...
 
 
 @dataclass(frozen=True)
