@@ -23,8 +23,15 @@ linearised constraints a little (max_violation_m) and so cost less than the opti
 
 Times are wall times on one thread: admm_s the whole replan (start, linearise, iterations,
 certificate) of all agents in lock step; admm_parallel_s the sum over rounds of the slowest
-agent's iterations (what a drone waits when each runs on its own computer); centralised_s the
-QP build, OSQP setup (factorisation) and solve.
+agent's iterations (`Agent.iteration_times`: what a drone waits when each runs on its own
+computer); centralised_s the QP build, OSQP setup (factorisation) and solve of the rounds it
+solved, centralised_failed_s the time OSQP took to find the others infeasible.
+
+A round's linearised problem may have no solution at all (the constraint normals of a pair
+whose linearisation trajectories cross turn round within the horizon, asking the pair to swap
+sides faster than max_acc allows): OSQP then reports it primal infeasible, the round is left
+out of the ratio (centralised_failures), and the ADMM, which cannot converge on it, runs to its
+iteration cap.
 """
 
 from __future__ import annotations
@@ -99,10 +106,12 @@ class ComparedPlanner(FleetPlanner):
             0.0,
         )
         record["pairs"] = len(qp.pairs)
+        tick = time.perf_counter()
         try:
             result = solve_centralised(qp, eps=self.eps)
         except SolverError as e:
             record["centralised_failed"] = e.status
+            record["failed_s"] = time.perf_counter() - tick
         else:
             record["cost_centralised"] = result.cost
             record["setup_s"] = result.setup_time
@@ -153,6 +162,9 @@ def bench(kind: str, drones: int, seed: int, rounds: int | None) -> dict[str, An
         "admm_parallel_s": round(total("admm_parallel_s", rows), 3),
         "centralised_s": round(float(sum(central_s)), 3),
         "centralised_build_s": round(total("build_s"), 3),
+        "centralised_failed_s": round(sum(r.get("failed_s", 0.0) for r in rows), 3),
+        "centralised_statuses": sorted({r["centralised_failed"] for r in rows
+                                        if "centralised_failed" in r}),
         "replan_ms_p50": {
             "admm": round(1e3 * float(np.median([r["admm_s"] for r in rows])), 1),
             "centralised": round(1e3 * float(np.median(central_s)), 1) if solved else None,

@@ -8,8 +8,13 @@ subject to each drone's input box, the coupled pairs' linearised constraints
 
 and each drone's own constraints (planner/constraints.py: lost vehicles, committed plans it
 plans around, separating planes) eta(k)' (p_i(k) - o(k)) >= delta(k). `build_centralised`
-writes that problem as one sparse QP over all drones' inputs, from the agents' own data (so it
-is exactly the round they solved), and `solve_centralised` solves it with OSQP.
+writes that problem as one sparse QP from the agents' own data (so it is exactly the round they
+solved), and `solve_centralised` solves it with OSQP.
+
+The QP keeps the states as variables, with the dynamics x(k+1) = A x(k) + B u(k) as equality
+rows (the prediction QP eliminates them instead): each separation row then reads two drones'
+positions at one step (6 entries, not the 6k of the condensed form), and the KKT matrix OSQP
+factorises stays sparse however many pairs are coupled. The optimum is the same.
 
 Cost: `prediction_cost` is the prediction QP's objective of an input sequence u flown from the
 round's state (p0, v0) towards the round's reference r,
@@ -17,7 +22,8 @@ round's state (p0, v0) towards the round's reference r,
     J(u) = sum_{k=1}^{N-1} (x(k) - r)' Q (x(k) - r) + sum_{k=0}^{N-1} R u(k)'u(k)
          + (x(N) - r)' Q_N (x(N) - r),    x = (p, v) per axis, r at rest,
 
-on the planning model; the QP's 1/2 u'Hu + g'u is J(u) - J(0).
+on the planning model; the prediction QP's 1/2 u'Hu + g'u is J(u) - J(0), and the joined QP's
+1/2 z'Pz + q'z + constant is the sum of J over the drones.
 """
 
 from __future__ import annotations
@@ -35,8 +41,7 @@ import scipy.sparse as sp
 
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
-from planner.model import model_for, stage_weights, terminal_weight
-from planner.prediction import PredictionQP, build_prediction
+from planner.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
 
 Array = npt.NDArray[np.float64]
 
@@ -76,21 +81,25 @@ class _Fixed(Protocol):
 
 @dataclass(frozen=True)
 class CentralisedQP:
-    """min 1/2 x'Px + q'x s.t. lower <= A x <= upper, over every drone's inputs.
+    """min 1/2 z'Pz + q'z s.t. lower <= A z <= upper, over every drone's inputs and states.
 
     Attributes:
         drones: The drones, in the order of the variables.
         horizon: N.
-        P: Hessian, sparse (3MN, 3MN), block-diagonal: one H per drone and axis.
-        q: Gradient (3MN,).
-        A: Constraint matrix (rows: pair constraints, own constraints, then the input box).
+        P: Hessian, sparse (9MN, 9MN).
+        q: Gradient (9MN,).
+        A: Constraint matrix; rows: pair constraints (N per pair), own constraints (N each),
+            dynamics (2N per drone and axis, equalities), the input box (N per drone and axis).
         lower, upper: Its bounds (upper is inf on the separation rows).
-        constant: sum over drones of J(0), so that the total cost is 1/2 x'Px + q'x + constant.
-        pairs: The coupled pairs (i, j), i < j, one block of N rows each.
+        constant: So that 1/2 z'Pz + q'z + constant is the total cost, the sum of J.
+        pairs: The coupled pairs (i, j), i < j, in the order of their rows.
         own_rows: Rows of the drones' own constraints.
+        initial: Each drone's state now, (M, 2, 3): p0 [m] and v0 [m/s].
         max_acc: The input box bound [m/s^2].
+        dt: The step [s]; exact: the zero-order-hold model (else the seed's Euler model).
 
-    Variable of drone drones[d], axis a (0 x, 1 y, 2 z), step k: index (3 d + a) N + k.
+    Variables of drone drones[d] and axis a (0 x, 1 y, 2 z) start at b = 3 N (3 d + a):
+    u(0..N-1) at b + k, p(1..N) at b + N + k, v(1..N) at b + 2 N + k.
     """
 
     drones: tuple[int, ...]
@@ -103,27 +112,44 @@ class CentralisedQP:
     constant: float
     pairs: tuple[tuple[int, int], ...]
     own_rows: int
+    initial: Array
     max_acc: float
+    dt: float
+    exact: bool
 
-    def inputs(self, x: Array) -> Array:
-        """The variables x (3MN,) as inputs (M, N, 3) [m/s^2], in the order of `drones`."""
+    @property
+    def separation_rows(self) -> int:
+        """Rows of pair and own constraints (the first rows of A)."""
+        return len(self.pairs) * self.horizon + self.own_rows
+
+    def inputs(self, z: Array) -> Array:
+        """The inputs (M, N, 3) [m/s^2] in the variables z, in the order of `drones`."""
         m, n = len(self.drones), self.horizon
-        return np.ascontiguousarray(x.reshape(m, 3, n).transpose(0, 2, 1))
+        return np.ascontiguousarray(z.reshape(m, 3, 3, n)[:, :, 0, :].transpose(0, 2, 1))
 
     def variables(self, u: Array) -> Array:
-        """Inputs (M, N, 3) as the variables (3MN,)."""
-        return np.ascontiguousarray(np.asarray(u, float).transpose(0, 2, 1)).ravel()
+        """The variables z of inputs u (M, N, 3), states rolled out from `initial`."""
+        m, n = len(self.drones), self.horizon
+        u = np.asarray(u, float)
+        model = _model(self.dt, self.exact)
+        z = np.empty((m, 3, 3, n))
+        for d in range(m):
+            p, v = model.simulate(self.initial[d, 0], self.initial[d, 1], u[d])
+            z[d, :, 0], z[d, :, 1], z[d, :, 2] = u[d].T, p[1:].T, v[1:].T
+        return z.ravel()
 
     def cost(self, u: Array) -> float:
         """Total prediction cost (sum of J) of inputs u (M, N, 3)."""
-        x = self.variables(u)
-        return float(0.5 * x @ (self.P @ x) + self.q @ x + self.constant)
+        z = self.variables(u)
+        return float(0.5 * z @ (self.P @ z) + self.q @ z + self.constant)
 
     def violation(self, u: Array) -> float:
         """Largest violation [m] of the separation rows by inputs u (M, N, 3) (0 if none)."""
-        rows = self.A.shape[0] - self.q.size
-        ax = (self.A[:rows] @ self.variables(u)) if rows else np.zeros(0)
-        return float(np.maximum(self.lower[:rows] - ax, 0.0).max(initial=0.0))
+        rows = self.separation_rows
+        if not rows:
+            return 0.0
+        az = self.A[:rows] @ self.variables(u)
+        return float(np.maximum(self.lower[:rows] - az, 0.0).max())
 
 
 @dataclass(frozen=True)
@@ -173,8 +199,51 @@ def _objective(config: PlannerConfig) -> tuple[Array, float, Array, tuple[Array,
 
 
 @functools.lru_cache(maxsize=16)
-def _prediction(config: PlannerConfig) -> PredictionQP:
-    return build_prediction(config, 0)
+def _model(dt: float, exact: bool) -> DoubleIntegrator:
+    return DoubleIntegrator(dt, exact=exact)
+
+
+@functools.lru_cache(maxsize=16)
+def _block(config: PlannerConfig) -> tuple[sp.csc_matrix, Array, Array, sp.csc_matrix]:
+    """One drone-axis block of 3N variables (u, p, v): its Hessian, its gradient per unit
+    reference, its constant per unit reference squared, and its dynamics rows (2N, 3N), whose
+    right-hand side is `_dynamics_rhs`."""
+    n = config.horizon
+    Q, R, Q_N, _ = _objective(config)
+    diag = np.concatenate([
+        np.full(n, 2.0 * R),
+        np.r_[np.full(n - 1, 2.0 * Q[0, 0]), 2.0 * Q_N[0, 0]],
+        np.r_[np.full(n - 1, 2.0 * Q[1, 1]), 2.0 * Q_N[1, 1]],
+    ])
+    hessian = sp.diags(diag).tolil()
+    hessian[2 * n - 1, 3 * n - 1] = hessian[3 * n - 1, 2 * n - 1] = 2.0 * Q_N[0, 1]
+    # Linear and constant terms of (p - r)' Q (p - r) with the goal velocity zero.
+    per_r = np.zeros(3 * n)
+    per_r[n : 2 * n - 1] = -2.0 * Q[0, 0]
+    per_r[2 * n - 1] = -2.0 * Q_N[0, 0]
+    per_r[3 * n - 1] = -2.0 * Q_N[0, 1]
+    per_r2 = np.array([(n - 1) * Q[0, 0] + Q_N[0, 0]])
+    # x(k+1) - A x(k) - B u(k) = 0 for k = 0..N-1; x(0) moves to the right-hand side.
+    model = model_for(config)
+    a, b = model.A, model.B[:, 0]
+    dyn = sp.lil_matrix((2 * n, 3 * n))
+    for k in range(n):
+        for row, (state, start) in enumerate(((0, n), (1, 2 * n))):
+            dyn[2 * k + row, start + k] = 1.0
+            dyn[2 * k + row, k] = -b[state]
+            if k > 0:
+                dyn[2 * k + row, n + k - 1] = -a[state, 0]
+                dyn[2 * k + row, 2 * n + k - 1] = -a[state, 1]
+    return sp.csc_matrix(hessian), per_r, per_r2, sp.csc_matrix(dyn)
+
+
+def _dynamics_rhs(config: PlannerConfig, p0: float, v0: float) -> Array:
+    """Right-hand side (2N,) of one block's dynamics rows: A x(0) in the first step's rows."""
+    a = model_for(config).A
+    rhs = np.zeros(2 * config.horizon)
+    rhs[0] = a[0, 0] * p0 + a[0, 1] * v0
+    rhs[1] = a[1, 0] * p0 + a[1, 1] * v0
+    return rhs
 
 
 def build_centralised(
@@ -189,65 +258,74 @@ def build_centralised(
         agents: The round's active agents, by drone, after `linearise`.
         include_own: Also the drones' own constraints (lost vehicles, planes, committed plans).
     """
-    qp = _prediction(config)
     n = config.horizon
     drones = tuple(sorted(agents))
     slot = {i: d for d, i in enumerate(drones)}
     m = len(drones)
-    nv = 3 * m * n
-    P = sp.kron(sp.identity(3 * m, format="csc"), sp.csc_matrix(qp.H), format="csc")
-    q = np.zeros(nv)
-    constant = 0.0
-    for d, i in enumerate(drones):
-        a = agents[i]
-        q[3 * d * n : 3 * (d + 1) * n] = _gradient(qp, a.p0, a.v0, a.r).T.ravel()
-        constant += prediction_cost(config, a.p0, a.v0, a.r, np.zeros((n, 3)))
-    pairs, etas, deltas = _pairs(agents)
-    pr, pc = np.nonzero(qp.Pu)  # Pu is lower triangular: p(k + 1) depends on u(0..k)
-    pv = qp.Pu[pr, pc]
+    blocks = 3 * m
+    width = 3 * n
+    nv = blocks * width
+    hessian, per_r, per_r2, dyn = _block(config)
+    P = sp.kron(sp.identity(blocks, format="csc"), hessian, format="csc")
+    r = np.stack([np.asarray(agents[i].r, float) for i in drones])  # (M, 3)
+    initial = np.stack([np.vstack([agents[i].p0, agents[i].v0]) for i in drones]).astype(float)
+    q = (r.reshape(-1)[:, None] * per_r[None]).ravel()
+    constant = float(per_r2[0] * np.sum(r * r))
+
+    def position(d: int, axis: int) -> int:
+        """Column of p(1) of drone slot d, axis; p(k + 1) is k further."""
+        return (3 * d + axis) * width + n
+
     rows, cols, vals, lower = [], [], [], []
-    offset = 0
+    pairs, etas, deltas = _pairs(agents)
+    steps = np.arange(n)
     if pairs:
         eta = np.stack(etas)  # (Pairs, N, 3), from the lower-index drone's side
-        delta = np.stack(deltas)
-        ii = np.array([slot[i] for i, _ in pairs])
-        jj = np.array([slot[j] for _, j in pairs])
         count = len(pairs)
-        base = offset + n * np.arange(count)
+        row = (np.arange(count)[:, None] * n + steps[None]).ravel()  # pair-major, then k
         for axis in range(3):
-            coef = eta[:, pr, axis] * pv[None]  # (Pairs, nnz)
-            for side, sign in ((ii, 1.0), (jj, -1.0)):
-                rows.append((base[:, None] + pr[None]).ravel())
-                cols.append(((3 * side + axis)[:, None] * n + pc[None]).ravel())
-                vals.append((sign * coef).ravel())
-        free = _free_positions(qp, agents, drones)  # (M, N, 3): p(1..N) with u = 0
-        rel = free[ii] - free[jj]
-        lower.append((delta - np.sum(eta * rel, axis=-1)).ravel())
-        offset += count * n
+            for drone_slots, sign in (([slot[i] for i, _ in pairs], 1.0),
+                                      ([slot[j] for _, j in pairs], -1.0)):
+                start = np.array([position(d, axis) for d in drone_slots])
+                rows.append(row)
+                cols.append((start[:, None] + steps[None]).ravel())
+                vals.append(sign * eta[:, :, axis].ravel())
+        lower.append(np.stack(deltas).ravel())
+    offset = len(pairs) * n
     own_rows = 0
     if include_own:
         for d, i in enumerate(drones):
             fixed = agents[i].fixed
-            if not fixed.eta.shape[0]:
-                continue
-            free = _free_positions(qp, agents, (i,))[0]
             for c in range(fixed.eta.shape[0]):
-                e = fixed.eta[c]
                 for axis in range(3):
-                    rows.append(offset + pr)
-                    cols.append((3 * d + axis) * n + pc)
-                    vals.append(e[pr, axis] * pv)
-                lower.append(fixed.delta[c] - np.sum(e * (free - fixed.o[c]), axis=-1))
+                    rows.append(offset + steps)
+                    cols.append(position(d, axis) + steps)
+                    vals.append(fixed.eta[c][:, axis])
+                lower.append(fixed.delta[c] + np.sum(fixed.eta[c] * fixed.o[c], axis=-1))
                 offset += n
                 own_rows += n
-    # The input box, one identity row per variable.
-    rows.append(offset + np.arange(nv))
-    cols.append(np.arange(nv))
-    vals.append(np.ones(nv))
+    separation = offset
+    # Dynamics of every block, equalities.
+    dyn_coo = dyn.tocoo()
+    for block in range(blocks):
+        rows.append(offset + dyn_coo.row)
+        cols.append(block * width + dyn_coo.col)
+        vals.append(dyn_coo.data)
+        offset += 2 * n
+    rhs = np.concatenate([
+        _dynamics_rhs(config, initial[d, 0, axis], initial[d, 1, axis])
+        for d in range(m) for axis in range(3)
+    ])
+    # The input box: one row per input.
+    u_cols = (np.arange(blocks)[:, None] * width + steps[None]).ravel()
+    rows.append(offset + np.arange(u_cols.size))
+    cols.append(u_cols)
+    vals.append(np.ones(u_cols.size))
+    offset += u_cols.size
     A = sp.csc_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(offset + nv, nv),
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(offset, nv)
     )
+    box = config.max_acc * np.ones(u_cols.size)
     separation_lower = np.concatenate(lower) if lower else np.zeros(0)
     return CentralisedQP(
         drones=drones,
@@ -255,12 +333,15 @@ def build_centralised(
         P=P,
         q=q,
         A=A,
-        lower=np.concatenate([separation_lower, -config.max_acc * np.ones(nv)]),
-        upper=np.concatenate([np.full(offset, np.inf), config.max_acc * np.ones(nv)]),
+        lower=np.concatenate([separation_lower, rhs, -box]),
+        upper=np.concatenate([np.full(separation, np.inf), rhs, box]),
         constant=constant,
         pairs=tuple(pairs),
         own_rows=own_rows,
+        initial=initial,
         max_acc=config.max_acc,
+        dt=config.dt,
+        exact=config.model == "zoh",
     )
 
 
@@ -300,18 +381,6 @@ def solve_centralised(
         setup_time=setup,
         solve_time=solve,
     )
-
-
-def _gradient(qp: PredictionQP, p0: Array, v0: Array, r: Array) -> Array:
-    """g (N, 3) of the prediction QP with no copies (so 1/2 u'Hu + g'u = J(u) - J(0))."""
-    return np.asarray(qp.Gx @ np.vstack([p0, v0]) + np.outer(qp.gr, r))
-
-
-def _free_positions(
-    qp: PredictionQP, agents: Mapping[int, LinearisedAgent], drones: Sequence[int]
-) -> Array:
-    """p(1..N) (len(drones), N, 3) [m] of each drone with zero inputs."""
-    return np.stack([qp.Px @ np.vstack([agents[i].p0, agents[i].v0]) for i in drones])
 
 
 def _pairs(

@@ -57,10 +57,16 @@ def test_rows_are_the_agents_constraints(round_) -> None:
             want = np.sum(fixed.eta[c] * (p[i] - fixed.o[c]), axis=1) - fixed.delta[c]
             np.testing.assert_allclose(slack[row : row + n], want, atol=1e-9)
             row += n
-    assert row == len(qp.pairs) * n + qp.own_rows
-    # The box: one identity row per variable.
-    np.testing.assert_allclose(slack[row:], qp.variables(u) + cfg.max_acc, atol=1e-12)
-    assert np.all(qp.upper[row:] == cfg.max_acc) and np.all(np.isinf(qp.upper[:row]))
+    assert row == len(qp.pairs) * n + qp.own_rows == qp.separation_rows
+    # The dynamics hold exactly for rolled-out states (equality rows), then the box: one row
+    # per input.
+    dynamics = 2 * n * 3 * len(qp.drones)
+    np.testing.assert_allclose(slack[row : row + dynamics], 0.0, atol=1e-12)
+    np.testing.assert_array_equal(qp.lower[row : row + dynamics], qp.upper[row : row + dynamics])
+    box = slice(row + dynamics, None)
+    np.testing.assert_allclose(slack[box] - cfg.max_acc, u.transpose(0, 2, 1).ravel(), atol=1e-12)
+    assert np.all(qp.upper[box] == cfg.max_acc) and np.all(np.isinf(qp.upper[:row]))
+    np.testing.assert_allclose(qp.inputs(qp.variables(u)), u)
 
 
 def test_cost_is_the_prediction_objective(round_) -> None:
