@@ -45,7 +45,13 @@ from planner.constraints import fixed_constraints
 from planner.coordination import CoordinationResult, Projection, coordinate_many
 from planner.duals import DualMemory
 from planner.graph import component_of, diameter
-from planner.linearisation import full_effort, pair_normals, separation_schedule, unavoidable
+from planner.linearisation import (
+    full_effort,
+    pair_normals,
+    reachable_turn,
+    separation_schedule,
+    unavoidable,
+)
 from planner.messages import Copy, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
@@ -211,8 +217,10 @@ class Agent:
             # Canonical order: lower index first, so both drones of a pair compute one eta.
             d_bar = sign[:, None, None] * (self.p_bar[None] - p_bar_nb)
             d0 = sign[:, None] * (self.p0[None] - p0_nb)
-            eta = pair_normals(d_bar, d0, cfg.tilt) * sign[:, None, None]
             v_rel = self.v0[None] - v0_nb
+            limit = reachable_turn(d0, sign[:, None] * v_rel, cfg.planning_separation,
+                                   2.0 * cfg.max_acc, cfg.dt, n + 1)
+            eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit) * sign[:, None, None]
             d0_own = self.p0[None] - p0_nb
             eta0 = eta[:, 0]
             relaxed = unavoidable(

@@ -8,6 +8,10 @@ each step. That has three failure modes this module fixes:
 - Points that cross (two initial trajectories flying through each other): eta flips sign between
   samples and the constraint lets the drones pass through each other. Here eta starts from the
   *measured* relative position and turns by at most `MAX_TURN` per step, so it never flips.
+- Normals that ask the impossible: where the linearisation paths of a pair cross, the walked
+  normal turns through 180 degrees within the horizon, asking the pair to swap sides faster
+  than its acceleration allows, and the round's QP has no solution. Each normal is kept
+  within the turn the pair can reach by its step (`reachable_turn`).
 - Head-on deadlock: a normal along the line of centres keeps the order of two drones that must
   swap. Each normal is tilted by `tilt` towards a fixed side ("keep right" about the up axis),
   so pressing against the constraint slides the pair around each other.
@@ -71,8 +75,38 @@ def _turn_towards(current: Array, target: Array, max_angle: float) -> Array:
     return _unit(out)[0]
 
 
+def reachable_turn(d0: Array, v_rel: Array, delta: float, a_rel: float, dt: float,
+                   n_steps: int) -> Array:
+    """Largest angle [rad] (P, n_steps) between a pair's first normal and its normal at step k
+    that the pair can satisfy by then: eta_k' r >= delta is reachable from r0 = d0 only if
+    eta_k' r0 >= delta - s(kT), s(t) = |v_rel| t + a_rel t^2 / 2 the most the relative
+    position can move [m]. Normals that turn further ask the impossible (a crossing of the
+    linearisation paths asks a pair to swap sides within a second), and the round's QP has
+    no solution."""
+    dist = np.linalg.norm(d0, axis=-1)[:, None]
+    t = np.arange(n_steps)[None] * dt
+    s = np.linalg.norm(v_rel, axis=-1)[:, None] * t + 0.5 * a_rel * t * t
+    return np.asarray(np.arccos(np.clip((delta - s) / np.maximum(dist, _EPS), -1.0, 1.0)))
+
+
+def _limit_turn(eta: Array, limit: Array) -> Array:
+    """eta (P, K, 3) turned back towards eta[:, 0] where it is further than `limit` (P, K)."""
+    first = eta[:, :1]
+    cos = np.clip(np.sum(eta * first, axis=-1), -1.0, 1.0)
+    over = np.arccos(cos) > limit
+    if not over.any():
+        return eta
+    ortho, norm = _unit(eta - cos[..., None] * first)
+    degenerate = norm < 1e-6
+    if degenerate.any():
+        ortho[degenerate] = side_directions(np.broadcast_to(first, eta.shape)[degenerate])
+    turned = np.cos(limit)[..., None] * first + np.sin(limit)[..., None] * ortho
+    return np.where(over[..., None], turned, eta)
+
+
 def pair_normals(
-    d_bar: Array, d0: Array, tilt: float, fallback: Array | None = None
+    d_bar: Array, d0: Array, tilt: float, fallback: Array | None = None,
+    limit: Array | None = None,
 ) -> Array:
     """Constraint normals of pairs in canonical order.
 
@@ -82,6 +116,7 @@ def pair_normals(
         d0: Measured relative positions p_lo - p_hi now, (P, 3) [m].
         tilt: Sideways tilt of each normal in [rad].
         fallback: Direction used where d0 is zero too, (P, 3); defaults to north.
+        limit: Largest turn [rad] from eta[:, 0] at each step, (P, N + 1) (`reachable_turn`).
 
     Returns:
         eta, (P, N + 1, 3), unit vectors; eta[:, 0] belongs to the current state.
@@ -110,6 +145,8 @@ def pair_normals(
             prev = eta[rows, k - 1]
             tgt = np.where((target_norm[rows, k] >= 1e-6)[:, None], target[rows, k], prev)
             eta[rows, k] = _turn_towards(prev, tgt, MAX_TURN)
+    if limit is not None:
+        eta = _limit_turn(eta, limit)
     if tilt != 0.0:
         eta = np.cos(tilt) * eta + np.sin(tilt) * side_directions(eta)
     return eta

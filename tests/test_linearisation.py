@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -30,6 +31,32 @@ def test_crossing_linearisation_points_do_not_flip_the_normal() -> None:
     assert (cos >= np.cos(MAX_TURN) - 1e-9).all()
     np.testing.assert_allclose(eta[0, 0], naive[0, 0])  # from the measured side
     np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0)
+
+
+def test_normals_never_ask_more_than_the_pair_can_reach() -> None:
+    # The same crossing, drones at rest 2 m apart: the walked normals turn through 180
+    # degrees within the horizon, asking them to swap sides in a second. Limited, each normal
+    # is one whose half-space the relative position can reach by its step.
+    from planner.linearisation import reachable_turn
+
+    s = np.linspace(2.0, -2.0, 31)
+    d_bar = np.zeros((1, 31, 3))
+    d_bar[0, :, 0] = s
+    d_bar[0, :, 1] = 1e-3
+    d0, v_rel, delta, a_rel, dt = d_bar[:, 0], np.zeros((1, 3)), 0.43, 2.0, 0.1
+    free = pair_normals(d_bar, d0, tilt=0.0)
+    assert np.sum(free[0, -1] * free[0, 0]) < -0.9
+    limit = reachable_turn(d0, v_rel, delta, a_rel, dt, 31)
+    assert limit[0, 0] == pytest.approx(np.arccos(delta / 2.0))  # what r0 itself satisfies
+    assert (np.diff(limit[0]) >= 0).all()
+    eta = pair_normals(d_bar, d0, tilt=0.0, limit=limit)
+    t = np.arange(31) * dt
+    reach = 0.5 * a_rel * t * t  # the most the relative position moves by step k [m]
+    assert (eta[0] @ d0[0] >= delta - reach - 1e-9).all()
+    np.testing.assert_allclose(np.linalg.norm(eta, axis=-1), 1.0)
+    # where the limit does not bind, the walked normal is kept
+    kept = np.arccos(np.clip(free[0] @ free[0, 0], -1, 1)) <= limit[0]
+    np.testing.assert_allclose(eta[0, kept], free[0, kept])
 
 
 def test_coincident_points_give_finite_normals() -> None:
