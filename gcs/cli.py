@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "serve": ("gcs.serve_cli", "the ground-station daemon for real vehicles (FLEET.toml)"),
     "agent": ("gcs.agent_cli", "run the planner agents of some drones over zenoh until stopped"),
     "router": ("gcs.router_cli", "a zenoh router for planner agents on several machines"),
+    "scenario": ("gcs.scenario_cli", "write a generated scenario (sphere, circle, grid, random)"),
 }
 
 
