@@ -1,6 +1,9 @@
 """FLEET.toml: the real fleet the daemon (`swarm-gcs serve`) flies.
 
     name = "lab"                      # used in logs and in the zenoh key prefix
+    origin = [47.397742, 8.545594, 488.0]  # optional [deg, deg, m AMSL]: the fleet frame's
+                                      # x = y = z = 0; positions then come from each vehicle's
+                                      # global position (GPS vehicles; see gcs.geodetic_frame)
     duration = 0.0                    # [s] optional: stop (hold/land) after this; 0 = until stopped
     goal_tolerance = 0.05             # [m] optional, as in scenarios
     waypoint_period = 4.0             # [s] optional, as in scenarios
@@ -22,19 +25,30 @@
     zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
     planner_process = true            # plan in a worker process (else in a thread)
+    position_uncertainty = 0.0        # [m] a vehicle's position error when its autopilot
+                                      # reports no estimate accuracy (see gcs.estimation_margin)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
 
+    [[networks]]                      # optional: a MAVLink network, one system-id namespace
+    name = "radio1"                   # (one MAVSDK instance each)
+    connections = ["udpin://0.0.0.0:14540"]   # MAVSDK connection URLs
+    system_id = 245                   # the station's own system id on it (default 245)
+
     [[vehicles]]
-    url = "udpin://0.0.0.0:14540"     # MAVSDK connection URL
-    system_id = 1                     # MAVLink system id of the autopilot
+    url = "udpin://0.0.0.0:14540"     # MAVSDK connection URL (or `network = "radio1"`)
+    system_id = 1                     # MAVLink system id of the autopilot (unique on its network)
     offset = [0.0, 0.0, 0.0]          # [m] its local NED origin in the fleet frame (x N, y E, z up)
     hover_thrust = 0.5                # normalised thrust that holds altitude
     start = [0.0, 0.0, 2.0]           # [m] optional, fleet frame: where a landed vehicle takes off
                                       # to (default offset + [0, 0, takeoff_altitude])
     goal = [1.0, 0.0, 2.0]            # [m] fleet frame
     waypoints = [[0.5, 0.5, 2.0]]     # optional, visited before goal
+
+A vehicle is identified by (network, system id). Vehicles given a `url` instead of a `network`
+(the older form) share one implicit network named "default" (all their URLs on one MAVSDK
+instance) when `station.shared_mavsdk` is on, else each URL is a network of its own.
 
 Every mistake raises `FleetConfigError(path, key, expected, got)` before any vehicle is touched;
 the planner, graph and drone keys are validated by `planner.scenario.parse_scenario` and its
@@ -52,6 +66,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.exceptions import FleetConfigError
+from gcs.mavlink_urls import check_url
 from planner.exceptions import ScenarioError
 from planner.scenario import Scenario, parse_scenario
 from planner.toml_tables import TableParser, read_toml
@@ -68,9 +83,20 @@ TOP_KEYS = (
     "planner",
     "graph",
     "vehicles",
+    "networks",
+    "origin",
 )
-VEHICLE_KEYS = ("url", "system_id", "offset", "hover_thrust", "start", "goal", "waypoints")
-URL_SCHEMES = ("udpin://", "udpout://", "udp://", "tcpin://", "tcpout://", "tcp://", "serial://")
+VEHICLE_KEYS = (
+    "url", "network", "system_id", "offset", "hover_thrust", "start", "goal", "waypoints",
+)  # fmt: skip
+NETWORK_KEYS = ("name", "connections", "system_id")
+STATION_SYSTEM_ID = 245
+"""The station's own MAVLink system id unless a network sets another (MAVSDK's GCS default)."""
+DEFAULT_NETWORK = "default"
+"""The implicit network of the vehicles given by `url` (with `station.shared_mavsdk`)."""
+MIN_REPLAN_PERIOD = 0.05
+"""[s] Shortest replan period accepted: a request, its ADMM rounds and the answer take tens of
+milliseconds even for two drones, so a shorter period would miss every deadline."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +126,9 @@ class StationConfig:
             gcs.planner_process) rather than a thread of the station's process.
         tracking_margin: Distance [m] the planner keeps (and certifies) on top of
             min_separation, for the vehicles' tracking error.
+        position_uncertainty: A vehicle's position error [m] (1 sigma, 3-D) when its autopilot
+            reports no estimate accuracy; the planner's separation grows by the estimation
+            margin (see gcs.estimation_margin).
     """
 
     setpoint_rate: float = 50.0
@@ -119,26 +148,54 @@ class StationConfig:
     shared_mavsdk: bool = True
     planner_process: bool = True
     tracking_margin: float = 0.05
+    position_uncertainty: float = 0.0
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))
 
 
 @dataclass(frozen=True)
-class VehicleConfig:
-    """One vehicle of the fleet.
+class MavlinkNetwork:
+    """One MAVLink network: a system-id namespace reached through one MAVSDK instance.
 
     Attributes:
-        url: MAVSDK connection URL, e.g. "udpin://127.0.0.1:14540".
+        name: Its name in the fleet file and the logs.
+        connections: MAVSDK connection URLs the instance opens.
+        station_system_id: The station's own system id on it (no vehicle may use it).
+    """
+
+    name: str
+    connections: tuple[str, ...]
+    station_system_id: int = STATION_SYSTEM_ID
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """One vehicle of the fleet, identified by (network, system id).
+
+    Attributes:
+        url: MAVSDK connection URL, e.g. "udpin://127.0.0.1:14540" (for a vehicle on a declared
+            network: the network's first connection, for the logs).
         system_id: MAVLink system id of its autopilot (1..255).
-        offset: Its local NED origin in the fleet frame, shape (3,) [m].
+        offset: Its local NED origin in the fleet frame, shape (3,) [m] (without `origin`).
         hover_thrust: Normalised thrust in (0, 1) that holds altitude.
+        network: The MAVLink network it is on; None: its own URL, through the station's
+            shared MAVSDK instance when `station.shared_mavsdk` is on.
+        origin: The fleet frame's geodetic origin (lat [deg], lon [deg], alt [m] AMSL); when
+            set, the vehicle's fleet position comes from its global position, not `offset`.
     """
 
     url: str
     system_id: int
     offset: Array = field(default_factory=lambda: np.zeros(3))
     hover_thrust: float = 0.5
+    network: MavlinkNetwork | None = None
+    origin: tuple[float, float, float] | None = None
+
+    @property
+    def label(self) -> str:
+        """(network, system id) as the logs name it."""
+        return f"{self.network.name if self.network else self.url}/{self.system_id}"
 
 
 @dataclass(frozen=True)
@@ -152,6 +209,9 @@ class FleetConfig:
         scenario: Planner, graph and the drones' starts, goals and waypoints (fleet frame).
         duration: Flight time [s], or None to fly until stopped.
         source: The file it came from.
+        networks: The MAVLink networks, declared and implicit.
+        origin: The fleet frame's geodetic origin (lat [deg], lon [deg], alt [m] AMSL), or None
+            (positions from each vehicle's local NED plus its `offset`).
     """
 
     name: str
@@ -160,6 +220,8 @@ class FleetConfig:
     scenario: Scenario
     duration: float | None
     source: str
+    networks: tuple[MavlinkNetwork, ...] = ()
+    origin: tuple[float, float, float] | None = None
 
 
 def load_fleet_config(path: str | Path) -> FleetConfig:
@@ -190,6 +252,8 @@ class _FleetParser(TableParser):
         defaults = StationConfig()
         values: dict[str, Any] = {}
         positive = {
+            "kp",
+            "kd",
             "setpoint_rate",
             "max_acc",
             "lost_timeout",
@@ -215,53 +279,132 @@ class _FleetParser(TableParser):
                 values[key] = self.bounded(raw, full, 0.0, 80.0, low_open=True)
             elif key == "setpoint_rate":
                 values[key] = self.bounded(raw, full, 2.0, 500.0, low_open=True)
+            elif key in ("kp", "kd"):
+                # zero gains fly the plan open loop: any error grows without bound
+                values[key] = self.bounded(raw, full, 0.0, low_open=True)
             elif key in positive:
                 values[key] = self.bounded(raw, full, 0.0, low_open=True)
             else:
                 values[key] = self.bounded(raw, full, 0.0)
         return replace(defaults, **values)
 
+    def networks(self, value: Any) -> dict[str, MavlinkNetwork]:
+        if not isinstance(value, list):
+            raise self.error("networks", "a list of [[networks]] tables", value)
+        networks: dict[str, MavlinkNetwork] = {}
+        seen_urls: dict[str, str] = {}
+        for n, item in enumerate(value):
+            prefix = f"networks[{n}]"
+            item = self.table(item, prefix)
+            self.check_keys(item, NETWORK_KEYS, prefix + ".")
+            name = item.get("name")
+            if not isinstance(name, str) or not name.strip():
+                raise self.error(prefix + ".name", "a non-empty string", name)
+            if name in networks:
+                raise self.error(prefix + ".name", "a name no other network has", name)
+            urls = item.get("connections")
+            if not isinstance(urls, list) or not urls:
+                raise self.error(prefix + ".connections", "a non-empty list of URLs", urls)
+            for k, url in enumerate(urls):
+                self.url(url, f"{prefix}.connections[{k}]")
+                if url in seen_urls:
+                    raise self.error(
+                        f"{prefix}.connections[{k}]",
+                        f"a URL not used by network {seen_urls[url]!r}",
+                        url,
+                    )
+                seen_urls[url] = name
+            own = item.get("system_id", STATION_SYSTEM_ID)
+            if isinstance(own, bool) or not isinstance(own, int) or not 1 <= own <= 255:
+                raise self.error(prefix + ".system_id", "an integer in 1..255", own)
+            networks[name] = MavlinkNetwork(name, tuple(urls), own)
+        return networks
+
+    def url(self, url: Any, key: str) -> str:
+        problem = check_url(url)
+        if problem is not None:
+            raise self.error(key, problem.expected, url)
+        assert isinstance(url, str)
+        return url
+
     def vehicles(
-        self, value: Any, station: StationConfig
-    ) -> tuple[tuple[VehicleConfig, ...], list[dict[str, Any]]]:
+        self, value: Any, station: StationConfig, declared: dict[str, MavlinkNetwork]
+    ) -> tuple[tuple[VehicleConfig, ...], list[dict[str, Any]], tuple[MavlinkNetwork, ...]]:
         if not isinstance(value, list) or not value:
             raise self.error("vehicles", "at least one [[vehicles]] table", value)
-        vehicles = []
-        drones = []
-        seen_urls: dict[str, int] = {}
-        seen_ids: dict[int, int] = {}
+        declared_urls = {u: net.name for net in declared.values() for u in net.connections}
+        items = []
+        # the vehicles' networks: declared ones, or implicit ones from their URLs
         for n, item in enumerate(value):
             prefix = f"vehicles[{n}]"
             if not isinstance(item, Mapping):
                 raise self.error(prefix, "a table", item)
             self.check_keys(item, VEHICLE_KEYS, prefix + ".")
-            url = item.get("url")
-            if not isinstance(url, str) or not url.startswith(URL_SCHEMES):
+            if "network" in item:
+                if "url" in item:
+                    raise self.error(
+                        prefix + ".url",
+                        "no url on a vehicle that names its network (the network has them)",
+                        item["url"],
+                    )
+                name = item["network"]
+                if name not in declared:
+                    known = ", ".join(repr(k) for k in declared) or "none declared"
+                    raise self.error(
+                        prefix + ".network", f"a [[networks]] name ({known})", name
+                    )
+                items.append((n, item, declared[name].name))
+                continue
+            url = self.url(item.get("url"), prefix + ".url")
+            if url in declared_urls:
                 raise self.error(
                     prefix + ".url",
-                    'a MAVSDK connection URL such as "udpin://0.0.0.0:14540" (schemes: '
-                    + ", ".join(URL_SCHEMES)
-                    + ")",
+                    f'network = "{declared_urls[url]}" (this URL is one of its connections)',
                     url,
                 )
-            if url in seen_urls:
-                raise self.error(
-                    prefix + ".url", f"a URL not used by vehicles[{seen_urls[url]}]", url
-                )
-            seen_urls[url] = n
+            items.append((n, item, DEFAULT_NETWORK if station.shared_mavsdk else url))
+        implicit: dict[str, list[str]] = {}
+        for _, item, net in items:
+            if net not in declared and item["url"] not in implicit.setdefault(net, []):
+                implicit[net].append(item["url"])
+        networks = dict(declared)
+        for net, urls in implicit.items():
+            networks[net] = MavlinkNetwork(net, tuple(urls))
+        vehicles = []
+        drones = []
+        seen: dict[tuple[str, int], int] = {}
+        for n, item, net in items:
+            prefix = f"vehicles[{n}]"
+            network = networks[net]
             sysid = item.get("system_id")
             if isinstance(sysid, bool) or not isinstance(sysid, int) or not 1 <= sysid <= 255:
                 raise self.error(prefix + ".system_id", "an integer in 1..255", sysid)
-            if sysid in seen_ids and url == value[seen_ids[sysid]].get("url"):
-                raise self.error(prefix + ".system_id", "a system id unique on its link", sysid)
-            seen_ids[sysid] = n
+            if sysid == network.station_system_id:
+                raise self.error(
+                    prefix + ".system_id",
+                    f"an id other than the station's own ({sysid}) on network {net!r}",
+                    sysid,
+                )
+            if (net, sysid) in seen:
+                fix = (
+                    "give each autopilot its own MAV_SYS_ID, or put them on different "
+                    "[[networks]]"
+                )
+                raise self.error(
+                    prefix + ".system_id",
+                    f"a system id unique on network {net!r} (vehicles[{seen[net, sysid]}] has "
+                    f"it; {fix})",
+                    sysid,
+                )
+            seen[net, sysid] = n
             offset = self.vector(item.get("offset", [0.0, 0.0, 0.0]), prefix + ".offset")
             hover = self.bounded(
                 item.get("hover_thrust", 0.5), prefix + ".hover_thrust", 0.0, 1.0, low_open=True
             )
             if hover >= 1.0:
                 raise self.error(prefix + ".hover_thrust", "a number > 0 and < 1", hover)
-            vehicles.append(VehicleConfig(url, sysid, offset, hover))
+            url = item.get("url", network.connections[0])
+            vehicles.append(VehicleConfig(url, sysid, offset, hover, network))
             drone: dict[str, Any] = {}
             if "start" in item:
                 drone["start"] = item["start"]
@@ -271,7 +414,18 @@ class _FleetParser(TableParser):
                 if key in item:
                     drone[key] = item[key]
             drones.append(drone)
-        return tuple(vehicles), drones
+        return tuple(vehicles), drones, tuple(networks.values())
+
+    def origin(self, value: Any) -> tuple[float, float, float]:
+        expected = "[latitude_deg, longitude_deg, altitude_m_amsl] (latitude in -90..90, " + (
+            "longitude in -180..180)"
+        )
+        if not isinstance(value, list) or len(value) != 3:
+            raise self.error("origin", expected, value)
+        lat = self.bounded(value[0], "origin", -90.0, 90.0)
+        lon = self.bounded(value[1], "origin", -180.0, 180.0)
+        alt = self.bounded(value[2], "origin", -1000.0, 10000.0)
+        return (lat, lon, alt)
 
     def fleet(self, data: Mapping[str, Any]) -> FleetConfig:
         if not isinstance(data, Mapping):
@@ -288,8 +442,12 @@ class _FleetParser(TableParser):
         if "duration" in data:
             duration = self.bounded(data["duration"], "duration", 0.0)
             duration = duration or None
+        origin = self.origin(data["origin"]) if "origin" in data else None
         station = self.station(data.get("station", {}))
-        vehicles, drones = self.vehicles(data.get("vehicles"), station)
+        declared = self.networks(data.get("networks", []))
+        vehicles, drones, networks = self.vehicles(data.get("vehicles"), station, declared)
+        if origin is not None:
+            vehicles = tuple(replace(v, origin=origin) for v in vehicles)
         scenario_doc: dict[str, Any] = {
             "name": name,
             "description": data.get("description", ""),
@@ -304,6 +462,14 @@ class _FleetParser(TableParser):
         except ScenarioError as e:
             key = e.key.replace("drones", "vehicles", 1) if e.key.startswith("drones") else e.key
             raise FleetConfigError(self.source, key, e.expected, e.got) from e
+        period = scenario.planner.replan_period
+        if period < MIN_REPLAN_PERIOD:
+            raise self.error(
+                "planner.replan_period",
+                f"a period >= {MIN_REPLAN_PERIOD:g} s (a replan takes tens of milliseconds; "
+                "0.2 to 1.0 s works)",
+                period,
+            )
         return FleetConfig(
             name=name,
             vehicles=vehicles,
@@ -311,4 +477,6 @@ class _FleetParser(TableParser):
             scenario=scenario,
             duration=duration,
             source=self.source,
+            networks=networks,
+            origin=origin,
         )

@@ -62,7 +62,17 @@ def edit(path: str, value: Any) -> dict[str, Any]:
     ("path", "value", "key", "expected"),
     [
         ("vehicles.2.url", "http://x", "vehicles[2].url", "a MAVSDK connection URL"),
-        ("vehicles.1.url", "udpin://127.0.0.1:14540", "vehicles[1].url", "a URL not used by"),
+        ("vehicles.1.system_id", 1, "vehicles[1].system_id", "a system id unique on network"),
+        ("vehicles.1.system_id", 245, "vehicles[1].system_id", "other than the station's own"),
+        ("vehicles.2.url", "udpin://127.0.0.1:99999", "vehicles[2].url", "a port in 1..65535"),
+        ("vehicles.2.url", "udp://:14540", "vehicles[2].url", "udpin:// (listen)"),
+        ("vehicles.2.url", "udpin://no-such-host.invalid:14540", "vehicles[2].url", "resolves"),
+        ("vehicles.2.url", "udpin://14540", "vehicles[2].url", "HOST:PORT"),
+        ("station.kp", 0, "station.kp", "> 0"),
+        ("station.kd", 0.0, "station.kd", "> 0"),
+        ("planner.replan_period", 0.001, "planner.replan_period", "a period >= 0.05 s"),
+        ("origin", [91.0, 8.5, 488.0], "origin", "<= 90"),
+        ("origin", [47.0, 8.5], "origin", "[latitude_deg, longitude_deg, altitude_m_amsl]"),
         ("vehicles.0.system_id", 0, "vehicles[0].system_id", "an integer in 1..255"),
         ("vehicles.0.system_id", None, "vehicles[0].system_id", "an integer in 1..255"),
         ("vehicles.3.offset", [0, 0], "vehicles[3].offset", "a list of 3 finite numbers"),
@@ -109,3 +119,52 @@ def test_exact_message() -> None:
     assert (
         str(info.value) == "lab.toml: vehicles[0].system_id: expected an integer in 1..255, got 300"
     )
+
+
+def test_two_vehicles_with_one_system_id_on_two_urls_are_not_merged() -> None:
+    """Today's fleet files: URLs share one MAVSDK instance, so one id twice is an error..."""
+    data = edit("vehicles.1.system_id", 1)
+    with pytest.raises(FleetConfigError) as info:
+        parse_fleet_config(data, "f.toml")
+    assert info.value.key == "vehicles[1].system_id"
+    assert "vehicles[0] has it" in info.value.expected and "MAV_SYS_ID" in info.value.expected
+    # ... unless each URL is its own network (one MAVSDK instance each)
+    data["station"]["shared_mavsdk"] = False
+    fleet = parse_fleet_config(data, "f.toml")
+    assert [v.network.name for v in fleet.vehicles if v.network][:2] == [
+        "udpin://127.0.0.1:14540",
+        "udpin://127.0.0.1:14541",
+    ]
+
+
+def test_networks_are_system_id_namespaces() -> None:
+    data = example()
+    data["networks"] = [
+        {"name": "a", "connections": ["udpin://0.0.0.0:14540"]},
+        {"name": "b", "connections": ["udpin://0.0.0.0:14541"], "system_id": 200},
+    ]
+    for n, vehicle in enumerate(data["vehicles"]):
+        del vehicle["url"]
+        vehicle["network"] = "a" if n < 3 else "b"
+        vehicle["system_id"] = 1 + n % 3
+    fleet = parse_fleet_config(data, "f.toml")
+    assert [v.label for v in fleet.vehicles] == ["a/1", "a/2", "a/3", "b/1", "b/2"]
+    assert [(n.name, n.station_system_id) for n in fleet.networks] == [("a", 245), ("b", 200)]
+    data["vehicles"][4]["system_id"] = 1
+    with pytest.raises(FleetConfigError, match=r"vehicles\[4\].system_id: .*unique on network 'b'"):
+        parse_fleet_config(data, "f.toml")
+    data["vehicles"][4]["network"] = "c"
+    with pytest.raises(FleetConfigError, match=r"vehicles\[4\].network: expected a \[\[networks"):
+        parse_fleet_config(data, "f.toml")
+    data["networks"][1]["connections"] = ["udpout://127.0.0.1:0"]
+    with pytest.raises(FleetConfigError, match=r"networks\[1\].connections\[0\]: .*1..65535"):
+        parse_fleet_config(data, "f.toml")
+
+
+def test_an_origin_puts_every_vehicle_in_the_global_frame() -> None:
+    data = example()
+    data["origin"] = [47.397742, 8.545594, 488.0]
+    fleet = parse_fleet_config(data, "f.toml")
+    assert fleet.origin == (47.397742, 8.545594, 488.0)
+    assert all(v.origin == fleet.origin for v in fleet.vehicles)
+    assert parse_fleet_config(example(), "f.toml").vehicles[0].origin is None
