@@ -16,6 +16,7 @@ import numpy.typing as npt
 
 from gcs.fleet_config import VehicleConfig
 from gcs.frames import ned_to_fleet, vector_ned_to_fleet
+from gcs.geodetic_frame import geodetic_to_fleet
 from gcs.session import LinkState, VehicleSession
 from gcs.station_log import LostEvent, StationLog
 from planner.plan import Obstacle, Plan
@@ -78,10 +79,18 @@ class FleetState:
         return bool(self._active.any())
 
     def state_of(self, i: int) -> tuple[Array, Array]:
-        """Vehicle i's latest position [m] and velocity [m/s] (NaN without data)."""
+        """Vehicle i's latest position [m] and velocity [m/s] (NaN without data).
+
+        With a fleet origin the position is the vehicle's global one converted
+        (`gcs.geodetic_frame`), else its local NED plus its `offset`; the velocity is its
+        local NED one either way (the axes agree).
+        """
         tel = self.sessions[i].telemetry
-        offset = self.vehicles[i].offset
-        return ned_to_fleet(tel.position_ned, offset), vector_ned_to_fleet(tel.velocity_ned)
+        vehicle = self.vehicles[i]
+        velocity = vector_ned_to_fleet(tel.velocity_ned)
+        if vehicle.origin is not None:
+            return geodetic_to_fleet(*tel.global_position, vehicle.origin), velocity
+        return ned_to_fleet(tel.position_ned, vehicle.offset), velocity
 
     def states(self) -> tuple[Array, Array]:
         """All positions [m] and velocities [m/s], shape (M, 3) each."""

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
-from gcs.fleet_config import StationConfig, VehicleConfig
+from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
 from gcs.session import FLOWN_STATES, LinkState, Telemetry
 
@@ -39,6 +39,8 @@ COMMAND_TIMEOUT = 5.0
 """[s] Time to wait for a command (arm, offboard start, hold, land) to be acknowledged."""
 TAKEOFF_TIMEOUT = 30.0
 """[s] Time to wait for a takeoff to reach its altitude."""
+TAKEOFF_TOLERANCE = 0.3
+"""[m] A vehicle at rest this close below its takeoff height above home is airborne."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 
@@ -55,6 +57,8 @@ class VehicleLink:
         hub: A shared MAVSDK instance (then `system_id` is required); None: one of its own.
         subscribe_attitude: Also follow the attitude (50 Hz more samples per vehicle; the
             station does not need it: it commands yaw 0 and reads position and velocity).
+        follow_global: The station flies it in a geodetic fleet frame: ask for its global
+            position at `TELEMETRY_RATE` and wait for the first one on connecting.
     """
 
     def __init__(
@@ -67,10 +71,12 @@ class VehicleLink:
         clock: Callable[[], float] = time.monotonic,
         hub: MavsdkHub | None = None,
         subscribe_attitude: bool = False,
+        follow_global: bool = False,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.subscribe_attitude = subscribe_attitude
+        self.follow_global = follow_global
         self.hub = hub
         self.index = index
         self.url = url
@@ -119,13 +125,19 @@ class VehicleLink:
 
         route_mavsdk_logs()
         self.set_state(LinkState.CONNECTING, self.url)
-        if self.hub is not None and self.system_id is not None:
-            system = await self.hub.system(self.url, self.system_id, self.connect_timeout)
-        else:
-            config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-            self._sdk = Mavsdk(config)
-            await self._sdk.add_any_connection(self.url)
-            system = await self._sdk.first_autopilot(timeout_s=self.connect_timeout)
+        try:
+            if self.hub is not None and self.system_id is not None:
+                system = await self.hub.system(self.url, self.system_id, self.connect_timeout)
+            else:
+                config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+                self._sdk = Mavsdk(config)
+                await self._sdk.add_any_connection(self.url)
+                system = await self._sdk.first_autopilot(timeout_s=self.connect_timeout)
+        except Exception as e:  # MavsdkConnectionError names no vehicle: this does
+            self.set_state(LinkState.STOPPED, "connection not opened")
+            raise VehicleCommandError(
+                self.index, "connect", f"{e}; check the URL {self.url!r} in the fleet file"
+            ) from e
         if system is None:
             self.set_state(LinkState.STOPPED, "no heartbeat")
             raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
@@ -144,14 +156,17 @@ class VehicleLink:
         self._telemetry_async = TelemetryAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
-        try:
-            await asyncio.wait_for(
-                self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE),
-                COMMAND_TIMEOUT,
-            )
-        except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
-            logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
+        rates = [self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE)]
+        if self.follow_global:
+            rates.append(self._telemetry_async.set_rate_position(TELEMETRY_RATE))
+        for rate in rates:
+            try:
+                await asyncio.wait_for(rate, COMMAND_TIMEOUT)
+            except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
+                logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
         await self._wait_until(lambda: self.telemetry.samples > 0)
+        if self.follow_global:
+            await self._wait_until(lambda: math.isfinite(self.telemetry.global_position[0]))
         await self._wait_until(lambda: self.telemetry.flight_mode != "UNKNOWN")
         self.set_state(LinkState.CONNECTED, f"system id {sysid}")
 
@@ -169,6 +184,20 @@ class VehicleLink:
             telemetry.position_time = now
             telemetry.last_update = now
             telemetry.samples += 1
+
+        def position(data: Any) -> None:
+            telemetry.global_position = (
+                data.latitude_deg,
+                data.longitude_deg,
+                data.absolute_altitude_m,
+            )
+            telemetry.relative_altitude = data.relative_altitude_m
+
+        def odometry(data: Any) -> None:
+            # upper triangle of the 6x6 pose covariance: x, y, z variances at 0, 6, 11
+            cov = data.pose_covariance.covariance_matrix
+            if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
+                telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
 
         def attitude(data: Any) -> None:
             telemetry.roll = math.radians(data.roll_deg)
@@ -190,6 +219,8 @@ class VehicleLink:
             ("flight_mode", t.subscribe_flight_mode(), flight_mode),
             ("armed", t.subscribe_armed(), armed),
             ("landed_state", t.subscribe_landed_state(), landed_state),
+            ("position", t.subscribe_position(), position),
+            ("odometry", t.subscribe_odometry(), odometry),
         ]
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
@@ -234,25 +265,54 @@ class VehicleLink:
         await self._command("arm", self._action.arm())
 
     async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
-        """Take off to `altitude` [m] above the vehicle's home and wait until it is there."""
-        self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m")
+        """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
+
+        PX4 climbs to `altitude` above home (where its estimate was at arming, which drifts
+        +-0.2 m from the local origin on the ground), then switches TAKEOFF -> HOLD. Done is that
+        transition while in the air, or (a vehicle whose mode change was missed) the height
+        above home (GLOBAL_POSITION_INT relative_alt, else the local z since arming) within
+        `TAKEOFF_TOLERANCE` at rest outside TAKEOFF.
+
+        Raises:
+            VehicleCommandError: refused, or not there within `timeout` [s]: the message says
+                what was seen (mode, landed state, height above home, speed).
+        """
+        self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
+        z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
         deadline = self.clock() + timeout
+        climbing_seen = False
         while True:
-            height = -float(self.telemetry.position_ned[2])
-            speed = float(np.linalg.norm(self.telemetry.velocity_ned))
+            tel = self.telemetry
+            mode = tel.flight_mode
+            climbing_seen = climbing_seen or mode == "TAKEOFF"
+            height = tel.relative_altitude
+            if not math.isfinite(height):
+                height = z_home - float(tel.position_ned[2])
+            speed = float(np.linalg.norm(tel.velocity_ned))
+            in_air = tel.landed_state == "IN_AIR"
+            if in_air and climbing_seen and mode == "HOLD":
+                break
             if (
-                height >= altitude - 0.15
+                in_air
+                and mode != "TAKEOFF"
+                and height >= altitude - TAKEOFF_TOLERANCE
                 and speed < 0.3
-                and self.telemetry.flight_mode != "TAKEOFF"
             ):
                 break
             if self.clock() > deadline:
                 raise VehicleCommandError(
-                    self.index, "takeoff", f"at {height:.2f} m after {timeout:g} s"
+                    self.index,
+                    "takeoff",
+                    f"not {altitude:.2f} m above home after {timeout:g} s: saw mode {mode}, "
+                    f"landed state {tel.landed_state}, {height:.2f} m above home, "
+                    f"{speed:.2f} m/s",
                 )
             await asyncio.sleep(0.1)
+        logger.info(
+            "vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode.lower()
+        )
         self.set_state(LinkState.CONNECTED, "airborne")
 
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
@@ -311,7 +371,9 @@ class VehicleLink:
         """End offboard and hold position."""
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING):
+        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING) and (
+            self._offboard_sync is not None
+        ):
             await self._command("offboard stop", self._offboard.stop())
         else:
             await self._command("hold", self._action.hold())
@@ -345,12 +407,28 @@ class VehicleLink:
 
 
 class MavsdkSessions:
-    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, sharing one
-    MAVSDK instance (`MavsdkHub`) when `station.shared_mavsdk` is set."""
+    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, one MAVSDK
+    instance (`MavsdkHub`) per MAVLink network. A vehicle configured without a network (built
+    in code) shares the "default" instance when `station.shared_mavsdk` is set, else has its
+    own."""
 
     def __init__(self, station: StationConfig) -> None:
         self.connect_timeout = station.connect_timeout
-        self.hub = MavsdkHub() if station.shared_mavsdk else None
+        self.shared = station.shared_mavsdk
+        self.hubs: dict[str, MavsdkHub] = {}
+
+    def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
+        network = vehicle.network
+        if network is None and not self.shared:
+            return None
+        name = DEFAULT_NETWORK if network is None else network.name
+        if name not in self.hubs:
+            self.hubs[name] = (
+                MavsdkHub()
+                if network is None
+                else MavsdkHub(network.connections, network.station_system_id)
+            )
+        return self.hubs[name]
 
     def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> VehicleLink:
         return VehicleLink(
@@ -359,9 +437,11 @@ class MavsdkSessions:
             vehicle.system_id,
             connect_timeout=self.connect_timeout,
             clock=clock,
-            hub=self.hub,
+            hub=self.hub_of(vehicle),
+            follow_global=vehicle.origin is not None,
         )
 
     def close(self) -> None:
-        if self.hub is not None:
-            self.hub.close()
+        for hub in self.hubs.values():
+            hub.close()
+        self.hubs.clear()

@@ -34,14 +34,23 @@ def route_mavsdk_logs() -> None:
 
 
 class MavsdkHub:
-    """One MAVSDK instance shared by several links, systems told apart by system id.
+    """One MAVSDK instance for one MAVLink network (`gcs.fleet_config.MavlinkNetwork`): a
+    system-id namespace, its systems told apart by system id.
 
     Measured on this 2-core machine with 24 simulated vehicles streaming telemetry: one shared
     instance costs 0.28 of a core (simulator included), one instance per vehicle 0.43, each
     instance running its own I/O and callback threads. The station uses a hub by default.
+
+    Args:
+        connections: URLs opened with the first `system` call (besides the one it names).
+        station_system_id: The station's own system id on this network.
     """
 
-    def __init__(self) -> None:
+    def __init__(
+        self, connections: tuple[str, ...] = (), station_system_id: int | None = None
+    ) -> None:
+        self.connections = connections
+        self.station_system_id = station_system_id
         self._sdk: Any = None
         self._urls: set[str] = set()
 
@@ -51,15 +60,26 @@ class MavsdkHub:
 
             route_mavsdk_logs()
             config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+            if self.station_system_id is not None:
+                config.system_id = self.station_system_id
             self._sdk = Mavsdk(config)
         return self._sdk
 
     async def system(self, url: str, system_id: int, timeout: float) -> Any:
-        """The autopilot with `system_id` on `url` (connected once per URL), or None."""
+        """The autopilot with `system_id` on this network (its connections and `url`, each
+        opened once), or None.
+
+        Raises:
+            OSError: MAVSDK could not open a connection (`MavsdkConnectionError` is one).
+        """
         sdk = await self._instance()
-        if url not in self._urls:
-            await sdk.add_any_connection(url)
-            self._urls.add(url)
+        for connection in (*self.connections, url):
+            if connection not in self._urls:
+                try:
+                    await sdk.add_any_connection(connection)
+                except Exception as e:
+                    raise OSError(f"MAVSDK could not open {connection}: {e}") from e
+                self._urls.add(connection)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             for system in await sdk.get_systems():

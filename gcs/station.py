@@ -27,11 +27,13 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from gcs.estimation_margin import estimation_margin
 from gcs.exceptions import GcsError
 from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.fleet_health import FleetHealth
@@ -40,7 +42,7 @@ from gcs.link import MavsdkSessions
 from gcs.mission import Mission
 from gcs.planners import BlockingPlanner, Planner, as_planner, default_planner
 from gcs.replan import Replanner, replan_ended
-from gcs.session import FLOWN_STATES, SessionFactory, VehicleSession
+from gcs.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.setpoint_streams import SetpointStreams
 from gcs.setpoints import FeedbackGains, HoverThrustEstimator
 from gcs.station_log import LostEvent, StationLog
@@ -59,6 +61,21 @@ SLOW_SPEED = 0.2
 """[m/s] A drone within tolerance and slower than this has reached its waypoint."""
 NOT_STARTED = 1e6
 """[s] Until the flight starts, station time is this far in the past: setpoints hold."""
+STARTING_STATES = (LinkState.ARMING, LinkState.TAKING_OFF)
+"""States of a vehicle the station is starting: a stop then holds it."""
+
+
+class _NoPlanner:
+    """Stands in for the default planner until `GroundStation.start` builds it."""
+
+    async def start(self) -> None:
+        return None
+
+    async def plan(self, request: Any) -> Any:
+        raise GcsError("the planner is built by GroundStation.start(): call it first")
+
+    async def close(self) -> None:
+        return None
 
 
 def routes_of(scenario: Scenario) -> list[list[Array]]:
@@ -99,7 +116,10 @@ class GroundStation:
         self.vehicles = tuple(vehicles)
         self.config = cfg = station or StationConfig()
         self.clock = clock
-        self.planner = default_planner(scenario, cfg) if planner is None else as_planner(planner)
+        # the default planner is built once the vehicles have said how well they know where
+        # they are (its separation includes the estimation margin): see `_build_planner`
+        self._planner_given = planner is not None
+        self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
         self.gains = FeedbackGains(
             kp=cfg.kp, kd=cfg.kd, max_acc=cfg.max_acc, max_tilt=math.radians(cfg.max_tilt)
         )
@@ -208,13 +228,38 @@ class GroundStation:
             raise errors[0]
         self._health = self._spawn(self.health.run(), "fleet-health")
 
+    def _build_planner(self) -> None:
+        """The estimation margin from the connected vehicles, and the default planner with it."""
+        margin = estimation_margin(
+            [link.telemetry.position_accuracy for link in self.links],
+            self.config.position_uncertainty,
+        )
+        self.log.estimation_margin = margin.margin
+        separation = self.scenario.planner.min_separation
+        if self._planner_given:
+            logger.info("%s: not applied (the planner was handed in)", margin.describe())
+            return
+        logger.info(
+            "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
+            margin.describe(),
+            separation + self.config.tracking_margin + margin.margin,
+            separation,
+            self.config.tracking_margin,
+            margin.margin,
+        )
+        widened = replace(self.config, tracking_margin=self.config.tracking_margin + margin.margin)
+        self.planner = default_planner(self.scenario, widened)
+        self.replanner.planner = self.planner
+
     async def _prepare(self, i: int) -> None:
         """Arm and take off to the drone's start height if it is on the ground."""
         link = self.links[i]
         if link.telemetry.airborne:
             return
         start = self.scenario.drones[i].start
-        altitude = float(start[2] - self.vehicles[i].offset[2])
+        ground, _ = self.fleet.state_of(i)  # where it stands: its home, in the fleet frame
+        z_home = float(ground[2]) if np.isfinite(ground[2]) else float(self.vehicles[i].offset[2])
+        altitude = float(start[2] - z_home)
         logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
         await link.arm()
         await link.takeoff(max(altitude, 0.5))
@@ -222,10 +267,11 @@ class GroundStation:
     async def start(self) -> None:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
-        # the planner (a worker process) starts while the vehicles connect
-        await asyncio.gather(self.connect(), self.planner.start())
+        await self.connect()
+        self._build_planner()
         self._set_state("preparing")
-        await asyncio.gather(*(self._prepare(i) for i in range(self.size)))
+        # the planner (a worker process) starts while the vehicles take off
+        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in range(self.size)))
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
@@ -264,7 +310,8 @@ class GroundStation:
         """End the flight: every vehicle still flown holds (or lands)."""
         land = self.config.land_at_end if land is None else land
         self._set_state("finishing")
-        flown = [link for link in self.links if link.state in FLOWN_STATES]
+        # vehicles still arming or taking off are stopped too (a stop during the start)
+        flown = [link for link in self.links if link.state in FLOWN_STATES + STARTING_STATES]
         for link in flown:
             link.end()
         await self.streams.stop()

@@ -45,6 +45,9 @@ class StationLog:
         commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
         tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
         late_plan_times: Planner wall time of the replans that missed their deadline [s].
+        estimation_margin: Added to the planner's separation for estimation error [m]
+            (`gcs.estimation_margin`), NaN before the flight.
+        planner_restarts: Times a dead planner (worker process) was started again.
     """
 
     replans: int = 0
@@ -61,6 +64,8 @@ class StationLog:
     commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
     tracking_errors: list[list[float]] = field(default_factory=list)
     late_plan_times: list[float] = field(default_factory=list)
+    estimation_margin: float = math.nan
+    planner_restarts: int = 0
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:
