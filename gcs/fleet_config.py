@@ -183,6 +183,8 @@ class VehicleConfig:
             shared MAVSDK instance when `station.shared_mavsdk` is on.
         origin: The fleet frame's geodetic origin (lat [deg], lon [deg], alt [m] AMSL); when
             set, the vehicle's fleet position comes from its global position, not `offset`.
+        takeoff_height: Height above home [m] a landed vehicle takes off to when the fleet file
+            gives it no `start` (None: up to its start's height).
     """
 
     url: str
@@ -191,6 +193,7 @@ class VehicleConfig:
     hover_thrust: float = 0.5
     network: MavlinkNetwork | None = None
     origin: tuple[float, float, float] | None = None
+    takeoff_height: float | None = None
 
     @property
     def label(self) -> str:
@@ -404,9 +407,11 @@ class _FleetParser(TableParser):
             if hover >= 1.0:
                 raise self.error(prefix + ".hover_thrust", "a number > 0 and < 1", hover)
             url = item.get("url", network.connections[0])
-            vehicles.append(VehicleConfig(url, sysid, offset, hover, network))
+            given = "start" in item
+            takeoff = None if given else station.takeoff_altitude
+            vehicles.append(VehicleConfig(url, sysid, offset, hover, network, None, takeoff))
             drone: dict[str, Any] = {}
-            if "start" in item:
+            if given:
                 drone["start"] = item["start"]
             else:
                 drone["start"] = (offset + np.array([0.0, 0.0, station.takeoff_altitude])).tolist()

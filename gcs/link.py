@@ -41,6 +41,8 @@ TAKEOFF_TIMEOUT = 30.0
 """[s] Time to wait for a takeoff to reach its altitude."""
 TAKEOFF_TOLERANCE = 0.3
 """[m] A vehicle at rest this close below its takeoff height above home is airborne."""
+TAKEOFF_SETTLED_SPEED = 0.1
+"""[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 
@@ -191,7 +193,6 @@ class VehicleLink:
                 data.longitude_deg,
                 data.absolute_altitude_m,
             )
-            telemetry.relative_altitude = data.relative_altitude_m
 
         def odometry(data: Any) -> None:
             # upper triangle of the 6x6 pose covariance: x, y, z variances at 0, 6, 11
@@ -268,14 +269,16 @@ class VehicleLink:
         """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
 
         PX4 climbs to `altitude` above home (where its estimate was at arming, which drifts
-        +-0.2 m from the local origin on the ground), then switches TAKEOFF -> HOLD. Done is that
-        transition while in the air, or (a vehicle whose mode change was missed) the height
-        above home (GLOBAL_POSITION_INT relative_alt, else the local z since arming) within
-        `TAKEOFF_TOLERANCE` at rest outside TAKEOFF.
+        +-0.2 m from the local origin on the ground) and switches TAKEOFF -> HOLD on the way
+        (seen at 1.4 of 2 m), HOLD finishing the climb. Done is: in the air, out of TAKEOFF,
+        climbing no more (`TAKEOFF_SETTLED_SPEED`), and either seen in TAKEOFF or within
+        `TAKEOFF_TOLERANCE` of the height above home (a mode change missed). The height is the
+        local z since the takeoff command (MAVSDK's relative altitude jumps by metres with
+        PX4 SITL, so it is not used).
 
         Raises:
             VehicleCommandError: refused, or not there within `timeout` [s]: the message says
-                what was seen (mode, landed state, height above home, speed).
+                what was seen (mode, landed state, height above home, vertical speed).
         """
         self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
         z_home = float(self.telemetry.position_ned[2])
@@ -287,18 +290,14 @@ class VehicleLink:
             tel = self.telemetry
             mode = tel.flight_mode
             climbing_seen = climbing_seen or mode == "TAKEOFF"
-            height = tel.relative_altitude
-            if not math.isfinite(height):
-                height = z_home - float(tel.position_ned[2])
-            speed = float(np.linalg.norm(tel.velocity_ned))
+            height = z_home - float(tel.position_ned[2])
+            climb = -float(tel.velocity_ned[2])
             in_air = tel.landed_state == "IN_AIR"
-            if in_air and climbing_seen and mode == "HOLD":
-                break
             if (
                 in_air
                 and mode != "TAKEOFF"
-                and height >= altitude - TAKEOFF_TOLERANCE
-                and speed < 0.3
+                and abs(climb) < TAKEOFF_SETTLED_SPEED
+                and (climbing_seen or height >= altitude - TAKEOFF_TOLERANCE)
             ):
                 break
             if self.clock() > deadline:
@@ -306,13 +305,11 @@ class VehicleLink:
                     self.index,
                     "takeoff",
                     f"not {altitude:.2f} m above home after {timeout:g} s: saw mode {mode}, "
-                    f"landed state {tel.landed_state}, {height:.2f} m above home, "
-                    f"{speed:.2f} m/s",
+                    f"landed state {tel.landed_state}, {height:.2f} m above home, climbing at "
+                    f"{climb:.2f} m/s" + ("" if climbing_seen else ", never in TAKEOFF"),
                 )
             await asyncio.sleep(0.1)
-        logger.info(
-            "vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode.lower()
-        )
+        logger.info("vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode)
         self.set_state(LinkState.CONNECTED, "airborne")
 
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:

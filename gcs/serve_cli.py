@@ -178,9 +178,10 @@ async def _status(station: Any) -> None:
             for i in range(station.size)
         ]
         logger.info(
-            "t=%.1f s states=%s to_target_m=%s replan_ms=%.1f misses=%d",
+            "t=%.1f s states=%s positions_m=%s to_target_m=%s replan_ms=%.1f misses=%d",
             station.time(),
             [link.state.value for link in station.links],
+            [[round(float(c), 2) for c in p] for p in positions],
             distances,
             station.last_plan_time * 1e3,
             station.log.deadline_misses,

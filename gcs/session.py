@@ -60,7 +60,6 @@ class Telemetry:
         samples: Number of position samples received.
         global_position: Latitude [deg], longitude [deg], altitude [m] AMSL (GLOBAL_POSITION_INT),
             NaN until the first sample or without GPS.
-        relative_altitude: Height above home [m] (GLOBAL_POSITION_INT), NaN until known.
         position_accuracy: The estimator's position error, 1 sigma, 3-D [m] (the square root of
             the trace of ODOMETRY's position covariance), NaN where the autopilot reports none.
     """
@@ -77,7 +76,6 @@ class Telemetry:
     last_update: float = -math.inf
     samples: int = 0
     global_position: tuple[float, float, float] = (math.nan, math.nan, math.nan)
-    relative_altitude: float = math.nan
     position_accuracy: float = math.nan
 
     @property

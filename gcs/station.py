@@ -259,7 +259,8 @@ class GroundStation:
         start = self.scenario.drones[i].start
         ground, _ = self.fleet.state_of(i)  # where it stands: its home, in the fleet frame
         z_home = float(ground[2]) if np.isfinite(ground[2]) else float(self.vehicles[i].offset[2])
-        altitude = float(start[2] - z_home)
+        height = self.vehicles[i].takeoff_height
+        altitude = float(start[2] - z_home) if height is None else height
         logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
         await link.arm()
         await link.takeoff(max(altitude, 0.5))
