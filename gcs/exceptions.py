@@ -53,3 +53,18 @@ class VehicleCommandError(GcsError):
         self.command = command
         self.reason = reason
         super().__init__(f"vehicle {vehicle}: {command} failed: {reason}")
+
+
+class PlannerUnavailableError(GcsError):
+    """The planner is gone and could not be started again: the fleet must hold.
+
+    Attributes:
+        reason: What happened to it (exit code, restarts tried).
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+        super().__init__(
+            f"the planner is gone and could not be restarted ({reason}): holding the fleet; "
+            "check the planner worker's log and the machine's memory"
+        )

@@ -27,6 +27,8 @@
     planner_process = true            # plan in a worker process (else in a thread)
     position_uncertainty = 0.0        # [m] a vehicle's position error when its autopilot
                                       # reports no estimate accuracy (see gcs.estimation_margin)
+    stall_timeout = 0.5               # [s] station loop without a fresh setpoint -> offboard
+                                      # streams stopped (0 = off; see gcs.loop_watchdog)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -129,6 +131,8 @@ class StationConfig:
         position_uncertainty: A vehicle's position error [m] (1 sigma, 3-D) when its autopilot
             reports no estimate accuracy; the planner's separation grows by the estimation
             margin (see gcs.estimation_margin).
+        stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
+            the loop watchdog stops the offboard streams (0: no watchdog; gcs.loop_watchdog).
     """
 
     setpoint_rate: float = 50.0
@@ -149,6 +153,7 @@ class StationConfig:
     planner_process: bool = True
     tracking_margin: float = 0.05
     position_uncertainty: float = 0.0
+    stall_timeout: float = 0.5
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

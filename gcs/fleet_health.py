@@ -62,6 +62,8 @@ class FleetHealth:
         self.on_lost = on_lost
         self.on_failsafe = on_failsafe
         self._watch = [_Watch() for _ in sessions]
+        self._last_check = math.nan
+        self.stalls = 0
 
     async def run(self) -> None:
         """Check every `HEALTH_PERIOD` until cancelled."""
@@ -70,7 +72,22 @@ class FleetHealth:
             self.check(self.clock())
 
     def check(self, now: float) -> None:
-        """One pass over the fleet at clock time `now` [s]."""
+        """One pass over the fleet at clock time `now` [s].
+
+        A pass that comes more than half a `lost_timeout` after the previous one means the
+        station's own loop stalled: the telemetry that arrived meanwhile is still queued, so
+        silence then says nothing about the vehicles and the pass is skipped (once).
+        """
+        late = now - self._last_check
+        self._last_check = now
+        if late > self.lost_timeout / 2:
+            self.stalls += 1
+            logger.warning(
+                "health check %.2f s late (the station's loop stalled): telemetry queued "
+                "meanwhile is read before any vehicle is judged lost",
+                late,
+            )
+            return
         for session, watch in zip(self.sessions, self._watch):
             if session.state in _UNWATCHED:
                 continue

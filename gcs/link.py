@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from typing import Any
@@ -95,6 +96,8 @@ class VehicleLink:
         self._telemetry_async: Any = None
         self._attitude_type: Any = None
         self._tasks: list[asyncio.Task[None]] = []
+        # `release` may come from the loop watchdog's thread while the loop sends
+        self._plugin_lock = threading.Lock()
 
     def __repr__(self) -> str:
         return f"VehicleLink({self.index}, {self.url!r}, state={self.state.value})"
@@ -324,11 +327,14 @@ class VehicleLink:
         attitude = self._attitude_type(
             math.degrees(roll), math.degrees(pitch), math.degrees(yaw), float(thrust)
         )
-        try:
-            self._offboard_sync.set_attitude(attitude)
-        except Exception as e:  # a refused setpoint is logged, never fatal
-            logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
-            return False
+        with self._plugin_lock:
+            if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
+                return False
+            try:
+                self._offboard_sync.set_attitude(attitude)
+            except Exception as e:  # a refused setpoint is logged, never fatal
+                logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
+                return False
         self.setpoints_sent += 1
         return True
 
@@ -347,9 +353,11 @@ class VehicleLink:
         MAVSDK keeps re-sending the last setpoint at 20 Hz; for a vehicle that is lost or in
         its failsafe that stale setpoint must stop, but `Offboard.stop` would also ask for
         HOLD, fighting a failsafe that chose LAND or RTL. Destroying the offboard plugin ends
-        the re-sending and nothing else; the link sends no setpoint after this.
+        the re-sending and nothing else; the link sends no setpoint after this. Safe to call
+        from another thread (the loop watchdog's).
         """
-        plugin, self._offboard_sync = self._offboard_sync, None
+        with self._plugin_lock:
+            plugin, self._offboard_sync = self._offboard_sync, None
         if plugin is None:
             return
         try:

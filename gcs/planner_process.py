@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
-from gcs.exceptions import GcsError
+from gcs.exceptions import GcsError, PlannerUnavailableError
 from planner.config import NetworkConfig, PlannerConfig
 from planner.plan import FleetPlan, ReplanRequest
 
@@ -31,6 +31,8 @@ START_TIMEOUT = 60.0
 """[s] for the worker to import the planner and answer."""
 STOP_TIMEOUT = 5.0
 """[s] for the worker to exit before it is terminated."""
+RESTARTS = 3
+"""Times a dead worker is replaced before the planner counts as unavailable."""
 
 
 @dataclass(frozen=True)
@@ -94,16 +96,49 @@ class ProcessPlanner:
     a `gcs.planners.Planner`."""
 
     def __init__(self, config: PlannerConfig, network: NetworkConfig | None = None) -> None:
+        self._config = config
+        self._network = network or NetworkConfig()
+        self._lock = threading.Lock()
+        self.restarts = 0
+        self._spawn()
+
+    def _spawn(self) -> None:
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._process: Any = ctx.Process(
-            target=_worker, args=(config, network or NetworkConfig(), child),
+            target=_worker, args=(self._config, self._network, child),
             name="fleet-planner", daemon=True,
         )
         self._process.start()
         child.close()
-        self._lock = threading.Lock()
         self._ready = False
+
+    def _restart_if_dead(self) -> None:
+        """A dead worker (killed, crashed) is replaced, up to `RESTARTS` times in a life; it
+        starts cold (no warm start, no fallbacks: the station's plans in flight cover that).
+
+        Raises:
+            PlannerUnavailableError: it could not be (restarts used up, or no start).
+        """
+        with self._lock:
+            if self._process is None or self._process.is_alive():
+                return
+            code = self._process.exitcode
+            if self.restarts >= RESTARTS:
+                raise PlannerUnavailableError(
+                    f"the worker exited with code {code} after {self.restarts} restarts"
+                )
+            self.restarts += 1
+            logger.error(
+                "the planner process died (exit code %s): starting a new one (%d of %d)",
+                code, self.restarts, RESTARTS,
+            )  # fmt: skip
+            self._conn.close()
+            self._spawn()
+            try:
+                self.wait_ready()
+            except GcsError as e:
+                raise PlannerUnavailableError(f"a new worker did not start: {e}") from e
 
     def _receive(self, timeout: float | None = None) -> FromWorker:
         if timeout is not None and not self._conn.poll(timeout):
@@ -142,6 +177,7 @@ class ProcessPlanner:
         await asyncio.to_thread(self.wait_ready)
 
     async def plan(self, request: ReplanRequest) -> FleetPlan:
+        await asyncio.to_thread(self._restart_if_dead)
         return await asyncio.to_thread(self.plan_blocking, request)
 
     def close_blocking(self) -> None:

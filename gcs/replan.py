@@ -17,6 +17,8 @@ import asyncio
 import logging
 from collections.abc import Callable
 
+from flightmath.log_throttle import Throttle
+from gcs.exceptions import PlannerUnavailableError
 from gcs.fleet_state import FleetState
 from gcs.mission import Mission
 from gcs.planners import Planner
@@ -29,6 +31,8 @@ logger = logging.getLogger(__name__)
 
 STOP_WAIT = 5.0
 """[s] `settle` waits this long for a replan in progress before giving up on it."""
+LOG_PERIOD = 5.0
+"""[s] A repeating replan message (miss, skip, failure, late plan) is logged once per this."""
 
 
 class Replanner:
@@ -68,6 +72,7 @@ class Replanner:
         self.last_plan_time = float("nan")
         self.planning: asyncio.Task[FleetPlan] | None = None
         self._round = 0
+        self._throttle = Throttle(logger, LOG_PERIOD, clock)
 
     def build_request(
         self, t_read: float, lead: float = 0.0, flown: tuple[Plan | None, ...] | None = None
@@ -104,6 +109,7 @@ class Replanner:
     def install(self, result: FleetPlan, request: ReplanRequest, elapsed: float) -> None:
         """Stage `result` (each vehicle switches at its plan's t0) and log it."""
         self.fleet.stage(result.plans)
+        self.log.planner_restarts = getattr(self.planner, "restarts", 0)
         self.last_plan_time = elapsed
         self.log.plan_times.append(elapsed)
         self.log.iterations.append(int(result.iterations))
@@ -148,7 +154,9 @@ class Replanner:
         if self.planning is not None and not self.planning.done():
             self.log.replans += 1
             self.log.deadline_misses += 1
-            logger.warning("replan at t=%.2f s skipped: the previous one is still running", t_k)
+            self._throttle.warning(
+                "skip", "replan at t=%.2f s skipped: the previous one is still running", t_k
+            )
             return
         request = self.build_request(self.time(), lead=self.deadline)
         started = self.clock()
@@ -160,7 +168,8 @@ class Replanner:
         elapsed = self.clock() - started
         if not done:
             self.log.deadline_misses += 1
-            logger.warning(
+            self._throttle.warning(
+                "miss",
                 "replan %d missed its deadline (%.0f ms > %.0f ms): flying the previous plans",
                 request.round_id,
                 elapsed * 1e3,
@@ -170,9 +179,13 @@ class Replanner:
             return
         try:
             result = planning.result()
-        except Exception:
+        except PlannerUnavailableError:
+            raise  # no planner any more: the loop ends and the station holds the fleet
+        except Exception as e:
             self.log.deadline_misses += 1
-            logger.exception("replan %d failed: flying the previous plans", request.round_id)
+            self._throttle.error(
+                "failed", "replan %d failed: flying the previous plans: %s", request.round_id, e
+            )
             return
         self.install(result, request, elapsed)
 
@@ -182,7 +195,9 @@ class Replanner:
             return
         late = task.result()
         self.log.late_plan_times.append(late.wall_time)
-        logger.info("late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3)
+        self._throttle.info(
+            "late", "late plan %d (%.0f ms) dropped", late.round_id, late.wall_time * 1e3
+        )
 
     async def settle(self) -> None:
         """Wait (up to `STOP_WAIT`) for a replan in progress, so the planner can be closed."""

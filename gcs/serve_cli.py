@@ -139,14 +139,19 @@ async def serve(
             for task in (flight, status):
                 task.cancel()
             await asyncio.gather(flight, status, return_exceptions=True)
+            if flight.done() and not flight.cancelled() and flight.exception() is not None:
+                raise flight.exception()  # type: ignore[misc]  # the finally holds the fleet
         stopped.cancel()
         await station.finish()
         logger.info(
-            "done: %d replans, %d deadline misses, %d lost, %d failsafes",
+            "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d stalls, "
+            "estimation margin %.2f m",
             station.log.replans,
             station.log.deadline_misses,
             len(station.log.lost),
             len(station.log.failsafes),
+            station.log.stalls,
+            station.log.estimation_margin,
         )
     finally:
         if station.state not in ("finishing", "done"):

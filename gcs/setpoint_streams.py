@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from gcs.fleet_state import FleetState
+from gcs.loop_watchdog import LoopWatchdog
 from gcs.session import FLOWN_STATES
 from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
 from gcs.station_log import StationLog
@@ -35,6 +36,8 @@ class SetpointStreams:
         log: Where the setpoints sent are recorded (from station time 0 on).
         clock: Monotonic clock [s] (the event loop's time base).
         time: Station time [s].
+        watchdog: Fed at every setpoint computed (see gcs.loop_watchdog); started and stopped
+            with the streams.
     """
 
     def __init__(
@@ -47,6 +50,7 @@ class SetpointStreams:
         log: StationLog,
         clock: Callable[[], float],
         time: Callable[[], float],
+        watchdog: LoopWatchdog | None = None,
     ) -> None:
         self.fleet = fleet
         self.hover = hover
@@ -56,15 +60,20 @@ class SetpointStreams:
         self.log = log
         self.clock = clock
         self.time = time
+        self.watchdog = watchdog
         self._tasks: list[asyncio.Task[None]] = []
 
     def start(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.start()
         self._tasks = [
             asyncio.create_task(self._stream_safely(i), name=f"setpoints{i}")
             for i in range(self.fleet.size)
         ]
 
     async def stop(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.stop()
         for task in self._tasks:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
@@ -106,7 +115,10 @@ class SetpointStreams:
         session = self.fleet.sessions[i]
         period = self.period
         next_tick = self.clock()
+        watchdog = self.watchdog
         while session.state in FLOWN_STATES:
+            if watchdog is not None:
+                watchdog.feed()
             self.send(i)
             next_tick += period
             delay = next_tick - self.clock()

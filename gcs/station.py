@@ -39,6 +39,7 @@ from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.fleet_health import FleetHealth
 from gcs.fleet_state import FleetState
 from gcs.link import MavsdkSessions
+from gcs.loop_watchdog import LoopWatchdog
 from gcs.mission import Mission
 from gcs.planners import BlockingPlanner, Planner, as_planner, default_planner
 from gcs.replan import Replanner, replan_ended
@@ -148,6 +149,9 @@ class GroundStation:
         self.health = FleetHealth(
             self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self.fleet.on_failsafe
         )
+        self.watchdog = (
+            LoopWatchdog(cfg.stall_timeout, self._on_stall) if cfg.stall_timeout > 0 else None
+        )
         self.streams = SetpointStreams(
             self.fleet,
             self.hover,
@@ -157,6 +161,7 @@ class GroundStation:
             self.log,
             clock,
             self.time,
+            self.watchdog,
         )
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
@@ -164,6 +169,7 @@ class GroundStation:
         )  # fmt: skip
         self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
         self._health: asyncio.Task[None] | None = None
+        self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
 
     # --- state -------------------------------------------------------------------------------
@@ -207,6 +213,18 @@ class GroundStation:
     def set_goal(self, i: int, goal: npt.ArrayLike) -> None:
         """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
         self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
+
+    def _on_stall(self, silence: float) -> None:
+        """The loop watchdog's thread: the loop has produced no setpoint for `silence` [s].
+
+        Every vehicle still flown is released (MAVSDK stops re-sending its stale setpoint), so
+        its own offboard-loss failsafe takes over; the health check then reports it as having
+        left offboard, and it stays out of the flight (one line each, no fight).
+        """
+        for link in self.links:
+            if link.state in FLOWN_STATES:
+                link.release(f"station stalled for {silence:.2f} s")
+        self.log.stalls += 1
 
     # --- flight sequence ---------------------------------------------------------------------
 
@@ -291,14 +309,35 @@ class GroundStation:
         self.t_start = self.clock()
         self.replanner.install(first, request, elapsed)
         self._set_state("flying")
-        self._spawn(self.replanner.run(first=1), "replan").add_done_callback(replan_ended)
+        self._replan = self._spawn(self.replanner.run(first=1), "replan")
+        self._replan.add_done_callback(replan_ended)
 
     async def fly(self, duration: float | None) -> None:
-        """Fly for `duration` [s] of station time (None: until cancelled)."""
-        if duration is None:
-            await asyncio.Event().wait()
-        else:
-            await asyncio.sleep(max(0.0, duration - self.time()))
+        """Fly for `duration` [s] of station time (None: until cancelled).
+
+        Raises:
+            GcsError: the replan loop ended with an error (the planner is gone for good); the
+                caller holds the fleet (`finish`).
+        """
+        waiting = asyncio.ensure_future(
+            asyncio.Event().wait()
+            if duration is None
+            else asyncio.sleep(max(0.0, duration - self.time()))
+        )
+        watched: set[asyncio.Future[Any]] = {waiting}
+        if self._replan is not None:
+            watched.add(self._replan)
+        try:
+            await asyncio.wait(watched, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            waiting.cancel()
+        replan = self._replan
+        if replan is not None and replan.done() and not replan.cancelled():
+            error = replan.exception()
+            if error is not None:
+                if isinstance(error, GcsError):
+                    raise error
+                raise GcsError(f"the replan loop failed: {error!r}") from error
 
     async def _cancel(self, tasks: list[asyncio.Task[Any]]) -> None:
         for task in tasks:

@@ -48,6 +48,7 @@ class StationLog:
         estimation_margin: Added to the planner's separation for estimation error [m]
             (`gcs.estimation_margin`), NaN before the flight.
         planner_restarts: Times a dead planner (worker process) was started again.
+        stalls: Times the loop watchdog found the station stalled and stopped the streams.
     """
 
     replans: int = 0
@@ -66,6 +67,7 @@ class StationLog:
     late_plan_times: list[float] = field(default_factory=list)
     estimation_margin: float = math.nan
     planner_restarts: int = 0
+    stalls: int = 0
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

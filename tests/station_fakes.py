@@ -30,6 +30,8 @@ from planner.scenario import Scenario, parse_scenario
 
 TELEMETRY_PERIOD = 0.02
 """[s] Telemetry (and integration) period of a fake vehicle."""
+TAKEOFF_TIME = 3.0
+"""[s] A landed fake vehicle's takeoff takes this long."""
 
 
 # --- vehicles ------------------------------------------------------------------------------
@@ -55,8 +57,10 @@ class FakeVehicle:
         start: np.ndarray,
         refuse_offboard: bool = False,
         ignore_offboard: bool = False,
+        on_ground: bool = False,
     ) -> None:
         self.index = index
+        self.on_ground = on_ground
         self.vehicle = vehicle
         self.clock = clock
         self.telemetry = Telemetry()
@@ -104,8 +108,8 @@ class FakeVehicle:
         tel.position_time = tel.last_update = now
         tel.samples += 1
         tel.flight_mode = self.mode
-        tel.armed = True
-        tel.landed_state = "IN_AIR"
+        tel.armed = not self.on_ground
+        tel.landed_state = "ON_GROUND" if self.on_ground else "IN_AIR"
 
     async def _run(self) -> None:
         while True:
@@ -122,6 +126,12 @@ class FakeVehicle:
 
     async def takeoff(self, altitude: float) -> None:
         self.commands.append(f"takeoff {altitude:g}")
+        if self.on_ground:
+            self.set_state(LinkState.TAKING_OFF)
+            self.mode = "TAKEOFF"
+            await asyncio.sleep(TAKEOFF_TIME)
+            self.on_ground = False
+            self.mode = "HOLD"
         self.set_state(LinkState.CONNECTED)
 
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
@@ -182,8 +192,10 @@ class FakeVehicles:
         scenario: Scenario,
         refuse_offboard: tuple[int, ...] = (),
         ignore_offboard: tuple[int, ...] = (),
+        on_ground: tuple[int, ...] = (),
     ) -> None:
         self.scenario = scenario
+        self.on_ground = on_ground
         self.refuse_offboard = refuse_offboard
         self.ignore_offboard = ignore_offboard
         self.made: list[FakeVehicle] = []
@@ -198,6 +210,7 @@ class FakeVehicles:
             start,
             refuse_offboard=index in self.refuse_offboard,
             ignore_offboard=index in self.ignore_offboard,
+            on_ground=index in self.on_ground,
         )
         self.made.append(session)
         return session
@@ -308,11 +321,14 @@ def fake_station(
     planner: Any,
     refuse_offboard: tuple[int, ...] = (),
     ignore_offboard: tuple[int, ...] = (),
+    on_ground: tuple[int, ...] = (),
     **station: Any,
 ) -> tuple[GroundStation, list[FakeVehicle]]:
-    """A station on fake vehicles (hover thrust 0.5, no offsets) and `planner`."""
+    """A station on fake vehicles (hover thrust 0.5, no offsets) and `planner`; the loop
+    watchdog is off unless `stall_timeout` is given (virtual time has no stalls)."""
     vehicles = [VehicleConfig(url=f"fake://{i}", system_id=i + 1) for i in range(scenario.size)]
-    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard)
+    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground)
+    station.setdefault("stall_timeout", 0.0)
     gcs = GroundStation(
         scenario,
         vehicles,
