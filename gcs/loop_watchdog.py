@@ -6,7 +6,9 @@ stale attitude open loop (0.8 m/s seen over 2 s) and their own offboard-loss fai
 fires. The setpoint streams `feed` this watchdog at every setpoint; its thread checks the time
 since the last feed and, past `timeout`, calls `on_stall` from the thread (the links then
 destroy their offboard plugins, which ends the re-sending), so the vehicle's failsafe (PX4:
-COM_OF_LOSS_T, then hold) takes over. It trips once per stall; `tripped` says whether it did.
+COM_OF_LOSS_T, then its COM_OBL_RC_ACT: RTL in the SITL build) takes over. It trips once per
+stall; `tripped` says whether it did. Once every stream has ended (`idle`) there is nothing to
+watch.
 
 Its clock is the real monotonic clock, not the station's (possibly virtual) one: a stall is a
 wall-time event. Feeding costs one attribute store.
@@ -34,12 +36,18 @@ class LoopWatchdog:
         self.tripped = False
         self.stalls = 0
         self._last_feed = time.monotonic()
+        self._armed = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def feed(self) -> None:
         """A fresh setpoint was produced (called from the event loop)."""
         self._last_feed = time.monotonic()
+        self._armed = True
+
+    def idle(self) -> None:
+        """No setpoint is due any more (every stream ended): nothing to watch until a feed."""
+        self._armed = False
 
     def start(self) -> None:
         if self._thread is not None:
@@ -60,6 +68,8 @@ class LoopWatchdog:
         period = self.timeout / 5
         while not self._stop.wait(period):
             silence = time.monotonic() - self._last_feed
+            if not self._armed:
+                continue
             if silence > self.timeout and not self.tripped:
                 self.tripped = True
                 self.stalls += 1

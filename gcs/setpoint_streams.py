@@ -61,6 +61,7 @@ class SetpointStreams:
         self.clock = clock
         self.time = time
         self.watchdog = watchdog
+        self._running = 0  # streams not yet ended
         self._tasks: list[asyncio.Task[None]] = []
 
     def start(self) -> None:
@@ -116,16 +117,22 @@ class SetpointStreams:
         period = self.period
         next_tick = self.clock()
         watchdog = self.watchdog
-        while session.state in FLOWN_STATES:
-            if watchdog is not None:
-                watchdog.feed()
-            self.send(i)
-            next_tick += period
-            delay = next_tick - self.clock()
-            if delay < -period:  # fell behind: skip the missed ticks instead of bursting
-                next_tick = self.clock()
-                delay = 0.0
-            await asyncio.sleep(max(delay, 0.0))
+        self._running += 1
+        try:
+            while session.state in FLOWN_STATES:
+                if watchdog is not None:
+                    watchdog.feed()
+                self.send(i)
+                next_tick += period
+                delay = next_tick - self.clock()
+                if delay < -period:  # fell behind: skip the missed ticks instead of bursting
+                    next_tick = self.clock()
+                    delay = 0.0
+                await asyncio.sleep(max(delay, 0.0))
+        finally:
+            self._running -= 1
+            if self._running == 0 and watchdog is not None:
+                watchdog.idle()
         logger.info("vehicle %d: setpoint stream ended (%s)", i, session.state.value)
 
     async def _stream_safely(self, i: int) -> None:

@@ -41,6 +41,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-live", action="store_true", help="no live terminal view (for logs and CI)"
     )
+    parser.add_argument(
+        "--base-port",
+        type=int,
+        default=None,
+        metavar="PORT",
+        help="vehicle i sends to 127.0.0.1:PORT+i, a GCS copy to PORT+M (default: free ports)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,8 +64,13 @@ def run(args: argparse.Namespace) -> int:
     live = not getattr(args, "no_live", False) and sys.stdout.isatty()
     from gcs.sim_flight import FLIGHT_ERRORS, fly_scenario
 
+    base_port = getattr(args, "base_port", None)
+    if base_port is not None and not 1024 <= base_port <= 65535 - scenario.size:
+        print(f"swarm-gcs sim: error: --base-port {base_port}: expected a port in 1024.."
+              f"{65535 - scenario.size} (one per vehicle from there)", file=sys.stderr)  # fmt: skip
+        return EXIT_SCENARIO_ERROR
     try:
-        summary = asyncio.run(fly_scenario(scenario, out, live=live))
+        summary = asyncio.run(fly_scenario(scenario, out, live=live, base_port=base_port))
     except FLIGHT_ERRORS as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR

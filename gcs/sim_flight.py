@@ -60,6 +60,7 @@ async def fly_scenario(
     vehicle_params: VehicleParams | None = None,
     altitude: float = SIM_ALTITUDE,
     hover_thrust: float | None = None,
+    base_port: int | None = None,
 ) -> dict[str, Any]:
     """Fly `scenario` in the simulator with the ground station; write the results; return the
     summary (also written to out_dir/summary.json).
@@ -74,13 +75,15 @@ async def fly_scenario(
         altitude: Height [m] of the fleet origin above the simulated ground (`SIM_ALTITUDE`).
         hover_thrust: The hover thrust the station is told (default: the simulator's true one),
             e.g. a wrong one to exercise `station_config.estimate_hover_thrust`.
+        base_port: Vehicle i sends to HOST:base_port + i (and a GCS copy to base_port + M);
+            default: free ports.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = scenario.size
     params = vehicle_params or VehicleParams()
     config = replace(station_config or StationConfig(), zenoh=False)
-    base = free_udp_ports(m + 1)
+    base = free_udp_ports(m + 1) if base_port is None else base_port
     gcs_port = base + m
     offset = np.array([0.0, 0.0, -altitude])
     spawns = []

@@ -189,11 +189,20 @@ class Firmware:
         if math.isfinite(altitude_amsl):
             height = altitude_amsl - self.params.home_alt_m
             low, high = TAKEOFF_HEIGHTS
-            if not low <= height <= high:
+            if height > high:
                 raise CommandRejected(
                     M.MAV_RESULT_DENIED,
                     f"takeoff altitude {altitude_amsl} AMSL is {height:.1f} m up",
                 )
+            if height < low:  # PX4 climbs to MIS_TAKEOFF_ALT rather than refuse
+                logger.info(
+                    "sysid %s: takeoff altitude %.1f m above home is too low: using "
+                    "MIS_TAKEOFF_ALT %.1f m",
+                    self.sysid,
+                    height,
+                    self.params.takeoff_altitude,
+                )
+                height = self.params.takeoff_altitude
         self._takeoff_z = -height
         self.set_mode(Mode.TAKEOFF, "takeoff command")
         self.hold_position = (self.physics.x, self.physics.y, self._takeoff_z)

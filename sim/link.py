@@ -17,7 +17,12 @@ from typing import Any, cast
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from flightmath.log_throttle import Throttle  # noqa: E402
+
 logger = logging.getLogger(__name__)
+
+BAD_PACKET_LOG_PERIOD = 5.0
+"""[s] A kind of bad packet from one address is logged at most once per this."""
 
 Address = tuple[str, int]
 
@@ -54,6 +59,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.enabled = True
         self.rx_packets = 0
         self.rx_errors = 0
+        # bad packets are counted each and logged once per kind and period
+        self._throttle = Throttle(logger, BAD_PACKET_LOG_PERIOD)
         self.tx_packets = 0
 
     # asyncio.DatagramProtocol -------------------------------------------------------------
@@ -94,7 +101,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
             msgs = d.parse_buffer(data) or []
         except Exception as e:  # pymavlink raises on some malformed input
             self.rx_errors += 1
-            logger.warning(
+            self._throttle.warning(
+                ("undecodable", addr),
                 "sysid %s: dropped %d undecodable bytes from %s: %s",
                 self.system_id,
                 len(data),
@@ -106,15 +114,20 @@ class MavlinkLink(asyncio.DatagramProtocol):
         for m in msgs:
             if m.get_type() == "BAD_DATA":
                 self.rx_errors += 1
-                logger.warning(
-                    "sysid %s: dropped bad data from %s: %s", self.system_id, addr, m.reason
+                self._throttle.warning(
+                    ("bad data", addr),
+                    "sysid %s: dropped bad data from %s: %s",
+                    self.system_id,
+                    addr,
+                    m.reason,
                 )
             else:
                 good.append(m)
         leftover = len(d.buf) - d.buf_index
         if leftover > 0:
             self.rx_errors += 1
-            logger.warning(
+            self._throttle.warning(
+                ("truncated", addr),
                 "sysid %s: dropped %d bytes of a truncated frame from %s",
                 self.system_id,
                 leftover,

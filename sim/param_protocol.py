@@ -2,14 +2,16 @@
 
 Each parameter is bound to a :class:`sim.params.VehicleParams` field (PX4 names where PX4 has
 one, SIM_* otherwise), so a PARAM_SET changes the physics and the controller in flight. Values
-are REAL32; every PARAM_SET is answered with the value now in force, as PX4 does, whether it
-was taken or refused.
+are REAL32 except MAV_SYS_ID, an INT32 as in PX4, sent byte-wise in the float field
+(MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE, which the vehicle announces); every PARAM_SET
+is answered with the value now in force, as PX4 does, whether it was taken or refused.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import struct
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -31,12 +33,22 @@ class ParamSpec:
         field: The VehicleParams field it reads and writes, or None for read-only values.
         scale: Parameter value = field value * scale (e.g. rad -> deg).
         read_only_value: Value of a read-only parameter.
+        param_type: MAV_PARAM_TYPE_REAL32, or MAV_PARAM_TYPE_INT32 (sent byte-wise).
     """
 
     name: str
     field: str | None
     scale: float = 1.0
     read_only_value: float = 0.0
+    param_type: int = M.MAV_PARAM_TYPE_REAL32
+
+
+def bytewise(value: float, param_type: int) -> float:
+    """`value` as the param_value float field carries it: an INT32's four bytes read as a
+    float (PX4's byte-wise encoding), a REAL32 as it is."""
+    if param_type == M.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+    return value
 
 
 PARAMS: tuple[ParamSpec, ...] = (
@@ -49,7 +61,7 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_TILTMAX_AIR", "max_tilt", scale=180.0 / math.pi),
     ParamSpec("COM_OF_LOSS_T", "offboard_timeout"),
     ParamSpec("MIS_TAKEOFF_ALT", "takeoff_altitude"),
-    ParamSpec("MAV_SYS_ID", None),
+    ParamSpec("MAV_SYS_ID", None, param_type=M.MAV_PARAM_TYPE_INT32),
 )
 """Every parameter, in PARAM_VALUE index order."""
 
@@ -93,7 +105,11 @@ class ParameterProtocol:
         spec = PARAMS[index]
         self.link.send(
             self.link.encoder.param_value_encode(
-                spec.name.encode(), self.value(spec), M.MAV_PARAM_TYPE_REAL32, len(PARAMS), index
+                spec.name.encode(),
+                bytewise(self.value(spec), spec.param_type),
+                spec.param_type,
+                len(PARAMS),
+                index,
             ),
             extra=addr,
         )

@@ -14,13 +14,17 @@ from __future__ import annotations
 
 import logging
 import random
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from flightmath.log_throttle import Throttle
+
 from .commands import Commands
 from .firmware import Firmware, Setpoint
 from .link import Address, MavlinkLink
+from .link import mavlink as M
 from .modes import Mode
 from .offboard import setpoint_from_attitude_target, setpoint_from_position_target
 from .param_protocol import ParameterProtocol
@@ -30,6 +34,10 @@ from .rejections import MessageRejected
 from .telemetry import Telemetry
 
 logger = logging.getLogger(__name__)
+
+REJECTION_LOG_PERIOD = 5.0
+"""[s] A kind of rejected message is logged at most once per this (with a count of repeats)."""
+_NUMBERS = re.compile(r"[-+]?(\d+\.?\d*(e[-+]?\d+)?|nan|inf)")
 
 Vec3 = tuple[float, float, float]
 
@@ -121,7 +129,10 @@ class SimVehicle:
             "PARAM_SET": self.parameters.on_set,
             "TIMESYNC": self._on_timesync,
             "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "MISSION_COUNT": self._refuse_mission,
+            "MISSION_CLEAR_ALL": self._refuse_mission,
         }
+        self._throttle = Throttle(logger, REJECTION_LOG_PERIOD)
 
     # state -------------------------------------------------------------------------------
     @property
@@ -218,7 +229,10 @@ class SimVehicle:
             handler(msg, addr)
         except MessageRejected as e:
             self.rejected_messages += 1
-            logger.warning(
+            # one line per kind of rejection and period: a flood of bad packets does not
+            # fill the log (2000 packets/s wrote 27 MB)
+            self._throttle.warning(
+                (msg.get_type(), _NUMBERS.sub("#", str(e))),
                 "sysid %s: rejected %s from %s/%s: %s",
                 self.sysid,
                 msg.get_type(),
@@ -239,6 +253,20 @@ class SimVehicle:
 
     def _on_set_position_target_local_ned(self, msg: Any, addr: Address) -> None:
         self.firmware.setpoint = setpoint_from_position_target(msg, self.time, self.physics.yaw)
+
+    def _refuse_mission(self, msg: Any, addr: Address) -> None:
+        """MISSION_COUNT (an upload) or MISSION_CLEAR_ALL: refused with a MISSION_ACK, as PX4
+        answers what it will not do, rather than left to the client's timeout."""
+        self.link.send(
+            self.link.encoder.mission_ack_encode(
+                msg.get_srcSystem(),
+                msg.get_srcComponent(),
+                M.MAV_MISSION_DENIED,
+                int(getattr(msg, "mission_type", 0)),
+            ),
+            extra=addr,
+        )
+        logger.info("sysid %s: %s refused: no missions are flown", self.sysid, msg.get_type())
 
     def _on_mission_request_list(self, msg: Any, addr: Address) -> None:
         """No missions are flown: answer with an empty list so GCSs stop asking."""

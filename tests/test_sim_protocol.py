@@ -304,3 +304,52 @@ async def test_a_runaway_vehicle_never_stops_the_fleet() -> None:
             assert any(m.get_type() == "LOCAL_POSITION_NED" for m in recent)
     finally:
         client.close()
+
+
+async def test_speaks_like_px4_mission_refusal_int32_sysid_low_takeoff(fleet_and_client) -> None:
+    """MISSION upload / clear get a MISSION_ACK refusal (not silence); MAV_SYS_ID is an INT32
+    sent byte-wise; a NAV_TAKEOFF below home climbs to MIS_TAKEOFF_ALT rather than refused."""
+    import struct
+
+    fleet, c0, c1 = fleet_and_client
+    M = c0.mavlink
+    t = time.monotonic()
+    c0.send(c0.mav.mission_count_encode(1, 1, 3, 0))
+    ack = await c0.wait_message("MISSION_ACK", 1.0, since=t)
+    assert ack.type == M.MAV_MISSION_DENIED
+    t = time.monotonic()
+    c0.send(c0.mav.mission_clear_all_encode(1, 1, 0))
+    ack = await c0.wait_message("MISSION_ACK", 1.0, since=t)
+    assert ack.type == M.MAV_MISSION_DENIED
+    t = time.monotonic()
+    c0.send(c0.mav.param_request_read_encode(1, 1, b"MAV_SYS_ID", -1))
+    value = await c0.wait_message(
+        "PARAM_VALUE", 1.0, since=t, match=lambda m: m.param_id == "MAV_SYS_ID"
+    )
+    assert value.param_type == M.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", value.param_value))[0] == 1
+    assert await c1.command(2, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == ACCEPTED
+    home = fleet.vehicles[1].params.home_alt_m
+    assert await c1.command(2, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6), home - 5.0) == ACCEPTED
+    assert fleet.truth(1).mode == "TAKEOFF"
+    height = fleet.vehicles[1].params.takeoff_altitude
+    await wait_for(lambda: fleet.truth(1).mode == "HOLD", 8.0, what="takeoff done")
+    assert abs(-fleet.truth(1).position_ned[2] - height) < 0.2
+
+
+async def test_a_flood_of_bad_packets_is_logged_once_per_period(fleet_and_client, caplog) -> None:
+    fleet, c0, _ = fleet_and_client
+    with caplog.at_level(logging.WARNING, logger="sim"):
+        for k in range(500):
+            thrust = 1.5 + k * 0.001  # a different value each time, the same fault
+            c0.send(c0.mav.set_attitude_target_encode(0, 1, 1, 0b111, [1, 0, 0, 0], 0, 0, 0,
+                                                      thrust))  # fmt: skip
+            c0.send_raw(b"\xfd\x09\x00\x00\x00\x01\x01")  # truncated
+            if k % 20 == 0:
+                await asyncio.sleep(0.005)  # let the vehicle read (no socket overflow)
+        await asyncio.sleep(0.5)
+    vehicle = fleet.vehicles[0]
+    assert vehicle.rejected_messages >= 100
+    rejected = [m for m in caplog.messages if "rejected SET_ATTITUDE_TARGET" in m]
+    truncated = [m for m in caplog.messages if "truncated frame" in m]
+    assert len(rejected) == 1 and len(truncated) == 1

@@ -1,0 +1,67 @@
+"""One fleet frame from global positions, and the estimation margin on the separation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from gcs.estimation_margin import estimation_margin
+from gcs.fleet_config import VehicleConfig
+from gcs.fleet_state import FleetState
+from gcs.geodetic_frame import fleet_to_geodetic, geodetic_to_fleet
+from gcs.session import LinkState, Telemetry
+from gcs.station_log import StationLog
+
+ORIGIN = (47.397742, 8.545594, 489.4)
+
+
+def test_four_metres_east_is_four_metres_east() -> None:
+    # run-px4's example: PX4_HOME_LON=8.54564714 is 4 m east of the default home
+    p = geodetic_to_fleet(47.397742, 8.54564714, 491.4, ORIGIN)
+    assert np.allclose(p, [0.0, 4.0, 2.0], atol=0.02)
+
+
+@given(
+    st.floats(-500, 500), st.floats(-500, 500), st.floats(-50, 100)
+)
+def test_round_trip(x: float, y: float, z: float) -> None:
+    back = geodetic_to_fleet(*fleet_to_geodetic([x, y, z], ORIGIN), ORIGIN)
+    assert np.allclose(back, [x, y, z], atol=1e-6)
+
+
+class _Session:
+    def __init__(self, index: int, telemetry: Telemetry) -> None:
+        self.index = index
+        self.telemetry = telemetry
+        self.state = LinkState.OFFBOARD
+
+
+def test_with_an_origin_positions_come_from_the_global_position_not_the_local_one() -> None:
+    """Two PX4s whose EKF origins differ by 0.7 m: their local positions disagree, their global
+    ones do not."""
+    here = fleet_to_geodetic([1.0, 2.0, 2.0], ORIGIN)
+    a = Telemetry(position_ned=np.array([0.7, 0.0, -2.0]), velocity_ned=np.array([0.1, 0, 0.2]),
+                  global_position=here)  # fmt: skip
+    b = Telemetry(position_ned=np.array([0.0, 0.0, -2.0]), velocity_ned=np.zeros(3),
+                  global_position=here)  # fmt: skip
+    vehicles = [VehicleConfig("x", 1, origin=ORIGIN), VehicleConfig("y", 2, origin=ORIGIN)]
+    fleet = FleetState([_Session(0, a), _Session(1, b)], vehicles, StationLog.for_fleet(2),  # type: ignore[list-item]
+                       lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
+    (pa, va), (pb, _) = fleet.state_of(0), fleet.state_of(1)
+    assert np.allclose(pa, [1.0, 2.0, 2.0], atol=1e-6) and np.allclose(pa, pb)
+    assert np.allclose(va, [0.1, 0.0, -0.2])  # NED velocity, z flipped
+    # without an origin: local NED plus the offset, as before
+    local = FleetState([_Session(0, a)], [VehicleConfig("x", 1, offset=np.array([1.0, 0, 0]))],  # type: ignore[list-item]
+                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
+    assert np.allclose(local.state_of(0)[0], [1.7, 0.0, 2.0])
+
+
+def test_the_margin_is_the_two_largest_uncertainties_reported_or_configured() -> None:
+    margin = estimation_margin([0.29, math.nan, 0.1], configured=0.4)
+    assert math.isclose(margin.margin, 0.69)
+    assert margin.reported == (True, False, True)
+    assert "0: 0.29 m reported" in margin.describe() and "1: 0.40 m configured" in margin.describe()
+    assert estimation_margin([0.2], 0.0).margin == 0.2

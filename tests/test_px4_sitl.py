@@ -1,0 +1,238 @@
+"""`swarm-gcs serve` against real PX4 SITL (SIH physics), two instances shared by the module:
+a SIGTERM during takeoff holds, one vehicle flies to a goal and holds, a stall of the station's
+loop hands the vehicle to its own failsafe, two vehicles swap places 4 m apart with the
+separation checked on SIH's ground truth. Skipped where ../shared/px4-sitl is absent.
+
+Real time throughout (PX4 SITL is lockstep-free): about 3 minutes on two cores.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import logging
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from px4_sitl import GROUND_AMSL, ORIGIN, SKIP_REASON, Px4, Truth, available, min_separation
+
+pytestmark = [
+    pytest.mark.skipif(not available(), reason=SKIP_REASON),
+    pytest.mark.timeout(240),
+]
+
+ROOT = Path(__file__).resolve().parents[1]
+HOVER_THRUST = 0.49
+"""SIH's quad, normalised (../shared/px4-sitl/README.md)."""
+MIN_SEPARATION = 0.5
+"""[m] the swap's min_separation, checked on the truth."""
+GOAL_ERROR = 0.6
+"""[m] on the truth: PX4's own position hold wanders about 0.3 m in SIH."""
+
+
+@pytest.fixture(scope="module")
+def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[Px4, Truth]]]:
+    """Instances 0 (home at the origin) and 1 (4 m east), ready for takeoff, with truth."""
+    work = tmp_path_factory.mktemp("px4")
+    vehicles: list[tuple[Px4, Truth]] = []
+    try:
+        for i, east in enumerate((0.0, 4.0)):
+            vehicles.append((Px4(i, work / f"i{i}", east), Truth(i)))
+        for vehicle, _ in vehicles:
+            vehicle.wait_ready()
+        yield vehicles
+    finally:
+        for vehicle, truth in vehicles:
+            vehicle.stop()
+            truth.close()
+
+
+def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
+    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
+    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
+    lines += [
+        "[station]",
+        "zenoh = false",
+        "position_uncertainty = 0.3",
+        "[planner]",
+        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
+        "max_acc = 1.0",
+    ]
+    for vehicle in vehicles:
+        lines.append("[[vehicles]]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
+    path = tmp / "fleet.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
+    return {
+        "url": f"udpin://0.0.0.0:{14540 + instance}",
+        "system_id": instance + 1,
+        "hover_thrust": HOVER_THRUST,
+        "goal": goal,
+    }
+
+
+def px4_mode(instance: int, timeout: float = 5.0) -> str:
+    """PX4's mode from its next HEARTBEAT on its MAVLink port (the station must be gone)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    link = mavutil.mavlink_connection(f"udpin:0.0.0.0:{14540 + instance}")
+    try:
+        msg = link.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
+    finally:
+        link.close()
+    assert msg is not None, "no heartbeat"
+    main, sub = (msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF
+    return {(4, 3): "HOLD", (4, 2): "TAKEOFF", (6, 0): "OFFBOARD", (4, 6): "LAND"}.get(
+        (main, sub), f"main {main} sub {sub}"
+    )
+
+
+def serve(path: Path) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+
+
+def messages(stderr: str) -> list[str]:
+    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
+
+
+def height(truth: Truth) -> float:
+    """[m] above SIH's ground."""
+    return float(truth.latest()[2] + ORIGIN[2] - GROUND_AMSL)
+
+
+def test_sigterm_during_takeoff_holds(px4: list[tuple[Px4, Truth]], tmp_path: Path) -> None:
+    _, truth = px4[1]
+    if height(truth) > 0.3:
+        pytest.skip("vehicle 1 is already in the air")
+    proc = serve(fleet_file(tmp_path, [vehicle(1, [0.0, 4.0, 2.0])]))
+    try:
+        deadline = time.monotonic() + 60
+        while height(truth) < 0.4 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert height(truth) >= 0.4, "never took off"
+        proc.send_signal(__import__("signal").SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    mode = px4_mode(1)
+    assert proc.returncode == 0, err[-2000:]
+    assert mode == "HOLD"
+    log = messages(err)
+    assert any("SIGTERM received" in m for m in log)
+    assert any("vehicle 0: taking off -> hold" in m for m in log)
+    time.sleep(2.0)
+    assert height(truth) < 1.9  # held where it was, not climbed on to 2 m
+
+
+def test_one_vehicle_flies_to_a_goal_and_holds(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    _, truth = px4[0]
+    goal = [1.0, 0.0, 2.0]
+    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=12.0))
+    _, err = proc.communicate(timeout=150)
+    mode = px4_mode(0)
+    assert proc.returncode == 0, err[-3000:]
+    assert mode == "HOLD"
+    log = messages(err)
+    assert any("estimation margin" in m and "reported" in m for m in log)
+    error = float(np.linalg.norm(truth.latest() - goal))
+    print(f"one vehicle: truth goal error {error:.2f} m")
+    assert error < GOAL_ERROR
+
+
+async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    """In-process `serve`, its loop blocked for 2 s in flight: the watchdog stops the stream
+    within `stall_timeout`, PX4's offboard-loss failsafe takes the vehicle instead of it flying
+    the stale attitude, and the vehicle is reported once, not lost."""
+    from gcs.fleet_config import load_fleet_config
+    from gcs.serve_cli import serve as serve_fleet
+
+    _, truth = px4[0]
+    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, [0.0, 0.0, 2.0])]))
+    stop = asyncio.Event()
+    moved: list[float] = []
+
+    flying: list[float] = []
+
+    class Flying(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if "streaming -> flying" in record.getMessage():
+                flying.append(time.monotonic())
+
+    async def stall() -> None:
+        for _ in range(900):  # bounded: until it has flown 3 s, at most 90 s
+            await asyncio.sleep(0.1)
+            if flying and time.monotonic() > flying[0] + 3.0:
+                break
+        before = truth.latest().copy()
+        time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
+        moved.append(float(np.linalg.norm(truth.latest() - before)))
+        await asyncio.sleep(4.0)
+        stop.set()
+
+    handler = Flying()
+    station_logger = logging.getLogger("gcs.station")
+    level = station_logger.level
+    station_logger.setLevel(logging.INFO)
+    station_logger.addHandler(handler)
+    try:
+        task = asyncio.create_task(stall())
+        station = await serve_fleet(config, stop=stop)
+        await task
+    finally:
+        station_logger.removeHandler(handler)
+        station_logger.setLevel(level)
+    assert station.log.stalls == 1
+    assert station.log.lost == []
+    # PX4's offboard-loss action in this build is RTL: reported once, not fought
+    [(index, _, mode)] = station.log.failsafes
+    assert index == 0 and mode != "OFFBOARD"
+    print(f"stall: moved {moved[0]:.2f} m in the 2 s stall")
+    assert moved[0] < 0.8  # not flown open loop on a stale attitude (0.8 m/s seen)
+
+
+def test_two_vehicles_swap_places_with_separation_on_the_truth(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
+    (_, truth0), (_, truth1) = px4
+    path = fleet_file(
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0, goal_tolerance=0.1
+    )
+    t0 = time.monotonic()
+    proc = serve(path)
+    _, err = proc.communicate(timeout=180)
+    t1 = time.monotonic()
+    modes = [px4_mode(0), px4_mode(1)]
+    assert proc.returncode == 0, err[-3000:]
+    log = messages(err)
+    flying = [m for m in log if "station: streaming -> flying" in m]
+    assert flying, err[-3000:]
+    separation = min_separation(truth0, truth1, t0, t1)
+    errors = [float(np.linalg.norm(t.latest() - g)) for t, g in zip((truth0, truth1), goals)]
+    print(f"swap: truth min separation {separation:.2f} m, goal errors {np.round(errors, 2)} m")
+    assert separation >= MIN_SEPARATION
+    assert max(errors) < GOAL_ERROR
+    assert modes == ["HOLD", "HOLD"]
