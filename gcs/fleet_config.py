@@ -29,6 +29,8 @@
                                       # reports no estimate accuracy (see gcs.estimation_margin)
     stall_timeout = 0.5               # [s] station loop without a fresh setpoint -> offboard
                                       # streams stopped (0 = off; see gcs.loop_watchdog)
+    estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
+                                      # its commands (real autopilots; see gcs.setpoints)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -133,6 +135,8 @@ class StationConfig:
             margin (see gcs.estimation_margin).
         stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
             the loop watchdog stops the offboard streams (0: no watchdog; gcs.loop_watchdog).
+        estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
+            online and take it off the commands (gcs.setpoints.AccelerationBiasEstimator).
     """
 
     setpoint_rate: float = 50.0
@@ -154,6 +158,7 @@ class StationConfig:
     tracking_margin: float = 0.05
     position_uncertainty: float = 0.0
     stall_timeout: float = 0.5
+    estimate_acceleration_bias: bool = False
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))
@@ -336,7 +341,11 @@ class _FleetParser(TableParser):
         return url
 
     def vehicles(
-        self, value: Any, station: StationConfig, declared: dict[str, MavlinkNetwork]
+        self,
+        value: Any,
+        station: StationConfig,
+        declared: dict[str, MavlinkNetwork],
+        origin: tuple[float, float, float] | None = None,
     ) -> tuple[tuple[VehicleConfig, ...], list[dict[str, Any]], tuple[MavlinkNetwork, ...]]:
         if not isinstance(value, list) or not value:
             raise self.error("vehicles", "at least one [[vehicles]] table", value)
@@ -418,6 +427,10 @@ class _FleetParser(TableParser):
             drone: dict[str, Any] = {}
             if given:
                 drone["start"] = item["start"]
+            elif origin is not None and "goal" in item:
+                # where it stands is known only once connected (its global position): the goal
+                # stands in for the start (only the start-distance warning reads it)
+                drone["start"] = item["goal"]
             else:
                 drone["start"] = (offset + np.array([0.0, 0.0, station.takeoff_altitude])).tolist()
             for key in ("goal", "waypoints"):
@@ -455,7 +468,9 @@ class _FleetParser(TableParser):
         origin = self.origin(data["origin"]) if "origin" in data else None
         station = self.station(data.get("station", {}))
         declared = self.networks(data.get("networks", []))
-        vehicles, drones, networks = self.vehicles(data.get("vehicles"), station, declared)
+        vehicles, drones, networks = self.vehicles(
+            data.get("vehicles"), station, declared, origin
+        )
         if origin is not None:
             vehicles = tuple(replace(v, origin=origin) for v in vehicles)
         scenario_doc: dict[str, Any] = {

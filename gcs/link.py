@@ -42,6 +42,9 @@ TAKEOFF_TIMEOUT = 30.0
 """[s] Time to wait for a takeoff to reach its altitude."""
 TAKEOFF_TOLERANCE = 0.3
 """[m] A vehicle at rest this close below its takeoff height above home is airborne."""
+TAKEOFF_START_TIMEOUT = 5.0
+"""[s] A vehicle still on the ground, never in TAKEOFF, this long after the command is asked
+again (once)."""
 TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
@@ -287,12 +290,29 @@ class VehicleLink:
         z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
-        deadline = self.clock() + timeout
-        climbing_seen = False
+        started = self.clock()
+        deadline = started + timeout
+        climbing_seen = retried = False
         while True:
             tel = self.telemetry
             mode = tel.flight_mode
             climbing_seen = climbing_seen or mode == "TAKEOFF"
+            if (
+                not climbing_seen
+                and not retried
+                and tel.landed_state == "ON_GROUND"
+                and self.clock() > started + TAKEOFF_START_TIMEOUT
+            ):
+                # PX4 acknowledges a takeoff it then drops, e.g. when its landing detector
+                # disarms it just after a landing: arm and ask once more
+                retried = True
+                logger.warning(
+                    "vehicle %d: still %s on the ground (armed %s) %.0f s after the takeoff "
+                    "command: arming and asking again",
+                    self.index, mode, tel.armed, TAKEOFF_START_TIMEOUT,
+                )  # fmt: skip
+                await self._command("arm", self._action.arm())
+                await self._command("takeoff", self._action.takeoff())
             height = z_home - float(tel.position_ned[2])
             climb = -float(tel.velocity_ned[2])
             in_air = tel.landed_state == "IN_AIR"

@@ -10,7 +10,8 @@ zenoh (see `gcs.remote`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]
 Logs are structured: one JSON object per line on stderr (ts, level, logger, msg), and a status
 line (`gcs.serve` logger) every `STATUS_PERIOD` seconds.
 
-Exit codes: 0 stopped cleanly, 1 a vehicle or the planner failed, 2 the fleet file is invalid.
+Exit codes: 0 stopped cleanly, 1 a vehicle or the planner failed (or could not be restarted),
+or the station stalled and handed its vehicles to their failsafe, 2 the fleet file is invalid.
 """
 
 from __future__ import annotations
@@ -86,9 +87,16 @@ def run(args: argparse.Namespace) -> int:
     _structured_logging()
     duration = args.duration if args.duration is not None else config.duration
     try:
-        asyncio.run(serve(config, duration=duration))
+        station = asyncio.run(serve(config, duration=duration))
     except GcsError as e:
         logger.error("%s", e)
+        return EXIT_FLIGHT_ERROR
+    if station.log.stalls:
+        logger.error(
+            "the station stalled %d time(s): the vehicles it had flown were handed to their "
+            "own failsafe",
+            station.log.stalls,
+        )
         return EXIT_FLIGHT_ERROR
     return EXIT_OK
 

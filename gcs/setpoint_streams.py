@@ -18,7 +18,12 @@ import numpy as np
 from gcs.fleet_state import FleetState
 from gcs.loop_watchdog import LoopWatchdog
 from gcs.session import FLOWN_STATES
-from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from gcs.setpoints import (
+    AccelerationBiasEstimator,
+    FeedbackGains,
+    HoverThrustEstimator,
+    compute_setpoint,
+)
 from gcs.station_log import StationLog
 
 logger = logging.getLogger(__name__)
@@ -38,6 +43,8 @@ class SetpointStreams:
         time: Station time [s].
         watchdog: Fed at every setpoint computed (see gcs.loop_watchdog); started and stopped
             with the streams.
+        biases: Per vehicle, an acceleration-bias observer whose estimate is taken off the
+            commands (None: none).
     """
 
     def __init__(
@@ -51,6 +58,7 @@ class SetpointStreams:
         clock: Callable[[], float],
         time: Callable[[], float],
         watchdog: LoopWatchdog | None = None,
+        biases: Sequence[AccelerationBiasEstimator] | None = None,
     ) -> None:
         self.fleet = fleet
         self.hover = hover
@@ -61,6 +69,7 @@ class SetpointStreams:
         self.clock = clock
         self.time = time
         self.watchdog = watchdog
+        self.biases = biases
         self._running = 0  # streams not yet ended
         self._tasks: list[asyncio.Task[None]] = []
 
@@ -92,6 +101,9 @@ class SetpointStreams:
             v = np.zeros(3)
         if self.estimate:
             hover.observe(session.telemetry.position_time, v)
+        bias = None
+        if self.biases is not None and t >= 0:  # from the start of the flight on
+            bias = self.biases[i].observe(session.telemetry.position_time, v)
         sp = compute_setpoint(
             self.fleet.plan_at(i, t),
             t,
@@ -100,11 +112,14 @@ class SetpointStreams:
             hover.value,
             self.gains,
             hold_position=self.fleet.hold_positions[i],
+            bias=bias,
         )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
         if self.estimate:
             hover.command(self.clock(), sp.thrust)
+        if bias is not None and self.biases is not None:
+            self.biases[i].command(session.telemetry.position_time, sp.acceleration)
         if t >= 0:
             self.log.setpoint_times[i].append(t)
             a = sp.acceleration

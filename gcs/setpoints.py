@@ -98,10 +98,12 @@ def compute_setpoint(
     gains: FeedbackGains,
     hold_position: Array | None = None,
     yaw: float = 0.0,
+    bias: Array | None = None,
 ) -> Setpoint:
     """The setpoint at time t [s] for a vehicle at `position` [m] with `velocity` [m/s].
 
-    Without a plan the vehicle holds `hold_position` (or where it is) at rest.
+    Without a plan the vehicle holds `hold_position` (or where it is) at rest. `bias` [m/s^2]
+    (`AccelerationBiasEstimator`) is taken off the commanded acceleration.
     """
     if plan is None:
         p_ref = np.asarray(position if hold_position is None else hold_position, float)
@@ -110,6 +112,8 @@ def compute_setpoint(
     else:
         p_ref, v_ref, a_ref = plan.sample(t)
     a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
+    if bias is not None:
+        a = np.clip(a - bias, -gains.max_acc, gains.max_acc)
     return setpoint_from_acceleration(t, a, p_ref, hover_thrust, gains, yaw)
 
 
@@ -176,4 +180,61 @@ class HoverThrustEstimator:
         h = GRAVITY * u / f
         alpha = min(1.0, dt / self.tau)
         self.value = float(np.clip(self.value + alpha * (h - self.value), *self.bounds))
+        return self.value
+
+
+class AccelerationBiasEstimator:
+    """Online estimate of a slowly varying acceleration disturbance (a disturbance observer).
+
+    A real autopilot does not produce exactly the commanded acceleration: its attitude estimate
+    is off by a degree or two (0.2-0.3 m/s^2 sideways), and the planner, which starts every plan
+    from the measured state, has little gain left near the goal to fight it (PX4 SITL vehicles
+    sat 0.4 m from their goals for seconds). Each velocity sample gives the observed
+    acceleration a_obs; the bias is b = a_obs - a_cmd (the command `delay` [s] earlier),
+    low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis; the
+    station then commands a - b. Fleet frame, horizontal only (the vertical axis is the hover
+    thrust's, see `HoverThrustEstimator`).
+
+    Args:
+        tau: Filter time constant [s].
+        limit: Largest bias estimated per axis [m/s^2].
+        delay: Lag [s] between a command and the acceleration it produces.
+    """
+
+    def __init__(self, tau: float = 2.0, limit: float = 1.0, delay: float = 0.1) -> None:
+        self.value = np.zeros(3)
+        self.tau = tau
+        self.limit = limit
+        self.delay = delay
+        self._commands: list[tuple[float, Array]] = []
+        self._last: tuple[float, Array] | None = None
+
+    def command(self, t: float, acceleration: Array) -> None:
+        """Record the acceleration [m/s^2] commanded (bias compensation included) at t [s]."""
+        self._commands.append((t, np.asarray(acceleration, float)))
+        if len(self._commands) > 200:
+            del self._commands[:100]
+
+    def observe(self, t: float, velocity: Array) -> Array:
+        """Feed a velocity [m/s] observed at t [s]; returns the bias estimate [m/s^2]."""
+        velocity = np.asarray(velocity, float)
+        last, self._last = self._last, (t, velocity)
+        if last is None or not np.all(np.isfinite(velocity)):
+            return self.value
+        dt = t - last[0]
+        if dt <= 1e-4 or dt > 0.5:
+            return self.value
+        commanded = None
+        for tc, a in self._commands:
+            if tc <= t - self.delay:
+                commanded = a
+            else:
+                break
+        if commanded is None:
+            return self.value
+        a_obs = (velocity - last[1]) / dt
+        sample = a_obs - commanded
+        sample[2] = 0.0
+        alpha = min(1.0, dt / self.tau)
+        self.value = np.clip(self.value + alpha * (sample - self.value), -self.limit, self.limit)
         return self.value

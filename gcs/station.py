@@ -45,7 +45,7 @@ from gcs.planners import BlockingPlanner, Planner, as_planner, default_planner
 from gcs.replan import Replanner, replan_ended
 from gcs.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.setpoint_streams import SetpointStreams
-from gcs.setpoints import FeedbackGains, HoverThrustEstimator
+from gcs.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
 from gcs.station_log import LostEvent, StationLog
 from gcs.warmup import warm_up
 from planner.scenario import Scenario
@@ -162,6 +162,9 @@ class GroundStation:
             clock,
             self.time,
             self.watchdog,
+            [AccelerationBiasEstimator() for _ in self.vehicles]
+            if cfg.estimate_acceleration_bias
+            else None,
         )
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,

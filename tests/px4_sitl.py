@@ -94,9 +94,11 @@ class Px4:
 
 @dataclass(frozen=True)
 class TruthSample:
-    """SIH's true state: monotonic time [s], fleet-frame position [m] (ORIGIN, x N y E z up)."""
+    """SIH's true state: monotonic time [s], wall time [s since the epoch], fleet-frame
+    position [m] (ORIGIN, x N y E z up)."""
 
     t: float
+    wall: float
     position: np.ndarray
 
 
@@ -131,7 +133,7 @@ class Truth:
             for msg in messages:
                 if msg.get_type() == "HIL_STATE_QUATERNION" and msg.lat != 0:
                     p = geodetic_to_fleet(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, ORIGIN)
-                    self.samples.append(TruthSample(time.monotonic(), p))
+                    self.samples.append(TruthSample(time.monotonic(), time.time(), p))
 
     def latest(self) -> np.ndarray:
         return self.samples[-1].position
@@ -158,3 +160,16 @@ def min_separation(a: Truth, b: Truth, t0: float, t1: float) -> float:
         k = int(np.argmin(np.abs(tb - s.t)))
         best = min(best, float(np.linalg.norm(s.position - pb[k])))
     return best
+
+
+def mean_position(truth: Truth, wall0: float, wall1: float) -> np.ndarray:
+    """Mean true position [m] over wall times [wall0, wall1] [s]."""
+    return np.mean([s.position for s in truth.samples if wall0 <= s.wall <= wall1], axis=0)
+
+
+def log_wall_time(entry_ts: str) -> float:
+    """A structured log line's ts ("2026-12-17T21:26:58.872Z") as seconds since the epoch."""
+    import calendar
+
+    whole, _, frac = entry_ts.rstrip("Z").partition(".")
+    return calendar.timegm(time.strptime(whole, "%Y-%m-%dT%H:%M:%S")) + float("0." + (frac or "0"))

@@ -108,3 +108,19 @@ def test_hover_thrust_estimator_converges_on_a_simulated_plant() -> None:
         v = v + np.array([0.0, 0.0, a_up]) * dt
         est.observe(t + dt, v)
     assert abs(est.value - true_hover) < 0.01
+
+
+def test_the_acceleration_bias_observer_finds_a_constant_disturbance() -> None:
+    """A vehicle that accelerates 0.3 m/s^2 north more than commanded: the estimate converges
+    to it, and commanding a - b then gives a."""
+    from gcs.setpoints import AccelerationBiasEstimator
+
+    observer = AccelerationBiasEstimator(tau=1.0, delay=0.0)
+    v = np.zeros(3)
+    wanted = np.array([0.0, 0.1, 0.0])
+    for k in range(500):  # 10 s at 50 Hz
+        t = k * 0.02
+        sent = wanted - observer.observe(t, v)
+        observer.command(t, sent)
+        v = v + (sent + np.array([0.3, 0.0, 0.0])) * 0.02
+    assert np.allclose(observer.value, [0.3, 0.0, 0.0], atol=0.01)

@@ -1,7 +1,8 @@
 """`swarm-gcs serve` against real PX4 SITL (SIH physics), two instances shared by the module:
-a SIGTERM during takeoff holds, one vehicle flies to a goal and holds, a stall of the station's
-loop hands the vehicle to its own failsafe, two vehicles swap places 4 m apart with the
-separation checked on SIH's ground truth. Skipped where ../shared/px4-sitl is absent.
+a SIGTERM during takeoff holds, one vehicle flies to a goal and holds, two vehicles swap places
+4 m apart with the separation checked on SIH's ground truth, and (last: PX4 then flies RTL and
+lands) a stall of the station's loop hands the vehicle to its own failsafe. Skipped where
+../shared/px4-sitl is absent.
 
 Real time throughout (PX4 SITL is lockstep-free): about 3 minutes on two cores.
 """
@@ -21,7 +22,17 @@ from typing import Any
 
 import numpy as np
 import pytest
-from px4_sitl import GROUND_AMSL, ORIGIN, SKIP_REASON, Px4, Truth, available, min_separation
+from px4_sitl import (
+    GROUND_AMSL,
+    ORIGIN,
+    SKIP_REASON,
+    Px4,
+    Truth,
+    available,
+    log_wall_time,
+    mean_position,
+    min_separation,
+)
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -34,7 +45,12 @@ HOVER_THRUST = 0.49
 MIN_SEPARATION = 0.5
 """[m] the swap's min_separation, checked on the truth."""
 GOAL_ERROR = 0.6
-"""[m] on the truth: PX4's own position hold wanders about 0.3 m in SIH."""
+"""[m] on the truth, the mean over the flight's last `SETTLED` seconds: PX4's own estimate
+wanders 0.1-0.3 m from the truth in SIH."""
+SETTLED = 3.0
+"""[s] at the end of the flight over which the goal error is averaged."""
+HELD_ERROR = 1.0
+"""[m] on the truth, 2 s into PX4's own HOLD after the flight (its braking and wander)."""
 
 
 @pytest.fixture(scope="module")
@@ -61,6 +77,8 @@ def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
         "[station]",
         "zenoh = false",
         "position_uncertainty = 0.3",
+        "estimate_acceleration_bias = true",
+        "estimate_hover_thrust = true",
         "[planner]",
         f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
         "max_acc = 1.0",
@@ -113,6 +131,29 @@ def messages(stderr: str) -> list[str]:
     return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
 
 
+def flight_end(stderr: str) -> float:
+    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
+    for line in stderr.splitlines():
+        if line.startswith("{") and "flying -> finishing" in line:
+            return log_wall_time(json.loads(line)["ts"])
+    raise AssertionError("the flight never ended: " + stderr[-2000:])
+
+
+def goal_errors(
+    truths: list[Truth], goals: list[list[float]], stderr: str
+) -> tuple[list[float], list[float]]:
+    """Per vehicle: the truth's mean distance to its goal over the flight's last `SETTLED` s
+    [m], and its distance 2 s into the HOLD that follows [m]."""
+    end = flight_end(stderr)
+    time.sleep(max(0.0, end + 2.0 - time.time()))
+    settled = [
+        float(np.linalg.norm(mean_position(t, end - SETTLED, end) - g))
+        for t, g in zip(truths, goals)
+    ]
+    held = [float(np.linalg.norm(t.latest() - g)) for t, g in zip(truths, goals)]
+    return settled, held
+
+
 def height(truth: Truth) -> float:
     """[m] above SIH's ground."""
     return float(truth.latest()[2] + ORIGIN[2] - GROUND_AMSL)
@@ -155,9 +196,37 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
     assert mode == "HOLD"
     log = messages(err)
     assert any("estimation margin" in m and "reported" in m for m in log)
-    error = float(np.linalg.norm(truth.latest() - goal))
-    print(f"one vehicle: truth goal error {error:.2f} m")
-    assert error < GOAL_ERROR
+    [settled], [held] = goal_errors([truth], [goal], err)
+    print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held")
+    assert settled < GOAL_ERROR and held < HELD_ERROR
+
+
+def test_two_vehicles_swap_places_with_separation_on_the_truth(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
+    (_, truth0), (_, truth1) = px4
+    path = fleet_file(
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0, goal_tolerance=0.1
+    )
+    t0 = time.monotonic()
+    proc = serve(path)
+    _, err = proc.communicate(timeout=180)
+    t1 = time.monotonic()
+    modes = [px4_mode(0), px4_mode(1)]
+    assert proc.returncode == 0, err[-3000:]
+    log = messages(err)
+    flying = [m for m in log if "station: streaming -> flying" in m]
+    assert flying, err[-3000:]
+    separation = min_separation(truth0, truth1, t0, t1)
+    settled, held = goal_errors([truth0, truth1], goals, err)
+    print(
+        f"swap: truth min separation {separation:.2f} m, goal errors {np.round(settled, 2)} m "
+        f"flying, {np.round(held, 2)} m held; exit {proc.returncode}"
+    )
+    assert separation >= MIN_SEPARATION
+    assert max(settled) < GOAL_ERROR and max(held) < HELD_ERROR
+    assert modes == ["HOLD", "HOLD"]
 
 
 async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
@@ -211,28 +280,3 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     assert index == 0 and mode != "OFFBOARD"
     print(f"stall: moved {moved[0]:.2f} m in the 2 s stall")
     assert moved[0] < 0.8  # not flown open loop on a stale attitude (0.8 m/s seen)
-
-
-def test_two_vehicles_swap_places_with_separation_on_the_truth(
-    px4: list[tuple[Px4, Truth]], tmp_path: Path
-) -> None:
-    goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
-    (_, truth0), (_, truth1) = px4
-    path = fleet_file(
-        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0, goal_tolerance=0.1
-    )
-    t0 = time.monotonic()
-    proc = serve(path)
-    _, err = proc.communicate(timeout=180)
-    t1 = time.monotonic()
-    modes = [px4_mode(0), px4_mode(1)]
-    assert proc.returncode == 0, err[-3000:]
-    log = messages(err)
-    flying = [m for m in log if "station: streaming -> flying" in m]
-    assert flying, err[-3000:]
-    separation = min_separation(truth0, truth1, t0, t1)
-    errors = [float(np.linalg.norm(t.latest() - g)) for t, g in zip((truth0, truth1), goals)]
-    print(f"swap: truth min separation {separation:.2f} m, goal errors {np.round(errors, 2)} m")
-    assert separation >= MIN_SEPARATION
-    assert max(errors) < GOAL_ERROR
-    assert modes == ["HOLD", "HOLD"]
