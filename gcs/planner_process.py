@@ -123,22 +123,22 @@ class ProcessPlanner:
         with self._lock:
             if self._process is None or self._process.is_alive():
                 return
-            code = self._process.exitcode
-            if self.restarts >= RESTARTS:
-                raise PlannerUnavailableError(
-                    f"the worker exited with code {code} after {self.restarts} restarts"
-                )
-            self.restarts += 1
-            logger.error(
-                "the planner process died (exit code %s): starting a new one (%d of %d)",
-                code, self.restarts, RESTARTS,
-            )  # fmt: skip
-            self._conn.close()
-            self._spawn()
-            try:
-                self.wait_ready()
-            except GcsError as e:
-                raise PlannerUnavailableError(f"a new worker did not start: {e}") from e
+            reason = f"the worker exited with code {self._process.exitcode}"
+            while True:  # a new worker that dies while starting uses up a restart too
+                if self.restarts >= RESTARTS:
+                    raise PlannerUnavailableError(f"{reason} after {self.restarts} restarts")
+                self.restarts += 1
+                logger.error(
+                    "the planner process died (%s): starting a new one (%d of %d)",
+                    reason, self.restarts, RESTARTS,
+                )  # fmt: skip
+                self._conn.close()
+                self._spawn()
+                try:
+                    self.wait_ready()
+                    return
+                except GcsError as e:
+                    reason = f"a new worker did not start: {e}"
 
     def _receive(self, timeout: float | None = None) -> FromWorker:
         if timeout is not None and not self._conn.poll(timeout):
