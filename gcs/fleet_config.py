@@ -31,6 +31,7 @@
                                       # streams stopped (0 = off; see gcs.loop_watchdog)
     estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
                                       # its commands (real autopilots; see gcs.setpoints)
+    gps_altitude_correction = false   # with origin: altitude held to the raw GPS on average
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -137,6 +138,8 @@ class StationConfig:
             the loop watchdog stops the offboard streams (0: no watchdog; gcs.loop_watchdog).
         estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
             online and take it off the commands (gcs.setpoints.AccelerationBiasEstimator).
+        gps_altitude_correction: With an `origin`, hold each vehicle's estimated altitude to
+            its raw GPS altitude on average (gcs.altitude_correction: baro drift).
     """
 
     setpoint_rate: float = 50.0
@@ -159,6 +162,7 @@ class StationConfig:
     position_uncertainty: float = 0.0
     stall_timeout: float = 0.5
     estimate_acceleration_bias: bool = False
+    gps_altitude_correction: bool = False
 
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

@@ -89,7 +89,9 @@ class FleetState:
         vehicle = self.vehicles[i]
         velocity = vector_ned_to_fleet(tel.velocity_ned)
         if vehicle.origin is not None:
-            return geodetic_to_fleet(*tel.global_position, vehicle.origin), velocity
+            lat, lon, alt = tel.global_position
+            alt += tel.altitude_correction
+            return geodetic_to_fleet(lat, lon, alt, vehicle.origin), velocity
         return ned_to_fleet(tel.position_ned, vehicle.offset), velocity
 
     def states(self) -> tuple[Array, Array]:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.altitude_correction import AltitudeCorrection
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
@@ -65,6 +66,8 @@ class VehicleLink:
             station does not need it: it commands yaw 0 and reads position and velocity).
         follow_global: The station flies it in a geodetic fleet frame: ask for its global
             position at `TELEMETRY_RATE` and wait for the first one on connecting.
+        altitude_correction: Follow the raw GPS too and hold the global altitude to it
+            (`telemetry.altitude_correction`).
     """
 
     def __init__(
@@ -78,11 +81,13 @@ class VehicleLink:
         hub: MavsdkHub | None = None,
         subscribe_attitude: bool = False,
         follow_global: bool = False,
+        altitude_correction: AltitudeCorrection | None = None,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.subscribe_attitude = subscribe_attitude
         self.follow_global = follow_global
+        self.altitude_correction = altitude_correction
         self.hub = hub
         self.index = index
         self.url = url
@@ -206,6 +211,14 @@ class VehicleLink:
             if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
                 telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
 
+        correction = self.altitude_correction
+
+        def raw_gps(data: Any) -> None:
+            if correction is not None:
+                telemetry.altitude_correction = correction.observe(
+                    clock(), data.absolute_altitude_m, telemetry.global_position[2]
+                )
+
         def attitude(data: Any) -> None:
             telemetry.roll = math.radians(data.roll_deg)
             telemetry.pitch = math.radians(data.pitch_deg)
@@ -229,6 +242,8 @@ class VehicleLink:
             ("position", t.subscribe_position(), position),
             ("odometry", t.subscribe_odometry(), odometry),
         ]
+        if correction is not None:
+            topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
         for name, stream, store in topics:
@@ -440,6 +455,7 @@ class MavsdkSessions:
     def __init__(self, station: StationConfig) -> None:
         self.connect_timeout = station.connect_timeout
         self.shared = station.shared_mavsdk
+        self.gps_altitude = station.gps_altitude_correction
         self.hubs: dict[str, MavsdkHub] = {}
 
     def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
@@ -464,6 +480,9 @@ class MavsdkSessions:
             clock=clock,
             hub=self.hub_of(vehicle),
             follow_global=vehicle.origin is not None,
+            altitude_correction=AltitudeCorrection()
+            if self.gps_altitude and vehicle.origin is not None
+            else None,
         )
 
     def close(self) -> None:

@@ -191,21 +191,27 @@ class AccelerationBiasEstimator:
     from the measured state, has little gain left near the goal to fight it (PX4 SITL vehicles
     sat 0.4 m from their goals for seconds). Each velocity sample gives the observed
     acceleration a_obs; the bias is b = a_obs - a_cmd (the command `delay` [s] earlier),
-    low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis; the
-    station then commands a - b. Fleet frame, horizontal only (the vertical axis is the hover
-    thrust's, see `HoverThrustEstimator`).
+    low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis, from the
+    samples near hover only (horizontal command within `quiet` [m/s^2]: while manoeuvring the
+    autopilot's lag and drag dominate and were read as a bias of 0.8 m/s^2); the station then
+    commands a - b. Fleet frame, horizontal only (the vertical axis is the hover thrust's, see
+    `HoverThrustEstimator`).
 
     Args:
         tau: Filter time constant [s].
         limit: Largest bias estimated per axis [m/s^2].
         delay: Lag [s] between a command and the acceleration it produces.
+        quiet: Largest horizontal command [m/s^2] of a sample that is used.
     """
 
-    def __init__(self, tau: float = 2.0, limit: float = 1.0, delay: float = 0.1) -> None:
+    def __init__(
+        self, tau: float = 5.0, limit: float = 0.5, delay: float = 0.1, quiet: float = 0.3
+    ) -> None:
         self.value = np.zeros(3)
         self.tau = tau
         self.limit = limit
         self.delay = delay
+        self.quiet = quiet
         self._commands: list[tuple[float, Array]] = []
         self._last: tuple[float, Array] | None = None
 
@@ -232,6 +238,8 @@ class AccelerationBiasEstimator:
                 break
         if commanded is None:
             return self.value
+        if float(np.max(np.abs(commanded[:2]))) > self.quiet:
+            return self.value  # manoeuvring: lag and drag, not the bias, dominate
         a_obs = (velocity - last[1]) / dt
         sample = a_obs - commanded
         sample[2] = 0.0

@@ -160,6 +160,9 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "cpu": flight.cpu,
         "tlog_packets": flight.tlog_packets,
         "hover_thrust": flight.hover_thrust,
+        "estimation_margin": log.estimation_margin,
+        "stalls": log.stalls,
+        "planner_restarts": log.planner_restarts,
     }
     summary = results.build_summary(
         flown, t_w, p_w, log.plan_times, log.iterations, log.fallbacks, log.replans, extra,

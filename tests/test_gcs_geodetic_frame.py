@@ -65,3 +65,16 @@ def test_the_margin_is_the_two_largest_uncertainties_reported_or_configured() ->
     assert margin.reported == (True, False, True)
     assert "0: 0.29 m reported" in margin.describe() and "1: 0.40 m configured" in margin.describe()
     assert estimation_margin([0.2], 0.0).margin == 0.2
+
+
+def test_the_altitude_correction_follows_the_gps_on_average() -> None:
+    """An EKF altitude 0.5 m low with a GPS of 0.5 m noise at 8 Hz: within 0.1 m in 30 s."""
+    from gcs.altitude_correction import AltitudeCorrection
+
+    rng = np.random.default_rng(3)
+    correction = AltitudeCorrection()
+    for k in range(240):
+        t = k / 8.0
+        correction.observe(t, 490.0 + rng.normal(0.0, 0.5), 489.5)
+    assert abs(correction.value - 0.5) < 0.1
+    assert correction.observe(30.0, 500.0, 489.5) == correction.value  # a glitch is ignored

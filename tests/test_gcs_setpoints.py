@@ -115,7 +115,7 @@ def test_the_acceleration_bias_observer_finds_a_constant_disturbance() -> None:
     to it, and commanding a - b then gives a."""
     from gcs.setpoints import AccelerationBiasEstimator
 
-    observer = AccelerationBiasEstimator(tau=1.0, delay=0.0)
+    observer = AccelerationBiasEstimator(tau=1.0, delay=0.0, limit=1.0)
     v = np.zeros(3)
     wanted = np.array([0.0, 0.1, 0.0])
     for k in range(500):  # 10 s at 50 Hz

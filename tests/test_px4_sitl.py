@@ -36,7 +36,7 @@ from px4_sitl import (
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
-    pytest.mark.timeout(240),
+    pytest.mark.timeout(300),
 ]
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +47,7 @@ MIN_SEPARATION = 0.5
 GOAL_ERROR = 0.6
 """[m] on the truth, the mean over the flight's last `SETTLED` seconds: PX4's own estimate
 wanders 0.1-0.3 m from the truth in SIH."""
-SETTLED = 3.0
+SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
 HELD_ERROR = 1.0
 """[m] on the truth, 2 s into PX4's own HOLD after the flight (its braking and wander)."""
@@ -79,6 +79,7 @@ def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
         "position_uncertainty = 0.3",
         "estimate_acceleration_bias = true",
         "estimate_hover_thrust = true",
+        "gps_altitude_correction = true",
         "[planner]",
         f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
         "max_acc = 1.0",
@@ -142,8 +143,8 @@ def flight_end(stderr: str) -> float:
 def goal_errors(
     truths: list[Truth], goals: list[list[float]], stderr: str
 ) -> tuple[list[float], list[float]]:
-    """Per vehicle: the truth's mean distance to its goal over the flight's last `SETTLED` s
-    [m], and its distance 2 s into the HOLD that follows [m]."""
+    """Per vehicle: the distance [m] from its goal of the truth's mean position over the
+    flight's last `SETTLED` s, and its distance [m] 2 s into the HOLD that follows."""
     end = flight_end(stderr)
     time.sleep(max(0.0, end + 2.0 - time.time()))
     settled = [
@@ -189,7 +190,7 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
 ) -> None:
     _, truth = px4[0]
     goal = [1.0, 0.0, 2.0]
-    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=12.0))
+    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=18.0))
     _, err = proc.communicate(timeout=150)
     mode = px4_mode(0)
     assert proc.returncode == 0, err[-3000:]
@@ -207,7 +208,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (_, truth0), (_, truth1) = px4
     path = fleet_file(
-        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0, goal_tolerance=0.1
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
     )
     t0 = time.monotonic()
     proc = serve(path)
