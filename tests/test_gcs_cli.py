@@ -51,3 +51,28 @@ def test_serve_rejects_a_bad_fleet_before_touching_a_vehicle(
 def test_serve_rejects_a_missing_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["serve", str(tmp_path / "nope.toml")]) == 2
     assert "nope.toml: <file>: expected a readable UTF-8 TOML file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("url", "expected"),
+    [
+        ("udpin://127.0.0.1:99999", "a port in 1..65535"),
+        ("udp://:14540", "MAVSDK 4 no longer opens udp://"),
+        ("udpin://no-such-host.invalid:14540", "a host that resolves"),
+    ],
+)
+def test_serve_rejects_a_url_mavsdk_cannot_open(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], url: str, expected: str
+) -> None:
+    """Each used to pass and end in an uncaught MavsdkConnectionError naming no vehicle."""
+    fleet = tmp_path / "fleet.toml"
+    fleet.write_text(f'[[vehicles]]\nurl = "{url}"\nsystem_id = 1\ngoal = [1.0, 0.0, 2.0]\n')
+    assert main(["serve", str(fleet)]) == 2
+    err = capsys.readouterr().err
+    assert f"{fleet}: vehicles[0].url: expected " in err and expected in err and url in err
+
+
+def test_sim_rejects_a_bad_base_port(capsys: pytest.CaptureFixture[str]) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
+    assert main(["sim", str(scenario), "--base-port", "99", "--no-live"]) == 2
+    assert "--base-port 99: expected a port in 1024.." in capsys.readouterr().err

@@ -17,8 +17,9 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from gcs.cli import main  # noqa: E402
+from gcs.cli import main
 from gcs.fleet_config import StationConfig  # noqa: E402
+from gcs.ports import free_udp_ports  # noqa: E402
 from gcs.sim_events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
 from gcs.sim_flight import fly_scenario  # noqa: E402
 from planner.scenario import load_scenario, parse_scenario  # noqa: E402
@@ -35,7 +36,9 @@ flown motion is only certified to keep min_separation while |planned - flown| st
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    code = main(["sim", str(SCENARIOS / "seed_custom.toml"), "--out", str(out), "--no-live"])
+    base = free_udp_ports(6)  # 5 vehicles and the GCS copy, from --base-port on
+    code = main(["sim", str(SCENARIOS / "seed_custom.toml"), "--out", str(out), "--no-live",
+                 "--base-port", str(base)])  # fmt: skip
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["drones"] == 5 and summary["duration"] == pytest.approx(10.0, abs=0.05)
