@@ -140,6 +140,9 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "cpu",
         "tlog_packets",
         "hover_thrust",
+        "estimation_margin",
+        "stalls",
+        "planner_restarts",
     ]
     assert summary["duration"] == pytest.approx(1.0)
     assert summary["min_separation"] == pytest.approx(1.0)
