@@ -53,6 +53,10 @@ class ReplanRequest:
         independent: True for the graph kind "none", the seed's demonstration: every drone
             plans alone and ignores the others (so they collide). Otherwise every pair is
             certified, talking or not.
+        iteration_budget: Wall time [s] the agents may spend from the round's start before
+            they stop iterating, as at the iteration cap (None: no limit, so the plans depend
+            only on the request). The station sets it from its replan deadline: a plan that
+            is late is not flown, one of fewer iterations still is, certified or fallen back.
     """
 
     round_id: int
@@ -65,6 +69,7 @@ class ReplanRequest:
     obstacles: tuple[Obstacle, ...] = ()
     flown: tuple[Plan | None, ...] | None = None
     independent: bool = False
+    iteration_budget: float | None = None
 
     @property
     def size(self) -> int:
@@ -195,6 +200,9 @@ class FleetPlan:
         messages_lost: Messages between agents lost in this round (as far as the transport
             can tell; 0 when it cannot).
         wall_time: Wall time of the replan in [s].
+        iteration_time: Wall time [s] the agents spent iterating, from the first one's first
+            iteration to the last one's stop (None when unknown); the rest of `wall_time`
+            is the round's fixed cost, which the station's iteration budget allows for.
         min_planned_separation: Smallest distance between two planned trajectories in [m],
             continuous in time (inf with fewer than two drones).
     """
@@ -209,3 +217,4 @@ class FleetPlan:
     min_planned_separation: float = float("inf")
     uncertified: tuple[int, ...] = ()
     messages_lost: int = 0
+    iteration_time: float | None = None
