@@ -243,7 +243,9 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     from gcs.serve_cli import serve as serve_fleet
 
     _, truth = px4[0]
-    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, [0.0, 0.0, 2.0])]))
+    # hover where it is: any motion during the stall is then the stale setpoint's doing
+    here = [round(float(c), 2) for c in truth.latest()[:2]] + [2.0]
+    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
     stop = asyncio.Event()
     moved: list[float] = []
 
@@ -261,7 +263,7 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
                 break
         before = truth.latest().copy()
         time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
-        moved.append(float(np.linalg.norm(truth.latest() - before)))
+        moved.append(float(np.linalg.norm((truth.latest() - before)[:2])))
         await asyncio.sleep(4.0)
         stop.set()
 
@@ -282,5 +284,6 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     # PX4's offboard-loss action in this build is RTL: reported once, not fought
     [(index, _, mode)] = station.log.failsafes
     assert index == 0 and mode != "OFFBOARD"
-    print(f"stall: moved {moved[0]:.2f} m in the 2 s stall")
-    assert moved[0] < 0.8  # not flown open loop on a stale attitude (0.8 m/s seen)
+    print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall")
+    # not flown open loop on a stale attitude (0.8 m/s seen); PX4's RTL climbs, vertically
+    assert moved[0] < 0.6
