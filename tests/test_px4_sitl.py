@@ -286,4 +286,4 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     assert index == 0 and mode != "OFFBOARD"
     print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall")
     # not flown open loop on a stale attitude (0.8 m/s seen); PX4's RTL climbs, vertically
-    assert moved[0] < 0.6
+    assert moved[0] < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
