@@ -18,14 +18,16 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import threading
 import time
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
 import numpy as np
 
+from gcs.altitude_correction import AltitudeCorrection
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
-from gcs.fleet_config import StationConfig, VehicleConfig
+from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
 from gcs.session import FLOWN_STATES, LinkState, Telemetry
 
@@ -39,6 +41,13 @@ COMMAND_TIMEOUT = 5.0
 """[s] Time to wait for a command (arm, offboard start, hold, land) to be acknowledged."""
 TAKEOFF_TIMEOUT = 30.0
 """[s] Time to wait for a takeoff to reach its altitude."""
+TAKEOFF_TOLERANCE = 0.3
+"""[m] A vehicle at rest this close below its takeoff height above home is airborne."""
+TAKEOFF_START_TIMEOUT = 5.0
+"""[s] A vehicle still on the ground, never in TAKEOFF, this long after the command is asked
+again (once)."""
+TAKEOFF_SETTLED_SPEED = 0.1
+"""[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 
@@ -55,6 +64,10 @@ class VehicleLink:
         hub: A shared MAVSDK instance (then `system_id` is required); None: one of its own.
         subscribe_attitude: Also follow the attitude (50 Hz more samples per vehicle; the
             station does not need it: it commands yaw 0 and reads position and velocity).
+        follow_global: The station flies it in a geodetic fleet frame: ask for its global
+            position at `TELEMETRY_RATE` and wait for the first one on connecting.
+        altitude_correction: Follow the raw GPS too and hold the global altitude to it
+            (`telemetry.altitude_correction`).
     """
 
     def __init__(
@@ -67,10 +80,14 @@ class VehicleLink:
         clock: Callable[[], float] = time.monotonic,
         hub: MavsdkHub | None = None,
         subscribe_attitude: bool = False,
+        follow_global: bool = False,
+        altitude_correction: AltitudeCorrection | None = None,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.subscribe_attitude = subscribe_attitude
+        self.follow_global = follow_global
+        self.altitude_correction = altitude_correction
         self.hub = hub
         self.index = index
         self.url = url
@@ -87,6 +104,8 @@ class VehicleLink:
         self._telemetry_async: Any = None
         self._attitude_type: Any = None
         self._tasks: list[asyncio.Task[None]] = []
+        # `release` may come from the loop watchdog's thread while the loop sends
+        self._plugin_lock = threading.Lock()
 
     def __repr__(self) -> str:
         return f"VehicleLink({self.index}, {self.url!r}, state={self.state.value})"
@@ -119,13 +138,19 @@ class VehicleLink:
 
         route_mavsdk_logs()
         self.set_state(LinkState.CONNECTING, self.url)
-        if self.hub is not None and self.system_id is not None:
-            system = await self.hub.system(self.url, self.system_id, self.connect_timeout)
-        else:
-            config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-            self._sdk = Mavsdk(config)
-            await self._sdk.add_any_connection(self.url)
-            system = await self._sdk.first_autopilot(timeout_s=self.connect_timeout)
+        try:
+            if self.hub is not None and self.system_id is not None:
+                system = await self.hub.system(self.url, self.system_id, self.connect_timeout)
+            else:
+                config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+                self._sdk = Mavsdk(config)
+                await self._sdk.add_any_connection(self.url)
+                system = await self._sdk.first_autopilot(timeout_s=self.connect_timeout)
+        except Exception as e:  # MavsdkConnectionError names no vehicle: this does
+            self.set_state(LinkState.STOPPED, "connection not opened")
+            raise VehicleCommandError(
+                self.index, "connect", f"{e}; check the URL {self.url!r} in the fleet file"
+            ) from e
         if system is None:
             self.set_state(LinkState.STOPPED, "no heartbeat")
             raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
@@ -144,14 +169,17 @@ class VehicleLink:
         self._telemetry_async = TelemetryAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
-        try:
-            await asyncio.wait_for(
-                self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE),
-                COMMAND_TIMEOUT,
-            )
-        except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
-            logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
+        rates = [self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE)]
+        if self.follow_global:
+            rates.append(self._telemetry_async.set_rate_position(TELEMETRY_RATE))
+        for rate in rates:
+            try:
+                await asyncio.wait_for(rate, COMMAND_TIMEOUT)
+            except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
+                logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
         await self._wait_until(lambda: self.telemetry.samples > 0)
+        if self.follow_global:
+            await self._wait_until(lambda: math.isfinite(self.telemetry.global_position[0]))
         await self._wait_until(lambda: self.telemetry.flight_mode != "UNKNOWN")
         self.set_state(LinkState.CONNECTED, f"system id {sysid}")
 
@@ -169,6 +197,27 @@ class VehicleLink:
             telemetry.position_time = now
             telemetry.last_update = now
             telemetry.samples += 1
+
+        def position(data: Any) -> None:
+            telemetry.global_position = (
+                data.latitude_deg,
+                data.longitude_deg,
+                data.absolute_altitude_m,
+            )
+
+        def odometry(data: Any) -> None:
+            # upper triangle of the 6x6 pose covariance: x, y, z variances at 0, 6, 11
+            cov = data.pose_covariance.covariance_matrix
+            if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
+                telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
+
+        correction = self.altitude_correction
+
+        def raw_gps(data: Any) -> None:
+            if correction is not None:
+                telemetry.altitude_correction = correction.observe(
+                    clock(), data.absolute_altitude_m, telemetry.global_position[2]
+                )
 
         def attitude(data: Any) -> None:
             telemetry.roll = math.radians(data.roll_deg)
@@ -190,7 +239,11 @@ class VehicleLink:
             ("flight_mode", t.subscribe_flight_mode(), flight_mode),
             ("armed", t.subscribe_armed(), armed),
             ("landed_state", t.subscribe_landed_state(), landed_state),
+            ("position", t.subscribe_position(), position),
+            ("odometry", t.subscribe_odometry(), odometry),
         ]
+        if correction is not None:
+            topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
         for name, stream, store in topics:
@@ -234,25 +287,67 @@ class VehicleLink:
         await self._command("arm", self._action.arm())
 
     async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
-        """Take off to `altitude` [m] above the vehicle's home and wait until it is there."""
-        self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m")
+        """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
+
+        PX4 climbs to `altitude` above home (where its estimate was at arming, which drifts
+        +-0.2 m from the local origin on the ground) and switches TAKEOFF -> HOLD on the way
+        (seen at 1.4 of 2 m), HOLD finishing the climb. Done is: in the air, out of TAKEOFF,
+        climbing no more (`TAKEOFF_SETTLED_SPEED`), and either seen in TAKEOFF or within
+        `TAKEOFF_TOLERANCE` of the height above home (a mode change missed). The height is the
+        local z since the takeoff command (MAVSDK's relative altitude jumps by metres with
+        PX4 SITL, so it is not used).
+
+        Raises:
+            VehicleCommandError: refused, or not there within `timeout` [s]: the message says
+                what was seen (mode, landed state, height above home, vertical speed).
+        """
+        self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
+        z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
-        deadline = self.clock() + timeout
+        started = self.clock()
+        deadline = started + timeout
+        climbing_seen = retried = False
         while True:
-            height = -float(self.telemetry.position_ned[2])
-            speed = float(np.linalg.norm(self.telemetry.velocity_ned))
+            tel = self.telemetry
+            mode = tel.flight_mode
+            climbing_seen = climbing_seen or mode == "TAKEOFF"
             if (
-                height >= altitude - 0.15
-                and speed < 0.3
-                and self.telemetry.flight_mode != "TAKEOFF"
+                not climbing_seen
+                and not retried
+                and tel.landed_state == "ON_GROUND"
+                and self.clock() > started + TAKEOFF_START_TIMEOUT
+            ):
+                # PX4 acknowledges a takeoff it then drops, e.g. when its landing detector
+                # disarms it just after a landing: arm and ask once more
+                retried = True
+                logger.warning(
+                    "vehicle %d: still %s on the ground (armed %s) %.0f s after the takeoff "
+                    "command: arming and asking again",
+                    self.index, mode, tel.armed, TAKEOFF_START_TIMEOUT,
+                )  # fmt: skip
+                await self._command("arm", self._action.arm())
+                await self._command("takeoff", self._action.takeoff())
+            height = z_home - float(tel.position_ned[2])
+            climb = -float(tel.velocity_ned[2])
+            in_air = tel.landed_state == "IN_AIR"
+            if (
+                in_air
+                and mode != "TAKEOFF"
+                and abs(climb) < TAKEOFF_SETTLED_SPEED
+                and (climbing_seen or height >= altitude - TAKEOFF_TOLERANCE)
             ):
                 break
             if self.clock() > deadline:
                 raise VehicleCommandError(
-                    self.index, "takeoff", f"at {height:.2f} m after {timeout:g} s"
+                    self.index,
+                    "takeoff",
+                    f"not {altitude:.2f} m above home after {timeout:g} s: saw mode {mode}, "
+                    f"landed state {tel.landed_state}, {height:.2f} m above home, climbing at "
+                    f"{climb:.2f} m/s" + ("" if climbing_seen else ", never in TAKEOFF"),
                 )
             await asyncio.sleep(0.1)
+        logger.info("vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode)
         self.set_state(LinkState.CONNECTED, "airborne")
 
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
@@ -267,11 +362,14 @@ class VehicleLink:
         attitude = self._attitude_type(
             math.degrees(roll), math.degrees(pitch), math.degrees(yaw), float(thrust)
         )
-        try:
-            self._offboard_sync.set_attitude(attitude)
-        except Exception as e:  # a refused setpoint is logged, never fatal
-            logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
-            return False
+        with self._plugin_lock:
+            if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
+                return False
+            try:
+                self._offboard_sync.set_attitude(attitude)
+            except Exception as e:  # a refused setpoint is logged, never fatal
+                logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
+                return False
         self.setpoints_sent += 1
         return True
 
@@ -290,9 +388,11 @@ class VehicleLink:
         MAVSDK keeps re-sending the last setpoint at 20 Hz; for a vehicle that is lost or in
         its failsafe that stale setpoint must stop, but `Offboard.stop` would also ask for
         HOLD, fighting a failsafe that chose LAND or RTL. Destroying the offboard plugin ends
-        the re-sending and nothing else; the link sends no setpoint after this.
+        the re-sending and nothing else; the link sends no setpoint after this. Safe to call
+        from another thread (the loop watchdog's).
         """
-        plugin, self._offboard_sync = self._offboard_sync, None
+        with self._plugin_lock:
+            plugin, self._offboard_sync = self._offboard_sync, None
         if plugin is None:
             return
         try:
@@ -311,7 +411,9 @@ class VehicleLink:
         """End offboard and hold position."""
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING):
+        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING) and (
+            self._offboard_sync is not None
+        ):
             await self._command("offboard stop", self._offboard.stop())
         else:
             await self._command("hold", self._action.hold())
@@ -345,12 +447,29 @@ class VehicleLink:
 
 
 class MavsdkSessions:
-    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, sharing one
-    MAVSDK instance (`MavsdkHub`) when `station.shared_mavsdk` is set."""
+    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, one MAVSDK
+    instance (`MavsdkHub`) per MAVLink network. A vehicle configured without a network (built
+    in code) shares the "default" instance when `station.shared_mavsdk` is set, else has its
+    own."""
 
     def __init__(self, station: StationConfig) -> None:
         self.connect_timeout = station.connect_timeout
-        self.hub = MavsdkHub() if station.shared_mavsdk else None
+        self.shared = station.shared_mavsdk
+        self.gps_altitude = station.gps_altitude_correction
+        self.hubs: dict[str, MavsdkHub] = {}
+
+    def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
+        network = vehicle.network
+        if network is None and not self.shared:
+            return None
+        name = DEFAULT_NETWORK if network is None else network.name
+        if name not in self.hubs:
+            self.hubs[name] = (
+                MavsdkHub()
+                if network is None
+                else MavsdkHub(network.connections, network.station_system_id)
+            )
+        return self.hubs[name]
 
     def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> VehicleLink:
         return VehicleLink(
@@ -359,9 +478,14 @@ class MavsdkSessions:
             vehicle.system_id,
             connect_timeout=self.connect_timeout,
             clock=clock,
-            hub=self.hub,
+            hub=self.hub_of(vehicle),
+            follow_global=vehicle.origin is not None,
+            altitude_correction=AltitudeCorrection()
+            if self.gps_altitude and vehicle.origin is not None
+            else None,
         )
 
     def close(self) -> None:
-        if self.hub is not None:
-            self.hub.close()
+        for hub in self.hubs.values():
+            hub.close()
+        self.hubs.clear()

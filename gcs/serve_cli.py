@@ -10,7 +10,8 @@ zenoh (see `gcs.remote`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]
 Logs are structured: one JSON object per line on stderr (ts, level, logger, msg), and a status
 line (`gcs.serve` logger) every `STATUS_PERIOD` seconds.
 
-Exit codes: 0 stopped cleanly, 1 a vehicle or the planner failed, 2 the fleet file is invalid.
+Exit codes: 0 stopped cleanly, 1 a vehicle or the planner failed (or could not be restarted),
+or the station stalled and handed its vehicles to their failsafe, 2 the fleet file is invalid.
 """
 
 from __future__ import annotations
@@ -86,9 +87,16 @@ def run(args: argparse.Namespace) -> int:
     _structured_logging()
     duration = args.duration if args.duration is not None else config.duration
     try:
-        asyncio.run(serve(config, duration=duration))
+        station = asyncio.run(serve(config, duration=duration))
     except GcsError as e:
         logger.error("%s", e)
+        return EXIT_FLIGHT_ERROR
+    if station.log.stalls:
+        logger.error(
+            "the station stalled %d time(s): the vehicles it had flown were handed to their "
+            "own failsafe",
+            station.log.stalls,
+        )
         return EXIT_FLIGHT_ERROR
     return EXIT_OK
 
@@ -142,14 +150,19 @@ async def serve(
             for task in (flight, status):
                 task.cancel()
             await asyncio.gather(flight, status, return_exceptions=True)
+            if flight.done() and not flight.cancelled() and flight.exception() is not None:
+                raise flight.exception()  # type: ignore[misc]  # the finally holds the fleet
         stopped.cancel()
         await station.finish()
         logger.info(
-            "done: %d replans, %d deadline misses, %d lost, %d failsafes",
+            "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d stalls, "
+            "estimation margin %.2f m",
             station.log.replans,
             station.log.deadline_misses,
             len(station.log.lost),
             len(station.log.failsafes),
+            station.log.stalls,
+            station.log.estimation_margin,
         )
     finally:
         if station.state not in ("finishing", "done"):
@@ -181,9 +194,10 @@ async def _status(station: Any) -> None:
             for i in range(station.size)
         ]
         logger.info(
-            "t=%.1f s states=%s to_target_m=%s replan_ms=%.1f misses=%d",
+            "t=%.1f s states=%s positions_m=%s to_target_m=%s replan_ms=%.1f misses=%d",
             station.time(),
             [link.state.value for link in station.links],
+            [[round(float(c), 2) for c in p] for p in positions],
             distances,
             station.last_plan_time * 1e3,
             station.log.deadline_misses,

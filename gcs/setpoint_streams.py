@@ -16,8 +16,14 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from gcs.fleet_state import FleetState
+from gcs.loop_watchdog import LoopWatchdog
 from gcs.session import FLOWN_STATES
-from gcs.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from gcs.setpoints import (
+    AccelerationBiasEstimator,
+    FeedbackGains,
+    HoverThrustEstimator,
+    compute_setpoint,
+)
 from gcs.station_log import StationLog
 
 logger = logging.getLogger(__name__)
@@ -35,6 +41,10 @@ class SetpointStreams:
         log: Where the setpoints sent are recorded (from station time 0 on).
         clock: Monotonic clock [s] (the event loop's time base).
         time: Station time [s].
+        watchdog: Fed at every setpoint computed (see gcs.loop_watchdog); started and stopped
+            with the streams.
+        biases: Per vehicle, an acceleration-bias observer whose estimate is taken off the
+            commands (None: none).
     """
 
     def __init__(
@@ -47,6 +57,8 @@ class SetpointStreams:
         log: StationLog,
         clock: Callable[[], float],
         time: Callable[[], float],
+        watchdog: LoopWatchdog | None = None,
+        biases: Sequence[AccelerationBiasEstimator] | None = None,
     ) -> None:
         self.fleet = fleet
         self.hover = hover
@@ -56,15 +68,22 @@ class SetpointStreams:
         self.log = log
         self.clock = clock
         self.time = time
+        self.watchdog = watchdog
+        self.biases = biases
+        self._running = 0  # streams not yet ended
         self._tasks: list[asyncio.Task[None]] = []
 
     def start(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.start()
         self._tasks = [
             asyncio.create_task(self._stream_safely(i), name=f"setpoints{i}")
             for i in range(self.fleet.size)
         ]
 
     async def stop(self) -> None:
+        if self.watchdog is not None:
+            self.watchdog.stop()
         for task in self._tasks:
             task.cancel()
         await asyncio.gather(*self._tasks, return_exceptions=True)
@@ -82,6 +101,9 @@ class SetpointStreams:
             v = np.zeros(3)
         if self.estimate:
             hover.observe(session.telemetry.position_time, v)
+        bias = None
+        if self.biases is not None and t >= 0:  # from the start of the flight on
+            bias = self.biases[i].observe(session.telemetry.position_time, v)
         sp = compute_setpoint(
             self.fleet.plan_at(i, t),
             t,
@@ -90,11 +112,14 @@ class SetpointStreams:
             hover.value,
             self.gains,
             hold_position=self.fleet.hold_positions[i],
+            bias=bias,
         )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
         if self.estimate:
             hover.command(self.clock(), sp.thrust)
+        if bias is not None and self.biases is not None:
+            self.biases[i].command(session.telemetry.position_time, sp.acceleration)
         if t >= 0:
             self.log.setpoint_times[i].append(t)
             a = sp.acceleration
@@ -106,14 +131,23 @@ class SetpointStreams:
         session = self.fleet.sessions[i]
         period = self.period
         next_tick = self.clock()
-        while session.state in FLOWN_STATES:
-            self.send(i)
-            next_tick += period
-            delay = next_tick - self.clock()
-            if delay < -period:  # fell behind: skip the missed ticks instead of bursting
-                next_tick = self.clock()
-                delay = 0.0
-            await asyncio.sleep(max(delay, 0.0))
+        watchdog = self.watchdog
+        self._running += 1
+        try:
+            while session.state in FLOWN_STATES:
+                if watchdog is not None:
+                    watchdog.feed()
+                self.send(i)
+                next_tick += period
+                delay = next_tick - self.clock()
+                if delay < -period:  # fell behind: skip the missed ticks instead of bursting
+                    next_tick = self.clock()
+                    delay = 0.0
+                await asyncio.sleep(max(delay, 0.0))
+        finally:
+            self._running -= 1
+            if self._running == 0 and watchdog is not None:
+                watchdog.idle()
         logger.info("vehicle %d: setpoint stream ended (%s)", i, session.state.value)
 
     async def _stream_safely(self, i: int) -> None:

@@ -27,22 +27,25 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from gcs.estimation_margin import estimation_margin
 from gcs.exceptions import GcsError
 from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.fleet_health import FleetHealth
 from gcs.fleet_state import FleetState
 from gcs.link import MavsdkSessions
+from gcs.loop_watchdog import LoopWatchdog
 from gcs.mission import Mission
 from gcs.planners import BlockingPlanner, Planner, as_planner, default_planner
 from gcs.replan import Replanner, replan_ended
-from gcs.session import FLOWN_STATES, SessionFactory, VehicleSession
+from gcs.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.setpoint_streams import SetpointStreams
-from gcs.setpoints import FeedbackGains, HoverThrustEstimator
+from gcs.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
 from gcs.station_log import LostEvent, StationLog
 from gcs.warmup import warm_up
 from planner.scenario import Scenario
@@ -59,6 +62,21 @@ SLOW_SPEED = 0.2
 """[m/s] A drone within tolerance and slower than this has reached its waypoint."""
 NOT_STARTED = 1e6
 """[s] Until the flight starts, station time is this far in the past: setpoints hold."""
+STARTING_STATES = (LinkState.ARMING, LinkState.TAKING_OFF)
+"""States of a vehicle the station is starting: a stop then holds it."""
+
+
+class _NoPlanner:
+    """Stands in for the default planner until `GroundStation.start` builds it."""
+
+    async def start(self) -> None:
+        return None
+
+    async def plan(self, request: Any) -> Any:
+        raise GcsError("the planner is built by GroundStation.start(): call it first")
+
+    async def close(self) -> None:
+        return None
 
 
 def routes_of(scenario: Scenario) -> list[list[Array]]:
@@ -99,7 +117,10 @@ class GroundStation:
         self.vehicles = tuple(vehicles)
         self.config = cfg = station or StationConfig()
         self.clock = clock
-        self.planner = default_planner(scenario, cfg) if planner is None else as_planner(planner)
+        # the default planner is built once the vehicles have said how well they know where
+        # they are (its separation includes the estimation margin): see `_build_planner`
+        self._planner_given = planner is not None
+        self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
         self.gains = FeedbackGains(
             kp=cfg.kp, kd=cfg.kd, max_acc=cfg.max_acc, max_tilt=math.radians(cfg.max_tilt)
         )
@@ -128,6 +149,9 @@ class GroundStation:
         self.health = FleetHealth(
             self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self.fleet.on_failsafe
         )
+        self.watchdog = (
+            LoopWatchdog(cfg.stall_timeout, self._on_stall) if cfg.stall_timeout > 0 else None
+        )
         self.streams = SetpointStreams(
             self.fleet,
             self.hover,
@@ -137,6 +161,10 @@ class GroundStation:
             self.log,
             clock,
             self.time,
+            self.watchdog,
+            [AccelerationBiasEstimator() for _ in self.vehicles]
+            if cfg.estimate_acceleration_bias
+            else None,
         )
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
@@ -144,6 +172,7 @@ class GroundStation:
         )  # fmt: skip
         self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
         self._health: asyncio.Task[None] | None = None
+        self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
 
     # --- state -------------------------------------------------------------------------------
@@ -188,6 +217,18 @@ class GroundStation:
         """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
         self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
 
+    def _on_stall(self, silence: float) -> None:
+        """The loop watchdog's thread: the loop has produced no setpoint for `silence` [s].
+
+        Every vehicle still flown is released (MAVSDK stops re-sending its stale setpoint), so
+        its own offboard-loss failsafe takes over; the health check then reports it as having
+        left offboard, and it stays out of the flight (one line each, no fight).
+        """
+        for link in self.links:
+            if link.state in FLOWN_STATES:
+                link.release(f"station stalled for {silence:.2f} s")
+        self.log.stalls += 1
+
     # --- flight sequence ---------------------------------------------------------------------
 
     def _spawn(self, coro: Any, name: str) -> asyncio.Task[Any]:
@@ -208,13 +249,39 @@ class GroundStation:
             raise errors[0]
         self._health = self._spawn(self.health.run(), "fleet-health")
 
+    def _build_planner(self) -> None:
+        """The estimation margin from the connected vehicles, and the default planner with it."""
+        margin = estimation_margin(
+            [link.telemetry.position_accuracy for link in self.links],
+            self.config.position_uncertainty,
+        )
+        self.log.estimation_margin = margin.margin
+        separation = self.scenario.planner.min_separation
+        if self._planner_given:
+            logger.info("%s: not applied (the planner was handed in)", margin.describe())
+            return
+        logger.info(
+            "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
+            margin.describe(),
+            separation + self.config.tracking_margin + margin.margin,
+            separation,
+            self.config.tracking_margin,
+            margin.margin,
+        )
+        widened = replace(self.config, tracking_margin=self.config.tracking_margin + margin.margin)
+        self.planner = default_planner(self.scenario, widened)
+        self.replanner.planner = self.planner
+
     async def _prepare(self, i: int) -> None:
         """Arm and take off to the drone's start height if it is on the ground."""
         link = self.links[i]
         if link.telemetry.airborne:
             return
         start = self.scenario.drones[i].start
-        altitude = float(start[2] - self.vehicles[i].offset[2])
+        ground, _ = self.fleet.state_of(i)  # where it stands: its home, in the fleet frame
+        z_home = float(ground[2]) if np.isfinite(ground[2]) else float(self.vehicles[i].offset[2])
+        height = self.vehicles[i].takeoff_height
+        altitude = float(start[2] - z_home) if height is None else height
         logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
         await link.arm()
         await link.takeoff(max(altitude, 0.5))
@@ -222,10 +289,11 @@ class GroundStation:
     async def start(self) -> None:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
-        # the planner (a worker process) starts while the vehicles connect
-        await asyncio.gather(self.connect(), self.planner.start())
+        await self.connect()
+        self._build_planner()
         self._set_state("preparing")
-        await asyncio.gather(*(self._prepare(i) for i in range(self.size)))
+        # the planner (a worker process) starts while the vehicles take off
+        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in range(self.size)))
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
@@ -244,14 +312,35 @@ class GroundStation:
         self.t_start = self.clock()
         self.replanner.install(first, request, elapsed)
         self._set_state("flying")
-        self._spawn(self.replanner.run(first=1), "replan").add_done_callback(replan_ended)
+        self._replan = self._spawn(self.replanner.run(first=1), "replan")
+        self._replan.add_done_callback(replan_ended)
 
     async def fly(self, duration: float | None) -> None:
-        """Fly for `duration` [s] of station time (None: until cancelled)."""
-        if duration is None:
-            await asyncio.Event().wait()
-        else:
-            await asyncio.sleep(max(0.0, duration - self.time()))
+        """Fly for `duration` [s] of station time (None: until cancelled).
+
+        Raises:
+            GcsError: the replan loop ended with an error (the planner is gone for good); the
+                caller holds the fleet (`finish`).
+        """
+        waiting = asyncio.ensure_future(
+            asyncio.Event().wait()
+            if duration is None
+            else asyncio.sleep(max(0.0, duration - self.time()))
+        )
+        watched: set[asyncio.Future[Any]] = {waiting}
+        if self._replan is not None:
+            watched.add(self._replan)
+        try:
+            await asyncio.wait(watched, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            waiting.cancel()
+        replan = self._replan
+        if replan is not None and replan.done() and not replan.cancelled():
+            error = replan.exception()
+            if error is not None:
+                if isinstance(error, GcsError):
+                    raise error
+                raise GcsError(f"the replan loop failed: {error!r}") from error
 
     async def _cancel(self, tasks: list[asyncio.Task[Any]]) -> None:
         for task in tasks:
@@ -264,7 +353,8 @@ class GroundStation:
         """End the flight: every vehicle still flown holds (or lands)."""
         land = self.config.land_at_end if land is None else land
         self._set_state("finishing")
-        flown = [link for link in self.links if link.state in FLOWN_STATES]
+        # vehicles still arming or taking off are stopped too (a stop during the start)
+        flown = [link for link in self.links if link.state in FLOWN_STATES + STARTING_STATES]
         for link in flown:
             link.end()
         await self.streams.stop()
