@@ -192,9 +192,12 @@ class ZenohTransport:
         if pub is None:
             import zenoh
 
-            # express: no batching delay; reliable, and block rather than drop when congested
+            # Not express: zenoh may batch the puts of one phase (a Trajectory to each
+            # neighbour, then the Copies) into fewer frames, which measured faster here (replan
+            # p50 67-76 ms against 81-96 ms, seed_custom, 5 processes) at the same latency;
+            # reliable, and block rather than drop when congested.
             pub = self._publishers[key] = self.session.declare_publisher(
-                key, express=True, congestion_control=zenoh.CongestionControl.BLOCK
+                key, express=False, congestion_control=zenoh.CongestionControl.BLOCK
             )
         pub.put(payload)
         self.sent += 1
