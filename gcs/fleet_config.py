@@ -18,6 +18,7 @@
     lost_timeout = 1.5                # [s] without telemetry -> vehicle lost
     lost_coast = 1.0                  # [s] a lost vehicle is also assumed to coast this long
     connect_timeout = 15.0            # [s] to wait for each vehicle's first heartbeat
+    ready_timeout = 90.0              # [s] then for its position estimate (ArduCopter: GPS ~40 s)
     deadline_fraction = 0.8           # a replan must finish within this * replan_period
     takeoff_altitude = 2.0            # [m] default start height above a landed vehicle's origin
     land_at_end = false               # at the end: land (true) or hold (false)
@@ -45,6 +46,8 @@
     system_id = 1                     # MAVLink system id of the autopilot (unique on its network)
     offset = [0.0, 0.0, 0.0]          # [m] its local NED origin in the fleet frame (x N, y E, z up)
     hover_thrust = 0.5                # normalised thrust that holds altitude
+    gps = true                        # false: no GPS (indoor, motion capture): ArduPilot
+                                      # vehicles then fly GUIDED_NOGPS (see gcs.autopilots)
     start = [0.0, 0.0, 2.0]           # [m] optional, fleet frame: where a landed vehicle takes off
                                       # to (default offset + [0, 0, takeoff_altitude])
     goal = [1.0, 0.0, 2.0]            # [m] fleet frame
@@ -92,6 +95,7 @@ TOP_KEYS = (
 )
 VEHICLE_KEYS = (
     "url", "network", "system_id", "offset", "hover_thrust", "start", "goal", "waypoints",
+    "gps",
 )  # fmt: skip
 NETWORK_KEYS = ("name", "connections", "system_id")
 STATION_SYSTEM_ID = 245
@@ -118,6 +122,7 @@ class StationConfig:
         lost_coast: A lost vehicle is also planned around as coasting at its last velocity for
             this long [s] (besides its last known position).
         connect_timeout: Time to wait for each vehicle's first heartbeat [s].
+        ready_timeout: Time to wait after it for each vehicle's position estimate [s].
         deadline_fraction: A replan must be done within this fraction of replan_period.
         takeoff_altitude: Default start height above a landed vehicle's origin [m].
         land_at_end: Land at the end of the flight (else hold).
@@ -148,6 +153,7 @@ class StationConfig:
     lost_timeout: float = 1.5
     lost_coast: float = 1.0
     connect_timeout: float = 15.0
+    ready_timeout: float = 90.0
     deadline_fraction: float = 0.8
     takeoff_altitude: float = 2.0
     land_at_end: bool = False
@@ -195,6 +201,7 @@ class VehicleConfig:
             set, the vehicle's fleet position comes from its global position, not `offset`.
         takeoff_height: Height above home [m] a landed vehicle takes off to when the fleet file
             gives it no `start` (None: up to its start's height).
+        gps: It flies with GPS; false (indoor, motion capture): its autopilot's no-GPS modes.
     """
 
     url: str
@@ -204,6 +211,7 @@ class VehicleConfig:
     network: MavlinkNetwork | None = None
     origin: tuple[float, float, float] | None = None
     takeoff_height: float | None = None
+    gps: bool = True
 
     @property
     def label(self) -> str:
@@ -271,6 +279,7 @@ class _FleetParser(TableParser):
             "max_acc",
             "lost_timeout",
             "connect_timeout",
+            "ready_timeout",
             "takeoff_altitude",
         }
         for key, raw in value.items():
@@ -423,7 +432,19 @@ class _FleetParser(TableParser):
             url = item.get("url", network.connections[0])
             given = "start" in item
             takeoff = None if given else station.takeoff_altitude
-            vehicles.append(VehicleConfig(url, sysid, offset, hover, network, None, takeoff))
+            gps = item.get("gps", True)
+            if not isinstance(gps, bool):
+                raise self.error(prefix + ".gps", "true or false", gps)
+            if not gps and origin is not None:
+                raise self.error(
+                    prefix + ".gps",
+                    "true while the fleet file has an `origin` (a vehicle without GPS has no "
+                    "global position: drop `origin` and give `offset`s)",
+                    gps,
+                )
+            vehicles.append(
+                VehicleConfig(url, sysid, offset, hover, network, None, takeoff, gps=gps)
+            )
             drone: dict[str, Any] = {}
             if given:
                 drone["start"] = item["start"]

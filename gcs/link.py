@@ -16,15 +16,18 @@ station (`gcs.fleet_health`), not here.
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
 import math
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from gcs.autopilots import Autopilot, autopilot_for, finite_params, wait_ready
+from gcs.autopilots.base import MAV_CMD_SET_MESSAGE_INTERVAL
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
@@ -49,6 +52,10 @@ TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
+READY_TIMEOUT = 90.0
+"""[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
+STATION_COMPONENT_ID = 190
+"""MAV_COMP_ID_MISSIONPLANNER: the component id of the station's explicit commands."""
 
 
 class VehicleLink:
@@ -65,6 +72,12 @@ class VehicleLink:
             station does not need it: it commands yaw 0 and reads position and velocity).
         follow_global: The station flies it in a geodetic fleet frame: ask for its global
             position at `TELEMETRY_RATE` and wait for the first one on connecting.
+        gps: It flies with GPS (fleet file `gps`); its adapter picks its modes by it.
+        hover_thrust: Its configured hover thrust (normalised), for the adapter's checks.
+        ready_timeout: Time [s] to wait, after the heartbeat, for a position estimate.
+
+    The autopilot adapter (`gcs.autopilots`) is chosen from the heartbeat on connecting; the
+    link implements its `AutopilotChannel` (`command`, `mavsdk`, `get_param`, `set_param`).
     """
 
     def __init__(
@@ -78,6 +91,9 @@ class VehicleLink:
         hub: MavsdkHub | None = None,
         subscribe_attitude: bool = False,
         follow_global: bool = False,
+        gps: bool = True,
+        hover_thrust: float = 0.5,
+        ready_timeout: float = READY_TIMEOUT,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
@@ -98,6 +114,12 @@ class VehicleLink:
         self._offboard_sync: Any = None
         self._telemetry_async: Any = None
         self._attitude_type: Any = None
+        self.gps = gps
+        self.hover_thrust = hover_thrust
+        self.ready_timeout = ready_timeout
+        self.autopilot = Autopilot(gps, hover_thrust)  # until the heartbeat names it
+        self._direct: Any = None  # MavlinkDirectAsync: explicit commands, adapter messages
+        self._param: Any = None
         self._tasks: list[asyncio.Task[None]] = []
         # `release` may come from the loop watchdog's thread while the loop sends
         self._plugin_lock = threading.Lock()
@@ -128,7 +150,9 @@ class VehicleLink:
         """
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
         from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
         route_mavsdk_logs()
@@ -158,25 +182,45 @@ class VehicleLink:
                 f"autopilot on {self.url} has system id {sysid}, configured {self.system_id}",
             )
         self.system_id = sysid
+        # no plugin and no command before the heartbeat that names the autopilot (MAVSDK
+        # fills unused command parameters with NaN until then)
+        self.autopilot = await self._autopilot_of(system)
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         self._offboard_sync = self._offboard._plugin  # see the module docstring
         self._telemetry_async = TelemetryAsync(system)
+        self._direct = MavlinkDirectAsync(system)
+        self._param = ParamAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
-        rates = [self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE)]
-        if self.follow_global:
-            rates.append(self._telemetry_async.set_rate_position(TELEMETRY_RATE))
-        for rate in rates:
+        for message, rate in self.autopilot.telemetry_intervals(
+            self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
+        ):
             try:
-                await asyncio.wait_for(rate, COMMAND_TIMEOUT)
-            except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
+                await self.command(
+                    "set message interval", MAV_CMD_SET_MESSAGE_INTERVAL, (message, 1e6 / rate)
+                )
+            except VehicleCommandError as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
                 logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
-        await self._wait_until(lambda: self.telemetry.samples > 0)
-        if self.follow_global:
-            await self._wait_until(lambda: math.isfinite(self.telemetry.global_position[0]))
-        await self._wait_until(lambda: self.telemetry.flight_mode != "UNKNOWN")
-        self.set_state(LinkState.CONNECTED, f"system id {sysid}")
+        await self.autopilot.configure(self)
+        await wait_ready(
+            self.index, self.autopilot, self.telemetry, self.follow_global, self.ready_timeout,
+            self.clock,
+        )  # fmt: skip
+        self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
+
+    async def _autopilot_of(self, system: Any) -> Autopilot:
+        """The adapter for the autopilot the system's heartbeat names (bounded by
+        `connect_timeout` [s])."""
+        deadline = self.clock() + self.connect_timeout
+        while (kind := (await system.autopilot_type()).name) == "UNKNOWN":
+            if self.clock() > deadline:
+                self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
+                raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
+            await asyncio.sleep(0.05)
+        autopilot = autopilot_for(kind, self.index, self.gps, self.hover_thrust)
+        logger.info("vehicle %d: autopilot %s (%s)", self.index, autopilot.name, kind)
+        return autopilot
 
     def _follow_telemetry(self) -> None:
         """One task per telemetry topic, each storing the latest sample."""
@@ -213,7 +257,8 @@ class VehicleLink:
             telemetry.last_update = clock()
 
         def flight_mode(mode: Any) -> None:
-            telemetry.flight_mode = getattr(mode, "name", str(mode))
+            if not self.autopilot.names_modes:  # else the adapter reads it from the HEARTBEAT
+                telemetry.flight_mode = getattr(mode, "name", str(mode))
 
         def armed(value: Any) -> None:
             telemetry.armed = bool(value)
@@ -231,12 +276,24 @@ class VehicleLink:
         ]
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
+        for message in self.autopilot.messages:
+            stream = self._direct.subscribe_message(message)
+            topics.append((message, stream, self._observer(message)))
         for name, stream, store in topics:
             self._tasks.append(
                 asyncio.create_task(
                     self._follow(name, stream, store), name=f"link{self.index}-{name}"
                 )
             )
+
+    def _observer(self, message: str) -> Callable[[Any], None]:
+        """Hands the autopilot adapter one MAVLink message it follows (JSON fields decoded)."""
+
+        def observe(data: Any) -> None:
+            if data.system_id == self.system_id:
+                self.autopilot.observe(message, json.loads(data.fields_json), self.telemetry)
+
+        return observe
 
     async def _follow(
         self, name: str, stream: AsyncIterator[Any], store: Callable[[Any], None]
@@ -249,14 +306,6 @@ class VehicleLink:
         except Exception:  # a broken topic is logged; silence then makes the vehicle lost
             logger.exception("vehicle %d: telemetry %s ended", self.index, name)
 
-    async def _wait_until(self, condition: Callable[[], bool]) -> None:
-        """Wait (bounded by `connect_timeout` [s]) until `condition()` holds."""
-        deadline = self.clock() + self.connect_timeout
-        while not condition():
-            if self.clock() > deadline:
-                raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
-            await asyncio.sleep(0.02)
-
     # --- commands ----------------------------------------------------------------------------
 
     async def _command(self, name: str, coro: Any, timeout: float = COMMAND_TIMEOUT) -> None:
@@ -267,9 +316,71 @@ class VehicleLink:
         except Exception as e:
             raise VehicleCommandError(self.index, name, str(e)) from e
 
+    async def command(self, name: str, command: int, params: Sequence[float]) -> None:
+        """COMMAND_LONG `command` with all 7 `params` given (never NaN), sent through MAVSDK's
+        MavlinkDirect; waits for an accepting COMMAND_ACK (`AutopilotChannel.command`)."""
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        p = finite_params(name, params)
+        fields: dict[str, Any] = {
+            "target_system": self.system_id, "target_component": 1, "command": command
+        }  # fmt: skip
+        fields.update({f"param{k + 1}": v for k, v in enumerate(p)}, confirmation=0)
+        message = MavlinkMessage(
+            "COMMAND_LONG", 0, STATION_COMPONENT_ID, self.system_id, 1, json.dumps(fields)
+        )
+        try:
+            ack = await asyncio.wait_for(self._direct.send_command(message), COMMAND_TIMEOUT)
+        except TimeoutError as e:
+            reason = f"no answer within {COMMAND_TIMEOUT:g} s"
+            raise VehicleCommandError(self.index, name, reason) from e
+        except Exception as e:
+            raise VehicleCommandError(self.index, name, str(e)) from e
+        result = json.loads(ack.fields_json or "{}").get("result")
+        if result != 0:
+            raise VehicleCommandError(
+                self.index, name, f"COMMAND_ACK result {result} (MAV_RESULT; 0 is accepted)"
+            )
+
+    async def mavsdk(self, action: str) -> None:
+        """Run MAVSDK's own `action` (`gcs.autopilots.base.MAVSDK_ACTIONS`)."""
+        calls = {
+            "arm": lambda: self._action.arm(),
+            "takeoff": lambda: self._action.takeoff(),
+            "hold": lambda: self._action.hold(),
+            "land": lambda: self._action.land(),
+            "offboard start": lambda: self._offboard.start(),
+            "offboard stop": lambda: self._offboard.stop(),
+        }
+        await self._command(action, calls[action]())
+
+    async def get_param(self, name: str) -> float:
+        """A parameter's value (MAVSDK asks int first, then float)."""
+        try:
+            return float(await asyncio.wait_for(self._param.get_param_int(name), COMMAND_TIMEOUT))
+        except Exception:
+            pass
+        try:
+            return float(await asyncio.wait_for(self._param.get_param_float(name), COMMAND_TIMEOUT))
+        except Exception as e:
+            raise VehicleCommandError(self.index, f"read {name}", str(e) or repr(e)) from e
+
+    async def set_param(self, name: str, value: float) -> None:
+        """Write a parameter: as an integer when `value` is whole (else, or if refused, float)."""
+        if float(value).is_integer():
+            try:
+                await asyncio.wait_for(self._param.set_param_int(name, int(value)), COMMAND_TIMEOUT)
+                return
+            except Exception:  # a float parameter: written as one below
+                pass
+        try:
+            await asyncio.wait_for(self._param.set_param_float(name, float(value)), COMMAND_TIMEOUT)
+        except Exception as e:
+            raise VehicleCommandError(self.index, f"set {name}", str(e) or repr(e)) from e
+
     async def arm(self) -> None:
         self.set_state(LinkState.ARMING)
-        await self._command("arm", self._action.arm())
+        await self.autopilot.arm(self)
 
     async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
         """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
@@ -287,6 +398,10 @@ class VehicleLink:
                 what was seen (mode, landed state, height above home, vertical speed).
         """
         self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
+        if self.autopilot.takes_off_itself:  # ArduPilot: NAV_TAKEOFF in GUIDED
+            await self.autopilot.takeoff(self, altitude, timeout)
+            self.set_state(LinkState.CONNECTED, "airborne")
+            return
         z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
@@ -345,8 +460,9 @@ class VehicleLink:
         if self.state is LinkState.CONNECTED:
             self.set_state(LinkState.STREAMING)
         attitude = self._attitude_type(
-            math.degrees(roll), math.degrees(pitch), math.degrees(yaw), float(thrust)
-        )
+            math.degrees(roll), math.degrees(pitch), math.degrees(yaw),
+            float(self.autopilot.thrust(thrust)),
+        )  # fmt: skip
         with self._plugin_lock:
             if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
                 return False
@@ -364,7 +480,7 @@ class VehicleLink:
             raise VehicleCommandError(
                 self.index, "offboard start", f"stream setpoints first (state {self.state.value})"
             )
-        await self._command("offboard start", self._offboard.start())
+        await self.autopilot.start_offboard(self)
         self.set_state(LinkState.OFFBOARD)
 
     def release(self, reason: str) -> None:
@@ -396,18 +512,14 @@ class VehicleLink:
         """End offboard and hold position."""
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING) and (
-            self._offboard_sync is not None
-        ):
-            await self._command("offboard stop", self._offboard.stop())
-        else:
-            await self._command("hold", self._action.hold())
+        streaming = self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING)
+        await self.autopilot.hold(self, streaming and self._offboard_sync is not None)
         self.set_state(LinkState.HOLD)
 
     async def land(self) -> None:
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        await self._command("land", self._action.land())
+        await self.autopilot.land(self)
         self.set_state(LinkState.LANDING)
 
     async def stop(self) -> None:
@@ -418,7 +530,9 @@ class VehicleLink:
         self._tasks.clear()
         # Plugins before the instance: an offboard plugin left to the garbage collector after
         # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
-        for plugin in (self._offboard, self._action, self._telemetry_async):
+        for plugin in (
+            self._offboard, self._action, self._telemetry_async, self._direct, self._param
+        ):
             if plugin is not None:
                 try:
                     plugin.destroy()  # idempotent
@@ -439,6 +553,7 @@ class MavsdkSessions:
 
     def __init__(self, station: StationConfig) -> None:
         self.connect_timeout = station.connect_timeout
+        self.ready_timeout = station.ready_timeout
         self.shared = station.shared_mavsdk
         self.hubs: dict[str, MavsdkHub] = {}
 
@@ -464,6 +579,9 @@ class MavsdkSessions:
             clock=clock,
             hub=self.hub_of(vehicle),
             follow_global=vehicle.origin is not None,
+            gps=vehicle.gps,
+            hover_thrust=vehicle.hover_thrust,
+            ready_timeout=self.ready_timeout,
         )
 
     def close(self) -> None:

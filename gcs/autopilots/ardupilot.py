@@ -1,0 +1,362 @@
+"""ArduPilot (ArduCopter): GUIDED for offboard, LOITER for hold, explicit commands.
+
+What it needs, as measured with ArduCopter 4.6.2 SITL (../shared/arducopter-sitl):
+- Every command is a COMMAND_LONG with all seven parameters given: MAVSDK fills unused ones
+  with NaN until it has seen a heartbeat naming ArduPilot, and a SET_MESSAGE_INTERVAL with NaN
+  kills SITL (floating point exception).
+- Modes by MAV_CMD_DO_SET_MODE with ArduCopter's custom mode numbers. MAVSDK's hold is BRAKE,
+  in which ArduPilot refuses to arm ("BRAKE mode not armable"), and MAVSDK's arm from LAND
+  switches to BRAKE first: arming here switches to GUIDED (GUIDED_NOGPS without GPS) itself.
+  Hold is LOITER (armable, holds position with GPS); without GPS there is no position hold,
+  so a no-GPS vehicle lands instead.
+- Thrust: in GUIDED, SET_ATTITUDE_TARGET's thrust is a climb-rate request (0.5 holds) unless
+  GUID_OPTIONS bit 3 (8) is set; then it is throttle (hover at MOT_THST_HOVER), and
+  ATC_ANGLE_BOOST must be 0 or ArduPilot adds its own tilt compensation on top of ours. The
+  station sets both, reads them back before flying, and refuses naming the parameter. The
+  thrust field is then the station's normalised thrust unchanged (the same model as PX4).
+- Ready: EKF_STATUS_REPORT with an absolute horizontal position (relative without GPS) and not
+  in constant-position mode: ArduCopter sends LOCAL_POSITION_NED from its EKF origin ~10 s
+  after start but uses GPS only ~40 s after.
+- Attitude targets at least every GUID_TIMEOUT (3 s); the station streams at 50 Hz.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import enum
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from gcs.autopilots.base import (
+    GLOBAL_POSITION_INT,
+    Autopilot,
+    AutopilotChannel,
+)
+from gcs.autopilots.errors import AutopilotParameterError
+from gcs.exceptions import VehicleCommandError
+from gcs.session import Telemetry
+
+logger = logging.getLogger(__name__)
+
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+EXTENDED_SYS_STATE = 245
+EKF_STATUS_REPORT = 193
+
+MODE_TIMEOUT = 5.0
+"""[s] for a mode change (or arming) to show in the HEARTBEAT."""
+TAKEOFF_TOLERANCE = 0.15
+"""[m] a takeoff is done this close below its height above the start."""
+TAKEOFF_SETTLED_SPEED = 0.1
+"""[m/s] and once the vertical speed is below this."""
+STATUS_RATE = 2.0
+"""[Hz] EKF_STATUS_REPORT and EXTENDED_SYS_STATE."""
+
+
+class CopterMode(enum.IntEnum):
+    """ArduCopter's custom modes (HEARTBEAT custom_mode)."""
+
+    STABILIZE = 0
+    ACRO = 1
+    ALT_HOLD = 2
+    AUTO = 3
+    GUIDED = 4
+    LOITER = 5
+    RTL = 6
+    CIRCLE = 7
+    LAND = 9
+    DRIFT = 11
+    SPORT = 13
+    FLIP = 14
+    AUTOTUNE = 15
+    POSHOLD = 16
+    BRAKE = 17
+    THROW = 18
+    AVOID_ADSB = 19
+    GUIDED_NOGPS = 20
+    SMART_RTL = 21
+
+
+STATION_MODE_NAMES = {
+    CopterMode.GUIDED: "OFFBOARD",
+    CopterMode.GUIDED_NOGPS: "OFFBOARD",
+    CopterMode.LOITER: "HOLD",
+    CopterMode.BRAKE: "HOLD",
+    CopterMode.POSHOLD: "HOLD",
+    CopterMode.LAND: "LAND",
+    CopterMode.RTL: "RETURN_TO_LAUNCH",
+    CopterMode.SMART_RTL: "RETURN_TO_LAUNCH",
+}
+"""ArduCopter modes in the station's (MAVSDK's) vocabulary; others keep ArduCopter's name."""
+
+
+class EkfFlags(enum.IntFlag):
+    """EKF_STATUS_REPORT flags (MAVLink ESTIMATOR_STATUS_FLAGS)."""
+
+    ATTITUDE = 1
+    VELOCITY_HORIZ = 2
+    VELOCITY_VERT = 4
+    POS_HORIZ_REL = 8
+    POS_HORIZ_ABS = 16
+    POS_VERT_ABS = 32
+    POS_VERT_AGL = 64
+    CONST_POS_MODE = 128
+    PRED_POS_HORIZ_REL = 256
+    PRED_POS_HORIZ_ABS = 512
+    UNINITIALIZED = 1024
+    GPS_GLITCH = 32768
+
+
+@dataclass(frozen=True)
+class RequiredParameter:
+    """A parameter the station sets before flying.
+
+    Attributes:
+        name: ArduPilot's name.
+        value: The value it writes when the one read is not acceptable.
+        bits: Nonzero: only these bits must be set (the others are kept); 0: `value` exactly.
+        expected: The requirement in words (for the refusal).
+        why: What the station needs it for.
+    """
+
+    name: str
+    value: int
+    bits: int
+    expected: str
+    why: str
+
+    def accepts(self, got: float) -> bool:
+        if self.bits:
+            return int(got) & self.bits == self.bits
+        return got == self.value
+
+    def wanted(self, got: float) -> int:
+        return int(got) | self.bits if self.bits else self.value
+
+
+REQUIRED_PARAMETERS = (
+    RequiredParameter(
+        "GUID_OPTIONS", 8, 8, "bit 3 (8) set",
+        "the attitude target's thrust is then throttle, not a climb-rate request",
+    ),
+    RequiredParameter(
+        "ATC_ANGLE_BOOST", 0, 0, "the value 0",
+        "the station compensates the tilt in its thrust; ArduPilot would add its own",
+    ),
+)  # fmt: skip
+
+
+class ArduPilot(Autopilot):
+    """ArduCopter (HEARTBEAT autopilot MAV_AUTOPILOT_ARDUPILOTMEGA).
+
+    Attributes:
+        mode: Its custom mode from the last HEARTBEAT (None before one).
+        ekf_flags: Its last EKF_STATUS_REPORT flags (None before one).
+        status_texts: Its last STATUSTEXT lines (for the reasons of a refusal).
+    """
+
+    name = "ArduPilot"
+    messages = ("HEARTBEAT", "EKF_STATUS_REPORT", "STATUSTEXT")
+    takes_off_itself = True
+    names_modes = True
+
+    def __init__(self, gps: bool = True, hover_thrust: float = 0.5) -> None:
+        super().__init__(gps, hover_thrust)
+        self.mode: int | None = None
+        self.ekf_flags: int | None = None
+        self.status_texts: list[str] = []
+
+    @property
+    def offboard_mode(self) -> CopterMode:
+        return CopterMode.GUIDED if self.gps else CopterMode.GUIDED_NOGPS
+
+    def mode_name(self) -> str:
+        if self.mode is None:
+            return "no heartbeat"
+        try:
+            return CopterMode(self.mode).name
+        except ValueError:
+            return f"custom mode {self.mode}"
+
+    # --- what it says ----------------------------------------------------------------------
+
+    def telemetry_intervals(
+        self, follow_global: bool, attitude: bool, rate: float
+    ) -> list[tuple[int, float]]:
+        # ArduPilot streams nothing to a new client but its HEARTBEAT: everything is asked for
+        wanted = super().telemetry_intervals(follow_global, attitude, rate)
+        if not follow_global:
+            wanted.append((GLOBAL_POSITION_INT, STATUS_RATE))
+        return wanted + [(EXTENDED_SYS_STATE, STATUS_RATE), (EKF_STATUS_REPORT, STATUS_RATE)]
+
+    def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
+        if message == "HEARTBEAT":
+            self.mode = int(fields["custom_mode"])
+            try:
+                mode = CopterMode(self.mode)
+            except ValueError:
+                telemetry.flight_mode = self.mode_name()
+            else:
+                telemetry.flight_mode = STATION_MODE_NAMES.get(mode, mode.name)
+        elif message == "EKF_STATUS_REPORT":
+            self.ekf_flags = int(fields["flags"])
+        elif message == "STATUSTEXT":
+            self.status_texts = [*self.status_texts[-4:], str(fields.get("text", ""))]
+
+    def missing(self, telemetry: Telemetry, follow_global: bool) -> str | None:
+        flags = self.ekf_flags
+        if self.mode is None:
+            return "no flight mode yet"
+        if flags is None:
+            return "no position estimate yet (no EKF_STATUS_REPORT)"
+        if self.gps:
+            if not flags & EkfFlags.POS_HORIZ_ABS or flags & EkfFlags.CONST_POS_MODE:
+                return "no position estimate yet (waiting for GPS)"
+        elif not flags & EkfFlags.POS_HORIZ_REL or flags & EkfFlags.CONST_POS_MODE:
+            return (
+                "no position estimate yet (waiting for its position source: motion capture "
+                "or visual odometry)"
+            )
+        return super().missing(telemetry, follow_global)
+
+    def _refusal(self) -> str:
+        texts = [t for t in self.status_texts if t]
+        return f" (it said: {texts[-1]!r})" if texts else ""
+
+    # --- what the station needs set --------------------------------------------------------
+
+    async def configure(self, channel: AutopilotChannel) -> None:
+        """GUID_OPTIONS bit 3 and ATC_ANGLE_BOOST = 0, written where needed and read back.
+
+        Raises:
+            AutopilotParameterError: a parameter could not be set as needed (named).
+        """
+        for p in REQUIRED_PARAMETERS:
+            try:
+                got = await channel.get_param(p.name)
+            except VehicleCommandError as e:
+                raise AutopilotParameterError(channel.index, p.name, p.expected, None, p.why) from e
+            if p.accepts(got):
+                continue
+            logger.info(
+                "vehicle %d (ArduPilot): %s %g -> %d (%s)",
+                channel.index, p.name, got, p.wanted(got), p.why,
+            )  # fmt: skip
+            try:
+                await channel.set_param(p.name, p.wanted(got))
+                back = await channel.get_param(p.name)
+            except VehicleCommandError as e:
+                raise AutopilotParameterError(channel.index, p.name, p.expected, got, p.why) from e
+            if not p.accepts(back):
+                raise AutopilotParameterError(channel.index, p.name, p.expected, back, p.why)
+        try:
+            hover = await channel.get_param("MOT_THST_HOVER")
+        except VehicleCommandError:
+            return
+        level = logging.WARNING if abs(hover - self.hover_thrust) > 0.05 else logging.INFO
+        logger.log(
+            level,
+            "vehicle %d (ArduPilot): hover_thrust %.2f in the fleet file, MOT_THST_HOVER %.2f "
+            "on the vehicle%s",
+            channel.index,
+            self.hover_thrust,
+            hover,
+            " (station.estimate_hover_thrust corrects it in flight)"
+            if level == logging.WARNING
+            else "",
+        )
+
+    # --- modes -----------------------------------------------------------------------------
+
+    async def _wait(self, channel: AutopilotChannel, what: str, done: Any, timeout: float) -> None:
+        deadline = channel.clock() + timeout
+        while not done():
+            if channel.clock() > deadline:
+                raise VehicleCommandError(
+                    channel.index,
+                    what,
+                    f"not seen within {timeout:g} s (mode {self.mode_name()}, armed "
+                    f"{channel.telemetry.armed}){self._refusal()}",
+                )
+            await asyncio.sleep(0.05)
+
+    async def set_mode(self, channel: AutopilotChannel, mode: CopterMode) -> None:
+        """Switch to `mode` and wait until the HEARTBEAT shows it."""
+        if self.mode == mode:
+            return
+        what = f"mode {mode.name}"
+        await channel.command(
+            what, MAV_CMD_DO_SET_MODE, (MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, int(mode))
+        )
+        await self._wait(channel, what, lambda: self.mode == mode, MODE_TIMEOUT)
+
+    async def arm(self, channel: AutopilotChannel) -> None:
+        """Arm from any landed mode: GUIDED (GUIDED_NOGPS) first, never BRAKE."""
+        await self.set_mode(channel, self.offboard_mode)
+        await channel.command("arm", MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+        await self._wait(channel, "arm", lambda: channel.telemetry.armed, MODE_TIMEOUT)
+
+    async def takeoff(self, channel: AutopilotChannel, altitude: float, timeout: float) -> None:
+        """NAV_TAKEOFF in GUIDED to `altitude` [m] above where it stands; done when in the air,
+        within `TAKEOFF_TOLERANCE` of that height and no longer climbing.
+
+        Raises:
+            VehicleCommandError: no GPS (GUIDED_NOGPS cannot take off by itself), refused, or
+                not there within `timeout` [s] (the message says what was seen).
+        """
+        if not self.gps:
+            raise VehicleCommandError(
+                channel.index,
+                "takeoff",
+                "ArduPilot takes off by itself only in GUIDED, which needs a position (the "
+                "fleet file says gps = false): start this vehicle in the air",
+            )
+        tel = channel.telemetry
+        z_start = float(tel.position_ned[2])
+        await self.set_mode(channel, CopterMode.GUIDED)
+        await channel.command("takeoff", MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, altitude))
+        deadline = channel.clock() + timeout
+        while True:
+            height = z_start - float(tel.position_ned[2])
+            climb = -float(tel.velocity_ned[2])
+            if (
+                tel.landed_state == "IN_AIR"
+                and height >= altitude - TAKEOFF_TOLERANCE
+                and abs(climb) < TAKEOFF_SETTLED_SPEED
+            ):
+                break
+            if channel.clock() > deadline:
+                raise VehicleCommandError(
+                    channel.index,
+                    "takeoff",
+                    f"not {altitude:.2f} m above its start after {timeout:g} s: saw mode "
+                    f"{self.mode_name()}, landed state {tel.landed_state}, {height:.2f} m up, "
+                    f"climbing at {climb:.2f} m/s{self._refusal()}",
+                )
+            await asyncio.sleep(0.1)
+        logger.info(
+            "vehicle %d (ArduPilot): airborne, %.2f m above its start", channel.index, height
+        )
+
+    async def start_offboard(self, channel: AutopilotChannel) -> None:
+        # the attitude targets already streaming take over once in GUIDED
+        await self.set_mode(channel, self.offboard_mode)
+
+    async def hold(self, channel: AutopilotChannel, streaming: bool) -> None:
+        """LOITER (MAVSDK's hold is BRAKE, not armable); without GPS, LAND."""
+        channel.release("hold")
+        if not self.gps:
+            logger.warning(
+                "vehicle %d (ArduPilot, no GPS): no position hold without a position: landing",
+                channel.index,
+            )
+            await self.set_mode(channel, CopterMode.LAND)
+            return
+        await self.set_mode(channel, CopterMode.LOITER)
+
+    async def land(self, channel: AutopilotChannel) -> None:
+        channel.release("land")
+        await self.set_mode(channel, CopterMode.LAND)
