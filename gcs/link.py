@@ -26,7 +26,13 @@ from typing import Any
 
 import numpy as np
 
-from gcs.autopilots import Autopilot, autopilot_for, finite_params, wait_ready
+from gcs.autopilots import (
+    Autopilot,
+    autopilot_for,
+    finite_params,
+    kind_of_heartbeat,
+    wait_ready,
+)
 from gcs.autopilots.base import MAV_CMD_SET_MESSAGE_INTERVAL
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
@@ -182,14 +188,14 @@ class VehicleLink:
                 f"autopilot on {self.url} has system id {sysid}, configured {self.system_id}",
             )
         self.system_id = sysid
-        # no plugin and no command before the heartbeat that names the autopilot (MAVSDK
+        # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
         # fills unused command parameters with NaN until then)
-        self.autopilot = await self._autopilot_of(system)
+        self._direct = MavlinkDirectAsync(system)
+        self.autopilot = await self._autopilot_of()
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         self._offboard_sync = self._offboard._plugin  # see the module docstring
         self._telemetry_async = TelemetryAsync(system)
-        self._direct = MavlinkDirectAsync(system)
         self._param = ParamAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
@@ -209,15 +215,28 @@ class VehicleLink:
         )  # fmt: skip
         self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
 
-    async def _autopilot_of(self, system: Any) -> Autopilot:
-        """The adapter for the autopilot the system's heartbeat names (bounded by
-        `connect_timeout` [s])."""
-        deadline = self.clock() + self.connect_timeout
-        while (kind := (await system.autopilot_type()).name) == "UNKNOWN":
-            if self.clock() > deadline:
-                self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
-                raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
-            await asyncio.sleep(0.05)
+    async def _autopilot_of(self) -> Autopilot:
+        """The adapter for the autopilot the vehicle's HEARTBEAT names (its own, not MAVSDK's
+        `autopilot_type`, which ArduPilot SITL was seen to leave GENERIC), bounded by
+        `connect_timeout` [s]."""
+
+        async def first_kind() -> str:
+            heartbeats = self._direct.subscribe_message("HEARTBEAT")
+            try:
+                async for message in heartbeats:
+                    if message.system_id == self.system_id:
+                        kind = kind_of_heartbeat(int(json.loads(message.fields_json)["autopilot"]))
+                        if kind is not None:
+                            return kind
+            finally:
+                await heartbeats.aclose()
+            raise AssertionError("unreachable: MAVSDK's subscription does not end")
+
+        try:
+            kind = await asyncio.wait_for(first_kind(), self.connect_timeout)
+        except TimeoutError as e:
+            self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
+            raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
         autopilot = autopilot_for(kind, self.index, self.gps, self.hover_thrust)
         logger.info("vehicle %d: autopilot %s (%s)", self.index, autopilot.name, kind)
         return autopilot

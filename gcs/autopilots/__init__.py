@@ -1,7 +1,8 @@
 """Per-autopilot adapters, chosen from the vehicle's HEARTBEAT (see `gcs.autopilots.base`).
 
 - `base.Autopilot`: generic (MAVSDK's actions), `px4.PX4`, `ardupilot.ArduPilot`.
-- `autopilot_for(kind, ...)`: the adapter for MAVSDK's `Autopilot` enum name.
+- `autopilot_for(kind, ...)`: the adapter for an autopilot kind ("PX4", "ARDUPILOT", ...),
+  `kind_of_heartbeat(autopilot)`: the kind a HEARTBEAT's autopilot field names.
 - `readiness.wait_ready`: wait for a position estimate, saying what is missing.
 """
 
@@ -24,13 +25,26 @@ __all__ = [
     "VehicleNotReadyError",
     "autopilot_for",
     "finite_params",
+    "kind_of_heartbeat",
     "wait_ready",
 ]
 
 logger = logging.getLogger(__name__)
 
 ADAPTERS: dict[str, type[Autopilot]] = {"PX4": PX4, "ARDUPILOT": ArduPilot}
-"""MAVSDK's `mavsdk.autopilot.Autopilot` names (from the HEARTBEAT's autopilot field)."""
+"""The adapters by autopilot kind (MAVSDK's `mavsdk.autopilot.Autopilot` names)."""
+MAV_AUTOPILOT_INVALID = 8
+"""A HEARTBEAT of a component that is not a flight controller (gimbal, camera, GCS)."""
+HEARTBEAT_KINDS = {12: "PX4", 3: "ARDUPILOT", 0: "GENERIC"}
+"""MAV_AUTOPILOT values: PX4, ARDUPILOTMEGA, GENERIC."""
+
+
+def kind_of_heartbeat(autopilot: int) -> str | None:
+    """The autopilot kind a HEARTBEAT's `autopilot` field names; None for a component that is
+    not an autopilot (MAV_AUTOPILOT_INVALID)."""
+    if autopilot == MAV_AUTOPILOT_INVALID:
+        return None
+    return HEARTBEAT_KINDS.get(autopilot, f"MAV_AUTOPILOT {autopilot}")
 
 
 def autopilot_for(

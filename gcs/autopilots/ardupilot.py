@@ -1,14 +1,15 @@
-"""ArduPilot (ArduCopter): GUIDED for offboard, LOITER for hold, explicit commands.
+"""ArduPilot (ArduCopter): GUIDED for offboard, BRAKE for hold, explicit commands.
 
 What it needs, as measured with ArduCopter 4.6.2 SITL (../shared/arducopter-sitl):
 - Every command is a COMMAND_LONG with all seven parameters given: MAVSDK fills unused ones
   with NaN until it has seen a heartbeat naming ArduPilot, and a SET_MESSAGE_INTERVAL with NaN
   kills SITL (floating point exception).
-- Modes by MAV_CMD_DO_SET_MODE with ArduCopter's custom mode numbers. MAVSDK's hold is BRAKE,
-  in which ArduPilot refuses to arm ("BRAKE mode not armable"), and MAVSDK's arm from LAND
-  switches to BRAKE first: arming here switches to GUIDED (GUIDED_NOGPS without GPS) itself.
-  Hold is LOITER (armable, holds position with GPS); without GPS there is no position hold,
-  so a no-GPS vehicle lands instead.
+- Modes by MAV_CMD_DO_SET_MODE with ArduCopter's custom mode numbers. ArduPilot refuses to
+  arm in BRAKE ("BRAKE mode not armable"), and MAVSDK's arm from LAND switches to BRAKE
+  first: arming here switches to GUIDED (GUIDED_NOGPS without GPS) itself, from any mode.
+  Hold is BRAKE, which holds position whatever the sticks say (LOITER follows the throttle
+  stick: SITL without RC sinks and lands in it); without GPS there is no position hold, so a
+  no-GPS vehicle lands instead.
 - Thrust: in GUIDED, SET_ATTITUDE_TARGET's thrust is a climb-rate request (0.5 holds) unless
   GUID_OPTIONS bit 3 (8) is set; then it is throttle (hover at MOT_THST_HOVER), and
   ATC_ANGLE_BOOST must be 0 or ArduPilot adds its own tilt compensation on top of ours. The
@@ -346,7 +347,7 @@ class ArduPilot(Autopilot):
         await self.set_mode(channel, self.offboard_mode)
 
     async def hold(self, channel: AutopilotChannel, streaming: bool) -> None:
-        """LOITER (MAVSDK's hold is BRAKE, not armable); without GPS, LAND."""
+        """BRAKE (arming later switches to GUIDED first); without GPS, LAND."""
         channel.release("hold")
         if not self.gps:
             logger.warning(
@@ -355,7 +356,7 @@ class ArduPilot(Autopilot):
             )
             await self.set_mode(channel, CopterMode.LAND)
             return
-        await self.set_mode(channel, CopterMode.LOITER)
+        await self.set_mode(channel, CopterMode.BRAKE)
 
     async def land(self, channel: AutopilotChannel) -> None:
         channel.release("land")
