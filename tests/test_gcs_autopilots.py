@@ -263,3 +263,10 @@ def test_fleet_file_gps_and_ready_timeout(tmp_path: Path) -> None:
     path.write_text("origin = [47.4, 8.5, 488.0]\n" + FLEET.format(gps="false"))
     with pytest.raises(FleetConfigError, match="no global position"):
         load_fleet_config(path)
+
+
+def test_the_shipped_arducopter_fleet_file_loads() -> None:
+    root = Path(__file__).resolve().parents[1]
+    config = load_fleet_config(root / "config" / "arducopter_sitl_swap.toml")
+    assert [v.system_id for v in config.vehicles] == [1, 2]
+    assert config.origin is not None and config.station.ready_timeout == 90.0

@@ -1,0 +1,224 @@
+"""`swarm-gcs serve` against real ArduCopter SITL, two instances shared by the module (in this
+order): a start before GPS lock (the station says what it waits for, then flies one vehicle to
+a goal and holds, its hover_thrust 0.18 above the truth), a second vehicle with hover_thrust
+0.16 below the truth, arming from LAND, and two vehicles swapping places 4 m apart with the
+separation checked on the simulator's truth (SIM_STATE). Skipped where ../shared/arducopter-sitl
+is absent.
+
+Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from ardupilot_sitl import (
+    HOVER_THRUST,
+    ORIGIN,
+    SKIP_REASON,
+    ArduCopter,
+    Observer,
+    available,
+    mean_position,
+    min_separation,
+)
+from px4_sitl import log_wall_time
+
+pytestmark = [
+    pytest.mark.skipif(not available(), reason=SKIP_REASON),
+    pytest.mark.timeout(240),
+]
+
+ROOT = Path(__file__).resolve().parents[1]
+MIN_SEPARATION = 0.5
+"""[m] the swap's min_separation, checked on the truth."""
+ALTITUDE_ERROR = 0.1
+"""[m] the autopilot's altitude estimate from the goal's (mean over the last `SETTLED` s)."""
+GOAL_ERROR = 0.6
+"""[m] on the truth, the mean over the flight's last `SETTLED` s."""
+SETTLED = 3.0
+"""[s] at the end of the flight over which errors are averaged."""
+BRAKE = 17
+LAND = 9
+
+
+@pytest.fixture(scope="module")
+def copters(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[list[tuple[ArduCopter, Observer]]]:
+    """Instances 0 (home at the origin) and 1 (4 m east), just started (no GPS yet)."""
+    work = tmp_path_factory.mktemp("arducopter")
+    started: list[ArduCopter] = []
+    observers: list[Observer] = []
+    try:
+        for i, east in enumerate((0.0, 4.0)):
+            started.append(ArduCopter(i, work / f"i{i}", east))
+        for copter in started:
+            observers.append(Observer(copter.instance))
+        yield list(zip(started, observers))
+    finally:
+        for observer in observers:
+            observer.close()
+        for copter in started:
+            copter.stop()
+
+
+def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
+    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
+    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
+    lines += [
+        "[station]",
+        "zenoh = false",
+        "position_uncertainty = 0.3",
+        "estimate_acceleration_bias = true",
+        "estimate_hover_thrust = true",
+        "[planner]",
+        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
+        "max_acc = 1.0",
+    ]
+    for vehicle in vehicles:
+        lines.append("[[vehicles]]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
+    path = tmp / "fleet.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def vehicle(instance: int, goal: list[float], hover: float = HOVER_THRUST) -> dict[str, Any]:
+    return {
+        "url": f"udpin://0.0.0.0:{14640 + instance}",
+        "system_id": instance + 1,
+        "hover_thrust": hover,
+        "goal": goal,
+    }
+
+
+def serve(path: Path, timeout: float) -> tuple[int, str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+def messages(stderr: str) -> list[str]:
+    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
+
+
+def flight_end(stderr: str) -> float:
+    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
+    for line in stderr.splitlines():
+        if line.startswith("{") and "flying -> finishing" in line:
+            return log_wall_time(json.loads(line)["ts"])
+    raise AssertionError("the flight never ended: " + stderr[-3000:])
+
+
+def settled(observer: Observer, goal: list[float], end: float) -> tuple[float, float]:
+    """(|estimated altitude - goal's| [m], |true position - goal| [m]), means over the flight's
+    last `SETTLED` s."""
+    estimate = mean_position(observer.estimate, end - SETTLED, end)
+    truth = mean_position(observer.truth, end - SETTLED, end)
+    return abs(float(estimate[2]) - goal[2]), float(np.linalg.norm(truth - np.array(goal)))
+
+
+def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """Also the thrust semantics: hover_thrust 0.56 (the truth is 0.38) in throttle mode."""
+    copter, observer = copters[0]
+    assert not observer.ekf_flags & 16, "GPS already in use: the start is not before GPS lock"
+    goal = [1.0, 0.0, 2.5]
+    path = fleet_file(tmp_path, [vehicle(0, goal, hover=HOVER_THRUST + 0.18)], duration=14.0)
+    code, err = serve(path, timeout=200)
+    assert code == 0, err[-3000:]
+    log = messages(err)
+    assert any(
+        "vehicle 0 (ArduPilot): heartbeat seen, no position estimate yet (waiting for GPS)" in m
+        for m in log
+    ), log[:20]
+    assert any("GUID_OPTIONS 0 -> 8" in m for m in log)
+    assert any("ATC_ANGLE_BOOST 1 -> 0" in m for m in log)
+    altitude, truth = settled(observer, goal, flight_end(err))
+    time.sleep(1.0)
+    print(f"one vehicle (hover 0.56): altitude error {altitude:.3f} m (estimate), goal error "
+          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+    assert altitude <= ALTITUDE_ERROR
+    assert truth <= GOAL_ERROR
+    assert observer.mode == BRAKE and copter.alive()
+
+
+def test_low_hover_thrust_still_reaches_the_goal_altitude(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    copter, observer = copters[1]
+    goal = [0.0, 4.0, 2.5]
+    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=14.0)
+    code, err = serve(path, timeout=150)
+    assert code == 0, err[-3000:]
+    altitude, truth = settled(observer, goal, flight_end(err))
+    time.sleep(1.0)
+    print(f"one vehicle (hover 0.22): altitude error {altitude:.3f} m (estimate), goal error "
+          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+    assert altitude <= ALTITUDE_ERROR
+    assert truth <= GOAL_ERROR
+    assert observer.mode == BRAKE and copter.alive()
+
+
+def test_arming_from_land(copters: list[tuple[ArduCopter, Observer]], tmp_path: Path) -> None:
+    """MAVSDK's arm switches LAND to BRAKE, where ArduPilot refuses to arm: the adapter goes
+    through GUIDED."""
+    copter, observer = copters[0]
+    observer.set_mode(LAND)
+    observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
+    goal = [0.0, 0.0, 2.0]
+    code, err = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=6.0), timeout=120)
+    time.sleep(1.0)
+    print(f"arming from LAND: exit {code}, then {observer.mode_name}")
+    assert code == 0, err[-3000:]
+    log = messages(err)
+    assert any("vehicle 0: arming -> taking off" in m for m in log)
+    assert not any("not armable" in m for m in log)
+    assert observer.mode == BRAKE and observer.armed and observer.height() > 1.5
+
+
+def test_two_vehicles_swap_places_with_separation_on_the_truth(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
+    (c0, o0), (c1, o1) = copters
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0)
+    t0 = time.monotonic()
+    code, err = serve(path, timeout=180)
+    t1 = time.monotonic()
+    assert code == 0, err[-3000:]
+    separation = min_separation(o0.truth, o1.truth, t0, t1)
+    end = flight_end(err)
+    errors = [settled(o, g, end) for o, g in zip((o0, o1), goals)]
+    time.sleep(1.0)
+    print(
+        f"swap: truth (SIM_STATE) min separation {separation:.2f} m, altitude errors "
+        f"{[round(a, 3) for a, _ in errors]} m (estimate), goal errors "
+        f"{[round(g, 2) for _, g in errors]} m (truth); exit {code}, then "
+        f"{o0.mode_name}/{o1.mode_name}"
+    )
+    assert separation >= MIN_SEPARATION
+    assert max(a for a, _ in errors) <= ALTITUDE_ERROR
+    assert max(g for _, g in errors) <= GOAL_ERROR
+    assert o0.mode == BRAKE and o1.mode == BRAKE and c0.alive() and c1.alive()
