@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.altitude_correction import AltitudeCorrection
 from gcs.autopilots import (
     Autopilot,
     autopilot_for,
@@ -84,6 +85,8 @@ class VehicleLink:
 
     The autopilot adapter (`gcs.autopilots`) is chosen from the heartbeat on connecting; the
     link implements its `AutopilotChannel` (`command`, `mavsdk`, `get_param`, `set_param`).
+        altitude_correction: Follow the raw GPS too and hold the global altitude to it
+            (`telemetry.altitude_correction`).
     """
 
     def __init__(
@@ -100,11 +103,13 @@ class VehicleLink:
         gps: bool = True,
         hover_thrust: float = 0.5,
         ready_timeout: float = READY_TIMEOUT,
+        altitude_correction: AltitudeCorrection | None = None,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.subscribe_attitude = subscribe_attitude
         self.follow_global = follow_global
+        self.altitude_correction = altitude_correction
         self.hub = hub
         self.index = index
         self.url = url
@@ -269,6 +274,14 @@ class VehicleLink:
             if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
                 telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
 
+        correction = self.altitude_correction
+
+        def raw_gps(data: Any) -> None:
+            if correction is not None:
+                telemetry.altitude_correction = correction.observe(
+                    clock(), data.absolute_altitude_m, telemetry.global_position[2]
+                )
+
         def attitude(data: Any) -> None:
             telemetry.roll = math.radians(data.roll_deg)
             telemetry.pitch = math.radians(data.pitch_deg)
@@ -293,6 +306,8 @@ class VehicleLink:
             ("position", t.subscribe_position(), position),
             ("odometry", t.subscribe_odometry(), odometry),
         ]
+        if correction is not None:
+            topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
         for message in self.autopilot.messages:
@@ -574,6 +589,7 @@ class MavsdkSessions:
         self.connect_timeout = station.connect_timeout
         self.ready_timeout = station.ready_timeout
         self.shared = station.shared_mavsdk
+        self.gps_altitude = station.gps_altitude_correction
         self.hubs: dict[str, MavsdkHub] = {}
 
     def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
@@ -601,6 +617,9 @@ class MavsdkSessions:
             gps=vehicle.gps,
             hover_thrust=vehicle.hover_thrust,
             ready_timeout=self.ready_timeout,
+            altitude_correction=AltitudeCorrection()
+            if self.gps_altitude and vehicle.origin is not None
+            else None,
         )
 
     def close(self) -> None:

@@ -46,6 +46,7 @@ MAV_CMD_NAV_TAKEOFF = 22
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 EXTENDED_SYS_STATE = 245
 EKF_STATUS_REPORT = 193
+GPS_RAW_INT = 24
 
 MODE_TIMEOUT = 5.0
 """[s] for a mode change (or arming) to show in the HEARTBEAT."""
@@ -55,6 +56,8 @@ TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] and once the vertical speed is below this."""
 STATUS_RATE = 2.0
 """[Hz] EKF_STATUS_REPORT and EXTENDED_SYS_STATE."""
+GPS_RATE = 5.0
+"""[Hz] GPS_RAW_INT (SITL's GPS updates at 5 Hz)."""
 
 
 class CopterMode(enum.IntEnum):
@@ -191,7 +194,11 @@ class ArduPilot(Autopilot):
         wanted = super().telemetry_intervals(follow_global, attitude, rate)
         if not follow_global:
             wanted.append((GLOBAL_POSITION_INT, STATUS_RATE))
-        return wanted + [(EXTENDED_SYS_STATE, STATUS_RATE), (EKF_STATUS_REPORT, STATUS_RATE)]
+        return wanted + [
+            (EXTENDED_SYS_STATE, STATUS_RATE),
+            (EKF_STATUS_REPORT, STATUS_RATE),
+            (GPS_RAW_INT, GPS_RATE),  # for station.gps_altitude_correction
+        ]
 
     def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
         if message == "HEARTBEAT":
