@@ -1,0 +1,59 @@
+"""No ArduCopter SITL crash in 10 starts of the station's connect sequence (the heartbeat that
+names the autopilot, SET_MESSAGE_INTERVAL for every stream, the parameters): a NaN in a
+command parameter killed SITL with a floating point exception in 5 of 6 starts. Two instances
+at a time (2 and 3), each fresh; the connect ends early (GPS is not in use yet: the vehicle is
+reported not ready) and the instance must still be alive a second later. Skipped where
+../shared/arducopter-sitl is absent; about 40 s.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import pytest
+from ardupilot_sitl import SKIP_REASON, ArduCopter, available
+
+from gcs.autopilots import ArduPilot, VehicleNotReadyError
+from gcs.link import VehicleLink
+
+pytestmark = [
+    pytest.mark.skipif(not available(), reason=SKIP_REASON),
+    pytest.mark.timeout(180),
+]
+
+STARTS = 10
+INSTANCES = (2, 3)
+
+
+async def connect_once(copter: ArduCopter) -> str:
+    """The station's connect sequence against a fresh instance; what it ended with."""
+    link = VehicleLink(
+        0, f"udpin://0.0.0.0:{copter.port}", copter.system_id, connect_timeout=15.0,
+        ready_timeout=1.0,
+    )  # fmt: skip
+    try:
+        await link.connect()
+        outcome = "ready"
+    except VehicleNotReadyError as e:
+        outcome = e.missing
+    finally:
+        await link.stop()
+    assert isinstance(link.autopilot, ArduPilot)
+    return outcome
+
+
+async def test_no_sitl_crash_in_ten_starts(tmp_path: Path) -> None:
+    outcomes: list[str] = []
+    for round_ in range(STARTS // len(INSTANCES)):
+        copters = [ArduCopter(i, tmp_path / f"r{round_}i{i}") for i in INSTANCES]
+        try:
+            outcomes += await asyncio.gather(*(connect_once(c) for c in copters))
+            await asyncio.sleep(1.0)
+            dead = [(c.instance, c.process.poll(), c.log_path) for c in copters if not c.alive()]
+            assert not dead, f"SITL died after the station's connect: {dead}"
+        finally:
+            for copter in copters:
+                copter.stop()
+    print(f"{len(outcomes)} SITL starts, none crashed; the connect ended with {set(outcomes)}")
+    assert len(outcomes) == STARTS
