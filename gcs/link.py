@@ -61,6 +61,8 @@ TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 READY_TIMEOUT = 90.0
 """[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
+MAVSDK_AGREE_TIMEOUT = 3.0
+"""[s] to wait for MAVSDK to name the autopilot as its HEARTBEAT does."""
 STATION_COMPONENT_ID = 190
 """MAV_COMP_ID_MISSIONPLANNER: the component id of the station's explicit commands."""
 
@@ -196,7 +198,7 @@ class VehicleLink:
         # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
         # fills unused command parameters with NaN until then)
         self._direct = MavlinkDirectAsync(system)
-        self.autopilot = await self._autopilot_of()
+        self.autopilot = await self._autopilot_of(system)
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         self._offboard_sync = self._offboard._plugin  # see the module docstring
@@ -220,29 +222,43 @@ class VehicleLink:
         )  # fmt: skip
         self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
 
-    async def _autopilot_of(self) -> Autopilot:
-        """The adapter for the autopilot the vehicle's HEARTBEAT names (its own, not MAVSDK's
-        `autopilot_type`, which ArduPilot SITL was seen to leave GENERIC), bounded by
-        `connect_timeout` [s]."""
+    async def _autopilot_of(self, system: Any) -> Autopilot:
+        """The adapter for the autopilot the vehicle's HEARTBEAT names (read here: MAVSDK's
+        `autopilot_type` was once seen GENERIC for ArduPilot SITL), bounded by
+        `connect_timeout` [s]; then, briefly, until MAVSDK agrees, since its own requests
+        (telemetry rates on subscribing) fill unused parameters with NaN until it does."""
 
-        async def first_kind() -> str:
+        async def first_heartbeat() -> tuple[str, dict[str, Any]]:
             heartbeats = self._direct.subscribe_message("HEARTBEAT")
             try:
                 async for message in heartbeats:
                     if message.system_id == self.system_id:
-                        kind = kind_of_heartbeat(int(json.loads(message.fields_json)["autopilot"]))
+                        fields = json.loads(message.fields_json)
+                        kind = kind_of_heartbeat(int(fields["autopilot"]))
                         if kind is not None:
-                            return kind
+                            return kind, fields
             finally:
                 await heartbeats.aclose()
             raise AssertionError("unreachable: MAVSDK's subscription does not end")
 
         try:
-            kind = await asyncio.wait_for(first_kind(), self.connect_timeout)
+            kind, fields = await asyncio.wait_for(first_heartbeat(), self.connect_timeout)
         except TimeoutError as e:
             self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
             raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
         autopilot = autopilot_for(kind, self.index, self.gps, self.hover_thrust)
+        deadline = self.clock() + MAVSDK_AGREE_TIMEOUT
+        while (mavsdk_kind := (await system.autopilot_type()).name) != kind:
+            if self.clock() > deadline:
+                logger.warning(
+                    "vehicle %d: its HEARTBEAT says %s, MAVSDK still takes it for %s: MAVSDK's "
+                    "own requests may carry NaN parameters",
+                    self.index, kind, mavsdk_kind,
+                )  # fmt: skip
+                break
+            await asyncio.sleep(0.05)
+        if "HEARTBEAT" in autopilot.messages:
+            autopilot.observe("HEARTBEAT", fields, self.telemetry)
         logger.info("vehicle %d: autopilot %s (%s)", self.index, autopilot.name, kind)
         return autopilot
 

@@ -2,7 +2,7 @@
 
 A heartbeat is not enough: ArduCopter answers at once but has no position estimate for about
 40 s (GPS). The wait names the autopilot and the missing thing in the log, at once and then
-every `READY_REPORT_PERIOD`, and in the error at the end.
+whenever it changes or `READY_REPORT_PERIOD` has passed, and in the error at the end.
 """
 
 from __future__ import annotations
@@ -37,13 +37,13 @@ async def wait_ready(
         VehicleNotReadyError: still missing something after `timeout` [s].
     """
     start = clock()
-    reported = -float("inf")
+    reported, said = -float("inf"), ""
     while (missing := autopilot.missing(telemetry, follow_global)) is not None:
         now = clock()
         if now - start > timeout:
             raise VehicleNotReadyError(index, autopilot.name, missing, timeout)
-        if now - reported >= READY_REPORT_PERIOD:
-            reported = now
+        if missing != said or now - reported >= READY_REPORT_PERIOD:
+            reported, said = now, missing
             logger.info(
                 "vehicle %d (%s): heartbeat seen, %s (%.0f s of %g s)",
                 index, autopilot.name, missing, now - start, timeout,
