@@ -13,17 +13,21 @@ AMSL), the estimate the autopilot's GLOBAL_POSITION_INT, both asked for on the T
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
+from px4_sitl import log_wall_time  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.geodetic_frame import geodetic_to_fleet  # noqa: E402
@@ -45,6 +49,8 @@ TRUTH_RATE = 20.0
 """[Hz] SIM_STATE and GLOBAL_POSITION_INT asked for on the test's own link."""
 HOVER_THRUST = 0.38
 """ArduCopter SITL's MOT_THST_HOVER (learnt; 0.38-0.39 seen)."""
+MIN_SEPARATION = 0.5
+"""[m] the swaps' min_separation, checked on the truth."""
 
 COPTER_MODES = {
     0: "STABILIZE", 4: "GUIDED", 5: "LOITER", 9: "LAND", 17: "BRAKE", 20: "GUIDED_NOGPS",
@@ -225,3 +231,65 @@ def min_separation(a: list[Sample], b: list[Sample], t0: float, t1: float) -> fl
     return min(
         float(np.linalg.norm(s.position - pb[int(np.argmin(np.abs(tb - s.t)))])) for s in sa
     )
+
+
+# --- serve and its log ------------------------------------------------------------------
+
+
+def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
+    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
+    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
+    lines += [
+        "[station]",
+        "zenoh = false",
+        "position_uncertainty = 0.3",
+        "estimate_acceleration_bias = true",
+        "estimate_hover_thrust = true",
+        "[planner]",
+        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
+        "max_acc = 1.0",
+    ]
+    for vehicle in vehicles:
+        lines.append("[[vehicles]]")
+        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
+    path = tmp / "fleet.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def vehicle(instance: int, goal: list[float], hover: float = HOVER_THRUST) -> dict[str, Any]:
+    return {
+        "url": f"udpin://0.0.0.0:{14640 + instance}",
+        "system_id": instance + 1,
+        "hover_thrust": hover,
+        "goal": goal,
+    }
+
+
+def serve(path: Path, timeout: float) -> tuple[int, str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
+        cwd=ROOT,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    return proc.returncode, err
+
+
+def messages(stderr: str) -> list[str]:
+    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
+
+
+def flight_end(stderr: str) -> float:
+    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
+    for line in stderr.splitlines():
+        if line.startswith("{") and "flying -> finishing" in line:
+            return log_wall_time(json.loads(line)["ts"])
+    raise AssertionError("the flight never ended: " + stderr[-3000:])

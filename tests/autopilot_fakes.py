@@ -56,6 +56,7 @@ class FakeArduCopter:
         self.climbs = climbs
         self.params: dict[str, float] = {
             "GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38,
+            "GUID_TIMEOUT": 3.0,
         }  # fmt: skip
         self.commands: list[tuple[int, tuple[float, ...]]] = []
         self.modes: list[str] = []  # every mode it was switched to, in order

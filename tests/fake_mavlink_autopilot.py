@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-PARAM_TYPES = {"GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9}
+PARAM_TYPES = {"GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9, "GUID_TIMEOUT": 9}
 """MAV_PARAM_TYPE: INT32, INT8, REAL32."""
 
 
@@ -41,7 +41,10 @@ class FakeAutopilot:
         self.gps_at = gps_at
         self.mode = mode
         self.armed = False
-        self.params = {"GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38}
+        self.params = {
+            "GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38,
+            "GUID_TIMEOUT": 3.0,
+        }  # fmt: skip
         self.received: list[Received] = []
         self.heartbeats = 0
         self.streams: dict[int, float] = {}

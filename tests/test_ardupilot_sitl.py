@@ -10,36 +10,33 @@ Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS)
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 from ardupilot_sitl import (
     HOVER_THRUST,
-    ORIGIN,
+    MIN_SEPARATION,
     SKIP_REASON,
     ArduCopter,
     Observer,
     available,
+    fleet_file,
+    flight_end,
     mean_position,
+    messages,
     min_separation,
+    serve,
+    vehicle,
 )
-from px4_sitl import log_wall_time
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
     pytest.mark.timeout(240),
 ]
 
-ROOT = Path(__file__).resolve().parents[1]
-MIN_SEPARATION = 0.5
-"""[m] the swap's min_separation, checked on the truth."""
 ALTITUDE_ERROR = 0.1
 """[m] the autopilot's altitude estimate from the goal's (mean over the last `SETTLED` s)."""
 GOAL_ERROR = 0.6
@@ -69,65 +66,6 @@ def copters(
             observer.close()
         for copter in started:
             copter.stop()
-
-
-def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
-    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
-    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
-    lines += [
-        "[station]",
-        "zenoh = false",
-        "position_uncertainty = 0.3",
-        "estimate_acceleration_bias = true",
-        "estimate_hover_thrust = true",
-        "[planner]",
-        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
-        "max_acc = 1.0",
-    ]
-    for vehicle in vehicles:
-        lines.append("[[vehicles]]")
-        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
-    path = tmp / "fleet.toml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def vehicle(instance: int, goal: list[float], hover: float = HOVER_THRUST) -> dict[str, Any]:
-    return {
-        "url": f"udpin://0.0.0.0:{14640 + instance}",
-        "system_id": instance + 1,
-        "hover_thrust": hover,
-        "goal": goal,
-    }
-
-
-def serve(path: Path, timeout: float) -> tuple[int, str]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
-        cwd=ROOT,
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-    )
-    try:
-        _, err = proc.communicate(timeout=timeout)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    return proc.returncode, err
-
-
-def messages(stderr: str) -> list[str]:
-    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
-
-
-def flight_end(stderr: str) -> float:
-    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
-    for line in stderr.splitlines():
-        if line.startswith("{") and "flying -> finishing" in line:
-            return log_wall_time(json.loads(line)["ts"])
-    raise AssertionError("the flight never ended: " + stderr[-3000:])
 
 
 def settled(observer: Observer, goal: list[float], end: float) -> tuple[float, float]:

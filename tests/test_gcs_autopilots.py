@@ -93,10 +93,11 @@ async def test_guid_options_bit_3_and_no_angle_boost_are_set_and_read_back() -> 
     await adapter.configure(fake)
     assert fake.params["GUID_OPTIONS"] == 9.0
     assert fake.params["ATC_ANGLE_BOOST"] == 0.0
+    assert fake.params["GUID_TIMEOUT"] == 1.0  # a stale target flown 1 s, not 3
     assert adapter.thrust(0.38) == 0.38  # throttle now: the station's thrust unchanged
 
 
-@pytest.mark.parametrize("frozen", ["GUID_OPTIONS", "ATC_ANGLE_BOOST"])
+@pytest.mark.parametrize("frozen", ["GUID_OPTIONS", "ATC_ANGLE_BOOST", "GUID_TIMEOUT"])
 async def test_a_parameter_that_does_not_stick_is_refused_by_name(frozen: str) -> None:
     adapter = ArduPilot()
     fake = FakeArduCopter(adapter, frozen=[frozen])

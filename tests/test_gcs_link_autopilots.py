@@ -86,6 +86,7 @@ async def test_thrust_parameters_set_through_mavsdk_and_arming_from_land(port: i
     link = await connected(port)
     try:
         assert fake.params["GUID_OPTIONS"] == 8.0 and fake.params["ATC_ANGLE_BOOST"] == 0.0
+        assert fake.params["GUID_TIMEOUT"] == 1.0
         await link.arm()
         assert fake.armed and fake.mode == 4  # GUIDED, never BRAKE
         modes = [r.params[1] for r in fake.received if r.command == 176]

@@ -18,7 +18,9 @@ What it needs, as measured with ArduCopter 4.6.2 SITL (../shared/arducopter-sitl
 - Ready: EKF_STATUS_REPORT with an absolute horizontal position (relative without GPS) and not
   in constant-position mode: ArduCopter sends LOCAL_POSITION_NED from its EKF origin ~10 s
   after start but uses GPS only ~40 s after.
-- Attitude targets at least every GUID_TIMEOUT (3 s); the station streams at 50 Hz.
+- Attitude targets at least every GUID_TIMEOUT, else ArduPilot levels and holds its altitude
+  (still in GUIDED); the station streams at 50 Hz and lowers GUID_TIMEOUT from 3 s to 1 s, so a
+  stalled station's last target (the loop watchdog stops MAVSDK re-sending it) is flown 1 s.
 """
 
 from __future__ import annotations
@@ -121,23 +123,28 @@ class RequiredParameter:
     Attributes:
         name: ArduPilot's name.
         value: The value it writes when the one read is not acceptable.
-        bits: Nonzero: only these bits must be set (the others are kept); 0: `value` exactly.
+        bits: Nonzero: only these bits must be set (the others are kept); 0: `value` exactly
+            (or at most, with `at_most`).
         expected: The requirement in words (for the refusal).
         why: What the station needs it for.
+        at_most: Any value up to `value` will do.
     """
 
     name: str
-    value: int
+    value: float
     bits: int
     expected: str
     why: str
+    at_most: bool = False
 
     def accepts(self, got: float) -> bool:
         if self.bits:
             return int(got) & self.bits == self.bits
+        if self.at_most:
+            return 0 < got <= self.value + 1e-6
         return got == self.value
 
-    def wanted(self, got: float) -> int:
+    def wanted(self, got: float) -> float:
         return int(got) | self.bits if self.bits else self.value
 
 
@@ -149,6 +156,12 @@ REQUIRED_PARAMETERS = (
     RequiredParameter(
         "ATC_ANGLE_BOOST", 0, 0, "the value 0",
         "the station compensates the tilt in its thrust; ArduPilot would add its own",
+    ),
+    RequiredParameter(
+        "GUID_TIMEOUT", 1.0, 0, "a value of at most 1 s",
+        "a stalled station's last attitude target is flown this long before ArduPilot levels "
+        "and holds its altitude (3 s by default)",
+        at_most=True,
     ),
 )  # fmt: skip
 
@@ -237,7 +250,8 @@ class ArduPilot(Autopilot):
     # --- what the station needs set --------------------------------------------------------
 
     async def configure(self, channel: AutopilotChannel) -> None:
-        """GUID_OPTIONS bit 3 and ATC_ANGLE_BOOST = 0, written where needed and read back.
+        """GUID_OPTIONS bit 3, ATC_ANGLE_BOOST = 0 and GUID_TIMEOUT <= 1 s, written where
+        needed and read back.
 
         Raises:
             AutopilotParameterError: a parameter could not be set as needed (named).
@@ -250,7 +264,7 @@ class ArduPilot(Autopilot):
             if p.accepts(got):
                 continue
             logger.info(
-                "vehicle %d (ArduPilot): %s %g -> %d (%s)",
+                "vehicle %d (ArduPilot): %s %g -> %g (%s)",
                 channel.index, p.name, got, p.wanted(got), p.why,
             )  # fmt: skip
             try:
