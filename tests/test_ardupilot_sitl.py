@@ -1,9 +1,9 @@
 """`swarm-gcs serve` against real ArduCopter SITL, two instances shared by the module (in this
 order): a start before GPS lock (the station says what it waits for, then flies one vehicle to
-a goal and holds, its hover_thrust 0.18 above the truth), a second vehicle with hover_thrust
-0.16 below the truth, arming from LAND, and two vehicles swapping places 4 m apart with the
-separation checked on the simulator's truth (SIM_STATE). Skipped where ../shared/arducopter-sitl
-is absent.
+a goal and holds, its hover_thrust 0.18 above the truth), a SIGTERM during the second
+vehicle's takeoff (it ends in BRAKE), the second vehicle with hover_thrust 0.16 below the
+truth, arming from LAND, and two vehicles swapping places 4 m apart with the separation
+checked on the simulator's truth (SIM_STATE). Skipped where ../shared/arducopter-sitl is absent.
 
 Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS).
 """
@@ -100,6 +100,43 @@ def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
     assert altitude <= ALTITUDE_ERROR
     assert truth <= GOAL_ERROR
     assert observer.mode == BRAKE and copter.alive()
+
+
+def test_sigterm_during_takeoff_ends_in_brake(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """The station sends its hold (BRAKE) mid-climb and exits 0. ArduCopter's BRAKE keeps the
+    vertical target of a takeoff under way (its position controller stays active), so the
+    vehicle finishes its climb to the takeoff height and holds there, never above it."""
+    import signal
+    import subprocess
+    import sys
+
+    from ardupilot_sitl import ROOT
+
+    copter, observer = copters[1]
+    if observer.height() > 0.3:
+        pytest.skip("vehicle 1 is already in the air")
+    path = fleet_file(tmp_path, [vehicle(1, [0.0, 4.0, 2.0])])
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
+        cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        observer.wait(lambda: observer.height() >= 0.5, 90.0, "climbing")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    time.sleep(2.0)
+    log = messages(err)
+    print(f"SIGTERM during takeoff: exit {proc.returncode}, then {observer.mode_name} at "
+          f"{observer.height():.2f} m")  # fmt: skip
+    assert proc.returncode == 0, err[-3000:]
+    assert any("vehicle 0: taking off -> hold" in m for m in log)
+    assert observer.mode == BRAKE and observer.height() < 2.3 and copter.alive()
 
 
 def test_low_hover_thrust_still_reaches_the_goal_altitude(
