@@ -16,7 +16,6 @@ station (`gcs.fleet_health`), not here.
 from __future__ import annotations
 
 import asyncio
-import json
 import logging
 import math
 import threading
@@ -27,14 +26,15 @@ from typing import Any
 import numpy as np
 
 from gcs.altitude_correction import AltitudeCorrection
-from gcs.autopilots import (
-    Autopilot,
-    autopilot_for,
-    finite_params,
-    kind_of_heartbeat,
-    wait_ready,
-)
+from gcs.autopilots import Autopilot, wait_ready
 from gcs.autopilots.base import MAV_CMD_SET_MESSAGE_INTERVAL
+from gcs.autopilots.mavsdk_channel import (
+    learn_autopilot,
+    message_observer,
+    read_param,
+    send_command,
+    write_param,
+)
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
@@ -61,10 +61,6 @@ TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 READY_TIMEOUT = 90.0
 """[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
-MAVSDK_AGREE_TIMEOUT = 3.0
-"""[s] to wait for MAVSDK to name the autopilot as its HEARTBEAT does."""
-STATION_COMPONENT_ID = 190
-"""MAV_COMP_ID_MISSIONPLANNER: the component id of the station's explicit commands."""
 
 
 class VehicleLink:
@@ -198,7 +194,14 @@ class VehicleLink:
         # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
         # fills unused command parameters with NaN until then)
         self._direct = MavlinkDirectAsync(system)
-        self.autopilot = await self._autopilot_of(system)
+        try:
+            self.autopilot = await learn_autopilot(
+                self._direct, system, sysid, self.index, self.gps, self.hover_thrust,
+                self.telemetry, self.connect_timeout,
+            )  # fmt: skip
+        except TimeoutError as e:
+            self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
+            raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         self._offboard_sync = self._offboard._plugin  # see the module docstring
@@ -221,46 +224,6 @@ class VehicleLink:
             self.clock,
         )  # fmt: skip
         self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
-
-    async def _autopilot_of(self, system: Any) -> Autopilot:
-        """The adapter for the autopilot the vehicle's HEARTBEAT names (read here: MAVSDK's
-        `autopilot_type` was once seen GENERIC for ArduPilot SITL), bounded by
-        `connect_timeout` [s]; then, briefly, until MAVSDK agrees, since its own requests
-        (telemetry rates on subscribing) fill unused parameters with NaN until it does."""
-
-        async def first_heartbeat() -> tuple[str, dict[str, Any]]:
-            heartbeats = self._direct.subscribe_message("HEARTBEAT")
-            try:
-                async for message in heartbeats:
-                    if message.system_id == self.system_id:
-                        fields = json.loads(message.fields_json)
-                        kind = kind_of_heartbeat(int(fields["autopilot"]))
-                        if kind is not None:
-                            return kind, fields
-            finally:
-                await heartbeats.aclose()
-            raise AssertionError("unreachable: MAVSDK's subscription does not end")
-
-        try:
-            kind, fields = await asyncio.wait_for(first_heartbeat(), self.connect_timeout)
-        except TimeoutError as e:
-            self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
-            raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
-        autopilot = autopilot_for(kind, self.index, self.gps, self.hover_thrust)
-        deadline = self.clock() + MAVSDK_AGREE_TIMEOUT
-        while (mavsdk_kind := (await system.autopilot_type()).name) != kind:
-            if self.clock() > deadline:
-                logger.warning(
-                    "vehicle %d: its HEARTBEAT says %s, MAVSDK still takes it for %s: MAVSDK's "
-                    "own requests may carry NaN parameters",
-                    self.index, kind, mavsdk_kind,
-                )  # fmt: skip
-                break
-            await asyncio.sleep(0.05)
-        if "HEARTBEAT" in autopilot.messages:
-            autopilot.observe("HEARTBEAT", fields, self.telemetry)
-        logger.info("vehicle %d: autopilot %s (%s)", self.index, autopilot.name, kind)
-        return autopilot
 
     def _follow_telemetry(self) -> None:
         """One task per telemetry topic, each storing the latest sample."""
@@ -328,22 +291,15 @@ class VehicleLink:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
         for message in self.autopilot.messages:
             stream = self._direct.subscribe_message(message)
-            topics.append((message, stream, self._observer(message)))
+            assert self.system_id is not None  # known once connected
+            store = message_observer(self.autopilot, self.system_id, message, telemetry)
+            topics.append((message, stream, store))
         for name, stream, store in topics:
             self._tasks.append(
                 asyncio.create_task(
                     self._follow(name, stream, store), name=f"link{self.index}-{name}"
                 )
             )
-
-    def _observer(self, message: str) -> Callable[[Any], None]:
-        """Hands the autopilot adapter one MAVLink message it follows (JSON fields decoded)."""
-
-        def observe(data: Any) -> None:
-            if data.system_id == self.system_id:
-                self.autopilot.observe(message, json.loads(data.fields_json), self.telemetry)
-
-        return observe
 
     async def _follow(
         self, name: str, stream: AsyncIterator[Any], store: Callable[[Any], None]
@@ -367,30 +323,9 @@ class VehicleLink:
             raise VehicleCommandError(self.index, name, str(e)) from e
 
     async def command(self, name: str, command: int, params: Sequence[float]) -> None:
-        """COMMAND_LONG `command` with all 7 `params` given (never NaN), sent through MAVSDK's
-        MavlinkDirect; waits for an accepting COMMAND_ACK (`AutopilotChannel.command`)."""
-        from mavsdk.plugins.mavlink_direct import MavlinkMessage
-
-        p = finite_params(name, params)
-        fields: dict[str, Any] = {
-            "target_system": self.system_id, "target_component": 1, "command": command
-        }  # fmt: skip
-        fields.update({f"param{k + 1}": v for k, v in enumerate(p)}, confirmation=0)
-        message = MavlinkMessage(
-            "COMMAND_LONG", 0, STATION_COMPONENT_ID, self.system_id, 1, json.dumps(fields)
-        )
-        try:
-            ack = await asyncio.wait_for(self._direct.send_command(message), COMMAND_TIMEOUT)
-        except TimeoutError as e:
-            reason = f"no answer within {COMMAND_TIMEOUT:g} s"
-            raise VehicleCommandError(self.index, name, reason) from e
-        except Exception as e:
-            raise VehicleCommandError(self.index, name, str(e)) from e
-        result = json.loads(ack.fields_json or "{}").get("result")
-        if result != 0:
-            raise VehicleCommandError(
-                self.index, name, f"COMMAND_ACK result {result} (MAV_RESULT; 0 is accepted)"
-            )
+        """COMMAND_LONG with all 7 `params` (never NaN), acknowledged (`AutopilotChannel`)."""
+        assert self.system_id is not None
+        await send_command(self._direct, self.system_id, self.index, name, command, params)
 
     async def mavsdk(self, action: str) -> None:
         """Run MAVSDK's own `action` (`gcs.autopilots.base.MAVSDK_ACTIONS`)."""
@@ -405,28 +340,10 @@ class VehicleLink:
         await self._command(action, calls[action]())
 
     async def get_param(self, name: str) -> float:
-        """A parameter's value (MAVSDK asks int first, then float)."""
-        try:
-            return float(await asyncio.wait_for(self._param.get_param_int(name), COMMAND_TIMEOUT))
-        except Exception:
-            pass
-        try:
-            return float(await asyncio.wait_for(self._param.get_param_float(name), COMMAND_TIMEOUT))
-        except Exception as e:
-            raise VehicleCommandError(self.index, f"read {name}", str(e) or repr(e)) from e
+        return await read_param(self._param, self.index, name)
 
     async def set_param(self, name: str, value: float) -> None:
-        """Write a parameter: as an integer when `value` is whole (else, or if refused, float)."""
-        if float(value).is_integer():
-            try:
-                await asyncio.wait_for(self._param.set_param_int(name, int(value)), COMMAND_TIMEOUT)
-                return
-            except Exception:  # a float parameter: written as one below
-                pass
-        try:
-            await asyncio.wait_for(self._param.set_param_float(name, float(value)), COMMAND_TIMEOUT)
-        except Exception as e:
-            raise VehicleCommandError(self.index, f"set {name}", str(e) or repr(e)) from e
+        await write_param(self._param, self.index, name, value)
 
     async def arm(self) -> None:
         self.set_state(LinkState.ARMING)
