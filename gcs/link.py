@@ -33,6 +33,7 @@ from gcs.autopilots.mavsdk_channel import (
     message_observer,
     read_param,
     send_command,
+    send_message,
     write_param,
 )
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
@@ -338,6 +339,10 @@ class VehicleLink:
             "offboard stop": lambda: self._offboard.stop(),
         }
         await self._command(action, calls[action]())
+
+    async def send_message(self, message: str, fields: dict[str, Any]) -> None:
+        assert self.system_id is not None
+        await send_message(self._direct, self.system_id, self.index, message, fields)
 
     async def get_param(self, name: str) -> float:
         return await read_param(self._param, self.index, name)

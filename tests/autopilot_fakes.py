@@ -62,6 +62,7 @@ class FakeArduCopter:
         self.modes: list[str] = []  # every mode it was switched to, in order
         self.released: list[str] = []
         self.mavsdk_actions: list[str] = []
+        self.messages: list[tuple[str, dict[str, object]]] = []
         tel = self.telemetry
         tel.position_ned = np.zeros(3)
         tel.velocity_ned = np.zeros(3)
@@ -108,6 +109,11 @@ class FakeArduCopter:
                 self.telemetry.position_ned = np.array([0.0, 0.0, -p[6]])
                 self.telemetry.landed_state = "IN_AIR"
         self.heartbeat()
+
+    async def send_message(self, message: str, fields: dict[str, object]) -> None:
+        self.messages.append((message, fields))
+        if message == "SET_POSITION_TARGET_LOCAL_NED":
+            self.telemetry.velocity_ned = np.zeros(3)  # stopped
 
     async def mavsdk(self, action: str) -> None:
         self.mavsdk_actions.append(action)

@@ -1,7 +1,7 @@
 """`swarm-gcs serve` against real ArduCopter SITL, two instances shared by the module (in this
 order): a start before GPS lock (the station says what it waits for, then flies one vehicle to
 a goal and holds, its hover_thrust 0.18 above the truth), a SIGTERM during the second
-vehicle's takeoff (it ends in BRAKE), the second vehicle with hover_thrust 0.16 below the
+vehicle's takeoff (it holds in BRAKE), the second vehicle with hover_thrust 0.16 below the
 truth, arming from LAND, and two vehicles swapping places 4 m apart with the separation
 checked on the simulator's truth (SIM_STATE). Skipped where ../shared/arducopter-sitl is absent.
 
@@ -102,12 +102,11 @@ def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
     assert observer.mode == BRAKE and copter.alive()
 
 
-def test_sigterm_during_takeoff_ends_in_brake(
+def test_sigterm_during_takeoff_holds_in_brake(
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
-    """The station sends its hold (BRAKE) mid-climb and exits 0. ArduCopter's BRAKE keeps the
-    vertical target of a takeoff under way (its position controller stays active), so the
-    vehicle finishes its climb to the takeoff height and holds there, never above it."""
+    """The station stops the climb (a zero velocity target: ArduCopter's BRAKE alone keeps a
+    takeoff's vertical target) and holds in BRAKE where it was, exit 0."""
     import signal
     import subprocess
     import sys
@@ -136,7 +135,7 @@ def test_sigterm_during_takeoff_ends_in_brake(
           f"{observer.height():.2f} m")  # fmt: skip
     assert proc.returncode == 0, err[-3000:]
     assert any("vehicle 0: taking off -> hold" in m for m in log)
-    assert observer.mode == BRAKE and observer.height() < 2.3 and copter.alive()
+    assert observer.mode == BRAKE and observer.height() < 1.9 and copter.alive()
 
 
 def test_low_hover_thrust_still_reaches_the_goal_altitude(

@@ -163,6 +163,28 @@ async def test_a_mode_change_not_seen_says_so(monkeypatch: pytest.MonkeyPatch) -
         await adapter.arm(fake)
 
 
+async def test_a_hold_during_takeoff_stops_the_climb_before_brake(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """BRAKE keeps a takeoff's vertical target: a zero velocity target comes first."""
+    import asyncio
+
+    monkeypatch.setattr("gcs.autopilots.ardupilot.STOP_TIME", 0.01)
+    adapter = ArduPilot()
+    fake = FakeArduCopter(adapter, climbs=False)
+    await adapter.arm(fake)
+    takeoff = asyncio.create_task(adapter.takeoff(fake, 2.0, timeout=5.0))
+    await asyncio.sleep(0.05)
+    await adapter.hold(fake, streaming=False)
+    takeoff.cancel()
+    [(message, fields)] = fake.messages
+    assert message == "SET_POSITION_TARGET_LOCAL_NED" and fields["vz"] == 0.0
+    assert fake.mode == BRAKE
+    fake.messages.clear()
+    await adapter.hold(fake, streaming=True)  # not taking off: BRAKE at once
+    assert fake.messages == []
+
+
 async def test_takeoff_in_guided_to_the_height_above_its_start() -> None:
     adapter = ArduPilot()
     fake = FakeArduCopter(adapter, CopterMode.LAND)
@@ -215,7 +237,8 @@ def test_what_is_missing_in_order() -> None:
     adapter.observe("HEARTBEAT", {"custom_mode": 0}, tel)
     assert adapter.missing(tel, False) == "no position estimate yet (no EKF_STATUS_REPORT)"
     adapter.observe("EKF_STATUS_REPORT", {"flags": GPS_FLAGS}, tel)
-    assert adapter.missing(tel, False) == "no position estimate yet (no LOCAL_POSITION_NED)"
+    assert adapter.missing(tel, False) == "no landed state yet (no EXTENDED_SYS_STATE)"
+    tel.landed_state = "IN_AIR"
     tel.samples = 1
     assert adapter.missing(tel, True) == "no global position yet (no GLOBAL_POSITION_INT)"
     assert adapter.missing(tel, False) is None

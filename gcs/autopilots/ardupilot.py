@@ -46,10 +46,16 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
 EXTENDED_SYS_STATE = 245
 EKF_STATUS_REPORT = 193
 GPS_RAW_INT = 24
 
+STOP_TYPE_MASK = 0b0000_1101_1100_0111
+"""SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (position, acceleration, yaw and
+yaw rate ignored: the heading is kept)."""
+STOP_TIME = 0.5
+"""[s] a climbing vehicle is given to stop (zero velocity target) before BRAKE."""
 MODE_TIMEOUT = 5.0
 """[s] for a mode change (or arming) to show in the HEARTBEAT."""
 TAKEOFF_TOLERANCE = 0.15
@@ -185,6 +191,7 @@ class ArduPilot(Autopilot):
         self.mode: int | None = None
         self.ekf_flags: int | None = None
         self.status_texts: list[str] = []
+        self.taking_off = False
 
     @property
     def offboard_mode(self) -> CopterMode:
@@ -216,6 +223,8 @@ class ArduPilot(Autopilot):
     def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
         if message == "HEARTBEAT":
             self.mode = int(fields["custom_mode"])
+            if "base_mode" in fields:
+                telemetry.armed = bool(int(fields["base_mode"]) & MAV_MODE_FLAG_SAFETY_ARMED)
             try:
                 mode = CopterMode(self.mode)
             except ValueError:
@@ -241,6 +250,8 @@ class ArduPilot(Autopilot):
                 "no position estimate yet (waiting for its position source: motion capture "
                 "or visual odometry)"
             )
+        if telemetry.landed_state == "UNKNOWN":  # else a vehicle in the air looks landed
+            return "no landed state yet (no EXTENDED_SYS_STATE)"
         return super().missing(telemetry, follow_global)
 
     def _refusal(self) -> str:
@@ -340,6 +351,16 @@ class ArduPilot(Autopilot):
         z_start = float(tel.position_ned[2])
         await self.set_mode(channel, CopterMode.GUIDED)
         await channel.command("takeoff", MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, altitude))
+        self.taking_off = True
+        try:
+            await self._climb(channel, z_start, altitude, timeout)
+        finally:
+            self.taking_off = False
+
+    async def _climb(
+        self, channel: AutopilotChannel, z_start: float, altitude: float, timeout: float
+    ) -> None:
+        tel = channel.telemetry
         deadline = channel.clock() + timeout
         while True:
             height = z_start - float(tel.position_ned[2])
@@ -368,8 +389,11 @@ class ArduPilot(Autopilot):
         await self.set_mode(channel, self.offboard_mode)
 
     async def hold(self, channel: AutopilotChannel, streaming: bool) -> None:
-        """BRAKE (arming later switches to GUIDED first); without GPS, LAND."""
+        """BRAKE (arming later switches to GUIDED first); without GPS, LAND. During a takeoff
+        a zero velocity target first: BRAKE would keep the takeoff's vertical target."""
         channel.release("hold")
+        if self.taking_off and self.mode == CopterMode.GUIDED:
+            await self.stop_climb(channel)
         if not self.gps:
             logger.warning(
                 "vehicle %d (ArduPilot, no GPS): no position hold without a position: landing",
@@ -378,6 +402,16 @@ class ArduPilot(Autopilot):
             await self.set_mode(channel, CopterMode.LAND)
             return
         await self.set_mode(channel, CopterMode.BRAKE)
+
+    async def stop_climb(self, channel: AutopilotChannel) -> None:
+        """A zero velocity target in GUIDED (ends NAV_TAKEOFF's climb), `STOP_TIME` [s] to stop."""
+        fields = {
+            "time_boot_ms": 0, "coordinate_frame": 1, "type_mask": STOP_TYPE_MASK,
+            "x": 0.0, "y": 0.0, "z": 0.0, "vx": 0.0, "vy": 0.0, "vz": 0.0,
+            "afx": 0.0, "afy": 0.0, "afz": 0.0, "yaw": 0.0, "yaw_rate": 0.0,
+        }  # fmt: skip
+        await channel.send_message("SET_POSITION_TARGET_LOCAL_NED", fields)
+        await asyncio.sleep(STOP_TIME)
 
     async def land(self, channel: AutopilotChannel) -> None:
         channel.release("land")

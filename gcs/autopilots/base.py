@@ -51,6 +51,9 @@ class AutopilotChannel(Protocol):
     async def mavsdk(self, action: str) -> None:
         """Run MAVSDK's own implementation of `action` (one of `MAVSDK_ACTIONS`)."""
 
+    async def send_message(self, message: str, fields: dict[str, Any]) -> None:
+        """Send one MAVLink message (by name, its fields; target system/component added)."""
+
     async def get_param(self, name: str) -> float:
         """Read a parameter. Raises VehicleCommandError."""
 

@@ -120,6 +120,28 @@ async def send_command(
         )
 
 
+async def send_message(
+    direct: Any, system_id: int, index: int, message: str, fields: dict[str, Any]
+) -> None:
+    """One MAVLink `message` to the autopilot (`fields` without the target, which is added).
+
+    Raises:
+        VehicleCommandError: MAVSDK could not send it.
+    """
+    from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+    full = {**fields, "target_system": system_id, "target_component": 1}
+    try:
+        await asyncio.wait_for(
+            direct.send_message(
+                MavlinkMessage(message, 0, STATION_COMPONENT_ID, system_id, 1, json.dumps(full))
+            ),
+            COMMAND_TIMEOUT,
+        )
+    except Exception as e:
+        raise VehicleCommandError(index, message, str(e) or repr(e)) from e
+
+
 async def read_param(param: Any, index: int, name: str) -> float:
     """A parameter's value (asked as an integer first, then as a float).
 
