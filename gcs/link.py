@@ -344,11 +344,11 @@ class VehicleLink:
         assert self.system_id is not None
         await send_message(self._direct, self.system_id, self.index, message, fields)
 
-    async def get_param(self, name: str) -> float:
-        return await read_param(self._param, self.index, name)
+    async def get_param(self, name: str, integer: bool = True) -> float:
+        return await read_param(self._param, self.index, name, integer)
 
-    async def set_param(self, name: str, value: float) -> None:
-        await write_param(self._param, self.index, name, value)
+    async def set_param(self, name: str, value: float, integer: bool = True) -> None:
+        await write_param(self._param, self.index, name, value, integer)
 
     async def arm(self) -> None:
         self.set_state(LinkState.ARMING)

@@ -28,6 +28,9 @@ NO_GPS_FLAGS = int(EkfFlags.ATTITUDE | EkfFlags.VELOCITY_VERT | EkfFlags.CONST_P
 """Before GPS: attitude, vertical velocity, constant-position mode."""
 
 
+FLOAT_PARAMETERS = ("MOT_THST_HOVER", "GUID_TIMEOUT")
+
+
 class FakeArduCopter:
     """One ArduCopter as its adapter sees it.
 
@@ -118,12 +121,14 @@ class FakeArduCopter:
     async def mavsdk(self, action: str) -> None:
         self.mavsdk_actions.append(action)
 
-    async def get_param(self, name: str) -> float:
+    async def get_param(self, name: str, integer: bool = True) -> float:
         if name not in self.params:
             raise VehicleCommandError(self.index, f"read {name}", "no such parameter")
+        if integer != (name not in FLOAT_PARAMETERS):
+            raise VehicleCommandError(self.index, f"read {name}", "Wrong type")  # as MAVSDK
         return self.params[name]
 
-    async def set_param(self, name: str, value: float) -> None:
+    async def set_param(self, name: str, value: float, integer: bool = True) -> None:
         if name not in self.frozen:
             self.params[name] = float(value)
 

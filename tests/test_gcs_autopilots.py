@@ -175,8 +175,9 @@ async def test_a_hold_during_takeoff_stops_the_climb_before_brake(
     await adapter.arm(fake)
     takeoff = asyncio.create_task(adapter.takeoff(fake, 2.0, timeout=5.0))
     await asyncio.sleep(0.05)
+    takeoff.cancel()  # the station cancels the takeoff, then holds
+    await asyncio.gather(takeoff, return_exceptions=True)
     await adapter.hold(fake, streaming=False)
-    takeoff.cancel()
     [(message, fields)] = fake.messages
     assert message == "SET_POSITION_TARGET_LOCAL_NED" and fields["vz"] == 0.0
     assert fake.mode == BRAKE

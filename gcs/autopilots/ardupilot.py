@@ -134,6 +134,7 @@ class RequiredParameter:
         expected: The requirement in words (for the refusal).
         why: What the station needs it for.
         at_most: Any value up to `value` will do.
+        integer: An integer parameter (else a float one).
     """
 
     name: str
@@ -142,6 +143,7 @@ class RequiredParameter:
     expected: str
     why: str
     at_most: bool = False
+    integer: bool = True
 
     def accepts(self, got: float) -> bool:
         if self.bits:
@@ -168,6 +170,7 @@ REQUIRED_PARAMETERS = (
         "a stalled station's last attitude target is flown this long before ArduPilot levels "
         "and holds its altitude (3 s by default)",
         at_most=True,
+        integer=False,
     ),
 )  # fmt: skip
 
@@ -269,7 +272,7 @@ class ArduPilot(Autopilot):
         """
         for p in REQUIRED_PARAMETERS:
             try:
-                got = await channel.get_param(p.name)
+                got = await channel.get_param(p.name, p.integer)
             except VehicleCommandError as e:
                 raise AutopilotParameterError(channel.index, p.name, p.expected, None, p.why) from e
             if p.accepts(got):
@@ -279,14 +282,14 @@ class ArduPilot(Autopilot):
                 channel.index, p.name, got, p.wanted(got), p.why,
             )  # fmt: skip
             try:
-                await channel.set_param(p.name, p.wanted(got))
-                back = await channel.get_param(p.name)
+                await channel.set_param(p.name, p.wanted(got), p.integer)
+                back = await channel.get_param(p.name, p.integer)
             except VehicleCommandError as e:
                 raise AutopilotParameterError(channel.index, p.name, p.expected, got, p.why) from e
             if not p.accepts(back):
                 raise AutopilotParameterError(channel.index, p.name, p.expected, back, p.why)
         try:
-            hover = await channel.get_param("MOT_THST_HOVER")
+            hover = await channel.get_param("MOT_THST_HOVER", integer=False)
         except VehicleCommandError:
             return
         level = logging.WARNING if abs(hover - self.hover_thrust) > 0.05 else logging.INFO
@@ -351,11 +354,10 @@ class ArduPilot(Autopilot):
         z_start = float(tel.position_ned[2])
         await self.set_mode(channel, CopterMode.GUIDED)
         await channel.command("takeoff", MAV_CMD_NAV_TAKEOFF, (0, 0, 0, 0, 0, 0, altitude))
+        # cleared only once there: a stop cancels this before it holds (see `hold`)
         self.taking_off = True
-        try:
-            await self._climb(channel, z_start, altitude, timeout)
-        finally:
-            self.taking_off = False
+        await self._climb(channel, z_start, altitude, timeout)
+        self.taking_off = False
 
     async def _climb(
         self, channel: AutopilotChannel, z_start: float, altitude: float, timeout: float
@@ -394,6 +396,7 @@ class ArduPilot(Autopilot):
         channel.release("hold")
         if self.taking_off and self.mode == CopterMode.GUIDED:
             await self.stop_climb(channel)
+        self.taking_off = False
         if not self.gps:
             logger.warning(
                 "vehicle %d (ArduPilot, no GPS): no position hold without a position: landing",

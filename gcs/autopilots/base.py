@@ -54,11 +54,11 @@ class AutopilotChannel(Protocol):
     async def send_message(self, message: str, fields: dict[str, Any]) -> None:
         """Send one MAVLink message (by name, its fields; target system/component added)."""
 
-    async def get_param(self, name: str) -> float:
-        """Read a parameter. Raises VehicleCommandError."""
+    async def get_param(self, name: str, integer: bool = True) -> float:
+        """Read an integer (else float) parameter. Raises VehicleCommandError."""
 
-    async def set_param(self, name: str, value: float) -> None:
-        """Write a parameter (integer parameters get int(value)). Raises VehicleCommandError."""
+    async def set_param(self, name: str, value: float, integer: bool = True) -> None:
+        """Write an integer (int(value)) or float parameter. Raises VehicleCommandError."""
 
     def release(self, reason: str) -> None:
         """Stop the setpoint stream (MAVSDK's re-sending included) without a mode command."""

@@ -142,35 +142,29 @@ async def send_message(
         raise VehicleCommandError(index, message, str(e) or repr(e)) from e
 
 
-async def read_param(param: Any, index: int, name: str) -> float:
-    """A parameter's value (asked as an integer first, then as a float).
+async def read_param(param: Any, index: int, name: str, integer: bool) -> float:
+    """An integer (else float) parameter's value (MAVSDK refuses the other type).
 
     Raises:
-        VehicleCommandError: neither answered.
+        VehicleCommandError: not answered, or not of that type.
     """
+    call = param.get_param_int(name) if integer else param.get_param_float(name)
     try:
-        return float(await asyncio.wait_for(param.get_param_int(name), COMMAND_TIMEOUT))
-    except Exception:  # a float parameter: read as one below
-        pass
-    try:
-        return float(await asyncio.wait_for(param.get_param_float(name), COMMAND_TIMEOUT))
+        return float(await asyncio.wait_for(call, COMMAND_TIMEOUT))
     except Exception as e:
         raise VehicleCommandError(index, f"read {name}", str(e) or repr(e)) from e
 
 
-async def write_param(param: Any, index: int, name: str, value: float) -> None:
-    """Write a parameter: as an integer when `value` is whole (else, or if refused, a float).
+async def write_param(param: Any, index: int, name: str, value: float, integer: bool) -> None:
+    """Write an integer (int(value)) or float parameter.
 
     Raises:
         VehicleCommandError: refused.
     """
-    if float(value).is_integer():
-        try:
-            await asyncio.wait_for(param.set_param_int(name, int(value)), COMMAND_TIMEOUT)
-            return
-        except Exception:  # a float parameter: written as one below
-            pass
+    call = (
+        param.set_param_int(name, int(value)) if integer else param.set_param_float(name, value)
+    )
     try:
-        await asyncio.wait_for(param.set_param_float(name, float(value)), COMMAND_TIMEOUT)
+        await asyncio.wait_for(call, COMMAND_TIMEOUT)
     except Exception as e:
         raise VehicleCommandError(index, f"set {name}", str(e) or repr(e)) from e
