@@ -131,11 +131,12 @@ def test_sigterm_during_takeoff_holds_in_brake(
             proc.wait()
     time.sleep(2.0)
     log = messages(err)
+    held = float(observer.estimate[-1].position[2])  # the autopilot's: it holds its estimate
     print(f"SIGTERM during takeoff: exit {proc.returncode}, then {observer.mode_name} at "
-          f"{observer.height():.2f} m")  # fmt: skip
+          f"{held:.2f} m (estimate), {observer.height():.2f} m (truth)")  # fmt: skip
     assert proc.returncode == 0, err[-3000:]
     assert any("vehicle 0: taking off -> hold" in m for m in log)
-    assert observer.mode == BRAKE and observer.height() < 1.9 and copter.alive()
+    assert observer.mode == BRAKE and held < 1.9 and copter.alive()
 
 
 def test_low_hover_thrust_still_reaches_the_goal_altitude(
