@@ -182,6 +182,8 @@ class ArduPilot(Autopilot):
         mode: Its custom mode from the last HEARTBEAT (None before one).
         ekf_flags: Its last EKF_STATUS_REPORT flags (None before one).
         status_texts: Its last STATUSTEXT lines (for the reasons of a refusal).
+        taking_off: A NAV_TAKEOFF is under way (set by `takeoff` until it is there, cleared
+            by `hold`).
     """
 
     name = "ArduPilot"
@@ -300,7 +302,8 @@ class ArduPilot(Autopilot):
             channel.index,
             self.hover_thrust,
             hover,
-            " (station.estimate_hover_thrust corrects it in flight)"
+            ": give hover_thrust that value, or station.estimate_hover_thrust = true to have "
+            "it corrected in flight"
             if level == logging.WARNING
             else "",
         )
