@@ -34,6 +34,7 @@ from gcs.autopilots.mavsdk_channel import (
     read_param,
     send_command,
     send_message,
+    send_message_now,
     write_param,
 )
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
@@ -344,6 +345,10 @@ class VehicleLink:
         assert self.system_id is not None
         await send_message(self._direct, self.system_id, self.index, message, fields)
 
+    def send_now(self, message: str, fields: dict[str, Any]) -> None:
+        if self._direct is not None and self.system_id is not None:
+            send_message_now(self._direct, self.system_id, self.index, message, fields)
+
     async def get_param(self, name: str, integer: bool = True) -> float:
         return await read_param(self._param, self.index, name, integer)
 
@@ -473,6 +478,7 @@ class VehicleLink:
         except Exception as e:
             logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
         logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
+        self.autopilot.released(self, reason)  # ArduPilot: BRAKE, it has no failsafe for this
 
     def end(self) -> None:
         """Stop the setpoint stream for the end of the flight; a mode change after this is

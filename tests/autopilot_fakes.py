@@ -66,6 +66,7 @@ class FakeArduCopter:
         self.released: list[str] = []
         self.mavsdk_actions: list[str] = []
         self.messages: list[tuple[str, dict[str, object]]] = []
+        self.sent_now: list[tuple[str, dict[str, object]]] = []
         tel = self.telemetry
         tel.position_ned = np.zeros(3)
         tel.velocity_ned = np.zeros(3)
@@ -134,3 +135,11 @@ class FakeArduCopter:
 
     def release(self, reason: str) -> None:
         self.released.append(reason)
+        self.adapter.released(self, reason)
+
+    def send_now(self, message: str, fields: dict[str, object]) -> None:
+        self.sent_now.append((message, fields))
+        if message == "COMMAND_LONG" and fields["command"] == 176:
+            self.mode = int(fields["param2"])  # type: ignore[call-overload]
+            self.modes.append(CopterMode(self.mode).name)
+            self.heartbeat()

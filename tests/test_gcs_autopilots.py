@@ -186,6 +186,33 @@ async def test_a_hold_during_takeoff_stops_the_climb_before_brake(
     assert fake.messages == []
 
 
+def test_a_stall_release_in_guided_brakes_at_once() -> None:
+    """ArduPilot has no offboard-loss failsafe (in GUIDED it levels after GUID_TIMEOUT and
+    drifts): the watchdog's release sends BRAKE itself, synchronously, all 7 params given."""
+    adapter = ArduPilot()
+    fake = FakeArduCopter(adapter, CopterMode.GUIDED, armed=True)
+    fake.release("station stalled for 0.60 s")
+    [(message, fields)] = fake.sent_now
+    assert message == "COMMAND_LONG" and fields["param2"] == float(BRAKE)
+    assert all(f"param{k}" in fields for k in range(1, 8))
+    assert fake.mode == BRAKE and fake.telemetry.flight_mode == "HOLD"  # the health check's cue
+
+
+@pytest.mark.parametrize("mode", [CopterMode.LAND, CopterMode.RTL])
+def test_a_release_after_its_own_failsafe_is_not_fought(mode: CopterMode) -> None:
+    adapter = ArduPilot()
+    fake = FakeArduCopter(adapter, mode, armed=True)
+    fake.release("vehicle left offboard")
+    assert fake.sent_now == [] and fake.mode == int(mode)
+
+
+async def test_the_station_hold_is_not_taken_for_a_stall() -> None:
+    adapter = ArduPilot()
+    fake = FakeArduCopter(adapter, CopterMode.GUIDED, armed=True)
+    await adapter.land(fake)
+    assert fake.sent_now == [] and fake.modes == ["LAND"]
+
+
 async def test_takeoff_in_guided_to_the_height_above_its_start() -> None:
     adapter = ArduPilot()
     fake = FakeArduCopter(adapter, CopterMode.LAND)

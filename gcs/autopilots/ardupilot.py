@@ -19,8 +19,10 @@ What it needs, as measured with ArduCopter 4.6.2 SITL (../shared/arducopter-sitl
   in constant-position mode: ArduCopter sends LOCAL_POSITION_NED from its EKF origin ~10 s
   after start but uses GPS only ~40 s after.
 - Attitude targets at least every GUID_TIMEOUT, else ArduPilot levels and holds its altitude
-  (still in GUIDED); the station streams at 50 Hz and lowers GUID_TIMEOUT from 3 s to 1 s, so a
-  stalled station's last target (the loop watchdog stops MAVSDK re-sending it) is flown 1 s.
+  (still in GUIDED, drifting: it has no offboard-loss failsafe of its own). The station streams
+  at 50 Hz and lowers GUID_TIMEOUT from 3 s to 1 s; when the setpoints are released in GUIDED
+  (the loop watchdog of a stalled station), BRAKE is sent at once from the watchdog's thread,
+  so the station's health check sees the vehicle leave offboard, as with PX4's failsafe.
 """
 
 from __future__ import annotations
@@ -197,6 +199,7 @@ class ArduPilot(Autopilot):
         self.ekf_flags: int | None = None
         self.status_texts: list[str] = []
         self.taking_off = False
+        self._ending = False  # hold or land under way: a release is theirs, not a stall's
 
     @property
     def offboard_mode(self) -> CopterMode:
@@ -391,11 +394,13 @@ class ArduPilot(Autopilot):
 
     async def start_offboard(self, channel: AutopilotChannel) -> None:
         # the attitude targets already streaming take over once in GUIDED
+        self._ending = False
         await self.set_mode(channel, self.offboard_mode)
 
     async def hold(self, channel: AutopilotChannel, streaming: bool) -> None:
         """BRAKE (arming later switches to GUIDED first); without GPS, LAND. During a takeoff
         a zero velocity target first: BRAKE would keep the takeoff's vertical target."""
+        self._ending = True
         channel.release("hold")
         if self.taking_off and self.mode == CopterMode.GUIDED:
             await self.stop_climb(channel)
@@ -420,5 +425,23 @@ class ArduPilot(Autopilot):
         await asyncio.sleep(STOP_TIME)
 
     async def land(self, channel: AutopilotChannel) -> None:
+        self._ending = True
         channel.release("land")
         await self.set_mode(channel, CopterMode.LAND)
+
+    def released(self, channel: AutopilotChannel, reason: str) -> None:
+        """Setpoints released in GUIDED by anything but the station's own hold or land (a
+        stall): BRAKE at once, from this (maybe the watchdog's) thread. A vehicle its own
+        failsafe took out of GUIDED is left alone."""
+        if self._ending or self.mode not in (CopterMode.GUIDED, CopterMode.GUIDED_NOGPS):
+            return
+        hold = CopterMode.BRAKE if self.gps else CopterMode.LAND
+        logger.warning(
+            "vehicle %d (ArduPilot): setpoints released in %s (%s): %s, as it has no "
+            "offboard-loss failsafe of its own",
+            channel.index, self.mode_name(), reason, hold.name,
+        )  # fmt: skip
+        params = {f"param{k}": 0.0 for k in range(1, 8)}
+        params.update(param1=float(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), param2=float(hold))
+        fields = {"command": MAV_CMD_DO_SET_MODE, "confirmation": 0, **params}
+        channel.send_now("COMMAND_LONG", fields)

@@ -63,6 +63,10 @@ class AutopilotChannel(Protocol):
     def release(self, reason: str) -> None:
         """Stop the setpoint stream (MAVSDK's re-sending included) without a mode command."""
 
+    def send_now(self, message: str, fields: dict[str, Any]) -> None:
+        """Send one MAVLink message at once, from any thread (no acknowledgement awaited: the
+        station's loop may be stalled); errors are logged."""
+
 
 def finite_params(name: str, params: Sequence[float]) -> tuple[float, ...]:
     """`params` padded with zeros to the 7 of a COMMAND_LONG; a NaN or inf is refused.
@@ -147,6 +151,11 @@ class Autopilot:
 
     async def land(self, channel: AutopilotChannel) -> None:
         await channel.mavsdk("land")
+
+    def released(self, channel: AutopilotChannel, reason: str) -> None:
+        """The setpoint stream was released (`channel.release`), possibly from the loop
+        watchdog's thread while the loop is stalled: nothing to do for an autopilot whose own
+        offboard-loss failsafe takes over (PX4)."""
 
     def thrust(self, thrust: float) -> float:
         """The attitude target's thrust field for a normalised thrust (0..1)."""

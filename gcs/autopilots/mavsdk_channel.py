@@ -142,6 +142,22 @@ async def send_message(
         raise VehicleCommandError(index, message, str(e) or repr(e)) from e
 
 
+def send_message_now(
+    direct: Any, system_id: int, index: int, message: str, fields: dict[str, Any]
+) -> None:
+    """One MAVLink `message` at once through MavlinkDirect's ctypes plugin (no event loop: the
+    loop watchdog's thread may call it while the loop is stalled); errors are logged."""
+    from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+    full = {**fields, "target_system": system_id, "target_component": 1}
+    try:
+        direct._plugin.send_message(
+            MavlinkMessage(message, 0, STATION_COMPONENT_ID, system_id, 1, json.dumps(full))
+        )
+    except Exception as e:
+        logger.error("vehicle %d: could not send %s: %s", index, message, e)
+
+
 async def read_param(param: Any, index: int, name: str, integer: bool) -> float:
     """An integer (else float) parameter's value (MAVSDK refuses the other type).
 
