@@ -3,7 +3,8 @@ order): a start before GPS lock (the station says what it waits for, then flies 
 a goal and holds, its hover_thrust 0.18 above the truth), a SIGTERM during the second
 vehicle's takeoff (it holds in BRAKE), the second vehicle with hover_thrust 0.16 below the
 truth, arming from LAND, and two vehicles swapping places 4 m apart with the separation
-checked on the simulator's truth (SIM_STATE). Skipped where ../shared/arducopter-sitl is absent.
+checked on the simulator's truth (SIM_STATE), and a 2 s stall of the station (BRAKE). Skipped
+where ../shared/arducopter-sitl is absent.
 
 Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS).
 """
@@ -44,6 +45,8 @@ GOAL_ERROR = 0.6
 SETTLED = 3.0
 """[s] at the end of the flight over which errors are averaged."""
 BRAKE = 17
+TAKEOFF = 5.0
+"""[m] the takeoff height of the SIGTERM test."""
 LAND = 9
 
 
@@ -106,7 +109,9 @@ def test_sigterm_during_takeoff_holds_in_brake(
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
     """The station stops the climb (a zero velocity target: ArduCopter's BRAKE alone keeps a
-    takeoff's vertical target) and holds in BRAKE where it was, exit 0."""
+    takeoff's vertical target) and holds in BRAKE, exit 0. ArduCopter decelerates vertically
+    at about 1 m/s^2 (1.8 m from 1.5 m/s seen), so the takeoff here is to `TAKEOFF` m and the
+    hold must come well below it."""
     import signal
     import subprocess
     import sys
@@ -117,6 +122,8 @@ def test_sigterm_during_takeoff_holds_in_brake(
     if observer.height() > 0.3:
         pytest.skip("vehicle 1 is already in the air")
     path = fleet_file(tmp_path, [vehicle(1, [0.0, 4.0, 2.0])])
+    text = path.read_text().replace("[station]\n", f"[station]\ntakeoff_altitude = {TAKEOFF}\n")
+    path.write_text(text)
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "serve", str(path)],
         cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
@@ -136,7 +143,7 @@ def test_sigterm_during_takeoff_holds_in_brake(
           f"{held:.2f} m (estimate), {observer.height():.2f} m (truth)")  # fmt: skip
     assert proc.returncode == 0, err[-3000:]
     assert any("vehicle 0: taking off -> hold" in m for m in log)
-    assert observer.mode == BRAKE and held < 1.9 and copter.alive()
+    assert observer.mode == BRAKE and held < TAKEOFF - 1.0 and copter.alive()
 
 
 def test_low_hover_thrust_still_reaches_the_goal_altitude(
@@ -197,3 +204,59 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     assert max(a for a, _ in errors) <= ALTITUDE_ERROR
     assert max(g for _, g in errors) <= GOAL_ERROR
     assert o0.mode == BRAKE and o1.mode == BRAKE and c0.alive() and c1.alive()
+
+
+async def test_a_stall_of_the_station_brakes_the_vehicle(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """In-process `serve`, its loop blocked for 2 s in flight: ArduPilot has no offboard-loss
+    failsafe (GUIDED levels after GUID_TIMEOUT and drifts), so the watchdog's release sends
+    BRAKE from its thread; the health check then reports the vehicle once, not lost."""
+    import asyncio
+    import logging
+
+    from gcs.fleet_config import load_fleet_config
+    from gcs.serve_cli import serve as serve_fleet
+
+    _, observer = copters[0]
+    here = [round(float(c), 2) for c in observer.truth[-1].position[:2]] + [2.0]
+    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
+    stop = asyncio.Event()
+    moved: list[float] = []
+    modes: list[str] = []
+    flying: list[float] = []
+
+    class Flying(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if "streaming -> flying" in record.getMessage():
+                flying.append(time.monotonic())
+
+    async def stall() -> None:
+        for _ in range(900):  # bounded: until it has flown 3 s, at most 90 s
+            await asyncio.sleep(0.1)
+            if flying and time.monotonic() > flying[0] + 3.0:
+                break
+        before = observer.truth[-1].position.copy()
+        time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
+        moved.append(float(np.linalg.norm((observer.truth[-1].position - before)[:2])))
+        modes.append(observer.mode_name)
+        await asyncio.sleep(3.0)
+        stop.set()
+
+    handler = Flying()
+    station_logger = logging.getLogger("gcs.station")
+    level = station_logger.level
+    station_logger.setLevel(logging.INFO)
+    station_logger.addHandler(handler)
+    try:
+        task = asyncio.create_task(stall())
+        station = await serve_fleet(config, stop=stop)
+        await task
+    finally:
+        station_logger.removeHandler(handler)
+        station_logger.setLevel(level)
+    print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall, {modes[0]} by its end")
+    assert station.log.stalls == 1 and station.log.lost == []
+    [(index, _, mode)] = station.log.failsafes
+    assert index == 0 and mode == "HOLD"  # BRAKE, in the station's words
+    assert modes[0] == "BRAKE" and moved[0] < 0.5
