@@ -4,6 +4,8 @@
 - `autopilot_for(kind, ...)`: the adapter for an autopilot kind ("PX4", "ARDUPILOT", ...),
   `kind_of_heartbeat(autopilot)`: the kind a HEARTBEAT's autopilot field names.
 - `readiness.wait_ready`: wait for a position estimate, saying what is missing.
+- `mavsdk_channel`: the MAVSDK side of the channel (HEARTBEAT detection, explicit commands,
+  parameters) that `gcs.link.VehicleLink` wires in.
 """
 
 from __future__ import annotations
