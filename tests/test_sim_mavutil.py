@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import struct
 import threading
 import time
 from typing import Any
@@ -193,7 +194,8 @@ async def test_mavutil_parameters_list_read_and_set() -> None:
             by_name = {v.param_id: v.param_value for v in values}
             assert by_name["MPC_THR_HOVER"] == 0.5
             assert by_name["COM_OF_LOSS_T"] == 0.5
-            assert by_name["MAV_SYS_ID"] == 1.0
+            # an INT32 sent byte-wise in the float field, as PX4 does (sim.param_protocol)
+            assert struct.unpack("<i", struct.pack("<f", by_name["MAV_SYS_ID"]))[0] == 1
             assert math.isclose(by_name["MPC_TILTMAX_AIR"], math.degrees(0.6), rel_tol=1e-6)
 
             # Set: the PARAM_VALUE echo carries the new value, and the vehicle uses it.
