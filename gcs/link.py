@@ -20,12 +20,23 @@ import logging
 import math
 import threading
 import time
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
 import numpy as np
 
 from gcs.altitude_correction import AltitudeCorrection
+from gcs.autopilots import Autopilot, wait_ready
+from gcs.autopilots.base import MAV_CMD_SET_MESSAGE_INTERVAL
+from gcs.autopilots.mavsdk_channel import (
+    learn_autopilot,
+    message_observer,
+    read_param,
+    send_command,
+    send_message,
+    send_message_now,
+    write_param,
+)
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
@@ -50,6 +61,8 @@ TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
+READY_TIMEOUT = 90.0
+"""[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
 
 
 class VehicleLink:
@@ -66,6 +79,12 @@ class VehicleLink:
             station does not need it: it commands yaw 0 and reads position and velocity).
         follow_global: The station flies it in a geodetic fleet frame: ask for its global
             position at `TELEMETRY_RATE` and wait for the first one on connecting.
+        gps: It flies with GPS (fleet file `gps`); its adapter picks its modes by it.
+        hover_thrust: Its configured hover thrust (normalised), for the adapter's checks.
+        ready_timeout: Time [s] to wait, after the heartbeat, for a position estimate.
+
+    The autopilot adapter (`gcs.autopilots`) is chosen from the heartbeat on connecting; the
+    link implements its `AutopilotChannel` (`command`, `mavsdk`, `get_param`, `set_param`).
         altitude_correction: Follow the raw GPS too and hold the global altitude to it
             (`telemetry.altitude_correction`).
     """
@@ -81,6 +100,9 @@ class VehicleLink:
         hub: MavsdkHub | None = None,
         subscribe_attitude: bool = False,
         follow_global: bool = False,
+        gps: bool = True,
+        hover_thrust: float = 0.5,
+        ready_timeout: float = READY_TIMEOUT,
         altitude_correction: AltitudeCorrection | None = None,
     ) -> None:
         if hub is not None and system_id is None:
@@ -103,6 +125,12 @@ class VehicleLink:
         self._offboard_sync: Any = None
         self._telemetry_async: Any = None
         self._attitude_type: Any = None
+        self.gps = gps
+        self.hover_thrust = hover_thrust
+        self.ready_timeout = ready_timeout
+        self.autopilot = Autopilot(gps, hover_thrust)  # until the heartbeat names it
+        self._direct: Any = None  # MavlinkDirectAsync: explicit commands, adapter messages
+        self._param: Any = None
         self._tasks: list[asyncio.Task[None]] = []
         # `release` may come from the loop watchdog's thread while the loop sends
         self._plugin_lock = threading.Lock()
@@ -133,7 +161,9 @@ class VehicleLink:
         """
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
         from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
         route_mavsdk_logs()
@@ -163,25 +193,39 @@ class VehicleLink:
                 f"autopilot on {self.url} has system id {sysid}, configured {self.system_id}",
             )
         self.system_id = sysid
+        # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
+        # fills unused command parameters with NaN until then)
+        self._direct = MavlinkDirectAsync(system)
+        try:
+            self.autopilot = await learn_autopilot(
+                self._direct, system, sysid, self.index, self.gps, self.hover_thrust,
+                self.telemetry, self.connect_timeout,
+            )  # fmt: skip
+        except TimeoutError as e:
+            self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
+            raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
         self._action = ActionAsync(system)
         self._offboard = OffboardAsync(system)
         self._offboard_sync = self._offboard._plugin  # see the module docstring
         self._telemetry_async = TelemetryAsync(system)
+        self._param = ParamAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
-        rates = [self._telemetry_async.set_rate_position_velocity_ned(TELEMETRY_RATE)]
-        if self.follow_global:
-            rates.append(self._telemetry_async.set_rate_position(TELEMETRY_RATE))
-        for rate in rates:
+        for message, rate in self.autopilot.telemetry_intervals(
+            self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
+        ):
             try:
-                await asyncio.wait_for(rate, COMMAND_TIMEOUT)
-            except Exception as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
+                await self.command(
+                    "set message interval", MAV_CMD_SET_MESSAGE_INTERVAL, (message, 1e6 / rate)
+                )
+            except VehicleCommandError as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
                 logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
-        await self._wait_until(lambda: self.telemetry.samples > 0)
-        if self.follow_global:
-            await self._wait_until(lambda: math.isfinite(self.telemetry.global_position[0]))
-        await self._wait_until(lambda: self.telemetry.flight_mode != "UNKNOWN")
-        self.set_state(LinkState.CONNECTED, f"system id {sysid}")
+        await self.autopilot.configure(self)
+        await wait_ready(
+            self.index, self.autopilot, self.telemetry, self.follow_global, self.ready_timeout,
+            self.clock,
+        )  # fmt: skip
+        self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
 
     def _follow_telemetry(self) -> None:
         """One task per telemetry topic, each storing the latest sample."""
@@ -226,7 +270,8 @@ class VehicleLink:
             telemetry.last_update = clock()
 
         def flight_mode(mode: Any) -> None:
-            telemetry.flight_mode = getattr(mode, "name", str(mode))
+            if not self.autopilot.names_modes:  # else the adapter reads it from the HEARTBEAT
+                telemetry.flight_mode = getattr(mode, "name", str(mode))
 
         def armed(value: Any) -> None:
             telemetry.armed = bool(value)
@@ -246,6 +291,11 @@ class VehicleLink:
             topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
+        for message in self.autopilot.messages:
+            stream = self._direct.subscribe_message(message)
+            assert self.system_id is not None  # known once connected
+            store = message_observer(self.autopilot, self.system_id, message, telemetry)
+            topics.append((message, stream, store))
         for name, stream, store in topics:
             self._tasks.append(
                 asyncio.create_task(
@@ -264,14 +314,6 @@ class VehicleLink:
         except Exception:  # a broken topic is logged; silence then makes the vehicle lost
             logger.exception("vehicle %d: telemetry %s ended", self.index, name)
 
-    async def _wait_until(self, condition: Callable[[], bool]) -> None:
-        """Wait (bounded by `connect_timeout` [s]) until `condition()` holds."""
-        deadline = self.clock() + self.connect_timeout
-        while not condition():
-            if self.clock() > deadline:
-                raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
-            await asyncio.sleep(0.02)
-
     # --- commands ----------------------------------------------------------------------------
 
     async def _command(self, name: str, coro: Any, timeout: float = COMMAND_TIMEOUT) -> None:
@@ -282,9 +324,40 @@ class VehicleLink:
         except Exception as e:
             raise VehicleCommandError(self.index, name, str(e)) from e
 
+    async def command(self, name: str, command: int, params: Sequence[float]) -> None:
+        """COMMAND_LONG with all 7 `params` (never NaN), acknowledged (`AutopilotChannel`)."""
+        assert self.system_id is not None
+        await send_command(self._direct, self.system_id, self.index, name, command, params)
+
+    async def mavsdk(self, action: str) -> None:
+        """Run MAVSDK's own `action` (`gcs.autopilots.base.MAVSDK_ACTIONS`)."""
+        calls = {
+            "arm": lambda: self._action.arm(),
+            "takeoff": lambda: self._action.takeoff(),
+            "hold": lambda: self._action.hold(),
+            "land": lambda: self._action.land(),
+            "offboard start": lambda: self._offboard.start(),
+            "offboard stop": lambda: self._offboard.stop(),
+        }
+        await self._command(action, calls[action]())
+
+    async def send_message(self, message: str, fields: dict[str, Any]) -> None:
+        assert self.system_id is not None
+        await send_message(self._direct, self.system_id, self.index, message, fields)
+
+    def send_now(self, message: str, fields: dict[str, Any]) -> None:
+        if self._direct is not None and self.system_id is not None:
+            send_message_now(self._direct, self.system_id, self.index, message, fields)
+
+    async def get_param(self, name: str, integer: bool = True) -> float:
+        return await read_param(self._param, self.index, name, integer)
+
+    async def set_param(self, name: str, value: float, integer: bool = True) -> None:
+        await write_param(self._param, self.index, name, value, integer)
+
     async def arm(self) -> None:
         self.set_state(LinkState.ARMING)
-        await self._command("arm", self._action.arm())
+        await self.autopilot.arm(self)
 
     async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
         """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
@@ -302,6 +375,10 @@ class VehicleLink:
                 what was seen (mode, landed state, height above home, vertical speed).
         """
         self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
+        if self.autopilot.takes_off_itself:  # ArduPilot: NAV_TAKEOFF in GUIDED
+            await self.autopilot.takeoff(self, altitude, timeout)
+            self.set_state(LinkState.CONNECTED, "airborne")
+            return
         z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
@@ -360,8 +437,9 @@ class VehicleLink:
         if self.state is LinkState.CONNECTED:
             self.set_state(LinkState.STREAMING)
         attitude = self._attitude_type(
-            math.degrees(roll), math.degrees(pitch), math.degrees(yaw), float(thrust)
-        )
+            math.degrees(roll), math.degrees(pitch), math.degrees(yaw),
+            float(self.autopilot.thrust(thrust)),
+        )  # fmt: skip
         with self._plugin_lock:
             if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
                 return False
@@ -379,7 +457,7 @@ class VehicleLink:
             raise VehicleCommandError(
                 self.index, "offboard start", f"stream setpoints first (state {self.state.value})"
             )
-        await self._command("offboard start", self._offboard.start())
+        await self.autopilot.start_offboard(self)
         self.set_state(LinkState.OFFBOARD)
 
     def release(self, reason: str) -> None:
@@ -400,6 +478,7 @@ class VehicleLink:
         except Exception as e:
             logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
         logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
+        self.autopilot.released(self, reason)  # ArduPilot: BRAKE, it has no failsafe for this
 
     def end(self) -> None:
         """Stop the setpoint stream for the end of the flight; a mode change after this is
@@ -411,18 +490,14 @@ class VehicleLink:
         """End offboard and hold position."""
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        if self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING) and (
-            self._offboard_sync is not None
-        ):
-            await self._command("offboard stop", self._offboard.stop())
-        else:
-            await self._command("hold", self._action.hold())
+        streaming = self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING)
+        await self.autopilot.hold(self, streaming and self._offboard_sync is not None)
         self.set_state(LinkState.HOLD)
 
     async def land(self) -> None:
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
-        await self._command("land", self._action.land())
+        await self.autopilot.land(self)
         self.set_state(LinkState.LANDING)
 
     async def stop(self) -> None:
@@ -433,7 +508,9 @@ class VehicleLink:
         self._tasks.clear()
         # Plugins before the instance: an offboard plugin left to the garbage collector after
         # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
-        for plugin in (self._offboard, self._action, self._telemetry_async):
+        for plugin in (
+            self._offboard, self._action, self._telemetry_async, self._direct, self._param
+        ):
             if plugin is not None:
                 try:
                     plugin.destroy()  # idempotent
@@ -454,6 +531,7 @@ class MavsdkSessions:
 
     def __init__(self, station: StationConfig) -> None:
         self.connect_timeout = station.connect_timeout
+        self.ready_timeout = station.ready_timeout
         self.shared = station.shared_mavsdk
         self.gps_altitude = station.gps_altitude_correction
         self.hubs: dict[str, MavsdkHub] = {}
@@ -480,6 +558,9 @@ class MavsdkSessions:
             clock=clock,
             hub=self.hub_of(vehicle),
             follow_global=vehicle.origin is not None,
+            gps=vehicle.gps,
+            hover_thrust=vehicle.hover_thrust,
+            ready_timeout=self.ready_timeout,
             altitude_correction=AltitudeCorrection()
             if self.gps_altitude and vehicle.origin is not None
             else None,

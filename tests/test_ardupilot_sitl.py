@@ -1,0 +1,262 @@
+"""`swarm-gcs serve` against real ArduCopter SITL, two instances shared by the module (in this
+order): a start before GPS lock (the station says what it waits for, then flies one vehicle to
+a goal and holds, its hover_thrust 0.18 above the truth), a SIGTERM during the second
+vehicle's takeoff (it holds in BRAKE), the second vehicle with hover_thrust 0.16 below the
+truth, arming from LAND, and two vehicles swapping places 4 m apart with the separation
+checked on the simulator's truth (SIM_STATE), and a 2 s stall of the station (BRAKE). Skipped
+where ../shared/arducopter-sitl is absent.
+
+Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ardupilot_sitl import (
+    HOVER_THRUST,
+    MIN_SEPARATION,
+    SKIP_REASON,
+    ArduCopter,
+    Observer,
+    available,
+    fleet_file,
+    flight_end,
+    mean_position,
+    messages,
+    min_separation,
+    serve,
+    vehicle,
+)
+
+pytestmark = [
+    pytest.mark.skipif(not available(), reason=SKIP_REASON),
+    pytest.mark.timeout(240),
+]
+
+ALTITUDE_ERROR = 0.1
+"""[m] the autopilot's altitude estimate from the goal's (mean over the last `SETTLED` s)."""
+GOAL_ERROR = 0.6
+"""[m] on the truth, the mean over the flight's last `SETTLED` s."""
+SETTLED = 3.0
+"""[s] at the end of the flight over which errors are averaged."""
+BRAKE = 17
+TAKEOFF = 5.0
+"""[m] the takeoff height of the SIGTERM test."""
+LAND = 9
+
+
+@pytest.fixture(scope="module")
+def copters(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[list[tuple[ArduCopter, Observer]]]:
+    """Instances 0 (home at the origin) and 1 (4 m east), just started (no GPS yet)."""
+    work = tmp_path_factory.mktemp("arducopter")
+    started: list[ArduCopter] = []
+    observers: list[Observer] = []
+    try:
+        for i, east in enumerate((0.0, 4.0)):
+            started.append(ArduCopter(i, work / f"i{i}", east))
+        for copter in started:
+            observers.append(Observer(copter.instance))
+        yield list(zip(started, observers))
+    finally:
+        for observer in observers:
+            observer.close()
+        for copter in started:
+            copter.stop()
+
+
+def settled(observer: Observer, goal: list[float], end: float) -> tuple[float, float]:
+    """(|estimated altitude - goal's| [m], |true position - goal| [m]), means over the flight's
+    last `SETTLED` s."""
+    estimate = mean_position(observer.estimate, end - SETTLED, end)
+    truth = mean_position(observer.truth, end - SETTLED, end)
+    return abs(float(estimate[2]) - goal[2]), float(np.linalg.norm(truth - np.array(goal)))
+
+
+def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """Also the thrust semantics: hover_thrust 0.56 (the truth is 0.38) in throttle mode."""
+    copter, observer = copters[0]
+    assert not observer.ekf_flags & 16, "GPS already in use: the start is not before GPS lock"
+    goal = [1.0, 0.0, 2.5]
+    path = fleet_file(tmp_path, [vehicle(0, goal, hover=HOVER_THRUST + 0.18)], duration=14.0)
+    code, err = serve(path, timeout=200)
+    assert code == 0, err[-3000:]
+    log = messages(err)
+    assert any(
+        "vehicle 0 (ArduPilot): heartbeat seen, no position estimate yet (waiting for GPS)" in m
+        for m in log
+    ), log[:20]
+    assert any("GUID_OPTIONS 0 -> 8" in m for m in log)
+    assert any("ATC_ANGLE_BOOST 1 -> 0" in m for m in log)
+    altitude, truth = settled(observer, goal, flight_end(err))
+    time.sleep(1.0)
+    print(f"one vehicle (hover 0.56): altitude error {altitude:.3f} m (estimate), goal error "
+          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+    assert altitude <= ALTITUDE_ERROR
+    assert truth <= GOAL_ERROR
+    assert observer.mode == BRAKE and copter.alive()
+
+
+def test_sigterm_during_takeoff_holds_in_brake(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """The station stops the climb (a zero velocity target: ArduCopter's BRAKE alone keeps a
+    takeoff's vertical target) and holds in BRAKE, exit 0. ArduCopter decelerates vertically
+    at about 1 m/s^2 (1.8 m from 1.5 m/s seen), so the takeoff here is to `TAKEOFF` m and the
+    hold must come well below it."""
+    import signal
+    import subprocess
+    import sys
+
+    from ardupilot_sitl import ROOT
+
+    copter, observer = copters[1]
+    if observer.height() > 0.3:
+        pytest.skip("vehicle 1 is already in the air")
+    path = fleet_file(tmp_path, [vehicle(1, [0.0, 4.0, 2.0])])
+    text = path.read_text().replace("[station]\n", f"[station]\ntakeoff_altitude = {TAKEOFF}\n")
+    path.write_text(text)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "serve", str(path)],
+        cwd=ROOT, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+    )  # fmt: skip
+    try:
+        observer.wait(lambda: observer.height() >= 0.5, 90.0, "climbing")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    time.sleep(2.0)
+    log = messages(err)
+    held = float(observer.estimate[-1].position[2])  # the autopilot's: it holds its estimate
+    print(f"SIGTERM during takeoff: exit {proc.returncode}, then {observer.mode_name} at "
+          f"{held:.2f} m (estimate), {observer.height():.2f} m (truth)")  # fmt: skip
+    assert proc.returncode == 0, err[-3000:]
+    assert any("vehicle 0: taking off -> hold" in m for m in log)
+    assert observer.mode == BRAKE and held < TAKEOFF - 1.0 and copter.alive()
+
+
+def test_low_hover_thrust_still_reaches_the_goal_altitude(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    copter, observer = copters[1]
+    goal = [0.0, 4.0, 2.5]
+    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=14.0)
+    code, err = serve(path, timeout=150)
+    assert code == 0, err[-3000:]
+    altitude, truth = settled(observer, goal, flight_end(err))
+    time.sleep(1.0)
+    print(f"one vehicle (hover 0.22): altitude error {altitude:.3f} m (estimate), goal error "
+          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+    assert altitude <= ALTITUDE_ERROR
+    assert truth <= GOAL_ERROR
+    assert observer.mode == BRAKE and copter.alive()
+
+
+def test_arming_from_land(copters: list[tuple[ArduCopter, Observer]], tmp_path: Path) -> None:
+    """MAVSDK's arm switches LAND to BRAKE, where ArduPilot refuses to arm: the adapter goes
+    through GUIDED."""
+    copter, observer = copters[0]
+    observer.set_mode(LAND)
+    observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
+    goal = [0.0, 0.0, 2.0]
+    code, err = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=6.0), timeout=120)
+    time.sleep(1.0)
+    print(f"arming from LAND: exit {code}, then {observer.mode_name}")
+    assert code == 0, err[-3000:]
+    log = messages(err)
+    assert any("vehicle 0: arming -> taking off" in m for m in log)
+    assert not any("not armable" in m for m in log)
+    assert observer.mode == BRAKE and observer.armed and observer.height() > 1.5
+
+
+def test_two_vehicles_swap_places_with_separation_on_the_truth(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
+    (c0, o0), (c1, o1) = copters
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0)
+    t0 = time.monotonic()
+    code, err = serve(path, timeout=180)
+    t1 = time.monotonic()
+    assert code == 0, err[-3000:]
+    separation = min_separation(o0.truth, o1.truth, t0, t1)
+    end = flight_end(err)
+    errors = [settled(o, g, end) for o, g in zip((o0, o1), goals)]
+    time.sleep(1.0)
+    print(
+        f"swap: truth (SIM_STATE) min separation {separation:.2f} m, altitude errors "
+        f"{[round(a, 3) for a, _ in errors]} m (estimate), goal errors "
+        f"{[round(g, 2) for _, g in errors]} m (truth); exit {code}, then "
+        f"{o0.mode_name}/{o1.mode_name}"
+    )
+    assert separation >= MIN_SEPARATION
+    assert max(a for a, _ in errors) <= ALTITUDE_ERROR
+    assert max(g for _, g in errors) <= GOAL_ERROR
+    assert o0.mode == BRAKE and o1.mode == BRAKE and c0.alive() and c1.alive()
+
+
+async def test_a_stall_of_the_station_brakes_the_vehicle(
+    copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
+) -> None:
+    """In-process `serve`, its loop blocked for 2 s in flight: ArduPilot has no offboard-loss
+    failsafe (GUIDED levels after GUID_TIMEOUT and drifts), so the watchdog's release sends
+    BRAKE from its thread; the health check then reports the vehicle once, not lost."""
+    import asyncio
+    import logging
+
+    from gcs.fleet_config import load_fleet_config
+    from gcs.serve_cli import serve as serve_fleet
+
+    _, observer = copters[0]
+    here = [round(float(c), 2) for c in observer.truth[-1].position[:2]] + [2.0]
+    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
+    stop = asyncio.Event()
+    moved: list[float] = []
+    modes: list[str] = []
+    flying: list[float] = []
+
+    class Flying(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            if "streaming -> flying" in record.getMessage():
+                flying.append(time.monotonic())
+
+    async def stall() -> None:
+        for _ in range(900):  # bounded: until it has flown 3 s, at most 90 s
+            await asyncio.sleep(0.1)
+            if flying and time.monotonic() > flying[0] + 3.0:
+                break
+        before = observer.truth[-1].position.copy()
+        time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
+        moved.append(float(np.linalg.norm((observer.truth[-1].position - before)[:2])))
+        modes.append(observer.mode_name)
+        await asyncio.sleep(3.0)
+        stop.set()
+
+    handler = Flying()
+    station_logger = logging.getLogger("gcs.station")
+    level = station_logger.level
+    station_logger.setLevel(logging.INFO)
+    station_logger.addHandler(handler)
+    try:
+        task = asyncio.create_task(stall())
+        station = await serve_fleet(config, stop=stop)
+        await task
+    finally:
+        station_logger.removeHandler(handler)
+        station_logger.setLevel(level)
+    print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall, {modes[0]} by its end")
+    assert station.log.stalls == 1 and station.log.lost == []
+    [(index, _, mode)] = station.log.failsafes
+    assert index == 0 and mode == "HOLD"  # BRAKE, in the station's words
+    assert modes[0] == "BRAKE" and moved[0] < 0.5
