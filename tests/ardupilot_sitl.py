@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -29,6 +28,7 @@ import numpy as np
 os.environ.setdefault("MAVLINK20", "1")
 from px4_sitl import log_wall_time  # noqa: E402
 from pymavlink import mavutil  # noqa: E402
+from sitl_process import SitlProcess
 
 from gcs.geodetic_frame import geodetic_to_fleet  # noqa: E402
 
@@ -61,7 +61,7 @@ def available() -> bool:
     return RUN_ARDUCOPTER.is_file()
 
 
-class ArduCopter:
+class ArduCopter(SitlProcess):
     """One SITL instance in its own process group (SIGTERM, then SIGKILL).
 
     Args:
@@ -73,18 +73,10 @@ class ArduCopter:
     def __init__(self, instance: int, work: Path, east: float = 0.0) -> None:
         self.instance = instance
         self.work = work
-        work.mkdir(parents=True, exist_ok=True)
-        self.log_path = work / "arducopter.log"
         home = f"{HOME[0]},{HOME[1] + east * METRE_EAST_DEG:.8f},488,0"
-        env = dict(os.environ, AP_HOME=home)
-        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in stop)
-        self.process = subprocess.Popen(
-            [str(RUN_ARDUCOPTER), str(instance), str(work / "sitl")],
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=env,
-            start_new_session=True,
+        super().__init__(
+            [str(RUN_ARDUCOPTER), str(instance), str(work / "sitl")], work / "arducopter.log",
+            {"AP_HOME": home},
         )
 
     @property
@@ -94,19 +86,6 @@ class ArduCopter:
     @property
     def system_id(self) -> int:
         return self.instance + 1
-
-    def alive(self) -> bool:
-        return self.process.poll() is None
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGTERM)
-            try:
-                self.process.wait(10.0)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait(5.0)
-        self._log.close()
 
 
 @dataclass(frozen=True)

@@ -9,8 +9,6 @@ takeoff, so tests share instances through module fixtures and stop what they sta
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import threading
 import time
 from dataclasses import dataclass
@@ -20,6 +18,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+from sitl_process import SitlProcess
 
 from gcs.geodetic_frame import geodetic_to_fleet  # noqa: E402
 
@@ -42,7 +41,7 @@ def available() -> bool:
     return RUN_PX4.is_file()
 
 
-class Px4:
+class Px4(SitlProcess):
     """One PX4 SITL instance in its own process group (stopped with SIGTERM, then SIGKILL).
 
     Args:
@@ -54,17 +53,9 @@ class Px4:
     def __init__(self, instance: int, work: Path, east: float = 0.0) -> None:
         self.instance = instance
         self.work = work
-        work.mkdir(parents=True, exist_ok=True)
-        self.log_path = work / "px4.log"
-        env = dict(os.environ, PX4_HOME_LON=f"{HOME[1] + east * METRE_EAST_DEG:.8f}")
-        self._log = open(self.log_path, "w")  # noqa: SIM115 (closed in stop)
-        self.process = subprocess.Popen(
-            [str(RUN_PX4), str(instance), str(work / "px4")],
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=env,
-            start_new_session=True,
+        super().__init__(
+            [str(RUN_PX4), str(instance), str(work / "px4")], work / "px4.log",
+            {"PX4_HOME_LON": f"{HOME[1] + east * METRE_EAST_DEG:.8f}"},
         )
 
     @property
@@ -80,16 +71,6 @@ class Px4:
                 raise RuntimeError(f"PX4 {self.instance} exited: see {self.log_path}")
             time.sleep(0.5)
         raise RuntimeError(f"PX4 {self.instance} not ready after {timeout:g} s: {self.log_path}")
-
-    def stop(self) -> None:
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGTERM)
-            try:
-                self.process.wait(10.0)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.process.pid, signal.SIGKILL)
-                self.process.wait(5.0)
-        self._log.close()
 
 
 @dataclass(frozen=True)
