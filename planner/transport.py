@@ -12,7 +12,7 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Protocol
 
 from planner.config import NetworkConfig
@@ -34,7 +34,33 @@ class Transport(Protocol):
         """
 
 
-class InProcessTransport:
+class WaitingBoard:
+    """What a board of mail shares, whatever carries the mail: a condition its receivers wait
+    on, and how many are waiting (a post notifies only when someone waits)."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._waiting = 0
+
+    def _wait_for(
+        self, collect: Callable[[], dict[int, Message]], count: int, timeout: float
+    ) -> dict[int, Message]:
+        """`collect()` once it holds `count` messages, or what it holds after `timeout` [s]."""
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                got = collect()
+                remaining = deadline - time.monotonic()
+                if len(got) == count or remaining <= 0:
+                    return got
+                self._waiting += 1
+                try:
+                    self._cond.wait(remaining)
+                finally:
+                    self._waiting -= 1
+
+
+class InProcessTransport(WaitingBoard):
     """A message board in memory, safe to use from several threads.
 
     A broadcast is posted once with the set of its receivers (a broadcast to 23 neighbours is
@@ -43,11 +69,10 @@ class InProcessTransport:
     """
 
     def __init__(self) -> None:
+        super().__init__()
         Key = tuple[str, int, int]
         self._broadcast: dict[Key, dict[int, tuple[Message, frozenset[int]]]] = {}
         self._direct: dict[Key, dict[tuple[int, int], Message]] = {}
-        self._cond = threading.Condition()
-        self._waiting = 0
         self.sent = 0
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
@@ -87,18 +112,7 @@ class InProcessTransport:
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
     ) -> dict[int, Message]:
         wanted = set(senders)
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                got = self._collect(receiver, key, wanted)
-                remaining = deadline - time.monotonic()
-                if len(got) == len(wanted) or remaining <= 0:
-                    return got
-                self._waiting += 1
-                try:
-                    self._cond.wait(remaining)
-                finally:
-                    self._waiting -= 1
+        return self._wait_for(lambda: self._collect(receiver, key, wanted), len(wanted), timeout)
 
     def forget_round(self, round_id: int) -> None:
         """Drop the mail of finished rounds (up to and including `round_id`)."""

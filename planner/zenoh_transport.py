@@ -32,6 +32,7 @@ from typing import Any
 from planner import wire
 from planner.exceptions import TransportError, WireError
 from planner.messages import Copy, Message, message_key
+from planner.transport import WaitingBoard
 
 logger = logging.getLogger(__name__)
 
@@ -150,7 +151,7 @@ QUIET = frozenset({"stale"})
 counted, logged at debug level only."""
 
 
-class ZenohTransport:
+class ZenohTransport(WaitingBoard):
     """A `planner.transport.Transport` over a zenoh session, for the agents of `drones`.
 
     Args:
@@ -167,6 +168,7 @@ class ZenohTransport:
 
     def __init__(self, session: Any, fleet: str, drones: Iterable[int],
                  horizon: int | None = None) -> None:
+        super().__init__()
         self.session = session
         self.fleet = fleet
         self.horizon = horizon
@@ -175,8 +177,6 @@ class ZenohTransport:
         self.sent = 0
         self.sent_bytes = 0
         self.received = 0
-        self._cond = threading.Condition()
-        self._waiting = 0
         self._board: dict[int, dict[Key, dict[int, Message]]] = {i: {} for i in self.drones}
         self._neighbours: dict[tuple[int, int], frozenset[int]] = {}
         self._floor = 0  # rounds below are finished
@@ -276,19 +276,12 @@ class ZenohTransport:
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
     ) -> dict[int, Message]:
         wanted = list(senders)
-        deadline = time.monotonic() + timeout
-        with self._cond:
-            while True:
-                box = self._board.get(receiver, {}).get(key, {})
-                got = {j: box[j] for j in wanted if j in box}
-                remaining = deadline - time.monotonic()
-                if len(got) == len(wanted) or remaining <= 0:
-                    return got
-                self._waiting += 1
-                try:
-                    self._cond.wait(remaining)
-                finally:
-                    self._waiting -= 1
+
+        def collect() -> dict[int, Message]:
+            box = self._board.get(receiver, {}).get(key, {})
+            return {j: box[j] for j in wanted if j in box}
+
+        return self._wait_for(collect, len(wanted), timeout)
 
     def forget_round(self, round_id: int) -> None:
         """Drop the mail of finished rounds (up to and including `round_id`); later mail of
