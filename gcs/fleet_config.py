@@ -39,6 +39,8 @@
     estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
                                       # its commands (real autopilots; see gcs.setpoints)
     gps_altitude_correction = false   # with origin: altitude held to the raw GPS on average
+    velocity_from_positions = true    # remove the reported velocity's slow error against the
+                                      # positions (PX4's EKF: up to 0.9 m/s; gcs.velocity_bias)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -158,6 +160,8 @@ class StationConfig:
             online and take it off the commands (gcs.setpoints.AccelerationBiasEstimator).
         gps_altitude_correction: With an `origin`, hold each vehicle's estimated altitude to
             its raw GPS altitude on average (gcs.altitude_correction: baro drift).
+        velocity_from_positions: Correct each vehicle's reported velocity by its slow
+            disagreement with the rate of its positions (gcs.velocity_bias).
     """
 
     setpoint_rate: float = 50.0
@@ -185,6 +189,7 @@ class StationConfig:
     stall_timeout: float = 0.5
     estimate_acceleration_bias: bool = False
     gps_altitude_correction: bool = False
+    velocity_from_positions: bool = True
 
 
 PLANNERS = ("inprocess", "processes", "zenoh")

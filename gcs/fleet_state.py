@@ -19,6 +19,7 @@ from gcs.frames import ned_to_fleet, vector_ned_to_fleet
 from gcs.geodetic_frame import geodetic_to_fleet
 from gcs.session import LinkState, VehicleSession
 from gcs.station_log import LostEvent, StationLog
+from gcs.velocity_bias import VelocityBiasObserver
 from planner.plan import Obstacle, Plan
 
 Array = npt.NDArray[np.float64]
@@ -40,6 +41,8 @@ class FleetState:
         horizon: Planner horizon N (steps) of the obstacles.
         dt: Planner step [s].
         lost_coast: A dropped vehicle also coasts at its last velocity for this long [s].
+        velocity_from_positions: Correct each reported velocity by its slow disagreement with
+            the positions' rate (`gcs.velocity_bias`).
     """
 
     def __init__(
@@ -51,6 +54,7 @@ class FleetState:
         horizon: int,
         dt: float,
         lost_coast: float,
+        velocity_from_positions: bool = False,
     ) -> None:
         m = len(sessions)
         self.sessions = sessions
@@ -66,6 +70,9 @@ class FleetState:
         self._active = np.ones(m, dtype=bool)
         # vehicles out of the plan: last position [m], velocity [m/s], time [s] of that state
         self.dropped: dict[int, tuple[Array, Array, float]] = {}
+        self.velocity_bias = (
+            [VelocityBiasObserver() for _ in range(m)] if velocity_from_positions else None
+        )
 
     @property
     def size(self) -> int:
@@ -83,7 +90,8 @@ class FleetState:
 
         With a fleet origin the position is the vehicle's global one converted
         (`gcs.geodetic_frame`), else its local NED plus its `offset`; the velocity is its
-        local NED one either way (the axes agree).
+        local NED one either way (the axes agree), corrected against the positions' rate
+        where `velocity_from_positions` says so.
         """
         tel = self.sessions[i].telemetry
         vehicle = self.vehicles[i]
@@ -91,8 +99,12 @@ class FleetState:
         if vehicle.origin is not None:
             lat, lon, alt = tel.global_position
             alt += tel.altitude_correction
-            return geodetic_to_fleet(lat, lon, alt, vehicle.origin), velocity
-        return ned_to_fleet(tel.position_ned, vehicle.offset), velocity
+            position = geodetic_to_fleet(lat, lon, alt, vehicle.origin)
+        else:
+            position = ned_to_fleet(tel.position_ned, vehicle.offset)
+        if self.velocity_bias is not None:
+            velocity = self.velocity_bias[i].observe(tel.position_time, position, velocity)
+        return position, velocity
 
     def states(self) -> tuple[Array, Array]:
         """All positions [m] and velocities [m/s], shape (M, 3) each."""

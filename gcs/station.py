@@ -145,6 +145,7 @@ class GroundStation:
             scenario.planner.horizon,
             scenario.planner.dt,
             cfg.lost_coast,
+            cfg.velocity_from_positions,
         )
         self.health = FleetHealth(
             self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self.fleet.on_failsafe

@@ -47,6 +47,7 @@ class FakeVehicle:
         start: Where it hovers at first, fleet frame [m].
         refuse_offboard: `start_offboard` fails (the vehicle stays in its own mode).
         ignore_offboard: `start_offboard` is acknowledged but the vehicle stays in HOLD.
+        velocity_bias: Added to the velocity it reports, NED [m/s] (PX4's EKF did this).
     """
 
     def __init__(
@@ -58,8 +59,10 @@ class FakeVehicle:
         refuse_offboard: bool = False,
         ignore_offboard: bool = False,
         on_ground: bool = False,
+        velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         self.index = index
+        self.velocity_bias = np.array(velocity_bias, float)
         self.on_ground = on_ground
         self.vehicle = vehicle
         self.clock = clock
@@ -104,7 +107,7 @@ class FakeVehicle:
     def _report(self) -> None:
         tel, now = self.telemetry, self.clock()
         tel.position_ned = self.position.copy()
-        tel.velocity_ned = self.velocity.copy()
+        tel.velocity_ned = self.velocity + self.velocity_bias
         tel.position_time = tel.last_update = now
         tel.samples += 1
         tel.flight_mode = self.mode
@@ -193,9 +196,11 @@ class FakeVehicles:
         refuse_offboard: tuple[int, ...] = (),
         ignore_offboard: tuple[int, ...] = (),
         on_ground: tuple[int, ...] = (),
+        velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
     ) -> None:
         self.scenario = scenario
         self.on_ground = on_ground
+        self.velocity_bias = velocity_bias
         self.refuse_offboard = refuse_offboard
         self.ignore_offboard = ignore_offboard
         self.made: list[FakeVehicle] = []
@@ -211,6 +216,7 @@ class FakeVehicles:
             refuse_offboard=index in self.refuse_offboard,
             ignore_offboard=index in self.ignore_offboard,
             on_ground=index in self.on_ground,
+            velocity_bias=self.velocity_bias,
         )
         self.made.append(session)
         return session
@@ -326,12 +332,14 @@ def fake_station(
     refuse_offboard: tuple[int, ...] = (),
     ignore_offboard: tuple[int, ...] = (),
     on_ground: tuple[int, ...] = (),
+    velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
     **station: Any,
 ) -> tuple[GroundStation, list[FakeVehicle]]:
-    """A station on fake vehicles (hover thrust 0.5, no offsets) and `planner`; the loop
-    watchdog is off unless `stall_timeout` is given (virtual time has no stalls)."""
+    """A station on fake vehicles (hover thrust 0.5, no offsets, every one reporting its
+    velocity off by `velocity_bias`, NED [m/s]) and `planner`; the loop watchdog is off unless
+    `stall_timeout` is given (virtual time has no stalls)."""
     vehicles = [VehicleConfig(url=f"fake://{i}", system_id=i + 1) for i in range(scenario.size)]
-    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground)
+    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground, velocity_bias)
     station.setdefault("stall_timeout", 0.0)
     gcs = GroundStation(
         scenario,

@@ -44,11 +44,11 @@ HOVER_THRUST = 0.49
 """SIH's quad, normalised (../shared/px4-sitl/README.md)."""
 MIN_SEPARATION = 0.5
 """[m] the swap's min_separation, checked on the truth."""
-GOAL_ERROR = 1.0
-"""[m] on the truth, the mean position over the flight's last `SETTLED` seconds. The issue asks
-for 0.6 m; measured here 0.23-0.75 m (each PX4's EKF is 0.1-0.5 m off SIH's truth horizontally,
-and the station converges slowly near the goal), so this asserts what holds run after run and
-prints the figures."""
+GOAL_ERROR = 0.6
+"""[m] on the truth, the mean position over the flight's last `SETTLED` seconds (the issue's
+figure). What is left is each PX4's own estimate error (0.1-0.45 m off SIH's truth
+horizontally): in their estimates the vehicles end within a few centimetres of their goals
+once their reported velocities are corrected against their positions (gcs.velocity_bias)."""
 SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
 HELD_ERROR = 1.5
