@@ -35,6 +35,8 @@ GROUND_AMSL = 489.4
 ORIGIN = (HOME[0], HOME[1], GROUND_AMSL)
 METRE_EAST_DEG = (8.54564714 - HOME[1]) / 4.0
 """[deg] of longitude per metre east at the default home (run-px4's 4 m example)."""
+METRE_NORTH_DEG = 1.0 / 111_200.0
+"""[deg] of latitude per metre north there (WGS84 at 47.4 deg: 111.2 km per degree)."""
 
 
 def available() -> bool:
@@ -48,14 +50,18 @@ class Px4(SitlProcess):
         instance: PX4 instance number I (system id I + 1, MAVLink port 14540 + I).
         work: Its working directory (logs; PX4's stdout goes to work/px4.log).
         east: Its home this far east of the default one [m].
+        north: And this far north [m].
     """
 
-    def __init__(self, instance: int, work: Path, east: float = 0.0) -> None:
+    def __init__(self, instance: int, work: Path, east: float = 0.0, north: float = 0.0) -> None:
         self.instance = instance
         self.work = work
         super().__init__(
             [str(RUN_PX4), str(instance), str(work / "px4")], work / "px4.log",
-            {"PX4_HOME_LON": f"{HOME[1] + east * METRE_EAST_DEG:.8f}"},
+            {
+                "PX4_HOME_LAT": f"{HOME[0] + north * METRE_NORTH_DEG:.8f}",
+                "PX4_HOME_LON": f"{HOME[1] + east * METRE_EAST_DEG:.8f}",
+            },
         )
 
     @property

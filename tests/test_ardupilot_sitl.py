@@ -3,26 +3,33 @@ order): a start before GPS lock (the station says what it waits for, then flies 
 a goal and holds, its hover_thrust 0.18 above the truth), a SIGTERM during the second
 vehicle's takeoff (it holds in BRAKE), the second vehicle with hover_thrust 0.16 below the
 truth, arming from LAND, and two vehicles swapping places 4 m apart with the separation
-checked on the simulator's truth (SIM_STATE), and a 2 s stall of the station (BRAKE). Skipped
-where ../shared/arducopter-sitl is absent.
+checked on the simulator's truth (SIM_STATE), and a 2 s stall of the station (BRAKE). Last, a
+mixed fleet: ArduCopter 0 and a PX4 SITL (SIH) swap places, each through its own autopilot
+adapter, with the separation checked on both simulators' truth in one fleet frame (the PX4
+starts with the module, so its warm-up overlaps ArduCopter's GPS wait). Skipped where
+../shared/arducopter-sitl is absent (the mixed fleet also where ../shared/px4-sitl is).
 
-Real time throughout: about 3 minutes on two cores (40 s of it ArduCopter's GPS).
+Real time throughout: about 4 minutes on two cores (40 s of it ArduCopter's GPS).
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+import px4_sitl
 import pytest
 from ardupilot_sitl import (
     HOVER_THRUST,
     MIN_SEPARATION,
+    ORIGIN,
     SKIP_REASON,
     ArduCopter,
     Observer,
+    Sample,
     available,
     fleet_file,
     flight_end,
@@ -48,6 +55,36 @@ BRAKE = 17
 TAKEOFF = 5.0
 """[m] the takeoff height of the SIGTERM test."""
 LAND = 9
+PX4_INSTANCE = 5
+"""The mixed fleet's PX4, clear of the PX4 tests' instances (0 and 1): port 14545, truth on
+19415; home 4 m north and 4 m east, so its swap with ArduCopter 0 (along x at y = 4 m) keeps
+4 m from ArduCopter 1, which holds at (0, 0, 2) after the swap test."""
+PX4_HOVER_THRUST = 0.49
+MIXED_GOAL_ERROR = 1.0
+"""[m] on the truth, mean over the flight's last 3 s (PX4's own estimate wanders in SIH)."""
+SIH_UP = px4_sitl.ORIGIN[2] - ORIGIN[2]
+"""[m] px4_sitl's truth is relative to SIH's ground (489.4 m AMSL), ours to ArduCopter's."""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def px4(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[tuple[px4_sitl.Px4, px4_sitl.Truth] | None]:
+    """The mixed fleet's PX4 and its truth, started with the module (None where PX4 SITL is
+    absent)."""
+    if not px4_sitl.available():
+        yield None
+        return
+    work = tmp_path_factory.mktemp("px4")
+    px4_sim = px4_sitl.Px4(PX4_INSTANCE, work, east=4.0, north=4.0)
+    truth = None
+    try:
+        truth = px4_sitl.Truth(PX4_INSTANCE)
+        yield px4_sim, truth
+    finally:
+        if truth is not None:
+            truth.close()
+        px4_sim.stop()
 
 
 @pytest.fixture(scope="module")
@@ -260,3 +297,52 @@ async def test_a_stall_of_the_station_brakes_the_vehicle(
     [(index, _, mode)] = station.log.failsafes
     assert index == 0 and mode == "HOLD"  # BRAKE, in the station's words
     assert modes[0] == "BRAKE" and moved[0] < 0.5
+
+
+def px4_samples(truth: px4_sitl.Truth) -> list[Sample]:
+    """SIH's truth in our fleet frame (ArduCopter's ground at z = 0)."""
+    up = np.array([0.0, 0.0, SIH_UP])
+    return [Sample(s.t, s.wall, s.position + up) for s in truth.samples]
+
+
+@pytest.mark.skipif(not px4_sitl.available(), reason=px4_sitl.SKIP_REASON)
+def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
+    copters: list[tuple[ArduCopter, Observer]],
+    px4: tuple[px4_sitl.Px4, px4_sitl.Truth],
+    tmp_path: Path,
+) -> None:
+    (copter, observer), (px4_sim, truth) = copters[0], px4
+    px4_sim.wait_ready()
+    goals = [[4.0, 4.0, 3.0], [0.0, 4.0, 3.0]]  # ArduCopter 0 from (0, 4), the PX4 from (4, 4)
+    px4_entry = {
+        "url": f"udpin://0.0.0.0:{14540 + PX4_INSTANCE}",
+        "system_id": PX4_INSTANCE + 1,
+        "hover_thrust": PX4_HOVER_THRUST,
+        "goal": goals[1],
+    }
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=25.0)
+    text = path.read_text().replace("[station]\n", "[station]\ngps_altitude_correction = true\n")
+    path.write_text(text)
+    t0 = time.monotonic()
+    code, err = serve(path, timeout=240)
+    t1 = time.monotonic()
+    assert code == 0, err[-3000:]
+    log = messages(err)
+    assert any("vehicle 0: autopilot ArduPilot" in m for m in log)
+    assert any("vehicle 1: autopilot PX4" in m for m in log)
+    px4_truth = px4_samples(truth)
+    separation = min_separation(observer.truth, px4_truth, t0, t1)
+    end = flight_end(err)
+    errors = [
+        float(np.linalg.norm(mean_position(samples, end - 3.0, end) - np.array(goal)))
+        for samples, goal in ((observer.truth, goals[0]), (px4_truth, goals[1]))
+    ]
+    time.sleep(1.0)
+    print(
+        f"mixed swap: truth min separation {separation:.2f} m, goal errors "
+        f"{[round(e, 2) for e in errors]} m (ArduPilot, PX4; truth); exit {code}, ArduPilot "
+        f"then {observer.mode_name}; {json.dumps([m for m in log if 'done:' in m])}"
+    )
+    assert separation >= MIN_SEPARATION
+    assert max(errors) <= MIXED_GOAL_ERROR
+    assert observer.mode_name == "BRAKE" and copter.alive()
