@@ -222,7 +222,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
 ) -> None:
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (c0, o0), (c1, o1) = copters
-    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0)
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=20.0)
     t0 = time.monotonic()
     code, err = serve(path, timeout=180)
     t1 = time.monotonic()
@@ -320,7 +320,7 @@ def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
         "hover_thrust": PX4_HOVER_THRUST,
         "goal": goals[1],
     }
-    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=25.0)
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=22.0)
     text = path.read_text().replace("[station]\n", "[station]\ngps_altitude_correction = true\n")
     path.write_text(text)
     t0 = time.monotonic()

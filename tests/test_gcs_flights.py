@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -75,7 +76,8 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
 
 
 async def test_seed_no_comm_collides(tmp_path: Path) -> None:
-    scenario = load_scenario(SCENARIOS / "seed_no_comm.toml")
+    # the drones come within 0.4 m in the first second: 5 s of the scenario's 10 show it
+    scenario = replace(load_scenario(SCENARIOS / "seed_no_comm.toml"), duration=5.0)
     summary = await fly_scenario(scenario, tmp_path)
     assert summary["violations"] > 0
     assert summary["min_separation"] < 0.4

@@ -193,7 +193,7 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
 ) -> None:
     _, truth = px4[0]
     goal = [1.0, 0.0, 2.0]
-    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=18.0))
+    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=15.0))
     _, err = proc.communicate(timeout=150)
     mode = px4_mode(0)
     assert proc.returncode == 0, err[-3000:]
@@ -211,7 +211,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (_, truth0), (_, truth1) = px4
     path = fleet_file(
-        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=24.0, goal_tolerance=0.1
     )
     t0 = time.monotonic()
     proc = serve(path)
