@@ -89,22 +89,27 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     table = Table(title=f"{summary['scenario']}: flown in the simulator")
     table.add_column("metric")
     table.add_column("value", justify="right")
+    def num(value: float | None, spec: str, scale: float = 1.0) -> str:
+        # None where nothing was measured (e.g. every vehicle left the flight)
+        return "-" if value is None else format(value * scale, spec)
+
+    tracking, plan_time = summary["tracking_error"], summary["plan_time_s"]
     rows = [
         ("drones", summary["drones"]),
-        ("min separation [m]", f"{summary['min_separation']:.3f}"),
+        ("min separation [m]", num(summary["min_separation"], ".3f")),
         ("required [m]", summary["min_separation_required"]),
         ("violations", summary["violations"]),
-        ("max goal error [m]", f"{max(summary['goal_error']):.3f}"),
+        ("max goal error [m]", num(max(summary["goal_error"]), ".3f")),
         ("reached", f"{sum(summary['reached'])}/{summary['drones']}"),
-        ("setpoint rate [Hz]", f"{summary['setpoint_rate_hz']:.1f}"),
+        ("setpoint rate [Hz]", num(summary["setpoint_rate_hz"], ".1f")),
         (
             "tracking error p50/max [m]",
-            f"{summary['tracking_error']['p50']:.3f}/{summary['tracking_error']['max']:.3f}",
+            f"{num(tracking['p50'], '.3f')}/{num(tracking['max'], '.3f')}",
         ),
         ("replans / deadline misses", f"{summary['replans']} / {summary['deadline_misses']}"),
         (
             "plan time p50/max [ms]",
-            f"{summary['plan_time_s']['p50'] * 1e3:.1f}/{summary['plan_time_s']['max'] * 1e3:.1f}",
+            f"{num(plan_time['p50'], '.1f', 1e3)}/{num(plan_time['max'], '.1f', 1e3)}",
         ),
         ("lost vehicles", len(summary["lost_vehicles"])),
         ("fallbacks / uncertified (drone-rounds)",

@@ -175,3 +175,21 @@ def test_write_sim_results_without_truth_in_the_flight(tmp_path: Path) -> None:
     early = [r for r in flight.truth_rows if r[0] < flight.sim_offset]
     with pytest.raises(GcsError, match="no truth during the flight"):
         write_sim_results(replace(flight, truth_rows=early), tmp_path)
+
+
+def test_the_summary_table_prints_when_every_vehicle_left_the_flight(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # a 50-vehicle sim whose vehicles all took their failsafe: no setpoint rate, no tracking
+    # error, no plan time (the table crashed on None)
+    from gcs.sim_cli import _print_summary
+
+    summary = write_sim_results(two_drone_flight(), tmp_path)
+    summary.update(
+        setpoint_rate_hz=None,
+        tracking_error={"p50": None, "max": None},
+        plan_time_s={"p50": None, "max": None},
+    )
+    _print_summary(summary, tmp_path)
+    out = capsys.readouterr().out
+    assert "setpoint rate [Hz]" in out and "-/-" in out
