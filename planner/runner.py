@@ -153,8 +153,9 @@ def run_round(
         results = coordinate_many(list(problems.values()))
         share = (time.perf_counter() - tick) / max(len(problems), 1)
         for i, projected in zip(problems, results):
-            for copy in running[i].mediate(projected, share):
-                transport.send(copy, [copy.receiver])
+            copies = running[i].mediate(projected, share)
+            if copies:
+                transport.send_copies(copies)
         stopped = []
         for i, agent in running.items():
             box = receive(i, ("copy", rid, agent.iteration), agent.coupled, agent.iteration)

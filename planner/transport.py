@@ -1,7 +1,8 @@
 """How agents reach each other. The ADMM agent never sees this: a runner moves its messages.
 
-`Transport` is the narrow boundary: `send` a message to a set of receivers, `receive` the
-messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
+`Transport` is the narrow boundary: `send` a message to a set of receivers (or one sender's
+`send_copies` of an exchange, each to its receiver), `receive` the messages of one exchange from
+a set of senders. `InProcessTransport` keeps mailboxes in memory;
 `LossyTransport` wraps one and drops messages (a scenario's [network] loss, and tests).
 `planner.zenoh_transport.ZenohTransport` implements the same Protocol across processes and
 machines.
@@ -12,7 +13,7 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Protocol
 
 from planner.config import NetworkConfig
@@ -23,6 +24,10 @@ from planner.messages import Copy, Message, message_key
 class Transport(Protocol):
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
         """Deliver `msg` to each receiver's mailbox (a Copy only to its own receiver)."""
+
+    def send_copies(self, copies: Sequence[Copy]) -> None:
+        """Deliver one sender's Copies of one exchange, each to its own receiver (a network
+        transport may carry them as one message)."""
 
     def receive(
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
@@ -90,6 +95,10 @@ class InProcessTransport(WaitingBoard):
             if self._waiting:
                 self._cond.notify_all()
 
+    def send_copies(self, copies: Sequence[Copy]) -> None:
+        for copy in copies:
+            self.send(copy, [copy.receiver])
+
     def _collect(
         self, receiver: int, key: tuple[str, int, int], wanted: set[int]
     ) -> dict[int, Message]:
@@ -146,6 +155,12 @@ class LossyTransport:
             return
         if kept:
             self.inner.send(msg, kept)
+
+    def send_copies(self, copies: Sequence[Copy]) -> None:
+        kept = [c for c in copies if self._rng.random() >= self.loss]
+        self.dropped += len(copies) - len(kept)
+        if kept:
+            self.inner.send_copies(kept)
 
     def receive(
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float

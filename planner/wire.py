@@ -7,13 +7,17 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
     step u32 (the iteration; the plan's ADMM iterations) | sender u16 | receiver u16 |
     horizon N u16
 
-`receiver` is NOBODY (0xFFFF) for broadcasts, `sender` is STATION for the station's request.
+`receiver` is NOBODY (0xFFFF) for broadcasts and bundles of copies, `sender` is STATION for the
+station's request. Version 2 added COPIES (zenoh puts a sender's copies of an exchange at once,
+and each receiver takes its own: `decode_copy`).
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
     TRAJECTORY  positions (N, 3), then count u16 and count residual entries
                 (agent u16, iteration u32, residual f64 [m], hops u16)
     COPY        w (N, 3) lam (N, 3)
+    COPIES      one sender's copies of one exchange, to several receivers: count u16, the
+                receivers (count) u16 (ascending, unique), then per receiver w (N, 3) lam (N, 3)
     FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
     PLAN        a plan record (below), the agent's count of missing messages u32 and the
                 time it spent iterating f64 [s]
@@ -40,6 +44,7 @@ import functools
 import json
 import struct
 import zlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,15 +57,15 @@ from planner.plan import Obstacle, Plan, ReplanRequest
 
 Array = npt.NDArray[np.float64]
 
-VERSION = 1
+VERSION = 2
 MAGIC = b"SG"
 HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
 STATION = 0xFFFE
 
-HELLO, TRAJECTORY, COPY, FINAL, PLAN, REQUEST = 1, 2, 3, 4, 5, 6
+HELLO, TRAJECTORY, COPY, FINAL, PLAN, REQUEST, COPIES = 1, 2, 3, 4, 5, 6, 7
 KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", COPY: "copy", FINAL: "final",
-              PLAN: "plan", REQUEST: "request"}
+              PLAN: "plan", REQUEST: "request", COPIES: "copies"}
 CANDIDATES = ("full", "short", "tail")
 INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY = 1, 2, 4  # the request's flags
 RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8"),
@@ -227,6 +232,67 @@ def encode(msg: Message, fleet: str) -> bytes:
         w.array(msg.accelerations, (n, 3))
         head = _header(FINAL, fleet, msg.round_id, 0, msg.sender, NOBODY, n)
     return head + w.bytes()
+
+
+def encode_copies(copies: Sequence[Copy], fleet: str) -> bytes:
+    """The bytes of one sender's copies of one exchange (a COPIES bundle), in receiver order."""
+    if not copies:
+        raise WireError("shape", "a bundle of no copies")
+    first = copies[0]
+    n = first.w.shape[0]
+    order = sorted(copies, key=lambda c: c.receiver)
+    receivers = [c.receiver for c in order]
+    if len(set(receivers)) != len(receivers) or any(
+        (c.sender, c.round_id, c.iteration) != (first.sender, first.round_id, first.iteration)
+        for c in order
+    ):
+        raise WireError("malformed", "copies of several senders, exchanges or to one receiver "
+                        "twice in a bundle")
+    w = _Writer()
+    w.pack("H", len(order))
+    w.array(receivers, (len(order),), "<u2")
+    for c in order:
+        w.array(c.w, (n, 3))
+        w.array(c.lam, (n, 3))
+    return _header(COPIES, fleet, first.round_id, first.iteration, first.sender, NOBODY,
+                   n) + w.bytes()
+
+
+def copies_receivers(data: bytes, fleet: str, horizon: int | None = None) -> tuple[int, ...]:
+    """The receivers of a COPIES bundle (its header, count and list checked)."""
+    return _copies_table(data, fleet, horizon)[1]
+
+
+def _copies_table(data: bytes, fleet: str,
+                  horizon: int | None) -> tuple[Header, tuple[int, ...], _Reader]:
+    h = decode_header(data, fleet)
+    if h.kind != COPIES:
+        raise WireError("kind", f"a {KIND_NAMES[h.kind]} where copies were expected")
+    n = h.horizon
+    if horizon is not None and n != horizon:
+        raise WireError("shape", f"horizon {n}, this fleet plans over {horizon}")
+    if n < 1 or h.receiver != NOBODY:
+        raise WireError("malformed", f"copies of horizon {n} addressed to {h.receiver}")
+    r = _Reader(data, HEADER.size)
+    (count,) = r.unpack("H")
+    receivers = tuple(int(j) for j in r.array((count,), "<u2"))
+    if len(data) != r.offset + count * 2 * n * 3 * 8:
+        raise WireError("shape", f"{len(data)} bytes for {count} copies of horizon {n}")
+    if count == 0 or any(a >= b for a, b in zip(receivers, receivers[1:])):
+        raise WireError("malformed", f"copies to {receivers}: not ascending and unique")
+    return h, receivers, r
+
+
+def decode_copy(data: bytes, fleet: str, receiver: int, horizon: int | None = None) -> Copy:
+    """`receiver`'s copy in a COPIES bundle (a NaN anywhere in the bundle refuses it)."""
+    h, receivers, r = _copies_table(data, fleet, horizon)
+    if receiver not in receivers:
+        raise WireError("malformed", f"copies to {receivers}, none to {receiver}")
+    n = h.horizon
+    table = r.array((len(receivers), 2, n, 3))
+    r.done()
+    k = receivers.index(receiver)
+    return Copy(h.sender, receiver, h.round_id, h.step, table[k, 0].copy(), table[k, 1].copy())
 
 
 def encode_plan(report: PlanReport, fleet: str) -> bytes:

@@ -5,21 +5,26 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/wire.py's
     request                         the station's ReplanRequest (with the planner settings
                                     and the round's time budget); station puts, agents subscribe
     plan/<drone>                    drone's plan of a round; its agent puts, the station subscribes
-    admm/<receiver>/<kind>/<sender> an ADMM message (hello, trajectory, copy, final) from agent
-                                    <sender> to agent <receiver>; each agent subscribes to
-                                    admm/<its drone>/**
+    admm/<sender>/<kind>/to/<r1>/.../<rk>
+                                    an ADMM message (hello, trajectory, final) from agent
+                                    <sender> to the agents r1 < ... < rk, or (copies) its bundle
+                                    of Copies of one exchange, one per receiver; the agent of
+                                    drone j subscribes to admm/*/*/to/**/<j>/**
     alive/agent/<drone>             liveliness token of the agent of <drone> (while its
                                     process lives); the station subscribes with history
     goal/<drone>                    a goal change (gcs/remote.py, JSON)
 
-A message is put once per receiver (zenoh routes each to the one subscriber that wants it), so
-an agent receives only what is addressed to it; a broadcast to d neighbours is d puts.
+A message is put once, whatever its number of receivers: the receivers are in the key, so
+zenoh routes it to each of them (and to no other agent), and an agent receives only what is
+addressed to it. A broadcast to d neighbours is one put, and so is a sender's d Copies of an
+iteration (each receiver takes its own from the bundle, `wire.decode_copy`).
 
 This module is the one place the planner touches the network; the ADMM never sees it.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import threading
@@ -46,6 +51,10 @@ KEEP_ROUNDS = 4
 kept; beyond this the oldest is dropped)."""
 
 
+PUBLISHERS = 64
+"""Publishers a transport keeps declared at most (one per kind and set of receivers)."""
+
+
 def fleet_key(fleet: str, *parts: object) -> str:
     """``swarm-gcs/<fleet>/<part>/...``."""
     if not fleet or any(c in fleet for c in "/*?$#"):
@@ -63,8 +72,14 @@ def plan_key(fleet: str, drone: int | str = "*") -> str:
     return fleet_key(fleet, "plan", drone)
 
 
-def admm_key(fleet: str, receiver: int | str, kind: str = "*", sender: int | str = "*") -> str:
-    return fleet_key(fleet, "admm", receiver, kind, sender)
+def admm_key(fleet: str, sender: int | str, kind: str, receivers: Iterable[int | str]) -> str:
+    """``admm/<sender>/<kind>/to/<r1>/.../<rk>``: a message of `sender` to `receivers`."""
+    return fleet_key(fleet, "admm", sender, kind, "to", *receivers)
+
+
+def admm_subscription(fleet: str, receiver: int | str) -> str:
+    """``admm/*/*/to/**/<receiver>/**``: every ADMM message addressed to `receiver`."""
+    return fleet_key(fleet, "admm", "*", "*", "to", "**", receiver, "**")
 
 
 def alive_key(fleet: str, drone: int | str = "*") -> str:
@@ -160,9 +175,10 @@ class ZenohTransport(WaitingBoard):
         drones: The drones whose agents receive through this transport.
         horizon: N, to check every message's shape (None: the message's own, until set).
 
-    Each local agent subscribes to ``admm/<drone>/**``; what arrives is decoded and checked in
-    zenoh's thread and filed by exchange. A message that cannot be taken (planner/wire.py), is
-    from a drone that is not the receiver's neighbour this round (`expect`), or belongs to a
+    Each local agent subscribes to the messages addressed to it (`admm_subscription`); what
+    arrives is decoded and checked in zenoh's thread and filed by exchange. A message that
+    cannot be taken (planner/wire.py; its key's sender and kind must be its header's), is from
+    a drone that is not the receiver's neighbour this round (`expect`), or belongs to a
     finished round is dropped and counted in `drops`.
     """
 
@@ -182,7 +198,8 @@ class ZenohTransport(WaitingBoard):
         self._floor = 0  # rounds below are finished
         self._publishers: dict[str, Any] = {}
         self._subscribers = [
-            session.declare_subscriber(fleet_key(fleet, "admm", i, "**"), self._arrived)
+            session.declare_subscriber(admm_subscription(fleet, i), functools.partial(
+                self._arrived, i))
             for i in self.drones
         ]
 
@@ -199,32 +216,58 @@ class ZenohTransport(WaitingBoard):
             pub = self._publishers[key] = self.session.declare_publisher(
                 key, express=False, congestion_control=zenoh.CongestionControl.BLOCK
             )
+            if len(self._publishers) > PUBLISHERS:  # another graph: the oldest goes
+                old = next(iter(self._publishers))
+                self._publishers.pop(old).undeclare()
         pub.put(payload)
         self.sent += 1
         self.sent_bytes += len(payload)
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        payload = wire.encode(msg, self.fleet)
-        kind = message_key(msg)[0]
-        targets = [msg.receiver] if isinstance(msg, Copy) else sorted(set(receivers))
-        for r in targets:
-            self._put(admm_key(self.fleet, r, kind, msg.sender), payload)
+        """One put of `msg` to all `receivers` (a Copy: to its own receiver)."""
+        if isinstance(msg, Copy):
+            self.send_copies([msg])
+            return
+        targets = sorted(set(receivers))
+        if targets:
+            kind = message_key(msg)[0]
+            self._put(admm_key(self.fleet, msg.sender, kind, targets),
+                      wire.encode(msg, self.fleet))
+
+    def send_copies(self, copies: Sequence[Copy]) -> None:
+        """One put of a sender's Copies of one exchange, each receiver taking its own."""
+        if not copies:
+            return
+        receivers = sorted(c.receiver for c in copies)
+        self._put(admm_key(self.fleet, copies[0].sender, "copies", receivers),
+                  wire.encode_copies(copies, self.fleet))
 
     # ------------------------------------------------------------------ receiving
-    def _arrived(self, sample: Any) -> None:  # zenoh's thread
+    def _arrived(self, receiver: int, sample: Any) -> None:  # zenoh's thread
         key = str(sample.key_expr)
         try:
             data = sample.payload.to_bytes()
             parts = key.split("/")
-            if len(parts) != 6 or not parts[3].isdigit() or not parts[5].isdigit():
-                raise WireError("malformed", f"key {key!r} is not admm/<receiver>/<kind>/<sender>")
-            receiver, kind, sender = int(parts[3]), parts[4], int(parts[5])
-            msg = wire.decode(data, self.fleet, self.horizon)
+            # swarm-gcs / fleet / admm / sender / kind / to / r1 / ... / rk
+            if (len(parts) < 7 or parts[5] != "to" or not parts[3].isdigit()
+                    or not all(p.isdigit() for p in parts[6:])):
+                raise WireError("malformed", f"key {key!r} is not admm/<sender>/<kind>/to/...")
+            sender, kind = int(parts[3]), parts[4]
+            to = [int(p) for p in parts[6:]]
+            if receiver not in to:
+                raise WireError("malformed", f"key {key!r} is not addressed to {receiver}")
+            msg: Message
+            if kind == "copies":
+                if tuple(to) != wire.copies_receivers(data, self.fleet, self.horizon):
+                    raise WireError("malformed", f"key {key!r} holds copies to other drones")
+                msg = wire.decode_copy(data, self.fleet, receiver, self.horizon)
+            else:
+                msg = wire.decode(data, self.fleet, self.horizon)
+                if isinstance(msg, Copy) or message_key(msg)[0] != kind:
+                    raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
             got = message_key(msg)
-            to = msg.receiver if isinstance(msg, Copy) else receiver
-            if (got[0], msg.sender, to) != (kind, sender, receiver):
-                raise WireError("malformed", f"key {key!r} holds a {got[0]} from {msg.sender} "
-                                f"to {to}")
+            if msg.sender != sender:
+                raise WireError("malformed", f"key {key!r} holds a {got[0]} from {msg.sender}")
         except WireError as e:
             self.drops.drop(e.reason, f"{key}: {e}")
             return

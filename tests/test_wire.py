@@ -78,6 +78,48 @@ def test_admm_messages_round_trip(msg) -> None:
     same(wire.decode(wire.encode(msg, FLEET), FLEET, horizon=4), msg)
 
 
+@settings(max_examples=30, deadline=None)
+@given(copies(), st.lists(st.tuples(arrays(4, 3), arrays(4, 3)), max_size=4),
+       st.randoms(use_true_random=False))
+def test_each_receiver_takes_its_copy_from_a_bundle(first: Copy, more: list, rnd) -> None:
+    receivers = sorted(rnd.sample(range(600), len(more) + 1))
+    bundle = [Copy(first.sender, j, first.round_id, first.iteration, w, lam)
+              for j, (w, lam) in zip(receivers, [(first.w, first.lam), *more])]
+    rnd.shuffle(bundle)
+    data = wire.encode_copies(bundle, FLEET)
+    assert wire.copies_receivers(data, FLEET, 4) == tuple(receivers)
+    for c in bundle:
+        same(wire.decode_copy(data, FLEET, c.receiver, horizon=4), c)
+    assert len(data) == 22 + 2 + 2 * len(bundle) + len(bundle) * 2 * 4 * 3 * 8
+
+
+def copies_reason(data: bytes, receiver: int = 2, horizon: int | None = 4) -> str:
+    with pytest.raises(WireError) as e:
+        wire.decode_copy(data, FLEET, receiver, horizon)
+    return e.value.reason
+
+
+def test_bad_bundles_of_copies_are_refused() -> None:
+    other = Copy(1, 5, 7, 3, np.ones((4, 3)), np.zeros((4, 3)))
+    data = wire.encode_copies([a_copy(), other], FLEET)
+    assert copies_reason(data, receiver=3) == "malformed"  # not one of its receivers
+    assert copies_reason(data, horizon=5) == "shape"
+    assert copies_reason(data[:-8]) == "shape"
+    assert copies_reason(data + b"\0" * 8) == "shape"
+    assert copies_reason(data[:-8] + struct.pack("<d", float("nan"))) == "nan"
+    twice = bytearray(data)
+    twice[24:28] = struct.pack("<HH", 2, 2)  # the receivers 2, 2: not unique
+    assert copies_reason(bytes(twice)) == "malformed"
+    old = bytearray(data)
+    old[2] = 1
+    assert copies_reason(bytes(old)) == "version"
+    assert copies_reason(wire.encode(a_copy(), FLEET)) == "kind"  # a single copy
+    assert reason(data) == "kind"  # not a message `decode` takes
+    with pytest.raises(WireError):  # copies of two exchanges
+        wire.encode_copies([a_copy(), Copy(1, 5, 7, 4, np.ones((4, 3)), np.zeros((4, 3)))],
+                           FLEET)
+
+
 @settings(max_examples=25, deadline=None)
 @given(plans(), st.integers(0, 10_000), st.floats(0.0, 10.0))
 def test_plans_round_trip(plan: Plan, missing: int, iterating: float) -> None:

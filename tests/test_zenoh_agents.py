@@ -19,7 +19,7 @@ from planner.agent_host import AgentHost
 from planner.config import PlannerConfig
 from planner.exceptions import TransportError
 from planner.fleet import FleetPlanner
-from planner.messages import Hello
+from planner.messages import Copy, Hello
 from planner.plan import ReplanRequest
 from planner.zenoh_transport import admm_key, open_session, request_key
 
@@ -125,27 +125,43 @@ def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> Non
                                      np.zeros((n + 1, 3))), FLEET)
         short = wire.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
                                   np.zeros((n, 3))), FLEET)
+        copy = Copy(1, 0, 5, 2, np.ones((n, 3)), np.zeros((n, 3)))
+        other = Copy(1, 4, 5, 2, np.ones((n, 3)), np.zeros((n, 3)))
+        bundle = wire.encode_copies([copy, other], FLEET)
+        bad_bundle = wire.encode_copies(
+            [copy, Copy(1, 4, 5, 2, np.full((n, 3), np.nan), np.zeros((n, 3)))], FLEET)
+        to0 = [0]
         puts = [
-            (admm_key(FLEET, 0, "hello", 1), b"garbage"),
-            (admm_key(FLEET, 0, "hello", 1), other_version),
-            (admm_key(FLEET, 0, "hello", 1), nan),
-            (admm_key(FLEET, 0, "hello", 1), short),
-            (admm_key(FLEET, 0, "hello", 3), stranger),
-            (admm_key(FLEET, 0, "hello", 2), data),  # the key says 2, the header 1
+            (admm_key(FLEET, 1, "hello", to0), b"garbage"),
+            (admm_key(FLEET, 1, "hello", to0), other_version),
+            (admm_key(FLEET, 1, "hello", to0), nan),
+            (admm_key(FLEET, 1, "hello", [0, 4]), short),
+            (admm_key(FLEET, 3, "hello", to0), stranger),
+            (admm_key(FLEET, 2, "hello", to0), data),  # the key says 2, the header 1
+            (admm_key(FLEET, 1, "copies", [0, 3]), bundle),  # the bundle is to 0 and 4
+            (admm_key(FLEET, 1, "copies", [0, 4]), bad_bundle),  # a NaN in 4's copy
+            (admm_key(FLEET, 1, "final", to0), data),  # a hello on a final's key
+            (admm_key(FLEET, 1, "hello", [2]), data),  # to another drone: not received
             (request_key(FLEET), b"not a request"),
-            (admm_key(FLEET, 0, "hello", 1), data),  # the one good message
+            (admm_key(FLEET, 1, "hello", to0), data),  # the good messages
+            (admm_key(FLEET, 1, "copies", [0, 4]), bundle),
         ]
         publishers = {key: sender.declare_publisher(key) for key, _ in puts}
         # a put before the subscriber's declaration has reached the sender goes nowhere
-        assert wait_until(lambda: all(p.matching_status for p in publishers.values()))
+        matched = [p for key, p in publishers.items() if not key.endswith("to/2")]
+        assert wait_until(lambda: all(p.matching_status.matching for p in matched))
         for key, payload in puts:
             publishers[key].put(payload)
         counts = host.transport.drops.counts
-        assert wait_until(lambda: host.transport.received == 1 and sum(counts.values()) == 6), (
+        assert wait_until(lambda: host.transport.received == 2 and sum(counts.values()) == 9), (
             host.transport.received, dict(counts))
-        assert dict(counts) == {"shape": 2, "version": 1, "nan": 1, "neighbour": 1,
-                                "malformed": 1}
+        assert dict(counts) == {"shape": 2, "version": 1, "nan": 2, "neighbour": 1,
+                                "malformed": 3}
         assert wait_until(lambda: host.request_drops.total == 1)
+        got = host.transport.receive(0, ("copy", 5, 2), [1], 0.0)
+        assert set(got) == {1}
+        assert isinstance(got[1], Copy) and got[1].receiver == 0
+        np.testing.assert_array_equal(got[1].w, copy.w)
         got = host.transport.receive(0, ("hello", 5, 0), [1], 0.0)
         assert set(got) == {1}
     finally:
