@@ -179,7 +179,8 @@ class ZenohTransport(WaitingBoard):
     arrives is decoded and checked in zenoh's thread and filed by exchange. A message that
     cannot be taken (planner/wire.py; its key's sender and kind must be its header's), is from
     a drone that is not the receiver's neighbour this round (`expect`), or belongs to a
-    finished round is dropped and counted in `drops`.
+    finished round is dropped and counted in `drops`. A receiver blocked in `receive` is woken
+    once, by the last message it waits for (or its timeout); one waiter per receiver.
     """
 
     def __init__(self, session: Any, fleet: str, drones: Iterable[int],
@@ -196,6 +197,9 @@ class ZenohTransport(WaitingBoard):
         self._board: dict[int, dict[Key, dict[int, Message]]] = {i: {} for i in self.drones}
         self._neighbours: dict[tuple[int, int], frozenset[int]] = {}
         self._floor = 0  # rounds below are finished
+        # receiver -> (exchange, senders) it waits for: an arrival wakes it only once they are
+        # all in (not at every message: each wake-up is a scheduler slice on a busy machine)
+        self._awaited: dict[int, tuple[Key, frozenset[int]]] = {}
         self._publishers: dict[str, Any] = {}
         self._subscribers = [
             session.declare_subscriber(admm_subscription(fleet, i), functools.partial(
@@ -285,10 +289,14 @@ class ZenohTransport(WaitingBoard):
                 reason = "neighbour" if known is not None and sender not in known else ""
             if not reason:
                 assert board is not None
-                board.setdefault(got, {})[sender] = msg
+                box = board.setdefault(got, {})
+                box[sender] = msg
                 self.received += 1
                 self._trim(board)
-                if self._waiting:
+                awaited = self._awaited.get(receiver)
+                if self._waiting and awaited is not None and awaited[0] == got \
+                        and awaited[1] <= box.keys():
+                    # wake the receiver once, when its last awaited message is in
                     self._cond.notify_all()
         if reason:
             self.drops.drop(reason, f"{key}: round {got[1]} from {sender}")
@@ -324,7 +332,12 @@ class ZenohTransport(WaitingBoard):
             box = self._board.get(receiver, {}).get(key, {})
             return {j: box[j] for j in wanted if j in box}
 
-        return self._wait_for(collect, len(wanted), timeout)
+        with self._cond:
+            self._awaited[receiver] = (key, frozenset(wanted))
+            try:
+                return self._wait_for(collect, len(wanted), timeout)
+            finally:
+                self._awaited.pop(receiver, None)
 
     def forget_round(self, round_id: int) -> None:
         """Drop the mail of finished rounds (up to and including `round_id`); later mail of
