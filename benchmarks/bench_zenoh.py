@@ -10,8 +10,10 @@ router). Prints one JSON object:
 - iterations_mean: ADMM iterations per round (the same in both);
 - one_way_latency_ms: median one-way time of a Trajectory-sized message between two zenoh
   sessions over loopback TCP (ping-pong between this process and a child process, halved);
-- bytes_per_round_per_drone: ADMM message bytes (payloads, all kinds) per round and drone,
-  counted by a subscriber on the router; request_bytes_per_round and plan_bytes_per_drone;
+- bytes_per_round_per_drone / messages_per_round_per_drone: ADMM message bytes (payloads, all
+  kinds) and puts per round and drone, counted by a subscriber on the router in one more
+  flight (not timed: it is one more receiver of every message); request_bytes_per_round and
+  plan_bytes_per_drone;
 - target_ms and within_target: the issue's target, p50 over zenoh within
   2 x in-process p50 + iterations x 2 x latency.
 """
@@ -119,26 +121,30 @@ def main() -> None:
             counted["bytes"] += len(sample.payload.to_bytes())
             counted["messages"] += 1
 
-    tap = fleet.session.declare_subscriber(fleet_key("bench", "admm", "**"), count)
     over: list[float] = []
-    rounds = 0
-    plan_bytes = 0
+    rounds = tapped = request_bytes = plan_bytes = 0
     try:
         processes.start()
         fleet.wait_for_agents(timeout=120.0)
         fly_ideal(scenario, planner=fleet)  # warm-up of the agents
         fleet.request_bytes = 0
-        with lock:
-            counted.update(bytes=0, messages=0)
         for _ in range(args.repeat):
             flight = fly_ideal(scenario, planner=fleet)
             over += [fp.wall_time for fp in flight.fleet_plans]
             rounds += len(flight.fleet_plans)
             plan_bytes = len(wire.encode_plan(wire.PlanReport(flight.fleet_plans[0].plans[0]),
                                               "bench"))
-        time.sleep(0.2)
+        request_bytes = fleet.request_bytes
+        # The messages are counted in a flight of their own: the counting subscriber is one
+        # more receiver of every message (and Python work on the shared cores), not timed.
+        tap = fleet.session.declare_subscriber(fleet_key("bench", "admm", "**"), count)
+        time.sleep(0.5)  # the agents' sessions know of the tap
+        try:
+            tapped = len(fly_ideal(scenario, planner=fleet).fleet_plans)
+            time.sleep(0.2)
+        finally:
+            tap.undeclare()
     finally:
-        tap.undeclare()
         processes.stop()
         fleet.close_blocking()
     latency = one_way_latency(scenario.planner.horizon)
@@ -153,9 +159,9 @@ def main() -> None:
         "replan_ms_zenoh": percentiles(over),
         "iterations_mean": round(mean_it, 1),
         "one_way_latency_ms": round(latency * 1e3, 3),
-        "bytes_per_round_per_drone": round(counted["bytes"] / max(rounds, 1) / m),
-        "messages_per_round_per_drone": round(counted["messages"] / max(rounds, 1) / m, 1),
-        "request_bytes_per_round": round(fleet.request_bytes / max(rounds, 1)),
+        "bytes_per_round_per_drone": round(counted["bytes"] / max(tapped, 1) / m),
+        "messages_per_round_per_drone": round(counted["messages"] / max(tapped, 1) / m, 1),
+        "request_bytes_per_round": round(request_bytes / max(rounds, 1)),
         "plan_bytes_per_drone": plan_bytes,
         "target_ms": round(target * 1e3, 2),
         "within_target": bool(float(np.median(over)) <= target),
