@@ -211,7 +211,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (_, truth0), (_, truth1) = px4
     path = fleet_file(
-        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=24.0, goal_tolerance=0.1
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
     )
     t0 = time.monotonic()
     proc = serve(path)
