@@ -35,7 +35,7 @@ import numpy.typing as npt
 from planner.commitment import CommittedMotions, Motion, plane_gap
 from planner.config import PlannerConfig
 from planner.constraints import LostVehicles
-from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_margin
+from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_floor, clearance_margin
 
 Array = npt.NDArray[np.float64]
 
@@ -92,7 +92,13 @@ def pairs(
         return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
     T = _stack([committed[j] for j in others])
     d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
-    floor = np.minimum(delta, clearance(d_p[:, :-1], d_v[:, :-1], d_a, dt))
+    # A pair whose looser bound keeps delta over every step has the floor delta: the exact
+    # bound is computed only for the others (in a large fleet, most pairs are far apart).
+    floor = np.full(d_a.shape[:2], delta)
+    near = np.flatnonzero((clearance_floor(d_p[:, :-1], d_v[:, :-1], d_a, dt) < delta).any(-1))
+    if near.size:
+        floor[near] = np.minimum(
+            delta, clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
     norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
     sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
     north = np.array([1.0, 0.0, 0.0])
@@ -166,14 +172,25 @@ def _stack(motions: Sequence[Motion]) -> Stack:
             np.stack([m.accelerations for m in motions]))
 
 
+PRUNE = 0.25
+"""[m] A pair whose looser bound (`clearance_floor`) clears its floor by this much everywhere
+takes that bound as its margin, without the exact one: a lower bound as well, and far from
+any decision (a margin decides only by its sign)."""
+
+
 def _many(x: Stack, y: Stack, floor: Array, dt: float) -> Array:
     """Smallest excess (V, J) [m] of the distance of each of V motions x over each of J
-    motions y's floor (J, L)."""
+    motions y's floor (J, L): a lower bound, exact as `clearance_margin` where it is near 0."""
     V, J, L = x[0].shape[0], y[0].shape[0], floor.shape[-1]
     dp, dv, da = (np.broadcast_to(a[:, None] - b[None], (V, J, *b.shape[1:]))
                   for a, b in zip(x, y))
-    return clearance_margin(dp[..., :-1, :], dv[..., :-1, :], da, dt,
-                            np.broadcast_to(floor, (V, J, L))).min(axis=-1)
+    dp, dv = dp[..., :-1, :], dv[..., :-1, :]
+    floor = np.broadcast_to(floor, (V, J, L))
+    out = (clearance_floor(dp, dv, da, dt) - floor).min(axis=-1)
+    near = out < PRUNE
+    if near.any():
+        out[near] = clearance_margin(dp[near], dv[near], da[near], dt, floor[near]).min(axis=-1)
+    return out
 
 
 def _vs_obstacles(x: Stack, obstacles: Sequence[Obstacle], dt: float) -> Array:

@@ -62,6 +62,16 @@ def clearance(
     return np.asarray(chords - sag)
 
 
+def clearance_floor(dp: Array, dv: Array, da: Array, dt: float) -> Array:
+    """A cheaper, looser lower bound (..., N) [m] than `clearance`, for pruning far pairs:
+    |dp| - |dv| T - |da| T^2 / 2 (the triangle inequality over the step). Arguments as in
+    `clearance`."""
+    return np.asarray(
+        np.linalg.norm(dp, axis=-1) - np.linalg.norm(dv, axis=-1) * dt
+        - 0.5 * np.linalg.norm(da, axis=-1) * dt * dt
+    )
+
+
 def plan_clearance(
     p_i: Array, v_i: Array, a_i: Array, p_j: Array, v_j: Array, a_j: Array, dt: float
 ) -> Array:

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner.model import DoubleIntegrator
-from planner.safety import clearance, segment_distance
+from planner.safety import clearance, clearance_floor, segment_distance
 
 vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
 
@@ -25,6 +25,49 @@ def test_clearance_bounds_the_true_minimum(dp, dv, da) -> None:
     # (plus the resolution of the sampled "true" minimum).
     sag = np.linalg.norm(da) * (dt / 4) ** 2 / 8
     assert true_min - bound <= 2 * sag + 1e-4
+
+
+@settings(max_examples=200, deadline=None)
+@given(dp=vec, dv=vec, da=vec)
+def test_the_pruning_bound_is_a_lower_bound_too(dp, dv, da) -> None:
+    dp, dv, da = (np.array(x)[None] for x in (dp, dv, da))
+    dt = 0.1
+    s = np.linspace(0, dt, 2001)[:, None]
+    true_min = np.linalg.norm(dp + dv * s + 0.5 * da * s * s, axis=1).min()
+    assert clearance_floor(dp, dv, da, dt)[0] <= true_min + 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), spread=st.floats(0.2, 6.0))
+def test_the_certificate_s_pruned_margins_decide_as_the_exact_ones(seed, spread) -> None:
+    """The certificate's margins of many pairs (far ones pruned) bound the sampled distance
+    less the floor from below, equal the exact margins below PRUNE, and decide as they do."""
+    from planner.certificate import PRUNE, _many
+    from planner.safety import clearance_margin
+
+    rng = np.random.default_rng(seed)
+    model = DoubleIntegrator(0.1, exact=True)
+
+    def motions(count):
+        u = rng.uniform(-1, 1, (count, 12, 3))
+        pv = [model.simulate(rng.uniform(-spread, spread, 3), rng.normal(size=3), u[k])
+              for k in range(count)]
+        return np.stack([p for p, _ in pv]), np.stack([v for _, v in pv]), u
+
+    x, y = motions(2), motions(9)
+    floor = rng.uniform(0.0, 0.6, (9, 12))
+    got = _many(x, y, floor, 0.1)
+    dp, dv, da = (a[:, None] - b[None] for a, b in zip(x, y))
+    exact = clearance_margin(dp[..., :-1, :], dv[..., :-1, :], da, 0.1,
+                             np.broadcast_to(floor, (2, 9, 12))).min(axis=-1)
+    pruned = got >= PRUNE
+    assert (got[~pruned] == exact[~pruned]).all()
+    assert (exact[pruned] >= 0).all()
+    s = np.linspace(0, 0.1, 41)[:, None]
+    pts = (dp[..., :-1, None, :] + dv[..., :-1, None, :] * s
+           + 0.5 * da[..., None, :] * (s * s))  # (2, 9, 12, 41, 3)
+    sampled = (np.linalg.norm(pts, axis=-1).min(axis=-1) - floor).min(axis=-1)
+    assert (got <= sampled + 1e-9).all()
 
 
 def test_passing_between_samples_is_caught() -> None:
