@@ -96,8 +96,16 @@ class InProcessTransport(WaitingBoard):
                 self._cond.notify_all()
 
     def send_copies(self, copies: Sequence[Copy]) -> None:
-        for copy in copies:
-            self.send(copy, [copy.receiver])
+        if not copies:
+            return
+        # One exchange, one lock: a drone of a dense fleet sends dozens at once.
+        with self._cond:
+            board = self._direct.setdefault(message_key(copies[0]), {})
+            for copy in copies:
+                board[(copy.sender, copy.receiver)] = copy
+            self.sent += len(copies)
+            if self._waiting:
+                self._cond.notify_all()
 
     def _collect(
         self, receiver: int, key: tuple[str, int, int], wanted: set[int]

@@ -67,6 +67,12 @@ class DropKind(InProcessTransport):
             return
         super().send(msg, receivers)
 
+    def send_copies(self, copies) -> None:
+        if self.kind is Copy:
+            self.dropped += len(copies)
+            return
+        super().send_copies(copies)
+
 
 SEED = load_scenario("config/scenarios/seed_custom.toml")
 
