@@ -27,6 +27,7 @@ import scipy.optimize
 Array = npt.NDArray[np.float64]
 
 ACTIVE_SET_ITERATIONS = 25
+RANK3_ITERATIONS = 25
 RIDGE = 1e-12
 _TOL = 1e-12
 
@@ -78,15 +79,23 @@ def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -
         active = new_active
     slack = (G @ mu[..., None])[..., 0] - h
     bad = (mu < -1e-9).any(axis=1) | (slack < -1e-8).any(axis=1)
-    for b in np.flatnonzero(bad):
-        # Cycling is possible for a general Gram matrix: solve that step exactly by NNLS on
-        # 1/2 mu'G mu - h'mu = 1/2 ||L'mu - L^-1 h||^2 + const.
-        # (a ridge of 1e-9 keeps a singular G, parallel obstacle normals, factorisable; it
-        # moves the projection by about 1e-9 m)
+    # Cycling is possible for a general Gram matrix: those steps are solved by NNLS.
+    mu[bad] = _solve_lcp_nnls(G[bad], h[bad])
+    return np.maximum(mu, 0.0)
+
+
+def _solve_lcp_nnls(G: Array, h: Array) -> Array:
+    """The LCP of `_solve_lcp`, step by step, exactly by NNLS on
+    1/2 mu'G mu - h'mu = 1/2 ||L'mu - L^-1 h||^2 + const: slower per step than an active-set
+    iteration, but it neither cycles nor minds a singular G (a ridge of 1e-9 keeps G
+    factorisable when obstacle normals are dependent; it moves the projection by ~1e-9 m)."""
+    B, c = h.shape
+    mu = np.zeros_like(h)
+    for b in range(B):
         L = scipy.linalg.cholesky(G[b] + 1e-9 * np.eye(c), lower=True)
         rhs = scipy.linalg.solve_triangular(L, h[b], lower=True)
         mu[b], _ = scipy.optimize.nnls(L.T, rhs)
-    return np.maximum(mu, 0.0)
+    return mu
 
 
 def _solve_lcp_rank3(
@@ -114,7 +123,7 @@ def _solve_lcp_rank3(
     ok_out = np.zeros(B, dtype=bool)
     todo = np.arange(B)  # steps still iterating
     Ew, hw = E, h
-    for _ in range(ACTIVE_SET_ITERATIONS):
+    for _ in range(RANK3_ITERATIONS):
         b = todo.size
         En, Eo = Ew[:, :m], Ew[:, m:]
         an, ao = active[:, :m], active[:, m:]
@@ -235,7 +244,11 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
             own = np.sum(Ev[bad, :m_max] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
             idx = np.arange(m_max)
             G[:, idx, idx] += own
-            solved[bad] = _solve_lcp(G, hv[bad], gv[bad])
+            # Where the rank-3 method fails, the system is near-singular (the cases looked
+            # at had four or more active obstacle rows on w_i's three dimensions) and the
+            # general method's active set often cycles too: NNLS at once (a dense 100-drone
+            # swap, 6 rounds: 2706 such steps, 3.7 s in the general method, ~0.5 s by NNLS).
+            solved[bad] = _solve_lcp_nnls(G, hv[bad])
         mu[violated] = solved
     mu = mu.reshape(K, n, c)
     out = []
