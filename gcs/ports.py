@@ -4,21 +4,46 @@ from __future__ import annotations
 
 import random
 import socket
+from pathlib import Path
 
 from gcs.exceptions import GcsError
 
 HOST = "127.0.0.1"
 
 
-def free_udp_ports(count: int, host: str = HOST, attempts: int = 50) -> int:
+EPHEMERAL = Path("/proc/sys/net/ipv4/ip_local_port_range")
+LOWEST = 20000
+
+
+def ephemeral_range(path: Path = EPHEMERAL) -> tuple[int, int]:
+    """The kernel's range for the ports it picks itself (Linux's default where unreadable)."""
+    try:
+        lo, hi = (int(x) for x in path.read_text().split())
+    except (OSError, ValueError):
+        return 32768, 60999
+    return lo, hi
+
+
+def free_udp_ports(count: int, host: str = HOST, attempts: int = 50,
+                   ephemeral: tuple[int, int] | None = None) -> int:
     """A base port such that base .. base + count - 1 are free UDP ports on `host`.
 
-    Ports are drawn at random in 20000..60000 so that concurrent runs rarely try the same
-    range; each candidate range is bound and released at once. GcsError after `attempts`.
+    Ports are drawn at random from 20000 up, outside the kernel's ephemeral range: a socket
+    that sends without binding (each simulated vehicle's) gets a port from that range, and
+    one landed in a 51-port range between the check and the station's bind (a 50-vehicle
+    `sim` failed to start with BIND_ERROR). Drawn at random so that concurrent runs rarely
+    try the same range; each candidate range is bound and released at once. GcsError after
+    `attempts`.
     """
+    lo, hi = ephemeral if ephemeral is not None else ephemeral_range()
+    spans = [(a, b - count) for a, b in ((LOWEST, lo), (hi + 1, 65536)) if b - count > a]
+    if not spans:
+        raise GcsError(f"no room for {count} consecutive UDP ports outside the kernel's "
+                       f"ephemeral range {lo}-{hi}")
     rng = random.Random()
     for _ in range(attempts):
-        base = rng.randrange(20000, 60000 - count)
+        a, b = rng.choices(spans, weights=[b - a for a, b in spans])[0]
+        base = rng.randrange(a, b)
         sockets = []
         try:
             for port in range(base, base + count):
