@@ -37,10 +37,13 @@ LOG_PERIOD = 5.0
 ITERATION_SHARE = 0.5
 """The share of the deadline the agents may spend iterating (`ReplanRequest.iteration_budget`)
 before the station has measured what a round costs besides its iterations."""
-FINISH_BY = 0.85
+FINISH_BY = 0.75
 """The share of the deadline by which a round should be done: the iteration budget is this
 share less the largest fixed cost (round trip, start, certificate) of the last
-`COST_MEMORY` rounds. A 24-drone round's fixed cost is 0.15-0.5 s on two shared cores."""
+`COST_MEMORY` rounds. A 24-drone round's fixed cost is 0.15-0.5 s on two shared cores; a
+50-drone round's grows from 0.15 s to 0.26 s within a round or two as the fleet starts to
+interact, and at 0.85 `sim` of a random 50-drone fleet missed 1-3 deadlines in two of three
+runs (0 misses in four of five at 0.75)."""
 MIN_SHARE = 0.1
 """The least share of the deadline given to the iterations, whatever the fixed cost."""
 COST_MEMORY = 3
