@@ -7,7 +7,7 @@ sends; a runner (planner/runner.py) moves them. One replan round is
     linearise(hellos)                   (constraint normals eta, separation schedules)
     repeat:
         predict -> Trajectory           (seed eq. 9, communicated to neighbours)
-        coordinate(trajectories) -> [Copy]   (seed eq. 10 and the mediation eq. 11)
+        coordinate(trajectories) -> Copies   (seed eq. 10 and the mediation eq. 11)
         exchange(copies) -> stop?        (final communication; consistent stopping rule)
     final -> Final                      (the candidate plans)
     check(finals) -> margins            (planner/certificate.py: decided by this drone alone)
@@ -21,7 +21,7 @@ Only the neighbours of the round's graph exchange messages, and any message may 
 every drone knows without one (planner/commitment.py) keeps every other pair safe: the plan
 avoids the neighbours' committed plans and keeps to its side of the separating planes of the
 drones it does not talk to, and the certificate accepts only what is safe whatever the others
-choose. A lost Hello is rebuilt from the request; a lost Trajectory or Copy leaves the last one
+choose. A lost Hello is rebuilt from the request; a lost Trajectory or Copies leaves the last one
 in use; a lost Final makes that neighbour count as not talking.
 """
 
@@ -52,7 +52,7 @@ from planner.linearisation import (
     separation_schedule,
     unavoidable,
 )
-from planner.messages import Copy, Final, Hello, Trajectory
+from planner.messages import Copies, Final, Hello, Trajectory
 from planner.model import DoubleIntegrator, model_for
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import (
@@ -328,11 +328,11 @@ class Agent:
         self._elapsed += solve_time + time.perf_counter() - tick
         return msg
 
-    def coordinate(self, trajectories: Mapping[int, Trajectory]) -> list[Copy]:
+    def coordinate(self, trajectories: Mapping[int, Trajectory]) -> Copies | None:
         """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
         problem = self.projection(trajectories)
         if problem is None:
-            return []
+            return None
         tick = time.perf_counter()
         res = coordinate_many([problem])[0]
         return self.mediate(res, time.perf_counter() - tick)
@@ -368,7 +368,7 @@ class Agent:
                               self.fixed.delta, self._active)
         return Projection(a, b, self.eta, self.delta, guess=self._active)
 
-    def mediate(self, res: CoordinationResult, solve_time: float = 0.0) -> list[Copy]:
+    def mediate(self, res: CoordinationResult, solve_time: float = 0.0) -> Copies | None:
         """The second half of `coordinate`: the multipliers' update from the projection's
         solution, the residuals, and the copies to send (`solve_time` as in `predicted`)."""
         tick = time.perf_counter()
@@ -388,22 +388,23 @@ class Agent:
             primal = max(primal, float(np.abs(gap_to).max()))
         self.primal, self.dual = primal, dual
         self.stopping.record(self.iteration, max(primal, dual))
-        out = [
-            Copy(self.index, j, self.round_id, self.iteration, self.w_to[k], self.lam_to[k])
-            for k, j in enumerate(self.coupled)
-        ]
+        out = None
+        if self.coupled:  # the coupled drones are ascending, as a bundle's receivers must be
+            out = Copies(self.index, self.round_id, self.iteration, tuple(self.coupled),
+                         self.w_to, self.lam_to)
         self._elapsed += solve_time + time.perf_counter() - tick
         return out
 
-    def exchange(self, copies: Mapping[int, Copy]) -> bool:
+    def exchange(self, copies: Mapping[int, Copies]) -> bool:
         """Final communication: take w_{j->i} and lambda_{j->i}; True when the round stops
         (planner/stopping.py: the whole component at one iteration)."""
         tick = time.perf_counter()
         for k, j in enumerate(self.coupled):
             msg = copies.get(j)
-            if msg is not None:
-                self.w_from[k] = msg.w
-                self.lam_from[k] = msg.lam
+            row = None if msg is None else msg.row(self.index)
+            if msg is not None and row is not None:
+                self.w_from[k] = msg.w[row]
+                self.lam_from[k] = msg.lam[row]
         stop = self.stopping.stop_after(
             self.iteration, self.config.max_iterations, self.config.tolerance
         ) or (self._stop_by is not None and time.monotonic() >= self._stop_by)

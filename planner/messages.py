@@ -5,6 +5,7 @@ Positions in [m] in the fleet frame, arrays of documented shape; N is the horizo
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -49,16 +50,35 @@ class Trajectory:
 
 
 @dataclass(frozen=True)
-class Copy:
-    """After the mediation step: the sender's copy w_{sender->receiver} of the receiver's
-    trajectory, (N, 3) [m], and its dual lambda_{sender->receiver}, (N, 3)."""
+class Copies:
+    """After the mediation step: the sender's copies w_{sender->r} of its receivers'
+    trajectories and its duals lambda_{sender->r}, one row per receiver (one message per
+    sender and iteration, not one per pair: a 100-drone round has ~150,000 pairs' worth).
+
+    Attributes:
+        receivers: The drones the rows are for, ascending and unique, (k,).
+        w: The copies, (k, N, 3) [m]; lam: the duals, (k, N, 3).
+    """
 
     sender: int
-    receiver: int
     round_id: int
     iteration: int
+    receivers: tuple[int, ...]
     w: Array
     lam: Array
+
+    def row(self, receiver: int) -> int | None:
+        """The row of `receiver`, None when the bundle has none for it."""
+        try:
+            return self.receivers.index(receiver)
+        except ValueError:
+            return None
+
+    def only(self, receivers: Collection[int]) -> Copies:
+        """The rows of those of `receivers` the bundle has (what a lossy link lets through)."""
+        rows = [k for k, r in enumerate(self.receivers) if r in receivers]
+        return Copies(self.sender, self.round_id, self.iteration,
+                      tuple(self.receivers[k] for k in rows), self.w[rows], self.lam[rows])
 
 
 @dataclass(frozen=True)
@@ -78,7 +98,7 @@ class Final:
         return (self.positions, self.velocities, self.accelerations)
 
 
-Message = Hello | Trajectory | Copy | Final
+Message = Hello | Trajectory | Copies | Final
 
 
 def message_key(msg: Message) -> tuple[str, int, int]:
@@ -87,6 +107,6 @@ def message_key(msg: Message) -> tuple[str, int, int]:
         return ("hello", msg.round_id, 0)
     if isinstance(msg, Trajectory):
         return ("trajectory", msg.round_id, msg.iteration)
-    if isinstance(msg, Copy):
-        return ("copy", msg.round_id, msg.iteration)
+    if isinstance(msg, Copies):
+        return ("copies", msg.round_id, msg.iteration)
     return ("final", msg.round_id, 0)

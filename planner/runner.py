@@ -16,7 +16,7 @@ costs the round its deadline, never more (with a 0.2 s timeout per receive it co
 Finals and the certificate) the agents stop iterating where they are.
 
 No message is needed for safety (planner/certificate.py): a lost Hello is rebuilt from the
-request, a lost Trajectory or Copy leaves the last one in use, and a lost Final makes its
+request, a lost Trajectory or Copies leaves the last one in use, and a lost Final makes its
 sender count as not talking. The Final is sent FINAL_COPIES times, since it is the one loss
 that costs the receiver its full plan.
 """
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 from planner.admm import Agent
 from planner.coordination import coordinate_many
-from planner.messages import Copy, Final, Hello, Message, Trajectory
+from planner.messages import Copies, Final, Hello, Message, Trajectory
 from planner.plan import Plan, ReplanRequest
 from planner.prediction import solve_predictions
 from planner.transport import Transport
@@ -116,7 +116,7 @@ def run_round(
     def receive(i: int, key: tuple[str, int, int], senders: Iterable[int],
                 iteration: int) -> dict[int, Message]:
         wanted = list(senders)
-        if key[0] in ("trajectory", "copy") and wanted and deadline is not None:
+        if key[0] in ("trajectory", "copies") and wanted and deadline is not None:
             # A neighbour that has stopped sends no more of this round: do not wait for it.
             done = transport.receive(i, ("final", rid, 0), wanted, 0.0)
             wanted = [j for j in wanted if j not in done]
@@ -154,12 +154,12 @@ def run_round(
         share = (time.perf_counter() - tick) / max(len(problems), 1)
         for i, projected in zip(problems, results):
             copies = running[i].mediate(projected, share)
-            if copies:
-                transport.send_copies(copies)
+            if copies is not None:
+                transport.send(copies, copies.receivers)
         stopped = []
         for i, agent in running.items():
-            box = receive(i, ("copy", rid, agent.iteration), agent.coupled, agent.iteration)
-            if agent.exchange(_typed(box, Copy)):
+            box = receive(i, ("copies", rid, agent.iteration), agent.coupled, agent.iteration)
+            if agent.exchange(_typed(box, Copies)):
                 stopped.append(i)
         # An agent also stops once a neighbour has posted its Final: without lost messages the
         # whole component stops together anyway; with them, the stop spreads one hop per

@@ -1,8 +1,8 @@
 """How agents reach each other. The ADMM agent never sees this: a runner moves its messages.
 
-`Transport` is the narrow boundary: `send` a message to a set of receivers (or one sender's
-`send_copies` of an exchange, each to its receiver), `receive` the messages of one exchange from
-a set of senders. `InProcessTransport` keeps mailboxes in memory;
+`Transport` is the narrow boundary: `send` a message to a set of receivers (a sender's Copies
+of an exchange to each of its receivers, that receiver taking its own row), `receive` the
+messages of one exchange from a set of senders. `InProcessTransport` keeps mailboxes in memory;
 `LossyTransport` wraps one and drops messages (a scenario's [network] loss, and tests).
 `planner.zenoh_transport.ZenohTransport` implements the same Protocol across processes and
 machines.
@@ -13,21 +13,17 @@ from __future__ import annotations
 import random
 import threading
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from typing import Protocol
 
 from planner.config import NetworkConfig
 from planner.exceptions import TransportError
-from planner.messages import Copy, Message, message_key
+from planner.messages import Copies, Message, message_key
 
 
 class Transport(Protocol):
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        """Deliver `msg` to each receiver's mailbox (a Copy only to its own receiver)."""
-
-    def send_copies(self, copies: Sequence[Copy]) -> None:
-        """Deliver one sender's Copies of one exchange, each to its own receiver (a network
-        transport may carry them as one message)."""
+        """Deliver `msg` to each receiver's mailbox (Copies: to those of its receivers)."""
 
     def receive(
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float
@@ -68,42 +64,27 @@ class WaitingBoard:
 class InProcessTransport(WaitingBoard):
     """A message board in memory, safe to use from several threads.
 
-    A broadcast is posted once with the set of its receivers (a broadcast to 23 neighbours is
-    one dictionary write); a Copy is filed under its (sender, receiver) pair. A receiver reads
-    the messages of one exchange addressed to it.
+    Every message is posted once with the set of its receivers (a broadcast to 23 neighbours,
+    or one sender's Copies to them, is one dictionary write). A receiver reads the messages of
+    one exchange addressed to it.
     """
 
     def __init__(self) -> None:
         super().__init__()
         Key = tuple[str, int, int]
         self._broadcast: dict[Key, dict[int, tuple[Message, frozenset[int]]]] = {}
-        self._direct: dict[Key, dict[tuple[int, int], Message]] = {}
         self.sent = 0
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
+        targets = frozenset(receivers)
+        if isinstance(msg, Copies):
+            targets = targets & frozenset(msg.receivers)
+        if not targets:
+            return
         key = message_key(msg)
         with self._cond:
-            if isinstance(msg, Copy):
-                self._direct.setdefault(key, {})[(msg.sender, msg.receiver)] = msg
-                self.sent += 1
-            else:
-                targets = frozenset(receivers)
-                if not targets:
-                    return
-                self._broadcast.setdefault(key, {})[msg.sender] = (msg, targets)
-                self.sent += len(targets)
-            if self._waiting:
-                self._cond.notify_all()
-
-    def send_copies(self, copies: Sequence[Copy]) -> None:
-        if not copies:
-            return
-        # One exchange, one lock: a drone of a dense fleet sends dozens at once.
-        with self._cond:
-            board = self._direct.setdefault(message_key(copies[0]), {})
-            for copy in copies:
-                board[(copy.sender, copy.receiver)] = copy
-            self.sent += len(copies)
+            self._broadcast.setdefault(key, {})[msg.sender] = (msg, targets)
+            self.sent += len(targets)
             if self._waiting:
                 self._cond.notify_all()
 
@@ -111,12 +92,6 @@ class InProcessTransport(WaitingBoard):
         self, receiver: int, key: tuple[str, int, int], wanted: set[int]
     ) -> dict[int, Message]:
         got: dict[int, Message] = {}
-        direct = self._direct.get(key)
-        if direct is not None:
-            for sender in wanted:
-                msg = direct.get((sender, receiver))
-                if msg is not None:
-                    got[sender] = msg
         posts = self._broadcast.get(key)
         if posts is not None:
             for sender in wanted:
@@ -134,9 +109,8 @@ class InProcessTransport(WaitingBoard):
     def forget_round(self, round_id: int) -> None:
         """Drop the mail of finished rounds (up to and including `round_id`)."""
         with self._cond:
-            for board in (self._broadcast, self._direct):
-                for key in [k for k in board if k[1] <= round_id]:
-                    del board[key]
+            for key in [k for k in self._broadcast if k[1] <= round_id]:
+                del self._broadcast[key]
 
 
 class LossyTransport:
@@ -157,18 +131,10 @@ class LossyTransport:
                 self.dropped += 1
             else:
                 kept.append(r)
-        if isinstance(msg, Copy):
-            if msg.receiver in kept:
-                self.inner.send(msg, kept)
-            return
+        if kept and isinstance(msg, Copies):
+            msg = msg.only(kept)  # each row is lost on its own
         if kept:
             self.inner.send(msg, kept)
-
-    def send_copies(self, copies: Sequence[Copy]) -> None:
-        kept = [c for c in copies if self._rng.random() >= self.loss]
-        self.dropped += len(copies) - len(kept)
-        if kept:
-            self.inner.send_copies(kept)
 
     def receive(
         self, receiver: int, key: tuple[str, int, int], senders: Iterable[int], timeout: float

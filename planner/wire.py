@@ -7,15 +7,14 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
     step u32 (the iteration; the plan's ADMM iterations) | sender u16 | receiver u16 |
     horizon N u16
 
-`receiver` is NOBODY (0xFFFF) for broadcasts and bundles of copies, `sender` is STATION for the
-station's request. Version 2 added COPIES (zenoh puts a sender's copies of an exchange at once,
-and each receiver takes its own: `decode_copy`).
+`receiver` is NOBODY (0xFFFF) for broadcasts and copies, `sender` is STATION for the station's
+request. Version 2 replaced COPY (one copy to one receiver, kind 3, now unknown) by COPIES (a
+sender's copies of an exchange in one message, each receiver taking its own row).
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
     TRAJECTORY  positions (N, 3), then count u16 and count residual entries
                 (agent u16, iteration u32, residual f64 [m], hops u16)
-    COPY        w (N, 3) lam (N, 3)
     COPIES      one sender's copies of one exchange, to several receivers: count u16, the
                 receivers (count) u16 (ascending, unique), then per receiver w (N, 3) lam (N, 3)
     FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
@@ -44,7 +43,6 @@ import functools
 import json
 import struct
 import zlib
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,7 +50,7 @@ import numpy.typing as npt
 
 from planner.config import PlannerConfig
 from planner.exceptions import ConfigurationError, WireError
-from planner.messages import Copy, Final, Hello, Message, Trajectory
+from planner.messages import Copies, Final, Hello, Message, Trajectory
 from planner.plan import Obstacle, Plan, ReplanRequest
 
 Array = npt.NDArray[np.float64]
@@ -63,9 +61,9 @@ HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
 STATION = 0xFFFE
 
-HELLO, TRAJECTORY, COPY, FINAL, PLAN, REQUEST, COPIES = 1, 2, 3, 4, 5, 6, 7
-KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", COPY: "copy", FINAL: "final",
-              PLAN: "plan", REQUEST: "request", COPIES: "copies"}
+HELLO, TRAJECTORY, FINAL, PLAN, REQUEST, COPIES = 1, 2, 4, 5, 6, 7  # 3 was version 1's COPY
+KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", FINAL: "final", PLAN: "plan",
+              REQUEST: "request", COPIES: "copies"}
 CANDIDATES = ("full", "short", "tail")
 INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY = 1, 2, 4  # the request's flags
 RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8"),
@@ -218,12 +216,15 @@ def encode(msg: Message, fleet: str) -> bytes:
         w.pack("H", len(msg.residuals))
         w.parts.append(np.array(list(msg.residuals), dtype=RESIDUAL).tobytes())
         head = _header(TRAJECTORY, fleet, msg.round_id, msg.iteration, msg.sender, NOBODY, n)
-    elif isinstance(msg, Copy):
-        n = msg.w.shape[0]
+    elif isinstance(msg, Copies):
+        count, n = len(msg.receivers), msg.w.shape[1]
+        if count == 0 or any(a >= b for a, b in zip(msg.receivers, msg.receivers[1:])):
+            raise WireError("malformed", f"copies to {msg.receivers}: not ascending and unique")
         w = _Writer()
-        w.array(msg.w, (n, 3))
-        w.array(msg.lam, (n, 3))
-        head = _header(COPY, fleet, msg.round_id, msg.iteration, msg.sender, msg.receiver, n)
+        w.pack("H", count)
+        w.array(msg.receivers, (count,), "<u2")
+        w.array(np.stack([msg.w, msg.lam], axis=1), (count, 2, n, 3))
+        head = _header(COPIES, fleet, msg.round_id, msg.iteration, msg.sender, NOBODY, n)
     else:
         n = msg.accelerations.shape[0]
         w = _Writer()
@@ -232,67 +233,6 @@ def encode(msg: Message, fleet: str) -> bytes:
         w.array(msg.accelerations, (n, 3))
         head = _header(FINAL, fleet, msg.round_id, 0, msg.sender, NOBODY, n)
     return head + w.bytes()
-
-
-def encode_copies(copies: Sequence[Copy], fleet: str) -> bytes:
-    """The bytes of one sender's copies of one exchange (a COPIES bundle), in receiver order."""
-    if not copies:
-        raise WireError("shape", "a bundle of no copies")
-    first = copies[0]
-    n = first.w.shape[0]
-    order = sorted(copies, key=lambda c: c.receiver)
-    receivers = [c.receiver for c in order]
-    if len(set(receivers)) != len(receivers) or any(
-        (c.sender, c.round_id, c.iteration) != (first.sender, first.round_id, first.iteration)
-        for c in order
-    ):
-        raise WireError("malformed", "copies of several senders, exchanges or to one receiver "
-                        "twice in a bundle")
-    w = _Writer()
-    w.pack("H", len(order))
-    w.array(receivers, (len(order),), "<u2")
-    for c in order:
-        w.array(c.w, (n, 3))
-        w.array(c.lam, (n, 3))
-    return _header(COPIES, fleet, first.round_id, first.iteration, first.sender, NOBODY,
-                   n) + w.bytes()
-
-
-def copies_receivers(data: bytes, fleet: str, horizon: int | None = None) -> tuple[int, ...]:
-    """The receivers of a COPIES bundle (its header, count and list checked)."""
-    return _copies_table(data, fleet, horizon)[1]
-
-
-def _copies_table(data: bytes, fleet: str,
-                  horizon: int | None) -> tuple[Header, tuple[int, ...], _Reader]:
-    h = decode_header(data, fleet)
-    if h.kind != COPIES:
-        raise WireError("kind", f"a {KIND_NAMES[h.kind]} where copies were expected")
-    n = h.horizon
-    if horizon is not None and n != horizon:
-        raise WireError("shape", f"horizon {n}, this fleet plans over {horizon}")
-    if n < 1 or h.receiver != NOBODY:
-        raise WireError("malformed", f"copies of horizon {n} addressed to {h.receiver}")
-    r = _Reader(data, HEADER.size)
-    (count,) = r.unpack("H")
-    receivers = tuple(int(j) for j in r.array((count,), "<u2"))
-    if len(data) != r.offset + count * 2 * n * 3 * 8:
-        raise WireError("shape", f"{len(data)} bytes for {count} copies of horizon {n}")
-    if count == 0 or any(a >= b for a, b in zip(receivers, receivers[1:])):
-        raise WireError("malformed", f"copies to {receivers}: not ascending and unique")
-    return h, receivers, r
-
-
-def decode_copy(data: bytes, fleet: str, receiver: int, horizon: int | None = None) -> Copy:
-    """`receiver`'s copy in a COPIES bundle (a NaN anywhere in the bundle refuses it)."""
-    h, receivers, r = _copies_table(data, fleet, horizon)
-    if receiver not in receivers:
-        raise WireError("malformed", f"copies to {receivers}, none to {receiver}")
-    n = h.horizon
-    table = r.array((len(receivers), 2, n, 3))
-    r.done()
-    k = receivers.index(receiver)
-    return Copy(h.sender, receiver, h.round_id, h.step, table[k, 0].copy(), table[k, 1].copy())
 
 
 def encode_plan(report: PlanReport, fleet: str) -> bytes:
@@ -376,15 +316,20 @@ def decode(data: bytes, fleet: str, horizon: int | None = None) -> Message:
             for e in table
         )
         msg = Trajectory(h.sender, h.round_id, h.step, positions, residuals)
-    elif h.kind == COPY:
-        msg = Copy(h.sender, h.receiver, h.round_id, h.step, r.array((n, 3)), r.array((n, 3)))
+    elif h.kind == COPIES:
+        (count,) = r.unpack("H")
+        receivers = tuple(int(j) for j in r.array((count,), "<u2"))
+        if count == 0 or any(a >= b for a, b in zip(receivers, receivers[1:])):
+            raise WireError("malformed", f"copies to {receivers}: not ascending and unique")
+        table = r.array((count, 2, n, 3))
+        msg = Copies(h.sender, h.round_id, h.step, receivers, table[:, 0], table[:, 1])
     elif h.kind == FINAL:
         msg = Final(h.sender, h.round_id, r.array((n + 1, 3)), r.array((n + 1, 3)),
                     r.array((n, 3)))
     else:
         raise WireError("kind", f"a {KIND_NAMES[h.kind]} where an ADMM message was expected")
     r.done()
-    if h.kind != COPY and h.receiver != NOBODY:
+    if h.receiver != NOBODY:
         raise WireError("malformed", f"a broadcast addressed to {h.receiver}")
     return msg
 

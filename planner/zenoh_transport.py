@@ -7,8 +7,8 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/wire.py's
     plan/<drone>                    drone's plan of a round; its agent puts, the station subscribes
     admm/<sender>/<kind>/to/<r1>/.../<rk>
                                     an ADMM message (hello, trajectory, final) from agent
-                                    <sender> to the agents r1 < ... < rk, or (copies) its bundle
-                                    of Copies of one exchange, one per receiver; the agent of
+                                    <sender> to the agents r1 < ... < rk, or (copies) its
+                                    Copies of one exchange, a row per receiver; the agent of
                                     drone j subscribes to admm/*/*/to/**/<j>/**
     alive/agent/<drone>             liveliness token of the agent of <drone> (while its
                                     process lives); the station subscribes with history
@@ -16,8 +16,8 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/wire.py's
 
 A message is put once, whatever its number of receivers: the receivers are in the key, so
 zenoh routes it to each of them (and to no other agent), and an agent receives only what is
-addressed to it. A broadcast to d neighbours is one put, and so is a sender's d Copies of an
-iteration (each receiver takes its own from the bundle, `wire.decode_copy`).
+addressed to it. A broadcast to d neighbours is one put, and so are a sender's Copies of an
+iteration (each receiver takes its own row).
 
 This module is the one place the planner touches the network; the ADMM never sees it.
 """
@@ -36,7 +36,7 @@ from typing import Any
 
 from planner import wire
 from planner.exceptions import TransportError, WireError
-from planner.messages import Copy, Message, message_key
+from planner.messages import Copies, Message, message_key
 from planner.transport import WaitingBoard
 
 logger = logging.getLogger(__name__)
@@ -228,23 +228,16 @@ class ZenohTransport(WaitingBoard):
         self.sent_bytes += len(payload)
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        """One put of `msg` to all `receivers` (a Copy: to its own receiver)."""
-        if isinstance(msg, Copy):
-            self.send_copies([msg])
-            return
+        """One put of `msg` to all `receivers` (Copies: to those of its receivers)."""
         targets = sorted(set(receivers))
+        if isinstance(msg, Copies):
+            if targets != list(msg.receivers):
+                msg = msg.only(targets)
+            targets = list(msg.receivers)
         if targets:
             kind = message_key(msg)[0]
             self._put(admm_key(self.fleet, msg.sender, kind, targets),
                       wire.encode(msg, self.fleet))
-
-    def send_copies(self, copies: Sequence[Copy]) -> None:
-        """One put of a sender's Copies of one exchange, each receiver taking its own."""
-        if not copies:
-            return
-        receivers = sorted(c.receiver for c in copies)
-        self._put(admm_key(self.fleet, copies[0].sender, "copies", receivers),
-                  wire.encode_copies(copies, self.fleet))
 
     # ------------------------------------------------------------------ receiving
     def _arrived(self, receiver: int, sample: Any) -> None:  # zenoh's thread
@@ -260,15 +253,11 @@ class ZenohTransport(WaitingBoard):
             to = [int(p) for p in parts[6:]]
             if receiver not in to:
                 raise WireError("malformed", f"key {key!r} is not addressed to {receiver}")
-            msg: Message
-            if kind == "copies":
-                if tuple(to) != wire.copies_receivers(data, self.fleet, self.horizon):
-                    raise WireError("malformed", f"key {key!r} holds copies to other drones")
-                msg = wire.decode_copy(data, self.fleet, receiver, self.horizon)
-            else:
-                msg = wire.decode(data, self.fleet, self.horizon)
-                if isinstance(msg, Copy) or message_key(msg)[0] != kind:
-                    raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
+            msg = wire.decode(data, self.fleet, self.horizon)
+            if message_key(msg)[0] != kind:
+                raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
+            if isinstance(msg, Copies) and msg.receivers != tuple(to):
+                raise WireError("malformed", f"key {key!r} holds copies to other drones")
             got = message_key(msg)
             if msg.sender != sender:
                 raise WireError("malformed", f"key {key!r} holds a {got[0]} from {msg.sender}")

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from planner_problems import flown_min_distances
 
-from planner.messages import Copy, Final, Hello, Trajectory
+from planner.messages import Copies, Final, Hello, Trajectory
 from planner.mpc import fly_ideal
 from planner.scenario import Scenario, load_scenario, parse_scenario
 from planner.transport import InProcessTransport, LossyTransport
@@ -67,17 +67,11 @@ class DropKind(InProcessTransport):
             return
         super().send(msg, receivers)
 
-    def send_copies(self, copies) -> None:
-        if self.kind is Copy:
-            self.dropped += len(copies)
-            return
-        super().send_copies(copies)
-
 
 SEED = load_scenario("config/scenarios/seed_custom.toml")
 
 
-@pytest.mark.parametrize("kind", [Hello, Trajectory, Copy, Final])
+@pytest.mark.parametrize("kind", [Hello, Trajectory, Copies, Final])
 def test_losing_every_message_of_one_kind_is_safe(kind: type) -> None:
     transport = DropKind(kind)
     flight = fly_ideal(SEED, transport=transport)
@@ -88,7 +82,7 @@ def test_losing_every_message_of_one_kind_is_safe(kind: type) -> None:
     if kind is Hello:
         # Everything a Hello says is in the request: nothing is lost with it.
         assert sum(p.fallback for p in plans) <= 5
-    assert goal_errors(flight, SEED).max() < 0.5 or kind in (Trajectory, Copy, Final)
+    assert goal_errors(flight, SEED).max() < 0.5 or kind in (Trajectory, Copies, Final)
 
 
 @pytest.mark.parametrize("loss", [0.05, 0.1, 0.3])

@@ -14,7 +14,7 @@ from hypothesis.extra import numpy as hnp
 from planner import wire
 from planner.config import PlannerConfig
 from planner.exceptions import WireError
-from planner.messages import Copy, Final, Hello, Trajectory
+from planner.messages import Copies, Final, Hello, Trajectory
 from planner.plan import Obstacle, Plan, ReplanRequest
 
 FLEET = "lab"
@@ -41,9 +41,11 @@ def trajectories(draw: st.DrawFn, n: int = 4) -> Trajectory:
 
 
 @st.composite
-def copies(draw: st.DrawFn, n: int = 4) -> Copy:
-    return Copy(draw(ids), draw(ids), draw(rounds), draw(st.integers(0, 1000)),
-                draw(arrays(n, 3)), draw(arrays(n, 3)))
+def copies(draw: st.DrawFn, n: int = 4) -> Copies:
+    receivers = tuple(sorted(draw(st.sets(ids, min_size=1, max_size=5))))
+    k = len(receivers)
+    return Copies(draw(ids), draw(rounds), draw(st.integers(0, 1000)), receivers,
+                  draw(arrays(k, n, 3)), draw(arrays(k, n, 3)))
 
 
 @st.composite
@@ -79,45 +81,41 @@ def test_admm_messages_round_trip(msg) -> None:
 
 
 @settings(max_examples=30, deadline=None)
-@given(copies(), st.lists(st.tuples(arrays(4, 3), arrays(4, 3)), max_size=4),
-       st.randoms(use_true_random=False))
-def test_each_receiver_takes_its_copy_from_a_bundle(first: Copy, more: list, rnd) -> None:
-    receivers = sorted(rnd.sample(range(600), len(more) + 1))
-    bundle = [Copy(first.sender, j, first.round_id, first.iteration, w, lam)
-              for j, (w, lam) in zip(receivers, [(first.w, first.lam), *more])]
-    rnd.shuffle(bundle)
-    data = wire.encode_copies(bundle, FLEET)
-    assert wire.copies_receivers(data, FLEET, 4) == tuple(receivers)
-    for c in bundle:
-        same(wire.decode_copy(data, FLEET, c.receiver, horizon=4), c)
-    assert len(data) == 22 + 2 + 2 * len(bundle) + len(bundle) * 2 * 4 * 3 * 8
+@given(copies())
+def test_each_receiver_finds_its_own_row_of_copies(msg: Copies) -> None:
+    data = wire.encode(msg, FLEET)
+    assert len(data) == 22 + 2 + 2 * len(msg.receivers) + len(msg.receivers) * 2 * 4 * 3 * 8
+    got = wire.decode(data, FLEET, horizon=4)
+    assert isinstance(got, Copies)
+    for k, j in enumerate(msg.receivers):
+        row = got.row(j)
+        assert row == k
+        np.testing.assert_array_equal(got.w[row], msg.w[k])
+        np.testing.assert_array_equal(got.lam[row], msg.lam[k])
+    assert got.row(max(msg.receivers) + 1) is None
+    some = got.only(msg.receivers[::2])  # what a lossy link lets through
+    assert some.receivers == msg.receivers[::2]
+    np.testing.assert_array_equal(some.w, msg.w[::2])
 
 
-def copies_reason(data: bytes, receiver: int = 2, horizon: int | None = 4) -> str:
-    with pytest.raises(WireError) as e:
-        wire.decode_copy(data, FLEET, receiver, horizon)
-    return e.value.reason
-
-
-def test_bad_bundles_of_copies_are_refused() -> None:
-    other = Copy(1, 5, 7, 3, np.ones((4, 3)), np.zeros((4, 3)))
-    data = wire.encode_copies([a_copy(), other], FLEET)
-    assert copies_reason(data, receiver=3) == "malformed"  # not one of its receivers
-    assert copies_reason(data, horizon=5) == "shape"
-    assert copies_reason(data[:-8]) == "shape"
-    assert copies_reason(data + b"\0" * 8) == "shape"
-    assert copies_reason(data[:-8] + struct.pack("<d", float("nan"))) == "nan"
+def test_bad_copies_are_refused() -> None:
+    two = Copies(1, 7, 3, (2, 5), np.ones((2, 4, 3)), np.zeros((2, 4, 3)))
+    data = wire.encode(two, FLEET)
+    assert reason(data, horizon=5) == "shape"
+    assert reason(data[:-8]) == "shape"
+    assert reason(data + b"\0" * 8) == "shape"
+    assert reason(data[:-8] + struct.pack("<d", float("nan"))) == "nan"
     twice = bytearray(data)
     twice[24:28] = struct.pack("<HH", 2, 2)  # the receivers 2, 2: not unique
-    assert copies_reason(bytes(twice)) == "malformed"
+    assert reason(bytes(twice)) == "malformed"
     old = bytearray(data)
     old[2] = 1
-    assert copies_reason(bytes(old)) == "version"
-    assert copies_reason(wire.encode(a_copy(), FLEET)) == "kind"  # a single copy
-    assert reason(data) == "kind"  # not a message `decode` takes
-    with pytest.raises(WireError):  # copies of two exchanges
-        wire.encode_copies([a_copy(), Copy(1, 5, 7, 4, np.ones((4, 3)), np.zeros((4, 3)))],
-                           FLEET)
+    assert reason(bytes(old)) == "version"
+    single = bytearray(data)
+    single[3] = 3  # version 1's single COPY
+    assert reason(bytes(single)) == "kind"
+    with pytest.raises(WireError):  # receivers out of order
+        wire.encode(Copies(1, 7, 3, (5, 2), np.ones((2, 4, 3)), np.zeros((2, 4, 3))), FLEET)
 
 
 @settings(max_examples=25, deadline=None)
@@ -167,8 +165,8 @@ def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
             same(a, b)
 
 
-def a_copy() -> Copy:
-    return Copy(1, 2, 7, 3, np.ones((4, 3)), np.zeros((4, 3)))
+def a_copy() -> Copies:
+    return Copies(1, 7, 3, (2,), np.ones((1, 4, 3)), np.zeros((1, 4, 3)))
 
 
 def reason(data: bytes, horizon: int | None = 4) -> str:
@@ -197,10 +195,10 @@ def test_wrong_shapes_truncation_and_nan_are_refused() -> None:
     assert reason(data[:10]) == "shape"  # not even a header
     nan = data[:-8] + struct.pack("<d", float("nan"))
     assert reason(nan) == "nan"
-    inf = Copy(1, 2, 7, 3, np.full((4, 3), np.inf), np.zeros((4, 3)))
+    inf = Copies(1, 7, 3, (2,), np.full((1, 4, 3), np.inf), np.zeros((1, 4, 3)))
     assert reason(wire.encode(inf, FLEET)) == "nan"
 
 
 def test_the_header_is_22_bytes_and_arrays_are_float64() -> None:
     assert wire.HEADER.size == 22
-    assert len(wire.encode(a_copy(), FLEET)) == 22 + 2 * 4 * 3 * 8
+    assert len(wire.encode(a_copy(), FLEET)) == 22 + 2 + 2 + 2 * 4 * 3 * 8

@@ -19,7 +19,7 @@ from planner.agent_host import AgentHost
 from planner.config import PlannerConfig
 from planner.exceptions import TransportError
 from planner.fleet import FleetPlanner
-from planner.messages import Copy, Hello
+from planner.messages import Copies, Hello
 from planner.plan import ReplanRequest
 from planner.zenoh_transport import admm_key, open_session, request_key
 
@@ -128,11 +128,11 @@ def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> Non
                                      np.zeros((n + 1, 3))), FLEET)
         short = wire.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
                                   np.zeros((n, 3))), FLEET)
-        copy = Copy(1, 0, 5, 2, np.ones((n, 3)), np.zeros((n, 3)))
-        other = Copy(1, 4, 5, 2, np.ones((n, 3)), np.zeros((n, 3)))
-        bundle = wire.encode_copies([copy, other], FLEET)
-        bad_bundle = wire.encode_copies(
-            [copy, Copy(1, 4, 5, 2, np.full((n, 3), np.nan), np.zeros((n, 3)))], FLEET)
+        w = np.stack([np.ones((n, 3)), 2 * np.ones((n, 3))])
+        bundle = wire.encode(Copies(1, 5, 2, (0, 4), w, np.zeros((2, n, 3))), FLEET)
+        w_nan = w.copy()
+        w_nan[1] = np.nan
+        bad_bundle = wire.encode(Copies(1, 5, 2, (0, 4), w_nan, np.zeros((2, n, 3))), FLEET)
         to0 = [0]
         puts = [
             (admm_key(FLEET, 1, "hello", to0), b"garbage"),
@@ -161,10 +161,11 @@ def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> Non
         assert dict(counts) == {"shape": 2, "version": 1, "nan": 2, "neighbour": 1,
                                 "malformed": 3}
         assert wait_until(lambda: host.request_drops.total == 1)
-        got = host.transport.receive(0, ("copy", 5, 2), [1], 0.0)
+        got = host.transport.receive(0, ("copies", 5, 2), [1], 0.0)
         assert set(got) == {1}
-        assert isinstance(got[1], Copy) and got[1].receiver == 0
-        np.testing.assert_array_equal(got[1].w, copy.w)
+        copies = got[1]
+        assert isinstance(copies, Copies) and copies.row(0) == 0
+        np.testing.assert_array_equal(copies.w[0], np.ones((n, 3)))
         got = host.transport.receive(0, ("hello", 5, 0), [1], 0.0)
         assert set(got) == {1}
     finally:
