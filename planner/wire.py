@@ -41,6 +41,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import math
 import struct
 import zlib
 from dataclasses import dataclass
@@ -149,7 +150,7 @@ class _Reader:
 
     def array(self, shape: tuple[int, ...], dtype: str | np.dtype = "<f8") -> npt.NDArray:
         dt = np.dtype(dtype)
-        count = int(np.prod(shape)) if shape else 1
+        count = math.prod(shape)  # (numpy's prod costs more than the read here)
         end = self.offset + count * dt.itemsize
         if end > len(self.data):
             raise WireError("shape", f"message ends at byte {len(self.data)}, expected {end}")
@@ -311,10 +312,7 @@ def decode(data: bytes, fleet: str, horizon: int | None = None) -> Message:
         table = r.array((count,), RESIDUAL)
         if not np.isfinite(table["residual"]).all():
             raise WireError("nan", "a forwarded residual is NaN or infinity")
-        residuals = tuple(
-            (int(e["agent"]), int(e["iteration"]), float(e["residual"]), int(e["hops"]))
-            for e in table
-        )
+        residuals = tuple(table.tolist())  # (agent, iteration, residual, hops) as Python
         msg = Trajectory(h.sender, h.round_id, h.step, positions, residuals)
     elif h.kind == COPIES:
         (count,) = r.unpack("H")
