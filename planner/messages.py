@@ -76,7 +76,8 @@ class Copies:
 
     def only(self, receivers: Collection[int]) -> Copies:
         """The rows of those of `receivers` the bundle has (what a lossy link lets through)."""
-        rows = [k for k, r in enumerate(self.receivers) if r in receivers]
+        keep = set(receivers)
+        rows = [k for k, r in enumerate(self.receivers) if r in keep]
         return Copies(self.sender, self.round_id, self.iteration,
                       tuple(self.receivers[k] for k in rows), self.w[rows], self.lam[rows])
 
