@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 import random
 import socket
 from pathlib import Path
 
 from gcs.exceptions import GcsError
+
+logger = logging.getLogger(__name__)
 
 HOST = "127.0.0.1"
 
@@ -28,18 +31,19 @@ def free_udp_ports(count: int, host: str = HOST, attempts: int = 50,
                    ephemeral: tuple[int, int] | None = None) -> int:
     """A base port such that base .. base + count - 1 are free UDP ports on `host`.
 
-    Ports are drawn at random from 20000 up, outside the kernel's ephemeral range: a socket
-    that sends without binding (each simulated vehicle's) gets a port from that range, and
-    one landed in a 51-port range between the check and the station's bind (a 50-vehicle
-    `sim` failed to start with BIND_ERROR). Drawn at random so that concurrent runs rarely
-    try the same range; each candidate range is bound and released at once. GcsError after
-    `attempts`.
+    Ports are drawn at random outside the kernel's ephemeral range where there is room
+    (between 20000 and the range, or above it; anywhere in 1024-65535 if neither has room,
+    the race then being possible again): a socket that sends without
+    binding (each simulated vehicle's) gets a port from that range, and one landed in a
+    51-port range between the check and the station's bind (a 50-vehicle `sim` failed to
+    start with BIND_ERROR). Drawn at random so that concurrent runs rarely try the same
+    range; each candidate range is bound and released at once. GcsError after `attempts`.
     """
     lo, hi = ephemeral if ephemeral is not None else ephemeral_range()
-    spans = [(a, b - count) for a, b in ((LOWEST, lo), (hi + 1, 65536)) if b - count > a]
-    if not spans:
-        raise GcsError(f"no room for {count} consecutive UDP ports outside the kernel's "
-                       f"ephemeral range {lo}-{hi}")
+    spans = [(a, b - count + 1) for a, b in ((LOWEST, lo), (hi + 1, 65536)) if b - count >= a]
+    if not spans:  # a host whose ephemeral range is (nearly) everything: risk the race
+        logger.debug("no %d ports outside the ephemeral range %d-%d", count, lo, hi)
+        spans = [(1024, 65536 - count + 1)]
     rng = random.Random()
     for _ in range(attempts):
         a, b = rng.choices(spans, weights=[b - a for a, b in spans])[0]

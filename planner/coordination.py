@@ -16,6 +16,7 @@ exact on termination, with scipy's NNLS as a per-step safety net.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -23,6 +24,11 @@ import numpy as np
 import numpy.typing as npt
 import scipy.linalg
 import scipy.optimize
+
+from flightmath.log_throttle import Throttle
+
+logger = logging.getLogger(__name__)
+_throttle = Throttle(logger)
 
 Array = npt.NDArray[np.float64]
 
@@ -94,7 +100,13 @@ def _solve_lcp_nnls(G: Array, h: Array) -> Array:
     for b in range(B):
         L = scipy.linalg.cholesky(G[b] + 1e-9 * np.eye(c), lower=True)
         rhs = scipy.linalg.solve_triangular(L, h[b], lower=True)
-        mu[b], _ = scipy.optimize.nnls(L.T, rhs)
+        try:
+            mu[b], _ = scipy.optimize.nnls(L.T, rhs, maxiter=50 * c)
+        except RuntimeError as e:  # its iteration cap: the step is left unprojected
+            # Safe, if less converged: the certificate, not this projection, keeps the plan
+            # safe; an unprojected step only costs the ADMM an iteration's progress there.
+            _throttle.warning("nnls", "coordination: NNLS gave up on a step (%s, %d rows); "
+                              "that step is not projected this iteration", e, c)
     return mu
 
 
@@ -108,8 +120,8 @@ def _solve_lcp_rank3(
     gives mu_j = h_j - eta_j' x (Woodbury) and an active obstacle row eta_o' x = h_o, so each
     active-set solve is one of size 3 + q whatever the number of neighbours. Each step
     iterates until its own active set settles (the settled ones drop out of the batch).
-    Returns mu and which steps settled on a valid solution (the others go to the general
-    method).
+    Returns mu and which steps settled on a valid solution (`coordinate_many` solves the
+    others by NNLS).
     """
     B, c = h.shape
     q = c - m

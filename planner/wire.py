@@ -8,8 +8,8 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
     horizon N u16
 
 `receiver` is NOBODY (0xFFFF) for broadcasts and copies, `sender` is STATION for the station's
-request. Version 2 replaced COPY (one copy to one receiver, kind 3, now unknown) by COPIES (a
-sender's copies of an exchange in one message, each receiver taking its own row).
+request. Version 2 carries a sender's copies of an exchange as one COPIES message, each
+receiver taking its own row (version 1's COPY, one copy to one receiver, kind 3, is gone).
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)

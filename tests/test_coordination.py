@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import osqp
+import pytest
 import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -171,3 +172,25 @@ def test_agents_solved_in_one_batch_get_their_own_solutions() -> None:
         np.testing.assert_allclose(res.w, alone.w, atol=1e-9)
         np.testing.assert_allclose(res.w_to, alone.w_to, atol=1e-9)
         np.testing.assert_allclose(res.mu, alone.mu, atol=1e-9)
+
+
+def test_a_step_nnls_gives_up_on_is_left_unprojected_with_one_warning(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """scipy's NNLS raises at its iteration cap: the coordination must not raise (the round
+    would be lost); the step keeps mu = 0 and the repeats are not logged again."""
+    import scipy.optimize
+
+    from planner import coordination
+
+    def gives_up(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("Maximum number of iterations reached.")
+
+    monkeypatch.setattr(scipy.optimize, "nnls", gives_up)
+    monkeypatch.setattr(coordination, "_throttle", coordination.Throttle(coordination.logger))
+    G = np.array([[[2.0, 1.0], [1.0, 2.0]]] * 3)
+    h = np.array([[1.0, 1.0]] * 3)
+    with caplog.at_level("WARNING", logger="planner.coordination"):
+        mu = coordination._solve_lcp_nnls(G, h)
+    assert np.array_equal(mu, np.zeros((3, 2)))
+    assert sum("NNLS gave up" in r.message for r in caplog.records) == 1

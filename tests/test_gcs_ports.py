@@ -5,11 +5,9 @@ from __future__ import annotations
 import socket
 from pathlib import Path
 
-import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gcs.exceptions import GcsError
 from gcs.ports import HOST, ephemeral_range, free_udp_ports
 
 
@@ -36,9 +34,14 @@ def test_the_range_is_free_and_clear_of_this_machine_s_ephemeral_ports() -> None
             s.close()
 
 
-def test_no_room_is_a_clear_error() -> None:
-    with pytest.raises(GcsError, match="ephemeral range 20000-65535"):
-        free_udp_ports(10, ephemeral=(20000, 65535))
+def test_a_host_whose_ephemeral_range_is_everything_still_gets_ports() -> None:
+    base = free_udp_ports(10, ephemeral=(1024, 65535))
+    assert 1024 <= base and base + 9 <= 65535
+
+
+def test_the_edges_of_the_spans_are_usable() -> None:
+    # exactly `count` ports below the range, and none above: the only base is 20000
+    assert free_udp_ports(5, ephemeral=(20005, 65535)) == 20000
 
 
 def test_an_unreadable_range_falls_back_to_linux_s_default(tmp_path: Path) -> None:
