@@ -33,7 +33,6 @@ _throttle = Throttle(logger)
 Array = npt.NDArray[np.float64]
 
 ACTIVE_SET_ITERATIONS = 25
-RANK3_ITERATIONS = 25
 RIDGE = 1e-12
 _TOL = 1e-12
 
@@ -55,46 +54,12 @@ class CoordinationResult:
     active: int
 
 
-def _solve_lcp(G: Array, h: Array, guess: npt.NDArray[np.bool_] | None = None) -> Array:
-    """mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch (B, c, c), (B, c).
-
-    `guess` is a starting active set (e.g. the previous ADMM iteration's), (B, c).
-    """
-    B, c = h.shape
-    active = h > _TOL
-    if guess is not None:
-        active = active | guess
-    eye = np.eye(c, dtype=bool)
-    mu = np.zeros_like(h)
-    for _ in range(ACTIVE_SET_ITERATIONS):
-        both = active[:, :, None] & active[:, None, :]
-        # A tiny ridge: obstacle rows touch only w_i (3 dimensions), so G is singular when
-        # two obstacle normals are parallel; the NNLS safety net below fixes what it perturbs.
-        Gm = np.where(both, G, 0.0) + np.where(eye[None] & ~active[:, :, None], 1.0, 0.0)
-        Gm = Gm + RIDGE * eye[None]
-        try:
-            mu = np.linalg.solve(Gm, np.where(active, h, 0.0)[..., None])[..., 0]
-        except np.linalg.LinAlgError:
-            mu = np.full_like(h, -1.0)  # marks every step for the safety net
-            break
-        mu = np.where(active, mu, 0.0)
-        slack = (G @ mu[..., None])[..., 0] - h
-        new_active = np.where(active, mu > _TOL, slack < -1e-10)
-        if np.array_equal(new_active, active):
-            break
-        active = new_active
-    slack = (G @ mu[..., None])[..., 0] - h
-    bad = (mu < -1e-9).any(axis=1) | (slack < -1e-8).any(axis=1)
-    # Cycling is possible for a general Gram matrix: those steps are solved by NNLS.
-    mu[bad] = _solve_lcp_nnls(G[bad], h[bad])
-    return np.maximum(mu, 0.0)
-
-
 def _solve_lcp_nnls(G: Array, h: Array) -> Array:
-    """The LCP of `_solve_lcp`, step by step, exactly by NNLS on
-    1/2 mu'G mu - h'mu = 1/2 ||L'mu - L^-1 h||^2 + const: slower per step than an active-set
-    iteration, but it neither cycles nor minds a singular G (a ridge of 1e-9 keeps G
-    factorisable when obstacle normals are dependent; it moves the projection by ~1e-9 m)."""
+    """mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch (B, c, c), (B, c), step
+    by step, exactly by NNLS on 1/2 mu'G mu - h'mu = 1/2 ||L'mu - L^-1 h||^2 + const: slower
+    per step than an active-set iteration, but it neither cycles nor minds a singular G (a
+    ridge of 1e-9 keeps G factorisable when obstacle normals are dependent; it moves the
+    projection by ~1e-9 m)."""
     B, c = h.shape
     mu = np.zeros_like(h)
     for b in range(B):
@@ -113,7 +78,7 @@ def _solve_lcp_nnls(G: Array, h: Array) -> Array:
 def _solve_lcp_rank3(
     E: Array, h: Array, m: int, guess: npt.NDArray[np.bool_] | None = None
 ) -> tuple[Array, npt.NDArray[np.bool_]]:
-    """The LCP of `_solve_lcp` with m neighbour rows first and q obstacle rows after:
+    """The LCP of `_solve_lcp_nnls` with m neighbour rows first and q obstacle rows after:
     G = E E' + D, D = 1 on the neighbour rows, 0 on the obstacle rows.
 
     E (B, c, 3) has rank at most 3 per step. With x = E_a' mu_a, an active neighbour row
@@ -135,7 +100,7 @@ def _solve_lcp_rank3(
     ok_out = np.zeros(B, dtype=bool)
     todo = np.arange(B)  # steps still iterating
     Ew, hw = E, h
-    for _ in range(RANK3_ITERATIONS):
+    for _ in range(ACTIVE_SET_ITERATIONS):
         b = todo.size
         En, Eo = Ew[:, :m], Ew[:, m:]
         an, ao = active[:, :m], active[:, m:]
@@ -257,9 +222,10 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
             idx = np.arange(m_max)
             G[:, idx, idx] += own
             # Where the rank-3 method fails, the system is near-singular (the cases looked
-            # at had four or more active obstacle rows on w_i's three dimensions) and the
-            # general method's active set often cycles too: NNLS at once (a dense 100-drone
-            # swap, 6 rounds: 2706 such steps, 3.7 s in the general method, ~0.5 s by NNLS).
+            # at had four or more active obstacle rows on w_i's three dimensions), and a
+            # general active set there often cycled before its own NNLS fallback: NNLS at
+            # once (a dense 100-drone swap, 6 rounds: 2706 such steps, 3.7 s in the general
+            # active set, ~0.5 s by NNLS).
             solved[bad] = _solve_lcp_nnls(G, hv[bad])
         mu[violated] = solved
     mu = mu.reshape(K, n, c)

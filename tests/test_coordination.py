@@ -126,10 +126,37 @@ def test_parallel_obstacle_normals_do_not_break_the_solve() -> None:
     np.testing.assert_allclose(res2.w[:, 0], -0.1, atol=1e-6)
 
 
+def general_lcp(G: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """The reference: mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch
+    (B, c, c), (B, c), by the general active set on G (the planner's method before the rank-3
+    one; it keeps no other user), NNLS where that does not settle."""
+    from planner.coordination import _TOL, ACTIVE_SET_ITERATIONS, RIDGE, _solve_lcp_nnls
+
+    B, c = h.shape
+    active = h > _TOL
+    eye = np.eye(c, dtype=bool)
+    mu = np.zeros_like(h)
+    for _ in range(ACTIVE_SET_ITERATIONS):
+        both = active[:, :, None] & active[:, None, :]
+        Gm = np.where(both, G, 0.0) + np.where(eye[None] & ~active[:, :, None], 1.0, 0.0)
+        Gm = Gm + RIDGE * eye[None]
+        mu = np.where(active, np.linalg.solve(Gm, np.where(active, h, 0.0)[..., None])[..., 0],
+                      0.0)
+        slack = (G @ mu[..., None])[..., 0] - h
+        new_active = np.where(active, mu > _TOL, slack < -1e-10)
+        if np.array_equal(new_active, active):
+            break
+        active = new_active
+    slack = (G @ mu[..., None])[..., 0] - h
+    bad = (mu < -1e-9).any(axis=1) | (slack < -1e-8).any(axis=1)
+    mu[bad] = _solve_lcp_nnls(G[bad], h[bad])
+    return np.maximum(mu, 0.0)
+
+
 def test_the_mixed_solve_matches_the_general_one() -> None:
     """Neighbour rows with obstacle rows, or none (G = E E' + D): the (3 + q)-sized
     active-set solve finds the general method's multipliers, or hands over to it."""
-    from planner.coordination import _solve_lcp, _solve_lcp_rank3
+    from planner.coordination import _solve_lcp_rank3
 
     rng = np.random.default_rng(1)
     settled = 0
@@ -142,7 +169,7 @@ def test_the_mixed_solve_matches_the_general_one() -> None:
         G[:, np.arange(m), np.arange(m)] += 1.0
         mixed, ok = _solve_lcp_rank3(E, h, m)
         settled += int(ok.sum())
-        np.testing.assert_allclose(mixed[ok], _solve_lcp(G, h)[ok], atol=1e-6)
+        np.testing.assert_allclose(mixed[ok], general_lcp(G, h)[ok], atol=1e-6)
     assert settled > 450  # of about 600 steps
 
 
