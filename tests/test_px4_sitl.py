@@ -60,17 +60,21 @@ measured)."""
 def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[Px4, Truth]]]:
     """Instances 0 (home at the origin) and 1 (4 m east), ready for takeoff, with truth."""
     work = tmp_path_factory.mktemp("px4")
-    vehicles: list[tuple[Px4, Truth]] = []
+    started: list[Px4] = []
+    truths: list[Truth] = []
     try:
         for i, east in enumerate((0.0, 4.0)):
-            vehicles.append((Px4(i, work / f"i{i}", east), Truth(i)))
-        for vehicle, _ in vehicles:
+            # each kept as soon as it exists: a Truth that cannot open still stops its PX4
+            started.append(Px4(i, work / f"i{i}", east))
+            truths.append(Truth(i))
+        for vehicle in started:
             vehicle.wait_ready()
-        yield vehicles
+        yield list(zip(started, truths))
     finally:
-        for vehicle, truth in vehicles:
-            vehicle.stop()
+        for truth in truths:
             truth.close()
+        for vehicle in started:
+            vehicle.stop()
 
 
 def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
