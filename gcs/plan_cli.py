@@ -150,8 +150,7 @@ def summary_table(summary: dict[str, Any]) -> Any:
     from rich.markup import escape
     from rich.table import Table
 
-    def fmt(value: float | None, digits: int = 3) -> str:
-        return "-" if value is None else f"{value:.{digits}f}"
+    from gcs.results import shown
 
     required = summary["min_separation_required"]
     separation = summary["min_separation"]
@@ -168,23 +167,23 @@ def summary_table(summary: dict[str, Any]) -> Any:
     def add(label: str, value: str) -> None:
         table.add_row(escape(label), value)  # labels hold units in brackets, not markup
 
-    add("duration [s]", fmt(summary["duration"], 2))
+    add("duration [s]", shown(summary["duration"], 2))
     colour = "green" if safe else "red"
-    add("min separation [m]", f"[{colour}]{fmt(separation)}[/] (required {required:g})")
+    add("min separation [m]", f"[{colour}]{shown(separation)}[/] (required {required:g})")
     colour = "green" if summary["violations"] == 0 else "red"
     add("violations (pair-samples)", f"[{colour}]{summary['violations']}[/]")
     colour = "green" if all(reached) else "red"
     add("goals reached", f"[{colour}]{sum(reached)}/{len(reached)}[/]")
     errors = summary["goal_error"]
-    add("max goal error [m]", fmt(max(errors) if errors else None))
+    add("max goal error [m]", shown(max(errors) if errors else None))
     add("replans", str(summary["replans"]))
     add(
         "replan wall time [ms] p50 / p99 / max",
-        f"{fmt(ms['p50'], 1)} / {fmt(ms['p99'], 1)} / {fmt(ms['max'], 1)}",
+        f"{shown(ms['p50'], 1)} / {shown(ms['p99'], 1)} / {shown(ms['max'], 1)}",
     )
     add(
         "ADMM iterations mean / max",
-        f"{fmt(iterations['mean'], 1)} / {fmt(iterations['max'], 0)}",
+        f"{shown(iterations['mean'], 1)} / {shown(iterations['max'], 0)}",
     )
     colour = "green" if summary["fallbacks"] == 0 else "yellow"
     add("fallbacks (drone-rounds)", f"[{colour}]{summary['fallbacks']}[/]")

@@ -203,6 +203,12 @@ def build_summary(
     return summary.to_dict()
 
 
+def shown(value: float | None, digits: int = 3, scale: float = 1.0) -> str:
+    """A summary value for the tables: `value * scale` to `digits` decimals, "-" where nothing
+    was measured (None: e.g. every vehicle left the flight)."""
+    return "-" if value is None else f"{value * scale:.{digits}f}"
+
+
 def write_summary_json(path: str | Path, summary: Mapping[str, Any]) -> None:
     Path(path).write_text(
         json.dumps(summary, indent=2, default=_json_default) + "\n", encoding="utf-8"

@@ -86,30 +86,28 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     from rich.markup import escape
     from rich.table import Table
 
+    from gcs.results import shown
+
     table = Table(title=f"{summary['scenario']}: flown in the simulator")
     table.add_column("metric")
     table.add_column("value", justify="right")
-    def num(value: float | None, spec: str, scale: float = 1.0) -> str:
-        # None where nothing was measured (e.g. every vehicle left the flight)
-        return "-" if value is None else format(value * scale, spec)
-
     tracking, plan_time = summary["tracking_error"], summary["plan_time_s"]
     rows = [
         ("drones", summary["drones"]),
-        ("min separation [m]", num(summary["min_separation"], ".3f")),
+        ("min separation [m]", shown(summary["min_separation"])),
         ("required [m]", summary["min_separation_required"]),
         ("violations", summary["violations"]),
-        ("max goal error [m]", num(max(summary["goal_error"]), ".3f")),
+        ("max goal error [m]", shown(max(summary["goal_error"]))),
         ("reached", f"{sum(summary['reached'])}/{summary['drones']}"),
-        ("setpoint rate [Hz]", num(summary["setpoint_rate_hz"], ".1f")),
+        ("setpoint rate [Hz]", shown(summary["setpoint_rate_hz"], 1)),
         (
             "tracking error p50/max [m]",
-            f"{num(tracking['p50'], '.3f')}/{num(tracking['max'], '.3f')}",
+            f"{shown(tracking['p50'])}/{shown(tracking['max'])}",
         ),
         ("replans / deadline misses", f"{summary['replans']} / {summary['deadline_misses']}"),
         (
             "plan time p50/max [ms]",
-            f"{num(plan_time['p50'], '.1f', 1e3)}/{num(plan_time['max'], '.1f', 1e3)}",
+            f"{shown(plan_time['p50'], 1, 1e3)}/{shown(plan_time['max'], 1, 1e3)}",
         ),
         ("lost vehicles", len(summary["lost_vehicles"])),
         ("fallbacks / uncertified (drone-rounds)",
