@@ -120,10 +120,8 @@ async def serve(
             installed.append(sig)
         except (NotImplementedError, RuntimeError):  # not the main thread
             pass
-    from gcs.planners import default_planner
-
-    planner = default_planner(config.scenario, config.station, config.name)
-    station = GroundStation(config.scenario, config.vehicles, config.station, planner=planner)
+    # the station builds its planner once the vehicles have reported their accuracy
+    station = GroundStation(config.scenario, config.vehicles, config.station, fleet=config.name)
     listener: GoalListener | None = None
     logger.info(
         "serving fleet %r: %d vehicles from %s", config.name, len(config.vehicles), config.source

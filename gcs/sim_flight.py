@@ -25,7 +25,6 @@ from gcs.exceptions import GcsError
 from gcs.fleet_config import StationConfig, VehicleConfig
 from gcs.frames import fleet_to_ned
 from gcs.live_view import LiveView
-from gcs.planners import default_planner
 from gcs.ports import HOST, free_udp_ports
 from gcs.sim_events import Event, EventLog, run_events
 from gcs.sim_results import SimFlight, cpu_usage, write_sim_results
@@ -111,8 +110,7 @@ async def fly_scenario(
         started.push_async_callback(recorder.stop)
         await fleet.start()
         started.push_async_callback(fleet.stop)
-        planner = default_planner(scenario, config, "sim", out / "agents")
-        station = GroundStation(scenario, vehicles, config, planner=planner)
+        station = GroundStation(scenario, vehicles, config, fleet="sim", log_dir=out / "agents")
         started.push_async_callback(station.stop)
         logger.info("sim: %d vehicles on %s:%d.., planner and GCS starting", m, HOST, base)
         await station.start()

@@ -28,6 +28,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -96,6 +97,11 @@ class GroundStation:
             in a worker process, or agents over zenoh as `station.planners` says.
         clock: Monotonic clock [s], the event loop's time base.
         sessions: Makes the vehicle sessions (default: MAVSDK links).
+        fleet: The fleet's name, for the default planner's zenoh keys.
+        log_dir: Where the default planner's agent processes log (`planners = "processes"`).
+
+    A planner handed in plans with the separation it was built with; the default one is built
+    once the vehicles are connected, its separation widened by their estimation margin.
     """
 
     def __init__(
@@ -107,6 +113,8 @@ class GroundStation:
         planner: Planner | BlockingPlanner | None = None,
         clock: Callable[[], float] = time.monotonic,
         sessions: SessionFactory | None = None,
+        fleet: str = "sim",
+        log_dir: str | Path | None = None,
     ) -> None:
         if len(vehicles) != scenario.size:
             raise GcsError(
@@ -120,6 +128,7 @@ class GroundStation:
         # the default planner is built once the vehicles have said how well they know where
         # they are (its separation includes the estimation margin): see `_build_planner`
         self._planner_given = planner is not None
+        self._fleet_name, self._log_dir = fleet, log_dir
         self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
         self.gains = FeedbackGains(
             kp=cfg.kp, kd=cfg.kd, max_acc=cfg.max_acc, max_tilt=math.radians(cfg.max_tilt)
@@ -270,7 +279,7 @@ class GroundStation:
             margin.margin,
         )
         widened = replace(self.config, tracking_margin=self.config.tracking_margin + margin.margin)
-        self.planner = default_planner(self.scenario, widened)
+        self.planner = default_planner(self.scenario, widened, self._fleet_name, self._log_dir)
         self.replanner.planner = self.planner
 
     async def _prepare(self, i: int) -> None:

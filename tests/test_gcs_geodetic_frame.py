@@ -78,3 +78,32 @@ def test_the_altitude_correction_follows_the_gps_on_average() -> None:
         correction.observe(t, 490.0 + rng.normal(0.0, 0.5), 489.5)
     assert abs(correction.value - 0.5) < 0.1
     assert correction.observe(30.0, 500.0, 489.5) == correction.value  # a glitch is ignored
+
+
+def test_the_default_planner_plans_with_the_margin_and_a_handed_in_one_is_kept() -> None:
+    """`serve` and `sim` let the station build its planner after the vehicles have reported
+    their accuracy: a planner built before then flew PX4 SITL 0.33 m apart on the truth."""
+    from station_fakes import ScriptedPlanner, fake_station, line_scenario
+    from virtual_time import VirtualClock, run_virtual
+
+    scenario = line_scenario(2)
+
+    def build(planner: object) -> object:
+        return run_virtual(lambda clock: built_with(planner, clock))
+
+    async def built_with(planner: object, clock: VirtualClock) -> object:
+        gcs, fakes = fake_station(
+            scenario, clock, planner, planner_process=False, position_uncertainty=0.4,
+            tracking_margin=0.1,
+        )
+        await gcs.connect()
+        fakes[0].telemetry.position_accuracy = 0.29  # fake 1 reports nothing: 0.4 configured
+        gcs._build_planner()
+        built = gcs.planner
+        await gcs.stop()
+        return built
+
+    built = build(None)
+    assert math.isclose(built.planner.config.min_separation, 0.3 + 0.1 + 0.69)  # type: ignore[attr-defined]
+    given = ScriptedPlanner(scenario.planner)
+    assert build(given) is given
