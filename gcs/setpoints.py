@@ -192,8 +192,9 @@ class AccelerationBiasEstimator:
     sat 0.4 m from their goals for seconds). Each velocity sample gives the observed
     acceleration a_obs; the bias is b = a_obs - a_cmd (the command `delay` [s] earlier),
     low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis, from the
-    samples near hover only (horizontal command within `quiet` [m/s^2]: while manoeuvring the
-    autopilot's lag and drag dominate and were read as a bias of 0.8 m/s^2); the station then
+    samples near hover only (horizontal command before compensation within `quiet` [m/s^2]:
+    while manoeuvring the autopilot's lag and drag dominate and were read as a bias of
+    0.8 m/s^2); the station then
     commands a - b. Fleet frame, horizontal only (the vertical axis is the hover thrust's, see
     `HoverThrustEstimator`).
 
@@ -238,8 +239,11 @@ class AccelerationBiasEstimator:
                 break
         if commanded is None:
             return self.value
-        if float(np.max(np.abs(commanded[:2]))) > self.quiet:
-            return self.value  # manoeuvring: lag and drag, not the bias, dominate
+        # manoeuvring (lag and drag, not the bias, dominate) is told by the command before the
+        # compensation: gated on the compensated one, no bias beyond `quiet` could be learnt
+        # (PX4 SITL vehicles sat 0.2-0.3 m off their goals with the estimate stuck at 0.15)
+        if float(np.max(np.abs(commanded[:2] + self.value[:2]))) > self.quiet:
+            return self.value
         a_obs = (velocity - last[1]) / dt
         sample = a_obs - commanded
         sample[2] = 0.0
