@@ -38,7 +38,8 @@
                                       # streams stopped (0 = off; see gcs.loop_watchdog)
     estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
                                       # its commands (real autopilots; see gcs.setpoints)
-    gps_altitude_correction = false   # with origin: altitude held to the raw GPS on average
+    gps_correction = "off"            # with origin: "altitude" or "position" (all axes) held
+                                      # to the raw GPS on average (see gcs.gps_correction)
     velocity_from_positions = true    # remove the reported velocity's slow error against the
                                       # positions (PX4's EKF: up to 0.9 m/s; gcs.velocity_bias)
 
@@ -82,6 +83,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.exceptions import FleetConfigError
+from gcs.gps_correction import AXES as GPS_CORRECTION_AXES
 from gcs.mavlink_urls import check_url
 from planner.exceptions import ScenarioError
 from planner.scenario import Scenario, parse_scenario
@@ -158,8 +160,9 @@ class StationConfig:
             the loop watchdog stops the offboard streams (0: no watchdog; gcs.loop_watchdog).
         estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
             online and take it off the commands (gcs.setpoints.AccelerationBiasEstimator).
-        gps_altitude_correction: With an `origin`, hold each vehicle's estimated altitude to
-            its raw GPS altitude on average (gcs.altitude_correction: baro drift).
+        gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
+            "position" (all axes) to its raw GPS fix on average, or "off" (gcs.gps_correction:
+            EKF drift in PX4 SITL).
         velocity_from_positions: Correct each vehicle's reported velocity by its slow
             disagreement with the rate of its positions (gcs.velocity_bias).
     """
@@ -188,7 +191,7 @@ class StationConfig:
     position_uncertainty: float = 0.0
     stall_timeout: float = 0.5
     estimate_acceleration_bias: bool = False
-    gps_altitude_correction: bool = False
+    gps_correction: str = "off"
     velocity_from_positions: bool = True
 
 
@@ -317,6 +320,10 @@ class _FleetParser(TableParser):
                 if raw not in PLANNERS:
                     raise self.error(full, " or ".join(f'"{p}"' for p in PLANNERS), raw)
                 values[key] = raw
+            elif key == "gps_correction":
+                if raw not in ("off", *GPS_CORRECTION_AXES):
+                    raise self.error(full, '"off", "altitude" or "position"', raw)
+                values[key] = raw
             elif key == "planners_zenoh":
                 if not isinstance(raw, str):
                     raise self.error(full, "the path of a zenoh JSON5 file", raw)
@@ -412,9 +419,7 @@ class _FleetParser(TableParser):
                 name = item["network"]
                 if name not in declared:
                     known = ", ".join(repr(k) for k in declared) or "none declared"
-                    raise self.error(
-                        prefix + ".network", f"a [[networks]] name ({known})", name
-                    )
+                    raise self.error(prefix + ".network", f"a [[networks]] name ({known})", name)
                 items.append((n, item, declared[name].name))
                 continue
             url = self.url(item.get("url"), prefix + ".url")
@@ -449,8 +454,7 @@ class _FleetParser(TableParser):
                 )
             if (net, sysid) in seen:
                 fix = (
-                    "give each autopilot its own MAV_SYS_ID, or put them on different "
-                    "[[networks]]"
+                    "give each autopilot its own MAV_SYS_ID, or put them on different [[networks]]"
                 )
                 raise self.error(
                     prefix + ".system_id",
@@ -525,9 +529,7 @@ class _FleetParser(TableParser):
         origin = self.origin(data["origin"]) if "origin" in data else None
         station = self.station(data.get("station", {}))
         declared = self.networks(data.get("networks", []))
-        vehicles, drones, networks = self.vehicles(
-            data.get("vehicles"), station, declared, origin
-        )
+        vehicles, drones, networks = self.vehicles(data.get("vehicles"), station, declared, origin)
         if origin is not None:
             vehicles = tuple(replace(v, origin=origin) for v in vehicles)
         scenario_doc: dict[str, Any] = {

@@ -97,9 +97,8 @@ class FleetState:
         vehicle = self.vehicles[i]
         velocity = vector_ned_to_fleet(tel.velocity_ned)
         if vehicle.origin is not None:
-            lat, lon, alt = tel.global_position
-            alt += tel.altitude_correction
-            position = geodetic_to_fleet(lat, lon, alt, vehicle.origin)
+            position = geodetic_to_fleet(*tel.global_position, vehicle.origin)
+            position = position + tel.gps_correction
         else:
             position = ned_to_fleet(tel.position_ned, vehicle.offset)
         if self.velocity_bias is not None:

@@ -25,9 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from gcs.altitude_correction import AltitudeCorrection
 from gcs.autopilots import Autopilot, wait_ready
-from gcs.autopilots.base import MAV_CMD_SET_MESSAGE_INTERVAL
+from gcs.autopilots.base import GPS_RAW_INT, MAV_CMD_SET_MESSAGE_INTERVAL
 from gcs.autopilots.mavsdk_channel import (
     learn_autopilot,
     message_observer,
@@ -39,6 +38,7 @@ from gcs.autopilots.mavsdk_channel import (
 )
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.fleet_config import DEFAULT_NETWORK, StationConfig, VehicleConfig
+from gcs.gps_correction import GpsCorrection
 from gcs.mavsdk_hub import MavsdkHub, route_mavsdk_logs
 from gcs.session import FLOWN_STATES, LinkState, Telemetry
 
@@ -61,6 +61,8 @@ TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
+GPS_RATE = 10.0
+"""[Hz] GPS_RAW_INT asked for where the station corrects positions to it (PX4 SIH: 8 Hz)."""
 READY_TIMEOUT = 90.0
 """[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
 
@@ -85,8 +87,8 @@ class VehicleLink:
 
     The autopilot adapter (`gcs.autopilots`) is chosen from the heartbeat on connecting; the
     link implements its `AutopilotChannel` (`command`, `mavsdk`, `get_param`, `set_param`).
-        altitude_correction: Follow the raw GPS too and hold the global altitude to it
-            (`telemetry.altitude_correction`).
+        gps_correction: Follow the raw GPS too and hold the global position to it on
+            average (`telemetry.gps_correction`).
     """
 
     def __init__(
@@ -103,13 +105,13 @@ class VehicleLink:
         gps: bool = True,
         hover_thrust: float = 0.5,
         ready_timeout: float = READY_TIMEOUT,
-        altitude_correction: AltitudeCorrection | None = None,
+        gps_correction: GpsCorrection | None = None,
     ) -> None:
         if hub is not None and system_id is None:
             raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
         self.subscribe_attitude = subscribe_attitude
         self.follow_global = follow_global
-        self.altitude_correction = altitude_correction
+        self.gps_correction = gps_correction
         self.hub = hub
         self.index = index
         self.url = url
@@ -211,9 +213,12 @@ class VehicleLink:
         self._param = ParamAsync(system)
         self._attitude_type = Attitude
         self._follow_telemetry()
-        for message, rate in self.autopilot.telemetry_intervals(
+        intervals = self.autopilot.telemetry_intervals(
             self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
-        ):
+        )
+        if self.gps_correction is not None and GPS_RAW_INT not in dict(intervals):
+            intervals.append((GPS_RAW_INT, GPS_RATE))
+        for message, rate in intervals:
             try:
                 await self.command(
                     "set message interval", MAV_CMD_SET_MESSAGE_INTERVAL, (message, 1e6 / rate)
@@ -255,12 +260,13 @@ class VehicleLink:
             if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
                 telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
 
-        correction = self.altitude_correction
+        correction = self.gps_correction
 
         def raw_gps(data: Any) -> None:
             if correction is not None:
-                telemetry.altitude_correction = correction.observe(
-                    clock(), data.absolute_altitude_m, telemetry.global_position[2]
+                fix = (data.latitude_deg, data.longitude_deg, data.absolute_altitude_m)
+                telemetry.gps_correction = correction.observe(
+                    clock(), fix, telemetry.global_position
                 )
 
         def attitude(data: Any) -> None:
@@ -509,7 +515,11 @@ class VehicleLink:
         # Plugins before the instance: an offboard plugin left to the garbage collector after
         # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
         for plugin in (
-            self._offboard, self._action, self._telemetry_async, self._direct, self._param
+            self._offboard,
+            self._action,
+            self._telemetry_async,
+            self._direct,
+            self._param,
         ):
             if plugin is not None:
                 try:
@@ -533,7 +543,7 @@ class MavsdkSessions:
         self.connect_timeout = station.connect_timeout
         self.ready_timeout = station.ready_timeout
         self.shared = station.shared_mavsdk
-        self.gps_altitude = station.gps_altitude_correction
+        self.gps_correction = station.gps_correction
         self.hubs: dict[str, MavsdkHub] = {}
 
     def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
@@ -561,8 +571,8 @@ class MavsdkSessions:
             gps=vehicle.gps,
             hover_thrust=vehicle.hover_thrust,
             ready_timeout=self.ready_timeout,
-            altitude_correction=AltitudeCorrection()
-            if self.gps_altitude and vehicle.origin is not None
+            gps_correction=GpsCorrection(self.gps_correction)
+            if self.gps_correction != "off" and vehicle.origin is not None
             else None,
         )
 

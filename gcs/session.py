@@ -62,8 +62,8 @@ class Telemetry:
             NaN until the first sample or without GPS.
         position_accuracy: The estimator's position error, 1 sigma, 3-D [m] (the square root of
             the trace of ODOMETRY's position covariance), NaN where the autopilot reports none.
-        altitude_correction: Added to the global altitude [m] (gcs.altitude_correction), 0
-            unless the station corrects it.
+        gps_correction: Added to the global position [m] (x north, y east, z up) in the fleet
+            frame (gcs.gps_correction), zero unless the station corrects it.
     """
 
     position_ned: Array = field(default_factory=lambda: np.full(3, np.nan))
@@ -79,7 +79,7 @@ class Telemetry:
     samples: int = 0
     global_position: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     position_accuracy: float = math.nan
-    altitude_correction: float = 0.0
+    gps_correction: Array = field(default_factory=lambda: np.zeros(3))
 
     @property
     def airborne(self) -> bool:

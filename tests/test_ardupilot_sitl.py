@@ -321,7 +321,7 @@ def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
         "goal": goals[1],
     }
     path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=22.0)
-    text = path.read_text().replace("[station]\n", "[station]\ngps_altitude_correction = true\n")
+    text = path.read_text().replace("[station]\n", '[station]\ngps_correction = "altitude"\n')
     path.write_text(text)
     t0 = time.monotonic()
     code, err = serve(path, timeout=240)

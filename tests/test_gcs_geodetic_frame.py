@@ -24,9 +24,7 @@ def test_four_metres_east_is_four_metres_east() -> None:
     assert np.allclose(p, [0.0, 4.0, 2.0], atol=0.02)
 
 
-@given(
-    st.floats(-500, 500), st.floats(-500, 500), st.floats(-50, 100)
-)
+@given(st.floats(-500, 500), st.floats(-500, 500), st.floats(-50, 100))
 def test_round_trip(x: float, y: float, z: float) -> None:
     back = geodetic_to_fleet(*fleet_to_geodetic([x, y, z], ORIGIN), ORIGIN)
     assert np.allclose(back, [x, y, z], atol=1e-6)
@@ -67,17 +65,37 @@ def test_the_margin_is_the_two_largest_uncertainties_reported_or_configured() ->
     assert estimation_margin([0.2], 0.0).margin == 0.2
 
 
-def test_the_altitude_correction_follows_the_gps_on_average() -> None:
-    """An EKF altitude 0.5 m low with a GPS of 0.5 m noise at 8 Hz: within 0.1 m in 30 s."""
-    from gcs.altitude_correction import AltitudeCorrection
+def test_the_gps_correction_follows_the_gps_on_average() -> None:
+    """An EKF 0.4 m south, 0.3 m west and 0.5 m low, a GPS with PX4 SIH's noise at 8 Hz
+    (0.2 m per axis horizontally, 0.5 m vertically): within 0.1 m after 30 s."""
+    from gcs.gps_correction import GpsCorrection
 
+    origin = ORIGIN
+    truth = np.array([3.0, 1.0, 2.0])
+    estimate = fleet_to_geodetic(truth - [0.4, 0.3, 0.5], origin)
     rng = np.random.default_rng(3)
-    correction = AltitudeCorrection()
+    position, altitude = GpsCorrection("position"), GpsCorrection("altitude")
     for k in range(240):
-        t = k / 8.0
-        correction.observe(t, 490.0 + rng.normal(0.0, 0.5), 489.5)
-    assert abs(correction.value - 0.5) < 0.1
-    assert correction.observe(30.0, 500.0, 489.5) == correction.value  # a glitch is ignored
+        fix = fleet_to_geodetic(truth + rng.normal(0.0, [0.2, 0.2, 0.5]), origin)
+        position.observe(k / 8.0, fix, estimate)
+        altitude.observe(k / 8.0, fix, estimate)
+    assert np.abs(position.value - [0.4, 0.3, 0.5]).max() < 0.1
+    assert np.abs(altitude.value - [0.0, 0.0, 0.5]).max() < 0.1
+    glitch = fleet_to_geodetic(truth + [5.0, 0.0, 0.0], origin)
+    assert (position.observe(30.0, glitch, estimate) == position.value).all()  # ignored
+
+
+def test_the_gps_correction_is_added_to_the_global_position_not_the_local_one() -> None:
+    here = fleet_to_geodetic([1.0, 2.0, 3.0], ORIGIN)
+    correction = np.array([0.1, -0.2, 0.3])
+    a = Telemetry(position_ned=np.array([1.0, 2.0, -3.0]), velocity_ned=np.zeros(3),
+                  global_position=here, gps_correction=correction)  # fmt: skip
+    fleet = FleetState([_Session(0, a)], [VehicleConfig("x", 1, origin=ORIGIN)],  # type: ignore[list-item]
+                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
+    assert np.allclose(fleet.state_of(0)[0], [1.1, 1.8, 3.3], atol=1e-6)
+    local = FleetState([_Session(0, a)], [VehicleConfig("x", 1)],  # type: ignore[list-item]
+                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
+    assert np.allclose(local.state_of(0)[0], [1.0, 2.0, 3.0])  # no GPS frame, no correction
 
 
 def test_the_default_planner_plans_with_the_margin_and_a_handed_in_one_is_kept() -> None:
@@ -93,7 +111,11 @@ def test_the_default_planner_plans_with_the_margin_and_a_handed_in_one_is_kept()
 
     async def built_with(planner: object, clock: VirtualClock) -> object:
         gcs, fakes = fake_station(
-            scenario, clock, planner, planner_process=False, position_uncertainty=0.4,
+            scenario,
+            clock,
+            planner,
+            planner_process=False,
+            position_uncertainty=0.4,
             tracking_margin=0.1,
         )
         await gcs.connect()

@@ -86,7 +86,7 @@ def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
         "position_uncertainty = 0.3",
         "estimate_acceleration_bias = true",
         "estimate_hover_thrust = true",
-        "gps_altitude_correction = true",
+        'gps_correction = "position"',
         "[planner]",
         f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
         "max_acc = 1.0",
@@ -205,8 +205,9 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
     log = messages(err)
     # the station's planner plans with the margin (a planner built before the vehicles had
     # reported flew the swap 0.33 m apart on the truth)
-    assert any("estimation margin" in m and "reported" in m and "planned separation" in m
-               for m in log)
+    assert any(
+        "estimation margin" in m and "reported" in m and "planned separation" in m for m in log
+    )
     [settled], [held] = goal_errors([truth], [goal], err)
     print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held")
     assert settled < GOAL_ERROR and held < HELD_ERROR

@@ -35,6 +35,7 @@ from typing import Any
 
 from gcs.autopilots.base import (
     GLOBAL_POSITION_INT,
+    GPS_RAW_INT,
     Autopilot,
     AutopilotChannel,
 )
@@ -51,7 +52,6 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 EXTENDED_SYS_STATE = 245
 EKF_STATUS_REPORT = 193
-GPS_RAW_INT = 24
 
 STOP_TYPE_MASK = 0b0000_1101_1100_0111
 """SET_POSITION_TARGET_LOCAL_NED type_mask: velocity only (position, acceleration, yaw and
@@ -225,7 +225,7 @@ class ArduPilot(Autopilot):
         return wanted + [
             (EXTENDED_SYS_STATE, STATUS_RATE),
             (EKF_STATUS_REPORT, STATUS_RATE),
-            (GPS_RAW_INT, GPS_RATE),  # for station.gps_altitude_correction
+            (GPS_RAW_INT, GPS_RATE),  # for station.gps_correction
         ]
 
     def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:

@@ -21,6 +21,7 @@ MAV_CMD_SET_MESSAGE_INTERVAL = 511
 LOCAL_POSITION_NED = 32
 GLOBAL_POSITION_INT = 33
 ATTITUDE = 30
+GPS_RAW_INT = 24
 
 MAVSDK_ACTIONS = ("arm", "takeoff", "hold", "land", "offboard start", "offboard stop")
 """The MAVSDK actions a channel runs by name (`AutopilotChannel.mavsdk`)."""
@@ -160,4 +161,3 @@ class Autopilot:
     def thrust(self, thrust: float) -> float:
         """The attitude target's thrust field for a normalised thrust (0..1)."""
         return thrust
-

@@ -1,0 +1,88 @@
+"""The estimator's position held to the GPS's on average: a slow correction for EKF drift.
+
+PX4 SITL's EKF (GLOBAL_POSITION_INT) drifts from SIH's truth in flight while the raw GPS
+(GPS_RAW_INT) stays unbiased but noisy. Measured here on one hovering PX4 for 100 s:
+
+- altitude: the EKF 0.25 m (up to 0.6 m after a minute) off with 0.07 m of noise, the GPS
+  unbiased with 0.5 m of noise at 8 Hz (baro drift);
+- horizontally: the EKF wanders 0.29 m rms off the truth (6-s means up to 0.55 m, changing
+  within seconds), the GPS 6-s means within 0.07 m (0.14-0.2 m of noise per axis). A first-
+  order filter of GPS - EKF with a 1 s time constant leaves 0.10 m rms (0.5 s: 0.10, 3 s:
+  0.18, 10 s: 0.25), a 6-s mean within 0.12 m.
+
+On the ground both agree to 0.05 m. Two vehicles drift differently horizontally, so without
+the correction their separation and goals hold only in their estimates. `GpsCorrection`
+low-passes the difference GPS - EKF (a running mean over the first `tau` seconds, then a
+first-order filter of time constant `tau` [s], horizontal and vertical apart) and the station
+adds it to the vehicle's position in the fleet frame (`station.gps_correction`). A real GPS's
+error is itself slow (multipath, atmosphere), which the EKF already follows: there the
+correction only adds GPS noise, so it is off by default.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.geodetic_frame import geodetic_to_fleet
+
+Array = npt.NDArray[np.float64]
+
+TAU_HORIZONTAL = 1.0
+"""[s] Time constant of the horizontal correction."""
+TAU_VERTICAL = 10.0
+"""[s] Time constant of the vertical one (the GPS altitude is three times noisier)."""
+LIMIT = 3.0
+"""[m] Largest difference believed (a GPS glitch beyond this is not followed)."""
+AXES = ("altitude", "position")
+"""What the correction holds to the GPS (`station.gps_correction`, besides "off")."""
+
+
+class GpsCorrection:
+    """Correction [m] (x north, y east, z up) to add to an estimator's position so that it
+    follows the GPS's on average.
+
+    Args:
+        axes: "position" (all three) or "altitude" (z only).
+        tau_horizontal: Filter time constant [s] for x and y.
+        tau_vertical: And for z.
+        limit: Largest difference [m] per axis.
+    """
+
+    def __init__(
+        self,
+        axes: str = "position",
+        tau_horizontal: float = TAU_HORIZONTAL,
+        tau_vertical: float = TAU_VERTICAL,
+        limit: float = LIMIT,
+    ) -> None:
+        if axes not in AXES:
+            raise ValueError(f"axes = {axes!r}: expected one of {AXES}")
+        self.axes = axes
+        self.tau = np.array([tau_horizontal, tau_horizontal, tau_vertical])
+        self.limit = limit
+        self.value = np.zeros(3)
+        self.samples = 0
+        self._last_t = math.nan
+
+    def observe(
+        self,
+        t: float,
+        gps: tuple[float, float, float],
+        estimate: tuple[float, float, float],
+    ) -> Array:
+        """One GPS fix and the estimator's position at time t [s], each (latitude [deg],
+        longitude [deg], altitude [m] AMSL); returns the correction."""
+        difference = geodetic_to_fleet(*gps, estimate)  # the GPS's offset from the estimate
+        if self.axes == "altitude":
+            difference[:2] = 0.0
+        if not np.isfinite(difference).all() or np.abs(difference).max() > self.limit:
+            return self.value.copy()
+        dt = t - self._last_t if math.isfinite(self._last_t) else 0.0
+        self._last_t = t
+        self.samples += 1
+        alpha = np.maximum(1.0 / self.samples, np.minimum(1.0, max(dt, 0.0) / self.tau))
+        self.value = self.value + alpha * (difference - self.value)
+        return self.value.copy()
