@@ -183,38 +183,29 @@ def test_sigterm_during_takeoff_holds_in_brake(
     assert observer.mode == BRAKE and held < TAKEOFF - 1.0 and copter.alive()
 
 
-def test_low_hover_thrust_still_reaches_the_goal_altitude(
+def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitude(
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
+    """MAVSDK's arm switches LAND to BRAKE, where ArduPilot refuses to arm: the adapter goes
+    through GUIDED. Then the thrust semantics with hover_thrust 0.22 (the truth is 0.38). One
+    flight for both: each is a serve of its own otherwise (20 s of SITL time)."""
     copter, observer = copters[1]
+    observer.set_mode(LAND)
+    observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
     goal = [0.0, 4.0, 2.5]
     path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=14.0)
     code, err = serve(path, timeout=150)
     assert code == 0, err[-3000:]
-    altitude, truth = settled(observer, goal, flight_end(err))
-    time.sleep(1.0)
-    print(f"one vehicle (hover 0.22): altitude error {altitude:.3f} m (estimate), goal error "
-          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
-    assert altitude <= ALTITUDE_ERROR
-    assert truth <= GOAL_ERROR
-    assert observer.mode == BRAKE and copter.alive()
-
-
-def test_arming_from_land(copters: list[tuple[ArduCopter, Observer]], tmp_path: Path) -> None:
-    """MAVSDK's arm switches LAND to BRAKE, where ArduPilot refuses to arm: the adapter goes
-    through GUIDED."""
-    copter, observer = copters[0]
-    observer.set_mode(LAND)
-    observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
-    goal = [0.0, 0.0, 2.0]
-    code, err = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=6.0), timeout=120)
-    time.sleep(1.0)
-    print(f"arming from LAND: exit {code}, then {observer.mode_name}")
-    assert code == 0, err[-3000:]
     log = messages(err)
     assert any("vehicle 0: arming -> taking off" in m for m in log)
     assert not any("not armable" in m for m in log)
-    assert observer.mode == BRAKE and observer.armed and observer.height() > 1.5
+    altitude, truth = settled(observer, goal, flight_end(err))
+    time.sleep(1.0)
+    print(f"arming from LAND, hover 0.22: altitude error {altitude:.3f} m (estimate), goal "
+          f"error {truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+    assert altitude <= ALTITUDE_ERROR
+    assert truth <= GOAL_ERROR
+    assert observer.mode == BRAKE and observer.armed and copter.alive()
 
 
 def test_two_vehicles_swap_places_with_separation_on_the_truth(

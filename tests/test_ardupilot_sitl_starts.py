@@ -1,9 +1,10 @@
-"""No ArduCopter SITL crash in 10 starts of the station's connect sequence (the heartbeat that
+"""No ArduCopter SITL crash in 6 starts of the station's connect sequence (the heartbeat that
 names the autopilot, SET_MESSAGE_INTERVAL for every stream, the parameters): a NaN in a
-command parameter killed SITL with a floating point exception in 5 of 6 starts. Two instances
-at a time (2 and 3), each fresh; the connect ends early (GPS is not in use yet: the vehicle is
-reported not ready) and the instance must still be alive a second later. Skipped where
-../shared/arducopter-sitl is absent; about 40 s.
+command parameter killed SITL with a floating point exception in 5 of 6 starts, which 6 starts
+all miss with a chance of (1/6)^6 = 2e-5. Three instances at a time (2, 3 and 4), each fresh;
+the connect ends early (GPS is not in use yet: the vehicle is reported not ready) and the
+instance must still be alive a second later. Skipped where ../shared/arducopter-sitl is absent;
+about 10 s.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ pytestmark = [
     pytest.mark.timeout(180),
 ]
 
-STARTS = 10
-INSTANCES = (2, 3)
+STARTS = 6
+INSTANCES = (2, 3, 4)
 
 
 async def connect_once(copter: ArduCopter) -> str:
@@ -43,7 +44,7 @@ async def connect_once(copter: ArduCopter) -> str:
     return outcome
 
 
-async def test_no_sitl_crash_in_ten_starts(tmp_path: Path) -> None:
+async def test_no_sitl_crash_in_six_starts(tmp_path: Path) -> None:
     outcomes: list[str] = []
     for round_ in range(STARTS // len(INSTANCES)):
         copters = [ArduCopter(i, tmp_path / f"r{round_}i{i}") for i in INSTANCES]
