@@ -84,9 +84,20 @@ async def test_seed_no_comm_collides(tmp_path: Path) -> None:
 
 
 async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_path: Path) -> None:
+    """Also the hover thrust estimated online: the station is told 0.5, the vehicles need 0.6
+    (17 % too low). One flight for both (each is 15 s of real time)."""
+    from sim.params import VehicleParams
+
     scenario = load_scenario(SCENARIOS / "seed_custom.toml")
     events: list[Event] = [Kill(3.0, 2), SwitchToHold(5.0, 0)]
-    summary = await fly_scenario(scenario, tmp_path, events=events)
+    summary = await fly_scenario(
+        scenario,
+        tmp_path,
+        events=events,
+        station_config=StationConfig(estimate_hover_thrust=True),
+        vehicle_params=VehicleParams(hover_thrust=0.6),
+        hover_thrust=0.5,
+    )
     lost = summary["lost_vehicles"]
     assert [e["vehicle"] for e in lost] == [2]
     assert 0 < lost[0]["detection_s"] <= 2.0
@@ -107,6 +118,8 @@ async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_pat
     others = [e for i, e in enumerate(summary["goal_error"]) if i not in (0, 2)]
     assert max(others) <= 0.1
     assert summary["setpoint_rate_hz"] >= 45.0
+    flown = [h for i, h in enumerate(summary["hover_thrust"]) if i != 2]  # 2 is lost at 3 s
+    assert flown == pytest.approx([0.6] * 4, abs=0.02)
 
 
 async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
@@ -161,19 +174,3 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # request's iteration budget (gcs.replan.ITERATION_SHARE) stops the agents in time, so
     # the rounds make their deadline and the fleet gets through.
     assert all(summary["reached"]), summary["goal_error"]
-
-
-async def test_hover_thrust_estimated_online(tmp_path: Path) -> None:
-    from sim.params import VehicleParams
-
-    scenario = load_scenario(SCENARIOS / "seed_custom.toml")
-    summary = await fly_scenario(
-        scenario,
-        tmp_path,
-        station_config=StationConfig(estimate_hover_thrust=True),
-        vehicle_params=VehicleParams(hover_thrust=0.6),
-        hover_thrust=0.5,  # what the station is told: 17 % too low
-    )
-    assert summary["hover_thrust"] == pytest.approx([0.6] * 5, abs=0.02)
-    assert max(summary["goal_error"]) <= 0.1
-    assert summary["violations"] == 0

@@ -68,7 +68,7 @@ async def test_a_killed_planner_is_restarted_then_the_fleet_holds_and_serve_exit
                         break
                     await asyncio.sleep(0.1)
                 assert workers, f"no planner worker (serve exit {proc.returncode})"
-                await asyncio.sleep(3.0)  # it starts and plans
+                await asyncio.sleep(2.0)  # it starts and plans (a spawn imports for ~1 s)
                 os.kill(workers[0], signal.SIGKILL)
                 killed.append(workers[0])
             _, err = await asyncio.wait_for(proc.communicate(), 60.0)
