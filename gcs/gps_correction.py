@@ -7,11 +7,14 @@ PX4 SITL's EKF (GLOBAL_POSITION_INT) drifts from SIH's truth in flight while the
   unbiased with 0.5 m of noise at 8 Hz (baro drift);
 - horizontally: the EKF wanders 0.29 m rms off the truth (6-s means up to 0.55 m, changing
   within seconds), the GPS 6-s means within 0.07 m (0.14-0.2 m of noise per axis). A first-
-  order filter of GPS - EKF with a 1 s time constant leaves 0.10 m rms (0.5 s: 0.10, 3 s:
-  0.18, 10 s: 0.25), a 6-s mean within 0.12 m.
+  order filter of GPS - EKF with time constant tau leaves, at tau = 1 / 2 / 3 s, 0.11 / 0.15 /
+  0.18 m rms (6-s means within 0.12 / 0.20 / 0.25 m), but moves the position it corrects at
+  0.27 / 0.14 / 0.10 m/s rms, noise that the station's controller chases. 2 s it is: two PX4s
+  swapping under `serve` then end 0.05-0.41 m from their goals on the truth (6-s means, three
+  runs; 1 s: 0.09-0.33, 3 s: 0.05-0.49, uncorrected 0.11-0.63 over seven).
 
-On the ground both agree to 0.05 m. Two vehicles drift differently horizontally, so without
-the correction their separation and goals hold only in their estimates. `GpsCorrection`
+On the ground both agree to 0.05 m. In the air, without the correction, goals (and, where
+two estimates drift apart, separations) hold only in the estimates. `GpsCorrection`
 low-passes the difference GPS - EKF (a running mean over the first `tau` seconds, then a
 first-order filter of time constant `tau` [s], horizontal and vertical apart) and the station
 adds it to the vehicle's position in the fleet frame (`station.gps_correction`). A real GPS's
@@ -30,7 +33,7 @@ from gcs.geodetic_frame import geodetic_to_fleet
 
 Array = npt.NDArray[np.float64]
 
-TAU_HORIZONTAL = 1.0
+TAU_HORIZONTAL = 2.0
 """[s] Time constant of the horizontal correction."""
 TAU_VERTICAL = 10.0
 """[s] Time constant of the vertical one (the GPS altitude is three times noisier)."""

@@ -123,7 +123,7 @@ def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
     copter, observer = copters[0]
     assert not observer.ekf_flags & 16, "GPS already in use: the start is not before GPS lock"
     goal = [1.0, 0.0, 2.5]
-    path = fleet_file(tmp_path, [vehicle(0, goal, hover=HOVER_THRUST + 0.18)], duration=14.0)
+    path = fleet_file(tmp_path, [vehicle(0, goal, hover=HOVER_THRUST + 0.18)], duration=11.0)
     code, err = serve(path, timeout=200)
     assert code == 0, err[-3000:]
     log = messages(err)
@@ -193,7 +193,7 @@ def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitud
     observer.set_mode(LAND)
     observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
     goal = [0.0, 4.0, 2.5]
-    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=14.0)
+    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=11.0)
     code, err = serve(path, timeout=150)
     assert code == 0, err[-3000:]
     log = messages(err)
@@ -213,7 +213,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
 ) -> None:
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (c0, o0), (c1, o1) = copters
-    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=20.0)
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=16.0)
     t0 = time.monotonic()
     code, err = serve(path, timeout=180)
     t1 = time.monotonic()
@@ -311,7 +311,7 @@ def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
         "hover_thrust": PX4_HOVER_THRUST,
         "goal": goals[1],
     }
-    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=22.0)
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=18.0)
     text = path.read_text().replace("[station]\n", '[station]\ngps_correction = "altitude"\n')
     path.write_text(text)
     t0 = time.monotonic()

@@ -46,9 +46,9 @@ MIN_SEPARATION = 0.5
 """[m] the swap's min_separation, checked on the truth."""
 GOAL_ERROR = 0.6
 """[m] on the truth, the mean position over the flight's last `SETTLED` seconds (the issue's
-figure). What is left is each PX4's own estimate error (0.1-0.45 m off SIH's truth
-horizontally): in their estimates the vehicles end within a few centimetres of their goals
-once their reported velocities are corrected against their positions (gcs.velocity_bias)."""
+figure). Each PX4's EKF wanders 0.29 m rms off SIH's truth horizontally in flight; with
+`gps_correction = "position"` the station's positions are 0.15 m rms off (gcs.gps_correction)
+and the swap ends 0.05-0.41 m from the goals (0.11-0.63 m without it)."""
 SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
 HELD_ERROR = 1.5
@@ -197,7 +197,7 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
 ) -> None:
     _, truth = px4[0]
     goal = [1.0, 0.0, 2.0]
-    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=15.0))
+    proc = serve(fleet_file(tmp_path, [vehicle(0, goal)], duration=12.0))
     _, err = proc.communicate(timeout=150)
     mode = px4_mode(0)
     assert proc.returncode == 0, err[-3000:]
@@ -219,7 +219,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     goals = [[0.0, 4.0, 2.0], [0.0, 0.0, 2.0]]
     (_, truth0), (_, truth1) = px4
     path = fleet_file(
-        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=25.0, goal_tolerance=0.1
     )
     t0 = time.monotonic()
     proc = serve(path)
@@ -251,9 +251,11 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     from gcs.serve_cli import serve as serve_fleet
 
     _, truth = px4[0]
-    # hover where it is: any motion during the stall is then the stale setpoint's doing
-    here = [round(float(c), 2) for c in truth.latest()[:2]] + [2.0]
-    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
+    # hover above its home (the fleet origin): PX4's failsafe here is RTL, which flies home at
+    # ~0.7 m/s from wherever the stall finds the vehicle (1.3 m in 2 s, 4 m from home after
+    # the swap); above home it only descends, so horizontal motion is the stale setpoint's
+    home = [0.0, 0.0, 2.0]
+    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
     stop = asyncio.Event()
     moved: list[float] = []
 
@@ -265,9 +267,10 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
                 flying.append(time.monotonic())
 
     async def stall() -> None:
-        for _ in range(900):  # bounded: until it has flown 3 s, at most 90 s
+        for _ in range(900):  # bounded: until it has flown 3 s and is home, at most 90 s
             await asyncio.sleep(0.1)
-            if flying and time.monotonic() > flying[0] + 3.0:
+            at_home = np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3
+            if flying and time.monotonic() > flying[0] + 3.0 and at_home:
                 break
         before = truth.latest().copy()
         time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
@@ -293,5 +296,5 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     [(index, _, mode)] = station.log.failsafes
     assert index == 0 and mode != "OFFBOARD"
     print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall")
-    # not flown open loop on a stale attitude (0.8 m/s seen); PX4's RTL climbs, vertically
+    # not flown open loop on a stale attitude (0.8 m/s seen); above home PX4's RTL descends
     assert moved[0] < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
