@@ -251,9 +251,9 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     from gcs.serve_cli import serve as serve_fleet
 
     _, truth = px4[0]
-    # hover above its home (the fleet origin): PX4's failsafe here is RTL, which flies home at
-    # ~0.7 m/s from wherever the stall finds the vehicle (1.3 m in 2 s, 4 m from home after
-    # the swap); above home it only descends, so horizontal motion is the stale setpoint's
+    # hover above its home (the fleet origin): PX4's failsafe here is RTL, and 4 m from home
+    # (after the swap) the vehicle went homeward at up to 0.75 m/s, 1.3 m in the 2 s; above
+    # home RTL only descends, so horizontal motion is the stale setpoint's (0.16 m seen)
     home = [0.0, 0.0, 2.0]
     config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
     stop = asyncio.Event()
