@@ -94,3 +94,28 @@ async def test_thrust_parameters_set_through_mavsdk_and_arming_from_land(port: i
     finally:
         await link.stop()
         fake.close()
+
+
+@pytest.mark.parametrize("correct", [True, False], ids=["gps_correction", "off"])
+async def test_the_raw_gps_is_asked_of_a_px4_only_where_the_station_corrects_to_it(
+    port: int, correct: bool
+) -> None:
+    """PX4 streams GPS_RAW_INT at its own (low) rate; `station.gps_correction` needs it at
+    `gcs.link.GPS_RATE`."""
+    from gcs.gps_correction import GpsCorrection
+    from gcs.link import GPS_RATE
+
+    fake = FakeAutopilot(port, autopilot=12, mode=PX4_HOLD)
+    link = VehicleLink(
+        0, f"udpin://127.0.0.1:{port}", 1, connect_timeout=10.0,
+        gps_correction=GpsCorrection() if correct else None,
+    )  # fmt: skip
+    try:
+        await link.connect()
+        if correct:
+            assert fake.streams.get(24) == pytest.approx(1e6 / GPS_RATE)
+        else:
+            assert 24 not in fake.streams
+    finally:
+        await link.stop()
+        fake.close()
