@@ -89,9 +89,9 @@ class FleetState:
         """Vehicle i's latest position [m] and velocity [m/s] (NaN without data).
 
         With a fleet origin the position is the vehicle's global one converted
-        (`gcs.geodetic_frame`), else its local NED plus its `offset`; the velocity is its
-        local NED one either way (the axes agree), corrected against the positions' rate
-        where `velocity_from_positions` says so.
+        (`gcs.geodetic_frame`) plus its GPS correction (`gcs.gps_correction`), else its local
+        NED plus its `offset`; the velocity is its local NED one either way (the axes agree),
+        corrected against the positions' rate where `velocity_from_positions` says so.
         """
         tel = self.sessions[i].telemetry
         vehicle = self.vehicles[i]

@@ -39,6 +39,11 @@ TAU_VERTICAL = 10.0
 """[s] Time constant of the vertical one (the GPS altitude is three times noisier)."""
 LIMIT = 3.0
 """[m] Largest difference believed (a GPS glitch beyond this is not followed)."""
+MAX_STEP = 0.5
+"""[s] Longest time one sample stands for: after a gap (no fix, or fixes rejected) the next
+fix is one sample, not the whole correction."""
+FIX_3D = 3
+"""MAVLink GPS_FIX_TYPE_3D_FIX: fixes below it (none, 2-D) are not followed."""
 AXES = ("altitude", "position")
 """What the correction holds to the GPS (`station.gps_correction`, besides "off")."""
 
@@ -75,17 +80,24 @@ class GpsCorrection:
         t: float,
         gps: tuple[float, float, float],
         estimate: tuple[float, float, float],
+        fix_type: int = FIX_3D,
     ) -> Array:
-        """One GPS fix and the estimator's position at time t [s], each (latitude [deg],
-        longitude [deg], altitude [m] AMSL); returns the correction."""
+        """One GPS fix of `fix_type` (MAVLink GPS_FIX_TYPE) and the estimator's position at
+        time t [s], each (latitude [deg], longitude [deg], altitude [m] AMSL); returns the
+        correction."""
+        dt = t - self._last_t if math.isfinite(self._last_t) else 0.0
+        self._last_t = t
         difference = geodetic_to_fleet(*gps, estimate)  # the GPS's offset from the estimate
         if self.axes == "altitude":
             difference[:2] = 0.0
-        if not np.isfinite(difference).all() or np.abs(difference).max() > self.limit:
+        if (
+            fix_type < FIX_3D
+            or not np.isfinite(difference).all()
+            or np.abs(difference).max() > self.limit
+        ):
             return self.value.copy()
-        dt = t - self._last_t if math.isfinite(self._last_t) else 0.0
-        self._last_t = t
         self.samples += 1
-        alpha = np.maximum(1.0 / self.samples, np.minimum(1.0, max(dt, 0.0) / self.tau))
+        step = min(max(dt, 0.0), MAX_STEP)
+        alpha = np.maximum(1.0 / self.samples, np.minimum(1.0, step / self.tau))
         self.value = self.value + alpha * (difference - self.value)
         return self.value.copy()

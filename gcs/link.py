@@ -261,12 +261,16 @@ class VehicleLink:
                 telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
 
         correction = self.gps_correction
+        fix_type = [0]  # of the latest GPS_RAW_INT (MAVSDK's RawGps does not carry it)
+
+        def gps_info(data: Any) -> None:
+            fix_type[0] = int(data.fix_type)
 
         def raw_gps(data: Any) -> None:
             if correction is not None:
                 fix = (data.latitude_deg, data.longitude_deg, data.absolute_altitude_m)
                 telemetry.gps_correction = correction.observe(
-                    clock(), fix, telemetry.global_position
+                    clock(), fix, telemetry.global_position, fix_type[0]
                 )
 
         def attitude(data: Any) -> None:
@@ -294,6 +298,7 @@ class VehicleLink:
             ("odometry", t.subscribe_odometry(), odometry),
         ]
         if correction is not None:
+            topics.append(("gps_info", t.subscribe_gps_info(), gps_info))
             topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
         if self.subscribe_attitude:
             topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))

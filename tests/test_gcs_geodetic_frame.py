@@ -81,8 +81,15 @@ def test_the_gps_correction_follows_the_gps_on_average() -> None:
         altitude.observe(k / 8.0, fix, estimate)
     assert np.abs(position.value - [0.4, 0.3, 0.5]).max() < 0.1
     assert np.abs(altitude.value - [0.0, 0.0, 0.5]).max() < 0.1
+    before = position.value.copy()
     glitch = fleet_to_geodetic(truth + [5.0, 0.0, 0.0], origin)
-    assert (position.observe(30.0, glitch, estimate) == position.value).all()  # ignored
+    for k in range(24):  # 3 s of glitches, then 2-D fixes: none followed
+        assert (position.observe(30.0 + k / 8.0, glitch, estimate) == before).all()
+    wrong = fleet_to_geodetic(truth + [2.0, 0.0, 0.0], origin)
+    assert (position.observe(33.0, wrong, estimate, fix_type=2) == before).all()
+    # the next 3-D fix after the gap is one sample of 1/8 s, not the whole correction
+    after = position.observe(33.125, wrong, estimate)
+    assert np.abs(after - before).max() < 0.2
 
 
 def test_the_gps_correction_is_added_to_the_global_position_not_the_local_one() -> None:
