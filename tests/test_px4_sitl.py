@@ -48,7 +48,7 @@ GOAL_ERROR = 0.6
 """[m] on the truth, the mean position over the flight's last `SETTLED` seconds (the issue's
 figure). Each PX4's EKF wanders 0.29 m rms off SIH's truth horizontally in flight; with
 `gps_correction = "position"` the station's positions are 0.15 m rms off (gcs.gps_correction)
-and the swap ends 0.05-0.41 m from the goals (0.11-0.63 m without it)."""
+and the swap ends 0.07-0.41 m from the goals (0.11-0.63 m without it)."""
 SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
 HELD_ERROR = 1.5
