@@ -10,7 +10,7 @@ PX4 SITL's EKF (GLOBAL_POSITION_INT) drifts from SIH's truth in flight while the
   order filter of GPS - EKF with time constant tau leaves, at tau = 1 / 2 / 3 s, 0.11 / 0.15 /
   0.18 m rms (6-s means within 0.12 / 0.20 / 0.25 m), but moves the position it corrects at
   0.27 / 0.14 / 0.10 m/s rms, noise that the station's controller chases. 2 s it is: two PX4s
-  swapping under `serve` then end 0.05-0.41 m from their goals on the truth (6-s means, three
+  swapping under `serve` then end 0.07-0.41 m from their goals on the truth (6-s means, three
   runs; 1 s: 0.09-0.33, 3 s: 0.05-0.49, uncorrected 0.11-0.63 over seven).
 
 On the ground both agree to 0.05 m. In the air, without the correction, goals (and, where
