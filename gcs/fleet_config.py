@@ -419,7 +419,9 @@ class _FleetParser(TableParser):
                 name = item["network"]
                 if name not in declared:
                     known = ", ".join(repr(k) for k in declared) or "none declared"
-                    raise self.error(prefix + ".network", f"a [[networks]] name ({known})", name)
+                    raise self.error(
+                        prefix + ".network", f"a [[networks]] name ({known})", name
+                    )
                 items.append((n, item, declared[name].name))
                 continue
             url = self.url(item.get("url"), prefix + ".url")
@@ -454,7 +456,8 @@ class _FleetParser(TableParser):
                 )
             if (net, sysid) in seen:
                 fix = (
-                    "give each autopilot its own MAV_SYS_ID, or put them on different [[networks]]"
+                    "give each autopilot its own MAV_SYS_ID, or put them on different "
+                    "[[networks]]"
                 )
                 raise self.error(
                     prefix + ".system_id",
@@ -529,7 +532,9 @@ class _FleetParser(TableParser):
         origin = self.origin(data["origin"]) if "origin" in data else None
         station = self.station(data.get("station", {}))
         declared = self.networks(data.get("networks", []))
-        vehicles, drones, networks = self.vehicles(data.get("vehicles"), station, declared, origin)
+        vehicles, drones, networks = self.vehicles(
+            data.get("vehicles"), station, declared, origin
+        )
         if origin is not None:
             vehicles = tuple(replace(v, origin=origin) for v in vehicles)
         scenario_doc: dict[str, Any] = {

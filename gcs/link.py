@@ -520,11 +520,7 @@ class VehicleLink:
         # Plugins before the instance: an offboard plugin left to the garbage collector after
         # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
         for plugin in (
-            self._offboard,
-            self._action,
-            self._telemetry_async,
-            self._direct,
-            self._param,
+            self._offboard, self._action, self._telemetry_async, self._direct, self._param
         ):
             if plugin is not None:
                 try:

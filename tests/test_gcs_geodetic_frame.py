@@ -24,7 +24,9 @@ def test_four_metres_east_is_four_metres_east() -> None:
     assert np.allclose(p, [0.0, 4.0, 2.0], atol=0.02)
 
 
-@given(st.floats(-500, 500), st.floats(-500, 500), st.floats(-50, 100))
+@given(
+    st.floats(-500, 500), st.floats(-500, 500), st.floats(-50, 100)
+)
 def test_round_trip(x: float, y: float, z: float) -> None:
     back = geodetic_to_fleet(*fleet_to_geodetic([x, y, z], ORIGIN), ORIGIN)
     assert np.allclose(back, [x, y, z], atol=1e-6)

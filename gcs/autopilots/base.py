@@ -161,3 +161,4 @@ class Autopilot:
     def thrust(self, thrust: float) -> float:
         """The attitude target's thrust field for a normalised thrust (0..1)."""
         return thrust
+
