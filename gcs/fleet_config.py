@@ -197,6 +197,8 @@ class StationConfig:
 
 PLANNERS = ("inprocess", "processes", "zenoh")
 """Where the planner agents run (`StationConfig.planners`)."""
+GPS_CORRECTIONS = ("off", *GPS_CORRECTION_AXES)
+"""What `StationConfig.gps_correction` may say (gcs.gps_correction)."""
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))
 
@@ -321,8 +323,8 @@ class _FleetParser(TableParser):
                     raise self.error(full, " or ".join(f'"{p}"' for p in PLANNERS), raw)
                 values[key] = raw
             elif key == "gps_correction":
-                if raw not in ("off", *GPS_CORRECTION_AXES):
-                    raise self.error(full, '"off", "altitude" or "position"', raw)
+                if raw not in GPS_CORRECTIONS:
+                    raise self.error(full, " or ".join(f'"{c}"' for c in GPS_CORRECTIONS), raw)
                 values[key] = raw
             elif key == "planners_zenoh":
                 if not isinstance(raw, str):

@@ -194,9 +194,8 @@ class AccelerationBiasEstimator:
     low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis, from the
     samples near hover only (horizontal command before compensation within `quiet` [m/s^2]:
     while manoeuvring the autopilot's lag and drag dominate and were read as a bias of
-    0.8 m/s^2); the station then
-    commands a - b. Fleet frame, horizontal only (the vertical axis is the hover thrust's, see
-    `HoverThrustEstimator`).
+    0.8 m/s^2); the station then commands a - b. Fleet frame, horizontal only (the vertical
+    axis is the hover thrust's, see `HoverThrustEstimator`).
 
     Args:
         tau: Filter time constant [s].
