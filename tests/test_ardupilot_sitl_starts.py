@@ -47,8 +47,10 @@ async def connect_once(copter: ArduCopter) -> str:
 async def test_no_sitl_crash_in_six_starts(tmp_path: Path) -> None:
     outcomes: list[str] = []
     for round_ in range(STARTS // len(INSTANCES)):
-        copters = [ArduCopter(i, tmp_path / f"r{round_}i{i}") for i in INSTANCES]
+        copters: list[ArduCopter] = []
         try:
+            for i in INSTANCES:  # each kept as soon as it starts: one that fails stops the rest
+                copters.append(ArduCopter(i, tmp_path / f"r{round_}i{i}"))
             outcomes += await asyncio.gather(*(connect_once(c) for c in copters))
             await asyncio.sleep(1.0)
             dead = [(c.instance, c.process.poll(), c.log_path) for c in copters if not c.alive()]

@@ -258,6 +258,7 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
     stop = asyncio.Event()
     moved: list[float] = []
+    homed: list[bool] = []
 
     flying: list[float] = []
 
@@ -269,9 +270,10 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     async def stall() -> None:
         for _ in range(900):  # bounded: until it has flown 3 s and is home, at most 90 s
             await asyncio.sleep(0.1)
-            at_home = np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3
+            at_home = bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3)
             if flying and time.monotonic() > flying[0] + 3.0 and at_home:
                 break
+        homed.append(at_home)
         before = truth.latest().copy()
         time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
         moved.append(float(np.linalg.norm((truth.latest() - before)[:2])))
@@ -290,6 +292,7 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     finally:
         station_logger.removeHandler(handler)
         station_logger.setLevel(level)
+    assert homed == [True], "never above home: the stall would measure RTL's return"
     assert station.log.stalls == 1
     assert station.log.lost == []
     # PX4's offboard-loss action in this build is RTL: reported once, not fought
