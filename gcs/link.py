@@ -62,7 +62,8 @@ TAKEOFF_SETTLED_SPEED = 0.1
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 GPS_RATE = 10.0
-"""[Hz] GPS_RAW_INT asked for where the station corrects positions to it (PX4 SIH: 8 Hz)."""
+"""[Hz] GPS_RAW_INT asked of any autopilot where the station corrects positions to it, and only
+there (PX4 SIH's GPS updates at 8 Hz, ArduPilot SITL's at 5 Hz; neither sends faster)."""
 READY_TIMEOUT = 90.0
 """[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
 
@@ -216,7 +217,7 @@ class VehicleLink:
         intervals = self.autopilot.telemetry_intervals(
             self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
         )
-        if self.gps_correction is not None and GPS_RAW_INT not in dict(intervals):
+        if self.gps_correction is not None:
             intervals.append((GPS_RAW_INT, GPS_RATE))
         for message, rate in intervals:
             try:

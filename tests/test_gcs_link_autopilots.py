@@ -97,15 +97,16 @@ async def test_thrust_parameters_set_through_mavsdk_and_arming_from_land(port: i
 
 
 @pytest.mark.parametrize("correct", [True, False], ids=["gps_correction", "off"])
-async def test_the_raw_gps_is_asked_of_a_px4_only_where_the_station_corrects_to_it(
-    port: int, correct: bool
+@pytest.mark.parametrize("autopilot, mode", [(3, 0), (12, PX4_HOLD)], ids=["ardupilot", "px4"])
+async def test_the_raw_gps_is_asked_for_only_where_the_station_corrects_to_it(
+    port: int, correct: bool, autopilot: int, mode: int
 ) -> None:
-    """PX4 streams GPS_RAW_INT at its own (low) rate; `station.gps_correction` needs it at
-    `gcs.link.GPS_RATE`."""
+    """PX4 streams GPS_RAW_INT at its own (low) rate and ArduPilot not at all unless asked;
+    `station.gps_correction` needs it at `gcs.link.GPS_RATE`, and nothing else does."""
     from gcs.gps_correction import GpsCorrection
     from gcs.link import GPS_RATE
 
-    fake = FakeAutopilot(port, autopilot=12, mode=PX4_HOLD)
+    fake = FakeAutopilot(port, autopilot=autopilot, mode=mode)
     link = VehicleLink(
         0, f"udpin://127.0.0.1:{port}", 1, connect_timeout=10.0,
         gps_correction=GpsCorrection() if correct else None,

@@ -35,7 +35,6 @@ from typing import Any
 
 from gcs.autopilots.base import (
     GLOBAL_POSITION_INT,
-    GPS_RAW_INT,
     Autopilot,
     AutopilotChannel,
 )
@@ -66,8 +65,6 @@ TAKEOFF_SETTLED_SPEED = 0.1
 """[m/s] and once the vertical speed is below this."""
 STATUS_RATE = 2.0
 """[Hz] EKF_STATUS_REPORT and EXTENDED_SYS_STATE."""
-GPS_RATE = 5.0
-"""[Hz] GPS_RAW_INT (SITL's GPS updates at 5 Hz)."""
 
 
 class CopterMode(enum.IntEnum):
@@ -225,7 +222,6 @@ class ArduPilot(Autopilot):
         return wanted + [
             (EXTENDED_SYS_STATE, STATUS_RATE),
             (EKF_STATUS_REPORT, STATUS_RATE),
-            (GPS_RAW_INT, GPS_RATE),  # for station.gps_correction
         ]
 
     def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
