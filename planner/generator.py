@@ -76,8 +76,9 @@ PLANNER_SETTINGS: dict[str, Any] = {
 }
 """The [planner] table of generated scenarios (min_separation is added): sphere24's."""
 
-DURATION_BASE = 5.0
-"""[s] Time added to every flight."""
+DURATION_BASE = 8.0
+"""[s] Time added to every flight (at 5 s, the last drone of the 100-drone sphere swap arrived
+at 39.8 s of its 39 s; the other 99 and every drone of the 50-drone sphere well before)."""
 
 DURATION_PER_SQRT_M = 10.0
 """[s / sqrt(m)] Flight time per square root of the longest path (one drone alone covers
