@@ -13,7 +13,6 @@ AMSL), the estimate the autopilot's GLOBAL_POSITION_INT, both asked for on the T
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -26,7 +25,7 @@ from typing import Any
 import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
-from px4_sitl import log_wall_time  # noqa: E402
+import sitl_serve
 from pymavlink import mavutil  # noqa: E402
 from sitl_process import SitlProcess
 
@@ -216,24 +215,7 @@ def min_separation(a: list[Sample], b: list[Sample], t0: float, t1: float) -> fl
 
 
 def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
-    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
-    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
-    lines += [
-        "[station]",
-        "zenoh = false",
-        "position_uncertainty = 0.3",
-        "estimate_acceleration_bias = true",
-        "estimate_hover_thrust = true",
-        "[planner]",
-        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
-        "max_acc = 1.0",
-    ]
-    for vehicle in vehicles:
-        lines.append("[[vehicles]]")
-        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
-    path = tmp / "fleet.toml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION, **top)
 
 
 def vehicle(instance: int, goal: list[float], hover: float = HOVER_THRUST) -> dict[str, Any]:
@@ -260,15 +242,3 @@ def serve(path: Path, timeout: float) -> tuple[int, str]:
             proc.kill()
             proc.wait()
     return proc.returncode, err
-
-
-def messages(stderr: str) -> list[str]:
-    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
-
-
-def flight_end(stderr: str) -> float:
-    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
-    for line in stderr.splitlines():
-        if line.startswith("{") and "flying -> finishing" in line:
-            return log_wall_time(json.loads(line)["ts"])
-    raise AssertionError("the flight never ended: " + stderr[-3000:])

@@ -152,11 +152,3 @@ def min_separation(a: Truth, b: Truth, t0: float, t1: float) -> float:
 def mean_position(truth: Truth, wall0: float, wall1: float) -> np.ndarray:
     """Mean true position [m] over wall times [wall0, wall1] [s]."""
     return np.mean([s.position for s in truth.samples if wall0 <= s.wall <= wall1], axis=0)
-
-
-def log_wall_time(entry_ts: str) -> float:
-    """A structured log line's ts ("2026-12-17T21:26:58.872Z") as seconds since the epoch."""
-    import calendar
-
-    whole, _, frac = entry_ts.rstrip("Z").partition(".")
-    return calendar.timegm(time.strptime(whole, "%Y-%m-%dT%H:%M:%S")) + float("0." + (frac or "0"))

@@ -32,13 +32,12 @@ from ardupilot_sitl import (
     Sample,
     available,
     fleet_file,
-    flight_end,
     mean_position,
-    messages,
     min_separation,
     serve,
     vehicle,
 )
+from sitl_serve import flight_end, messages, stall_in_flight
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -240,54 +239,19 @@ async def test_a_stall_of_the_station_brakes_the_vehicle(
     """In-process `serve`, its loop blocked for 2 s in flight: ArduPilot has no offboard-loss
     failsafe (GUIDED levels after GUID_TIMEOUT and drifts), so the watchdog's release sends
     BRAKE from its thread; the health check then reports the vehicle once, not lost."""
-    import asyncio
-    import logging
-
     from gcs.fleet_config import load_fleet_config
-    from gcs.serve_cli import serve as serve_fleet
 
     _, observer = copters[0]
     here = [round(float(c), 2) for c in observer.truth[-1].position[:2]] + [2.0]
     config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
-    stop = asyncio.Event()
-    moved: list[float] = []
-    modes: list[str] = []
-    flying: list[float] = []
-
-    class Flying(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            if "streaming -> flying" in record.getMessage():
-                flying.append(time.monotonic())
-
-    async def stall() -> None:
-        for _ in range(900):  # bounded: until it has flown 3 s, at most 90 s
-            await asyncio.sleep(0.1)
-            if flying and time.monotonic() > flying[0] + 3.0:
-                break
-        before = observer.truth[-1].position.copy()
-        time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
-        moved.append(float(np.linalg.norm((observer.truth[-1].position - before)[:2])))
-        modes.append(observer.mode_name)
-        await asyncio.sleep(3.0)
-        stop.set()
-
-    handler = Flying()
-    station_logger = logging.getLogger("gcs.station")
-    level = station_logger.level
-    station_logger.setLevel(logging.INFO)
-    station_logger.addHandler(handler)
-    try:
-        task = asyncio.create_task(stall())
-        station = await serve_fleet(config, stop=stop)
-        await task
-    finally:
-        station_logger.removeHandler(handler)
-        station_logger.setLevel(level)
-    print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall, {modes[0]} by its end")
+    run = await stall_in_flight(config, lambda: observer.truth[-1].position,
+                                after=lambda: observer.mode_name)
+    station, moved, mode_after = run.station, run.moved, run.after
+    print(f"stall: moved {moved:.2f} m horizontally in the 2 s stall, {mode_after} by its end")
     assert station.log.stalls == 1 and station.log.lost == []
     [(index, _, mode)] = station.log.failsafes
     assert index == 0 and mode == "HOLD"  # BRAKE, in the station's words
-    assert modes[0] == "BRAKE" and moved[0] < 0.5
+    assert mode_after == "BRAKE" and moved < 0.5
 
 
 def px4_samples(truth: px4_sitl.Truth) -> list[Sample]:

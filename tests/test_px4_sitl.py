@@ -9,9 +9,6 @@ Real time throughout (PX4 SITL is lockstep-free): about 3 minutes on two cores.
 
 from __future__ import annotations
 
-import asyncio
-import json
-import logging
 import os
 import subprocess
 import sys
@@ -22,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import sitl_serve
 from px4_sitl import (
     GROUND_AMSL,
     ORIGIN,
@@ -29,10 +27,10 @@ from px4_sitl import (
     Px4,
     Truth,
     available,
-    log_wall_time,
     mean_position,
     min_separation,
 )
+from sitl_serve import flight_end, messages, stall_in_flight
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -78,25 +76,8 @@ def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[Px4, Tr
 
 
 def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
-    lines = [f"origin = [{ORIGIN[0]}, {ORIGIN[1]}, {ORIGIN[2]}]"]
-    lines += [f"{k} = {json.dumps(v)}" for k, v in top.items()]
-    lines += [
-        "[station]",
-        "zenoh = false",
-        "position_uncertainty = 0.3",
-        "estimate_acceleration_bias = true",
-        "estimate_hover_thrust = true",
-        'gps_correction = "position"',
-        "[planner]",
-        f"horizon = 30\ndt = 0.1\nreplan_period = 0.5\nmin_separation = {MIN_SEPARATION}",
-        "max_acc = 1.0",
-    ]
-    for vehicle in vehicles:
-        lines.append("[[vehicles]]")
-        lines += [f"{k} = {json.dumps(v)}" for k, v in vehicle.items()]
-    path = tmp / "fleet.toml"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION,
+                                 ['gps_correction = "position"'], **top)
 
 
 def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
@@ -133,18 +114,6 @@ def serve(path: Path) -> subprocess.Popen[str]:
         stdout=subprocess.DEVNULL,
         text=True,
     )
-
-
-def messages(stderr: str) -> list[str]:
-    return [json.loads(line)["msg"] for line in stderr.splitlines() if line.startswith("{")]
-
-
-def flight_end(stderr: str) -> float:
-    """Wall time [s] at which the station ended the flight (its "flying -> finishing")."""
-    for line in stderr.splitlines():
-        if line.startswith("{") and "flying -> finishing" in line:
-            return log_wall_time(json.loads(line)["ts"])
-    raise AssertionError("the flight never ended: " + stderr[-2000:])
 
 
 def goal_errors(
@@ -248,7 +217,6 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     within `stall_timeout`, PX4's offboard-loss failsafe takes the vehicle instead of it flying
     the stale attitude, and the vehicle is reported once, not lost."""
     from gcs.fleet_config import load_fleet_config
-    from gcs.serve_cli import serve as serve_fleet
 
     _, truth = px4[0]
     # hover above its home (the fleet origin): PX4's failsafe here is RTL, and 4 m from home
@@ -256,48 +224,17 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     # home RTL only descends, so horizontal motion is the stale setpoint's (0.16 m seen)
     home = [0.0, 0.0, 2.0]
     config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
-    stop = asyncio.Event()
-    moved: list[float] = []
-    homed: list[bool] = []
-
-    flying: list[float] = []
-
-    class Flying(logging.Handler):
-        def emit(self, record: logging.LogRecord) -> None:
-            if "streaming -> flying" in record.getMessage():
-                flying.append(time.monotonic())
-
-    async def stall() -> None:
-        for _ in range(900):  # bounded: until it has flown 3 s and is home, at most 90 s
-            await asyncio.sleep(0.1)
-            at_home = bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3)
-            if flying and time.monotonic() > flying[0] + 3.0 and at_home:
-                break
-        homed.append(at_home)
-        before = truth.latest().copy()
-        time.sleep(2.0)  # noqa: ASYNC251 - the stall under test
-        moved.append(float(np.linalg.norm((truth.latest() - before)[:2])))
-        await asyncio.sleep(4.0)
-        stop.set()
-
-    handler = Flying()
-    station_logger = logging.getLogger("gcs.station")
-    level = station_logger.level
-    station_logger.setLevel(logging.INFO)
-    station_logger.addHandler(handler)
-    try:
-        task = asyncio.create_task(stall())
-        station = await serve_fleet(config, stop=stop)
-        await task
-    finally:
-        station_logger.removeHandler(handler)
-        station_logger.setLevel(level)
-    assert homed == [True], "never above home: the stall would measure RTL's return"
+    run = await stall_in_flight(
+        config, truth.latest,
+        ready=lambda: bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3), settle=4.0,
+    )
+    station = run.station
+    assert run.ready, "never above home: the stall would measure RTL's return"
     assert station.log.stalls == 1
     assert station.log.lost == []
     # PX4's offboard-loss action in this build is RTL: reported once, not fought
     [(index, _, mode)] = station.log.failsafes
     assert index == 0 and mode != "OFFBOARD"
-    print(f"stall: moved {moved[0]:.2f} m horizontally in the 2 s stall")
+    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall")
     # not flown open loop on a stale attitude (0.8 m/s seen); above home PX4's RTL descends
-    assert moved[0] < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
+    assert run.moved < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
