@@ -199,6 +199,8 @@ PLANNERS = ("inprocess", "processes", "zenoh")
 """Where the planner agents run (`StationConfig.planners`)."""
 GPS_CORRECTIONS = ("off", *GPS_CORRECTION_AXES)
 """What `StationConfig.gps_correction` may say (gcs.gps_correction)."""
+STATION_CHOICES = {"planners": PLANNERS, "gps_correction": GPS_CORRECTIONS}
+"""The [station] keys that take one of a few strings, and those strings."""
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))
 
@@ -318,13 +320,10 @@ class _FleetParser(TableParser):
         for key, raw in value.items():
             full = "station." + key
             default = getattr(defaults, key)
-            if key == "planners":
-                if raw not in PLANNERS:
-                    raise self.error(full, " or ".join(f'"{p}"' for p in PLANNERS), raw)
-                values[key] = raw
-            elif key == "gps_correction":
-                if raw not in GPS_CORRECTIONS:
-                    raise self.error(full, " or ".join(f'"{c}"' for c in GPS_CORRECTIONS), raw)
+            if key in STATION_CHOICES:
+                choices = STATION_CHOICES[key]
+                if raw not in choices:
+                    raise self.error(full, " or ".join(f'"{c}"' for c in choices), raw)
                 values[key] = raw
             elif key == "planners_zenoh":
                 if not isinstance(raw, str):
