@@ -18,6 +18,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -214,8 +215,10 @@ def min_separation(a: list[Sample], b: list[Sample], t0: float, t1: float) -> fl
 # --- serve and its log ------------------------------------------------------------------
 
 
-def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
-    return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION, **top)
+def fleet_file(
+    tmp: Path, vehicles: list[dict[str, Any]], station: Sequence[str] = (), **top: Any
+) -> Path:
+    return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION, station, **top)
 
 
 def vehicle(instance: int, goal: list[float], hover: float = HOVER_THRUST) -> dict[str, Any]:

@@ -275,9 +275,8 @@ def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
         "hover_thrust": PX4_HOVER_THRUST,
         "goal": goals[1],
     }
-    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry], duration=18.0)
-    text = path.read_text().replace("[station]\n", '[station]\ngps_correction = "altitude"\n')
-    path.write_text(text)
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), px4_entry],
+                      ['gps_correction = "altitude"'], duration=18.0)
     t0 = time.monotonic()
     code, err = serve(path, timeout=240)
     t1 = time.monotonic()
