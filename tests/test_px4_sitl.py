@@ -174,9 +174,8 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
     log = messages(err)
     # the station's planner plans with the margin (a planner built before the vehicles had
     # reported flew the swap 0.33 m apart on the truth)
-    assert any(
-        "estimation margin" in m and "reported" in m and "planned separation" in m for m in log
-    )
+    assert any("estimation margin" in m and "reported" in m and "planned separation" in m
+               for m in log)
     [settled], [held] = goal_errors([truth], [goal], err)
     print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held")
     assert settled < GOAL_ERROR and held < HELD_ERROR
