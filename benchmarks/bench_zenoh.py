@@ -14,6 +14,13 @@ router). Prints one JSON object:
   kinds) and puts per round and drone, counted by a subscriber on the router in one more
   flight (not timed: it is one more receiver of every message); request_bytes_per_round and
   plan_bytes_per_drone;
+- deliveries_per_round_per_drone: messages received per round and drone (a put reaches each
+  receiver its key names);
+- cpu_ms_per_round_inprocess / agents_cpu_ms_per_round: [ms] CPU of a round, all agents in
+  this process (its planner's wall time, one busy thread) against the agent processes' CPU
+  (user + system, from /proc) over the timed flights, by part (`thread_cpu`) and in all;
+- exchange_cpu_us: [us] CPU of this process per ping-pong of the latency measurement (one put
+  and one receive of a Trajectory): what a message costs to handle, whatever the planner;
 - target_ms and within_target: the issue's target, p50 over zenoh within
   2 x in-process p50 + iterations x 2 x latency.
 """
@@ -54,6 +61,34 @@ def percentiles(values: list[float]) -> dict[str, float]:
             "p99": round(float(np.percentile(a, 99)), 2)}
 
 
+def thread_cpu(pid: int) -> dict[int, tuple[str, float]]:
+    """Thread id -> (part, [s] CPU so far, user + system) of process `pid` (Linux /proc).
+    The part: "planner" (the main thread, which runs the agents), "callbacks" (zenoh-python's
+    threads that run the subscribers' Python callbacks, named "python") or "zenoh" (zenoh's
+    own runtime threads: rx, tx, net, ...)."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:  # the thread has ended
+            continue
+        tid = int(task.name)
+        part = "planner" if tid == pid else "callbacks" if name == "python" else "zenoh"
+        out[tid] = (part, (int(fields[11]) + int(fields[12])) / tick)
+    return out
+
+
+def cpu_by_part(before: dict[int, tuple[str, float]],
+                after: dict[int, tuple[str, float]]) -> dict[str, float]:
+    """[s] CPU spent between two `thread_cpu` readings, by part."""
+    parts = {"planner": 0.0, "callbacks": 0.0, "zenoh": 0.0}
+    for tid, (part, cpu) in after.items():
+        parts[part] += cpu - before.get(tid, (part, 0.0))[1]
+    return parts
+
+
 def _echo(endpoint: str, ready: Any) -> None:
     session = open_session(None, {"connect/endpoints": [endpoint]})
     pub = session.declare_publisher("bench/pong", express=True)
@@ -64,8 +99,9 @@ def _echo(endpoint: str, ready: Any) -> None:
     session.close()
 
 
-def one_way_latency(horizon: int) -> float:
-    """[s] Median one-way time of a Trajectory of `horizon` steps over loopback TCP."""
+def one_way_latency(horizon: int) -> tuple[float, float]:
+    """[s] Median one-way time of a Trajectory of `horizon` steps over loopback TCP, and [s]
+    this process's CPU per ping-pong (a put and a receive)."""
     endpoint = f"tcp/{HOST}:{free_tcp_port()}"
     session = open_session(None, {"mode": "router", "listen/endpoints": [endpoint]})
     ctx = mp.get_context("spawn")
@@ -80,19 +116,21 @@ def one_way_latency(horizon: int) -> float:
         pub = session.declare_publisher("bench/ping", express=True)
         time.sleep(0.5)  # the child's subscriber is routed
         rtts = []
+        cpu = time.process_time()
         for _ in range(PINGS):
             back.clear()
             t = time.perf_counter()
             pub.put(payload)
             if back.wait(1.0):
                 rtts.append(time.perf_counter() - t)
+        cpu = (time.process_time() - cpu) / PINGS
         sub.undeclare()
         pub.undeclare()
     finally:
         child.terminate()
         child.join(5)
         session.close()
-    return float(np.median(rtts)) / 2
+    return float(np.median(rtts)) / 2, cpu
 
 
 def main() -> None:
@@ -113,13 +151,14 @@ def main() -> None:
         iterations += [fp.iterations for fp in flight.fleet_plans]
 
     fleet, processes = loopback_fleet(scenario.planner, "bench", m, budget=30.0)
-    counted = {"bytes": 0, "messages": 0}
+    counted = {"bytes": 0, "messages": 0, "deliveries": 0}
     lock = threading.Lock()
 
     def count(sample: Any) -> None:
         with lock:
             counted["bytes"] += len(sample.payload.to_bytes())
             counted["messages"] += 1
+            counted["deliveries"] += len(str(sample.key_expr).split("/to/", 1)[1].split("/"))
 
     over: list[float] = []
     rounds = tapped = request_bytes = plan_bytes = 0
@@ -128,12 +167,18 @@ def main() -> None:
         fleet.wait_for_agents(timeout=120.0)
         fly_ideal(scenario, planner=fleet)  # warm-up of the agents
         fleet.request_bytes = 0
+        pids = [p.pid for p in processes.processes.values()]
+        cpu_before = [thread_cpu(pid) for pid in pids]
         for _ in range(args.repeat):
             flight = fly_ideal(scenario, planner=fleet)
             over += [fp.wall_time for fp in flight.fleet_plans]
             rounds += len(flight.fleet_plans)
             plan_bytes = len(wire.encode_plan(wire.PlanReport(flight.fleet_plans[0].plans[0]),
                                               "bench"))
+        agents_cpu = {"planner": 0.0, "callbacks": 0.0, "zenoh": 0.0}
+        for pid, before in zip(pids, cpu_before):
+            for part, cpu in cpu_by_part(before, thread_cpu(pid)).items():
+                agents_cpu[part] += cpu
         request_bytes = fleet.request_bytes
         # The messages are counted in a flight of their own: the counting subscriber is one
         # more receiver of every message (and Python work on the shared cores), not timed.
@@ -147,7 +192,7 @@ def main() -> None:
     finally:
         processes.stop()
         fleet.close_blocking()
-    latency = one_way_latency(scenario.planner.horizon)
+    latency, exchange_cpu = one_way_latency(scenario.planner.horizon)
     p50_here = float(np.median(here))
     mean_it = float(np.mean(iterations))
     target = 2 * p50_here + mean_it * 2 * latency
@@ -161,8 +206,15 @@ def main() -> None:
         "one_way_latency_ms": round(latency * 1e3, 3),
         "bytes_per_round_per_drone": round(counted["bytes"] / max(tapped, 1) / m),
         "messages_per_round_per_drone": round(counted["messages"] / max(tapped, 1) / m, 1),
+        "deliveries_per_round_per_drone": round(counted["deliveries"] / max(tapped, 1) / m, 1),
         "request_bytes_per_round": round(request_bytes / max(rounds, 1)),
         "plan_bytes_per_drone": plan_bytes,
+        "cpu_ms_per_round_inprocess": round(float(np.mean(here)) * 1e3, 2),
+        "agents_cpu_ms_per_round": {
+            **{k: round(v / max(rounds, 1) * 1e3, 1) for k, v in agents_cpu.items()},
+            "total": round(sum(agents_cpu.values()) / max(rounds, 1) * 1e3, 1),
+        },
+        "exchange_cpu_us": round(exchange_cpu * 1e6, 1),
         "target_ms": round(target * 1e3, 2),
         "within_target": bool(float(np.median(over)) <= target),
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
