@@ -17,7 +17,8 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/wire.py's
 A message is put once, whatever its number of receivers: the receivers are in the key, so
 zenoh routes it to each of them (and to no other agent), and an agent receives only what is
 addressed to it. A broadcast to d neighbours is one put, and so are a sender's Copies of an
-iteration (each receiver takes its own row).
+iteration (each receiver takes its own row). A message to an agent of the same transport (one
+process's drones) is not put but handed over in memory, as in process.
 
 This module is the one place the planner touches the network; the ADMM never sees it.
 """
@@ -179,8 +180,10 @@ class ZenohTransport(WaitingBoard):
     arrives is decoded and checked in zenoh's thread and filed by exchange. A message that
     cannot be taken (planner/wire.py; its key's sender and kind must be its header's), is from
     a drone that is not the receiver's neighbour this round (`expect`), or belongs to a
-    finished round is dropped and counted in `drops`. A receiver blocked in `receive` is woken
-    once, by the last message it waits for (or its timeout); one waiter per receiver.
+    finished round is dropped and counted in `drops`. The transport's own agents hand their
+    messages to each other in memory (the same rules, no put: `sent` counts puts). A
+    receiver blocked in `receive` is woken once, by the last message it waits for (or its
+    timeout); one waiter per receiver.
     """
 
     def __init__(self, session: Any, fleet: str, drones: Iterable[int],
@@ -228,15 +231,27 @@ class ZenohTransport(WaitingBoard):
         self.sent_bytes += len(payload)
 
     def send(self, msg: Message, receivers: Iterable[int]) -> None:
-        """One put of `msg` to all `receivers` (Copies: to those of its receivers)."""
+        """`msg` to all `receivers` (Copies: to those of its receivers): handed over in memory
+        to the agents of this transport, one put for the others."""
         targets = sorted(set(receivers))
         if isinstance(msg, Copies):
             if targets != list(msg.receivers):
                 msg = msg.only(targets)
             targets = list(msg.receivers)
-        if targets:
+        remote = [j for j in targets if j not in self._board]
+        if len(remote) < len(targets):
+            # Here, as in process, the message is shared, not copied: agents do not write to
+            # what they received. (Through zenoh it would cost this process a put, and each
+            # local receiver a wake-up in zenoh's thread and a decode: ~0.2 ms a message.)
+            got = message_key(msg)
+            for j in targets:
+                if j in self._board:
+                    self._file(j, msg.sender, got, msg, f"{got[0]} from {msg.sender} here")
+        if remote:
+            if isinstance(msg, Copies):
+                msg = msg.only(remote)
             kind = message_key(msg)[0]
-            self._put(admm_key(self.fleet, msg.sender, kind, targets),
+            self._put(admm_key(self.fleet, msg.sender, kind, remote),
                       wire.encode(msg, self.fleet))
 
     # ------------------------------------------------------------------ receiving
@@ -267,6 +282,12 @@ class ZenohTransport(WaitingBoard):
         except Exception as e:  # never let a bad sample into zenoh's thread
             self.drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
             return
+        self._file(receiver, sender, got, msg, key)
+
+    def _file(self, receiver: int, sender: int, got: Key, msg: Message, where: str) -> None:
+        """File `msg` (exchange `got`, from `sender`) for `receiver`, unless it is stale or
+        not from a neighbour of the round (dropped and counted); wake the receiver once its
+        last awaited message is in."""
         with self._cond:
             board = self._board.get(receiver)
             if board is None:
@@ -288,7 +309,7 @@ class ZenohTransport(WaitingBoard):
                     # wake the receiver once, when its last awaited message is in
                     self._cond.notify_all()
         if reason:
-            self.drops.drop(reason, f"{key}: round {got[1]} from {sender}")
+            self.drops.drop(reason, f"{where}: round {got[1]} from {sender}")
 
     def _trim(self, board: dict[Key, dict[int, Message]]) -> None:
         rounds = sorted({k[1] for k in board})

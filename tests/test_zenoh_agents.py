@@ -21,7 +21,13 @@ from planner.exceptions import TransportError
 from planner.fleet import FleetPlanner
 from planner.messages import Copies, Hello
 from planner.plan import ReplanRequest
-from planner.zenoh_transport import admm_key, open_session, request_key
+from planner.zenoh_transport import (
+    ZenohTransport,
+    admm_key,
+    fleet_key,
+    open_session,
+    request_key,
+)
 
 FLEET = "test"
 CONFIG = PlannerConfig(horizon=10, dt=0.1, replan_period=0.5, max_iterations=30)
@@ -107,6 +113,42 @@ def test_agents_over_zenoh_plan_as_in_process(router: Any, endpoint: str) -> Non
     finally:
         hosts.close()
         fleet.close_blocking()
+
+
+def test_the_agents_of_one_transport_hand_messages_over_in_memory() -> None:
+    """Drones 0 and 1 in one process: what 0 says to 1 is not put (and not decoded), with
+    the same neighbour rule; what it says to drone 2 elsewhere is put, with 2's row only."""
+    n = CONFIG.horizon
+    session = open_session(None, {})
+    puts: list[tuple[str, Any]] = []
+    tap = session.declare_subscriber(fleet_key(FLEET, "admm", "**"), lambda s: puts.append(
+        (str(s.key_expr), wire.decode(s.payload.to_bytes(), FLEET))))
+    transport = ZenohTransport(session, FLEET, [0, 1], horizon=n)
+    try:
+        transport.expect(1, 5, [0, 2])
+        hello = Hello(0, 5, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)), np.zeros((n + 1, 3)))
+        transport.send(hello, [1])
+        assert transport.sent == 0
+        assert transport.receive(1, ("hello", 5, 0), [0], 0.0)[0] is hello
+        w = np.stack([np.ones((n, 3)), 2 * np.ones((n, 3))])
+        transport.send(Copies(0, 5, 2, (1, 2), w, np.zeros((2, n, 3))), [1, 2])
+        here = transport.receive(1, ("copies", 5, 2), [0], 0.0)[0]
+        assert isinstance(here, Copies) and here.row(1) is not None
+        np.testing.assert_array_equal(here.w[here.row(1)], w[0])
+        assert wait_until(lambda: len(puts) == 1) and transport.sent == 1
+        key, there = puts[0]
+        assert key == admm_key(FLEET, 0, "copies", [2])
+        assert there.receivers == (2,)
+        np.testing.assert_array_equal(there.w[0], w[1])
+        transport.expect(1, 6, [2])  # in round 6, 0 is not 1's neighbour
+        transport.send(Hello(0, 6, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)),
+                             np.zeros((n + 1, 3))), [1])
+        assert transport.receive(1, ("hello", 6, 0), [0], 0.0) == {}
+        assert transport.drops.counts["neighbour"] == 1
+    finally:
+        transport.close()
+        tap.undeclare()
+        session.close()
 
 
 def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> None:
