@@ -145,7 +145,10 @@ class StationConfig:
         planner_process: Run the planner in a worker process (its own GIL and core, see
             gcs.planner_process) rather than a thread of the station's process.
         tracking_margin: Distance [m] the planner keeps (and certifies) on top of
-            min_separation, for the vehicles' tracking error.
+            min_separation, for the vehicles' tracking error (both vehicles of a pair). 0.1 m:
+            in the simulator's 24-drone sphere swap the truth came 0.01-0.03 m inside the
+            planned separation in five runs and 0.072 m in one (a hard acceleration reversal
+            at the closest approach), which 0.05 m let through to 0.38 m of 0.4.
         planners: Where the agents run: "inprocess" (one FleetPlanner, in a worker process as
             `planner_process` says), "processes" (one `swarm-gcs agent` process per drone on
             loopback, started and stopped by the station) or "zenoh" (external agents over
@@ -184,7 +187,7 @@ class StationConfig:
     zenoh_listen: str = ""
     shared_mavsdk: bool = True
     planner_process: bool = True
-    tracking_margin: float = 0.05
+    tracking_margin: float = 0.1
     planners: str = "inprocess"
     planners_zenoh: str = ""
     planners_listen: str = "tcp/127.0.0.1:7448"

@@ -30,9 +30,10 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 pytestmark = pytest.mark.timeout(150)
 
-TRACKING_MARGIN = StationConfig().tracking_margin
-"""[m] What the planner keeps on top of min_separation for the vehicles' tracking error: the
-flown motion is only certified to keep min_separation while |planned - flown| stays below it."""
+TRACKING = 0.05
+"""[m] How closely the simulated vehicles track their plans (|planned - measured|: the median
+within a quarter of this, the max within this + 0.02 m), well inside the planner's default
+tracking margin (StationConfig().tracking_margin), which also covers the pair's worst case."""
 
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
@@ -51,8 +52,8 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     assert summary["lost_vehicles"] == []
     # |planned - measured|, so it includes the telemetry's age (up to ~0.02 m at these speeds):
     # the vehicles stay near their plans, the median well inside the margin.
-    assert summary["tracking_error"]["p50"] <= TRACKING_MARGIN / 4
-    assert summary["tracking_error"]["max"] <= TRACKING_MARGIN + 0.02
+    assert summary["tracking_error"]["p50"] <= TRACKING / 4
+    assert summary["tracking_error"]["max"] <= TRACKING + 0.02
     for name in (
         "truth.csv",
         "trajectories.csv",
@@ -168,7 +169,7 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # shared cores, telemetry reaches it up to ~0.1 s late, when the drones cross at ~1.5 m/s;
     # the max then spikes to 0.06-0.08 m for a few setpoints, of which up to 0.06 m is the
     # measured position lagging the simulator's truth (not the vehicle leaving its plan).
-    assert summary["tracking_error"]["p50"] <= TRACKING_MARGIN / 4
+    assert summary["tracking_error"]["p50"] <= TRACKING / 4
     assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
     # The crowd at the sphere's centre would take rounds of 0.6-0.9 s of planning here; the
     # request's iteration budget (gcs.replan.ITERATION_SHARE) stops the agents in time, so
