@@ -30,10 +30,12 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 pytestmark = pytest.mark.timeout(150)
 
-TRACKING = 0.05
-"""[m] How closely the simulated vehicles track their plans (|planned - measured|: the median
-within a quarter of this, the max within this + 0.02 m), well inside the planner's default
-tracking margin (StationConfig().tracking_margin), which also covers the pair's worst case."""
+TRACKING_P50, TRACKING_MAX = 0.02, 0.08
+"""[m] How closely the simulated vehicles track their plans (|planned - measured|), well inside
+the planner's default tracking margin (StationConfig().tracking_margin, 0.1 m), which also
+covers a pair's worst case. With that margin the plans swerve wider and track a little worse
+than with the former 0.05 m: p50 0.012-0.014 m, max 0.069-0.073 m (seed_custom), p50 0.0155 m
+(sphere24_swap); the bounds were a quarter of 0.05 m and 0.07 m."""
 
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
@@ -52,8 +54,8 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     assert summary["lost_vehicles"] == []
     # |planned - measured|, so it includes the telemetry's age (up to ~0.02 m at these speeds):
     # the vehicles stay near their plans, the median well inside the margin.
-    assert summary["tracking_error"]["p50"] <= TRACKING / 4
-    assert summary["tracking_error"]["max"] <= TRACKING + 0.02
+    assert summary["tracking_error"]["p50"] <= TRACKING_P50
+    assert summary["tracking_error"]["max"] <= TRACKING_MAX
     for name in (
         "truth.csv",
         "trajectories.csv",
@@ -116,8 +118,17 @@ async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_pat
     # the truth includes the frozen vehicle: no violation against it nor between the others
     assert summary["violations"] == 0
     assert summary["min_separation"] >= 0.4
-    others = [e for i, e in enumerate(summary["goal_error"]) if i not in (0, 2)]
-    assert max(others) <= 0.1
+    # The others reach their goals, except as far as the two stopped vehicles keep them away
+    # (drone 1's goal is ~0.44 m from where vehicle 0 holds, inside the planning distance).
+    track = np.genfromtxt(tmp_path / "trajectories.csv", delimiter=",", names=True)
+    stopped = [np.array([track[track["drone"] == k][-1][c] for c in "xyz"]) for k in (0, 2)]
+    reach = (scenario.planner.min_separation + StationConfig().tracking_margin
+             + scenario.planner.safety_margin)
+    for i, error in enumerate(summary["goal_error"]):
+        if i not in (0, 2):
+            goal = np.asarray(scenario.drones[i].goal)
+            kept_away = max(reach - min(float(np.linalg.norm(goal - p)) for p in stopped), 0.0)
+            assert error <= 0.1 + kept_away, (i, error, kept_away)
     assert summary["setpoint_rate_hz"] >= 45.0
     flown = [h for i, h in enumerate(summary["hover_thrust"]) if i != 2]  # 2 is lost at 3 s
     assert flown == pytest.approx([0.6] * 4, abs=0.02)
@@ -169,7 +180,7 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # shared cores, telemetry reaches it up to ~0.1 s late, when the drones cross at ~1.5 m/s;
     # the max then spikes to 0.06-0.08 m for a few setpoints, of which up to 0.06 m is the
     # measured position lagging the simulator's truth (not the vehicle leaving its plan).
-    assert summary["tracking_error"]["p50"] <= TRACKING / 4
+    assert summary["tracking_error"]["p50"] <= TRACKING_P50
     assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
     # The crowd at the sphere's centre would take rounds of 0.6-0.9 s of planning here; the
     # request's iteration budget (gcs.replan.ITERATION_SHARE) stops the agents in time, so
