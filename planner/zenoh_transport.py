@@ -238,20 +238,18 @@ class ZenohTransport(WaitingBoard):
             if targets != list(msg.receivers):
                 msg = msg.only(targets)
             targets = list(msg.receivers)
+        got = message_key(msg)
+        # Here, as in process, the message is shared, not copied: agents do not write to what
+        # they received. (Through zenoh it would cost this process a put, and each local
+        # receiver a wake-up in zenoh's thread and a decode: ~0.2 ms a message.)
+        for j in targets:
+            if j in self._board:
+                self._file(j, msg.sender, got, msg, f"{got[0]} from {msg.sender} here")
         remote = [j for j in targets if j not in self._board]
-        if len(remote) < len(targets):
-            # Here, as in process, the message is shared, not copied: agents do not write to
-            # what they received. (Through zenoh it would cost this process a put, and each
-            # local receiver a wake-up in zenoh's thread and a decode: ~0.2 ms a message.)
-            got = message_key(msg)
-            for j in targets:
-                if j in self._board:
-                    self._file(j, msg.sender, got, msg, f"{got[0]} from {msg.sender} here")
         if remote:
             if isinstance(msg, Copies):
                 msg = msg.only(remote)
-            kind = message_key(msg)[0]
-            self._put(admm_key(self.fleet, msg.sender, kind, remote),
+            self._put(admm_key(self.fleet, msg.sender, got[0], remote),
                       wire.encode(msg, self.fleet))
 
     # ------------------------------------------------------------------ receiving
