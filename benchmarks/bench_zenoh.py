@@ -53,6 +53,8 @@ from planner.zenoh_transport import fleet_key, open_session  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PINGS = 300
+PARTS = ("planner", "callbacks", "zenoh")
+"""The parts of an agent process's CPU (`thread_cpu`)."""
 
 
 def percentiles(values: list[float]) -> dict[str, float]:
@@ -83,7 +85,7 @@ def thread_cpu(pid: int) -> dict[int, tuple[str, float]]:
 def cpu_by_part(before: dict[int, tuple[str, float]],
                 after: dict[int, tuple[str, float]]) -> dict[str, float]:
     """[s] CPU spent between two `thread_cpu` readings, by part."""
-    parts = {"planner": 0.0, "callbacks": 0.0, "zenoh": 0.0}
+    parts = dict.fromkeys(PARTS, 0.0)
     for tid, (part, cpu) in after.items():
         parts[part] += cpu - before.get(tid, (part, 0.0))[1]
     return parts
@@ -175,7 +177,7 @@ def main() -> None:
             rounds += len(flight.fleet_plans)
             plan_bytes = len(wire.encode_plan(wire.PlanReport(flight.fleet_plans[0].plans[0]),
                                               "bench"))
-        agents_cpu = {"planner": 0.0, "callbacks": 0.0, "zenoh": 0.0}
+        agents_cpu = dict.fromkeys(PARTS, 0.0)
         for pid, before in zip(pids, cpu_before):
             for part, cpu in cpu_by_part(before, thread_cpu(pid)).items():
                 agents_cpu[part] += cpu
