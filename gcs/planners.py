@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Protocol
 
 from gcs.fleet_config import StationConfig
+from planner.config import PlannerConfig
 from planner.plan import FleetPlan, ReplanRequest
 from planner.scenario import Scenario
 
@@ -69,6 +70,15 @@ def agents_budget(scenario: Scenario, station: StationConfig) -> float:
     return max(deadline - 2 * RETURN_MARGIN, 0.5 * deadline)
 
 
+def planned_config(scenario: Scenario, station: StationConfig) -> PlannerConfig:
+    """The scenario's planner settings as the station plans with them: min_separation [m]
+    widened by the station's tracking margin."""
+    return replace(
+        scenario.planner,
+        min_separation=scenario.planner.min_separation + station.tracking_margin,
+    )
+
+
 def default_planner(
     scenario: Scenario, station: StationConfig, fleet: str = "sim",
     log_dir: str | Path | None = None,
@@ -81,10 +91,7 @@ def default_planner(
     margin on top of min_separation, so the flown motion keeps the latter. The agents'
     messages are lost as the scenario's [network] says.
     """
-    planned = replace(
-        scenario.planner,
-        min_separation=scenario.planner.min_separation + station.tracking_margin,
-    )
+    planned = planned_config(scenario, station)
     if station.planners in ("processes", "zenoh"):
         from gcs.agent_processes import loopback_fleet
         from gcs.zenoh_planner import AgentsPlanner, ZenohFleet

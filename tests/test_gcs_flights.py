@@ -20,6 +20,7 @@ from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli import main
 from gcs.fleet_config import StationConfig  # noqa: E402
+from gcs.planners import planned_config  # noqa: E402
 from gcs.ports import free_udp_ports  # noqa: E402
 from gcs.sim_events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
 from gcs.sim_flight import fly_scenario  # noqa: E402
@@ -122,8 +123,7 @@ async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_pat
     # (drone 1's goal is ~0.44 m from where vehicle 0 holds, inside the planning distance).
     track = np.genfromtxt(tmp_path / "trajectories.csv", delimiter=",", names=True)
     stopped = [np.array([track[track["drone"] == k][-1][c] for c in "xyz"]) for k in (0, 2)]
-    reach = (scenario.planner.min_separation + StationConfig().tracking_margin
-             + scenario.planner.safety_margin)
+    reach = planned_config(scenario, StationConfig()).planning_separation
     for i, error in enumerate(summary["goal_error"]):
         if i not in (0, 2):
             goal = np.asarray(scenario.drones[i].goal)
