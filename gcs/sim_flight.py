@@ -1,9 +1,10 @@
 """A scenario flown in the simulator by the ground station: the one module that composes the
 simulator (`sim`), the station (`gcs.station`, which builds the planner) and the results.
 
-In this process and on 127.0.0.1 (free ports picked at random): the simulated fleet
-(`sim.fleet.SimFleet`, vehicle i hovering at drone i's start), a .tlog recorder on the fleet's
-second (GCS) output, and the ground station that connects to every vehicle through MAVSDK and
+On 127.0.0.1 (free ports picked at random): the simulated fleet in a process of its own
+(`sim.fleet_process.FleetProcess`, vehicle i hovering at drone i's start: like real vehicles,
+it does not share the station's CPU time), and in this process a .tlog recorder on the fleet's
+second (GCS) output and the ground station that connects to every vehicle through MAVSDK and
 flies the scenario in real time for `scenario.duration` seconds. Everything is built through its
 public constructor and observed through its public state (the station's log, the fleet's truth).
 """
@@ -33,7 +34,8 @@ from gcs.tlog import TlogRecorder
 from planner.exceptions import PlannerError
 from planner.scenario import Scenario
 from sim.exceptions import SimError
-from sim.fleet import SimFleet, Spawn
+from sim.fleet import Spawn
+from sim.fleet_process import FleetProcess
 from sim.params import VehicleParams
 
 logger = logging.getLogger(__name__)
@@ -92,15 +94,10 @@ async def fly_scenario(
         spawns.append(Spawn((n, e, d)))
     told = params.hover_thrust if hover_thrust is None else hover_thrust
     vehicles = [VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, told) for i in range(m)]
-    fleet = SimFleet(
-        spawns,
-        params=params,
-        host=HOST,
-        base_port=base,
-        gcs_port=gcs_port,
+    fleet = FleetProcess(
+        spawns, params=params, host=HOST, base_port=base, gcs_port=gcs_port,
         truth_log=out / "truth.csv",
-        truth_memory=None,  # the summary is computed from every row of the flight
-    )
+    )  # fmt: skip
     recorder = TlogRecorder({i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST)
     event_log = EventLog()
     # Whatever fails, everything started so far is stopped (the station first: no setpoints
@@ -122,15 +119,15 @@ async def fly_scenario(
         if live:
             beside.append(LiveView(station, scenario).run())
         await _fly_beside(station, scenario.duration, beside)
-        cpu = cpu_usage(
-            time.process_time() - cpu0, time.perf_counter() - wall0, fleet.skipped_time
-        )
+        cpu_seconds, wall = time.process_time() - cpu0, time.perf_counter() - wall0
         await station.finish()
         await asyncio.sleep(SETTLE_AFTER)
+    # the fleet has stopped (it was started before the station, so it stops after it)
+    cpu = cpu_usage(cpu_seconds, wall, fleet.skipped_time, fleet.cpu_fraction)
     flight = SimFlight(
         scenario=scenario,
         offset=offset,
-        truth_rows=list(fleet.truth_rows),
+        truth_rows=fleet.truth_rows,
         sim_offset=sim_offset,
         goals=station.mission.goals(),
         log=station.log,

@@ -45,8 +45,8 @@ class SimFlight:
         log: The station's log.
         hover_thrust: The station's final hover thrust of each vehicle, in [0, 1].
         events: When the scripted events were played.
-        cpu: Process CPU over the flight: {"process_fraction_of_one_core", "cores",
-            "sim_skipped_s"}.
+        cpu: CPU over the flight: {"process_fraction_of_one_core" (the station's process),
+            "sim_process_fraction_of_one_core", "cores", "sim_skipped_s"}.
         tlog_packets: Packets written to each vehicle's .tlog.
     """
 
@@ -62,11 +62,15 @@ class SimFlight:
     tlog_packets: list[int]
 
 
-def cpu_usage(cpu_seconds: float, wall_seconds: float, sim_skipped: float) -> dict[str, Any]:
-    """The summary's "cpu" object: process CPU time [s] over wall time [s], cores, and the
-    simulated time [s] the simulator skipped because its loop stalled."""
+def cpu_usage(
+    cpu_seconds: float, wall_seconds: float, sim_skipped: float, sim_fraction: float
+) -> dict[str, Any]:
+    """The summary's "cpu" object: the station process's CPU time [s] over wall time [s], the
+    simulator process's (CPU seconds per second), cores, and the simulated time [s] the
+    simulator skipped because its loop stalled."""
     return {
         "process_fraction_of_one_core": cpu_seconds / max(wall_seconds, 1e-9),
+        "sim_process_fraction_of_one_core": float(sim_fraction),
         "cores": os.cpu_count() or 1,
         "sim_skipped_s": float(sim_skipped),
     }

@@ -70,9 +70,13 @@ def test_setpoint_rate_is_the_slowest_vehicle_still_flown_inside_the_flight() ->
 
 
 def test_cpu_usage() -> None:
-    cpu = cpu_usage(1.5, 3.0, 0.25)
-    assert list(cpu) == ["process_fraction_of_one_core", "cores", "sim_skipped_s"]
+    cpu = cpu_usage(1.5, 3.0, 0.25, 0.2)
+    assert list(cpu) == [
+        "process_fraction_of_one_core", "sim_process_fraction_of_one_core", "cores",
+        "sim_skipped_s",
+    ]  # fmt: skip
     assert cpu["process_fraction_of_one_core"] == 0.5 and cpu["sim_skipped_s"] == 0.25
+    assert cpu["sim_process_fraction_of_one_core"] == 0.2
     assert cpu["cores"] >= 1
 
 
@@ -119,7 +123,7 @@ def two_drone_flight(duration: float = 1.0) -> SimFlight:
         log=log,
         hover_thrust=[0.5, 0.5],
         events=events,
-        cpu=cpu_usage(0.2, 1.0, 0.0),
+        cpu=cpu_usage(0.2, 1.0, 0.0, 0.1),
         tlog_packets=[100, 50],
     )
 
