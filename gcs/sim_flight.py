@@ -3,16 +3,18 @@ simulator (`sim`), the station (`gcs.station`, which builds the planner) and the
 
 On 127.0.0.1 (free ports picked at random): the simulated fleet in a process of its own
 (`sim.fleet_process.FleetProcess`, vehicle i hovering at drone i's start: like real vehicles,
-it does not share the station's CPU time), and in this process a .tlog recorder on the fleet's
-second (GCS) output and the ground station that connects to every vehicle through MAVSDK and
-flies the scenario in real time for `scenario.duration` seconds. Everything is built through its
-public constructor and observed through its public state (the station's log, the fleet's truth).
+it does not share the station's CPU time), with a .tlog recorder on the fleet's second (GCS)
+output beside it; in this process, the ground station that connects to every vehicle through
+MAVSDK and flies the scenario in real time for `scenario.duration` seconds. Everything is
+built through its public constructor and observed through its public state (the station's
+log, the fleet's truth).
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import time
 from collections.abc import Coroutine, Sequence
@@ -94,17 +96,17 @@ async def fly_scenario(
         spawns.append(Spawn((n, e, d)))
     told = params.hover_thrust if hover_thrust is None else hover_thrust
     vehicles = [VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, told) for i in range(m)]
+    recorder = functools.partial(
+        TlogRecorder, {i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST
+    )
     fleet = FleetProcess(
         spawns, params=params, host=HOST, base_port=base, gcs_port=gcs_port,
-        truth_log=out / "truth.csv",
+        truth_log=out / "truth.csv", companions=[recorder],
     )  # fmt: skip
-    recorder = TlogRecorder({i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST)
     event_log = EventLog()
     # Whatever fails, everything started so far is stopped (the station first: no setpoints
     # into a stopped simulator), and the planner's worker process with it.
     async with contextlib.AsyncExitStack() as started:
-        await recorder.start()
-        started.push_async_callback(recorder.stop)
         await fleet.start()
         started.push_async_callback(fleet.stop)
         station = GroundStation(scenario, vehicles, config, fleet="sim", log_dir=out / "agents")
@@ -134,7 +136,7 @@ async def fly_scenario(
         hover_thrust=[round(h.value, 4) for h in station.hover],
         events=event_log,
         cpu=cpu,
-        tlog_packets=[recorder.packets(i + 1) for i in range(m)],
+        tlog_packets=[fleet.summaries[0].get(i + 1, 0) for i in range(m)],
     )
     return write_sim_results(flight, out)
 

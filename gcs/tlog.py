@@ -134,6 +134,10 @@ class TlogRecorder:
             return self.writers[sysid].packets if sysid in self.writers else 0
         return sum(w.packets for w in self.writers.values())
 
+    def summary(self) -> dict[int | None, int]:
+        """Packets written per system id (None: the single file)."""
+        return {sysid: w.packets for sysid, w in self.writers.items()}
+
     def record(self, data: bytes) -> None:
         """Write the valid messages of one datagram, each to its sender's file."""
         stamp = timestamp_us()

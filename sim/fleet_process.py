@@ -11,6 +11,10 @@ The parent keeps what a composition needs of a fleet: the vehicles' addresses, t
 `stop` the truth rows, the skipped time and the child's CPU load while it stepped. The pipe
 carries typed messages: to the child `Kill` and `Stop`; back `Started` once, then `Stopped`
 (or `Crashed`).
+
+Companions run in the child beside the fleet, for work that belongs with the vehicles rather
+than the station: `swarm-gcs sim` records the fleet's GCS output to .tlog files there, since
+decoding every packet in Python costs the station's process a tenth of a core at 50 vehicles.
 """
 
 from __future__ import annotations
@@ -20,10 +24,11 @@ import contextlib
 import logging
 import multiprocessing as mp
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from .exceptions import SimError
 from .fleet import SimFleet, Spawn, TruthRow
@@ -38,6 +43,17 @@ START_TIMEOUT = 60.0
 STOP_TIMEOUT = 10.0
 """[s] for the child to stop its fleet and send the truth rows back."""
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s [fleet process]: %(message)s"
+
+
+class Companion(Protocol):
+    """Something run in the fleet's process beside it: started before the fleet, stopped
+    after it; its `summary()` (picklable) comes back to the parent."""
+
+    async def start(self) -> None: ...
+
+    async def stop(self) -> None: ...
+
+    def summary(self) -> Any: ...
 
 
 @dataclass(frozen=True)
@@ -76,12 +92,14 @@ class Stopped:
         skipped_time: [s] simulated time skipped because the child's loop stalled.
         cpu_seconds: [s] CPU time of the child process.
         state: The fleet's final state before stopping (running, or failed).
+        summaries: Each companion's `summary()`, in order.
     """
 
     truth_rows: tuple[TruthRow, ...]
     skipped_time: float
     cpu_seconds: float
     state: str
+    summaries: tuple[Any, ...]
 
 
 @dataclass(frozen=True)
@@ -98,6 +116,9 @@ class FleetProcess:
         spawns: One per vehicle (as `SimFleet`).
         params: Every vehicle's parameters (as `SimFleet`).
         host, base_port, gcs_port, truth_log: As `SimFleet`; the child writes the truth log.
+        companions: Picklable factories (module-level callables, `functools.partial`) of
+            `Companion`s, built and run in the child; their summaries are in `summaries`
+            after `stop`.
     """
 
     def __init__(
@@ -109,16 +130,19 @@ class FleetProcess:
         base_port: int = 14540,
         gcs_port: int | None = None,
         truth_log: str | Path | None = None,
+        companions: Sequence[Callable[[], Companion]] = (),
     ) -> None:
         self._options: dict[str, Any] = {
             "params": params, "host": host, "base_port": base_port, "gcs_port": gcs_port,
             "truth_log": None if truth_log is None else str(truth_log),
         }  # fmt: skip
         self._spawns = list(spawns)
+        self._companions = list(companions)
         self._process: Any = None
         self._conn: Connection | None = None
         self._started: Started | None = None
         self.truth_rows: tuple[TruthRow, ...] = ()
+        self.summaries: tuple[Any, ...] = ()
         self.skipped_time = 0.0
         self.cpu_fraction = 0.0
         self.state = "new"
@@ -138,7 +162,8 @@ class FleetProcess:
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(
             target=_child,
-            args=(self._spawns, self._options, logging.getLogger().getEffectiveLevel(), child),
+            args=(self._spawns, self._options, self._companions,
+                  logging.getLogger().getEffectiveLevel(), child),
             name="sim-fleet", daemon=True,
         )  # fmt: skip
         self._process.start()
@@ -188,6 +213,7 @@ class FleetProcess:
             raise SimError(f"the simulator process did not stop cleanly ({_reason(reply)}): "
                            "the flight's truth rows are lost")
         self.truth_rows = reply.truth_rows
+        self.summaries = reply.summaries
         self.skipped_time = reply.skipped_time
         started = self._started
         assert started is not None
@@ -236,17 +262,40 @@ def _reason(reply: object) -> str:
     return str(reply)
 
 
-def _child(spawns: list[Spawn], options: dict[str, Any], level: int, conn: Connection) -> None:
+def _child(
+    spawns: list[Spawn],
+    options: dict[str, Any],
+    companions: list[Callable[[], Companion]],
+    level: int,
+    conn: Connection,
+) -> None:
     logging.basicConfig(level=level, format=LOG_FORMAT)
     try:
-        asyncio.run(_serve(SimFleet(spawns, truth_memory=None, **options), conn))
+        fleet = SimFleet(spawns, truth_memory=None, **options)
+        asyncio.run(_serve(fleet, [make() for make in companions], conn))
     except Exception as e:  # told to the parent, which raises or logs it
         with contextlib.suppress(OSError):
             conn.send(Crashed(f"{type(e).__name__}: {e}"))
 
 
-async def _serve(fleet: SimFleet, conn: Connection) -> None:
-    """Run `fleet` until `Stop` (or the parent's end of the pipe closes)."""
+async def _serve(fleet: SimFleet, companions: list[Companion], conn: Connection) -> None:
+    """Run `fleet` and its companions until `Stop` (or the parent's end of the pipe closes)."""
+    async with contextlib.AsyncExitStack() as running:
+        for companion in companions:
+            await companion.start()
+            running.push_async_callback(companion.stop)
+        state = await _run_fleet(fleet, conn)
+    summaries = tuple(companion.summary() for companion in companions)
+    with contextlib.suppress(OSError):
+        conn.send(Stopped(
+            tuple(fleet.truth_rows), fleet.skipped_time, time.process_time(), state,
+            summaries,
+        ))  # fmt: skip
+
+
+async def _run_fleet(fleet: SimFleet, conn: Connection) -> str:
+    """Step `fleet` until `Stop` (or the parent's end of the pipe closes); its state before
+    it stopped (running, or failed)."""
     loop = asyncio.get_running_loop()
     await fleet.start()
     addresses = tuple(fleet.address(i) for i in range(len(fleet)))
@@ -274,5 +323,4 @@ async def _serve(fleet: SimFleet, conn: Connection) -> None:
             loop.remove_reader(conn.fileno())
         state = fleet.state
         await fleet.stop()
-    with contextlib.suppress(OSError):
-        conn.send(Stopped(tuple(fleet.truth_rows), fleet.skipped_time, time.process_time(), state))
+    return state

@@ -1,25 +1,31 @@
 """The fleet in a process of its own: its vehicles talk MAVLink on loopback, a kill reaches the
-child, stop brings back every truth row, and a child that cannot start or dies says so."""
+child, stop brings back every truth row and its companions' summaries (a .tlog recorder on
+the GCS output), and a child that cannot start or dies says so."""
 
 from __future__ import annotations
 
 import asyncio
+import functools
+import os
 import time
 
 import pytest
 from conftest_sim import RawClient, free_base_port
 
+from gcs.tlog import TlogRecorder
 from sim.exceptions import SimError
 from sim.fleet import Spawn
 from sim.fleet_process import FleetProcess
 
 
 async def test_the_fleet_flies_in_its_own_process_and_hands_back_its_truth(tmp_path) -> None:
-    port = free_base_port(2)
+    port = free_base_port(3)
     clients = [await RawClient.open(("127.0.0.1", port + i)) for i in range(2)]
+    tlogs = {1: tmp_path / "v0.tlog", 2: tmp_path / "v1.tlog"}
     fleet = FleetProcess(
-        [Spawn((0.0, 0.0, -1.0)), Spawn((0.0, 2.0, -1.5))], base_port=port,
+        [Spawn((0.0, 0.0, -1.0)), Spawn((0.0, 2.0, -1.5))], base_port=port, gcs_port=port + 2,
         truth_log=tmp_path / "truth.csv",
+        companions=[functools.partial(TlogRecorder, tlogs, port + 2)],
     )  # fmt: skip
     try:
         await fleet.start()
@@ -59,6 +65,19 @@ async def test_the_fleet_flies_in_its_own_process_and_hands_back_its_truth(tmp_p
     assert killed_at < last
     with pytest.raises(SimError, match="not in the fleet of 2"):
         fleet.kill(2)
+    # the recorder ran in the child: its counts came back, and the files hold that many
+    (packets,) = fleet.summaries
+    assert packets[1] > packets[2] > 0  # vehicle 2 went silent at the kill
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    for sysid, path in tlogs.items():
+        log = mavutil.mavlink_connection(str(path))
+        read = 0
+        while (msg := log.recv_match()) is not None and read <= packets[sysid]:
+            assert msg.get_srcSystem() == sysid
+            read += 1
+        assert read == packets[sysid]
 
 
 async def test_a_fleet_that_cannot_start_raises_the_childs_reason() -> None:
