@@ -154,12 +154,13 @@ async def serve(
         await station.finish()
         logger.info(
             "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d stalls, "
-            "estimation margin %.2f m",
+            "%d setpoints beyond the tracking margin, estimation margin %.2f m",
             station.log.replans,
             station.log.deadline_misses,
             len(station.log.lost),
             len(station.log.failsafes),
             station.log.stalls,
+            station.log.beyond_tracking_margin,
             station.log.estimation_margin,
         )
     finally:

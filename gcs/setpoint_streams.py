@@ -5,16 +5,24 @@ on the measured state (`gcs.setpoints.compute_setpoint`); without a plan, or bef
 the vehicle holds where the flight began. A stream ends when its session leaves the flown
 states (lost, failsafe, end of flight); should it fail, the vehicle is put in hold rather than
 left on its last setpoint (which MAVSDK would keep re-sending).
+
+The planner certifies its separation with a tracking margin on top, for the tracking errors
+of both vehicles of a pair: a vehicle farther than the whole margin from its plan (an
+overloaded station feeding back stale states, a vehicle that cannot follow) is outside what is
+certified whatever its neighbours do. Each such setpoint is counted in the log and warned
+about, at most once per `LOG_PERIOD` per vehicle.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from flightmath.log_throttle import Throttle
 from gcs.fleet_state import FleetState
 from gcs.loop_watchdog import LoopWatchdog
 from gcs.session import FLOWN_STATES
@@ -27,6 +35,9 @@ from gcs.setpoints import (
 from gcs.station_log import StationLog
 
 logger = logging.getLogger(__name__)
+
+LOG_PERIOD = 5.0
+"""[s] A vehicle's beyond-the-margin warning is repeated at most once per this."""
 
 
 class SetpointStreams:
@@ -45,6 +56,9 @@ class SetpointStreams:
             with the streams.
         biases: Per vehicle, an acceleration-bias observer whose estimate is taken off the
             commands (None: none).
+        tracking_margin: [m] How far from its plan a vehicle may be within the planner's
+            certificate (`StationConfig.tracking_margin`); beyond it a setpoint is counted in
+            `log.beyond_tracking_margin` and warned about.
     """
 
     def __init__(
@@ -59,6 +73,7 @@ class SetpointStreams:
         time: Callable[[], float],
         watchdog: LoopWatchdog | None = None,
         biases: Sequence[AccelerationBiasEstimator] | None = None,
+        tracking_margin: float = math.inf,
     ) -> None:
         self.fleet = fleet
         self.hover = hover
@@ -70,6 +85,8 @@ class SetpointStreams:
         self.time = time
         self.watchdog = watchdog
         self.biases = biases
+        self.tracking_margin = tracking_margin
+        self._throttle = Throttle(logger, LOG_PERIOD, clock)
         self._running = 0  # streams not yet ended
         self._tasks: list[asyncio.Task[None]] = []
 
@@ -124,7 +141,17 @@ class SetpointStreams:
             self.log.setpoint_times[i].append(t)
             a = sp.acceleration
             self.log.commanded[i].append((float(a[0]), float(a[1]), float(a[2])))
-            self.log.tracking_errors[i].append(float(np.linalg.norm(sp.reference - p)))
+            error = float(np.linalg.norm(sp.reference - p))
+            self.log.tracking_errors[i].append(error)
+            if error > self.tracking_margin:
+                self.log.beyond_tracking_margin += 1
+                self._throttle.warning(
+                    f"off{i}",
+                    "vehicle %d is %.2f m off its plan at t=%.2f s, beyond the %.2f m tracking "
+                    "margin: its separation is not certified (an overloaded station, or a "
+                    "vehicle that cannot follow)",
+                    i, error, t, self.tracking_margin,
+                )  # fmt: skip
         return True
 
     async def _stream(self, i: int) -> None:

@@ -13,8 +13,10 @@ thrust that holds altitude): thrust = clip(h * f / g, 0, 1).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -70,7 +72,14 @@ def tracking_acceleration(
 ) -> Array:
     """a = a_ref + Kp (p_ref - p) + Kd (v_ref - v), clipped per axis to gains.max_acc [m/s^2]."""
     a = a_ref + gains.kp * (p_ref - position) + gains.kd * (v_ref - velocity)
-    return np.clip(a, -gains.max_acc, gains.max_acc)
+    return _clip(a, gains.max_acc)
+
+
+def _clip(a: Array, bound: float) -> Array:
+    """`a` clipped to [-bound, bound] per element: np.clip's own overhead is 3-5 us, and
+    every vehicle's 50 Hz setpoint clips several 3-vectors (at 50 vehicles the setpoint tasks
+    fill most of a core)."""
+    return np.minimum(np.maximum(a, -bound), bound)
 
 
 def setpoint_from_acceleration(
@@ -83,8 +92,9 @@ def setpoint_from_acceleration(
 ) -> Setpoint:
     """Attitude + normalised thrust that produce `acceleration` [m/s^2] at `yaw` [rad]."""
     att = attitude_from_acceleration(acceleration, yaw)
-    roll = float(np.clip(att.roll, -gains.max_tilt, gains.max_tilt))
-    pitch = float(np.clip(att.pitch, -gains.max_tilt, gains.max_tilt))
+    tilt = gains.max_tilt
+    roll = min(tilt, max(-tilt, att.roll))
+    pitch = min(tilt, max(-tilt, att.pitch))
     thrust = normalised_thrust(att.thrust, hover_thrust)
     return Setpoint(t, roll, pitch, yaw, thrust, np.asarray(acceleration, float), reference)
 
@@ -113,7 +123,7 @@ def compute_setpoint(
         p_ref, v_ref, a_ref = plan.sample(t)
     a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
     if bias is not None:
-        a = np.clip(a - bias, -gains.max_acc, gains.max_acc)
+        a = _clip(a - bias, gains.max_acc)
     return setpoint_from_acceleration(t, a, p_ref, hover_thrust, gains, yaw)
 
 
@@ -143,23 +153,12 @@ class HoverThrustEstimator:
         self.tau = tau
         self.bounds = bounds
         self.delay = delay
-        self._commands: list[tuple[float, float]] = []
+        self._commands = _Commands()
         self._last: tuple[float, Array] | None = None
 
     def command(self, t: float, thrust: float) -> None:
         """Record the normalised thrust sent at time t [s]."""
-        self._commands.append((t, thrust))
-        if len(self._commands) > 200:
-            del self._commands[:100]
-
-    def _command_at(self, t: float) -> float | None:
-        best = None
-        for tc, u in self._commands:
-            if tc <= t:
-                best = u
-            else:
-                break
-        return best
+        self._commands.add(t, thrust)
 
     def observe(self, t: float, velocity: Array) -> float:
         """Feed a velocity [m/s] (fleet frame) observed at t [s]; returns the estimate."""
@@ -170,7 +169,7 @@ class HoverThrustEstimator:
         dt = t - last[0]
         if dt <= 1e-4 or dt > 0.5:
             return self.value
-        u = self._command_at(t - self.delay)
+        u = self._commands.at(t - self.delay)
         if u is None:
             return self.value
         a_obs = (velocity - last[1]) / dt
@@ -212,14 +211,12 @@ class AccelerationBiasEstimator:
         self.limit = limit
         self.delay = delay
         self.quiet = quiet
-        self._commands: list[tuple[float, Array]] = []
+        self._commands = _Commands()
         self._last: tuple[float, Array] | None = None
 
     def command(self, t: float, acceleration: Array) -> None:
         """Record the acceleration [m/s^2] commanded (bias compensation included) at t [s]."""
-        self._commands.append((t, np.asarray(acceleration, float)))
-        if len(self._commands) > 200:
-            del self._commands[:100]
+        self._commands.add(t, np.asarray(acceleration, float))
 
     def observe(self, t: float, velocity: Array) -> Array:
         """Feed a velocity [m/s] observed at t [s]; returns the bias estimate [m/s^2]."""
@@ -230,22 +227,39 @@ class AccelerationBiasEstimator:
         dt = t - last[0]
         if dt <= 1e-4 or dt > 0.5:
             return self.value
-        commanded = None
-        for tc, a in self._commands:
-            if tc <= t - self.delay:
-                commanded = a
-            else:
-                break
+        commanded = self._commands.at(t - self.delay)
         if commanded is None:
             return self.value
         # manoeuvring (lag and drag, not the bias, dominate) is told by the command before the
         # compensation: gated on the compensated one, no bias beyond `quiet` could be learnt
         # (PX4 SITL vehicles sat 0.2-0.3 m off their goals with the estimate stuck at 0.15)
-        if float(np.max(np.abs(commanded[:2] + self.value[:2]))) > self.quiet:
+        b = self.value
+        if max(abs(commanded[0] + b[0]), abs(commanded[1] + b[1])) > self.quiet:
             return self.value
         a_obs = (velocity - last[1]) / dt
         sample = a_obs - commanded
         sample[2] = 0.0
         alpha = min(1.0, dt / self.tau)
-        self.value = np.clip(self.value + alpha * (sample - self.value), -self.limit, self.limit)
+        self.value = _clip(self.value + alpha * (sample - self.value), self.limit)
         return self.value
+
+
+class _Commands:
+    """The last commands sent, by time: `at(t)` is the last one sent at or before t [s]
+    (found by bisection: a scan of the 100-200 kept cost 20 us a setpoint)."""
+
+    KEEP = 200
+
+    def __init__(self) -> None:
+        self._times: list[float] = []
+        self._values: list[Any] = []
+
+    def add(self, t: float, value: Any) -> None:
+        self._times.append(t)
+        self._values.append(value)
+        if len(self._times) > self.KEEP:
+            del self._times[: self.KEEP // 2], self._values[: self.KEEP // 2]
+
+    def at(self, t: float) -> Any:
+        k = bisect.bisect_right(self._times, t)
+        return self._values[k - 1] if k else None

@@ -166,6 +166,7 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "hover_thrust": flight.hover_thrust,
         "estimation_margin": log.estimation_margin,
         "stalls": log.stalls,
+        "beyond_tracking_margin": log.beyond_tracking_margin,
         "planner_restarts": log.planner_restarts,
     }
     summary = results.build_summary(

@@ -175,6 +175,7 @@ class GroundStation:
             [AccelerationBiasEstimator() for _ in self.vehicles]
             if cfg.estimate_acceleration_bias
             else None,
+            tracking_margin=cfg.tracking_margin,
         )
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,

@@ -49,6 +49,8 @@ class StationLog:
             (`gcs.estimation_margin`), NaN before the flight.
         planner_restarts: Times a dead planner (worker process) was started again.
         stalls: Times the loop watchdog found the station stalled and stopped the streams.
+        beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
+            than the tracking margin (`gcs.setpoint_streams`).
     """
 
     replans: int = 0
@@ -68,6 +70,7 @@ class StationLog:
     estimation_margin: float = math.nan
     planner_restarts: int = 0
     stalls: int = 0
+    beyond_tracking_margin: int = 0
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

@@ -142,3 +142,27 @@ def test_the_acceleration_bias_observer_learns_a_bias_larger_than_its_quiet_gate
         observer.command(t, sent)
         v = v + (sent + push) * 0.02
     assert np.allclose(observer.value[:2], push[:2], atol=0.02)
+
+
+@given(
+    st.lists(st.floats(0.0, 10.0), min_size=0, max_size=450).map(sorted),
+    st.floats(-1.0, 11.0),
+)
+def test_the_estimators_find_the_last_command_sent_by_a_time(times, t) -> None:
+    """What the estimators match an observation with: the last of the kept commands sent at
+    or before t, as a scan would find it (the oldest half is dropped past 200)."""
+    from gcs.setpoints import _Commands
+
+    commands = _Commands()
+    kept: list[tuple[float, int]] = []
+    for k, tc in enumerate(times):
+        commands.add(tc, k)
+        kept.append((tc, k))
+        if len(kept) > _Commands.KEEP:
+            del kept[: _Commands.KEEP // 2]
+    scan = None
+    for tc, k in kept:
+        if tc > t:
+            break
+        scan = k
+    assert commands.at(t) == scan

@@ -3,6 +3,8 @@ is reported and not fought, a vehicle that refuses offboard is flown around."""
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 from station_fakes import (
     ScriptedPlanner,
@@ -127,3 +129,27 @@ def test_a_vehicle_that_never_reports_offboard_is_a_failsafe_after_the_confirm_t
         assert fakes[1].released == ["failsafe"]
 
     run_virtual(main)
+
+
+def test_a_vehicle_off_its_plan_beyond_the_tracking_margin_is_counted_and_warned(caplog) -> None:
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner)
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, fakes = fake_station(scenario, clock, planner, tracking_margin=0.2)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 1.5)
+            assert gcs.log.beyond_tracking_margin == 0  # the fakes come within 0.1 m of their plans
+            fakes[2].position = fakes[2].position + np.array([0.0, 0.4, 0.0])  # a gust: 0.4 m
+            await wait_until(gcs, 3.0)
+            await gcs.finish()
+        assert gcs.log.beyond_tracking_margin > 0
+        assert max(gcs.log.tracking_errors[2]) > 0.39
+        assert max(max(gcs.log.tracking_errors[i]) for i in (0, 1)) < 0.2
+
+    with caplog.at_level(logging.WARNING, logger="gcs.setpoint_streams"):
+        run_virtual(main)
+    warned = [r.getMessage() for r in caplog.records if "tracking margin" in r.getMessage()]
+    assert warned and all(m.startswith("vehicle 2 is 0.") for m in warned)
+    assert len(warned) == 1  # within 5 s: once (the count says how many)
