@@ -10,7 +10,8 @@ The planner certifies its separation with a tracking margin on top, for the trac
 of both vehicles of a pair: a vehicle farther than the whole margin from its plan (an
 overloaded station feeding back stale states, a vehicle that cannot follow) is outside what is
 certified whatever its neighbours do. Each such setpoint is counted in the log and warned
-about, at most once per `LOG_PERIOD` per vehicle.
+about, at most once per `LOG_PERIOD` for the whole fleet (a fleet flying beyond its margin
+would otherwise write a line per vehicle).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ from gcs.station_log import StationLog
 logger = logging.getLogger(__name__)
 
 LOG_PERIOD = 5.0
-"""[s] A vehicle's beyond-the-margin warning is repeated at most once per this."""
+"""[s] The beyond-the-margin warning is repeated at most once per this."""
 
 
 class SetpointStreams:
@@ -146,7 +147,7 @@ class SetpointStreams:
             if error > self.tracking_margin:
                 self.log.beyond_tracking_margin += 1
                 self._throttle.warning(
-                    f"off{i}",
+                    "beyond margin",
                     "vehicle %d is %.2f m off its plan at t=%.2f s, beyond the %.2f m tracking "
                     "margin: its separation is not certified (an overloaded station, or a "
                     "vehicle that cannot follow)",

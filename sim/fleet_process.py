@@ -203,8 +203,8 @@ class FleetProcess:
             SimError: the child did not send them within `STOP_TIMEOUT` (it is terminated),
                 or its fleet had failed: the truth of the flight is lost or incomplete.
         """
-        if self.state != "running":
-            self._end("stopped" if self.state == "new" else self.state)
+        if self.state != "running":  # never started, a start cut short, or failed
+            self._end("failed" if self.state == "failed" else "stopped")
             return
         self._send(Stop())
         reply = await asyncio.to_thread(self._receive, STOP_TIMEOUT)

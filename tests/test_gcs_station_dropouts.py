@@ -152,4 +152,4 @@ def test_a_vehicle_off_its_plan_beyond_the_tracking_margin_is_counted_and_warned
         run_virtual(main)
     warned = [r.getMessage() for r in caplog.records if "tracking margin" in r.getMessage()]
     assert warned and all(m.startswith("vehicle 2 is 0.") for m in warned)
-    assert len(warned) == 1  # within 5 s: once (the count says how many)
+    assert len(warned) == 1  # within 5 s: once for the fleet (the count says how many)
