@@ -150,7 +150,8 @@ class SetpointStreams:
                     "beyond margin",
                     "vehicle %d is %.2f m off its plan at t=%.2f s, beyond the %.2f m tracking "
                     "margin: its separation is not certified (an overloaded station, or a "
-                    "vehicle that cannot follow)",
+                    "vehicle that cannot follow: if it persists, raise [station] "
+                    "tracking_margin)",
                     i, error, t, self.tracking_margin,
                 )  # fmt: skip
         return True
