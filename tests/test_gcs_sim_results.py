@@ -112,6 +112,7 @@ def two_drone_flight(duration: float = 1.0) -> SimFlight:
         setpoint_times=[ticks, ticks[:40]],
         commanded=[[(1.0, 0.0, 0.0)] * len(ticks), [(0.0, 0.0, 0.0)] * 40],
         tracking_errors=[[0.01] * (len(ticks) - 1) + [0.03], [0.5] * 40],
+        beyond_tracking_margin=3,
     )
     events = EventLog(killed={1: 0.5}, goals=[(0.2, 0, (1.0, 0.0, 0.0))])
     return SimFlight(
@@ -146,8 +147,10 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "hover_thrust",
         "estimation_margin",
         "stalls",
+        "beyond_tracking_margin",
         "planner_restarts",
     ]
+    assert summary["beyond_tracking_margin"] == 3
     assert summary["duration"] == pytest.approx(1.0)
     assert summary["min_separation"] == pytest.approx(1.0)
     assert summary["goal_error"] == pytest.approx([0.0, 0.0], abs=1e-9)
