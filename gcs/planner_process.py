@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import multiprocessing as mp
+import signal
 import threading
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -76,6 +77,10 @@ def answer(planner: Any, request: ReplanRequest) -> Planned | Failed:
 
 
 def _worker(config: PlannerConfig, network: NetworkConfig, conn: Connection) -> None:
+    # The station owns the worker's life (Stop, or the pipe's end): a Ctrl-C at the terminal
+    # reaches the whole process group, and `serve` answers it by holding the fleet, which
+    # must not lose its planner first.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     from planner.fleet import FleetPlanner
     from planner.transport import network_transport
 

@@ -29,6 +29,8 @@ from planner.exceptions import ScenarioError
 EXIT_OK = 0
 EXIT_FLIGHT_ERROR = 1
 EXIT_SCENARIO_ERROR = 2
+EXIT_INTERRUPTED = 130
+"""Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 # --- command line ------------------------------------------------------------------------------
@@ -77,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     except FLIGHT_ERRORS as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR
+    except KeyboardInterrupt:  # the simulator and the planner were stopped on the way out
+        print(f"swarm-gcs sim: interrupted: no summary; the truth and the .tlogs flown so far "
+              f"are in {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
     _print_summary(summary, out)
     return EXIT_OK
 
@@ -104,6 +110,7 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
             "tracking error p50/max [m]",
             f"{shown(tracking['p50'])}/{shown(tracking['max'])}",
         ),
+        ("setpoints beyond the tracking margin", summary["beyond_tracking_margin"]),
         ("replans / deadline misses", f"{summary['replans']} / {summary['deadline_misses']}"),
         (
             "plan time p50/max [ms]",

@@ -23,6 +23,7 @@ import asyncio
 import contextlib
 import logging
 import multiprocessing as mp
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -269,6 +270,9 @@ def _child(
     level: int,
     conn: Connection,
 ) -> None:
+    # The parent owns the child's life (Stop, or the pipe's end): a Ctrl-C at the terminal,
+    # which reaches the whole process group, is the parent's to handle.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     logging.basicConfig(level=level, format=LOG_FORMAT)
     try:
         fleet = SimFleet(spawns, truth_memory=None, **options)

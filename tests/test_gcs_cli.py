@@ -76,3 +76,46 @@ def test_sim_rejects_a_bad_base_port(capsys: pytest.CaptureFixture[str]) -> None
     scenario = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
     assert main(["sim", str(scenario), "--base-port", "99", "--no-live"]) == 2
     assert "--base-port 99: expected a port in 1024.." in capsys.readouterr().err
+
+
+def test_ctrl_c_of_sim_stops_its_processes_and_says_where_the_truth_is(tmp_path: Path) -> None:
+    """Ctrl-C reaches the whole process group: the simulator's and the planner's processes
+    leave it to `swarm-gcs sim`, which stops them and exits 130 without a traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "sim", str(root / "config/scenarios/seed_custom.toml"),
+         "--no-live", "--out", str(out)],
+        cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        start_new_session=True,  # its own group, as a terminal's foreground job
+    )  # fmt: skip
+    try:
+        truth = out / "truth.csv"
+        deadline = time.monotonic() + 60.0
+        while not (truth.exists() and truth.stat().st_size > 10_000):  # the fleet steps
+            assert proc.poll() is None and time.monotonic() < deadline, "the sim did not start"
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)
+        output, _ = proc.communicate(timeout=30.0)
+        for _ in range(50):  # the group empties once the children have exited
+            try:
+                os.killpg(proc.pid, 0)
+            except ProcessLookupError:
+                break
+            time.sleep(0.1)
+        else:
+            raise AssertionError("a process of the sim's group outlived it")
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10.0)
+    assert proc.returncode == 130, output[-2000:]
+    assert f"interrupted: no summary; the truth and the .tlogs flown so far are in {out}" in output
+    assert "Traceback" not in output
+    assert not (out / "summary.json").exists() and truth.stat().st_size > 10_000
