@@ -35,7 +35,7 @@ from .exceptions import SimError
 from .fleet import SimFleet, Spawn, TruthRow
 from .params import VehicleParams
 
-__all__ = ["FleetProcess"]
+__all__ = ["Companion", "FleetProcess"]
 
 logger = logging.getLogger(__name__)
 
