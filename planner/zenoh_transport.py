@@ -247,7 +247,7 @@ class ZenohTransport(WaitingBoard):
                 self._file(j, msg.sender, got, msg, f"{got[0]} from {msg.sender} here")
         remote = [j for j in targets if j not in self._board]
         if remote:
-            if isinstance(msg, Copies):
+            if isinstance(msg, Copies) and remote != targets:  # only the remote rows go out
                 msg = msg.only(remote)
             self._put(admm_key(self.fleet, msg.sender, got[0], remote),
                       wire.encode(msg, self.fleet))
