@@ -75,6 +75,16 @@ def _solve_lcp_nnls(G: Array, h: Array) -> Array:
     return mu
 
 
+def _most_violated(candidates: npt.NDArray[np.bool_], slack: Array) -> npt.NDArray[np.bool_]:
+    """Of each step's `candidates` (B, q), only the one of least `slack` (B, q)."""
+    out = np.zeros_like(candidates)
+    if candidates.shape[1]:
+        worst = np.argmin(np.where(candidates, slack, np.inf), axis=1)
+        rows = np.arange(candidates.shape[0])
+        out[rows, worst] = candidates[rows, worst]
+    return out
+
+
 def _solve_lcp_rank3(
     E: Array, h: Array, m: int, guess: npt.NDArray[np.bool_] | None = None
 ) -> tuple[Array, npt.NDArray[np.bool_]]:
@@ -83,7 +93,8 @@ def _solve_lcp_rank3(
 
     E (B, c, 3) has rank at most 3 per step. With x = E_a' mu_a, an active neighbour row
     gives mu_j = h_j - eta_j' x (Woodbury) and an active obstacle row eta_o' x = h_o, so each
-    active-set solve is one of size 3 + q whatever the number of neighbours. Each step
+    active-set solve is one of size 3 + (the active obstacle rows) whatever the number of
+    neighbours and of inactive obstacle rows. Each step
     iterates until its own active set settles (the settled ones drop out of the batch).
     Returns mu and which steps settled on a valid solution (`coordinate_many` solves the
     others by NNLS).
@@ -91,11 +102,11 @@ def _solve_lcp_rank3(
     B, c = h.shape
     q = c - m
     active = h > _TOL
+    active[:, m:] = _most_violated(active[:, m:], -h[:, m:])
     if guess is not None:
         active = active | guess
     neighbour = np.arange(c) < m
     eye3 = np.eye(3)
-    eye_q = np.eye(q, dtype=bool)[None]
     mu_out = np.zeros_like(h)
     ok_out = np.zeros(B, dtype=bool)
     todo = np.arange(B)  # steps still iterating
@@ -109,35 +120,54 @@ def _solve_lcp_rank3(
         EnaT = Ena.transpose(0, 2, 1)
         M = eye3 + EnaT @ Ena
         r = EnaT @ np.where(an, hw[:, :m], 0.0)[..., None]
+        # Only the active obstacle rows enter the KKT system (an inactive one is an identity
+        # row giving mu_o = 0): a (3 + a)-sized solve for a of the q rows active, not
+        # (3 + q) (q is ~90 separating planes for a drone of a capped or partial graph).
+        count = ao.sum(axis=1)
+        width = int(count.max()) if q else 0
         try:
-            if q == 0:  # neighbours only: a 3x3 solve
+            if width == 0:  # no obstacle row active: a 3x3 solve
                 x = np.linalg.solve(M, r)[..., 0]
             else:
-                Eoa = Eo * ao[..., None]
-                K = np.zeros((b, 3 + q, 3 + q))
+                order = np.argsort(~ao, axis=1, kind="stable")[:, :width]  # active rows first
+                valid = np.arange(width)[None] < count[:, None]
+                Eoa = np.take_along_axis(Eo, order[..., None], axis=1) * valid[..., None]
+                hoa = np.where(valid, np.take_along_axis(hw[:, m:], order, axis=1), 0.0)
+                eye_a = np.eye(width, dtype=bool)[None]
+                K = np.zeros((b, 3 + width, 3 + width))
                 K[:, :3, :3] = M
                 K[:, :3, 3:] = -Eoa.transpose(0, 2, 1)
                 K[:, 3:, :3] = Eoa
-                K[:, 3:, 3:] = np.where(ao[:, :, None] & eye_q, -RIDGE, 0.0) + \
-                    np.where(~ao[:, :, None] & eye_q, 1.0, 0.0)
-                rhs = np.concatenate([r[..., 0], np.where(ao, hw[:, m:], 0.0)], axis=1)
+                K[:, 3:, 3:] = np.where(valid[:, :, None] & eye_a, -RIDGE, 0.0) + \
+                    np.where(~valid[:, :, None] & eye_a, 1.0, 0.0)
+                rhs = np.concatenate([r[..., 0], hoa], axis=1)
                 sol = np.linalg.solve(K, rhs[..., None])[..., 0]
                 x = sol[:, :3]
         except np.linalg.LinAlgError:
             return np.maximum(mu_out, 0.0), ok_out
         mu = np.zeros_like(hw)
         mu[:, :m] = np.where(an, hw[:, :m] - (En @ x[..., None])[..., 0], 0.0)
-        if q:
-            mu[:, m:] = np.where(ao, sol[:, 3:], 0.0)
+        if width:
+            mu_o = np.zeros((b, q))
+            np.put_along_axis(mu_o, order, np.where(valid, sol[:, 3:], 0.0), axis=1)
+            mu[:, m:] = mu_o
         # slack = G mu - h with G = E E' + D, and E' mu = x on the active rows
         slack = np.where(neighbour, mu, 0.0) + (Ew @ x[..., None])[..., 0] - hw
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
+        # Obstacle rows join one at a time, the most violated first: they have no diagonal
+        # of their own in G, so more than three active ones on w_i's three dimensions make
+        # the system singular (all of many violated planes at once never settled).
+        new_active[:, m:] = (active[:, m:] & new_active[:, m:]) | _most_violated(
+            ~active[:, m:] & new_active[:, m:], slack[:, m:])
         settled = (new_active == active).all(axis=1)
         if settled.any():
             done = todo[settled]
             mu_out[done] = mu[settled]
+            # A valid solution: mu >= 0, slack >= 0, and slack = 0 on the active rows (a
+            # singular system of dependent obstacle rows settles on huge mu that miss it).
             ok_out[done] = (mu[settled] >= -1e-9).all(axis=1) & \
-                (slack[settled] >= -1e-8).all(axis=1)
+                (slack[settled] >= -1e-8).all(axis=1) & \
+                (np.abs(np.where(active[settled], slack[settled], 0.0)) <= 1e-8).all(axis=1)
             keep = ~settled
             todo, Ew, hw, active = todo[keep], Ew[keep], hw[keep], new_active[keep]
             if not todo.size:

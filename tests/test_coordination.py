@@ -173,6 +173,66 @@ def test_the_mixed_solve_matches_the_general_one() -> None:
     assert settled > 450  # of about 600 steps
 
 
+def test_many_obstacle_rows_few_active_match_the_general_solve() -> None:
+    """Many obstacle rows of which few bind (the separating planes of the drones a capped
+    graph cuts): the solve on the active rows alone finds the general method's multipliers."""
+    from planner.coordination import _solve_lcp_rank3
+
+    rng = np.random.default_rng(2)
+    settled = 0
+    for _ in range(60):
+        b, m, q = int(rng.integers(1, 6)), int(rng.integers(0, 4)), int(rng.integers(8, 40))
+        E = rng.normal(size=(b, m + q, 3))
+        E /= np.linalg.norm(E, axis=-1, keepdims=True)
+        h = rng.normal(size=(b, m + q)) - 2.0  # most rows inactive at the solution
+        G = E @ E.transpose(0, 2, 1)
+        G[:, np.arange(m), np.arange(m)] += 1.0
+        mixed, ok = _solve_lcp_rank3(E, h, m)
+        settled += int(ok.sum())
+        np.testing.assert_allclose(mixed[ok], general_lcp(G, h)[ok], atol=1e-6)
+    assert settled > 150  # of about 180 steps
+
+
+def test_a_guess_of_dependent_obstacle_rows_is_not_taken_for_a_solution() -> None:
+    """One step of a capped 8-drone swap: six obstacle planes with normals (almost) in one
+    plane, two of them active in the guess. The system is near-singular and used to settle
+    on mu ~ 1e6 that break complementarity, accepted as a solution (the copy was 127 km
+    off). The general method's solution is found instead."""
+    from planner.coordination import _solve_lcp_rank3
+
+    E = np.array([[
+        [-7.7328392571010141e-01, 6.3405991060653188e-01, -1.0535504831689669e-07],
+        [7.6117582883692902e-01, -6.4854557094656462e-01, -9.2801195658143863e-08],
+        [9.9808364735128358e-02, 9.9500667853481961e-01, -7.6969652630592089e-08],
+        [-9.5146937105745499e-01, 3.0774345799631331e-01, -5.1102452089959434e-08],
+        [-9.9695556988966583e-01, -7.7971736327759694e-02, -7.7889095624482575e-08],
+        [-6.4456557659520508e-01, -7.6454902881926912e-01, -5.5028035135348615e-08],
+        [-6.6551384460128227e-01, -7.4638550538177650e-01, -1.0209543803782740e-07],
+    ]])
+    h = np.array([[1.18149972345002, -0.5329848215906934, -1.3145281861043174,
+                   -0.23164601856717543, 0.5953848643418448, 0.38404576226158604,
+                   0.8742529173587632]])
+    guess = np.array([[True, True, True, False, False, False, False]])
+    m = 1
+    G = E @ E.transpose(0, 2, 1)
+    G[:, np.arange(m), np.arange(m)] += 1.0
+    reference = general_lcp(G, h)
+    mu, ok = _solve_lcp_rank3(E, h, m, guess)
+    np.testing.assert_allclose(mu[ok], reference[ok], atol=1e-6)
+    np.testing.assert_allclose(coordinate_many_of(E, h, m, guess), reference, atol=1e-6)
+
+
+def coordinate_many_of(E: np.ndarray, h: np.ndarray, m: int, guess: np.ndarray) -> np.ndarray:
+    """The multipliers coordinate_many finds for one step's rows (a = 0, b_j = 0; the
+    obstacles at the origin), with its NNLS fallback."""
+    from planner.coordination import Projection, coordinate_many
+
+    eta, eta_o = E[0, :m, None, :], E[0, m:, None, :]
+    problem = Projection(np.zeros((1, 3)), np.zeros((m, 1, 3)), eta, h[:, :m].T,
+                         eta_o, np.zeros_like(eta_o), h[:, m:].T, guess[0][:, None])
+    return coordinate_many([problem])[0].mu.T
+
+
 def test_agents_solved_in_one_batch_get_their_own_solutions() -> None:
     """coordinate_many pads agents with different numbers of neighbours and obstacles into
     one batch; each must get what it gets alone."""
