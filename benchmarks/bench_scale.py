@@ -6,7 +6,8 @@ and size, then draws `scale.png`: time per replan against drones, log-log, p50 a
 kind, with the 1 s real-time line (the replan period of the generated scenarios).
 
     python benchmarks/bench_scale.py [--kinds sphere-swap random ...] [--sizes 5 10 25 ...]
-                                     [--rounds R] [--seed S] [--plot scale.png]
+                                     [--rounds R] [--seed S] [--max-neighbours K]
+                                     [--plot scale.png]
 
 Each case runs in a forked child process, so that its peak memory (`peak_rss_mb`, the child's
 maximum resident set, including the roughly 100 MB of imports it shares with the parent) is
@@ -54,18 +55,26 @@ REAL_TIME_S = 1.0
 """[s] The generated scenarios' replan period: a replan slower than this misses real time."""
 
 
-def scenario_for(kind: str, drones: int, seed: int, rounds: int | None) -> Scenario:
-    """The generated scenario, cut to `rounds` replans if given."""
+def scenario_for(
+    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int = 0
+) -> Scenario:
+    """The generated scenario, cut to `rounds` replans if given, its graph capped to
+    `max_neighbours` per drone if > 0."""
     scenario = parse_scenario(scenario_document(generate(kind, drones, seed)))
+    if max_neighbours:
+        graph = dataclasses.replace(scenario.graph, max_neighbours=max_neighbours)
+        scenario = dataclasses.replace(scenario, graph=graph)
     if rounds is not None:
         period = scenario.planner.replan_period
         scenario = dataclasses.replace(scenario, duration=min(scenario.duration, rounds * period))
     return scenario
 
 
-def run_case(kind: str, drones: int, seed: int = 0, rounds: int | None = None) -> dict[str, Any]:
+def run_case(
+    kind: str, drones: int, seed: int = 0, rounds: int | None = None, max_neighbours: int = 0
+) -> dict[str, Any]:
     """Fly one generated scenario and measure it (memory is measured by `run_isolated`)."""
-    scenario = scenario_for(kind, drones, seed, rounds)
+    scenario = scenario_for(kind, drones, seed, rounds, max_neighbours)
     tick = time.perf_counter()
     flight = fly_ideal(scenario)
     wall = time.perf_counter() - tick
@@ -86,6 +95,7 @@ def run_case(kind: str, drones: int, seed: int = 0, rounds: int | None = None) -
         "kind": kind,
         "drones": drones,
         "seed": seed,
+        "max_neighbours": max_neighbours,
         "scenario": scenario.name,
         "flight_s": scenario.duration,
         "rounds": len(plans),
@@ -104,9 +114,10 @@ def run_case(kind: str, drones: int, seed: int = 0, rounds: int | None = None) -
     }
 
 
-def _child(conn: Connection, kind: str, drones: int, seed: int, rounds: int | None) -> None:
+def _child(conn: Connection, kind: str, drones: int, seed: int, rounds: int | None,
+           max_neighbours: int) -> None:
     try:
-        result = run_case(kind, drones, seed, rounds)
+        result = run_case(kind, drones, seed, rounds, max_neighbours)
         # ru_maxrss is in KiB on Linux.
         result["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
         conn.send(result)
@@ -117,11 +128,14 @@ def _child(conn: Connection, kind: str, drones: int, seed: int, rounds: int | No
         conn.close()
 
 
-def run_isolated(kind: str, drones: int, seed: int, rounds: int | None) -> dict[str, Any]:
+def run_isolated(
+    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int = 0
+) -> dict[str, Any]:
     """`run_case` in a forked child, with the child's peak memory."""
     context = multiprocessing.get_context("fork")
     receive, send = context.Pipe(duplex=False)
-    process = context.Process(target=_child, args=(send, kind, drones, seed, rounds))
+    process = context.Process(target=_child,
+                              args=(send, kind, drones, seed, rounds, max_neighbours))
     process.start()
     send.close()
     try:
@@ -169,6 +183,8 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> None:
     parser.add_argument("--sizes", nargs="+", type=int, default=list(SIZES))
     parser.add_argument("--rounds", type=int, default=None, help="replans per flight at most")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random layouts")
+    parser.add_argument("--max-neighbours", type=int, default=0,
+                        help="cap each drone's graph to its K nearest (0: no cap)")
     parser.add_argument("--plot", type=Path, default=Path("scale.png"), help="figure to write")
     args = parser.parse_args(argv)
     out = out or sys.stdout
@@ -177,7 +193,7 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> None:
     results = []
     for kind in args.kinds:
         for m in args.sizes:
-            result = run_isolated(kind, m, args.seed, args.rounds)
+            result = run_isolated(kind, m, args.seed, args.rounds, args.max_neighbours)
             result["python"] = platform.python_version()
             results.append(result)
             print(json.dumps(result), file=out, flush=True)

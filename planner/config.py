@@ -101,12 +101,17 @@ class GraphConfig:
         sequence: For kind "sequence", the adjacency matrices, shape (G, M, M), 0/1, symmetric.
         update_every: For kind "sequence", replans per graph of the sequence.
         range: For kind "range", communication range in [m].
+        max_neighbours: At most this many neighbours per drone, nearest first (0: no cap).
+            A pair stays linked only if each drone is among the other's nearest
+            `max_neighbours` of its graph neighbours, so every drone keeps at most that many;
+            the pairs cut are planned as drones that do not talk (planner/commitment.py).
     """
 
     kind: GraphKind = "complete"
     sequence: tuple[npt.NDArray[np.bool_], ...] = field(default_factory=tuple)
     update_every: int = 1
     range: float = 3.0
+    max_neighbours: int = 0
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """Communication graphs: complete, none, a cycled sequence (the seed's time-varying topologies)
-and range-based (the seed's future work 7.2), plus the connected components the agents need."""
+and range-based (the seed's future work 7.2), optionally capped to each drone's nearest
+neighbours, plus the connected components the agents need."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
+from scipy.spatial import cKDTree
 
 from planner.config import GraphConfig
 from planner.exceptions import ConfigurationError
@@ -23,10 +25,12 @@ def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -
         graph: The scenario's graph settings.
         replan_index: Which replan this is; a sequence advances every `update_every` replans
             and is cycled.
-        positions: Current positions (M, 3) [m], used by kind "range".
+        positions: Current positions (M, 3) [m], used by kind "range" and by the
+            neighbour cap.
 
     Returns:
-        (M, M) symmetric boolean adjacency with a False diagonal.
+        (M, M) symmetric boolean adjacency with a False diagonal, every row with at most
+        `graph.max_neighbours` True entries when that is set.
     """
     pos = np.asarray(positions, dtype=float)
     m = pos.shape[0]
@@ -44,13 +48,35 @@ def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -
                 f"graph matrix {index} has shape {adj.shape}, expected ({m}, {m}) for {m} drones"
             )
     elif graph.kind == "range":
-        dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
-        adj = dist <= graph.range
+        pairs = cKDTree(pos).query_pairs(graph.range, output_type="ndarray")
+        adj = np.zeros((m, m), dtype=bool)
+        adj[pairs[:, 0], pairs[:, 1]] = True
     else:
         raise ConfigurationError(f"unknown graph kind {graph.kind!r}")
     adj = adj | adj.T
     np.fill_diagonal(adj, False)
+    if graph.max_neighbours > 0:
+        adj = nearest_neighbours(adj, pos, graph.max_neighbours)
     return adj
+
+
+def nearest_neighbours(adj: BoolArray, positions: npt.ArrayLike, k: int) -> BoolArray:
+    """The links of `adj` between drones that are each among the other's `k` nearest
+    neighbours in `adj` (ties to the lower index): symmetric, at most `k` per drone.
+
+    Args:
+        adj: (M, M) symmetric boolean adjacency with a False diagonal.
+        positions: (M, 3) [m] where the drones are.
+        k: Neighbours each drone may keep (>= 1).
+    """
+    pos = np.asarray(positions, dtype=float)
+    dist = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+    dist[~adj] = np.inf
+    order = np.argsort(dist, axis=1, kind="stable")[:, :k]
+    rows = np.repeat(np.arange(adj.shape[0]), order.shape[1])
+    chosen = np.zeros_like(adj)
+    chosen[rows, order.ravel()] = True
+    return chosen & chosen.T & adj
 
 
 def component_of(adj: BoolArray, node: int, active: BoolArray | None = None) -> list[int]:

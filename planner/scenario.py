@@ -17,6 +17,7 @@ A scenario is a TOML file (a contract other tools read and write)::
     # sequence = [[[0,1],[1,0]], [[0,0],[0,0]]]   # kind = "sequence": M x M 0/1 matrices, cycled
     # update_every = 1        # replans per graph of the sequence
     # range = 3.0             # [m] kind = "range"
+    # max_neighbours = 8      # optional: links to at most the 8 nearest of them (0: no cap)
 
     [network]                 # 1:1 onto planner.config.NetworkConfig: links between agents
     loss = 0.0                # probability in [0, 1] that a message is lost

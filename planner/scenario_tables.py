@@ -59,6 +59,12 @@ class SettingsTables(TableParser):
         comm_range = self.number(
             table.get("range", GraphConfig.range), "graph.range", positive=True
         )
+        max_neighbours = self.integer(table.get("max_neighbours", 0), "graph.max_neighbours")
+        if max_neighbours < 0:
+            raise self.error(
+                "graph.max_neighbours", "an integer >= 0 (neighbours per drone; 0: no cap)",
+                max_neighbours,
+            )
         sequence: tuple[npt.NDArray[np.bool_], ...] = ()
         if "sequence" in table:
             sequence = self.sequence(table["sequence"], size)
@@ -71,6 +77,7 @@ class SettingsTables(TableParser):
             sequence=sequence,
             update_every=update_every,
             range=comm_range,
+            max_neighbours=max_neighbours,
         )
 
     def network(self, table: Mapping[str, Any]) -> NetworkConfig:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.config import GraphConfig
 from planner.exceptions import ConfigurationError
-from planner.graph import adjacency, component_of, diameter, topology
+from planner.graph import adjacency, component_of, diameter, nearest_neighbours, topology
 
 
 def test_complete_and_none() -> None:
@@ -31,6 +33,37 @@ def test_range_graph_links_drones_within_range() -> None:
     adj = adjacency(GraphConfig("range", range=3.0), 0, pos)
     assert adj[0, 1] and not adj[0, 2] and not adj[1, 2]
     assert component_of(adj, 0) == [0, 1]
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(2, 30), st.integers(1, 8), st.integers(0, 2**31), st.floats(0.5, 6.0))
+def test_the_neighbour_cap_keeps_the_mutually_nearest_links(
+    m: int, k: int, seed: int, comm_range: float
+) -> None:
+    """A capped graph: symmetric, within the graph it caps, at most k links a drone, and a
+    link kept exactly when each end is among the other's k nearest (ties to the lower
+    index), checked against a sort of each drone's neighbours by (distance, index)."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0.0, 5.0, size=(m, 3))
+    pos[rng.random(m) < 0.2] = pos[0]  # some drones at one point: ties
+    base = adjacency(GraphConfig("range", range=comm_range), 0, pos)
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+    np.testing.assert_array_equal(base, (dist <= comm_range) & ~np.eye(m, dtype=bool))
+    capped = adjacency(GraphConfig("range", range=comm_range, max_neighbours=k), 0, pos)
+    np.testing.assert_array_equal(capped, nearest_neighbours(base, pos, k))
+    assert np.array_equal(capped, capped.T) and not (capped & ~base).any()
+    assert capped.sum(axis=1).max(initial=0) <= k
+    nearest = [set(sorted(np.flatnonzero(base[i]), key=lambda j: (dist[i, j], j))[:k])
+               for i in range(m)]
+    for i in range(m):
+        for j in range(m):
+            assert capped[i, j] == (j in nearest[i] and i in nearest[j])
+
+
+def test_a_complete_graph_capped_links_the_nearest() -> None:
+    pos = np.array([[0, 0, 0], [1, 0, 0], [3, 0, 0], [3.5, 0, 0]], float)
+    adj = adjacency(GraphConfig("complete", max_neighbours=1), 0, pos)
+    assert {(int(i), int(j)) for i, j in np.argwhere(adj) if i < j} == {(0, 1), (2, 3)}
 
 
 def test_wrong_matrix_size_is_a_clear_error() -> None:

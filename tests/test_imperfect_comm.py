@@ -158,6 +158,19 @@ def test_sixteen_random_drones_under_a_range_graph() -> None:
     assert min_distance(flight) >= 0.6 - TOL
 
 
+def test_a_swap_through_one_point_with_two_neighbours_each() -> None:
+    """Every path of the circle swap crosses the centre; each drone talks to its two nearest
+    only, and loses a tenth of that: the rest are planned as drones it does not talk to.
+    (Without the loss, a singular coordination step taken for a solution once sent drones
+    of this flight 20 m away.)"""
+    sc = load_scenario("config/scenarios/circle8_swap.toml",
+                       ["graph.max_neighbours=2", "network.loss=0.1"])
+    transport = LossyTransport(InProcessTransport(), sc.network.loss, sc.network.seed)
+    flight = fly_ideal(sc, transport=transport)
+    assert min_distance(flight) >= sc.planner.min_separation - TOL
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
+
+
 def _spread(rng, m: int, size: float, gap: float) -> np.ndarray:
     """m points in a size-wide box, pairwise at least gap apart."""
     out: list[np.ndarray] = []
@@ -203,15 +216,16 @@ def fleets(draw):
             adj[i, j] = adj[j, i] = int(rng.random() < 0.5)
         mats.append(adj.tolist())
     loss = draw(st.sampled_from([0.0, 0.1, 0.3, 0.6]))
-    return starts, goals, delta, mats, loss, draw(st.integers(0, 1000))
+    cap = draw(st.sampled_from([0, 1, 2]))  # 0: every link of the sequence
+    return starts, goals, delta, mats, loss, cap, draw(st.integers(0, 1000))
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(fleets())
 def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
-    starts, goals, delta, mats, loss, seed = case
+    starts, goals, delta, mats, loss, cap, seed = case
     sc = scenario(starts, goals, duration=5.0, delta=delta,
-                  graph={"kind": "sequence", "sequence": mats})
+                  graph={"kind": "sequence", "sequence": mats, "max_neighbours": cap})
     transport = LossyTransport(InProcessTransport(), loss, seed)
     flight = fly_ideal(sc, transport=transport)
     assert min_distance(flight) >= delta - TOL

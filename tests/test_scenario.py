@@ -197,6 +197,8 @@ def test_unknown_key_without_close_match() -> None:
         ("graph.range", 0, "a number > 0"),
         ("graph.range", -1.5, "a number > 0"),
         ("graph.range", False, "a number > 0"),
+        ("graph.max_neighbours", 2.5, "an integer"),
+        ("graph.max_neighbours", -1, "an integer >= 0 (neighbours per drone; 0: no cap)"),
         ("duration", 0, "a number > 0"),
         ("duration", "10", "a number > 0"),
         ("duration", math.inf, "a finite number"),
