@@ -85,6 +85,30 @@ def _most_violated(candidates: npt.NDArray[np.bool_], slack: Array) -> npt.NDArr
     return out
 
 
+def _pivot(Eo: Array, mu: Array, active: npt.NDArray[np.bool_],
+           entering: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """The obstacle rows `active` (B, q), three per step, less the one that a row `entering`
+    (one per step) replaces at that vertex: Goldfarb and Idnani's dual step. With the
+    entering normal n = N' r in the active normals N, the multipliers mu - t r stay a
+    solution as t grows from 0; the first to reach 0 leaves (none: the vertex stays, and the
+    step is left to settle or fail). Without it, the vertex's rows and the entering one took
+    turns in and out of the active set and the step never settled."""
+    rows = np.arange(active.shape[0])
+    three = np.argsort(~active, axis=1, kind="stable")[:, :3]
+    N = np.take_along_axis(Eo, three[..., None], axis=1)  # (B, 3, 3): a normal per row
+    n = Eo[rows, np.argmax(entering, axis=1)]
+    try:
+        r = np.linalg.solve(N.transpose(0, 2, 1), n[..., None])[..., 0]
+    except np.linalg.LinAlgError:  # dependent normals at the vertex: no pivot
+        return active
+    ratio = np.where(r > 1e-12, np.take_along_axis(mu, three, axis=1) / np.maximum(r, 1e-12),
+                     np.inf)
+    leave = np.isfinite(ratio).any(axis=1)
+    out = active.copy()
+    out[rows[leave], three[leave, np.argmin(ratio[leave], axis=1)]] = False
+    return out
+
+
 def _solve_lcp_rank3(
     E: Array, h: Array, m: int, guess: npt.NDArray[np.bool_] | None = None
 ) -> tuple[Array, npt.NDArray[np.bool_]]:
@@ -157,8 +181,14 @@ def _solve_lcp_rank3(
         # Obstacle rows join one at a time, the most violated first: they have no diagonal
         # of their own in G, so more than three active ones on w_i's three dimensions make
         # the system singular (all of many violated planes at once never settled).
-        new_active[:, m:] = (active[:, m:] & new_active[:, m:]) | _most_violated(
-            ~active[:, m:] & new_active[:, m:], slack[:, m:])
+        staying = active[:, m:] & new_active[:, m:]
+        entering = _most_violated(~active[:, m:] & new_active[:, m:], slack[:, m:])
+        # At a vertex (three obstacle rows active), the entering row replaces one of them.
+        vertex = (staying.sum(axis=1) == 3) & entering.any(axis=1)
+        if vertex.any():
+            staying[vertex] = _pivot(Eo[vertex], mu[vertex, m:], staying[vertex],
+                                     entering[vertex])
+        new_active[:, m:] = staying | entering
         settled = (new_active == active).all(axis=1)
         if settled.any():
             done = todo[settled]

@@ -222,6 +222,25 @@ def test_a_guess_of_dependent_obstacle_rows_is_not_taken_for_a_solution() -> Non
     np.testing.assert_allclose(coordinate_many_of(E, h, m, guess), reference, atol=1e-6)
 
 
+def test_a_vertex_of_three_planes_settles() -> None:
+    """Six steps of a 100-drone sphere swap capped to 8 neighbours (tests/data; 8 neighbour
+    rows, 92 separating planes), each at a vertex of three planes that a fourth, entering
+    plane must replace one of. Without the pivot the rows took turns in the active set and
+    a fifth of such a flight's steps went to NNLS; now each settles on the general method's
+    solution."""
+    from pathlib import Path
+
+    from planner.coordination import _solve_lcp_rank3
+
+    data = np.load(Path(__file__).parent / "data" / "coordination_vertex_steps.npz")
+    E, h, m = data["E"], data["h"], int(data["m"])
+    mu, ok = _solve_lcp_rank3(E, h, m)
+    assert ok.all()
+    G = E @ E.transpose(0, 2, 1)
+    G[:, np.arange(m), np.arange(m)] += 1.0
+    np.testing.assert_allclose(mu, general_lcp(G, h), atol=1e-6)
+
+
 def coordinate_many_of(E: np.ndarray, h: np.ndarray, m: int, guess: np.ndarray) -> np.ndarray:
     """The multipliers coordinate_many finds for one step's rows (a = 0, b_j = 0; the
     obstacles at the origin), with its NNLS fallback."""
