@@ -96,6 +96,7 @@ class Replanner:
         over at t0 = t_read + lead [s]; `flown` (default: what the fleet flies by then) is the
         planner's warm start and fallback."""
         positions, velocities = self.fleet.read(t_read, lead)
+        active = self.fleet.active()
         t0 = t_read + lead
         self.mission.update(t_read, positions, velocities)
         request = ReplanRequest(
@@ -104,8 +105,8 @@ class Replanner:
             positions=positions,
             velocities=velocities,
             references=self.mission.targets(),
-            adjacency=adjacency(self.scenario.graph, self._round, positions),
-            active=self.fleet.active(),
+            adjacency=adjacency(self.scenario.graph, self._round, positions, active),
+            active=active,
             obstacles=tuple(self.fleet.obstacles_at(t0)),
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",

@@ -18,7 +18,10 @@ from planner.exceptions import ConfigurationError
 BoolArray = npt.NDArray[np.bool_]
 
 
-def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -> BoolArray:
+def adjacency(
+    graph: GraphConfig, replan_index: int, positions: npt.ArrayLike,
+    active: npt.ArrayLike | None = None,
+) -> BoolArray:
     """The graph in force at replan number `replan_index` (0-based).
 
     Args:
@@ -27,6 +30,8 @@ def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -
             and is cycled.
         positions: Current positions (M, 3) [m], used by kind "range" and by the
             neighbour cap.
+        active: Which drones are still flown, (M,) bool (default: all); the others have no
+            links, so a lost vehicle takes no drone's place among its nearest.
 
     Returns:
         (M, M) symmetric boolean adjacency with a False diagonal, every row with at most
@@ -55,6 +60,9 @@ def adjacency(graph: GraphConfig, replan_index: int, positions: npt.ArrayLike) -
         raise ConfigurationError(f"unknown graph kind {graph.kind!r}")
     adj = adj | adj.T
     np.fill_diagonal(adj, False)
+    if active is not None:
+        ok = np.asarray(active, dtype=bool)
+        adj &= ok[None, :] & ok[:, None]
     if graph.max_neighbours > 0:
         adj = nearest_neighbours(adj, pos, graph.max_neighbours)
     return adj

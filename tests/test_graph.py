@@ -66,6 +66,14 @@ def test_a_complete_graph_capped_links_the_nearest() -> None:
     assert {(int(i), int(j)) for i, j in np.argwhere(adj) if i < j} == {(0, 1), (2, 3)}
 
 
+def test_a_lost_vehicle_takes_no_place_among_the_nearest() -> None:
+    pos = np.array([[0, 0, 0], [0.5, 0, 0], [1.2, 0, 0]], float)
+    graph = GraphConfig("complete", max_neighbours=1)
+    assert adjacency(graph, 0, pos)[0, 1]
+    adj = adjacency(graph, 0, pos, active=[True, False, True])
+    assert adj[0, 2] and not adj[:, 1].any() and not adj[1].any()
+
+
 def test_wrong_matrix_size_is_a_clear_error() -> None:
     graph = GraphConfig("sequence", (np.zeros((3, 3), bool),))
     with pytest.raises(ConfigurationError, match=r"shape \(3, 3\), expected \(4, 4\)"):
