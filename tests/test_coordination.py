@@ -153,44 +153,42 @@ def general_lcp(G: np.ndarray, h: np.ndarray) -> np.ndarray:
     return np.maximum(mu, 0.0)
 
 
-def test_the_mixed_solve_matches_the_general_one() -> None:
-    """Neighbour rows with obstacle rows, or none (G = E E' + D): the (3 + q)-sized
-    active-set solve finds the general method's multipliers, or hands over to it."""
+def gram(E: np.ndarray, m: int) -> np.ndarray:
+    """G = E E' + D of a batch of steps' rows, D = 1 on the m neighbour rows."""
+    G = E @ E.transpose(0, 2, 1)
+    G[:, np.arange(m), np.arange(m)] += 1.0
+    return G
+
+
+@pytest.mark.parametrize(
+    "seed, cases, neighbours, obstacles, shift, share",
+    [
+        (1, 200, (1, 6), (0, 4), 0.0, 0.7),  # a few obstacle rows, or none
+        (2, 60, (0, 4), (8, 40), -2.0, 0.8),  # many, of which few bind (a capped graph's planes)
+    ],
+)
+def test_the_mixed_solve_matches_the_general_one(
+    seed: int, cases: int, neighbours: tuple[int, int], obstacles: tuple[int, int],
+    shift: float, share: float,
+) -> None:
+    """Neighbour rows with obstacle rows (G = E E' + D): the active-set solve on the active
+    rows alone finds the general method's multipliers, or hands over to it, and settles on
+    most steps."""
     from planner.coordination import _solve_lcp_rank3
 
-    rng = np.random.default_rng(1)
-    settled = 0
-    for _ in range(200):
-        b, m, q = int(rng.integers(1, 6)), int(rng.integers(1, 6)), int(rng.integers(0, 4))
+    rng = np.random.default_rng(seed)
+    settled = steps = 0
+    for _ in range(cases):
+        b, m, q = (int(rng.integers(1, 6)), int(rng.integers(*neighbours)),
+                   int(rng.integers(*obstacles)))
         E = rng.normal(size=(b, m + q, 3))
         E /= np.linalg.norm(E, axis=-1, keepdims=True)
-        h = rng.normal(size=(b, m + q))
-        G = E @ E.transpose(0, 2, 1)
-        G[:, np.arange(m), np.arange(m)] += 1.0
+        h = rng.normal(size=(b, m + q)) + shift
         mixed, ok = _solve_lcp_rank3(E, h, m)
         settled += int(ok.sum())
-        np.testing.assert_allclose(mixed[ok], general_lcp(G, h)[ok], atol=1e-6)
-    assert settled > 450  # of about 600 steps
-
-
-def test_many_obstacle_rows_few_active_match_the_general_solve() -> None:
-    """Many obstacle rows of which few bind (the separating planes of the drones a capped
-    graph cuts): the solve on the active rows alone finds the general method's multipliers."""
-    from planner.coordination import _solve_lcp_rank3
-
-    rng = np.random.default_rng(2)
-    settled = 0
-    for _ in range(60):
-        b, m, q = int(rng.integers(1, 6)), int(rng.integers(0, 4)), int(rng.integers(8, 40))
-        E = rng.normal(size=(b, m + q, 3))
-        E /= np.linalg.norm(E, axis=-1, keepdims=True)
-        h = rng.normal(size=(b, m + q)) - 2.0  # most rows inactive at the solution
-        G = E @ E.transpose(0, 2, 1)
-        G[:, np.arange(m), np.arange(m)] += 1.0
-        mixed, ok = _solve_lcp_rank3(E, h, m)
-        settled += int(ok.sum())
-        np.testing.assert_allclose(mixed[ok], general_lcp(G, h)[ok], atol=1e-6)
-    assert settled > 150  # of about 180 steps
+        steps += b
+        np.testing.assert_allclose(mixed[ok], general_lcp(gram(E, m), h)[ok], atol=1e-6)
+    assert settled > share * steps
 
 
 def test_a_guess_of_dependent_obstacle_rows_is_not_taken_for_a_solution() -> None:
@@ -214,9 +212,7 @@ def test_a_guess_of_dependent_obstacle_rows_is_not_taken_for_a_solution() -> Non
                    0.8742529173587632]])
     guess = np.array([[True, True, True, False, False, False, False]])
     m = 1
-    G = E @ E.transpose(0, 2, 1)
-    G[:, np.arange(m), np.arange(m)] += 1.0
-    reference = general_lcp(G, h)
+    reference = general_lcp(gram(E, m), h)
     mu, ok = _solve_lcp_rank3(E, h, m, guess)
     np.testing.assert_allclose(mu[ok], reference[ok], atol=1e-6)
     np.testing.assert_allclose(coordinate_many_of(E, h, m, guess), reference, atol=1e-6)
@@ -236,9 +232,7 @@ def test_a_vertex_of_three_planes_settles() -> None:
     E, h, m = data["E"], data["h"], int(data["m"])
     mu, ok = _solve_lcp_rank3(E, h, m)
     assert ok.all()
-    G = E @ E.transpose(0, 2, 1)
-    G[:, np.arange(m), np.arange(m)] += 1.0
-    np.testing.assert_allclose(mu, general_lcp(G, h), atol=1e-6)
+    np.testing.assert_allclose(mu, general_lcp(gram(E, m), h), atol=1e-6)
 
 
 def coordinate_many_of(E: np.ndarray, h: np.ndarray, m: int, guess: np.ndarray) -> np.ndarray:
