@@ -25,6 +25,12 @@ BLAS_THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 STOP_TIMEOUT = 5.0
 """[s] for an agent process to exit after SIGINT before it is killed."""
 
+NICENESS = 10
+"""How much lower than the station's the agent processes' scheduling priority is. On a machine
+they share with the station, the vehicles' setpoints come first: a late round has its safe
+fallback, a stopped setpoint stream does not (24 agents at the station's priority on 2 cores
+starved it, and every vehicle took its failsafe within 6 s)."""
+
 
 class AgentProcesses:
     """`swarm-gcs agent` processes of fleet `fleet`, one per group of `groups`.
@@ -78,8 +84,13 @@ class AgentProcesses:
         )
         if err is not subprocess.DEVNULL:
             err.close()
-        logger.info("agent process for drones %s started (pid %d)", group,
-                    self.processes[k].pid)
+        pid = self.processes[k].pid
+        try:
+            # Set from here, not in the child before exec: the station has threads.
+            os.setpriority(os.PRIO_PROCESS, pid, os.getpriority(os.PRIO_PROCESS, 0) + NICENESS)
+        except OSError as e:  # it has already exited (its log says why)
+            logger.warning("agent process %d: could not lower its priority (%s)", pid, e)
+        logger.info("agent process for drones %s started (pid %d)", group, pid)
 
     def kill_group(self, k: int) -> None:
         """Kill the process of group `k` at once (SIGKILL: as a crash would)."""

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from gcs.agent_processes import loopback_fleet
+from gcs.agent_processes import NICENESS, loopback_fleet
 from gcs.cli import main
 from planner.mpc import fly_ideal
 from planner.scenario import load_scenario
@@ -60,6 +61,10 @@ def test_a_killed_agent_holds_its_vehicle_and_rejoins_when_restarted(tmp_path: P
     try:
         processes.start()
         fleet.wait_for_agents(timeout=60.0)
+        # The agents yield the CPU to the station (and to the vehicles' setpoints).
+        lower = min(os.getpriority(os.PRIO_PROCESS, 0) + NICENESS, 19)
+        assert [os.getpriority(os.PRIO_PROCESS, p.pid)
+                for p in processes.processes.values()] == [lower] * scenario.size
         flight = fly_ideal(scenario, progress=progress, planner=fleet)
     finally:
         processes.stop()
