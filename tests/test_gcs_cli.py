@@ -1,13 +1,21 @@
-"""The command lines: bad input is a clear error (exit 2) before any vehicle is touched."""
+"""The command lines: bad input is a clear error (exit 2) before any vehicle is touched, and
+Ctrl-C stops `sim` cleanly."""
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
 from gcs.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_sim_rejects_a_bad_scenario_before_flying(
@@ -22,7 +30,7 @@ def test_sim_rejects_a_bad_scenario_before_flying(
 
 
 def test_sim_rejects_a_bad_override(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    scenario = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
+    scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
     assert main(["sim", str(scenario), "--set", "planner.horizont=3"]) == 2
     assert "<override>: planner.horizont" in capsys.readouterr().err
 
@@ -73,7 +81,7 @@ def test_serve_rejects_a_url_mavsdk_cannot_open(
 
 
 def test_sim_rejects_a_bad_base_port(capsys: pytest.CaptureFixture[str]) -> None:
-    scenario = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
+    scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
     assert main(["sim", str(scenario), "--base-port", "99", "--no-live"]) == 2
     assert "--base-port 99: expected a port in 1024.." in capsys.readouterr().err
 
@@ -81,18 +89,11 @@ def test_sim_rejects_a_bad_base_port(capsys: pytest.CaptureFixture[str]) -> None
 def test_ctrl_c_of_sim_stops_its_processes_and_says_where_the_truth_is(tmp_path: Path) -> None:
     """Ctrl-C reaches the whole process group: the simulator's and the planner's processes
     leave it to `swarm-gcs sim`, which stops them and exits 130 without a traceback."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    root = Path(__file__).resolve().parents[1]
     out = tmp_path / "out"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "sim", str(root / "config/scenarios/seed_custom.toml"),
+        [sys.executable, "-m", "gcs.cli", "sim", str(ROOT / "config/scenarios/seed_custom.toml"),
          "--no-live", "--out", str(out)],
-        cwd=root, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         start_new_session=True,  # its own group, as a terminal's foreground job
     )  # fmt: skip
     try:
