@@ -111,6 +111,7 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
             f"{shown(tracking['p50'])}/{shown(tracking['max'])}",
         ),
         ("setpoints beyond the tracking margin", summary["beyond_tracking_margin"]),
+        ("farthest from its plan", _worst(summary["worst_tracking"])),
         ("replans / deadline misses", f"{summary['replans']} / {summary['deadline_misses']}"),
         (
             "plan time p50/max [ms]",
@@ -126,3 +127,9 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     console = Console()
     console.print(table)
     console.print(f"results in {out}")
+
+
+def _worst(worst: dict[str, Any] | None) -> str:
+    if worst is None:
+        return "-"
+    return f"vehicle {worst['vehicle']}, {worst['error']:.2f} m at t={worst['t']:.2f} s"

@@ -118,6 +118,21 @@ def setpoint_rate(log: StationLog, duration: float, skip: set[int]) -> float | N
     return min(rates) if rates else None
 
 
+def worst_tracking(log: StationLog, skip: set[int]) -> dict[str, Any] | None:
+    """Where the fleet was farthest from its plans: the vehicle (not in `skip`), the station
+    time [s] and |planned - measured| [m] of that setpoint; None without setpoints. A flight
+    that went beyond its tracking margin is looked into from there."""
+    best: dict[str, Any] | None = None
+    for i, errors in enumerate(log.tracking_errors):
+        if i in skip or not errors:
+            continue
+        k = int(np.argmax(errors))
+        if best is None or errors[k] > best["error"]:
+            best = {"vehicle": i, "t": float(log.setpoint_times[i][k]),
+                    "error": float(errors[k])}
+    return best
+
+
 def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
     """Write the flight's files to `out` (existing) and return the summary."""
     scenario, log, events = flight.scenario, flight.log, flight.events
@@ -139,6 +154,7 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
     lost_ids = {e.vehicle for e in log.lost} | {f[0] for f in log.failsafes}
     unflown = lost_ids | set(events.killed) | set(events.switched)
     tracking = [e for i in range(m) if i not in lost_ids for e in log.tracking_errors[i]]
+    worst = worst_tracking(log, lost_ids)
     lost = []
     for e in log.lost:
         killed = events.killed.get(e.vehicle)
@@ -167,6 +183,7 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "estimation_margin": log.estimation_margin,
         "stalls": log.stalls,
         "beyond_tracking_margin": log.beyond_tracking_margin,
+        "worst_tracking": worst,
         "planner_restarts": log.planner_restarts,
     }
     summary = results.build_summary(

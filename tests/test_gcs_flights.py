@@ -171,7 +171,8 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # names, so a late round costs progress, never separation.
     scenario = load_scenario(SCENARIOS / "sphere24_swap.toml")
     summary = await fly_scenario(scenario, tmp_path, station_config=StationConfig())
-    assert summary["violations"] == 0
+    # Where it fails, the vehicle farthest from its plan and when say where to look.
+    assert summary["violations"] == 0, summary["worst_tracking"]
     assert summary["min_separation"] >= scenario.planner.min_separation
     assert summary["min_planned_separation"] >= scenario.planner.min_separation
     assert summary["uncertified"] == 0

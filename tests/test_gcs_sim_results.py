@@ -148,9 +148,13 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "estimation_margin",
         "stalls",
         "beyond_tracking_margin",
+        "worst_tracking",
         "planner_restarts",
     ]
     assert summary["beyond_tracking_margin"] == 3
+    # the fleet's worst setpoint, not the lost vehicle's (0.5 m): drone 0's last one
+    assert summary["worst_tracking"] == {"vehicle": 0, "t": pytest.approx(0.98),
+                                         "error": pytest.approx(0.03)}
     assert summary["duration"] == pytest.approx(1.0)
     assert summary["min_separation"] == pytest.approx(1.0)
     assert summary["goal_error"] == pytest.approx([0.0, 0.0], abs=1e-9)
