@@ -32,10 +32,18 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planner.commitment import CommittedMotions, Motion, plane_gap
+from planner.commitment import (
+    CommittedMotions,
+    Motion,
+    Pairs,
+    Stack,
+    pairs,
+    plane_gap,
+    stack_motions,
+)
 from planner.config import PlannerConfig
 from planner.constraints import LostVehicles
-from planner.safety import CERTIFICATE_TOLERANCE, clearance, clearance_floor, clearance_margin
+from planner.safety import CERTIFICATE_TOLERANCE, clearance_floor, clearance_margin
 
 Array = npt.NDArray[np.float64]
 
@@ -64,47 +72,6 @@ def certificate_length(
     rest = max([also[1], *(m.steps_to_rest(dt, max_acc) for m in motions)])
     longest = max([also[0], *(m.steps for m in motions)])
     return max(horizon, longest) + rest + 1
-
-
-@dataclass(frozen=True)
-class Pairs:
-    """What a drone is certified against (planner/commitment.py), for all other drones at once
-    over the certificate's length L: their committed motions T (stacked (J, L + 1, 3) ...),
-    the pairs' floors f (J, L) [m], and the separating planes' normals (J, L, 3), oriented to
-    this drone's side, and mid-motions."""
-
-    others: tuple[int, ...]
-    T: tuple[Array, Array, Array]
-    floor: Array
-    normal: Array
-    mid: Motion
-
-
-def pairs(
-    index: int, tail: Motion, committed: Mapping[int, Motion], delta: float, dt: float
-) -> Pairs:
-    """The floors and planes of `index` against every drone of `committed` (tail - T_j is the
-    canonical T_lo - T_hi up to a sign, which changes no value used here)."""
-    others = tuple(committed)
-    if not others:  # a drone alone: nothing to be certified against
-        none = _stack([tail])
-        p, v, a = (x[:0] for x in none)
-        return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
-    T = _stack([committed[j] for j in others])
-    d_p, d_v, d_a = (x - y for x, y in zip(_stack([tail]), T))
-    # A pair whose looser bound keeps delta over every step has the floor delta: the exact
-    # bound is computed only for the others (in a large fleet, most pairs are far apart).
-    floor = np.full(d_a.shape[:2], delta)
-    near = np.flatnonzero((clearance_floor(d_p[:, :-1], d_v[:, :-1], d_a, dt) < delta).any(-1))
-    if near.size:
-        floor[near] = np.minimum(
-            delta, clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
-    norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
-    sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
-    north = np.array([1.0, 0.0, 0.0])
-    normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
-    mid = Motion(*(0.5 * (x + y) for x, y in zip(_stack([tail]), T)))
-    return Pairs(others, T, floor, normal, mid)
 
 
 def committed_part(X: Stack, against: Pairs, dt: float) -> tuple[Array, Array]:
@@ -140,7 +107,7 @@ def margins(
     """
     margin = math.inf
     others = against.others
-    x = _stack([full])
+    x = stack_motions([full])
     if others:
         if part is None:
             vs_tail, planes = (p[0] for p in committed_part(x, against, dt))
@@ -149,7 +116,7 @@ def margins(
         best = planes.copy()
         heard = [k for k, j in enumerate(others) if j in finals]
         if heard:
-            F = _stack([finals[others[k]] for k in heard])
+            F = stack_motions([finals[others[k]] for k in heard])
             vs_full = _many(x, F, against.floor[heard], dt)[0]
             best[heard] = np.maximum(planes[heard], vs_full)
         margin = float(np.minimum(vs_tail, best).min())
@@ -157,20 +124,10 @@ def margins(
             blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
     if obstacles:
         margin = min(margin, float(_vs_obstacles(x, obstacles, dt)[0]))
-    return margin, float(_vs_obstacles(_stack([tail]), obstacles, dt)[0])
+    return margin, float(_vs_obstacles(stack_motions([tail]), obstacles, dt)[0])
 
 
 _EPS = 1e-9
-
-Stack = tuple[Array, Array, Array]
-"""Positions, velocities, accelerations of V motions, stacked: (V, L + 1, 3), ..., (V, L, 3)."""
-
-
-def _stack(motions: Sequence[Motion]) -> Stack:
-    return (np.stack([m.positions for m in motions]),
-            np.stack([m.velocities for m in motions]),
-            np.stack([m.accelerations for m in motions]))
-
 
 PRUNE = 0.25
 """[m] A pair whose looser bound (`clearance_floor`) clears its floor by this much everywhere
@@ -197,7 +154,7 @@ def _vs_obstacles(x: Stack, obstacles: Sequence[Obstacle], dt: float) -> Array:
     """Smallest excess (V,) [m] of each of V motions over every lost vehicle's floor."""
     out = np.full(x[0].shape[0], math.inf)
     for ob in obstacles:
-        out = np.minimum(out, _many(x, _stack([ob.motion]), ob.floor[None], dt)[:, 0])
+        out = np.minimum(out, _many(x, stack_motions([ob.motion]), ob.floor[None], dt)[:, 0])
     return out
 
 
@@ -256,7 +213,7 @@ class Certifier:
         part = None
         if against.others:
             if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
-                vs_tail, planes = committed_part(_stack([full]), against, dt)
+                vs_tail, planes = committed_part(stack_motions([full]), against, dt)
                 self._part = (length, own.positions, (vs_tail[0], planes[0]))
             part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
@@ -274,7 +231,7 @@ class Certifier:
         cfg = self.config
         finite = [_finite(m) for m in plans]
         length, tail, against, obstacles = self._setup(plans, finite)
-        X = _stack([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
+        X = stack_motions([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
                     for m, f in zip(plans, finite)])
         out = np.full(len(plans), math.inf)
         if against.others:

@@ -24,6 +24,7 @@ so both drones of a pair get exactly the same planes and floors.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ from planner.config import PlannerConfig
 from planner.messages import Final
 from planner.model import DoubleIntegrator, brake_inputs
 from planner.plan import ReplanRequest
-from planner.safety import clearance
+from planner.safety import clearance, clearance_floor
 
 Array = npt.NDArray[np.float64]
 
@@ -167,43 +168,56 @@ def final_motion(final: Final) -> Motion:
     return motion
 
 
-def motion_clearance(x: Motion, y: Motion, dt: float) -> Array:
-    """Per-step lower bound (L,) [m] of the distance between two motions of L steps."""
-    return clearance(
-        x.positions[:-1] - y.positions[:-1],
-        x.velocities[:-1] - y.velocities[:-1],
-        x.accelerations - y.accelerations,
-        dt,
-    )
+Stack = tuple[Array, Array, Array]
+"""Positions, velocities, accelerations of V motions, stacked: (V, L + 1, 3), ..., (V, L, 3)."""
+
+
+def stack_motions(motions: Sequence[Motion]) -> Stack:
+    """Motions of one length, stacked."""
+    return (np.stack([m.positions for m in motions]),
+            np.stack([m.velocities for m in motions]),
+            np.stack([m.accelerations for m in motions]))
 
 
 @dataclass(frozen=True)
-class PairKnowledge:
-    """What both drones of pair (i, j) share, over L steps, in canonical order (lo < hi).
+class Pairs:
+    """One drone's pairs with other drones J, all at once over L steps (the certificate's
+    length, or the horizon for planning): their committed motions T (stacked (J, L + 1, 3)
+    ...), the pairs' floors f (J, L) [m], and the separating planes' normals (J, L, 3),
+    oriented to this drone's side, and mid-motions."""
 
-    Attributes:
-        floor: f(k) [m], (L,): the separation the certificate requires over step k.
-        normal: n_k, (L, 3), unit vectors from hi's side to lo's side.
-        mid: The mid-motion m(t) of the two committed motions.
-    """
-
+    others: tuple[int, ...]
+    T: tuple[Array, Array, Array]
     floor: Array
     normal: Array
     mid: Motion
 
 
-def pair_knowledge(t_lo: Motion, t_hi: Motion, delta: float, dt: float) -> PairKnowledge:
-    """Floors and separating planes of a pair from its committed motions (same length L)."""
-    floor = np.minimum(delta, motion_clearance(t_lo, t_hi, dt))
-    d = t_lo.positions[:-1] - t_hi.positions[:-1]
-    norm = np.linalg.norm(d, axis=-1, keepdims=True)
-    normal = np.where(norm > _EPS, d / np.maximum(norm, _EPS), np.array([1.0, 0.0, 0.0]))
-    mid = Motion(
-        0.5 * (t_lo.positions + t_hi.positions),
-        0.5 * (t_lo.velocities + t_hi.velocities),
-        0.5 * (t_lo.accelerations + t_hi.accelerations),
-    )
-    return PairKnowledge(floor, normal, mid)
+def pairs(
+    index: int, tail: Motion, committed: Mapping[int, Motion], delta: float, dt: float
+) -> Pairs:
+    """The floors and planes of `index` against every drone of `committed` (tail - T_j is the
+    canonical T_lo - T_hi up to a sign, which changes no value used here)."""
+    others = tuple(committed)
+    if not others:  # a drone alone: nothing to be certified against
+        none = stack_motions([tail])
+        p, v, a = (x[:0] for x in none)
+        return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
+    T = stack_motions([committed[j] for j in others])
+    d_p, d_v, d_a = (x - y for x, y in zip(stack_motions([tail]), T))
+    # A pair whose looser bound keeps delta over every step has the floor delta: the exact
+    # bound is computed only for the others (in a large fleet, most pairs are far apart).
+    floor = np.full(d_a.shape[:2], delta)
+    near = np.flatnonzero((clearance_floor(d_p[:, :-1], d_v[:, :-1], d_a, dt) < delta).any(-1))
+    if near.size:
+        floor[near] = np.minimum(
+            delta, clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
+    norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
+    sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
+    north = np.array([1.0, 0.0, 0.0])
+    normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
+    mid = Motion(*(0.5 * (x + y) for x, y in zip(stack_motions([tail]), T)))
+    return Pairs(others, T, floor, normal, mid)
 
 
 def plane_gap(x: Motion, normal: Array, mid: Motion, sign: float, dt: float) -> Array:

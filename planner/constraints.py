@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planner.commitment import Motion, pair_knowledge
+from planner.commitment import Motion, pairs
 from planner.config import PlannerConfig
 from planner.linearisation import (
     full_effort,
@@ -80,7 +80,8 @@ def fixed_constraints(
     intent: Array,
     lost: Sequence[Array],
     avoid: Sequence[Array],
-    silent: Mapping[int, tuple[Motion, Motion]],
+    own: Motion,
+    silent: Mapping[int, Motion],
     reach: float,
 ) -> FixedConstraints:
     """The constraints of drone `index` at state (p0 [m], v0 [m/s]) linearised around p_bar.
@@ -88,8 +89,8 @@ def fixed_constraints(
     Args:
         lost: Lost vehicles' predicted positions, each (N + 1, 3) [m].
         avoid: Committed positions of neighbours to plan around, each (N + 1, 3) [m].
-        silent: For each drone not talked to, (own committed motion, its committed motion),
-            each over N + 1 steps.
+        own: This drone's committed motion over N + 1 steps.
+        silent: The committed motions of the drones not talked to, over N + 1 steps.
         reach: Planes further than this [m] from p_bar and the intent are left out.
     """
     cfg = config
@@ -116,19 +117,20 @@ def fixed_constraints(
         q = len(lost)
         if q:
             lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q])
-    for j, (own, theirs) in silent.items():
-        lo, hi = (own, theirs) if index < j else (theirs, own)
-        pair = pair_knowledge(lo, hi, cfg.min_separation, cfg.dt)
-        sign = 1.0 if index < j else -1.0
-        normal = sign * pair.normal[1 : n + 1]
-        mid = pair.mid.positions[1 : n + 1]
-        need = 0.5 * pair.floor[1 : n + 1] + 0.5 * cfg.safety_margin
-        slack = min(np.sum(normal * (p_bar[1:] - mid), axis=-1).min(),
-                    np.sum(normal * (intent[1:] - mid), axis=-1).min())
-        if slack <= float(need.max()) + reach:
-            eta_parts.append(normal[None])
-            o_parts.append(mid[None])
-            delta_parts.append(need[None])
+    if silent:
+        # All the silent pairs at once, as the certificate sees them (the same floors and
+        # planes, over the horizon instead of its length).
+        against = pairs(index, own, silent, cfg.min_separation, cfg.dt)
+        normal = against.normal[:, 1 : n + 1]
+        mid = against.mid.positions[:, 1 : n + 1]
+        need = 0.5 * against.floor[:, 1 : n + 1] + 0.5 * cfg.safety_margin
+        slack = np.minimum(np.sum(normal * (p_bar[1:] - mid), axis=-1).min(axis=-1),
+                           np.sum(normal * (intent[1:] - mid), axis=-1).min(axis=-1))
+        near = slack <= need.max(axis=-1) + reach
+        if near.any():
+            eta_parts.append(normal[near])
+            o_parts.append(mid[near])
+            delta_parts.append(need[near])
     if not eta_parts:
         return FixedConstraints(np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
                                 lost_vehicles)
