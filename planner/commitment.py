@@ -17,8 +17,10 @@ exchanges no message this round still shares:
   does the same, whatever that plan is: n_k' (x_i - x_j) >= f_ij(k) implies |x_i - x_j| >=
   f_ij(k).
 
-Everything is computed in the pair's canonical order (lower index first) from the same floats,
-so both drones of a pair get exactly the same planes and floors.
+Both drones of a pair compute these from the same floats, the difference of the two committed
+motions (`pairs`), which only changes sign between them; a negated float is exact, and the
+norms, floors and mid-motion do not depend on the sign. So both get exactly the same planes
+(normals of opposite orientation) and floors.
 """
 
 from __future__ import annotations
