@@ -97,3 +97,32 @@ def test_the_fleet_s_planned_separation_is_the_smallest_pairwise_clearance() -> 
     )
     assert min_plan_separation(plans, chunk=4) == loop
     assert min_plan_separation(plans[:1]) == float("inf")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), spread=st.floats(0.0, 3.0), i=st.integers(0, 5),
+       j=st.integers(0, 5))
+def test_both_drones_of_a_pair_get_the_same_floors_and_planes(seed, spread, i, j) -> None:
+    """The separating-plane rule needs both drones of a pair to compute exactly the same
+    floors and mid-motion, and normals of opposite orientation, each in its own order
+    (spread 0 starts both at one point: the degenerate normal)."""
+    from planner.commitment import Motion, pairs
+
+    if i == j:
+        j = (i + 1) % 6
+    rng = np.random.default_rng(seed)
+    model = DoubleIntegrator(0.1, exact=True)
+    start = rng.uniform(-1, 1, 3)
+    motion = []
+    for _ in range(2):
+        u = rng.uniform(-1, 1, (12, 3)) * (spread > 0)
+        p, v = model.simulate(start + rng.uniform(-spread, spread, 3), 0.3 * rng.normal(size=3)
+                              * (spread > 0), u)
+        motion.append(Motion(p, v, u))
+    mine = pairs(i, motion[0], {j: motion[1]}, 0.4, 0.1)
+    theirs = pairs(j, motion[1], {i: motion[0]}, 0.4, 0.1)
+    assert (mine.floor == theirs.floor).all()
+    assert (mine.normal == -theirs.normal).all()
+    assert (mine.mid.positions == theirs.mid.positions).all()
+    assert (mine.mid.accelerations == theirs.mid.accelerations).all()
+    assert np.allclose(np.linalg.norm(mine.normal, axis=-1), 1.0)
