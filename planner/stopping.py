@@ -22,22 +22,24 @@ class StoppingRule:
         self.index = index
         self.component = list(component)
         self.diameter = diameter
-        self._hist: dict[int, dict[int, float]] = {}
+        self._hist: dict[tuple[int, int], float] = {}  # (agent, iteration) -> residual
         self._fresh: list[Entry] = []
 
     def record(self, iteration: int, residual: float) -> None:
         """This agent's own residual [m] of `iteration`."""
-        self._hist.setdefault(self.index, {})[iteration] = residual
+        self._hist[self.index, iteration] = residual
         self._fresh.append((self.index, iteration, residual, 0))
 
     def learn(self, table: Sequence[Entry]) -> None:
         """Residuals a neighbour forwarded; the new ones travel on until `diameter` hops."""
+        # One flat dict: the tables of a capped 100-drone fleet bring each agent ~40 entries
+        # from each neighbour every iteration, nearly all already known.
+        hist, fresh, last = self._hist, self._fresh, self.diameter - 1
         for agent, s, value, hops in table:
-            hist = self._hist.setdefault(agent, {})
-            if s not in hist:
-                hist[s] = value
-                if hops + 1 < self.diameter:
-                    self._fresh.append((agent, s, value, hops + 1))
+            if (agent, s) not in hist:
+                hist[agent, s] = value
+                if hops < last:
+                    fresh.append((agent, s, value, hops + 1))
 
     def table(self) -> tuple[Entry, ...]:
         """The entries to forward: our newest, and what we learned that has not yet
@@ -51,5 +53,5 @@ class StoppingRule:
             return True
         s = iteration - self.diameter
         return s >= 0 and all(
-            self._hist.get(agent, {}).get(s, math.inf) < tolerance for agent in self.component
+            self._hist.get((agent, s), math.inf) < tolerance for agent in self.component
         )
