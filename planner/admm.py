@@ -285,11 +285,11 @@ class Agent:
                  if j in self.committed and j in self.neighbours]
         ahead = self.committed.extended(n + 1)
         talking = set(self.neighbours)
-        silent = {j: ahead[j] for j in self.others if j not in talking}
+        silent = [j for j in self.others if j not in talking]
         self.fixed = fixed_constraints(
             self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
             [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
-            COUPLING_DISTANCE,
+            self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
         )
         self.certifier = certificate.Certifier(
             self.index, cfg, self.committed, self.others, self.fixed.lost

@@ -190,7 +190,8 @@ class Certifier:
         tail = extended[self.index]
         if length not in self._pairs:
             self._pairs[length] = pairs(
-                self.index, tail, {j: extended[j] for j in self.others}, cfg.min_separation, dt
+                self.index, tail, self.others, self.committed.stacked(length, self.others),
+                cfg.min_separation, dt,
             )
         obstacles = [
             Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))

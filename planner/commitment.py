@@ -26,7 +26,7 @@ norms, floors and mid-motion do not depend on the sign. So both get exactly the 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,10 +135,31 @@ class CommittedMotions(dict[int, Motion]):
                 default=0),
         )
 
+        self._extended: dict[int, dict[int, Motion]] = {}
+        self._stacks: dict[int, tuple[dict[int, int], Stack]] = {}
+
     def extended(self, length: int) -> dict[int, Motion]:
-        """Every motion extended to `length` steps (Motion.extended)."""
-        cfg = self._config
-        return {j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()}
+        """Every motion extended to `length` steps (Motion.extended), once per length for
+        all the agents of a process (read only)."""
+        out = self._extended.get(length)
+        if out is None:
+            cfg = self._config
+            out = {j: m.extended(length, cfg.dt, cfg.max_acc) for j, m in self.items()}
+            self._extended[length] = out
+        return out
+
+    def stacked(self, length: int, drones: Sequence[int]) -> Stack:
+        """The motions of `drones` extended to `length` steps, stacked in that order (taken
+        from one stack of all the motions per length: each agent of a 100-drone fleet
+        stacks 99 of them twice a round otherwise)."""
+        hit = self._stacks.get(length)
+        if hit is None:
+            ext = self.extended(length)
+            hit = ({j: k for k, j in enumerate(ext)}, stack_motions(list(ext.values())))
+            self._stacks[length] = hit
+        rows, full = hit
+        take = [rows[j] for j in drones]
+        return full[0][take], full[1][take], full[2][take]
 
 
 _last: list[tuple[ReplanRequest, PlannerConfig, CommittedMotions]] = []
@@ -196,16 +217,16 @@ class Pairs:
 
 
 def pairs(
-    index: int, tail: Motion, committed: Mapping[int, Motion], delta: float, dt: float
+    index: int, tail: Motion, others: Sequence[int], T: Stack, delta: float, dt: float
 ) -> Pairs:
-    """The floors and planes of `index` against every drone of `committed` (tail - T_j is the
+    """The floors and planes of `index` (committed motion `tail`) against drones `others`,
+    whose committed motions of the same length are stacked in `T` (tail - T_j is the
     canonical T_lo - T_hi up to a sign, which changes no value used here)."""
-    others = tuple(committed)
+    others = tuple(others)
     if not others:  # a drone alone: nothing to be certified against
         none = stack_motions([tail])
         p, v, a = (x[:0] for x in none)
         return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
-    T = stack_motions([committed[j] for j in others])
     d_p, d_v, d_a = (x - y for x, y in zip(stack_motions([tail]), T))
     # A pair whose looser bound keeps delta over every step has the floor delta: the exact
     # bound is computed only for the others (in a large fleet, most pairs are far apart).

@@ -10,13 +10,13 @@ coordination step enforces besides the ADMM coupling with its neighbours.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
-from planner.commitment import Motion, pairs
+from planner.commitment import Motion, Stack, pairs
 from planner.config import PlannerConfig
 from planner.linearisation import (
     full_effort,
@@ -81,7 +81,8 @@ def fixed_constraints(
     lost: Sequence[Array],
     avoid: Sequence[Array],
     own: Motion,
-    silent: Mapping[int, Motion],
+    silent: Sequence[int],
+    silent_motions: Stack,
     reach: float,
 ) -> FixedConstraints:
     """The constraints of drone `index` at state (p0 [m], v0 [m/s]) linearised around p_bar.
@@ -90,7 +91,8 @@ def fixed_constraints(
         lost: Lost vehicles' predicted positions, each (N + 1, 3) [m].
         avoid: Committed positions of neighbours to plan around, each (N + 1, 3) [m].
         own: This drone's committed motion over N + 1 steps.
-        silent: The committed motions of the drones not talked to, over N + 1 steps.
+        silent: The drones not talked to; silent_motions: their committed motions over
+            N + 1 steps, stacked in that order.
         reach: Planes further than this [m] from p_bar and the intent are left out.
     """
     cfg = config
@@ -120,7 +122,7 @@ def fixed_constraints(
     if silent:
         # All the silent pairs at once, as the certificate sees them (the same floors and
         # planes, over the horizon instead of its length).
-        against = pairs(index, own, silent, cfg.min_separation, cfg.dt)
+        against = pairs(index, own, silent, silent_motions, cfg.min_separation, cfg.dt)
         normal = against.normal[:, 1 : n + 1]
         mid = against.mid.positions[:, 1 : n + 1]
         need = 0.5 * against.floor[:, 1 : n + 1] + 0.5 * cfg.safety_margin

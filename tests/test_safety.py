@@ -106,7 +106,7 @@ def test_both_drones_of_a_pair_get_the_same_floors_and_planes(seed, spread, i, j
     """The separating-plane rule needs both drones of a pair to compute exactly the same
     floors and mid-motion, and normals of opposite orientation, each in its own order
     (spread 0 starts both at one point: the degenerate normal)."""
-    from planner.commitment import Motion, pairs
+    from planner.commitment import Motion, pairs, stack_motions
 
     if i == j:
         j = (i + 1) % 6
@@ -119,8 +119,8 @@ def test_both_drones_of_a_pair_get_the_same_floors_and_planes(seed, spread, i, j
         p, v = model.simulate(start + rng.uniform(-spread, spread, 3), 0.3 * rng.normal(size=3)
                               * (spread > 0), u)
         motion.append(Motion(p, v, u))
-    mine = pairs(i, motion[0], {j: motion[1]}, 0.4, 0.1)
-    theirs = pairs(j, motion[1], {i: motion[0]}, 0.4, 0.1)
+    mine = pairs(i, motion[0], [j], stack_motions([motion[1]]), 0.4, 0.1)
+    theirs = pairs(j, motion[1], [i], stack_motions([motion[0]]), 0.4, 0.1)
     assert (mine.floor == theirs.floor).all()
     assert (mine.normal == -theirs.normal).all()
     assert (mine.mid.positions == theirs.mid.positions).all()
