@@ -233,7 +233,7 @@ class Certifier:
         finite = [_finite(m) for m in plans]
         length, tail, against, obstacles = self._setup(plans, finite)
         X = stack_motions([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
-                    for m, f in zip(plans, finite)])
+                           for m, f in zip(plans, finite)])
         out = np.full(len(plans), math.inf)
         if against.others:
             vs_tail, planes = committed_part(X, against, cfg.dt)

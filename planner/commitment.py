@@ -134,7 +134,6 @@ class CommittedMotions(dict[int, Motion]):
             max((m.steps_to_rest(config.dt, config.max_acc) for m in motions.values()),
                 default=0),
         )
-
         self._extended: dict[int, dict[int, Motion]] = {}
         self._stacks: dict[int, tuple[dict[int, int], Stack]] = {}
 
