@@ -222,11 +222,11 @@ def pairs(
     whose committed motions of the same length are stacked in `T` (tail - T_j is the
     canonical T_lo - T_hi up to a sign, which changes no value used here)."""
     others = tuple(others)
+    own = stack_motions([tail])
     if not others:  # a drone alone: nothing to be certified against
-        none = stack_motions([tail])
-        p, v, a = (x[:0] for x in none)
+        p, v, a = (x[:0] for x in own)
         return Pairs(others, (p, v, a), np.zeros((0, tail.steps)), p[:, :-1], Motion(p, v, a))
-    d_p, d_v, d_a = (x - y for x, y in zip(stack_motions([tail]), T))
+    d_p, d_v, d_a = (x - y for x, y in zip(own, T))
     # A pair whose looser bound keeps delta over every step has the floor delta: the exact
     # bound is computed only for the others (in a large fleet, most pairs are far apart).
     floor = np.full(d_a.shape[:2], delta)
@@ -238,7 +238,7 @@ def pairs(
     sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
     north = np.array([1.0, 0.0, 0.0])
     normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)
-    mid = Motion(*(0.5 * (x + y) for x, y in zip(stack_motions([tail]), T)))
+    mid = Motion(*(0.5 * (x + y) for x, y in zip(own, T)))
     return Pairs(others, T, floor, normal, mid)
 
 
