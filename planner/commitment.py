@@ -123,7 +123,8 @@ def committed_motions(request: ReplanRequest, config: PlannerConfig) -> dict[int
 
 class CommittedMotions(dict[int, Motion]):
     """The committed motions of a request (the same for every agent: computed once per
-    process), and their extensions by length (each memoised by its motion)."""
+    process), and their extensions and stacks by length (memoised once per length for all
+    the agents of the process)."""
 
     def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
         super().__init__(motions)
