@@ -36,7 +36,7 @@ from planner.config import PlannerConfig
 from planner.messages import Final
 from planner.model import DoubleIntegrator, brake_inputs
 from planner.plan import ReplanRequest
-from planner.safety import clearance, clearance_floor
+from planner.safety import clearance, clearance_floor, norms
 
 Array = npt.NDArray[np.float64]
 
@@ -235,7 +235,7 @@ def pairs(
     if near.size:
         floor[near] = np.minimum(
             delta, clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
-    norm = np.linalg.norm(d_p[:, :-1], axis=-1, keepdims=True)
+    norm = norms(d_p[:, :-1])[..., None]
     sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
     north = np.array([1.0, 0.0, 0.0])
     normal = np.where(norm > _EPS, d_p[:, :-1] / np.maximum(norm, _EPS), sign * north)

@@ -27,13 +27,19 @@ REFINE_BAND = 0.02
 """How far short [m] a step's first bound may fall for it to get the second look."""
 
 
+def norms(x: Array) -> Array:
+    """Lengths (...) of vectors (..., 3): a fifth of np.linalg.norm's time on the arrays
+    here, where the certificate and the cut pairs' planes take ~100,000 of them a flight."""
+    return np.asarray(np.sqrt(x[..., 0] ** 2 + x[..., 1] ** 2 + x[..., 2] ** 2))
+
+
 def segment_distance(d0: Array, d1: Array) -> Array:
     """Distance from the origin to the segments d0 -> d1, (..., 3) -> (...)."""
     e = d1 - d0
     ee = np.sum(e * e, axis=-1)
     s = np.clip(-np.sum(d0 * e, axis=-1) / np.maximum(ee, 1e-18), 0.0, 1.0)
     closest = d0 + s[..., None] * e
-    return np.linalg.norm(closest, axis=-1)
+    return norms(closest)
 
 
 def clearance(
@@ -58,7 +64,7 @@ def clearance(
         + 0.5 * da[..., None, :] * (s * s)[:, None]
     )  # (..., N, S + 1, 3)
     chords = segment_distance(pts[..., :-1, :], pts[..., 1:, :]).min(axis=-1)
-    sag = np.linalg.norm(da, axis=-1) * h * h / 8.0
+    sag = norms(da) * h * h / 8.0
     return np.asarray(chords - sag)
 
 
@@ -67,8 +73,7 @@ def clearance_floor(dp: Array, dv: Array, da: Array, dt: float) -> Array:
     |dp| - |dv| T - |da| T^2 / 2 (the triangle inequality over the step). Arguments as in
     `clearance`."""
     return np.asarray(
-        np.linalg.norm(dp, axis=-1) - np.linalg.norm(dv, axis=-1) * dt
-        - 0.5 * np.linalg.norm(da, axis=-1) * dt * dt
+        norms(dp) - norms(dv) * dt - 0.5 * norms(da) * dt * dt
     )
 
 
