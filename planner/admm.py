@@ -268,7 +268,7 @@ class Agent:
             cfg.dt, n, self.lam, self.lam_to, self.lam_from, self.coupled,
         )
         self.qp = self._qp(0 if self.alone else 1 + m)
-        self.stopping = StoppingRule(self.index, self.component, self.diameter)
+        self.stopping = StoppingRule(self.index, self.component, self.diameter, cfg.tolerance)
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
         self._iterating_from = time.monotonic()
@@ -324,7 +324,7 @@ class Agent:
         self.pred = result
         msg = Trajectory(
             self.index, self.round_id, self.iteration, self.pred.positions[1:],
-            self.stopping.table(),
+            self.stopping.table(self.iteration),
         )
         self._elapsed += solve_time + time.perf_counter() - tick
         return msg
@@ -345,7 +345,7 @@ class Agent:
         tick = time.perf_counter()
         rho = self.config.rho
         for traj in trajectories.values():
-            self.stopping.learn(traj.residuals)
+            self.stopping.learn(traj.converged)
         if self.alone:
             self.w = self.pred.positions[1:]
             self.primal = self.dual = 0.0
@@ -406,9 +406,9 @@ class Agent:
             if msg is not None and row is not None:
                 self.w_from[k] = msg.w[row]
                 self.lam_from[k] = msg.lam[row]
-        stop = self.stopping.stop_after(
-            self.iteration, self.config.max_iterations, self.config.tolerance
-        ) or (self._stop_by is not None and time.monotonic() >= self._stop_by)
+        stop = self.stopping.stop_after(self.iteration, self.config.max_iterations) or (
+            self._stop_by is not None and time.monotonic() >= self._stop_by
+        )
         self.iteration += 1
         if stop:
             self.duals.save(self.round_id, self.t0, self.lam, self.lam_to, self.lam_from,

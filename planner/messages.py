@@ -37,16 +37,17 @@ class Trajectory:
     """After the prediction step: the sender's predicted positions p(1..N), (N, 3) [m].
 
     Attributes:
-        residuals: Residuals the sender forwards, as (agent, iteration, residual [m], hops)
-            entries, so every agent of a component learns each residual within `diameter`
-            iterations and all reach the same stopping decision at the same iteration.
+        converged: For each of the last `diameter` iterations, the drones the sender knows
+            to have converged there, as (iteration, bit mask) pairs (planner/stopping.py), so
+            every agent of a component reaches the same stopping decision at the same
+            iteration.
     """
 
     sender: int
     round_id: int
     iteration: int
     positions: Array
-    residuals: tuple[tuple[int, int, float, int], ...]
+    converged: tuple[tuple[int, int], ...]
 
 
 @dataclass(frozen=True)

@@ -10,11 +10,14 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
 `receiver` is NOBODY (0xFFFF) for broadcasts and copies, `sender` is STATION for the station's
 request. Version 2 carries a sender's copies of an exchange as one COPIES message, each
 receiver taking its own row (version 1's COPY, one copy to one receiver, kind 3, is gone).
+Version 3's TRAJECTORY carries who converged (planner/stopping.py) as bit masks, where version
+2 carried a table of residuals.
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
-    TRAJECTORY  positions (N, 3), then count u16 and count residual entries
-                (agent u16, iteration u32, residual f64 [m], hops u16)
+    TRAJECTORY  positions (N, 3), then count u16, mask length B u16 (bytes), the count
+                iterations u32, then count masks of B bytes each (little endian; bit j set
+                when drone j's residual at that iteration was below the tolerance)
     COPIES      one sender's copies of one exchange, to several receivers: count u16, the
                 receivers (count) u16 (ascending, unique), then per receiver w (N, 3) lam (N, 3)
     FINAL       positions (N+1, 3) velocities (N+1, 3) accelerations (N, 3)
@@ -56,7 +59,7 @@ from planner.plan import Obstacle, Plan, ReplanRequest
 
 Array = npt.NDArray[np.float64]
 
-VERSION = 2
+VERSION = 3
 MAGIC = b"SG"
 HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
@@ -67,8 +70,8 @@ KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", FINAL: "final", PLAN: "p
               REQUEST: "request", COPIES: "copies"}
 CANDIDATES = ("full", "short", "tail")
 INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY = 1, 2, 4  # the request's flags
-RESIDUAL = np.dtype([("agent", "<u2"), ("iteration", "<u4"), ("residual", "<f8"),
-                     ("hops", "<u2")])
+MAX_MASK_BYTES = 8192
+"""A convergence mask's length bound: one bit per drone id (u16)."""
 
 
 @functools.lru_cache(maxsize=64)
@@ -214,8 +217,16 @@ def encode(msg: Message, fleet: str) -> bytes:
         n = msg.positions.shape[0]
         w = _Writer()
         w.array(msg.positions, (n, 3))
-        w.pack("H", len(msg.residuals))
-        w.parts.append(np.array(list(msg.residuals), dtype=RESIDUAL).tobytes())
+        masks = [mask for _, mask in msg.converged]
+        if any(mask < 0 for mask in masks):
+            raise WireError("malformed", "a convergence mask is negative")
+        size = (max(masks, default=0).bit_length() + 7) // 8
+        if size > MAX_MASK_BYTES:
+            raise WireError("malformed", f"a convergence mask of {size} bytes, at most "
+                                         f"{MAX_MASK_BYTES} (one bit per drone id)")
+        w.pack("HH", len(masks), size)
+        w.array([s for s, _ in msg.converged], (len(masks),), "<u4")
+        w.parts.extend(mask.to_bytes(size, "little") for mask in masks)
         head = _header(TRAJECTORY, fleet, msg.round_id, msg.iteration, msg.sender, NOBODY, n)
     elif isinstance(msg, Copies):
         count, n = len(msg.receivers), msg.w.shape[1]
@@ -308,12 +319,16 @@ def decode(data: bytes, fleet: str, horizon: int | None = None) -> Message:
                     r.array((n + 1, 3)))
     elif h.kind == TRAJECTORY:
         positions = r.array((n, 3))
-        (count,) = r.unpack("H")
-        table = r.array((count,), RESIDUAL)
-        if not np.isfinite(table["residual"]).all():
-            raise WireError("nan", "a forwarded residual is NaN or infinity")
-        residuals = tuple(table.tolist())  # (agent, iteration, residual, hops) as Python
-        msg = Trajectory(h.sender, h.round_id, h.step, positions, residuals)
+        count, size = r.unpack("HH")
+        if size > MAX_MASK_BYTES:
+            raise WireError("shape", f"convergence masks of {size} bytes, at most "
+                                     f"{MAX_MASK_BYTES}")
+        iterations = r.array((count,), "<u4").tolist()
+        masks = r.array((count, size), "u1")
+        converged = tuple(
+            (s, int.from_bytes(mask.tobytes(), "little")) for s, mask in zip(iterations, masks)
+        )
+        msg = Trajectory(h.sender, h.round_id, h.step, positions, converged)
     elif h.kind == COPIES:
         (count,) = r.unpack("H")
         receivers = tuple(int(j) for j in r.array((count,), "<u2"))

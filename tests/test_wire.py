@@ -35,7 +35,8 @@ def hellos(draw: st.DrawFn, n: int = 4) -> Hello:
 
 @st.composite
 def trajectories(draw: st.DrawFn, n: int = 4) -> Trajectory:
-    entry = st.tuples(ids, st.integers(0, 2**32 - 1), finite, st.integers(0, 60))
+    # Masks up to the largest drone id; 0 is legal (nobody known to have converged).
+    entry = st.tuples(st.integers(0, 2**32 - 1), st.integers(0, 2**65535 - 1))
     return Trajectory(draw(ids), draw(rounds), draw(st.integers(0, 1000)), draw(arrays(n, 3)),
                       tuple(draw(st.lists(entry, max_size=6))))
 
@@ -116,6 +117,26 @@ def test_bad_copies_are_refused() -> None:
     assert reason(bytes(single)) == "kind"
     with pytest.raises(WireError):  # receivers out of order
         wire.encode(Copies(1, 7, 3, (5, 2), np.ones((2, 4, 3)), np.zeros((2, 4, 3))), FLEET)
+
+
+def test_bad_trajectories_are_refused() -> None:
+    msg = Trajectory(3, 7, 2, np.ones((4, 3)), ((0, 0b1011), (1, 1 << 99)))
+    data = wire.encode(msg, FLEET)
+    same(wire.decode(data, FLEET), msg)
+    body = wire.HEADER.size + 4 * 3 * 8
+    assert struct.unpack_from("<HH", data, body) == (2, 13)  # 100 drones' bits in 13 bytes
+    assert reason(data[:-1]) == "shape"
+    assert reason(data + b"\0") == "shape"
+    longer = bytearray(data)
+    longer[body:body + 4] = struct.pack("<HH", 3, 13)  # a third mask that is not there
+    assert reason(bytes(longer)) == "shape"
+    huge = bytearray(data)
+    huge[body:body + 4] = struct.pack("<HH", 2, wire.MAX_MASK_BYTES + 1)
+    assert reason(bytes(huge)) == "shape"
+    with pytest.raises(WireError, match="negative"):
+        wire.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, -1),)), FLEET)
+    with pytest.raises(WireError, match="at most"):
+        wire.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, 1 << 65536),)), FLEET)
 
 
 @settings(max_examples=25, deadline=None)
