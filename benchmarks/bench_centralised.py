@@ -63,8 +63,9 @@ SIZES = (5, 10, 25, 50)
 
 
 def generated(kind: str, drones: int, seed: int, rounds: int | None) -> Scenario:
-    """The generated scenario, cut to `rounds` replans if given."""
-    scenario = parse_scenario(scenario_document(generate(kind, drones, seed)))
+    """The generated scenario, cut to `rounds` replans if given, with the complete graph (the
+    centralised problem couples every pair)."""
+    scenario = parse_scenario(scenario_document(generate(kind, drones, seed), max_neighbours=0))
     if rounds is not None:
         period = scenario.planner.replan_period
         scenario = dataclasses.replace(scenario, duration=min(scenario.duration, rounds * period))

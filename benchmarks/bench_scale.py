@@ -1,6 +1,8 @@
 """Planner scaling: replan time, iterations, safety and goals against fleet size, per layout.
 
-Flies generated scenarios (planner/generator.py) on the ideal plant (planner.mpc.fly_ideal:
+Flies generated scenarios (planner/generator.py: above 25 drones, each capped to its 24
+nearest neighbours unless --max-neighbours says otherwise, 0 for the complete graph) on the
+ideal plant (planner.mpc.fly_ideal:
 in-process transport, one thread, BLAS pinned to one core) and prints one JSON line per kind
 and size, then draws `scale.png`: time per replan against drones, log-log, p50 and p99 per
 kind, with the 1 s real-time line (the replan period of the generated scenarios).
@@ -15,7 +17,7 @@ its own. Keys: replan_ms {p50, p99, max} (wall time of one fleet replan, all age
 step), iterations {mean, max} (ADMM iterations per replan), violations (pair-samples of the
 flown motion closer than min_separation, gcs.results), min_separation_m, goals_reached (within
 the scenario's goal_tolerance at the end; a --rounds cap cuts the flight short), fallbacks and
-uncertified (drone-rounds).
+uncertified (drone-rounds), max_neighbours (the graph's cap, 0 for none).
 """
 
 from __future__ import annotations
@@ -56,14 +58,11 @@ REAL_TIME_S = 1.0
 
 
 def scenario_for(
-    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int = 0
+    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int | None = None
 ) -> Scenario:
     """The generated scenario, cut to `rounds` replans if given, its graph capped to
-    `max_neighbours` per drone if > 0."""
-    scenario = parse_scenario(scenario_document(generate(kind, drones, seed)))
-    if max_neighbours:
-        graph = dataclasses.replace(scenario.graph, max_neighbours=max_neighbours)
-        scenario = dataclasses.replace(scenario, graph=graph)
+    `max_neighbours` per drone (None: the generator's cap; 0: the complete graph)."""
+    scenario = parse_scenario(scenario_document(generate(kind, drones, seed), max_neighbours))
     if rounds is not None:
         period = scenario.planner.replan_period
         scenario = dataclasses.replace(scenario, duration=min(scenario.duration, rounds * period))
@@ -71,7 +70,8 @@ def scenario_for(
 
 
 def run_case(
-    kind: str, drones: int, seed: int = 0, rounds: int | None = None, max_neighbours: int = 0
+    kind: str, drones: int, seed: int = 0, rounds: int | None = None,
+    max_neighbours: int | None = None,
 ) -> dict[str, Any]:
     """Fly one generated scenario and measure it (memory is measured by `run_isolated`)."""
     scenario = scenario_for(kind, drones, seed, rounds, max_neighbours)
@@ -95,7 +95,7 @@ def run_case(
         "kind": kind,
         "drones": drones,
         "seed": seed,
-        "max_neighbours": max_neighbours,
+        "max_neighbours": scenario.graph.max_neighbours,
         "scenario": scenario.name,
         "flight_s": scenario.duration,
         "rounds": len(plans),
@@ -115,7 +115,7 @@ def run_case(
 
 
 def _child(conn: Connection, kind: str, drones: int, seed: int, rounds: int | None,
-           max_neighbours: int) -> None:
+           max_neighbours: int | None) -> None:
     try:
         result = run_case(kind, drones, seed, rounds, max_neighbours)
         # ru_maxrss is in KiB on Linux.
@@ -129,7 +129,7 @@ def _child(conn: Connection, kind: str, drones: int, seed: int, rounds: int | No
 
 
 def run_isolated(
-    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int = 0
+    kind: str, drones: int, seed: int, rounds: int | None, max_neighbours: int | None = None
 ) -> dict[str, Any]:
     """`run_case` in a forked child, with the child's peak memory."""
     context = multiprocessing.get_context("fork")
@@ -183,8 +183,9 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> None:
     parser.add_argument("--sizes", nargs="+", type=int, default=list(SIZES))
     parser.add_argument("--rounds", type=int, default=None, help="replans per flight at most")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random layouts")
-    parser.add_argument("--max-neighbours", type=int, default=0,
-                        help="cap each drone's graph to its K nearest (0: no cap)")
+    parser.add_argument("--max-neighbours", type=int, default=None,
+                        help="cap each drone's graph to its K nearest (0: the complete graph; "
+                        "default: the generator's, 24 above 25 drones)")
     parser.add_argument("--plot", type=Path, default=Path("scale.png"), help="figure to write")
     args = parser.parse_args(argv)
     out = out or sys.stdout

@@ -16,7 +16,8 @@ Positions are in the fleet frame (x north, y east, z up) [m], rounded to the mil
 scenario files are written, and every layout keeps its lowest drone at least `FLOOR` up. The
 settings written with them are those of the shipped sphere24 scenario
 (`PLANNER_SETTINGS`), and the flight lasts long enough for the longest path
-(`flight_duration`). `scenario_document` gives the TOML document `planner.scenario` reads.
+(`flight_duration`). `scenario_document` gives the TOML document `planner.scenario` reads;
+fleets larger than sphere24 get the neighbour cap `MAX_NEIGHBOURS`.
 """
 
 from __future__ import annotations
@@ -75,6 +76,12 @@ PLANNER_SETTINGS: dict[str, Any] = {
     "r_acceleration": 13.0,
 }
 """The [planner] table of generated scenarios (min_separation is added): sphere24's."""
+
+MAX_NEIGHBOURS = 24
+"""`[graph] max_neighbours` of generated fleets of more than MAX_NEIGHBOURS + 1 drones (smaller
+ones have the complete graph, which the cap would not cut). With it, every generated kind of
+50 and 100 drones reaches every goal with no violation, and the 100-drone sphere swap replans
+at about a fifth of the complete graph's median (README, [graph]; issue 9's figures)."""
 
 DURATION_BASE = 8.0
 """[s] Time added to every flight (at 5 s, the last drone of the 100-drone sphere swap arrived
@@ -251,15 +258,34 @@ _BUILDERS: dict[str, Callable[[int, float, int], Layout]] = {
 }
 
 
-def scenario_document(layout: Layout) -> dict[str, Any]:
+def default_max_neighbours(drones: int) -> int:
+    """The neighbour cap a generated fleet of `drones` gets (0: none, the complete graph)."""
+    return MAX_NEIGHBOURS if drones > MAX_NEIGHBOURS + 1 else 0
+
+
+def scenario_document(layout: Layout, max_neighbours: int | None = None) -> dict[str, Any]:
     """The scenario TOML document (as `planner.scenario.parse_scenario` reads it) of `layout`:
-    sphere24's planner settings with its min_separation, a complete graph."""
+    sphere24's planner settings with its min_separation, a complete graph capped to
+    `max_neighbours` per drone (None: `default_max_neighbours`; 0: no cap).
+
+    Raises:
+        GeneratorError: `max_neighbours` is negative.
+    """
+    if max_neighbours is None:
+        max_neighbours = default_max_neighbours(layout.size)
+    if isinstance(max_neighbours, bool) or not isinstance(max_neighbours, int) \
+            or max_neighbours < 0:
+        raise GeneratorError("max_neighbours", max_neighbours,
+                             "a whole number >= 0 (0: the complete graph)")
+    graph: dict[str, Any] = {"kind": "complete"}
+    if max_neighbours:
+        graph["max_neighbours"] = max_neighbours
     return {
         "name": layout.name,
         "description": layout.description,
         "duration": layout.duration,
         "planner": {**PLANNER_SETTINGS, "min_separation": layout.min_separation},
-        "graph": {"kind": "complete"},
+        "graph": graph,
         "drones": [
             {"start": [float(x) for x in s], "goal": [float(x) for x in g]}
             for s, g in zip(layout.starts, layout.goals)

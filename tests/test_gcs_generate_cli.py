@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from gcs.cli import main
-from planner.generator import KINDS
+from planner.generator import KINDS, MAX_NEIGHBOURS
 from planner.scenario import load_scenario
 
 
@@ -29,10 +29,26 @@ def test_min_separation_reaches_the_planner(tmp_path: Path) -> None:
     assert load_scenario(out).planner.min_separation == 0.6
 
 
+def test_large_fleets_get_the_neighbour_cap_unless_told(tmp_path: Path) -> None:
+    out = tmp_path / "s.toml"
+    assert main(["scenario", "sphere-swap", "--drones", "26", "--out", str(out)]) == 0
+    assert load_scenario(out).graph.max_neighbours == MAX_NEIGHBOURS
+    assert f"--max-neighbours {MAX_NEIGHBOURS}" in out.read_text().splitlines()[1]
+    assert main(["scenario", "sphere-swap", "--drones", "25", "--out", str(out)]) == 0
+    assert load_scenario(out).graph.max_neighbours == 0  # the cap would cut nothing
+    assert main(["scenario", "sphere-swap", "--drones", "26", "--max-neighbours", "0",
+                 "--out", str(out)]) == 0
+    assert load_scenario(out).graph.max_neighbours == 0
+    assert main(["scenario", "random", "--drones", "6", "--max-neighbours", "3",
+                 "--out", str(out)]) == 0
+    assert load_scenario(out).graph.max_neighbours == 3
+
+
 @pytest.mark.parametrize(
     ("argv", "option"),
     [
         (["--drones", "0"], "--drones 0"),
+        (["--drones", "4", "--max-neighbours", "-1"], "--max-neighbours -1"),
         (["--drones", "4", "--min-separation", "-0.5"], "--min-separation -0.5"),
         (["--drones", "4", "--seed", "-2"], "--seed -2"),
     ],
