@@ -80,8 +80,9 @@ PLANNER_SETTINGS: dict[str, Any] = {
 MAX_NEIGHBOURS = 24
 """`[graph] max_neighbours` of generated fleets of more than MAX_NEIGHBOURS + 1 drones (smaller
 ones have the complete graph, which the cap would not cut). With it, every generated kind of
-50 and 100 drones reaches every goal with no violation, and the 100-drone sphere swap replans
-at about a fifth of the complete graph's median (README, [graph]; issue 9's figures)."""
+50, 100 and 200 drones reaches every goal with no violation, and the 100-drone sphere swap
+replans at about a fifth of the complete graph's median (README, [graph]; issue 9's
+figures)."""
 
 DURATION_BASE = 8.0
 """[s] Time added to every flight (at 5 s, the last drone of the 100-drone sphere swap arrived
