@@ -2,10 +2,10 @@
 
 Flies generated scenarios (planner/generator.py: above 25 drones, each capped to its 24
 nearest neighbours unless --max-neighbours says otherwise, 0 for the complete graph) on the
-ideal plant (planner.mpc.fly_ideal:
-in-process transport, one thread, BLAS pinned to one core) and prints one JSON line per kind
-and size, then draws `scale.png`: time per replan against drones, log-log, p50 and p99 per
-kind, with the 1 s real-time line (the replan period of the generated scenarios).
+ideal plant (planner.mpc.fly_ideal: in-process transport, one thread, BLAS pinned to one
+core) and prints one JSON line per kind and size, then draws `scale.png`: time per replan
+against drones, log-log, p50 and p99 per kind, with the 1 s real-time line (the replan period
+of the generated scenarios).
 
     python benchmarks/bench_scale.py [--kinds sphere-swap random ...] [--sizes 5 10 25 ...]
                                      [--rounds R] [--seed S] [--max-neighbours K]
