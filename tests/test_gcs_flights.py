@@ -31,12 +31,13 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 pytestmark = pytest.mark.timeout(150)
 
-TRACKING_P50, TRACKING_MAX = 0.02, 0.08
-"""[m] How closely the simulated vehicles track their plans (|planned - measured|), well inside
-the planner's default tracking margin (StationConfig().tracking_margin, 0.1 m), which also
-covers a pair's worst case. With that margin the plans swerve wider and track a little worse
-than with the former 0.05 m: p50 0.012-0.014 m, max 0.069-0.073 m (seed_custom), p50 0.0155 m
-(sphere24_swap); the bounds were a quarter of 0.05 m and 0.07 m."""
+TRACKING_P50, TRACKING_MAX = 0.02, StationConfig().tracking_margin
+"""[m] How closely the simulated vehicles track their plans (|planned - measured|): the median
+well inside the planner's default tracking margin (0.1 m), the worst setpoint within it, which
+is what the separation guarantee assumes (README). The worst is one setpoint of vehicle 1 at
+t = 4.1-4.3 s of seed_custom, its size set by timing: 0.051-0.084 m over 16 flights here and
+0.081 m in one CI run (against a former bound of 0.08 m); p50 0.010-0.014 m (seed_custom),
+0.0155 m (sphere24_swap)."""
 
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
