@@ -274,8 +274,7 @@ def scenario_document(layout: Layout, max_neighbours: int | None = None) -> dict
     """
     if max_neighbours is None:
         max_neighbours = default_max_neighbours(layout.size)
-    if isinstance(max_neighbours, bool) or not isinstance(max_neighbours, int) \
-            or max_neighbours < 0:
+    if max_neighbours < 0:  # the scenario parser's rule, said in the generator's terms
         raise GeneratorError("max_neighbours", max_neighbours,
                              "a whole number >= 0 (0: the complete graph)")
     graph: dict[str, Any] = {"kind": "complete"}
