@@ -29,7 +29,8 @@ REFINE_BAND = 0.02
 
 def norms(x: Array) -> Array:
     """Lengths (...) of vectors (..., 3): a fifth of np.linalg.norm's time on the arrays
-    here, where the certificate and the cut pairs' planes take ~100,000 of them a flight."""
+    here, where the certificate and the cut pairs' planes take tens of thousands of them a
+    flight (30,888 calls in the 22 five-iteration rounds of the capped sphere-100)."""
     return np.asarray(np.sqrt(x[..., 0] ** 2 + x[..., 1] ** 2 + x[..., 2] ** 2))
 
 
