@@ -3,14 +3,14 @@
 Flies generated scenarios on the ideal plant with the ADMM planner; after each round, the
 round's linearised problem (every drone's prediction QP joined, the coupled pairs'
 eta_ij(k)'(p_i(k) - p_j(k)) >= delta_ij(k), each drone's own constraints, the input box: the
-agents' own data, planner/centralised.py) is solved by OSQP as one sparse QP. The flight
+agents' own data, planner/baselines/centralised.py) is solved by OSQP as one sparse QP. The flight
 follows the ADMM's plans, so both solve the same problem at every round of the same
 linearisation loop. One JSON line per fleet size:
 
     python benchmarks/bench_centralised.py [--kind random] [--sizes 5 10 25 50] [--rounds R]
 
 Costs are sums over drones and rounds of the prediction QP's objective J(u) (no ADMM terms;
-planner.centralised.prediction_cost) from the round's state towards its reference:
+planner.baselines.centralised.prediction_cost) from the round's state towards its reference:
 
 - cost_admm: u = the ADMM's plan of the round (`Agent.ahead`, the prediction step's inputs at
   the last iteration; the flown plan follows it up to the next replan);
@@ -52,12 +52,12 @@ from typing import Any, TextIO  # noqa: E402
 import numpy as np  # noqa: E402
 
 import planner.mpc  # noqa: E402
-from planner.centralised import build_centralised, prediction_cost, solve_centralised  # noqa: E402
+from planner.agents.fleet import FleetPlanner  # noqa: E402
+from planner.baselines.centralised import build_centralised, prediction_cost, solve_centralised  # noqa: E402
 from planner.exceptions import SolverError  # noqa: E402
-from planner.fleet import FleetPlanner  # noqa: E402
-from planner.generator import KINDS, generate, scenario_document  # noqa: E402
-from planner.plan import FleetPlan, ReplanRequest  # noqa: E402
-from planner.scenario import Scenario, parse_scenario  # noqa: E402
+from planner.protocol.plan import FleetPlan, ReplanRequest  # noqa: E402
+from planner.scenarios.generator import KINDS, generate, scenario_document  # noqa: E402
+from planner.scenarios.scenario import Scenario, parse_scenario  # noqa: E402
 
 SIZES = (5, 10, 25, 50)
 

@@ -23,10 +23,10 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-import planner.fleet  # noqa: E402
+import planner.agents.fleet  # noqa: E402
 from flightmath.separation import min_pairwise_distance  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
-from planner.scenario import load_scenario  # noqa: E402
+from planner.scenarios.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,6 +1,6 @@
 """Planner scaling: replan time, iterations, safety and goals against fleet size, per layout.
 
-Flies generated scenarios (planner/generator.py: above 25 drones, each capped to its 24
+Flies generated scenarios (planner/scenarios/generator.py: above 25 drones, each capped to its 24
 nearest neighbours unless --max-neighbours says otherwise, 0 for the complete graph) on the
 ideal plant (planner.mpc.fly_ideal: in-process transport, one thread, BLAS pinned to one
 core) and prints one JSON line per kind and size, then draws `scale.png`: time per replan
@@ -47,10 +47,10 @@ matplotlib.use("Agg")
 
 from matplotlib.figure import Figure  # noqa: E402
 
-from gcs.results import make_summary  # noqa: E402
-from planner.generator import KINDS, generate, scenario_document  # noqa: E402
+from gcs.results.summary import make_summary  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
-from planner.scenario import Scenario, parse_scenario  # noqa: E402
+from planner.scenarios.generator import KINDS, generate, scenario_document  # noqa: E402
+from planner.scenarios.scenario import Scenario, parse_scenario  # noqa: E402
 
 SIZES = (5, 10, 25, 50, 100, 200)
 REAL_TIME_S = 1.0

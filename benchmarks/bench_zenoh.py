@@ -43,13 +43,13 @@ from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from gcs.agent_processes import loopback_fleet  # noqa: E402
+from gcs.planning.agent_processes import loopback_fleet  # noqa: E402
 from gcs.ports import HOST, free_tcp_port  # noqa: E402
-from planner import wire  # noqa: E402
-from planner.messages import Trajectory  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
-from planner.scenario import load_scenario  # noqa: E402
-from planner.zenoh_transport import fleet_key, open_session  # noqa: E402
+from planner.protocol import wire  # noqa: E402
+from planner.protocol.messages import Trajectory  # noqa: E402
+from planner.protocol.zenoh_transport import fleet_key, open_session  # noqa: E402
+from planner.scenarios.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PINGS = 300

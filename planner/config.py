@@ -104,7 +104,7 @@ class GraphConfig:
         max_neighbours: At most this many neighbours per drone, nearest first (0: no cap).
             A pair stays linked only if each drone is among the other's nearest
             `max_neighbours` of its graph neighbours, so every drone keeps at most that many;
-            the pairs cut are planned as drones that do not talk (planner/commitment.py).
+            the pairs cut are planned as drones that do not talk (planner/safety/commitment.py).
     """
 
     kind: GraphKind = "complete"

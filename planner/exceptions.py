@@ -40,7 +40,8 @@ class TransportError(PlannerError):
 
 
 class WireError(TransportError):
-    """A message on the wire that cannot be taken (planner/wire.py): it is dropped and counted.
+    """A message on the wire that cannot be taken (planner/protocol/wire.py): it is dropped and
+    counted.
 
     Attributes:
         reason: One word for the drop counters: "magic", "version", "kind", "fleet", "shape",
@@ -53,7 +54,7 @@ class WireError(TransportError):
 
 
 class GeneratorError(PlannerError):
-    """A scenario generator was asked for something it cannot make (planner/generator.py).
+    """A scenario generator was asked for something it cannot make (planner/scenarios/generator.py).
 
     Attributes:
         parameter: The generator's parameter at fault, e.g. "drones" or "min_separation".

@@ -15,12 +15,12 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from planner.fleet import FleetPlanner
+from planner.agents.fleet import FleetPlanner
 from planner.graph import adjacency
-from planner.mission import Mission
-from planner.plan import FleetPlan, Plan, ReplanRequest
-from planner.scenario import Scenario
-from planner.transport import Transport, network_transport
+from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
+from planner.protocol.transport import Transport, network_transport
+from planner.scenarios.mission import Mission
+from planner.scenarios.scenario import Scenario
 
 Array = npt.NDArray[np.float64]
 
@@ -28,7 +28,7 @@ SAMPLES_PER_STEP = 10
 
 
 class FleetPlanning(Protocol):
-    """A blocking fleet planner: `planner.fleet.FleetPlanner`, or agents elsewhere."""
+    """A blocking fleet planner: `planner.agents.fleet.FleetPlanner`, or agents elsewhere."""
 
     def plan(self, request: ReplanRequest) -> FleetPlan: ...
 

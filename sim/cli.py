@@ -8,7 +8,7 @@ own port) and sends to ``H:P+i`` (connect with ``udpin://H:P+i``).
 SIGINT or SIGTERM stop it cleanly (sockets closed, truth log flushed). Heavy modules are
 imported in :func:`run`, so the dispatcher can build its parser cheaply.
 
-The simulator reads no scenario files: ``swarm-gcs vehicles SCENARIO`` (``gcs.vehicles_cli``)
+The simulator reads no scenario files: ``swarm-gcs vehicles SCENARIO`` (``gcs.cli.vehicles``)
 reads the scenario and calls :func:`run` with its start positions; ``python -m sim.cli`` takes
 ``--count M`` only.
 """

@@ -1,7 +1,7 @@
 """Where the vehicles of ``swarm-gcs vehicles`` spawn: at given start positions, or on a grid.
 
 The simulator reads no scenario files: ``swarm-gcs vehicles SCENARIO`` reads the scenario on
-the ground side (``gcs.vehicles_cli``) and hands its start positions here. A start is in the
+the ground side (``gcs.cli.vehicles``) and hands its start positions here. A start is in the
 fleet frame (x north, y east, z up) [m]; vehicle i spawns at NED
 ``(x, y, -(z + origin_altitude))`` of start i, hovering or landed (the spawn mode).
 :class:`sim.fleet.SimFleet` refuses a hovering spawn below the ground.

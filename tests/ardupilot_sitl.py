@@ -30,7 +30,7 @@ import sitl_serve
 from pymavlink import mavutil  # noqa: E402
 from sitl_process import SitlProcess
 
-from gcs.geodetic_frame import geodetic_to_fleet  # noqa: E402
+from gcs.estimation.geodetic_frame import geodetic_to_fleet  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 ARDU_DIR = ROOT.parent / "shared" / "arducopter-sitl"

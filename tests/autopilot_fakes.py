@@ -1,4 +1,5 @@
-"""A fake ArduCopter behind `gcs.autopilots.AutopilotChannel`, for the adapters' unit tests.
+"""A fake ArduCopter behind `gcs.vehicles.autopilots.AutopilotChannel`, for the adapters' unit
+tests.
 
 It answers as ArduCopter 4.6.2 SITL did: DO_SET_MODE changes the HEARTBEAT's custom mode at
 once, arming is refused in BRAKE ("BRAKE mode not armable"), NAV_TAKEOFF climbs (instantly
@@ -14,10 +15,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from gcs.autopilots import ArduPilot
-from gcs.autopilots.ardupilot import CopterMode, EkfFlags
 from gcs.exceptions import VehicleCommandError
-from gcs.session import Telemetry
+from gcs.vehicles.autopilots import ArduPilot
+from gcs.vehicles.autopilots.ardupilot import CopterMode, EkfFlags
+from gcs.vehicles.session import Telemetry
 
 GPS_FLAGS = int(
     EkfFlags.ATTITUDE | EkfFlags.VELOCITY_HORIZ | EkfFlags.VELOCITY_VERT

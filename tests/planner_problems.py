@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.config import PlannerConfig
-from planner.plan import ReplanRequest
+from planner.protocol.plan import ReplanRequest
 
 
 def request(

@@ -20,7 +20,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 from sitl_process import SitlProcess
 
-from gcs.geodetic_frame import geodetic_to_fleet  # noqa: E402
+from gcs.estimation.geodetic_frame import geodetic_to_fleet  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PX4_DIR = ROOT.parent / "shared" / "px4-sitl"

@@ -8,7 +8,7 @@ from typing import Any
 import pytest
 
 from planner.exceptions import ScenarioError
-from planner.scenario import (
+from planner.scenarios.scenario import (
     parse_scenario,
 )
 

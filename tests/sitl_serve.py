@@ -83,7 +83,7 @@ async def stall_in_flight(
     """In-process `serve` of `config` with its loop blocked for 2 s once it has flown 3 s (and
     `ready()`, for at most 90 s); stopped `settle` s after the stall. `position()` is the
     vehicle's true position [m], sampled before and after the stall."""
-    from gcs.serve_cli import serve as serve_fleet
+    from gcs.cli.serve import serve as serve_fleet
 
     stop = asyncio.Event()
     flying: list[float] = []
@@ -108,7 +108,7 @@ async def stall_in_flight(
         stop.set()
 
     handler = Flying()
-    station_logger = logging.getLogger("gcs.station")
+    station_logger = logging.getLogger("gcs.station.ground_station")
     level = station_logger.level
     station_logger.setLevel(logging.INFO)
     station_logger.addHandler(handler)

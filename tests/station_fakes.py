@@ -2,10 +2,11 @@
 
 - Time is virtual (`virtual_time.run_virtual`): nothing here may use threads (their results
   would race the clock's jumps).
-- `FakeVehicle` is a `gcs.session.VehicleSession` that flies the commanded acceleration
+- `FakeVehicle` is a `gcs.vehicles.session.VehicleSession` that flies the commanded acceleration
   exactly (attitude + thrust turned back into an acceleration with the configured hover thrust)
   and reports 50 Hz telemetry; `kill()` silences it, `failsafe(mode)` makes it leave offboard.
-- `ScriptedPlanner` is a `gcs.planners.Planner` that answers after a per-round delay (or never),
+- `ScriptedPlanner` is a `gcs.planning.backends.Planner` that answers after a per-round delay (or
+never),
   with straight-line plans tagged by round id, and keeps every request it was given.
 """
 
@@ -19,14 +20,14 @@ import numpy as np
 from virtual_time import VirtualClock
 
 from flightmath.attitude import GRAVITY, Attitude, acceleration_from_attitude
+from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.estimation.frames import fleet_to_ned, vector_fleet_to_ned
 from gcs.exceptions import VehicleCommandError
-from gcs.fleet_config import StationConfig, VehicleConfig
-from gcs.frames import fleet_to_ned, vector_fleet_to_ned
-from gcs.session import LinkState, Telemetry
-from gcs.station import GroundStation
+from gcs.station.ground_station import GroundStation
+from gcs.vehicles.session import LinkState, Telemetry
 from planner.config import PlannerConfig
-from planner.plan import FleetPlan, Plan, ReplanRequest
-from planner.scenario import Scenario, parse_scenario
+from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
+from planner.scenarios.scenario import Scenario, parse_scenario
 
 TELEMETRY_PERIOD = 0.02
 """[s] Telemetry (and integration) period of a fake vehicle."""

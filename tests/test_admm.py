@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from planner_problems import CROSSING, HEAD_ON, request, sampled_min_distance, small_config
 
-from planner.admm import Agent
-from planner.centralised import build_centralised, solve_centralised
-from planner.fleet import FleetPlanner
-from planner.messages import Hello, Trajectory
-from planner.runner import run_agent
-from planner.transport import InProcessTransport, LossyTransport
+from planner.agents.agent import Agent
+from planner.agents.fleet import FleetPlanner
+from planner.agents.runner import run_agent
+from planner.baselines.centralised import build_centralised, solve_centralised
+from planner.protocol.messages import Hello, Trajectory
+from planner.protocol.transport import InProcessTransport, LossyTransport
 
 
 def centralised(cfg, agents: dict[int, Agent]) -> np.ndarray:
     """All drones' inputs u (M, N, 3) from one OSQP solve of the round's linearised problem
-    (planner/centralised.py), solved tightly."""
+    (planner/baselines/centralised.py), solved tightly."""
     result = solve_centralised(build_centralised(cfg, agents), eps=1e-9)
     assert result.status == "solved"
     return result.u

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.agent_processes import NICENESS, loopback_fleet
-from gcs.cli import main
+from gcs.cli.main import main
+from gcs.planning.agent_processes import NICENESS, loopback_fleet
 from planner.mpc import fly_ideal
-from planner.scenario import load_scenario
+from planner.scenarios.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "scenarios" / "seed_custom.toml"

@@ -239,7 +239,7 @@ async def test_a_stall_of_the_station_brakes_the_vehicle(
     """In-process `serve`, its loop blocked for 2 s in flight: ArduPilot has no offboard-loss
     failsafe (GUIDED levels after GUID_TIMEOUT and drifts), so the watchdog's release sends
     BRAKE from its thread; the health check then reports the vehicle once, not lost."""
-    from gcs.fleet_config import load_fleet_config
+    from gcs.config.fleet import load_fleet_config
 
     _, observer = copters[0]
     here = [round(float(c), 2) for c in observer.truth[-1].position[:2]] + [2.0]

@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from ardupilot_sitl import SKIP_REASON, ArduCopter, available
 
-from gcs.autopilots import ArduPilot, VehicleNotReadyError
-from gcs.link import VehicleLink
+from gcs.vehicles.autopilots import ArduPilot, VehicleNotReadyError
+from gcs.vehicles.link import VehicleLink
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),

@@ -1,5 +1,5 @@
-"""The centralised baseline (planner/centralised.py): the built QP is the agents' round, term
-for term; its optimum is checked against the ADMM in tests/test_admm.py."""
+"""The centralised baseline (planner/baselines/centralised.py): the built QP is the agents' round,
+term for term; its optimum is checked against the ADMM in tests/test_admm.py."""
 
 from __future__ import annotations
 
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from planner_problems import request, small_config
 
-from planner.centralised import build_centralised, prediction_cost, solve_centralised
-from planner.fleet import FleetPlanner
-from planner.model import model_for
-from planner.plan import Obstacle
-from planner.prediction import build_prediction
+from planner.admm.model import model_for
+from planner.admm.prediction import build_prediction
+from planner.agents.fleet import FleetPlanner
+from planner.baselines.centralised import build_centralised, prediction_cost, solve_centralised
+from planner.protocol.plan import Obstacle
 
 # Three drones crossing near one point, with an obstacle in the way of one of them.
 STARTS = [[-1.0, 0.0, 1.0], [1.0, 0.1, 1.0], [0.0, -1.0, 1.2]]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.commands import accelerations_from_positions
+from planner.admm.commands import accelerations_from_positions
 
 
 def test_second_difference_of_a_parabola_is_its_acceleration() -> None:

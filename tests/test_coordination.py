@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.coordination import coordinate
+from planner.admm.coordination import coordinate
 
 
 def reference(a, b, eta, delta, eta_o=None, o=None, delta_o=None):
@@ -130,7 +130,7 @@ def general_lcp(G: np.ndarray, h: np.ndarray) -> np.ndarray:
     """The reference: mu >= 0 with G mu - h >= 0 and mu'(G mu - h) = 0 for a batch
     (B, c, c), (B, c), by the general active set on G (the planner's method before the rank-3
     one; it keeps no other user), NNLS where that does not settle."""
-    from planner.coordination import _TOL, ACTIVE_SET_ITERATIONS, RIDGE, _solve_lcp_nnls
+    from planner.admm.coordination import _TOL, ACTIVE_SET_ITERATIONS, RIDGE, _solve_lcp_nnls
 
     B, c = h.shape
     active = h > _TOL
@@ -174,7 +174,7 @@ def test_the_mixed_solve_matches_the_general_one(
     """Neighbour rows with obstacle rows (G = E E' + D): the active-set solve on the active
     rows alone finds the general method's multipliers, or hands over to it, and settles on
     most steps."""
-    from planner.coordination import _solve_lcp_rank3
+    from planner.admm.coordination import _solve_lcp_rank3
 
     rng = np.random.default_rng(seed)
     settled = steps = 0
@@ -196,7 +196,7 @@ def test_a_guess_of_dependent_obstacle_rows_is_not_taken_for_a_solution() -> Non
     plane, two of them active in the guess. The system is near-singular and used to settle
     on mu ~ 1e6 that break complementarity, accepted as a solution (the copy was 127 km
     off). The general method's solution is found instead."""
-    from planner.coordination import _solve_lcp_rank3
+    from planner.admm.coordination import _solve_lcp_rank3
 
     E = np.array([[
         [-7.7328392571010141e-01, 6.3405991060653188e-01, -1.0535504831689669e-07],
@@ -226,7 +226,7 @@ def test_a_vertex_of_three_planes_settles() -> None:
     solution."""
     from pathlib import Path
 
-    from planner.coordination import _solve_lcp_rank3
+    from planner.admm.coordination import _solve_lcp_rank3
 
     data = np.load(Path(__file__).parent / "data" / "coordination_vertex_steps.npz")
     E, h, m = data["E"], data["h"], int(data["m"])
@@ -238,7 +238,7 @@ def test_a_vertex_of_three_planes_settles() -> None:
 def coordinate_many_of(E: np.ndarray, h: np.ndarray, m: int, guess: np.ndarray) -> np.ndarray:
     """The multipliers coordinate_many finds for one step's rows (a = 0, b_j = 0; the
     obstacles at the origin), with its NNLS fallback."""
-    from planner.coordination import Projection, coordinate_many
+    from planner.admm.coordination import Projection, coordinate_many
 
     eta, eta_o = E[0, :m, None, :], E[0, m:, None, :]
     problem = Projection(np.zeros((1, 3)), np.zeros((m, 1, 3)), eta, h[:, :m].T,
@@ -249,7 +249,7 @@ def coordinate_many_of(E: np.ndarray, h: np.ndarray, m: int, guess: np.ndarray) 
 def test_agents_solved_in_one_batch_get_their_own_solutions() -> None:
     """coordinate_many pads agents with different numbers of neighbours and obstacles into
     one batch; each must get what it gets alone."""
-    from planner.coordination import Projection, coordinate_many
+    from planner.admm.coordination import Projection, coordinate_many
 
     rng = np.random.default_rng(3)
     n = 6
@@ -281,7 +281,7 @@ def test_a_step_nnls_gives_up_on_is_left_unprojected_with_one_warning(
     would be lost); the step keeps mu = 0 and the repeats are not logged again."""
     import scipy.optimize
 
-    from planner import coordination
+    from planner.admm import coordination
 
     def gives_up(*args: object, **kwargs: object) -> None:
         raise RuntimeError("Maximum number of iterations reached.")
@@ -290,7 +290,7 @@ def test_a_step_nnls_gives_up_on_is_left_unprojected_with_one_warning(
     monkeypatch.setattr(coordination, "_throttle", coordination.Throttle(coordination.logger))
     G = np.array([[[2.0, 1.0], [1.0, 2.0]]] * 3)
     h = np.array([[1.0, 1.0]] * 3)
-    with caplog.at_level("WARNING", logger="planner.coordination"):
+    with caplog.at_level("WARNING", logger="planner.admm.coordination"):
         mu = coordination._solve_lcp_nnls(G, h)
     assert np.array_equal(mu, np.zeros((3, 2)))
     assert sum("NNLS gave up" in r.message for r in caplog.records) == 1

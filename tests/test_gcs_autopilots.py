@@ -1,4 +1,4 @@
-"""The per-autopilot adapters (gcs.autopilots) against a fake ArduCopter: each fault of the
+"""The per-autopilot adapters (gcs.vehicles.autopilots) against a fake ArduCopter: each fault of the
 ArduPilot issue, plus the adapter choice from the HEARTBEAT and the fleet file's `gps`."""
 
 from __future__ import annotations
@@ -10,7 +10,9 @@ from pathlib import Path
 import pytest
 from autopilot_fakes import GPS_FLAGS, NO_GPS_FLAGS, FakeArduCopter
 
-from gcs.autopilots import (
+from gcs.config.fleet import load_fleet_config
+from gcs.exceptions import FleetConfigError, VehicleCommandError
+from gcs.vehicles.autopilots import (
     PX4,
     ArduPilot,
     Autopilot,
@@ -21,11 +23,9 @@ from gcs.autopilots import (
     kind_of_heartbeat,
     wait_ready,
 )
-from gcs.autopilots.ardupilot import CopterMode
-from gcs.autopilots.base import GLOBAL_POSITION_INT, LOCAL_POSITION_NED
-from gcs.exceptions import FleetConfigError, VehicleCommandError
-from gcs.fleet_config import load_fleet_config
-from gcs.session import Telemetry
+from gcs.vehicles.autopilots.ardupilot import CopterMode
+from gcs.vehicles.autopilots.base import GLOBAL_POSITION_INT, LOCAL_POSITION_NED
+from gcs.vehicles.session import Telemetry
 
 BRAKE, GUIDED, LAND = int(CopterMode.BRAKE), int(CopterMode.GUIDED), int(CopterMode.LAND)
 
@@ -148,7 +148,7 @@ async def test_hold_is_brake_and_arming_after_it_works() -> None:
 
 
 async def test_a_mode_change_not_seen_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr("gcs.autopilots.ardupilot.MODE_TIMEOUT", 0.2)
+    monkeypatch.setattr("gcs.vehicles.autopilots.ardupilot.MODE_TIMEOUT", 0.2)
     adapter = ArduPilot()
     fake = FakeArduCopter(adapter, CopterMode.BRAKE)
 
@@ -169,7 +169,7 @@ async def test_a_hold_during_takeoff_stops_the_climb_before_brake(
     """BRAKE keeps a takeoff's vertical target: a zero velocity target comes first."""
     import asyncio
 
-    monkeypatch.setattr("gcs.autopilots.ardupilot.STOP_TIME", 0.01)
+    monkeypatch.setattr("gcs.vehicles.autopilots.ardupilot.STOP_TIME", 0.01)
     adapter = ArduPilot()
     fake = FakeArduCopter(adapter, climbs=False)
     await adapter.arm(fake)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.cli import main
+from gcs.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

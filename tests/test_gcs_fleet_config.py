@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcs.config.fleet import load_fleet_config, parse_fleet_config
 from gcs.exceptions import FleetConfigError
-from gcs.fleet_config import load_fleet_config, parse_fleet_config
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "config" / "fleet.example.toml"

@@ -18,13 +18,13 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
 
-from gcs.cli import main
-from gcs.fleet_config import StationConfig  # noqa: E402
-from gcs.planners import planned_config  # noqa: E402
+from gcs.cli.main import main
+from gcs.config.fleet import StationConfig  # noqa: E402
+from gcs.planning.backends import planned_config  # noqa: E402
 from gcs.ports import free_udp_ports  # noqa: E402
-from gcs.sim_events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
-from gcs.sim_flight import fly_scenario  # noqa: E402
-from planner.scenario import load_scenario, parse_scenario  # noqa: E402
+from gcs.simflight.events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
+from gcs.simflight.flight import fly_scenario  # noqa: E402
+from planner.scenarios.scenario import load_scenario, parse_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -185,6 +185,6 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     assert summary["tracking_error"]["p50"] <= TRACKING_P50
     assert summary["lost_vehicles"] == [] and summary["failsafes"] == []
     # The crowd at the sphere's centre would take rounds of 0.6-0.9 s of planning here; the
-    # request's iteration budget (gcs.replan.ITERATION_SHARE) stops the agents in time, so
+    # request's iteration budget (gcs.station.replan.ITERATION_SHARE) stops the agents in time, so
     # the rounds make their deadline and the fleet gets through.
     assert all(summary["reached"]), summary["goal_error"]

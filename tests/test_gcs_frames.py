@@ -6,7 +6,12 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gcs.frames import fleet_to_ned, ned_to_fleet, vector_fleet_to_ned, vector_ned_to_fleet
+from gcs.estimation.frames import (
+    fleet_to_ned,
+    ned_to_fleet,
+    vector_fleet_to_ned,
+    vector_ned_to_fleet,
+)
 
 finite = st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False)
 vectors = st.tuples(finite, finite, finite)

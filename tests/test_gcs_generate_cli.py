@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from gcs.cli import main
-from planner.generator import KINDS, MAX_NEIGHBOURS
-from planner.scenario import load_scenario
+from gcs.cli.main import main
+from planner.scenarios.generator import KINDS, MAX_NEIGHBOURS
+from planner.scenarios.scenario import load_scenario
 
 
 @pytest.mark.parametrize("kind", KINDS)

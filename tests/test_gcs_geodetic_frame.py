@@ -8,12 +8,12 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gcs.estimation_margin import estimation_margin
-from gcs.fleet_config import VehicleConfig
-from gcs.fleet_state import FleetState
-from gcs.geodetic_frame import fleet_to_geodetic, geodetic_to_fleet
-from gcs.session import LinkState, Telemetry
-from gcs.station_log import StationLog
+from gcs.config.fleet import VehicleConfig
+from gcs.estimation.geodetic_frame import fleet_to_geodetic, geodetic_to_fleet
+from gcs.estimation.margin import estimation_margin
+from gcs.station.fleet_state import FleetState
+from gcs.station.log import StationLog
+from gcs.vehicles.session import LinkState, Telemetry
 
 ORIGIN = (47.397742, 8.545594, 489.4)
 
@@ -70,7 +70,7 @@ def test_the_margin_is_the_two_largest_uncertainties_reported_or_configured() ->
 def test_the_gps_correction_follows_the_gps_on_average() -> None:
     """An EKF 0.4 m south, 0.3 m west and 0.5 m low, a GPS with PX4 SIH's noise at 8 Hz
     (0.2 m per axis horizontally, 0.5 m vertically): within 0.1 m after 30 s."""
-    from gcs.gps_correction import GpsCorrection
+    from gcs.estimation.gps_correction import GpsCorrection
 
     origin = ORIGIN
     truth = np.array([3.0, 1.0, 2.0])

@@ -1,5 +1,5 @@
-"""The MAVSDK link (gcs.link.VehicleLink) against a scripted MAVLink autopilot over UDP: what
-it sends, and when. Each a fault of the ArduPilot issue at the station's own level: NaN in the
+"""The MAVSDK link (gcs.vehicles.link.VehicleLink) against a scripted MAVLink autopilot over UDP:
+what it sends, and when. Each a fault of the ArduPilot issue at the station's own level: NaN in the
 telemetry-rate commands (MAVSDK's own calls filled params 3-7 with NaN), a vehicle without GPS
 yet reported as "no autopilot heartbeat", parameters for the thrust semantics, arming from LAND.
 """
@@ -13,9 +13,9 @@ from collections.abc import Iterator
 import pytest
 from fake_mavlink_autopilot import FakeAutopilot
 
-from gcs.autopilots import ArduPilot
-from gcs.link import VehicleLink
 from gcs.ports import free_udp_ports
+from gcs.vehicles.autopilots import ArduPilot
+from gcs.vehicles.link import VehicleLink
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -102,9 +102,9 @@ async def test_the_raw_gps_is_asked_for_only_where_the_station_corrects_to_it(
     port: int, correct: bool, autopilot: int, mode: int
 ) -> None:
     """PX4 streams GPS_RAW_INT at its own (low) rate and ArduPilot not at all unless asked;
-    `station.gps_correction` needs it at `gcs.link.GPS_RATE`, and nothing else does."""
-    from gcs.gps_correction import GpsCorrection
-    from gcs.link import GPS_RATE
+    `station.gps_correction` needs it at `gcs.vehicles.link.GPS_RATE`, and nothing else does."""
+    from gcs.estimation.gps_correction import GpsCorrection
+    from gcs.vehicles.link import GPS_RATE
 
     fake = FakeAutopilot(port, autopilot=autopilot, mode=mode)
     link = VehicleLink(

@@ -9,8 +9,8 @@ import pytest
 from virtual_time import VirtualClock, run_virtual
 
 from gcs.exceptions import VehicleCommandError
-from gcs.link import VehicleLink
-from gcs.session import LinkState
+from gcs.vehicles.link import VehicleLink
+from gcs.vehicles.session import LinkState
 
 
 class _Action:

@@ -9,8 +9,8 @@ from types import SimpleNamespace
 import numpy as np
 from rich.console import Console
 
-from gcs.live_view import LiveView
-from planner.scenario import parse_scenario
+from gcs.results.live_view import LiveView
+from planner.scenarios.scenario import parse_scenario
 
 
 @dataclass

@@ -8,10 +8,10 @@ import asyncio
 import numpy as np
 import pytest
 
-from gcs.fleet_config import parse_fleet_config
-from gcs.link import MavsdkSessions
+from gcs.cli.serve import serve
+from gcs.config.fleet import parse_fleet_config
 from gcs.ports import free_udp_ports
-from gcs.serve_cli import serve
+from gcs.vehicles.link import MavsdkSessions
 
 pytestmark = pytest.mark.timeout(120)
 

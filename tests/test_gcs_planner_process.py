@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from gcs.exceptions import GcsError
-from gcs.planner_process import Failed, Planned, ProcessPlanner, answer
-from planner.fleet import FleetPlanner
+from gcs.planning.planner_process import Failed, Planned, ProcessPlanner, answer
+from planner.agents.fleet import FleetPlanner
 from planner.graph import adjacency
-from planner.plan import ReplanRequest
-from planner.scenario import Scenario, parse_scenario
+from planner.protocol.plan import ReplanRequest
+from planner.scenarios.scenario import Scenario, parse_scenario
 
 
 def two_drones() -> Scenario:

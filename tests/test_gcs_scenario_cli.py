@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs import vehicles_cli
-from gcs.cli import main
+from gcs.cli import vehicles as vehicles_cli
+from gcs.cli.main import main
 from sim import cli as sim_cli
 from sim.spawns import spawns_from_starts
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.fleet_config import parse_fleet_config
+from gcs.cli.serve import serve
+from gcs.config.fleet import parse_fleet_config
 from gcs.ports import free_udp_ports
-from gcs.serve_cli import serve
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from gcs.planner_process import RESTARTS
+from gcs.planning.planner_process import RESTARTS
 from gcs.ports import free_udp_ports
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -9,7 +9,7 @@ import numpy as np
 import numpy.typing as npt
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.sim_events import (
+from gcs.simflight.events import (
     OTHER_GCS_SYSTEM_ID,
     PX4_MAIN_AUTO,
     PX4_SUB_AUTO_LOITER,

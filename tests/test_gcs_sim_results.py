@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from gcs.exceptions import GcsError
-from gcs.sim_events import EventLog
-from gcs.sim_results import (
+from gcs.simflight.events import EventLog
+from gcs.simflight.results import (
     SimFlight,
     cpu_usage,
     resample_hold,
@@ -20,8 +20,8 @@ from gcs.sim_results import (
     truth_arrays,
     write_sim_results,
 )
-from gcs.station import LostEvent, StationLog
-from planner.scenario import parse_scenario
+from gcs.station.ground_station import LostEvent, StationLog
+from planner.scenarios.scenario import parse_scenario
 
 OFFSET = np.array([0.0, 0.0, -2.0])  # every vehicle's NED origin 2 m below the fleet origin
 
@@ -193,7 +193,7 @@ def test_the_summary_table_prints_when_every_vehicle_left_the_flight(
 ) -> None:
     # a 50-vehicle sim whose vehicles all took their failsafe: no setpoint rate, no tracking
     # error, no plan time (the table crashed on None)
-    from gcs.sim_cli import _print_summary
+    from gcs.cli.sim import _print_summary
 
     summary = write_sim_results(two_drone_flight(), tmp_path)
     summary.update(

@@ -15,8 +15,8 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.fleet_health import HEALTH_PERIOD, OFFBOARD_CONFIRM_TIMEOUT
-from gcs.session import LinkState
+from gcs.station.fleet_health import HEALTH_PERIOD, OFFBOARD_CONFIRM_TIMEOUT
+from gcs.vehicles.session import LinkState
 
 LOST_TIMEOUT = 1.5  # StationConfig's default [s]
 DEADLINE = 0.4  # 0.8 of line_scenario's replan period [s]: a request is read at t0 - this
@@ -148,7 +148,7 @@ def test_a_vehicle_off_its_plan_beyond_the_tracking_margin_is_counted_and_warned
         assert max(gcs.log.tracking_errors[2]) > 0.39
         assert max(max(gcs.log.tracking_errors[i]) for i in (0, 1)) < 0.2
 
-    with caplog.at_level(logging.WARNING, logger="gcs.setpoint_streams"):
+    with caplog.at_level(logging.WARNING, logger="gcs.station.setpoint_streams"):
         run_virtual(main)
     warned = [r.getMessage() for r in caplog.records if "tracking margin" in r.getMessage()]
     assert warned and all(m.startswith("vehicle 2 is 0.") for m in warned)

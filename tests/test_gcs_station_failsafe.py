@@ -22,12 +22,12 @@ from station_fakes import (
 from virtual_time import VirtualClock, run_virtual
 
 from flightmath.log_throttle import Throttle
+from gcs.config.fleet import VehicleConfig
 from gcs.exceptions import PlannerUnavailableError
-from gcs.fleet_config import VehicleConfig
-from gcs.fleet_health import FleetHealth
-from gcs.planner_process import RESTARTS, ProcessPlanner
-from gcs.session import LinkState
-from planner.plan import FleetPlan, ReplanRequest
+from gcs.planning.planner_process import RESTARTS, ProcessPlanner
+from gcs.station.fleet_health import FleetHealth
+from gcs.vehicles.session import LinkState
+from planner.protocol.plan import FleetPlan, ReplanRequest
 
 
 def test_a_blocked_loop_stops_the_offboard_streams_from_the_watchdog_thread() -> None:
@@ -59,7 +59,7 @@ class _Session:
     def __init__(self) -> None:
         self.index = 0
         self.state = LinkState.OFFBOARD
-        from gcs.session import Telemetry
+        from gcs.vehicles.session import Telemetry
 
         self.telemetry = Telemetry(flight_mode="OFFBOARD", last_update=0.0)
 
@@ -195,7 +195,7 @@ def test_replan_failures_are_logged_once_per_period(caplog: pytest.LogCaptureFix
             await wait_until(gcs, 10.0)
             await gcs.finish()
 
-    with caplog.at_level(logging.ERROR, logger="gcs.replan"):
+    with caplog.at_level(logging.ERROR, logger="gcs.station.replan"):
         run_virtual(main)
     failed = [m for m in caplog.messages if "failed" in m]
     assert 2 <= len(failed) <= 3  # ~18 failures in 10 s, one line per 5 s

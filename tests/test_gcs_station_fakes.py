@@ -10,9 +10,9 @@ import numpy as np
 from station_fakes import FakeVehicle
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.fleet_config import VehicleConfig
-from gcs.session import LinkState
-from gcs.setpoints import FeedbackGains, setpoint_from_acceleration
+from gcs.config.fleet import VehicleConfig
+from gcs.station.setpoints import FeedbackGains, setpoint_from_acceleration
+from gcs.vehicles.session import LinkState
 
 
 def test_virtual_time_jumps_to_the_next_timer() -> None:

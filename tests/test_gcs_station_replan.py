@@ -13,7 +13,7 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.replan import FINISH_BY, ITERATION_SHARE, MIN_SHARE
+from gcs.station.replan import FINISH_BY, ITERATION_SHARE, MIN_SHARE
 
 PERIOD = 0.5  # line_scenario's replan period [s]
 DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]

@@ -15,10 +15,10 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.warmup import WARMUP_ROUNDS
-from planner.fleet import FleetPlanner
-from planner.plan import FleetPlan, ReplanRequest
-from planner.scenario import load_scenario
+from gcs.station.warmup import WARMUP_ROUNDS
+from planner.agents.fleet import FleetPlanner
+from planner.protocol.plan import FleetPlan, ReplanRequest
+from planner.scenarios.scenario import load_scenario
 
 SEED = Path(__file__).resolve().parents[1] / "config" / "scenarios" / "seed_custom.toml"
 

@@ -1,6 +1,6 @@
-"""The reported velocity's slow error is removed against the positions (gcs.velocity_bias):
-the filter on its own, and a station whose vehicles report velocities 0.4 m/s off (as PX4
-SITL's EKF did) reaching its goals only with it."""
+"""The reported velocity's slow error is removed against the positions
+(gcs.estimation.velocity_bias): the filter on its own, and a station whose vehicles report
+velocities 0.4 m/s off (as PX4 SITL's EKF did) reaching its goals only with it."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from station_fakes import ScriptedPlanner, fake_station, line_scenario, wait_until
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.velocity_bias import VelocityBiasObserver
+from gcs.estimation.velocity_bias import VelocityBiasObserver
 
 DT = 0.02  # [s] telemetry period
 

@@ -1,5 +1,5 @@
-"""Generated scenarios (planner/generator.py): deterministic, spaced, and readable by the
-scenario reader once written (planner/scenario_writer.py)."""
+"""Generated scenarios (planner/scenarios/generator.py): deterministic, spaced, and readable by the
+scenario reader once written (planner/scenarios/writer.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,15 @@ from hypothesis import strategies as st
 from scipy.spatial.distance import pdist
 
 from planner.exceptions import GeneratorError
-from planner.generator import KINDS, MIN_SPACING, PLANNER_SETTINGS, generate, scenario_document
-from planner.scenario import load_scenario, parse_scenario
-from planner.scenario_writer import scenario_toml
+from planner.scenarios.generator import (
+    KINDS,
+    MIN_SPACING,
+    PLANNER_SETTINGS,
+    generate,
+    scenario_document,
+)
+from planner.scenarios.scenario import load_scenario, parse_scenario
+from planner.scenarios.writer import scenario_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 

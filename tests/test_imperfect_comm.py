@@ -12,10 +12,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from planner_problems import flown_min_distances
 
-from planner.messages import Copies, Final, Hello, Trajectory
 from planner.mpc import fly_ideal
-from planner.scenario import Scenario, load_scenario, parse_scenario
-from planner.transport import InProcessTransport, LossyTransport
+from planner.protocol.messages import Copies, Final, Hello, Trajectory
+from planner.protocol.transport import InProcessTransport, LossyTransport
+from planner.scenarios.scenario import Scenario, load_scenario, parse_scenario
 
 TOL = 1e-6
 

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.linearisation import (
+from planner.admm.linearisation import (
     MAX_TURN,
     full_effort,
     pair_normals,
@@ -37,7 +37,7 @@ def test_normals_never_ask_more_than_the_pair_can_reach() -> None:
     # The same crossing, drones at rest 2 m apart: the walked normals turn through 180
     # degrees within the horizon, asking them to swap sides in a second. Limited, each normal
     # is one whose half-space the relative position can reach by its step.
-    from planner.linearisation import reachable_turn
+    from planner.admm.linearisation import reachable_turn
 
     s = np.linspace(2.0, -2.0, 31)
     d_bar = np.zeros((1, 31, 3))
@@ -76,7 +76,7 @@ def test_both_drones_of_a_pair_agree(start, goal_a, goal_b, velocity, tilt) -> N
     eta_ji = -eta_ij and delta_ji = delta_ij, whatever the states and the tilt."""
     from planner_problems import request, small_config
 
-    from planner.fleet import FleetPlanner
+    from planner.agents.fleet import FleetPlanner
 
     p_b = np.array(start) * 0.3 + [0.6, 0.0, 0.0]
     req = request([[0.0, 0.0, 0.0], p_b.tolist()], [goal_a, goal_b],

@@ -1,4 +1,4 @@
-"""The one mission (`planner.mission`): goals, waypoints, and goals changed while flying."""
+"""The one mission (`planner.scenarios.mission`): goals, waypoints, and goals changed in flight."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import logging
 import numpy as np
 import pytest
 
-from planner.mission import WAYPOINT_SPEED, Mission
-from planner.scenario import parse_scenario
+from planner.scenarios.mission import WAYPOINT_SPEED, Mission
+from planner.scenarios.scenario import parse_scenario
 
 
 def test_goals_only() -> None:
@@ -24,7 +24,7 @@ def test_waypoint_reached_only_when_near_and_slow(caplog: pytest.LogCaptureFixtu
     near = np.array([[1.05, 0.0, 0.0]])
     assert m.update(1.0, near, np.array([[1.0, 0.0, 0.0]])) == []  # near but fast
     assert m.update(1.1, np.array([[0.5, 0.0, 0.0]]), np.zeros((1, 3))) == []  # slow, far
-    with caplog.at_level(logging.INFO, logger="planner.mission"):
+    with caplog.at_level(logging.INFO, logger="planner.scenarios.mission"):
         assert m.update(1.2, near, np.array([[0.1, 0.0, 0.0]])) == [0]
     assert np.allclose(m.target(0), [2, 0, 0])
     assert m.remaining(0) == 0
@@ -38,7 +38,7 @@ def test_waypoint_period_advances_without_reaching(caplog: pytest.LogCaptureFixt
     m.start(10.0)
     far = np.zeros((1, 3))
     assert m.update(11.9, far, far) == []
-    with caplog.at_level(logging.INFO, logger="planner.mission"):
+    with caplog.at_level(logging.INFO, logger="planner.scenarios.mission"):
         assert m.update(12.0, far, far) == [0]
     assert caplog.messages == ["drone 0: next target [2.0, 0.0, 0.0] (period)"]
     assert m.update(13.0, far, far) == []  # the clock restarts at each waypoint

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg
 
+from planner.admm.model import DoubleIntegrator, stage_weights, terminal_weight
 from planner.config import PlannerConfig
-from planner.model import DoubleIntegrator, stage_weights, terminal_weight
 
 
 def test_zoh_matches_the_continuous_double_integrator() -> None:

@@ -10,7 +10,7 @@ import pytest
 from flightmath.separation import count_violations as violations
 from flightmath.separation import min_pairwise_distance
 from planner.mpc import fly_ideal
-from planner.scenario import Scenario, load_scenario, parse_scenario
+from planner.scenarios.scenario import Scenario, load_scenario, parse_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
 

@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.zenoh_planner import ZenohFleet
+from gcs.planning.zenoh_planner import ZenohFleet
 from planner.mpc import fly_ideal
-from planner.scenario import load_scenario
+from planner.scenarios.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "config" / "scenarios" / "seed_custom.toml"

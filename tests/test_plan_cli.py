@@ -1,4 +1,4 @@
-"""`swarm-gcs plan`: through `gcs.cli.main(argv)` for real, on the ideal plant."""
+"""`swarm-gcs plan`: through `gcs.cli.main.main(argv)` for real, on the ideal plant."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from gcs import plan_cli
-from gcs.cli import main
+from gcs.cli import plan as plan_cli
+from gcs.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 SEED_CUSTOM = ROOT / "config" / "scenarios" / "seed_custom.toml"

@@ -8,9 +8,9 @@ import pytest
 import scipy.sparse as sp
 from planner_problems import small_config
 
+from planner.admm.model import model_for, stage_weights, terminal_weight
+from planner.admm.prediction import build_prediction, solve_prediction
 from planner.config import PlannerConfig
-from planner.model import model_for, stage_weights, terminal_weight
-from planner.prediction import build_prediction, solve_prediction
 
 
 def seed_form_solution(
@@ -110,7 +110,7 @@ def test_far_goal_saturates_the_box_exactly() -> None:
 def test_predictions_solved_in_one_batch_match_one_by_one() -> None:
     """solve_predictions batches the box-constrained axes of several agents (with different
     numbers of copies); each gets what it gets alone, box active or not."""
-    from planner.prediction import PredictionCall, solve_predictions
+    from planner.admm.prediction import PredictionCall, solve_predictions
 
     cfg = small_config()
     rng = np.random.default_rng(5)

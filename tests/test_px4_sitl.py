@@ -45,8 +45,9 @@ MIN_SEPARATION = 0.5
 GOAL_ERROR = 0.6
 """[m] on the truth, the mean position over the flight's last `SETTLED` seconds (the issue's
 figure). Each PX4's EKF wanders 0.29 m rms off SIH's truth horizontally in flight; with
-`gps_correction = "position"` the station's positions are 0.15 m rms off (gcs.gps_correction)
-and the swap ends 0.07-0.41 m from the goals (0.11-0.63 m without it)."""
+`gps_correction = "position"` the station's positions are 0.15 m rms off
+(gcs.estimation.gps_correction) and the swap ends 0.07-0.41 m from the goals (0.11-0.63 m without
+it)."""
 SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
 HELD_ERROR = 1.5
@@ -215,7 +216,7 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     """In-process `serve`, its loop blocked for 2 s in flight: the watchdog stops the stream
     within `stall_timeout`, PX4's offboard-loss failsafe takes the vehicle instead of it flying
     the stale attitude, and the vehicle is reported once, not lost."""
-    from gcs.fleet_config import load_fleet_config
+    from gcs.config.fleet import load_fleet_config
 
     _, truth = px4[0]
     # hover above its home (the fleet origin): PX4's failsafe here is RTL, and 4 m from home

@@ -20,8 +20,8 @@ from flightmath.separation import (
     min_pairwise_distance,
     nearest_neighbour_distance,
 )
-from gcs import results
-from gcs.plots import (
+from gcs.results import summary as results
+from gcs.results.plots import (
     acceleration_figure,
     plot_acceleration,
     plot_separation,
@@ -29,8 +29,8 @@ from gcs.plots import (
     separation_figure,
     trajectories_figure,
 )
-from gcs.results import build_summary, default_run_dir, write_trajectories_csv
-from planner.scenario import Scenario, parse_scenario
+from gcs.results.summary import build_summary, default_run_dir, write_trajectories_csv
+from planner.scenarios.scenario import Scenario, parse_scenario
 
 
 def two_drones(gaps: list[float]) -> np.ndarray:
@@ -328,7 +328,10 @@ def test_plot_single_drone(tmp_path: Path) -> None:
 
 
 def test_results_and_separation_do_not_load_matplotlib() -> None:
-    code = "import sys, gcs.results, flightmath.separation; print('matplotlib' in sys.modules)"
+    code = (
+        "import sys, gcs.results.summary, flightmath.separation; "
+        "print('matplotlib' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.admm import Agent
+from planner.agents.agent import Agent
+from planner.agents.fleet import FleetPlanner
+from planner.agents.runner import FINISH_SHARE, RoundStats, run_round
 from planner.config import PlannerConfig
-from planner.fleet import FleetPlanner
-from planner.plan import ReplanRequest
-from planner.runner import FINISH_SHARE, RoundStats, run_round
-from planner.transport import InProcessTransport
+from planner.protocol.plan import ReplanRequest
+from planner.protocol.transport import InProcessTransport
 
 
 class FakeTime:

@@ -6,8 +6,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planner.model import DoubleIntegrator
-from planner.safety import clearance, clearance_floor, segment_distance
+from planner.admm.model import DoubleIntegrator
+from planner.safety.continuous import clearance, clearance_floor, segment_distance
 
 vec = st.lists(st.floats(-2, 2, allow_nan=False), min_size=3, max_size=3)
 
@@ -42,8 +42,8 @@ def test_the_pruning_bound_is_a_lower_bound_too(dp, dv, da) -> None:
 def test_the_certificate_s_pruned_margins_decide_as_the_exact_ones(seed, spread) -> None:
     """The certificate's margins of many pairs (far ones pruned) bound the sampled distance
     less the floor from below, equal the exact margins below PRUNE, and decide as they do."""
-    from planner.certificate import PRUNE, _many
-    from planner.safety import clearance_margin
+    from planner.safety.certificate import PRUNE, _many
+    from planner.safety.continuous import clearance_margin
 
     rng = np.random.default_rng(seed)
     model = DoubleIntegrator(0.1, exact=True)
@@ -80,9 +80,9 @@ def test_passing_between_samples_is_caught() -> None:
 
 
 def test_the_fleet_s_planned_separation_is_the_smallest_pairwise_clearance() -> None:
-    from planner.fleet import min_plan_separation
-    from planner.plan import Plan
-    from planner.safety import plan_clearance
+    from planner.agents.fleet import min_plan_separation
+    from planner.protocol.plan import Plan
+    from planner.safety.continuous import plan_clearance
 
     rng = np.random.default_rng(7)
     plans = []
@@ -106,7 +106,7 @@ def test_both_drones_of_a_pair_get_the_same_floors_and_planes(seed, spread, i, j
     """The separating-plane rule needs both drones of a pair to compute exactly the same
     floors and mid-motion, and normals of opposite orientation, each in its own order
     (spread 0 starts both at one point: the degenerate normal)."""
-    from planner.commitment import Motion, pairs, stack_motions
+    from planner.safety.commitment import Motion, pairs, stack_motions
 
     if i == j:
         j = (i + 1) % 6

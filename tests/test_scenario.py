@@ -21,7 +21,7 @@ from scenario_factory import (
 
 from planner.config import GraphConfig, NetworkConfig, PlannerConfig
 from planner.exceptions import ScenarioError
-from planner.scenario import (
+from planner.scenarios.scenario import (
     PLANNER_KEYS,
     load_scenario,
     parse_scenario,
@@ -104,7 +104,7 @@ def test_graph_kinds() -> None:
 def test_goal_warning(caplog: pytest.LogCaptureFixture) -> None:
     data = minimal(3)
     data["drones"][2]["goal"] = [0.1, 2.0, 0.3]
-    with caplog.at_level(logging.WARNING, logger="planner.scenario"):
+    with caplog.at_level(logging.WARNING, logger="planner.scenarios.scenario"):
         scenario = parse_scenario(data, source="w.toml")
     message = (
         "w.toml: the goals of drones 0 and 2 lie 0.316 m apart, "

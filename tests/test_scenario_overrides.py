@@ -19,7 +19,7 @@ from scenario_factory import (
 
 from planner.config import NetworkConfig
 from planner.exceptions import ConfigurationError, ScenarioError
-from planner.scenario import (
+from planner.scenarios.scenario import (
     Scenario,
     apply_overrides,
     load_scenario,

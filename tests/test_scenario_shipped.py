@@ -17,7 +17,7 @@ from scenario_factory import (
 )
 
 from planner.config import PlannerConfig
-from planner.scenario import (
+from planner.scenarios.scenario import (
     load_scenario,
 )
 
@@ -99,7 +99,7 @@ def test_antipodal_swaps(stem: str, size: int, min_gap: float) -> None:
 
 def test_close_start_warns(caplog: pytest.LogCaptureFixture) -> None:
     path = ROOT / "config/scenarios/seed_close_start.toml"
-    with caplog.at_level(logging.WARNING, logger="planner.scenario"):
+    with caplog.at_level(logging.WARNING, logger="planner.scenarios.scenario"):
         scenario = load_scenario(path)
     assert scenario.size == 4
     assert scenario.planner.min_separation == 0.5

@@ -14,7 +14,7 @@ import time
 import pytest
 from conftest_sim import ROOT, free_base_port
 
-from gcs.cli import main
+from gcs.cli.main import main
 from sim import cli
 from sim.spawns import grid_spawns
 
@@ -97,7 +97,7 @@ def test_signal_stops_cleanly(tmp_path, sig: signal.Signals) -> None:
 
 
 def test_dispatcher_runs_vehicles() -> None:
-    """`swarm-gcs vehicles ...` through the dispatcher (gcs.cli.main)."""
+    """`swarm-gcs vehicles ...` through the dispatcher (gcs.cli.main.main)."""
     port = free_base_port(2)
     assert main(["vehicles", "--count", "2", "--base-port", str(port), "--duration", "0.3"]) == 0
 

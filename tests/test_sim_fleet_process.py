@@ -12,7 +12,7 @@ import time
 import pytest
 from conftest_sim import RawClient, free_base_port
 
-from gcs.tlog import TlogRecorder
+from gcs.results.tlog import TlogRecorder
 from sim.exceptions import SimError
 from sim.fleet import Spawn
 from sim.fleet_process import FleetProcess

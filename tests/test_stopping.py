@@ -7,8 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from planner.admm.stopping import StoppingRule
 from planner.graph import diameter
-from planner.stopping import StoppingRule
 
 TOL = 1e-3
 

@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from planner import wire
 from planner.config import PlannerConfig
 from planner.exceptions import WireError
-from planner.messages import Copies, Final, Hello, Trajectory
-from planner.plan import Obstacle, Plan, ReplanRequest
+from planner.protocol import wire
+from planner.protocol.messages import Copies, Final, Hello, Trajectory
+from planner.protocol.plan import Obstacle, Plan, ReplanRequest
 
 FLEET = "lab"
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)

@@ -12,16 +12,16 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gcs.planning.zenoh_planner import ZenohFleet
 from gcs.ports import HOST, free_tcp_port
-from gcs.zenoh_planner import ZenohFleet
-from planner import wire
-from planner.agent_host import AgentHost
+from planner.agents.fleet import FleetPlanner
+from planner.agents.host import AgentHost
 from planner.config import PlannerConfig
 from planner.exceptions import TransportError
-from planner.fleet import FleetPlanner
-from planner.messages import Copies, Hello
-from planner.plan import ReplanRequest
-from planner.zenoh_transport import (
+from planner.protocol import wire
+from planner.protocol.messages import Copies, Hello
+from planner.protocol.plan import ReplanRequest
+from planner.protocol.zenoh_transport import (
     ZenohTransport,
     admm_key,
     fleet_key,
@@ -275,9 +275,9 @@ async def test_the_station_with_planners_zenoh_waits_for_external_agents() -> No
     import asyncio
     from dataclasses import replace
 
-    from gcs.fleet_config import StationConfig
-    from gcs.planners import default_planner
-    from planner.scenario import parse_scenario
+    from gcs.config.fleet import StationConfig
+    from gcs.planning.backends import default_planner
+    from planner.scenarios.scenario import parse_scenario
 
     scenario = parse_scenario({
         "name": "pair", "duration": 2.0,
@@ -308,7 +308,7 @@ async def test_the_station_with_planners_zenoh_waits_for_external_agents() -> No
 
 
 def test_agent_command_refuses_bad_arguments(capsys: pytest.CaptureFixture[str]) -> None:
-    from gcs.cli import main
+    from gcs.cli.main import main
 
     assert main(["agent", "--fleet", "a/b", "--drones", "0"]) == 2
     assert "cannot be a zenoh key part" in capsys.readouterr().err

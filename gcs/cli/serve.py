@@ -1,0 +1,203 @@
+"""`swarm-gcs serve FLEET.toml`: the ground-station daemon for real vehicles.
+
+Reads and validates the fleet file (exit 2 with the file, key and what was expected, before any
+vehicle is touched), connects to every vehicle, takes off the landed ones, flies the missions
+with the planner, and runs until stopped (or for `duration` seconds when the file sets one).
+SIGINT or SIGTERM end it cleanly: the setpoint streams stop and every vehicle still flown is
+switched to HOLD (or lands, with `station.land_at_end`). Goals can be changed while flying on
+zenoh (see `gcs.station.goal_listener`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]).
+
+Logs are structured: one JSON object per line on stderr (ts, level, logger, msg), and a status
+line (`gcs.serve` logger) every `STATUS_PERIOD` seconds.
+
+Exit codes: 0 stopped cleanly, 1 a vehicle or the planner failed (or could not be restarted),
+or the station stalled and handed its vehicles to their failsafe, 2 the fleet file is invalid.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from gcs.config.fleet import FleetConfig
+from gcs.exceptions import FleetConfigError, GcsError
+
+logger = logging.getLogger("gcs.serve")
+
+EXIT_OK = 0
+EXIT_FLIGHT_ERROR = 1
+EXIT_CONFIG_ERROR = 2
+STATUS_PERIOD = 5.0
+"""[s] Between two status log lines."""
+
+
+class JsonLogFormatter(logging.Formatter):
+    """One JSON object per log record: ts (ISO 8601 UTC), level, logger, msg (+ exc)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        entry: dict[str, Any] = {
+            "ts": time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(record.created))
+            + f".{int(record.msecs):03d}Z",
+            "level": record.levelname.lower(),
+            "logger": record.name,
+            "msg": record.getMessage(),
+        }
+        if record.exc_info:
+            entry["exc"] = self.formatException(record.exc_info)
+        return json.dumps(entry)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("fleet", type=Path, help="fleet file (see config/fleet.example.toml)")
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="stop after S seconds of flight (default: the file's duration, else until stopped)",
+    )
+
+
+def _structured_logging() -> None:
+    root = logging.getLogger()
+    if not root.handlers:
+        root.addHandler(logging.StreamHandler(sys.stderr))
+    for handler in root.handlers:
+        handler.setFormatter(JsonLogFormatter())
+    if root.level > logging.INFO or root.level == logging.NOTSET:
+        root.setLevel(logging.INFO)
+    logging.getLogger("mavsdk").setLevel(logging.WARNING)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gcs.config.fleet import load_fleet_config
+
+    try:
+        config = load_fleet_config(args.fleet)
+    except FleetConfigError as e:
+        print(f"swarm-gcs serve: error: {e}", file=sys.stderr)
+        return EXIT_CONFIG_ERROR
+    _structured_logging()
+    duration = args.duration if args.duration is not None else config.duration
+    try:
+        station = asyncio.run(serve(config, duration=duration))
+    except GcsError as e:
+        logger.error("%s", e)
+        return EXIT_FLIGHT_ERROR
+    if station.log.stalls:
+        logger.error(
+            "the station stalled %d time(s): the vehicles it had flown were handed to their "
+            "own failsafe",
+            station.log.stalls,
+        )
+        return EXIT_FLIGHT_ERROR
+    return EXIT_OK
+
+
+async def serve(
+    config: FleetConfig, duration: float | None = None, stop: asyncio.Event | None = None
+) -> Any:
+    """Fly the fleet until `stop` is set, SIGINT/SIGTERM arrives or `duration` [s] has passed.
+
+    Returns the (stopped) `GroundStation`, for its log and mission.
+    """
+    from gcs.station.goal_listener import GoalListener
+    from gcs.station.ground_station import GroundStation
+
+    stop = stop or asyncio.Event()
+    loop = asyncio.get_running_loop()
+    installed = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, _on_signal, stop, sig)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError):  # not the main thread
+            pass
+    # the station builds its planner once the vehicles have reported their accuracy
+    station = GroundStation(config.scenario, config.vehicles, config.station, fleet=config.name)
+    listener: GoalListener | None = None
+    logger.info(
+        "serving fleet %r: %d vehicles from %s", config.name, len(config.vehicles), config.source
+    )
+    try:
+        if config.station.zenoh:
+            settings = {}
+            if config.station.zenoh_listen:
+                settings["listen/endpoints"] = json.dumps([config.station.zenoh_listen])
+            listener = GoalListener(config.name, station.size, station.set_goal, settings)
+            listener.start()
+        starting = asyncio.create_task(station.start())
+        stopped = asyncio.create_task(stop.wait())
+        await asyncio.wait({starting, stopped}, return_when=asyncio.FIRST_COMPLETED)
+        if not starting.done():
+            logger.warning("stopped while starting: vehicles already flown go to hold")
+            starting.cancel()
+            await asyncio.gather(starting, return_exceptions=True)
+        else:
+            starting.result()  # a start failure is raised here
+            status = asyncio.create_task(_status(station))
+            flight = asyncio.create_task(station.fly(duration))
+            await asyncio.wait({flight, stopped}, return_when=asyncio.FIRST_COMPLETED)
+            for task in (flight, status):
+                task.cancel()
+            await asyncio.gather(flight, status, return_exceptions=True)
+            if flight.done() and not flight.cancelled() and flight.exception() is not None:
+                raise flight.exception()  # type: ignore[misc]  # the finally holds the fleet
+        stopped.cancel()
+        await station.finish()
+        logger.info(
+            "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d stalls, "
+            "%d setpoints beyond the tracking margin, estimation margin %.2f m",
+            station.log.replans,
+            station.log.deadline_misses,
+            len(station.log.lost),
+            len(station.log.failsafes),
+            station.log.stalls,
+            station.log.beyond_tracking_margin,
+            station.log.estimation_margin,
+        )
+    finally:
+        if station.state not in ("finishing", "done"):
+            # A start or flight failure: whatever was flown holds before the links close.
+            try:
+                await station.finish()
+            except Exception:
+                logger.exception("holding the fleet after a failure failed")
+        if listener is not None:
+            listener.stop()
+        await station.stop()
+        for sig in installed:
+            loop.remove_signal_handler(sig)
+    return station
+
+
+def _on_signal(stop: asyncio.Event, sig: signal.Signals) -> None:
+    logger.warning("%s received: holding the fleet and stopping", signal.Signals(sig).name)
+    stop.set()
+
+
+async def _status(station: Any) -> None:
+    while True:
+        await asyncio.sleep(STATUS_PERIOD)
+        positions, _ = station.states()
+        goals = station.mission.targets()
+        distances = [
+            round(float(((positions[i] - goals[i]) ** 2).sum() ** 0.5), 3)
+            for i in range(station.size)
+        ]
+        logger.info(
+            "t=%.1f s states=%s positions_m=%s to_target_m=%s replan_ms=%.1f misses=%d",
+            station.time(),
+            [link.state.value for link in station.links],
+            [[round(float(c), 2) for c in p] for p in positions],
+            distances,
+            station.last_plan_time * 1e3,
+            station.log.deadline_misses,
+        )

@@ -1,0 +1,117 @@
+"""What the station needs of a planner, and the planners it builds by default.
+
+The station awaits `Planner.plan`; a blocking planner (`planner.agents.fleet.FleetPlanner`) runs in
+a thread (`InThread`), `gcs.planning.planner_process.ProcessPlanner` in a worker process, and
+`gcs.planning.zenoh_planner.AgentsPlanner` talks to agent processes over zenoh (`[station]
+planners`). Tests hand in async fakes whose lateness is measured on the event loop's (virtual)
+clock.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import inspect
+from dataclasses import replace
+from pathlib import Path
+from typing import Protocol
+
+from gcs.config.fleet import StationConfig
+from planner.config import PlannerConfig
+from planner.protocol.plan import FleetPlan, ReplanRequest
+from planner.scenarios.scenario import Scenario
+
+
+class Planner(Protocol):
+    """A fleet planner the station can await."""
+
+    async def start(self) -> None:
+        """Return once the planner can plan (a worker process has started)."""
+
+    async def plan(self, request: ReplanRequest) -> FleetPlan:
+        """The plans of `request`; one request at a time."""
+
+    async def close(self) -> None:
+        """Release the planner (after its last plan has returned)."""
+
+
+class BlockingPlanner(Protocol):
+    """A planner whose `plan` blocks (planner.agents.fleet.FleetPlanner)."""
+
+    def plan(self, request: ReplanRequest) -> FleetPlan: ...
+
+
+class InThread:
+    """A blocking planner run in a thread, off the event loop."""
+
+    def __init__(self, planner: BlockingPlanner) -> None:
+        self.planner = planner
+
+    async def start(self) -> None:
+        return None
+
+    async def plan(self, request: ReplanRequest) -> FleetPlan:
+        return await asyncio.to_thread(self.planner.plan, request)
+
+    async def close(self) -> None:
+        return None
+
+
+def as_planner(planner: Planner | BlockingPlanner) -> Planner:
+    """`planner` itself when its `plan` is a coroutine function, else run in a thread."""
+    if inspect.iscoroutinefunction(planner.plan):
+        return planner  # type: ignore[return-value]
+    return InThread(planner)  # type: ignore[arg-type]
+
+
+def agents_budget(scenario: Scenario, station: StationConfig) -> float:
+    """[s] The agents' time per round: the station's deadline less the plans' way back."""
+    from gcs.planning.zenoh_planner import RETURN_MARGIN
+
+    deadline = station.deadline_fraction * scenario.planner.replan_period
+    return max(deadline - 2 * RETURN_MARGIN, 0.5 * deadline)
+
+
+def planned_config(scenario: Scenario, station: StationConfig) -> PlannerConfig:
+    """The scenario's planner settings as the station plans with them: min_separation [m]
+    widened by the station's tracking margin."""
+    return replace(
+        scenario.planner,
+        min_separation=scenario.planner.min_separation + station.tracking_margin,
+    )
+
+
+def default_planner(
+    scenario: Scenario, station: StationConfig, fleet: str = "sim",
+    log_dir: str | Path | None = None,
+) -> Planner:
+    """The scenario's planner where `station.planners` says: in a worker process (or a thread,
+    without `station.planner_process`), in one agent process per drone over zenoh on loopback
+    (their logs in `log_dir`), or in external agents of fleet `fleet` over zenoh.
+
+    Real vehicles deviate from their plans: the planner keeps (and certifies) the tracking
+    margin on top of min_separation, so the flown motion keeps the latter. The agents'
+    messages are lost as the scenario's [network] says.
+    """
+    planned = planned_config(scenario, station)
+    if station.planners in ("processes", "zenoh"):
+        from gcs.planning.agent_processes import loopback_fleet
+        from gcs.planning.zenoh_planner import AgentsPlanner, ZenohFleet
+
+        budget = agents_budget(scenario, station)
+        if station.planners == "processes":
+            zfleet, processes = loopback_fleet(planned, fleet, scenario.size, budget, log_dir)
+            return AgentsPlanner(zfleet, processes)
+        settings: dict[str, object] = {}
+        if not station.planners_zenoh:
+            settings = {"mode": "router", "listen/endpoints": [station.planners_listen]}
+        zfleet = ZenohFleet(planned, fleet, budget, scenario.size,
+                            station.planners_zenoh or None, settings)
+        return AgentsPlanner(zfleet, None, timeout=float("inf"))
+    if station.planner_process:
+        from gcs.planning.planner_process import ProcessPlanner
+
+        return ProcessPlanner(planned, scenario.network)
+    from planner.agents.fleet import FleetPlanner
+    from planner.protocol.transport import network_transport
+
+    return InThread(FleetPlanner(planned, network_transport(scenario.network)))

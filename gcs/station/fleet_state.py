@@ -1,0 +1,243 @@
+"""The fleet as the station sees it: states, the plans flown, and who has dropped out.
+
+Positions [m] and velocities [m/s] are in the fleet frame (x north, y east, z up); times are
+station times [s]. A vehicle drops out when it is lost (no telemetry), takes its failsafe
+(leaves offboard by itself) or never enters offboard: it is no longer flown (`active` False),
+never fought, and the others plan around it as an obstacle (`obstacles_at`).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.config.fleet import VehicleConfig
+from gcs.estimation.frames import ned_to_fleet, vector_ned_to_fleet
+from gcs.estimation.geodetic_frame import geodetic_to_fleet
+from gcs.estimation.velocity_bias import VelocityBiasObserver
+from gcs.station.log import LostEvent, StationLog
+from gcs.vehicles.session import LinkState, VehicleSession
+from planner.protocol.plan import Obstacle, Plan
+
+Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+MOVING_SPEED = 0.05
+"""[m/s] A dropped vehicle faster than this is also planned around as coasting."""
+
+
+class FleetState:
+    """The sessions' states in the fleet frame, the plans flown, the vehicles dropped out.
+
+    Args:
+        sessions: One per vehicle.
+        vehicles: Their configurations (local NED origin `offset`), same order.
+        log: Where drop-outs are recorded.
+        time: Station time [s].
+        horizon: Planner horizon N (steps) of the obstacles.
+        dt: Planner step [s].
+        lost_coast: A dropped vehicle also coasts at its last velocity for this long [s].
+        velocity_from_positions: Correct each reported velocity by its slow disagreement with
+            the positions' rate (`gcs.estimation.velocity_bias`).
+    """
+
+    def __init__(
+        self,
+        sessions: Sequence[VehicleSession],
+        vehicles: Sequence[VehicleConfig],
+        log: StationLog,
+        time: Callable[[], float],
+        horizon: int,
+        dt: float,
+        lost_coast: float,
+        velocity_from_positions: bool = False,
+    ) -> None:
+        m = len(sessions)
+        self.sessions = sessions
+        self.vehicles = vehicles
+        self.log = log
+        self.time = time
+        self.horizon = horizon
+        self.dt = dt
+        self.lost_coast = lost_coast
+        self.plans: list[Plan | None] = [None] * m  # being flown
+        self.pending: list[Plan | None] = [None] * m  # staged: flown from their t0 on
+        self.hold_positions: list[Array | None] = [None] * m
+        self._active = np.ones(m, dtype=bool)
+        # vehicles out of the plan: last position [m], velocity [m/s], time [s] of that state
+        self.dropped: dict[int, tuple[Array, Array, float]] = {}
+        self.velocity_bias = (
+            [VelocityBiasObserver() for _ in range(m)] if velocity_from_positions else None
+        )
+
+    @property
+    def size(self) -> int:
+        return len(self.sessions)
+
+    def active(self) -> npt.NDArray[np.bool_]:
+        """Which vehicles the planner still flies, shape (M,) bool."""
+        return self._active.copy()
+
+    def any_active(self) -> bool:
+        return bool(self._active.any())
+
+    def state_of(self, i: int) -> tuple[Array, Array]:
+        """Vehicle i's latest position [m] and velocity [m/s] (NaN without data).
+
+        With a fleet origin the position is the vehicle's global one converted
+        (`gcs.estimation.geodetic_frame`) plus its GPS correction (`gcs.estimation.gps_correction`),
+        else its local NED plus its `offset`; the velocity is its local NED one either way (the axes
+        agree), corrected against the positions' rate where `velocity_from_positions` says so.
+        """
+        tel = self.sessions[i].telemetry
+        vehicle = self.vehicles[i]
+        velocity = vector_ned_to_fleet(tel.velocity_ned)
+        if vehicle.origin is not None:
+            position = geodetic_to_fleet(*tel.global_position, vehicle.origin)
+            position = position + tel.gps_correction
+        else:
+            position = ned_to_fleet(tel.position_ned, vehicle.offset)
+        if self.velocity_bias is not None:
+            velocity = self.velocity_bias[i].observe(tel.position_time, position, velocity)
+        return position, velocity
+
+    def states(self) -> tuple[Array, Array]:
+        """All positions [m] and velocities [m/s], shape (M, 3) each."""
+        pairs = [self.state_of(i) for i in range(self.size)]
+        return np.array([p for p, _ in pairs]), np.array([v for _, v in pairs])
+
+    def hold_here(self) -> None:
+        """Hold every vehicle where it is until it has a plan."""
+        positions, _ = self.states()
+        self.hold_positions = [p.copy() for p in positions]
+
+    # --- plans -------------------------------------------------------------------------------
+
+    def flown(self) -> tuple[Plan | None, ...]:
+        """What each vehicle flies once the staged plans have taken over."""
+        return tuple(p if p is not None else q for p, q in zip(self.pending, self.plans))
+
+    def stage(self, plans: Sequence[Plan | None]) -> None:
+        """Stage new plans: each vehicle still flown switches to its plan at the plan's t0."""
+        now = self.time()
+        for i, plan in enumerate(plans):
+            if plan is None or not self._active[i]:
+                continue
+            if plan.t0 <= now:
+                self.plans[i], self.pending[i] = plan, None
+            else:
+                self.pending[i] = plan
+
+    def plan_at(self, i: int, t: float) -> Plan | None:
+        """The plan vehicle i flies at station time t [s] (None before the start: hold)."""
+        staged = self.pending[i]
+        if staged is not None and t >= staged.t0:
+            self.plans[i], self.pending[i] = staged, None
+        return self.plans[i] if t >= 0 else None
+
+    def read(self, t_read: float, lead: float) -> tuple[Array, Array]:
+        """The states read at `t_read` [s], as they will be at t0 = t_read + lead.
+
+        Latency compensation: the planner needs up to `lead` [s] (the deadline), during which
+        the vehicles keep flying their current plans. Each state is propagated along its
+        current plan over `lead` (keeping its measured tracking offset), so the new plan starts
+        where the vehicle will be when it takes over and the reference does not jump. Vehicles
+        without data, or dropped out, are no longer active (held in place for the planner).
+        """
+        positions, velocities = self.states()
+        t0 = t_read + lead
+        for i, session in enumerate(self.sessions):
+            if session.state is LinkState.FAILSAFE and np.all(np.isfinite(positions[i])):
+                # still reporting: planned around from where it is now
+                self.dropped[i] = (positions[i].copy(), velocities[i].copy(), t_read)
+        for i in range(self.size):
+            finite = bool(np.all(np.isfinite(positions[i])) and np.all(np.isfinite(velocities[i])))
+            if i in self.dropped or not finite:
+                self._active[i] = self._active[i] and finite and i not in self.dropped
+                if not finite:
+                    held = self.hold_positions[i]
+                    positions[i] = held if held is not None else 0.0
+                    velocities[i] = 0.0
+                continue
+            if lead > 0:
+                plan = self.plans[i]
+                if plan is None:
+                    positions[i] = positions[i] + velocities[i] * lead
+                else:
+                    p_now, v_now, _ = plan.sample(t_read)
+                    p_then, v_then, _ = plan.sample(t0)
+                    positions[i] = positions[i] + (p_then - p_now)
+                    velocities[i] = velocities[i] + (v_then - v_now)
+        return positions, velocities
+
+    def obstacles_at(self, t0: float) -> list[Obstacle]:
+        """The vehicles that dropped out, as obstacles over the horizon starting at t0 [s]:
+        each at its last known position, and (when it was moving) coasting at its last
+        velocity for `lost_coast` seconds from its last telemetry."""
+        obstacles: list[Obstacle] = []
+        for p, v, t_last in self.dropped.values():
+            obstacles.append(Obstacle.constant_velocity(p, v, self.horizon, self.dt, 0.0))
+            coast = self.lost_coast
+            if float(np.linalg.norm(v)) > MOVING_SPEED and coast > 0:
+                elapsed = max(t0 - t_last, 0.0)
+                start = p + v * min(elapsed, coast)
+                remaining = max(coast - elapsed, 0.0)
+                obstacles.append(
+                    Obstacle.constant_velocity(start, v, self.horizon, self.dt, remaining)
+                )
+        return obstacles
+
+    # --- vehicles that drop out --------------------------------------------------------------
+
+    def _drop(self, i: int, since: float | None = None) -> tuple[Array, Array]:
+        """Stop flying vehicle i; with `since` [s], plan around its current state from then."""
+        p, v = self.state_of(i)
+        self._active[i] = False
+        self.plans[i] = self.pending[i] = None
+        if since is not None and np.all(np.isfinite(p)):
+            self.dropped[i] = (p.copy(), v.copy(), since)
+        return p, v
+
+    def on_lost(self, session: VehicleSession, silence: float) -> None:
+        """Vehicle silent for `silence` [s]: planned around from its last known state."""
+        i, now = session.index, self.time()
+        p, v = self._drop(i, since=now - silence)
+        event = LostEvent(i, now, now - silence, (p[0], p[1], p[2]), (v[0], v[1], v[2]))
+        self.log.lost.append(event)
+        logger.error(
+            "vehicle %d LOST at t=%.2f s (no telemetry for %.2f s); last position %s: "
+            "planning around it",
+            i,
+            now,
+            silence,
+            np.round(p, 3).tolist(),
+        )
+        session.release("lost")
+
+    def on_failsafe(self, session: VehicleSession, mode: str) -> None:
+        """Vehicle left offboard for `mode`: reported, not fought; `read` plans around it."""
+        i, now = session.index, self.time()
+        self._drop(i)
+        self.log.failsafes.append((i, now, mode))
+        logger.error(
+            "vehicle %d left offboard for %s at t=%.2f s (its failsafe): not fought, "
+            "planning around it",
+            i,
+            mode,
+            now,
+        )
+        session.release("failsafe")
+
+    def on_no_offboard(self, i: int, error: BaseException) -> None:
+        """Vehicle i did not enter offboard: it stays in its own mode, the others fly around."""
+        logger.error("vehicle %d did not enter offboard (%s): planned around", i, error)
+        self._drop(i, since=self.time())
+        self.sessions[i].release("no offboard")
+
+    def on_stream_failed(self, i: int) -> None:
+        """Vehicle i's setpoint stream failed (it is put in hold): no longer planned."""
+        self._active[i] = False

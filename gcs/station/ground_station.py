@@ -1,0 +1,399 @@
+"""The ground station: flies a fleet of MAVLink vehicles on the planner's trajectories.
+
+It composes the pieces, each in its own module:
+
+- vehicle sessions from a `gcs.vehicles.session.SessionFactory` (default
+`gcs.vehicles.link.MavsdkSessions`);
+- `gcs.station.fleet_state.FleetState`: states in the fleet frame, plans flown, drop-outs;
+- `gcs.station.fleet_health.FleetHealth`: one task that declares vehicles lost or in their failsafe;
+- `gcs.station.setpoint_streams.SetpointStreams`: per vehicle, attitude + thrust at `setpoint_rate`;
+- `gcs.station.replan.Replanner`: the replan loop and its deadline / late-plan rule;
+- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts.
+
+A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
+(`active` False) and planned around as an obstacle at its last known position (and, for
+`lost_coast` seconds, coasting at its last velocity). A vehicle that leaves offboard by itself
+(its failsafe) is reported, no longer sent setpoints and not switched back; the others plan
+around its current position.
+
+Time: `station.time()` [s] is 0 when every vehicle is in offboard and the flight starts; plans,
+missions and logs use it. `clock` must be the event loop's time base (`time.monotonic` for the
+default loop; tests run a loop on a virtual clock and pass that clock).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.estimation.margin import estimation_margin
+from gcs.exceptions import GcsError
+from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_planner
+from gcs.station.fleet_health import FleetHealth
+from gcs.station.fleet_state import FleetState
+from gcs.station.log import LostEvent, StationLog
+from gcs.station.loop_watchdog import LoopWatchdog
+from gcs.station.replan import Replanner, replan_ended
+from gcs.station.setpoint_streams import SetpointStreams
+from gcs.station.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
+from gcs.station.warmup import warm_up
+from gcs.vehicles.link import MavsdkSessions
+from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
+from planner.scenarios.mission import Mission
+from planner.scenarios.scenario import Scenario
+
+__all__ = ["GroundStation", "LostEvent", "Planner", "StationLog", "routes_of"]
+
+Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+STREAM_BEFORE_OFFBOARD = 0.3
+"""[s] Setpoints are streamed this long before asking for offboard (PX4 needs > 2 Hz first)."""
+SLOW_SPEED = 0.2
+"""[m/s] A drone within tolerance and slower than this has reached its waypoint."""
+NOT_STARTED = 1e6
+"""[s] Until the flight starts, station time is this far in the past: setpoints hold."""
+STARTING_STATES = (LinkState.ARMING, LinkState.TAKING_OFF)
+"""States of a vehicle the station is starting: a stop then holds it."""
+
+
+class _NoPlanner:
+    """Stands in for the default planner until `GroundStation.start` builds it."""
+
+    async def start(self) -> None:
+        return None
+
+    async def plan(self, request: Any) -> Any:
+        raise GcsError("the planner is built by GroundStation.start(): call it first")
+
+    async def close(self) -> None:
+        return None
+
+
+def routes_of(scenario: Scenario) -> list[list[Array]]:
+    """Each drone's waypoints then its goal, fleet frame [m]."""
+    return [[*list(d.waypoints), d.goal] for d in scenario.drones]
+
+
+class GroundStation:
+    """Flies `vehicles` through `scenario`'s missions with `planner`.
+
+    Args:
+        scenario: Planner and graph settings, the drones' goals and waypoints.
+        vehicles: One per drone of the scenario, same order.
+        station: Rates, gains, timeouts.
+        planner: The fleet planner, awaited (`gcs.planning.backends.Planner`) or blocking (run in a
+            thread); default: `gcs.planning.backends.default_planner`, the scenario's `FleetPlanner`
+            in a worker process, or agents over zenoh as `station.planners` says.
+        clock: Monotonic clock [s], the event loop's time base.
+        sessions: Makes the vehicle sessions (default: MAVSDK links).
+        fleet: The fleet's name, for the default planner's zenoh keys.
+        log_dir: Where the default planner's agent processes log (`planners = "processes"`).
+
+    A planner handed in plans with the separation it was built with; the default one is built
+    once the vehicles are connected, its separation widened by their estimation margin.
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        vehicles: Sequence[VehicleConfig],
+        station: StationConfig | None = None,
+        *,
+        planner: Planner | BlockingPlanner | None = None,
+        clock: Callable[[], float] = time.monotonic,
+        sessions: SessionFactory | None = None,
+        fleet: str = "sim",
+        log_dir: str | Path | None = None,
+    ) -> None:
+        if len(vehicles) != scenario.size:
+            raise GcsError(
+                f"{len(vehicles)} vehicles for the {scenario.size} drones of {scenario.name!r}; "
+                "give one vehicle per drone"
+            )
+        self.scenario = scenario
+        self.vehicles = tuple(vehicles)
+        self.config = cfg = station or StationConfig()
+        self.clock = clock
+        # the default planner is built once the vehicles have said how well they know where
+        # they are (its separation includes the estimation margin): see `_build_planner`
+        self._planner_given = planner is not None
+        self._fleet_name, self._log_dir = fleet, log_dir
+        self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
+        self.gains = FeedbackGains(
+            kp=cfg.kp, kd=cfg.kd, max_acc=cfg.max_acc, max_tilt=math.radians(cfg.max_tilt)
+        )
+        self.mission = Mission(
+            routes_of(scenario),
+            tolerance=scenario.goal_tolerance,
+            waypoint_period=scenario.waypoint_period,
+            slow_speed=SLOW_SPEED,
+        )
+        self.sessions = sessions or MavsdkSessions(cfg)
+        self.links: list[VehicleSession] = [
+            self.sessions.create(i, v, clock) for i, v in enumerate(self.vehicles)
+        ]
+        self.hover = [HoverThrustEstimator(v.hover_thrust) for v in self.vehicles]
+        self.log = StationLog.for_fleet(scenario.size)
+        self.t_start: float | None = None
+        self.fleet = FleetState(
+            self.links,
+            self.vehicles,
+            self.log,
+            self.time,
+            scenario.planner.horizon,
+            scenario.planner.dt,
+            cfg.lost_coast,
+            cfg.velocity_from_positions,
+        )
+        self.health = FleetHealth(
+            self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self.fleet.on_failsafe
+        )
+        self.watchdog = (
+            LoopWatchdog(cfg.stall_timeout, self._on_stall) if cfg.stall_timeout > 0 else None
+        )
+        self.streams = SetpointStreams(
+            self.fleet,
+            self.hover,
+            self.gains,
+            cfg.setpoint_rate,
+            cfg.estimate_hover_thrust,
+            self.log,
+            clock,
+            self.time,
+            self.watchdog,
+            [AccelerationBiasEstimator() for _ in self.vehicles]
+            if cfg.estimate_acceleration_bias
+            else None,
+            tracking_margin=cfg.tracking_margin,
+        )
+        self.replanner = Replanner(
+            scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
+            clock, self.time,
+        )  # fmt: skip
+        self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
+        self._health: asyncio.Task[None] | None = None
+        self._replan: asyncio.Task[None] | None = None
+        self._state = "idle"
+
+    # --- state -------------------------------------------------------------------------------
+
+    def _set_state(self, state: str) -> None:
+        if state != self._state:
+            logger.info("station: %s -> %s", self._state, state)
+            self._state = state
+
+    @property
+    def state(self) -> str:
+        return self._state
+
+    @property
+    def size(self) -> int:
+        return self.scenario.size
+
+    @property
+    def last_plan_time(self) -> float:
+        """Wall time of the last replan that made its deadline [s] (NaN before)."""
+        return self.replanner.last_plan_time
+
+    def time(self) -> float:
+        """Station time [s]: 0 at the start of the flight (negative before)."""
+        if self.t_start is None:
+            return -math.inf
+        return self.clock() - self.t_start
+
+    def active(self) -> npt.NDArray[np.bool_]:
+        """Which vehicles the planner still flies, shape (M,) bool."""
+        return self.fleet.active()
+
+    def state_of(self, i: int) -> tuple[Array, Array]:
+        """Vehicle i's latest position [m] and velocity [m/s], fleet frame (NaN without data)."""
+        return self.fleet.state_of(i)
+
+    def states(self) -> tuple[Array, Array]:
+        """All positions [m] and velocities [m/s], fleet frame, shape (M, 3) each."""
+        return self.fleet.states()
+
+    def set_goal(self, i: int, goal: npt.ArrayLike) -> None:
+        """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
+        self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
+
+    def _on_stall(self, silence: float) -> None:
+        """The loop watchdog's thread: the loop has produced no setpoint for `silence` [s].
+
+        Every vehicle still flown is released (MAVSDK stops re-sending its stale setpoint), so
+        its own offboard-loss failsafe takes over; the health check then reports it as having
+        left offboard, and it stays out of the flight (one line each, no fight).
+        """
+        for link in self.links:
+            if link.state in FLOWN_STATES:
+                link.release(f"station stalled for {silence:.2f} s")
+        self.log.stalls += 1
+
+    # --- flight sequence ---------------------------------------------------------------------
+
+    def _spawn(self, coro: Any, name: str) -> asyncio.Task[Any]:
+        task = asyncio.create_task(coro, name=name)
+        self._tasks.append(task)
+        return task
+
+    async def connect(self) -> None:
+        """Connect every vehicle (in parallel), then watch their health."""
+        self._set_state("connecting")
+        results = await asyncio.gather(
+            *(link.connect() for link in self.links), return_exceptions=True
+        )
+        errors = [r for r in results if isinstance(r, BaseException)]
+        if errors:
+            for e in errors:
+                logger.error("%s", e)
+            raise errors[0]
+        self._health = self._spawn(self.health.run(), "fleet-health")
+
+    def _build_planner(self) -> None:
+        """The estimation margin from the connected vehicles, and the default planner with it."""
+        margin = estimation_margin(
+            [link.telemetry.position_accuracy for link in self.links],
+            self.config.position_uncertainty,
+        )
+        self.log.estimation_margin = margin.margin
+        separation = self.scenario.planner.min_separation
+        if self._planner_given:
+            logger.info("%s: not applied (the planner was handed in)", margin.describe())
+            return
+        logger.info(
+            "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
+            margin.describe(),
+            separation + self.config.tracking_margin + margin.margin,
+            separation,
+            self.config.tracking_margin,
+            margin.margin,
+        )
+        widened = replace(self.config, tracking_margin=self.config.tracking_margin + margin.margin)
+        self.planner = default_planner(self.scenario, widened, self._fleet_name, self._log_dir)
+        self.replanner.planner = self.planner
+
+    async def _prepare(self, i: int) -> None:
+        """Arm and take off to the drone's start height if it is on the ground."""
+        link = self.links[i]
+        if link.telemetry.airborne:
+            return
+        start = self.scenario.drones[i].start
+        ground, _ = self.fleet.state_of(i)  # where it stands: its home, in the fleet frame
+        z_home = float(ground[2]) if np.isfinite(ground[2]) else float(self.vehicles[i].offset[2])
+        height = self.vehicles[i].takeoff_height
+        altitude = float(start[2] - z_home) if height is None else height
+        logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
+        await link.arm()
+        await link.takeoff(max(altitude, 0.5))
+
+    async def start(self) -> None:
+        """Connect, take off where needed, stream setpoints, warm up the planner, enter
+        offboard, start replanning."""
+        await self.connect()
+        self._build_planner()
+        self._set_state("preparing")
+        # the planner (a worker process) starts while the vehicles take off
+        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in range(self.size)))
+        self.fleet.hold_here()
+        self._set_state("streaming")
+        self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
+        self.streams.start()
+        self.mission.start(0.0)
+        await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
+        first, request, elapsed = await warm_up(self.replanner)
+        switched = await asyncio.gather(
+            *(link.start_offboard() for link in self.links), return_exceptions=True
+        )
+        for i, outcome in enumerate(switched):
+            if isinstance(outcome, BaseException):
+                self.fleet.on_no_offboard(i, outcome)  # not fought: the others fly around it
+        if not self.fleet.any_active():
+            raise GcsError("no vehicle entered offboard: nothing to fly")
+        self.t_start = self.clock()
+        self.replanner.install(first, request, elapsed)
+        self._set_state("flying")
+        self._replan = self._spawn(self.replanner.run(first=1), "replan")
+        self._replan.add_done_callback(replan_ended)
+
+    async def fly(self, duration: float | None) -> None:
+        """Fly for `duration` [s] of station time (None: until cancelled).
+
+        Raises:
+            GcsError: the replan loop ended with an error (the planner is gone for good); the
+                caller holds the fleet (`finish`).
+        """
+        waiting = asyncio.ensure_future(
+            asyncio.Event().wait()
+            if duration is None
+            else asyncio.sleep(max(0.0, duration - self.time()))
+        )
+        watched: set[asyncio.Future[Any]] = {waiting}
+        if self._replan is not None:
+            watched.add(self._replan)
+        try:
+            await asyncio.wait(watched, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            waiting.cancel()
+        replan = self._replan
+        if replan is not None and replan.done() and not replan.cancelled():
+            error = replan.exception()
+            if error is not None:
+                if isinstance(error, GcsError):
+                    raise error
+                raise GcsError(f"the replan loop failed: {error!r}") from error
+
+    async def _cancel(self, tasks: list[asyncio.Task[Any]]) -> None:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+        for task in tasks:
+            self._tasks.remove(task)
+
+    async def finish(self, land: bool | None = None) -> None:
+        """End the flight: every vehicle still flown holds (or lands)."""
+        land = self.config.land_at_end if land is None else land
+        self._set_state("finishing")
+        # vehicles still arming or taking off are stopped too (a stop during the start)
+        flown = [link for link in self.links if link.state in FLOWN_STATES + STARTING_STATES]
+        for link in flown:
+            link.end()
+        await self.streams.stop()
+        # the health task stays: a vehicle lost while it holds or lands is still reported
+        await self._cancel([t for t in self._tasks if t is not self._health])
+
+        async def end(link: VehicleSession) -> None:
+            try:
+                await (link.land() if land else link.hold())
+            except GcsError as e:
+                logger.error("%s", e)
+
+        await asyncio.gather(*(end(link) for link in flown))
+        self._set_state("done")
+
+    async def stop(self) -> None:
+        """Cancel every task, close every session and the planner (idempotent)."""
+        await self.streams.stop()
+        await self._cancel(list(self._tasks))
+        await self.replanner.settle()
+        await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
+        self.sessions.close()
+        await self.planner.close()
+        self._set_state("stopped")
+
+    async def __aenter__(self) -> GroundStation:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.stop()

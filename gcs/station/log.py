@@ -1,0 +1,82 @@
+"""What happened during a flight: the station's log, read by summaries and tests."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class LostEvent:
+    """A vehicle declared lost.
+
+    Attributes:
+        vehicle: Its index.
+        t: Station time of the declaration [s].
+        last_telemetry: Station time of its last telemetry [s].
+        position: Last known position, fleet frame [m].
+        velocity: Last known velocity, fleet frame [m/s].
+    """
+
+    vehicle: int
+    t: float
+    last_telemetry: float
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float]
+
+
+@dataclass
+class StationLog:
+    """What happened during a flight (for summaries and tests).
+
+    Attributes:
+        replans: Replans attempted (warm-up rounds included).
+        plan_times: Wall time of each replan that made its deadline [s].
+        iterations: ADMM iterations of each of those replans.
+        fallbacks: Drones flying a fallback plan, summed over replans.
+        uncertified: Drones flying a plan no certificate passed, summed over replans.
+        messages_lost: Messages between the planner's agents that were lost.
+        deadline_misses: Replans that missed their deadline (or were skipped because the
+            previous one was still running).
+        min_planned_separation: Smallest planned separation over the replans [m].
+        lost: Vehicles declared lost.
+        failsafes: (vehicle, station time [s], mode) of vehicles that left offboard.
+        setpoint_times: Per vehicle, station times of the setpoints sent [s].
+        commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
+        tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
+        late_plan_times: Planner wall time of the replans that missed their deadline [s].
+        estimation_margin: Added to the planner's separation for estimation error [m]
+            (`gcs.estimation.margin`), NaN before the flight.
+        planner_restarts: Times a dead planner (worker process) was started again.
+        stalls: Times the loop watchdog found the station stalled and stopped the streams.
+        beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
+            than the tracking margin (`gcs.station.setpoint_streams`).
+    """
+
+    replans: int = 0
+    plan_times: list[float] = field(default_factory=list)
+    iterations: list[int] = field(default_factory=list)
+    fallbacks: int = 0
+    uncertified: int = 0
+    messages_lost: int = 0
+    deadline_misses: int = 0
+    min_planned_separation: float = math.inf
+    lost: list[LostEvent] = field(default_factory=list)
+    failsafes: list[tuple[int, float, str]] = field(default_factory=list)
+    setpoint_times: list[list[float]] = field(default_factory=list)
+    commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
+    tracking_errors: list[list[float]] = field(default_factory=list)
+    late_plan_times: list[float] = field(default_factory=list)
+    estimation_margin: float = math.nan
+    planner_restarts: int = 0
+    stalls: int = 0
+    beyond_tracking_margin: int = 0
+
+    @classmethod
+    def for_fleet(cls, size: int) -> StationLog:
+        """An empty log with per-vehicle lists for `size` vehicles."""
+        return cls(
+            setpoint_times=[[] for _ in range(size)],
+            commanded=[[] for _ in range(size)],
+            tracking_errors=[[] for _ in range(size)],
+        )

@@ -1,0 +1,584 @@
+"""The MAVSDK vehicle session: telemetry, arming, takeoff, offboard, hold, land.
+
+One `VehicleLink` per vehicle (a `gcs.vehicles.session.VehicleSession`), made by `MavsdkSessions`.
+It connects through `mavsdk.asyncio` (`Mavsdk`, `first_autopilot`, `ActionAsync`, `OffboardAsync`,
+`TelemetryAsync`) and follows its telemetry with MAVSDK's `async for` subscriptions, one task
+per topic that stores the latest sample. One hot path bypasses the asyncio wrapper:
+`Offboard.set_attitude` only queues a MAVLink message, so `send_attitude` calls the ctypes
+plugin the wrapper holds (`OffboardAsync._plugin`) directly from the 50 Hz setpoint task
+rather than through a thread-pool executor.
+
+Each link owns its telemetry tasks and cancels them in `stop()`; every state change goes through
+`set_state` and is logged. Whether a vehicle is lost or in its failsafe is decided by the
+station (`gcs.station.fleet_health`), not here.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import threading
+import time
+from collections.abc import AsyncIterator, Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from gcs.config.fleet import DEFAULT_NETWORK, StationConfig, VehicleConfig
+from gcs.estimation.gps_correction import GpsCorrection
+from gcs.exceptions import VehicleCommandError, VehicleConnectionError
+from gcs.vehicles.autopilots import Autopilot, wait_ready
+from gcs.vehicles.autopilots.base import GPS_RAW_INT, MAV_CMD_SET_MESSAGE_INTERVAL
+from gcs.vehicles.autopilots.mavsdk_channel import (
+    learn_autopilot,
+    message_observer,
+    read_param,
+    send_command,
+    send_message,
+    send_message_now,
+    write_param,
+)
+from gcs.vehicles.mavsdk_hub import MavsdkHub, route_mavsdk_logs
+from gcs.vehicles.session import FLOWN_STATES, LinkState, Telemetry
+
+__all__ = ["LinkState", "MavsdkHub", "MavsdkSessions", "Telemetry", "VehicleLink"]
+
+logger = logging.getLogger(__name__)
+
+CONNECT_TIMEOUT = 15.0
+"""[s] Time to wait for a vehicle's first heartbeat."""
+COMMAND_TIMEOUT = 5.0
+"""[s] Time to wait for a command (arm, offboard start, hold, land) to be acknowledged."""
+TAKEOFF_TIMEOUT = 30.0
+"""[s] Time to wait for a takeoff to reach its altitude."""
+TAKEOFF_TOLERANCE = 0.3
+"""[m] A vehicle at rest this close below its takeoff height above home is airborne."""
+TAKEOFF_START_TIMEOUT = 5.0
+"""[s] A vehicle still on the ground, never in TAKEOFF, this long after the command is asked
+again (once)."""
+TAKEOFF_SETTLED_SPEED = 0.1
+"""[m/s] A takeoff is over once the vertical speed is below this."""
+TELEMETRY_RATE = 50.0
+"""[Hz] Rate asked of the vehicle for position + velocity."""
+GPS_RATE = 10.0
+"""[Hz] GPS_RAW_INT asked of any autopilot where the station corrects positions to it, and only
+there (PX4 SIH's GPS updates at 8 Hz, ArduPilot SITL's at 5 Hz; neither sends faster)."""
+READY_TIMEOUT = 90.0
+"""[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
+
+
+class VehicleLink:
+    """One vehicle over MAVSDK.
+
+    Args:
+        index: The vehicle's index in the fleet (for logs and errors).
+        url: MAVSDK connection URL, e.g. "udpin://127.0.0.1:14540".
+        system_id: Expected MAVLink system id (checked; None accepts any).
+        connect_timeout: Time [s] to wait for its first heartbeat.
+        clock: Monotonic clock [s] used for every timestamp.
+        hub: A shared MAVSDK instance (then `system_id` is required); None: one of its own.
+        subscribe_attitude: Also follow the attitude (50 Hz more samples per vehicle; the
+            station does not need it: it commands yaw 0 and reads position and velocity).
+        follow_global: The station flies it in a geodetic fleet frame: ask for its global
+            position at `TELEMETRY_RATE` and wait for the first one on connecting.
+        gps: It flies with GPS (fleet file `gps`); its adapter picks its modes by it.
+        hover_thrust: Its configured hover thrust (normalised), for the adapter's checks.
+        ready_timeout: Time [s] to wait, after the heartbeat, for a position estimate.
+
+    The autopilot adapter (`gcs.vehicles.autopilots`) is chosen from the heartbeat on connecting;
+    the link implements its `AutopilotChannel` (`command`, `mavsdk`, `get_param`, `set_param`).
+        gps_correction: Follow the raw GPS too and hold the global position to it on
+            average (`telemetry.gps_correction`).
+    """
+
+    def __init__(
+        self,
+        index: int,
+        url: str,
+        system_id: int | None = None,
+        *,
+        connect_timeout: float = CONNECT_TIMEOUT,
+        clock: Callable[[], float] = time.monotonic,
+        hub: MavsdkHub | None = None,
+        subscribe_attitude: bool = False,
+        follow_global: bool = False,
+        gps: bool = True,
+        hover_thrust: float = 0.5,
+        ready_timeout: float = READY_TIMEOUT,
+        gps_correction: GpsCorrection | None = None,
+    ) -> None:
+        if hub is not None and system_id is None:
+            raise ValueError(f"vehicle {index}: a shared MAVSDK hub needs the system id")
+        self.subscribe_attitude = subscribe_attitude
+        self.follow_global = follow_global
+        self.gps_correction = gps_correction
+        self.hub = hub
+        self.index = index
+        self.url = url
+        self.system_id = system_id
+        self.connect_timeout = connect_timeout
+        self.clock = clock
+        self.telemetry = Telemetry()
+        self.state = LinkState.IDLE
+        self.setpoints_sent = 0
+        self._sdk: Any = None
+        self._action: Any = None
+        self._offboard: Any = None
+        self._offboard_sync: Any = None
+        self._telemetry_async: Any = None
+        self._attitude_type: Any = None
+        self.gps = gps
+        self.hover_thrust = hover_thrust
+        self.ready_timeout = ready_timeout
+        self.autopilot = Autopilot(gps, hover_thrust)  # until the heartbeat names it
+        self._direct: Any = None  # MavlinkDirectAsync: explicit commands, adapter messages
+        self._param: Any = None
+        self._tasks: list[asyncio.Task[None]] = []
+        # `release` may come from the loop watchdog's thread while the loop sends
+        self._plugin_lock = threading.Lock()
+
+    def __repr__(self) -> str:
+        return f"VehicleLink({self.index}, {self.url!r}, state={self.state.value})"
+
+    def set_state(self, state: LinkState, reason: str = "") -> None:
+        if state is self.state:
+            return
+        logger.info(
+            "vehicle %d: %s -> %s%s",
+            self.index,
+            self.state.value,
+            state.value,
+            f" ({reason})" if reason else "",
+        )
+        self.state = state
+
+    # --- connection --------------------------------------------------------------------------
+
+    async def connect(self) -> None:
+        """Open the MAVSDK connection, wait for the autopilot, follow its telemetry.
+
+        Raises:
+            VehicleConnectionError: no autopilot within `connect_timeout`.
+            VehicleCommandError: the autopilot has a different system id than configured.
+        """
+        from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+        from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
+        from mavsdk.asyncio.plugins.param import ParamAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        route_mavsdk_logs()
+        self.set_state(LinkState.CONNECTING, self.url)
+        try:
+            if self.hub is not None and self.system_id is not None:
+                system = await self.hub.system(self.url, self.system_id, self.connect_timeout)
+            else:
+                config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
+                self._sdk = Mavsdk(config)
+                await self._sdk.add_any_connection(self.url)
+                system = await self._sdk.first_autopilot(timeout_s=self.connect_timeout)
+        except Exception as e:  # MavsdkConnectionError names no vehicle: this does
+            self.set_state(LinkState.STOPPED, "connection not opened")
+            raise VehicleCommandError(
+                self.index, "connect", f"{e}; check the URL {self.url!r} in the fleet file"
+            ) from e
+        if system is None:
+            self.set_state(LinkState.STOPPED, "no heartbeat")
+            raise VehicleConnectionError(self.index, self.url, self.connect_timeout)
+        sysid = await system.get_system_id()
+        if self.system_id is not None and sysid != self.system_id:
+            self.set_state(LinkState.STOPPED, "wrong system id")
+            raise VehicleCommandError(
+                self.index,
+                "connect",
+                f"autopilot on {self.url} has system id {sysid}, configured {self.system_id}",
+            )
+        self.system_id = sysid
+        # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
+        # fills unused command parameters with NaN until then)
+        self._direct = MavlinkDirectAsync(system)
+        try:
+            self.autopilot = await learn_autopilot(
+                self._direct, system, sysid, self.index, self.gps, self.hover_thrust,
+                self.telemetry, self.connect_timeout,
+            )  # fmt: skip
+        except TimeoutError as e:
+            self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
+            raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
+        self._action = ActionAsync(system)
+        self._offboard = OffboardAsync(system)
+        self._offboard_sync = self._offboard._plugin  # see the module docstring
+        self._telemetry_async = TelemetryAsync(system)
+        self._param = ParamAsync(system)
+        self._attitude_type = Attitude
+        self._follow_telemetry()
+        intervals = self.autopilot.telemetry_intervals(
+            self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
+        )
+        if self.gps_correction is not None:
+            intervals.append((GPS_RAW_INT, GPS_RATE))
+        for message, rate in intervals:
+            try:
+                await self.command(
+                    "set message interval", MAV_CMD_SET_MESSAGE_INTERVAL, (message, 1e6 / rate)
+                )
+            except VehicleCommandError as e:  # the vehicle may not honour SET_MESSAGE_INTERVAL
+                logger.warning("vehicle %d: could not set the telemetry rate: %s", self.index, e)
+        await self.autopilot.configure(self)
+        await wait_ready(
+            self.index, self.autopilot, self.telemetry, self.follow_global, self.ready_timeout,
+            self.clock,
+        )  # fmt: skip
+        self.set_state(LinkState.CONNECTED, f"system id {sysid}, {self.autopilot.name}")
+
+    def _follow_telemetry(self) -> None:
+        """One task per telemetry topic, each storing the latest sample."""
+        t = self._telemetry_async
+        telemetry = self.telemetry
+        clock = self.clock
+
+        def position_velocity(data: Any) -> None:
+            p, v = data.position, data.velocity
+            now = clock()
+            telemetry.position_ned = np.array([p.north_m, p.east_m, p.down_m])
+            telemetry.velocity_ned = np.array([v.north_m_s, v.east_m_s, v.down_m_s])
+            telemetry.position_time = now
+            telemetry.last_update = now
+            telemetry.samples += 1
+
+        def position(data: Any) -> None:
+            telemetry.global_position = (
+                data.latitude_deg,
+                data.longitude_deg,
+                data.absolute_altitude_m,
+            )
+
+        def odometry(data: Any) -> None:
+            # upper triangle of the 6x6 pose covariance: x, y, z variances at 0, 6, 11
+            cov = data.pose_covariance.covariance_matrix
+            if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
+                telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
+
+        correction = self.gps_correction
+        fix_type = [0]  # of the latest GPS_RAW_INT (MAVSDK's RawGps does not carry it)
+
+        def gps_info(data: Any) -> None:
+            fix_type[0] = int(data.fix_type)
+
+        def raw_gps(data: Any) -> None:
+            if correction is not None:
+                fix = (data.latitude_deg, data.longitude_deg, data.absolute_altitude_m)
+                telemetry.gps_correction = correction.observe(
+                    clock(), fix, telemetry.global_position, fix_type[0]
+                )
+
+        def attitude(data: Any) -> None:
+            telemetry.roll = math.radians(data.roll_deg)
+            telemetry.pitch = math.radians(data.pitch_deg)
+            telemetry.yaw = math.radians(data.yaw_deg)
+            telemetry.last_update = clock()
+
+        def flight_mode(mode: Any) -> None:
+            if not self.autopilot.names_modes:  # else the adapter reads it from the HEARTBEAT
+                telemetry.flight_mode = getattr(mode, "name", str(mode))
+
+        def armed(value: Any) -> None:
+            telemetry.armed = bool(value)
+
+        def landed_state(state: Any) -> None:
+            telemetry.landed_state = getattr(state, "name", str(state))
+
+        topics: list[tuple[str, AsyncIterator[Any], Callable[[Any], None]]] = [
+            ("position_velocity_ned", t.subscribe_position_velocity_ned(), position_velocity),
+            ("flight_mode", t.subscribe_flight_mode(), flight_mode),
+            ("armed", t.subscribe_armed(), armed),
+            ("landed_state", t.subscribe_landed_state(), landed_state),
+            ("position", t.subscribe_position(), position),
+            ("odometry", t.subscribe_odometry(), odometry),
+        ]
+        if correction is not None:
+            topics.append(("gps_info", t.subscribe_gps_info(), gps_info))
+            topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
+        if self.subscribe_attitude:
+            topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
+        for message in self.autopilot.messages:
+            stream = self._direct.subscribe_message(message)
+            assert self.system_id is not None  # known once connected
+            store = message_observer(self.autopilot, self.system_id, message, telemetry)
+            topics.append((message, stream, store))
+        for name, stream, store in topics:
+            self._tasks.append(
+                asyncio.create_task(
+                    self._follow(name, stream, store), name=f"link{self.index}-{name}"
+                )
+            )
+
+    async def _follow(
+        self, name: str, stream: AsyncIterator[Any], store: Callable[[Any], None]
+    ) -> None:
+        try:
+            async for sample in stream:
+                store(sample)
+        except asyncio.CancelledError:
+            raise
+        except Exception:  # a broken topic is logged; silence then makes the vehicle lost
+            logger.exception("vehicle %d: telemetry %s ended", self.index, name)
+
+    # --- commands ----------------------------------------------------------------------------
+
+    async def _command(self, name: str, coro: Any, timeout: float = COMMAND_TIMEOUT) -> None:
+        try:
+            await asyncio.wait_for(coro, timeout)
+        except TimeoutError as e:
+            raise VehicleCommandError(self.index, name, f"no answer within {timeout:g} s") from e
+        except Exception as e:
+            raise VehicleCommandError(self.index, name, str(e)) from e
+
+    async def command(self, name: str, command: int, params: Sequence[float]) -> None:
+        """COMMAND_LONG with all 7 `params` (never NaN), acknowledged (`AutopilotChannel`)."""
+        assert self.system_id is not None
+        await send_command(self._direct, self.system_id, self.index, name, command, params)
+
+    async def mavsdk(self, action: str) -> None:
+        """Run MAVSDK's own `action` (`gcs.vehicles.autopilots.base.MAVSDK_ACTIONS`)."""
+        calls = {
+            "arm": lambda: self._action.arm(),
+            "takeoff": lambda: self._action.takeoff(),
+            "hold": lambda: self._action.hold(),
+            "land": lambda: self._action.land(),
+            "offboard start": lambda: self._offboard.start(),
+            "offboard stop": lambda: self._offboard.stop(),
+        }
+        await self._command(action, calls[action]())
+
+    async def send_message(self, message: str, fields: dict[str, Any]) -> None:
+        assert self.system_id is not None
+        await send_message(self._direct, self.system_id, self.index, message, fields)
+
+    def send_now(self, message: str, fields: dict[str, Any]) -> None:
+        if self._direct is not None and self.system_id is not None:
+            send_message_now(self._direct, self.system_id, self.index, message, fields)
+
+    async def get_param(self, name: str, integer: bool = True) -> float:
+        return await read_param(self._param, self.index, name, integer)
+
+    async def set_param(self, name: str, value: float, integer: bool = True) -> None:
+        await write_param(self._param, self.index, name, value, integer)
+
+    async def arm(self) -> None:
+        self.set_state(LinkState.ARMING)
+        await self.autopilot.arm(self)
+
+    async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
+        """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
+
+        PX4 climbs to `altitude` above home (where its estimate was at arming, which drifts
+        +-0.2 m from the local origin on the ground) and switches TAKEOFF -> HOLD on the way
+        (seen at 1.4 of 2 m), HOLD finishing the climb. Done is: in the air, out of TAKEOFF,
+        climbing no more (`TAKEOFF_SETTLED_SPEED`), and either seen in TAKEOFF or within
+        `TAKEOFF_TOLERANCE` of the height above home (a mode change missed). The height is the
+        local z since the takeoff command (MAVSDK's relative altitude jumps by metres with
+        PX4 SITL, so it is not used).
+
+        Raises:
+            VehicleCommandError: refused, or not there within `timeout` [s]: the message says
+                what was seen (mode, landed state, height above home, vertical speed).
+        """
+        self.set_state(LinkState.TAKING_OFF, f"to {altitude:.2f} m above home")
+        if self.autopilot.takes_off_itself:  # ArduPilot: NAV_TAKEOFF in GUIDED
+            await self.autopilot.takeoff(self, altitude, timeout)
+            self.set_state(LinkState.CONNECTED, "airborne")
+            return
+        z_home = float(self.telemetry.position_ned[2])
+        await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
+        await self._command("takeoff", self._action.takeoff())
+        started = self.clock()
+        deadline = started + timeout
+        climbing_seen = retried = False
+        while True:
+            tel = self.telemetry
+            mode = tel.flight_mode
+            climbing_seen = climbing_seen or mode == "TAKEOFF"
+            if (
+                not climbing_seen
+                and not retried
+                and tel.landed_state == "ON_GROUND"
+                and self.clock() > started + TAKEOFF_START_TIMEOUT
+            ):
+                # PX4 acknowledges a takeoff it then drops, e.g. when its landing detector
+                # disarms it just after a landing: arm and ask once more
+                retried = True
+                logger.warning(
+                    "vehicle %d: still %s on the ground (armed %s) %.0f s after the takeoff "
+                    "command: arming and asking again",
+                    self.index, mode, tel.armed, TAKEOFF_START_TIMEOUT,
+                )  # fmt: skip
+                await self._command("arm", self._action.arm())
+                await self._command("takeoff", self._action.takeoff())
+            height = z_home - float(tel.position_ned[2])
+            climb = -float(tel.velocity_ned[2])
+            in_air = tel.landed_state == "IN_AIR"
+            if (
+                in_air
+                and mode != "TAKEOFF"
+                and abs(climb) < TAKEOFF_SETTLED_SPEED
+                and (climbing_seen or height >= altitude - TAKEOFF_TOLERANCE)
+            ):
+                break
+            if self.clock() > deadline:
+                raise VehicleCommandError(
+                    self.index,
+                    "takeoff",
+                    f"not {altitude:.2f} m above home after {timeout:g} s: saw mode {mode}, "
+                    f"landed state {tel.landed_state}, {height:.2f} m above home, climbing at "
+                    f"{climb:.2f} m/s" + ("" if climbing_seen else ", never in TAKEOFF"),
+                )
+            await asyncio.sleep(0.1)
+        logger.info("vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode)
+        self.set_state(LinkState.CONNECTED, "airborne")
+
+    def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
+        """Send one attitude + thrust setpoint; angles in [rad], thrust normalised 0..1.
+
+        Returns False (and sends nothing) when the link is not streaming or offboard.
+        """
+        if self.state not in FLOWN_STATES or self._offboard_sync is None:
+            return False
+        if self.state is LinkState.CONNECTED:
+            self.set_state(LinkState.STREAMING)
+        attitude = self._attitude_type(
+            math.degrees(roll), math.degrees(pitch), math.degrees(yaw),
+            float(self.autopilot.thrust(thrust)),
+        )  # fmt: skip
+        with self._plugin_lock:
+            if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
+                return False
+            try:
+                self._offboard_sync.set_attitude(attitude)
+            except Exception as e:  # a refused setpoint is logged, never fatal
+                logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
+                return False
+        self.setpoints_sent += 1
+        return True
+
+    async def start_offboard(self) -> None:
+        """Switch to offboard; the setpoint stream must already be running."""
+        if self.state is not LinkState.STREAMING:
+            raise VehicleCommandError(
+                self.index, "offboard start", f"stream setpoints first (state {self.state.value})"
+            )
+        await self.autopilot.start_offboard(self)
+        self.set_state(LinkState.OFFBOARD)
+
+    def release(self, reason: str) -> None:
+        """Stop every setpoint to this vehicle without commanding it a mode.
+
+        MAVSDK keeps re-sending the last setpoint at 20 Hz; for a vehicle that is lost or in
+        its failsafe that stale setpoint must stop, but `Offboard.stop` would also ask for
+        HOLD, fighting a failsafe that chose LAND or RTL. Destroying the offboard plugin ends
+        the re-sending and nothing else; the link sends no setpoint after this. Safe to call
+        from another thread (the loop watchdog's).
+        """
+        with self._plugin_lock:
+            plugin, self._offboard_sync = self._offboard_sync, None
+        if plugin is None:
+            return
+        try:
+            plugin.destroy()
+        except Exception as e:
+            logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
+        logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
+        self.autopilot.released(self, reason)  # ArduPilot: BRAKE, it has no failsafe for this
+
+    def end(self) -> None:
+        """Stop the setpoint stream for the end of the flight; a mode change after this is
+        expected (no failsafe report)."""
+        if self.state in FLOWN_STATES:
+            self.set_state(LinkState.ENDING)
+
+    async def hold(self) -> None:
+        """End offboard and hold position."""
+        if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
+            return
+        streaming = self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING)
+        await self.autopilot.hold(self, streaming and self._offboard_sync is not None)
+        self.set_state(LinkState.HOLD)
+
+    async def land(self) -> None:
+        if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
+            return
+        await self.autopilot.land(self)
+        self.set_state(LinkState.LANDING)
+
+    async def stop(self) -> None:
+        """Cancel the telemetry tasks and close the MAVSDK plugins and instance."""
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        # Plugins before the instance: an offboard plugin left to the garbage collector after
+        # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
+        for plugin in (
+            self._offboard, self._action, self._telemetry_async, self._direct, self._param
+        ):
+            if plugin is not None:
+                try:
+                    plugin.destroy()  # idempotent
+                except Exception as e:
+                    logger.debug("vehicle %d: plugin destroy: %s", self.index, e)
+        self._offboard_sync = None
+        if self._sdk is not None:
+            sdk, self._sdk = self._sdk, None
+            sdk.destroy()
+        self.set_state(LinkState.STOPPED)
+
+
+class MavsdkSessions:
+    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, one MAVSDK
+    instance (`MavsdkHub`) per MAVLink network. A vehicle configured without a network (built
+    in code) shares the "default" instance when `station.shared_mavsdk` is set, else has its
+    own."""
+
+    def __init__(self, station: StationConfig) -> None:
+        self.connect_timeout = station.connect_timeout
+        self.ready_timeout = station.ready_timeout
+        self.shared = station.shared_mavsdk
+        self.gps_correction = station.gps_correction
+        self.hubs: dict[str, MavsdkHub] = {}
+
+    def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
+        network = vehicle.network
+        if network is None and not self.shared:
+            return None
+        name = DEFAULT_NETWORK if network is None else network.name
+        if name not in self.hubs:
+            self.hubs[name] = (
+                MavsdkHub()
+                if network is None
+                else MavsdkHub(network.connections, network.station_system_id)
+            )
+        return self.hubs[name]
+
+    def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> VehicleLink:
+        return VehicleLink(
+            index,
+            vehicle.url,
+            vehicle.system_id,
+            connect_timeout=self.connect_timeout,
+            clock=clock,
+            hub=self.hub_of(vehicle),
+            follow_global=vehicle.origin is not None,
+            gps=vehicle.gps,
+            hover_thrust=vehicle.hover_thrust,
+            ready_timeout=self.ready_timeout,
+            gps_correction=GpsCorrection(self.gps_correction)
+            if self.gps_correction != "off" and vehicle.origin is not None
+            else None,
+        )
+
+    def close(self) -> None:
+        for hub in self.hubs.values():
+            hub.close()
+        self.hubs.clear()

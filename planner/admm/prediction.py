@@ -1,0 +1,326 @@
+"""The prediction step (seed eq. 9, section 4.1): each drone's local QP over its inputs u.
+
+With the states eliminated through the dynamics, the QP is over u alone, it splits per axis
+(the axes share dynamics and weights), and its Hessian depends only on the number of copies of
+the drone's trajectory it is pulled towards (its own w plus one w_{j->i} per neighbour):
+
+    minimise   sum_{k=1}^{N-1} (x(k) - r)' Q (x(k) - r) + sum_{k=0}^{N-1} u(k)' R u(k)
+             + (x(N) - r)' Q_N (x(N) - r)
+             + sum_c sum_{k=1}^{N} lambda_c(k)' (p(k) - c(k)) + rho/2 ||p(k) - c(k)||^2
+    s.t.       x(k+1) = A x(k) + B u(k),  ||u(k)||_inf <= a_max.
+
+`build_prediction` returns the QP's matrices and the box-free solution as a linear map;
+`solve_prediction` applies the map and, only on the axes where the box is active, solves the
+box-constrained QP exactly by an active-set method started from the box-free solution, with
+OSQP (built once, updated in q, warm started) as the fallback should it not settle.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import osqp
+import scipy.sparse as sp
+
+from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
+from planner.config import PlannerConfig
+from planner.exceptions import SolverError
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass
+class PredictionQP:
+    """The condensed prediction QP of one drone, per axis: min 1/2 u'Hu + g'u, |u| <= a_max.
+
+    Attributes:
+        H: Hessian, (N, N); H_inv its inverse.
+        Mx: Box-free map of the initial state [p0, v0] (2, 3) to u: u += Mx @ x0.
+        mr: Box-free map of the reference position r (3,): u += outer(mr, r).
+        Ma: Box-free map of S = sum_c (lambda_c - rho c_c), (N, 3): u += Ma @ S.
+        Gx, gr, Ga: The same three maps to the gradient g (so g = Gx@x0 + outer(gr,r) + Ga@S).
+        Px, Pu, Vx, Vu: Condensed dynamics (see DoubleIntegrator.rollout_matrices).
+        max_acc: Box bound a_max in [m/s^2].
+        n_copies: Number of copies c the drone is pulled towards (0 for the initial trajectory).
+    """
+
+    H: Array
+    H_inv: Array
+    Mx: Array
+    mr: Array
+    Ma: Array
+    Gx: Array
+    gr: Array
+    Ga: Array
+    Px: Array
+    Pu: Array
+    Vx: Array
+    Vu: Array
+    max_acc: float
+    n_copies: int
+    _solver: osqp.OSQP | None = field(default=None, repr=False)
+
+    def box_solver(self) -> osqp.OSQP:
+        if self._solver is None:
+            n = self.H.shape[0]
+            solver = osqp.OSQP()
+            solver.setup(
+                sp.triu(sp.csc_matrix(self.H), format="csc"),
+                np.zeros(n),
+                sp.identity(n, format="csc"),
+                -self.max_acc * np.ones(n),
+                self.max_acc * np.ones(n),
+                verbose=False,
+                polishing=True,
+                warm_starting=True,
+                eps_abs=1e-9,
+                eps_rel=1e-9,
+                max_iter=20000,
+            )
+            self._solver = solver
+        return self._solver
+
+
+@dataclass(frozen=True)
+class PredictionResult:
+    """Solution of one prediction QP.
+
+    Attributes:
+        u: Accelerations, (N, 3) [m/s^2].
+        positions: p(0..N), (N + 1, 3) [m].
+        velocities: v(0..N), (N + 1, 3) [m/s].
+        box_active: True when OSQP was needed on at least one axis.
+    """
+
+    u: Array
+    positions: Array
+    velocities: Array
+    box_active: bool
+
+
+def build_prediction(
+    config: PlannerConfig, n_copies: int, model: DoubleIntegrator | None = None
+) -> PredictionQP:
+    """Build the prediction QP of a drone pulled towards `n_copies` copies of its trajectory."""
+    model = model or model_for(config)
+    n = config.horizon
+    rho = config.rho
+    Q, R = stage_weights(config)
+    Q_N = terminal_weight(model, Q, R)
+    Px, Pu, Vx, Vu = model.rollout_matrices(n)
+    # Quadratic weight on y = [p(1..N), v(1..N)] in the form 1/2 y' W y + w' y.
+    wp = np.full(n, 2.0 * Q[0, 0])
+    wv = np.full(n, 2.0 * Q[1, 1])
+    wp[-1] = 2.0 * Q_N[0, 0]
+    wv[-1] = 2.0 * Q_N[1, 1]
+    wp = wp + rho * n_copies
+    W = np.diag(np.concatenate([wp, wv]))
+    W[n - 1, 2 * n - 1] = W[2 * n - 1, n - 1] = 2.0 * Q_N[0, 1]
+    # Linear weight per unit reference position r (goal velocity is zero).
+    w_r = np.zeros(2 * n)
+    w_r[: n - 1] = -2.0 * Q[0, 0]
+    w_r[n - 1] = -2.0 * Q_N[0, 0]
+    w_r[2 * n - 1] = -2.0 * Q_N[0, 1]
+    Y0 = np.vstack([Px, Vx])
+    Yu = np.vstack([Pu, Vu])
+    H = Yu.T @ W @ Yu + 2.0 * R * np.eye(n)
+    H = 0.5 * (H + H.T)
+    Gx = Yu.T @ W @ Y0
+    gr = Yu.T @ w_r
+    Ga = Pu.T.copy()
+    H_inv = np.asarray(np.linalg.inv(H), dtype=np.float64)
+    return PredictionQP(
+        H=H,
+        H_inv=H_inv,
+        Mx=-H_inv @ Gx,
+        mr=-H_inv @ gr,
+        Ma=-H_inv @ Ga,
+        Gx=Gx,
+        gr=gr,
+        Ga=Ga,
+        Px=Px,
+        Pu=Pu,
+        Vx=Vx,
+        Vu=Vu,
+        max_acc=config.max_acc,
+        n_copies=n_copies,
+    )
+
+
+@dataclass(frozen=True)
+class PredictionCall:
+    """The data of one prediction solve (see `solve_prediction`)."""
+
+    qp: PredictionQP
+    p0: Array
+    v0: Array
+    r: Array
+    S: Array | None = None
+    guess: Array | None = None
+
+
+def solve_prediction(
+    qp: PredictionQP,
+    p0: Array,
+    v0: Array,
+    r: Array,
+    S: Array | None = None,
+    guess: Array | None = None,
+) -> PredictionResult:
+    """Solve the prediction QP.
+
+    Args:
+        qp: From `build_prediction`.
+        p0, v0: Current position [m] and velocity [m/s], (3,).
+        r: Reference position [m], (3,).
+        S: sum over copies c of (lambda_c - rho * c), (N, 3); None when n_copies is 0.
+        guess: A previous solution u (N, 3) whose saturated steps seed the box's active set.
+    """
+    return solve_predictions([PredictionCall(qp, p0, v0, r, S, guess)])[0]
+
+
+def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]:
+    """Several prediction QPs at once (the same results as one by one): the box-free maps
+    per call, then the axes where the box is active all in one batched active-set solve."""
+    us: list[Array] = []
+    box: list[tuple[int, int, Array]] = []  # (call, axis, gradient g of that axis)
+    for c, call in enumerate(calls):
+        qp, S = call.qp, call.S
+        x0 = np.vstack([call.p0, call.v0])
+        u = qp.Mx @ x0 + np.outer(qp.mr, call.r)
+        if S is not None:
+            u = u + qp.Ma @ S
+        us.append(u)
+        limit = qp.max_acc * (1.0 + 1e-9)
+        over = np.flatnonzero(np.abs(u).max(axis=0) > limit)
+        if over.size:
+            g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+            if S is not None:
+                g = g + qp.Ga @ S
+            box += [(c, int(axis), g[:, axis]) for axis in over]
+    if box:
+        qps = [calls[c].qp for c, _, _ in box]
+        guesses = [calls[c].guess for c, _, _ in box]
+        n = us[0].shape[0]
+        seed = np.zeros((len(box), n))
+        has_seed = np.zeros(len(box), dtype=bool)
+        for b, ((_, axis, _), guess) in enumerate(zip(box, guesses)):
+            if guess is not None:
+                seed[b], has_seed[b] = guess[:, axis], True
+        exact, ok = box_active_set_many(
+            np.stack([qp.H for qp in qps]), np.stack([qp.H_inv for qp in qps]),
+            np.stack([g for _, _, g in box]), calls[box[0][0]].qp.max_acc,
+            np.stack([us[c][:, axis] for c, axis, _ in box]), seed, has_seed,
+        )
+        for b, (c, axis, g) in enumerate(box):
+            us[c][:, axis] = exact[b] if ok[b] else _box_osqp(calls[c].qp, g, us[c][:, axis])
+    boxed = {c for c, _, _ in box}
+    out = []
+    for c, (call, u) in enumerate(zip(calls, us)):
+        qp = call.qp
+        x0 = np.vstack([call.p0, call.v0])
+        u = np.clip(u, -qp.max_acc, qp.max_acc)
+        p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
+        v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed))
+    return out
+
+
+BOX_ITERATIONS = 20
+
+
+def box_active_set(
+    H: Array,
+    H_inv: Array,
+    g: Array,
+    bound: float,
+    u_free: Array,
+    guess: Array | None = None,
+) -> Array | None:
+    """Exact solution of min 1/2 u'Hu + g'u s.t. |u| <= bound by a primal-dual active-set
+    (semismooth Newton) method started from the box-free solution u_free = -H^-1 g; None if
+    it does not settle (then use OSQP). One problem of `box_active_set_many`."""
+    seed = np.zeros_like(u_free) if guess is None else guess
+    u, ok = box_active_set_many(
+        H[None], H_inv[None], g[None], bound, u_free[None], seed[None],
+        np.array([guess is not None]),
+    )
+    return u[0] if ok[0] else None
+
+
+def box_active_set_many(
+    H: Array,
+    H_inv: Array,
+    g: Array,
+    bound: float,
+    u_free: Array,
+    guess: Array,
+    has_guess: npt.NDArray[np.bool_],
+) -> tuple[Array, npt.NDArray[np.bool_]]:
+    """`box_active_set` for a batch of P problems: H, H_inv (P, N, N), g, u_free, guess
+    (P, N); returns u (P, N) and which problems it solved (KKT checked).
+
+    With the variables in F fixed at their bounds b_F, the solution is
+    u = u_free - H^-1[:, F] mu_F with H^-1[F, F] mu_F = u_free[F] - b_F. Here that solve is
+    of full size with identity rows outside F, so problems with different active sets share
+    one batched solve; each problem iterates until its own active set settles. `guess` (a
+    previous solution, where `has_guess`) seeds the active set.
+    """
+    P, n = u_free.shape
+    d = np.diagonal(H, axis1=1, axis2=2)
+    from_guess = np.sign(guess) * (np.abs(guess) >= bound * (1 - 1e-12))
+    from_free = np.sign(u_free) * (np.abs(u_free) > bound)
+    bounds = np.where(has_guess[:, None], from_guess, from_free)
+    u_out = np.zeros_like(u_free)
+    bounds_out = np.zeros_like(u_free)
+    todo = np.arange(P)
+    eye = np.eye(n, dtype=bool)[None]
+    Hw, Hiw, gw, uf, dw = H, H_inv, g, u_free, d
+    u = u_free
+    for it in range(BOX_ITERATIONS):
+        F = bounds != 0
+        A = np.where(F[:, :, None] & F[:, None, :], Hiw, 0.0) + (eye & ~F[:, :, None])
+        b = bounds * bound
+        mu = np.linalg.solve(A, np.where(F, uf - b, 0.0)[..., None])[..., 0]
+        u = np.where(F, b, uf - (Hiw @ mu[..., None])[..., 0])
+        y = u - ((Hw @ u[..., None])[..., 0] + gw) / dw
+        new_bounds = np.sign(y) * (np.abs(y) > bound)
+        settled = (new_bounds == bounds).all(axis=1)
+        last = it == BOX_ITERATIONS - 1
+        done = settled | last
+        if done.any():
+            u_out[todo[done]] = u[done]
+            bounds_out[todo[done]] = bounds[done]
+            keep = ~done
+            todo, Hw, Hiw, gw, uf, dw = (x[keep] for x in (todo, Hw, Hiw, gw, uf, dw))
+            bounds = new_bounds[keep]
+            if not todo.size:
+                break
+        else:
+            bounds = new_bounds
+    grad = (H @ u_out[..., None])[..., 0] + g
+    tol = 1e-7 * (1.0 + np.abs(g).max(axis=1))[:, None]
+    ok = (
+        (np.abs(u_out) <= bound * (1 + 1e-9)).all(axis=1)
+        & np.where(bounds_out == 0, np.abs(grad) <= tol, True).all(axis=1)
+        & np.where(bounds_out < 0, grad >= -tol, True).all(axis=1)
+        & np.where(bounds_out > 0, grad <= tol, True).all(axis=1)
+    )
+    return u_out, np.asarray(ok, dtype=bool)
+
+
+def _box_osqp(qp: PredictionQP, g: Array, u0: Array) -> Array:
+    solver = qp.box_solver()
+    # OSQP reads raw memory: columns must be made contiguous.
+    solver.update(q=np.ascontiguousarray(g))
+    solver.warm_start(x=np.ascontiguousarray(np.clip(u0, -qp.max_acc, qp.max_acc)))
+    res = solver.solve(raise_error=False)
+    if res.info.status_val not in (
+        osqp.SolverStatus.OSQP_SOLVED,
+        osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+    ) or not np.all(np.isfinite(res.x)):
+        raise SolverError("prediction", str(res.info.status))
+    return np.asarray(res.x)

@@ -1,0 +1,506 @@
+"""One drone's ADMM agent (seed section 3): predict, coordinate, mediate, and certify.
+
+The agent is transport-agnostic: each phase takes the messages it needs and returns the ones it
+sends; a runner (planner/agents/runner.py) moves them. One replan round is
+
+    start -> Hello                      (state and linearisation trajectory)
+    linearise(hellos)                   (constraint normals eta, separation schedules)
+    repeat:
+        predict -> Trajectory           (seed eq. 9, communicated to neighbours)
+        coordinate(trajectories) -> Copies   (seed eq. 10 and the mediation eq. 11)
+        exchange(copies) -> stop?        (final communication; consistent stopping rule)
+    final -> Final                      (the candidate plans)
+    check(finals) -> margins            (planner/safety/certificate.py: decided by this drone alone)
+    finish(margins) -> Plan
+
+The linearisation points are fixed for the round (the previous plan shifted in time, or the
+collision-ignoring initial trajectory on the first round), so each round's ADMM solves one
+convex problem and its residuals really go to zero.
+
+Only the neighbours of the round's graph exchange messages, and any message may be lost; what
+every drone knows without one (planner/safety/commitment.py) keeps every other pair safe: the plan
+avoids the neighbours' committed plans and keeps to its side of the separating planes of the
+drones it does not talk to, and the certificate accepts only what is safe whatever the others
+choose. A lost Hello is rebuilt from the request; a lost Trajectory or Copies leaves the last one
+in use; a lost Final makes that neighbour count as not talking.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+import time
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.admm.commands import accelerations_from_positions
+from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
+from planner.admm.duals import DualMemory
+from planner.admm.linearisation import (
+    full_effort,
+    pair_normals,
+    reachable_turn,
+    separation_schedule,
+    unavoidable,
+)
+from planner.admm.model import DoubleIntegrator, model_for
+from planner.admm.prediction import (
+    PredictionCall,
+    PredictionQP,
+    PredictionResult,
+    build_prediction,
+    solve_prediction,
+    solve_predictions,
+)
+from planner.admm.stopping import StoppingRule
+from planner.config import PlannerConfig
+from planner.graph import component_of, diameter
+from planner.protocol.messages import Copies, Final, Hello, Trajectory
+from planner.protocol.plan import Plan, ReplanRequest
+from planner.safety import certificate
+from planner.safety.candidates import commit, escape, tail_plan
+from planner.safety.commitment import Motion, committed_for, final_motion
+from planner.safety.constraints import fixed_constraints
+
+logger = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+
+COUPLING_DISTANCE = 1.0
+"""Pairs whose linearisation trajectories and collision-ignoring intents both stay further
+apart than the planning separation plus this [m] are not coupled in the round's ADMM, and
+drones this far from another's committed plan or separating plane do not plan against it
+(the certificate still checks every pair)."""
+
+AVOID_ROUNDS = 3
+"""Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
+around as well as coupled."""
+
+AHEADS = 4
+"""Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
+
+JAM_ROUNDS = 2
+"""Rounds in a row without its full plan after which a drone at rest steps away from the
+crowd (planner/safety/candidates.py, `escape`)."""
+
+RELAXATION = 1.6
+"""ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
+
+
+@functools.lru_cache(maxsize=256)
+def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
+    return build_prediction(config, n_copies)
+
+
+@functools.lru_cache(maxsize=256)
+def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
+    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
+    return diameter(adj, list(component))
+
+
+class Agent:
+    """The planner of drone `index`; keeps its last flown plan between rounds."""
+
+    def __init__(self, index: int, config: PlannerConfig) -> None:
+        self.index = index
+        self.config = config
+        self.model = model_for(config)
+        self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
+        self._qps: dict[int, PredictionQP] = {}
+        self.previous: Plan | None = None
+        self._stuck = 0  # rounds in a row without the full plan
+        # The last few full plans past the replan, by round, for warm starts (the station may
+        # fly one a few rounds old: a late plan is not flown).
+        self._aheads: dict[int, Plan] = {}
+        self.iteration_times: list[float] = []
+        self.duals = DualMemory()
+        self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
+        self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+        self._stop_by: float | None = None  # time.monotonic() [s] to stop iterating by
+        self.iteration_span: tuple[float, float] | None = None
+        """time.monotonic() [s] of this round's first iteration and of its stop (at final)."""
+
+    @property
+    def ahead(self) -> Plan | None:
+        """The ADMM's full plan of the last round, past the replan (not braking)."""
+        return self._aheads[max(self._aheads)] if self._aheads else None
+
+    # ------------------------------------------------------------------ helpers
+    def _qp(self, n_copies: int) -> PredictionQP:
+        if n_copies not in self._qps:
+            # The matrices are shared between agents; each agent owns its OSQP solver.
+            shared = _shared_prediction(self.config, n_copies)
+            self._qps[n_copies] = dataclasses.replace(shared, _solver=None)
+        return self._qps[n_copies]
+
+    # ------------------------------------------------------------------ phases
+    def start(self, request: ReplanRequest) -> Hello:
+        """Begin a round from the request's measured states."""
+        i = self.index
+        self.request = request
+        self.round_id = request.round_id
+        self.t0 = request.t0
+        self.p0 = np.asarray(request.positions[i], float)
+        self.v0 = np.asarray(request.velocities[i], float)
+        self.r = np.asarray(request.references[i], float)
+        active = (
+            np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
+        )
+        adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
+        self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
+        if request.components is not None and request.diameters is not None:
+            # computed once by the station: only our own adjacency row is needed here
+            label = request.components[i]
+            self.component = [j for j, c in enumerate(request.components) if c == label]
+            self.diameter = request.diameters[i]
+        else:
+            self.component = component_of(adj, i, active)
+            self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
+        self.obstacles = tuple(request.obstacles)
+        self.iteration = 0
+        self.iteration_span = None
+        budget = request.iteration_budget
+        self._stop_by = None if budget is None else time.monotonic() + budget
+        if request.flown is not None:
+            self.previous = request.flown[i]
+        self.committed = committed_for(request, self.config)
+        # The seed's no-communication demonstration ignores the others altogether.
+        self.others = [] if request.independent else [j for j in self.committed if j != i]
+        warm = None
+        basis = self.previous
+        ahead = None if basis is None else self._aheads.get(basis.round_id)
+        if basis is not None and basis.candidate != "tail" and ahead is not None:
+            # The committed plan brakes after the replan; the ADMM's plan it was cut from
+            # goes on towards the goal and is the better linearisation.
+            basis = ahead
+        if basis is not None and basis.t_end > self.t0 + 1e-9:
+            warm = basis.shifted(self.t0, self.config.max_acc)
+        # The collision-ignoring optimum: the first round's linearisation, and the drone's
+        # intent that decides which pairs must be coupled.
+        intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
+        p_bar = warm.positions.copy() if warm is not None else intent.copy()
+        p_bar[0] = self.p0
+        self.p_bar = p_bar
+        self.intent = intent
+        return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
+
+    def _rebuilt_hello(self, j: int) -> Hello:
+        """A neighbour's Hello from what the request says of it (its own is lost)."""
+        req = self.request
+        p0 = np.asarray(req.positions[j], float)
+        v0 = np.asarray(req.velocities[j], float)
+        intent = solve_prediction(self._qp(0), p0, v0, np.asarray(req.references[j], float))
+        plan = req.flown[j] if req.flown is not None else None
+        if plan is not None and plan.t_end > self.t0 + 1e-9:
+            p_bar = self.committed[j].positions.copy()
+        else:
+            p_bar = intent.positions.copy()
+        p_bar[0] = p0
+        return Hello(j, self.round_id, p0, v0, p_bar, intent.positions)
+
+    def linearise(self, hellos: Mapping[int, Hello]) -> None:
+        """Fix the round's constraints from the neighbours' states and trajectories."""
+        i = self.index
+        cfg = self.config
+        n = cfg.horizon
+        self.rebuilt = [j for j in self.neighbours if j not in hellos]
+        if self.rebuilt:
+            logger.debug("agent %d: hello from %s rebuilt in round %d", i, self.rebuilt,
+                         self.round_id)
+            hellos = {**hellos, **{j: self._rebuilt_hello(j) for j in self.rebuilt}}
+        delta = cfg.planning_separation
+        comm = list(self.neighbours)
+        self.coupled: list[int] = []
+        horizon_time = n * cfg.dt
+        if comm:
+            sign = np.array([1.0 if i < j else -1.0 for j in comm])
+            p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
+            p0_nb = np.stack([hellos[j].position for j in comm])
+            v0_nb = np.stack([hellos[j].velocity for j in comm])
+            # Canonical order: lower index first, so both drones of a pair compute one eta.
+            d_bar = sign[:, None, None] * (self.p_bar[None] - p_bar_nb)
+            d0 = sign[:, None] * (self.p0[None] - p0_nb)
+            v_rel = self.v0[None] - v0_nb
+            limit = reachable_turn(d0, sign[:, None] * v_rel, cfg.planning_separation,
+                                   2.0 * cfg.max_acc, cfg.dt, n + 1)
+            eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit) * sign[:, None, None]
+            d0_own = self.p0[None] - p0_nb
+            eta0 = eta[:, 0]
+            relaxed = unavoidable(
+                d0_own, v_rel, cfg.min_separation, full_effort(d0_own, cfg.max_acc),
+                horizon_time,
+            )
+            # Only pairs whose linearisation trajectories come near each other are coupled
+            # in the ADMM; the certificate still checks every pair.
+            intent_nb = np.stack([hellos[j].intent for j in comm])
+            closest = np.minimum(
+                np.linalg.norm(d_bar, axis=-1).min(axis=1),
+                np.linalg.norm(self.intent[None] - intent_nb, axis=-1).min(axis=1),
+            )
+            near = closest <= delta + COUPLING_DISTANCE
+            keep = np.flatnonzero(near)
+            self.coupled = [comm[k] for k in keep]
+            self.eta = eta[keep, 1:]
+            self.delta = separation_schedule(
+                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.min_separation,
+                cfg.max_acc, cfg.dt, n, relaxed[keep],
+            )[:, 1:]
+            self.w_to = p_bar_nb[keep, 1:].copy()
+            self.p_nb = p_bar_nb[keep, 1:].copy()
+        else:
+            self.eta = np.zeros((0, n, 3))
+            self.delta = np.zeros((0, n))
+            self.w_to = np.zeros((0, n, 3))
+            self.p_nb = np.zeros((0, n, 3))
+        self._fixed_constraints()
+        m = len(self.coupled)
+        self.alone = m == 0 and self.fixed.o.shape[0] == 0
+        self.w = self.p_bar[1:].copy()
+        self.lam = np.zeros((n, 3))
+        self.lam_to = np.zeros((m, n, 3))
+        self.w_from = np.repeat(self.p_bar[None, 1:], m, axis=0)
+        self.lam_from = np.zeros((m, n, 3))
+        self.duals.warm(
+            self.round_id, self.t0, None if self.previous is None else self.previous.round_id,
+            cfg.dt, n, self.lam, self.lam_to, self.lam_from, self.coupled,
+        )
+        self.qp = self._qp(0 if self.alone else 1 + m)
+        self.stopping = StoppingRule(self.index, self.component, self.diameter, cfg.tolerance)
+        self._active: npt.NDArray[np.bool_] | None = None
+        self.primal = self.dual = 0.0
+        self._iterating_from = time.monotonic()
+
+    def _fixed_constraints(self) -> None:
+        """Lost vehicles, neighbours' committed plans that blocked us, separating planes
+        (planner/safety/constraints.py)."""
+        cfg = self.config
+        n = cfg.horizon
+        for j in self.blocking:
+            self._avoid[j] = self.round_id
+        self._avoid = {j: r for j, r in self._avoid.items() if self.round_id - r <= AVOID_ROUNDS}
+        avoid = [self.committed[j].positions[: n + 1] for j in sorted(self._avoid)
+                 if j in self.committed and j in self.neighbours]
+        ahead = self.committed.extended(n + 1)
+        talking = set(self.neighbours)
+        silent = [j for j in self.others if j not in talking]
+        self.fixed = fixed_constraints(
+            self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
+            [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
+            self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
+        )
+        self.certifier = certificate.Certifier(
+            self.index, cfg, self.committed, self.others, self.fixed.lost
+        )
+
+    def predict(self) -> Trajectory:
+        """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
+        call = self.prediction_call()
+        tick = time.perf_counter()
+        result = solve_predictions([call])[0]
+        return self.predicted(result, time.perf_counter() - tick)
+
+    def prediction_call(self) -> PredictionCall:
+        """The first half of `predict`: this iteration's prediction QP (`solve_predictions`
+        may solve several agents' at once)."""
+        tick = time.perf_counter()
+        rho = self.config.rho
+        if self.alone:
+            S = None
+        else:
+            S = self.lam - rho * self.w
+            if self.coupled:
+                S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
+        guess = self.pred.u if self.iteration > 0 else None
+        self._elapsed = time.perf_counter() - tick
+        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess)
+
+    def predicted(self, result: PredictionResult, solve_time: float = 0.0) -> Trajectory:
+        """The second half of `predict`: keep the solution, and the Trajectory to send.
+        `solve_time` [s] is this agent's share of the solve (for `iteration_times`)."""
+        tick = time.perf_counter()
+        self.pred = result
+        msg = Trajectory(
+            self.index, self.round_id, self.iteration, self.pred.positions[1:],
+            self.stopping.table(self.iteration),
+        )
+        self._elapsed += solve_time + time.perf_counter() - tick
+        return msg
+
+    def coordinate(self, trajectories: Mapping[int, Trajectory]) -> Copies | None:
+        """Coordination (seed eq. 10) and mediation (eq. 11); returns the copies to send."""
+        problem = self.projection(trajectories)
+        if problem is None:
+            return None
+        tick = time.perf_counter()
+        res = coordinate_many([problem])[0]
+        return self.mediate(res, time.perf_counter() - tick)
+
+    def projection(self, trajectories: Mapping[int, Trajectory]) -> Projection | None:
+        """The first half of `coordinate`: take the neighbours' trajectories and build the
+        coordination QP (None when there is nothing to coordinate with: the prediction is
+        then final at once). `coordinate_many` may solve several agents' at once."""
+        tick = time.perf_counter()
+        rho = self.config.rho
+        for traj in trajectories.values():
+            self.stopping.learn(traj.converged)
+        if self.alone:
+            self.w = self.pred.positions[1:]
+            self.primal = self.dual = 0.0
+            self.stopping.record(self.iteration, 0.0)
+            self._elapsed += time.perf_counter() - tick
+            return None
+        for k, j in enumerate(self.coupled):
+            msg = trajectories.get(j)
+            if msg is not None:
+                self.p_nb[k] = msg.positions
+        # Over-relaxation (Boyd et al. 3.4.3): the coordination and mediation steps see
+        # alpha * p + (1 - alpha) * w_old in place of p.
+        alpha = RELAXATION
+        self._p = alpha * self.pred.positions[1:] + (1.0 - alpha) * self.w
+        self._p_nb = alpha * self.p_nb + (1.0 - alpha) * self.w_to
+        a = self._p + self.lam / rho
+        b = self._p_nb + self.lam_to / rho
+        self._elapsed += time.perf_counter() - tick
+        if self.fixed.o.shape[0]:
+            return Projection(a, b, self.eta, self.delta, self.fixed.eta, self.fixed.o,
+                              self.fixed.delta, self._active)
+        return Projection(a, b, self.eta, self.delta, guess=self._active)
+
+    def mediate(self, res: CoordinationResult, solve_time: float = 0.0) -> Copies | None:
+        """The second half of `coordinate`: the multipliers' update from the projection's
+        solution, the residuals, and the copies to send (`solve_time` as in `predicted`)."""
+        tick = time.perf_counter()
+        rho = self.config.rho
+        p, p_nb = self._p, self._p_nb
+        self._active = res.mu > 0
+        dual = float(np.abs(res.w - self.w).max())
+        if self.coupled:
+            dual = max(dual, float(np.abs(res.w_to - self.w_to).max()))
+        self.w, self.w_to = res.w, res.w_to
+        self.lam = self.lam + rho * (p - self.w)
+        self.lam_to = self.lam_to + rho * (p_nb - self.w_to)
+        gap = self.pred.positions[1:] - self.w
+        gap_to = self.p_nb - self.w_to
+        primal = float(np.abs(gap).max())
+        if self.coupled:
+            primal = max(primal, float(np.abs(gap_to).max()))
+        self.primal, self.dual = primal, dual
+        self.stopping.record(self.iteration, max(primal, dual))
+        out = None
+        if self.coupled:  # the coupled drones are ascending, as a bundle's receivers must be
+            out = Copies(self.index, self.round_id, self.iteration, tuple(self.coupled),
+                         self.w_to, self.lam_to)
+        self._elapsed += solve_time + time.perf_counter() - tick
+        return out
+
+    def exchange(self, copies: Mapping[int, Copies]) -> bool:
+        """Final communication: take w_{j->i} and lambda_{j->i}; True when the round stops
+        (planner/admm/stopping.py: the whole component at one iteration)."""
+        tick = time.perf_counter()
+        for k, j in enumerate(self.coupled):
+            msg = copies.get(j)
+            row = None if msg is None else msg.row(self.index)
+            if msg is not None and row is not None:
+                self.w_from[k] = msg.w[row]
+                self.lam_from[k] = msg.lam[row]
+        stop = self.stopping.stop_after(self.iteration, self.config.max_iterations) or (
+            self._stop_by is not None and time.monotonic() >= self._stop_by
+        )
+        self.iteration += 1
+        if stop:
+            self.duals.save(self.round_id, self.t0, self.lam, self.lam_to, self.lam_from,
+                            self.coupled)
+        self.iteration_times.append(self._elapsed + time.perf_counter() - tick)
+        return stop
+
+    def final(self) -> Final:
+        """The plan this drone commits to (planner/safety/candidates.py), the one its neighbours
+        certify against (its other candidate, the committed plan's tail, every drone knows).
+
+        Its inputs are the prediction's u (default) or the seed's second difference of w,
+        clipped to the box; both are rolled out on the exact model from the measured state.
+        """
+        self.iteration_span = (self._iterating_from, time.monotonic())
+        cfg = self.config
+        if cfg.commands == "coordination":
+            w = np.vstack([self.p0, self.w])
+            u = np.clip(accelerations_from_positions(w, cfg.dt), -cfg.max_acc, cfg.max_acc)
+        else:
+            u = self.pred.u
+        p, v = self.exact.simulate(self.p0, self.v0, u)
+        self._aheads = {r: a for r, a in self._aheads.items() if r > self.round_id - AHEADS}
+        self._aheads[self.round_id] = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
+
+        self.blocking = []
+
+        def margin(plan: Motion) -> float:
+            # The drones whose committed plans block the full plan are planned around in
+            # the next rounds (even when a shorter commitment gets past them now).
+            return float(self.certifier.before_finals([plan], self.neighbours, self.blocking)[0])
+
+        def margins(plans: list[Motion]) -> Array:
+            return self.certifier.before_finals(plans, self.neighbours)
+
+        self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
+                                          margin if self.others else None, margins)
+        if self.short and self._stuck >= JAM_ROUNDS:
+            # Stuck at rest for rounds: step away from the crowd instead, if that is safe.
+            near = np.stack([self.committed[j].positions[0] for j in self.others])
+            out = escape(self.p0, self.v0, near, cfg)
+            if out is not None:
+                plan, _, passed = commit(self.p0, self.v0, out, cfg,
+                                         lambda m: float(margins([m])[0]), margins)
+                if passed and float(np.abs(plan.accelerations).max()) > 0:
+                    self.full, self.short = plan, True
+        return Final(self.index, self.round_id, *self.full_arrays)
+
+    @property
+    def full_arrays(self) -> tuple[Array, Array, Array]:
+        return self.full.positions, self.full.velocities, self.full.accelerations
+
+    def check(self, finals: Mapping[int, Final]) -> tuple[float, ...]:
+        """One margin [m] per candidate (full, tail), >= 0 when certified
+        (planner/safety/certificate.py); a neighbour whose Final is missing counts as not
+        talking."""
+        theirs = {j: final_motion(f) for j, f in finals.items()
+                  if j in self.committed and j != self.index}
+        self.missing_finals = [j for j in self.neighbours if j not in theirs]
+        blocking: list[int] = []
+        margins = self.certifier.margins(self.full, theirs, blocking=blocking)
+        self.blocking = sorted(set(self.blocking) | set(blocking))
+        return margins
+
+    def finish(self, margins: Sequence[float]) -> Plan:
+        """The plan to fly: the full plan if certified, else the committed plan's tail; when
+        neither is (only a lost vehicle can cause it), the one with the larger margin, flown
+        as an uncertified plan and logged. The tail is a fallback."""
+        cfg = self.config
+        choice, certified = certificate.choose(margins)
+        if not certified:
+            logger.warning(
+                "agent %d: no certified plan in round %d; flying %s (margin %.3f m)",
+                self.index, self.round_id, certificate.CANDIDATES[choice], margins[choice],
+            )
+        if choice == certificate.TAIL:
+            tail = tail_plan(self.previous, self.index, self.round_id, self.t0, self.p0,
+                             self.v0, cfg)
+            t0, p, v, u = tail.t0, tail.positions, tail.velocities, tail.accelerations
+            self.duals.fell_back(self.round_id)
+        else:
+            t0 = self.t0
+            p, v, u = self.full_arrays
+        self._stuck = self._stuck + 1 if choice == certificate.TAIL or self.short else 0
+        plan = Plan(
+            self.index, self.round_id, t0, cfg.dt, p, v, u,
+            candidate="short" if choice == certificate.FULL and self.short
+            else certificate.CANDIDATES[choice],
+            certified=certified,
+            iterations=self.iteration,
+            primal_residual=self.primal,
+            dual_residual=self.dual,
+        )
+        self.previous = plan
+        return plan

@@ -1,0 +1,91 @@
+"""A drone's two candidates of a round (planner/safety/certificate.py): the plan it commits to, and
+the tail of the plan it committed to before.
+
+The committed plan is the ADMM's plan until the next replan, then braking to rest at the
+acceleration bound: a safe stopping plan to fall back on later. What is flown until the next
+replan is the ADMM's plan itself. If that plan runs into another drone's committed plan (or a
+separating plane), which needs no message to find out, the drone commits to less of it, braking
+sooner, rather than fall back to its tail.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.admm.model import DoubleIntegrator, brake_inputs
+from planner.config import PlannerConfig
+from planner.protocol.plan import Plan
+from planner.safety.commitment import Motion
+from planner.safety.continuous import CERTIFICATE_TOLERANCE
+
+Array = npt.NDArray[np.float64]
+
+
+def braking_after(p0: Array, v0: Array, u: Array, k: int, config: PlannerConfig) -> Motion:
+    """The motion from (p0 [m], v0 [m/s]) of inputs u (N, 3) [m/s^2] for k steps, then
+    braking to rest at max_acc per axis (exact zero-order hold)."""
+    model = DoubleIntegrator(config.dt, exact=True)
+    _, v = model.simulate(p0, v0, u[:k]) if k else (None, np.asarray(v0, float)[None])
+    u = u.copy()
+    u[k:] = brake_inputs(v[-1], config.horizon - k, config.dt, config.max_acc)
+    p, v = model.simulate(p0, v0, u)
+    return Motion(p, v, u)
+
+
+def shorter(k: int) -> list[int]:
+    """Shorter commitments to try after k steps: three quarters, half, a quarter, none."""
+    return sorted({max(0, (k * q) // 4) for q in (3, 2, 1, 0)} - {k}, reverse=True)
+
+
+def commit(
+    p0: Array, v0: Array, u: Array, config: PlannerConfig,
+    margin: Callable[[Motion], float] | None,
+    margins: Callable[[list[Motion]], Array],
+) -> tuple[Motion, bool, bool]:
+    """The plan to commit to from inputs u, whether it was cut short, and whether it passed:
+    the longest of (until the next replan, then `shorter` ones) whose margin (what can be
+    certified before any Final is sent: `margin` of one plan, `margins` of the shorter ones
+    all at once) is >= 0; the shortest when none is. Without `margin`, the longest."""
+    k = min(config.steps_per_replan, config.horizon)
+    plan = braking_after(p0, v0, u, k, config)
+    if margin is None:
+        return plan, False, True
+    if margin(plan) >= -CERTIFICATE_TOLERANCE:
+        return plan, False, True
+    plans = [braking_after(p0, v0, u, cut, config) for cut in shorter(k)]
+    good = np.flatnonzero(margins(plans) >= -CERTIFICATE_TOLERANCE)
+    return plans[int(good[0]) if good.size else -1], True, bool(good.size)
+
+
+def escape(p0: Array, v0: Array, others: Array, config: PlannerConfig) -> Array | None:
+    """Inputs (N, 3) [m/s^2] that move a drone at rest away from the others' committed
+    positions `others` (J, 3) [m] within twice the separation: the way out of a jam, where
+    every drone's plan runs into another one's stopping place. None when nothing is near."""
+    d = p0[None] - others
+    dist = np.linalg.norm(d, axis=-1)
+    near = dist < 2.0 * config.planning_separation
+    if not near.any() or float(np.abs(v0).max()) > 0.1:
+        return None
+    push = (d[near] / np.maximum(dist[near], 1e-9)[:, None] ** 2).sum(axis=0)
+    norm = float(np.linalg.norm(push))
+    if norm < 1e-9:
+        return None
+    u = np.zeros((config.horizon, 3))
+    u[:] = 0.5 * config.max_acc * push / norm / np.abs(push / norm).max()
+    return u
+
+
+def tail_plan(
+    previous: Plan | None, drone: int, round_id: int, t0: float, p0: Array, v0: Array,
+    config: PlannerConfig,
+) -> Plan:
+    """The committed plan re-timed to t0 [s] (padded by braking), or braking now from
+    (p0, v0) when there is none left."""
+    if previous is not None and previous.t_end > t0 + 1e-9:
+        return previous.shifted(t0, config.max_acc)
+    u = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    p, v = DoubleIntegrator(config.dt, exact=True).simulate(p0, v0, u)
+    return Plan(drone, round_id, t0, config.dt, p, v, u, candidate="tail")

@@ -1,0 +1,261 @@
+"""The round's certificate: whether a drone may fly its new plan, decided by itself alone.
+
+Each drone has two candidates: its full plan of the round (the ADMM's), and the tail of its
+committed plan (planner/safety/commitment.py). It flies the full plan when that is certified, else
+the tail. No drone learns what another chose, so the rule must be safe for every combination of
+choices, under any pattern of lost messages. The full plan of drone i is certified when, for
+every other drone j,
+
+- it keeps its floor from j's committed motion T_j (known without a message), and
+- either it keeps i's side of the pair's separating planes (no message needed), or j's Final
+  arrived and it keeps its floor from j's full plan.
+
+Take i and j. Both fly tails: the invariant (each floor is at most the tails' clearance). One
+flies a tail: the other checked its full plan against that tail. Both fly full plans: if either
+checked the other's, fine; if neither did, both kept their sides of the same planes, which are
+f apart. So every pair is covered whatever each drone chose; and the tail needs no check but
+against lost vehicles (obstacles), which no invariant covers.
+
+(An intermediate candidate, such as "the full plan until the next replan, then braking", would
+have to be checked against every candidate of the other drone that it might fly by the plane
+rule: the full plan against the other's braking plans, which fails in every swap. Two
+candidates keep the rule exact and the fleet moving.)
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.config import PlannerConfig
+from planner.safety.commitment import (
+    CommittedMotions,
+    Motion,
+    Pairs,
+    Stack,
+    pairs,
+    plane_gap,
+    stack_motions,
+)
+from planner.safety.constraints import LostVehicles
+from planner.safety.continuous import CERTIFICATE_TOLERANCE, clearance_floor, clearance_margin
+
+Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+CANDIDATES = ("full", "tail")
+FULL, TAIL = 0, 1
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A lost vehicle's predicted motion and the floor [m] the certificate requires from it,
+    one per step, both over the certificate's length."""
+
+    motion: Motion
+    floor: Array
+
+
+def certificate_length(
+    motions: Sequence[Motion], horizon: int, dt: float, max_acc: float,
+    also: tuple[int, int] = (0, 0),
+) -> int:
+    """Steps the certificate covers: the horizon, then braking until every motion is at rest,
+    then one step at rest (from where the distances stay constant). `also` is the (longest,
+    steps to rest) of motions counted elsewhere (`CommittedMotions.extent`)."""
+    rest = max([also[1], *(m.steps_to_rest(dt, max_acc) for m in motions)])
+    longest = max([also[0], *(m.steps for m in motions)])
+    return max(horizon, longest) + rest + 1
+
+
+def committed_part(X: Stack, against: Pairs, dt: float) -> tuple[Array, Array]:
+    """The margins (V, J) [m] of V stacked plans X against each committed motion, and by
+    each pair's planes."""
+    vs_tail = _many(X, against.T, against.floor, dt)
+    gap = plane_gap(Motion(*(x[:, None] for x in X)), against.normal, against.mid, 1.0, dt)
+    planes = 2.0 * (gap - 0.5 * against.floor).min(axis=-1)
+    return vs_tail, planes
+
+
+def margins(
+    full: Motion,
+    tail: Motion,
+    against: Pairs,
+    finals: Mapping[int, Motion],
+    obstacles: Sequence[Obstacle],
+    dt: float,
+    blocking: list[int] | None = None,
+    part: tuple[Array, Array] | None = None,
+) -> tuple[float, float]:
+    """The margins [m] of the full plan and of the tail: certified when >= 0.
+
+    Args:
+        full: The drone's full plan, of the certificate's length L like every motion here.
+        tail: Its committed motion.
+        against: The other drones (`pairs`).
+        finals: The full plans of the drones whose Final arrived.
+        obstacles: Lost vehicles.
+        dt: Step T [s].
+        blocking: If given, receives the drones whose committed motion the full plan fails.
+        part: `committed_part` of the full plan, (J,) each, if already computed.
+    """
+    margin = math.inf
+    others = against.others
+    x = stack_motions([full])
+    if others:
+        if part is None:
+            vs_tail, planes = (p[0] for p in committed_part(x, against, dt))
+        else:
+            vs_tail, planes = part
+        best = planes.copy()
+        heard = [k for k, j in enumerate(others) if j in finals]
+        if heard:
+            F = stack_motions([finals[others[k]] for k in heard])
+            vs_full = _many(x, F, against.floor[heard], dt)[0]
+            best[heard] = np.maximum(planes[heard], vs_full)
+        margin = float(np.minimum(vs_tail, best).min())
+        if blocking is not None:
+            blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
+    if obstacles:
+        margin = min(margin, float(_vs_obstacles(x, obstacles, dt)[0]))
+    return margin, float(_vs_obstacles(stack_motions([tail]), obstacles, dt)[0])
+
+
+_EPS = 1e-9
+
+PRUNE = 0.25
+"""[m] A pair whose looser bound (`clearance_floor`) clears its floor by this much everywhere
+takes that bound as its margin, without the exact one: a lower bound as well, and far from
+any decision (a margin decides only by its sign)."""
+
+
+def _many(x: Stack, y: Stack, floor: Array, dt: float) -> Array:
+    """Smallest excess (V, J) [m] of the distance of each of V motions x over each of J
+    motions y's floor (J, L): a lower bound, exact as `clearance_margin` where it is near 0."""
+    V, J, L = x[0].shape[0], y[0].shape[0], floor.shape[-1]
+    dp, dv, da = (np.broadcast_to(a[:, None] - b[None], (V, J, *b.shape[1:]))
+                  for a, b in zip(x, y))
+    dp, dv = dp[..., :-1, :], dv[..., :-1, :]
+    floor = np.broadcast_to(floor, (V, J, L))
+    out = (clearance_floor(dp, dv, da, dt) - floor).min(axis=-1)
+    near = out < PRUNE
+    if near.any():
+        out[near] = clearance_margin(dp[near], dv[near], da[near], dt, floor[near]).min(axis=-1)
+    return out
+
+
+def _vs_obstacles(x: Stack, obstacles: Sequence[Obstacle], dt: float) -> Array:
+    """Smallest excess (V,) [m] of each of V motions over every lost vehicle's floor."""
+    out = np.full(x[0].shape[0], math.inf)
+    for ob in obstacles:
+        out = np.minimum(out, _many(x, stack_motions([ob.motion]), ob.floor[None], dt)[:, 0])
+    return out
+
+
+class Certifier:
+    """One drone's certificate for one round: its pairs and committed part are computed once
+    per certificate length and plan, and shared by the pre-Final check and the certificate."""
+
+    def __init__(
+        self, index: int, config: PlannerConfig, committed: CommittedMotions,
+        others: Sequence[int], lost: LostVehicles | None,
+    ) -> None:
+        self.index = index
+        self.config = config
+        self.committed = committed
+        self.others = list(others)
+        self.lost = lost
+        self._pairs: dict[int, Pairs] = {}
+        self._part: tuple[int, Array, tuple[Array, Array]] | None = None
+
+    def _setup(
+        self, plans: Sequence[Motion], finite: Sequence[bool], more: Sequence[Motion] = ()
+    ) -> tuple[int, Motion, Pairs, list[Obstacle]]:
+        """The certificate's length for `plans` (the finite ones) and `more`, this drone's
+        tail, its pairs and the lost vehicles, all over that length."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        q = 0 if self.lost is None else self.lost.positions.shape[0]
+        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
+        ok = [m for m, f in zip(plans, finite) if f]
+        length = certificate_length([*ok, *lost, *more], cfg.horizon, dt, a,
+                                    self.committed.extent)
+        extended = self.committed.extended(length)
+        tail = extended[self.index]
+        if length not in self._pairs:
+            self._pairs[length] = pairs(
+                self.index, tail, self.others, self.committed.stacked(length, self.others),
+                cfg.min_separation, dt,
+            )
+        obstacles = [
+            Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
+            for k, m in enumerate(lost) if self.lost is not None
+        ]
+        return length, tail, self._pairs[length], obstacles
+
+    def margins(
+        self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
+    ) -> tuple[float, float]:
+        """`margins` of plan `own` (N steps) against the others' committed motions and the
+        full plans `theirs` (those whose Final arrived)."""
+        cfg = self.config
+        dt, a = cfg.dt, cfg.max_acc
+        finite = _finite(own)
+        if not finite:
+            logger.warning("agent %d: non-finite plan", self.index)
+        length, tail, against, obstacles = self._setup([own], [finite], list(theirs.values()))
+        full = own.extended(length, dt, a) if finite else tail
+        part = None
+        if against.others:
+            if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
+                vs_tail, planes = committed_part(stack_motions([full]), against, dt)
+                self._part = (length, own.positions, (vs_tail[0], planes[0]))
+            part = self._part[2]
+        theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
+        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part)
+        return out if finite else (-math.inf, out[1])
+
+    def before_finals(
+        self, plans: Sequence[Motion], pending: Collection[int],
+        blocking: list[int] | None = None,
+    ) -> Array:
+        """For each of `plans` (N steps), its margin [m] from what needs no message: the
+        others' committed motions, the planes of the drones not in `pending`, lost vehicles;
+        all plans at once (a non-finite plan gets -inf). `blocking` receives the drones
+        whose committed motion blocks the first plan."""
+        cfg = self.config
+        finite = [_finite(m) for m in plans]
+        length, tail, against, obstacles = self._setup(plans, finite)
+        X = stack_motions([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
+                           for m, f in zip(plans, finite)])
+        out = np.full(len(plans), math.inf)
+        if against.others:
+            vs_tail, planes = committed_part(X, against, cfg.dt)
+            # The certificate reuses this part when the first plan is the one sent.
+            self._part = (length, plans[0].positions, (vs_tail[0], planes[0].copy()))
+            if blocking is not None:
+                blocking.extend(against.others[k] for k in
+                                np.flatnonzero(vs_tail[0] < -CERTIFICATE_TOLERANCE))
+            planes[:, [j in pending for j in against.others]] = math.inf
+            out = np.minimum(vs_tail, planes).min(axis=-1)
+        out = np.minimum(out, _vs_obstacles(X, obstacles, cfg.dt))
+        return np.where(finite, out, -math.inf)
+
+
+def _finite(m: Motion) -> bool:
+    return bool(np.isfinite(m.positions).all() and np.isfinite(m.accelerations).all())
+
+
+def choose(margins: Sequence[float]) -> tuple[int, bool]:
+    """The candidate to fly and whether it is certified: the first certified one; with none,
+    the one of larger margin (a tie to the tail)."""
+    for k, margin in enumerate(margins):
+        if margin >= -CERTIFICATE_TOLERANCE:
+            return k, True
+    return max(range(len(margins)), key=lambda k: (margins[k], k)), False
