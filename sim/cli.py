@@ -68,10 +68,10 @@ def run(args: argparse.Namespace, starts: Iterable[Sequence[float]] | None = Non
     import asyncio
     import logging
 
-    from .exceptions import SimError
-    from .fleet import SimFleet, VehicleParams
-    from .spawns import grid_spawns, spawns_from_starts
-    from .vehicle import SYSTEM_IDS
+    from sim.exceptions import SimError
+    from sim.fleet import SimFleet, VehicleParams
+    from sim.spawns import grid_spawns, spawns_from_starts
+    from sim.vehicle import SYSTEM_IDS
 
     log = logging.getLogger("sim.cli")
     airborne = args.spawn == "hover"

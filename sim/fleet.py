@@ -25,10 +25,10 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
-from .exceptions import SimError, SpawnError
-from .link import MavlinkLink
-from .params import VehicleParams
-from .vehicle import SYSTEM_IDS, SimVehicle, TruthState
+from sim.exceptions import SimError, SpawnError
+from sim.link import MavlinkLink
+from sim.params import VehicleParams
+from sim.vehicle import SYSTEM_IDS, SimVehicle, TruthState
 
 __all__ = ["SimFleet", "Spawn", "TruthRow", "TruthState", "VehicleParams", "TRUTH_COLUMNS"]
 

@@ -31,9 +31,9 @@ from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any, Protocol
 
-from .exceptions import SimError
-from .fleet import SimFleet, Spawn, TruthRow
-from .params import VehicleParams
+from sim.exceptions import SimError
+from sim.fleet import SimFleet, Spawn, TruthRow
+from sim.params import VehicleParams
 
 __all__ = ["Companion", "FleetProcess"]
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
-from .exceptions import ParamsError
+from sim.exceptions import ParamsError
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,7 @@ from dataclasses import dataclass
 
 from flightmath.attitude import GRAVITY
 from flightmath.quaternion import wrap_pi
-
-from .params import VehicleParams
+from sim.params import VehicleParams
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 
-from .fleet import Spawn
+from sim.fleet import Spawn
 
 SPACING = 1.0
 """Distance between spawns of ``--count`` in [m]."""

@@ -1,10 +1,11 @@
 """One simulated vehicle: physics, a PX4-like firmware and a MAVLink endpoint.
 
 Layers (each knows only the ones below): :class:`sim.link.MavlinkLink` (codec + UDP) carries
-the protocol handlers of :class:`SimVehicle` (:mod:`sim.commands`, :mod:`sim.offboard`,
-:mod:`sim.param_protocol`) and the stream table (:mod:`sim.telemetry`), all over the flight
-logic of :class:`sim.firmware.Firmware`, which flies :class:`sim.physics.Quadrotor` through
-:class:`sim.control.PositionController`.
+the protocol handlers of :class:`SimVehicle` (:mod:`sim.mavlink.commands`,
+:mod:`sim.mavlink.offboard`, :mod:`sim.mavlink.param_protocol`) and the stream table
+(:mod:`sim.mavlink.telemetry`), all over the flight logic of
+:class:`sim.autopilot.firmware.Firmware`, which flies :class:`sim.physics.Quadrotor` through
+:class:`sim.autopilot.control.PositionController`.
 
 Time: the vehicle lives in simulated seconds since its fleet started (``self.time``), which
 the fleet advances; in real-time runs this is the event loop clock.
@@ -20,18 +21,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from flightmath.log_throttle import Throttle
-
-from .commands import Commands
-from .firmware import Firmware, Setpoint
-from .link import Address, MavlinkLink
-from .link import mavlink as M
-from .modes import Mode
-from .offboard import setpoint_from_attitude_target, setpoint_from_position_target
-from .param_protocol import ParameterProtocol
-from .params import VehicleParams
-from .physics import Quadrotor
-from .rejections import MessageRejected
-from .telemetry import Telemetry
+from sim.autopilot.firmware import Firmware, Setpoint
+from sim.autopilot.modes import Mode
+from sim.autopilot.rejections import MessageRejected
+from sim.link import Address, MavlinkLink
+from sim.link import mavlink as M
+from sim.mavlink.commands import Commands
+from sim.mavlink.offboard import setpoint_from_attitude_target, setpoint_from_position_target
+from sim.mavlink.param_protocol import ParameterProtocol
+from sim.mavlink.telemetry import Telemetry
+from sim.params import VehicleParams
+from sim.physics import Quadrotor
 
 logger = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ import pytest
 from gcs.cli.serve import serve
 from gcs.config.fleet import parse_fleet_config
 from gcs.ports import free_udp_ports
-from gcs.vehicles.link import MavsdkSessions
+from gcs.vehicles.sessions import MavsdkSessions
 
 pytestmark = pytest.mark.timeout(120)
 

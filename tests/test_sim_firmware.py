@@ -6,13 +6,13 @@ import math
 
 import pytest
 
-from sim.firmware import LAND_DISARM_DELAY, LAND_SPEED, Firmware, Setpoint
+from sim.autopilot.firmware import LAND_DISARM_DELAY, LAND_SPEED, Firmware, Setpoint
+from sim.autopilot.modes import Mode
+from sim.autopilot.rejections import CommandRejected, MessageRejected
 from sim.link import mavlink as M
-from sim.modes import Mode
-from sim.offboard import setpoint_from_attitude_target, setpoint_from_position_target
+from sim.mavlink.offboard import setpoint_from_attitude_target, setpoint_from_position_target
 from sim.params import VehicleParams
 from sim.physics import AttitudeCommand, Quadrotor
-from sim.rejections import CommandRejected, MessageRejected
 
 ENCODER = M.MAVLink(None, srcSystem=255, srcComponent=190)
 LEVEL = AttitudeCommand(0.0, 0.0, 0.0, 0.5)

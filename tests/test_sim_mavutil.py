@@ -14,9 +14,9 @@ from pymavlink import mavutil
 
 from flightmath.attitude import GRAVITY
 from flightmath.quaternion import quaternion_from_euler
+from sim.autopilot.modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LOITER, decode_custom_mode
 from sim.fleet import SimFleet, Spawn
-from sim.modes import MAIN_AUTO, MAIN_OFFBOARD, SUB_AUTO_LOITER, decode_custom_mode
-from sim.param_protocol import PARAMS
+from sim.mavlink.param_protocol import PARAMS
 
 M = mavutil.mavlink
 

@@ -9,11 +9,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flightmath.attitude import GRAVITY, normalised_thrust, tilt_and_thrust
-from sim.control import PositionController
+from sim.autopilot.control import PositionController
+from sim.autopilot.modes import Mode, decode_custom_mode, encode_custom_mode, mode_from_px4
 from sim.exceptions import ParamsError
 from sim.fleet import SimFleet, Spawn
 from sim.link import mavlink as M
-from sim.modes import Mode, decode_custom_mode, encode_custom_mode, mode_from_px4
 from sim.params import VehicleParams
 from sim.physics import AttitudeCommand, Quadrotor, limit_tilt
 

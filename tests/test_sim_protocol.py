@@ -10,8 +10,8 @@ import time
 import pytest
 from conftest_sim import RawClient, free_base_port, wait_for
 
+from sim.autopilot.modes import MAIN_AUTO, MAIN_MANUAL, MAIN_OFFBOARD, SUB_AUTO_LAND
 from sim.fleet import SimFleet, Spawn
-from sim.modes import MAIN_AUTO, MAIN_MANUAL, MAIN_OFFBOARD, SUB_AUTO_LAND
 
 ACCEPTED, TEMP_REJECTED, DENIED, UNSUPPORTED = 0, 1, 2, 3
 

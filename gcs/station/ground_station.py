@@ -3,7 +3,7 @@
 It composes the pieces, each in its own module:
 
 - vehicle sessions from a `gcs.vehicles.session.SessionFactory` (default
-`gcs.vehicles.link.MavsdkSessions`);
+`gcs.vehicles.sessions.MavsdkSessions`);
 - `gcs.station.fleet_state.FleetState`: states in the fleet frame, plans flown, drop-outs;
 - `gcs.station.fleet_health.FleetHealth`: one task that declares vehicles lost or in their failsafe;
 - `gcs.station.setpoint_streams.SetpointStreams`: per vehicle, attitude + thrust at `setpoint_rate`;
@@ -47,8 +47,8 @@ from gcs.station.replan import Replanner, replan_ended
 from gcs.station.setpoint_streams import SetpointStreams
 from gcs.station.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
 from gcs.station.warmup import warm_up
-from gcs.vehicles.link import MavsdkSessions
 from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
+from gcs.vehicles.sessions import MavsdkSessions
 from planner.scenarios.mission import Mission
 from planner.scenarios.scenario import Scenario
 

@@ -1,6 +1,7 @@
 """The MAVSDK vehicle session: telemetry, arming, takeoff, offboard, hold, land.
 
-One `VehicleLink` per vehicle (a `gcs.vehicles.session.VehicleSession`), made by `MavsdkSessions`.
+One `VehicleLink` per vehicle (a `gcs.vehicles.session.VehicleSession`), made by
+`gcs.vehicles.sessions.MavsdkSessions`.
 It connects through `mavsdk.asyncio` (`Mavsdk`, `first_autopilot`, `ActionAsync`, `OffboardAsync`,
 `TelemetryAsync`) and follows its telemetry with MAVSDK's `async for` subscriptions, one task
 per topic that stores the latest sample. One hot path bypasses the asyncio wrapper:
@@ -23,16 +24,12 @@ import time
 from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
-import numpy as np
-
-from gcs.config.fleet import DEFAULT_NETWORK, StationConfig, VehicleConfig
 from gcs.estimation.gps_correction import GpsCorrection
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.vehicles.autopilots import Autopilot, wait_ready
 from gcs.vehicles.autopilots.base import GPS_RAW_INT, MAV_CMD_SET_MESSAGE_INTERVAL
 from gcs.vehicles.autopilots.mavsdk_channel import (
     learn_autopilot,
-    message_observer,
     read_param,
     send_command,
     send_message,
@@ -41,8 +38,10 @@ from gcs.vehicles.autopilots.mavsdk_channel import (
 )
 from gcs.vehicles.mavsdk_hub import MavsdkHub, route_mavsdk_logs
 from gcs.vehicles.session import FLOWN_STATES, LinkState, Telemetry
+from gcs.vehicles.takeoff import wait_airborne
+from gcs.vehicles.telemetry_topics import telemetry_topics
 
-__all__ = ["LinkState", "MavsdkHub", "MavsdkSessions", "Telemetry", "VehicleLink"]
+__all__ = ["LinkState", "Telemetry", "VehicleLink"]
 
 logger = logging.getLogger(__name__)
 
@@ -52,13 +51,6 @@ COMMAND_TIMEOUT = 5.0
 """[s] Time to wait for a command (arm, offboard start, hold, land) to be acknowledged."""
 TAKEOFF_TIMEOUT = 30.0
 """[s] Time to wait for a takeoff to reach its altitude."""
-TAKEOFF_TOLERANCE = 0.3
-"""[m] A vehicle at rest this close below its takeoff height above home is airborne."""
-TAKEOFF_START_TIMEOUT = 5.0
-"""[s] A vehicle still on the ground, never in TAKEOFF, this long after the command is asked
-again (once)."""
-TAKEOFF_SETTLED_SPEED = 0.1
-"""[m/s] A takeoff is over once the vertical speed is below this."""
 TELEMETRY_RATE = 50.0
 """[Hz] Rate asked of the vehicle for position + velocity."""
 GPS_RATE = 10.0
@@ -235,79 +227,11 @@ class VehicleLink:
 
     def _follow_telemetry(self) -> None:
         """One task per telemetry topic, each storing the latest sample."""
-        t = self._telemetry_async
-        telemetry = self.telemetry
-        clock = self.clock
-
-        def position_velocity(data: Any) -> None:
-            p, v = data.position, data.velocity
-            now = clock()
-            telemetry.position_ned = np.array([p.north_m, p.east_m, p.down_m])
-            telemetry.velocity_ned = np.array([v.north_m_s, v.east_m_s, v.down_m_s])
-            telemetry.position_time = now
-            telemetry.last_update = now
-            telemetry.samples += 1
-
-        def position(data: Any) -> None:
-            telemetry.global_position = (
-                data.latitude_deg,
-                data.longitude_deg,
-                data.absolute_altitude_m,
-            )
-
-        def odometry(data: Any) -> None:
-            # upper triangle of the 6x6 pose covariance: x, y, z variances at 0, 6, 11
-            cov = data.pose_covariance.covariance_matrix
-            if len(cov) >= 12 and all(math.isfinite(cov[k]) for k in (0, 6, 11)):
-                telemetry.position_accuracy = math.sqrt(max(cov[0] + cov[6] + cov[11], 0.0))
-
-        correction = self.gps_correction
-        fix_type = [0]  # of the latest GPS_RAW_INT (MAVSDK's RawGps does not carry it)
-
-        def gps_info(data: Any) -> None:
-            fix_type[0] = int(data.fix_type)
-
-        def raw_gps(data: Any) -> None:
-            if correction is not None:
-                fix = (data.latitude_deg, data.longitude_deg, data.absolute_altitude_m)
-                telemetry.gps_correction = correction.observe(
-                    clock(), fix, telemetry.global_position, fix_type[0]
-                )
-
-        def attitude(data: Any) -> None:
-            telemetry.roll = math.radians(data.roll_deg)
-            telemetry.pitch = math.radians(data.pitch_deg)
-            telemetry.yaw = math.radians(data.yaw_deg)
-            telemetry.last_update = clock()
-
-        def flight_mode(mode: Any) -> None:
-            if not self.autopilot.names_modes:  # else the adapter reads it from the HEARTBEAT
-                telemetry.flight_mode = getattr(mode, "name", str(mode))
-
-        def armed(value: Any) -> None:
-            telemetry.armed = bool(value)
-
-        def landed_state(state: Any) -> None:
-            telemetry.landed_state = getattr(state, "name", str(state))
-
-        topics: list[tuple[str, AsyncIterator[Any], Callable[[Any], None]]] = [
-            ("position_velocity_ned", t.subscribe_position_velocity_ned(), position_velocity),
-            ("flight_mode", t.subscribe_flight_mode(), flight_mode),
-            ("armed", t.subscribe_armed(), armed),
-            ("landed_state", t.subscribe_landed_state(), landed_state),
-            ("position", t.subscribe_position(), position),
-            ("odometry", t.subscribe_odometry(), odometry),
-        ]
-        if correction is not None:
-            topics.append(("gps_info", t.subscribe_gps_info(), gps_info))
-            topics.append(("raw_gps", t.subscribe_raw_gps(), raw_gps))
-        if self.subscribe_attitude:
-            topics.append(("attitude_euler", t.subscribe_attitude_euler(), attitude))
-        for message in self.autopilot.messages:
-            stream = self._direct.subscribe_message(message)
-            assert self.system_id is not None  # known once connected
-            store = message_observer(self.autopilot, self.system_id, message, telemetry)
-            topics.append((message, stream, store))
+        assert self.system_id is not None  # known once connected
+        topics = telemetry_topics(
+            self._telemetry_async, self._direct, self.autopilot, self.system_id,
+            self.telemetry, self.clock, self.gps_correction, self.subscribe_attitude,
+        )  # fmt: skip
         for name, stream, store in topics:
             self._tasks.append(
                 asyncio.create_task(
@@ -372,15 +296,9 @@ class VehicleLink:
         await self.autopilot.arm(self)
 
     async def takeoff(self, altitude: float, timeout: float = TAKEOFF_TIMEOUT) -> None:
-        """Take off to `altitude` [m] above the vehicle's home and wait until it is there.
-
-        PX4 climbs to `altitude` above home (where its estimate was at arming, which drifts
-        +-0.2 m from the local origin on the ground) and switches TAKEOFF -> HOLD on the way
-        (seen at 1.4 of 2 m), HOLD finishing the climb. Done is: in the air, out of TAKEOFF,
-        climbing no more (`TAKEOFF_SETTLED_SPEED`), and either seen in TAKEOFF or within
-        `TAKEOFF_TOLERANCE` of the height above home (a mode change missed). The height is the
-        local z since the takeoff command (MAVSDK's relative altitude jumps by metres with
-        PX4 SITL, so it is not used).
+        """Take off to `altitude` [m] above the vehicle's home and wait until it is there
+        (PX4: MAVSDK's takeoff, then `gcs.vehicles.takeoff.wait_airborne`; ArduPilot: its
+        adapter's NAV_TAKEOFF in GUIDED).
 
         Raises:
             VehicleCommandError: refused, or not there within `timeout` [s]: the message says
@@ -394,48 +312,14 @@ class VehicleLink:
         z_home = float(self.telemetry.position_ned[2])
         await self._command("set takeoff altitude", self._action.set_takeoff_altitude(altitude))
         await self._command("takeoff", self._action.takeoff())
-        started = self.clock()
-        deadline = started + timeout
-        climbing_seen = retried = False
-        while True:
-            tel = self.telemetry
-            mode = tel.flight_mode
-            climbing_seen = climbing_seen or mode == "TAKEOFF"
-            if (
-                not climbing_seen
-                and not retried
-                and tel.landed_state == "ON_GROUND"
-                and self.clock() > started + TAKEOFF_START_TIMEOUT
-            ):
-                # PX4 acknowledges a takeoff it then drops, e.g. when its landing detector
-                # disarms it just after a landing: arm and ask once more
-                retried = True
-                logger.warning(
-                    "vehicle %d: still %s on the ground (armed %s) %.0f s after the takeoff "
-                    "command: arming and asking again",
-                    self.index, mode, tel.armed, TAKEOFF_START_TIMEOUT,
-                )  # fmt: skip
-                await self._command("arm", self._action.arm())
-                await self._command("takeoff", self._action.takeoff())
-            height = z_home - float(tel.position_ned[2])
-            climb = -float(tel.velocity_ned[2])
-            in_air = tel.landed_state == "IN_AIR"
-            if (
-                in_air
-                and mode != "TAKEOFF"
-                and abs(climb) < TAKEOFF_SETTLED_SPEED
-                and (climbing_seen or height >= altitude - TAKEOFF_TOLERANCE)
-            ):
-                break
-            if self.clock() > deadline:
-                raise VehicleCommandError(
-                    self.index,
-                    "takeoff",
-                    f"not {altitude:.2f} m above home after {timeout:g} s: saw mode {mode}, "
-                    f"landed state {tel.landed_state}, {height:.2f} m above home, climbing at "
-                    f"{climb:.2f} m/s" + ("" if climbing_seen else ", never in TAKEOFF"),
-                )
-            await asyncio.sleep(0.1)
+
+        async def ask_again() -> None:
+            await self._command("arm", self._action.arm())
+            await self._command("takeoff", self._action.takeoff())
+
+        height, mode = await wait_airborne(
+            self.index, self.telemetry, self.clock, z_home, altitude, timeout, ask_again
+        )
         logger.info("vehicle %d: airborne, %.2f m above home (%s)", self.index, height, mode)
         self.set_state(LinkState.CONNECTED, "airborne")
 
@@ -533,52 +417,3 @@ class VehicleLink:
             sdk, self._sdk = self._sdk, None
             sdk.destroy()
         self.set_state(LinkState.STOPPED)
-
-
-class MavsdkSessions:
-    """The station's default `SessionFactory`: one `VehicleLink` per vehicle, one MAVSDK
-    instance (`MavsdkHub`) per MAVLink network. A vehicle configured without a network (built
-    in code) shares the "default" instance when `station.shared_mavsdk` is set, else has its
-    own."""
-
-    def __init__(self, station: StationConfig) -> None:
-        self.connect_timeout = station.connect_timeout
-        self.ready_timeout = station.ready_timeout
-        self.shared = station.shared_mavsdk
-        self.gps_correction = station.gps_correction
-        self.hubs: dict[str, MavsdkHub] = {}
-
-    def hub_of(self, vehicle: VehicleConfig) -> MavsdkHub | None:
-        network = vehicle.network
-        if network is None and not self.shared:
-            return None
-        name = DEFAULT_NETWORK if network is None else network.name
-        if name not in self.hubs:
-            self.hubs[name] = (
-                MavsdkHub()
-                if network is None
-                else MavsdkHub(network.connections, network.station_system_id)
-            )
-        return self.hubs[name]
-
-    def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> VehicleLink:
-        return VehicleLink(
-            index,
-            vehicle.url,
-            vehicle.system_id,
-            connect_timeout=self.connect_timeout,
-            clock=clock,
-            hub=self.hub_of(vehicle),
-            follow_global=vehicle.origin is not None,
-            gps=vehicle.gps,
-            hover_thrust=vehicle.hover_thrust,
-            ready_timeout=self.ready_timeout,
-            gps_correction=GpsCorrection(self.gps_correction)
-            if self.gps_correction != "off" and vehicle.origin is not None
-            else None,
-        )
-
-    def close(self) -> None:
-        for hub in self.hubs.values():
-            hub.close()
-        self.hubs.clear()

@@ -39,13 +39,6 @@ import numpy.typing as npt
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
-from planner.admm.linearisation import (
-    full_effort,
-    pair_normals,
-    reachable_turn,
-    separation_schedule,
-    unavoidable,
-)
 from planner.admm.model import DoubleIntegrator, model_for
 from planner.admm.prediction import (
     PredictionCall,
@@ -56,6 +49,7 @@ from planner.admm.prediction import (
     solve_predictions,
 )
 from planner.admm.stopping import StoppingRule
+from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
 from planner.config import PlannerConfig
 from planner.graph import component_of, diameter
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -68,12 +62,6 @@ from planner.safety.constraints import fixed_constraints
 logger = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
-
-COUPLING_DISTANCE = 1.0
-"""Pairs whose linearisation trajectories and collision-ignoring intents both stay further
-apart than the planning separation plus this [m] are not coupled in the round's ADMM, and
-drones this far from another's committed plan or separating plane do not plan against it
-(the certificate still checks every pair)."""
 
 AVOID_ROUNDS = 3
 """Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
@@ -187,20 +175,6 @@ class Agent:
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
 
-    def _rebuilt_hello(self, j: int) -> Hello:
-        """A neighbour's Hello from what the request says of it (its own is lost)."""
-        req = self.request
-        p0 = np.asarray(req.positions[j], float)
-        v0 = np.asarray(req.velocities[j], float)
-        intent = solve_prediction(self._qp(0), p0, v0, np.asarray(req.references[j], float))
-        plan = req.flown[j] if req.flown is not None else None
-        if plan is not None and plan.t_end > self.t0 + 1e-9:
-            p_bar = self.committed[j].positions.copy()
-        else:
-            p_bar = intent.positions.copy()
-        p_bar[0] = p0
-        return Hello(j, self.round_id, p0, v0, p_bar, intent.positions)
-
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
         i = self.index
@@ -210,51 +184,15 @@ class Agent:
         if self.rebuilt:
             logger.debug("agent %d: hello from %s rebuilt in round %d", i, self.rebuilt,
                          self.round_id)
-            hellos = {**hellos, **{j: self._rebuilt_hello(j) for j in self.rebuilt}}
-        delta = cfg.planning_separation
-        comm = list(self.neighbours)
-        self.coupled: list[int] = []
-        horizon_time = n * cfg.dt
-        if comm:
-            sign = np.array([1.0 if i < j else -1.0 for j in comm])
-            p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
-            p0_nb = np.stack([hellos[j].position for j in comm])
-            v0_nb = np.stack([hellos[j].velocity for j in comm])
-            # Canonical order: lower index first, so both drones of a pair compute one eta.
-            d_bar = sign[:, None, None] * (self.p_bar[None] - p_bar_nb)
-            d0 = sign[:, None] * (self.p0[None] - p0_nb)
-            v_rel = self.v0[None] - v0_nb
-            limit = reachable_turn(d0, sign[:, None] * v_rel, cfg.planning_separation,
-                                   2.0 * cfg.max_acc, cfg.dt, n + 1)
-            eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit) * sign[:, None, None]
-            d0_own = self.p0[None] - p0_nb
-            eta0 = eta[:, 0]
-            relaxed = unavoidable(
-                d0_own, v_rel, cfg.min_separation, full_effort(d0_own, cfg.max_acc),
-                horizon_time,
-            )
-            # Only pairs whose linearisation trajectories come near each other are coupled
-            # in the ADMM; the certificate still checks every pair.
-            intent_nb = np.stack([hellos[j].intent for j in comm])
-            closest = np.minimum(
-                np.linalg.norm(d_bar, axis=-1).min(axis=1),
-                np.linalg.norm(self.intent[None] - intent_nb, axis=-1).min(axis=1),
-            )
-            near = closest <= delta + COUPLING_DISTANCE
-            keep = np.flatnonzero(near)
-            self.coupled = [comm[k] for k in keep]
-            self.eta = eta[keep, 1:]
-            self.delta = separation_schedule(
-                d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.min_separation,
-                cfg.max_acc, cfg.dt, n, relaxed[keep],
-            )[:, 1:]
-            self.w_to = p_bar_nb[keep, 1:].copy()
-            self.p_nb = p_bar_nb[keep, 1:].copy()
-        else:
-            self.eta = np.zeros((0, n, 3))
-            self.delta = np.zeros((0, n))
-            self.w_to = np.zeros((0, n, 3))
-            self.p_nb = np.zeros((0, n, 3))
+            hellos = {**hellos, **{
+                j: rebuilt_hello(self.request, j, self._qp(0), self.committed[j], self.t0)
+                for j in self.rebuilt
+            }}
+        coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
+                          self.neighbours)
+        self.coupled = list(coupling.coupled)
+        self.eta, self.delta = coupling.eta, coupling.delta
+        self.w_to, self.p_nb = coupling.p_bar.copy(), coupling.p_bar.copy()
         self._fixed_constraints()
         m = len(self.coupled)
         self.alone = m == 0 and self.fixed.o.shape[0] == 0

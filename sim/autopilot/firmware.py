@@ -2,10 +2,10 @@
 
 The state machine apart from MAVLink framing and from physics (Crazyswarm2's firmware over a
 pluggable backend): :class:`Firmware` decides what the vehicle flies each physics step and
-commands :class:`sim.physics.Quadrotor` through :class:`sim.control.PositionController`. The
-protocol layers on top (:mod:`sim.commands`, :mod:`sim.offboard`) call its ``request_*``
-methods, which refuse with :class:`sim.rejections.CommandRejected` carrying the MAV_RESULT PX4
-would answer.
+commands :class:`sim.physics.Quadrotor` through :class:`sim.autopilot.control.PositionController`.
+The protocol layers on top (:mod:`sim.mavlink.commands`, :mod:`sim.mavlink.offboard`) call its
+``request_*`` methods, which refuse with :class:`sim.autopilot.rejections.CommandRejected` carrying
+the MAV_RESULT PX4 would answer.
 
 Time: ``time`` is simulated seconds since the fleet started; :meth:`Firmware.step` advances it
 by one physics step, and the fleet may jump it forward after a stalled loop.
@@ -18,12 +18,12 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from .control import PositionController
-from .link import mavlink as M
-from .modes import Mode
-from .params import VehicleParams
-from .physics import AttitudeCommand, Quadrotor
-from .rejections import CommandRejected
+from sim.autopilot.control import PositionController
+from sim.autopilot.modes import Mode
+from sim.autopilot.rejections import CommandRejected
+from sim.link import mavlink as M
+from sim.params import VehicleParams
+from sim.physics import AttitudeCommand, Quadrotor
 
 logger = logging.getLogger(__name__)
 

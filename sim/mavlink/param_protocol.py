@@ -15,11 +15,11 @@ import struct
 from dataclasses import dataclass, replace
 from typing import Any
 
-from .exceptions import ParamsError
-from .firmware import Firmware
-from .link import Address, MavlinkLink
-from .link import mavlink as M
-from .rejections import MessageRejected
+from sim.autopilot.firmware import Firmware
+from sim.autopilot.rejections import MessageRejected
+from sim.exceptions import ParamsError
+from sim.link import Address, MavlinkLink
+from sim.link import mavlink as M
 
 logger = logging.getLogger(__name__)
 

@@ -3,7 +3,7 @@
 Eleven builders read the firmware state and the physics (with the configured sensor noise) and
 encode one MAVLink message each; ten of them stream at PX4-like default periods that a client may
 change with MAV_CMD_SET_MESSAGE_INTERVAL, and any may be asked for once with
-MAV_CMD_REQUEST_MESSAGE (:mod:`sim.commands`).
+MAV_CMD_REQUEST_MESSAGE (:mod:`sim.mavlink.commands`).
 """
 
 from __future__ import annotations
@@ -15,11 +15,10 @@ from collections.abc import Callable
 from typing import Any
 
 from flightmath.quaternion import quaternion_from_euler
-
-from .firmware import Firmware
-from .link import MavlinkLink
-from .link import mavlink as M
-from .modes import MAIN_AUTO
+from sim.autopilot.firmware import Firmware
+from sim.autopilot.modes import MAIN_AUTO
+from sim.link import MavlinkLink
+from sim.link import mavlink as M
 
 logger = logging.getLogger(__name__)
 

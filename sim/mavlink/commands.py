@@ -1,9 +1,9 @@
 """MAVLink commands (COMMAND_LONG, COMMAND_INT and the older SET_MODE), each answered with an ACK.
 
-A handler reads its seven parameters, asks the firmware (:class:`sim.firmware.Firmware`) or the
-telemetry table (:class:`sim.telemetry.Telemetry`) to act, and either returns (ACCEPTED) or
-raises :class:`sim.rejections.CommandRejected` with the result PX4 would give. Unknown commands
-are answered UNSUPPORTED.
+A handler reads its seven parameters, asks the firmware (:class:`sim.autopilot.firmware.Firmware`)
+or the telemetry table (:class:`sim.mavlink.telemetry.Telemetry`) to act, and either returns
+(ACCEPTED) or raises :class:`sim.autopilot.rejections.CommandRejected` with the result PX4 would
+give. Unknown commands are answered UNSUPPORTED.
 """
 
 from __future__ import annotations
@@ -13,12 +13,12 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-from .firmware import Firmware
-from .link import Address, MavlinkLink
-from .link import mavlink as M
-from .modes import mode_from_px4
-from .rejections import CommandRejected
-from .telemetry import DEFAULT_PERIODS, MIN_STREAM_INTERVAL, Telemetry
+from sim.autopilot.firmware import Firmware
+from sim.autopilot.modes import mode_from_px4
+from sim.autopilot.rejections import CommandRejected
+from sim.link import Address, MavlinkLink
+from sim.link import mavlink as M
+from sim.mavlink.telemetry import DEFAULT_PERIODS, MIN_STREAM_INTERVAL, Telemetry
 
 logger = logging.getLogger(__name__)
 

@@ -1,7 +1,7 @@
 """How the vehicle refuses what a client asks: a command gets an ACK, a message is only counted.
 
-Raised by the firmware and the protocol handlers, caught by :mod:`sim.commands` (which answers
-the MAV_RESULT) and by :class:`sim.vehicle.SimVehicle` (which logs and counts the message);
+Raised by the firmware and the protocol handlers, caught by :mod:`sim.mavlink.commands` (which
+answers the MAV_RESULT) and by :class:`sim.vehicle.SimVehicle` (which logs and counts the message);
 neither ever leaves the vehicle.
 """
 

@@ -12,8 +12,7 @@ import math
 from dataclasses import dataclass
 
 from flightmath.attitude import GRAVITY, normalised_thrust, tilt_and_thrust
-
-from .physics import AttitudeCommand
+from sim.physics import AttitudeCommand
 
 Vec3 = tuple[float, float, float]
 

@@ -1,9 +1,9 @@
-"""Offboard setpoint messages read into :class:`sim.firmware.Setpoint`, as PX4 reads them.
+"""Offboard setpoint messages read into :class:`sim.autopilot.firmware.Setpoint`, as PX4 reads them.
 
 SET_ATTITUDE_TARGET (#82) gives an attitude quaternion and/or body rates plus a normalised
 thrust; SET_POSITION_TARGET_LOCAL_NED (#84) gives NED position, velocity and/or acceleration
 targets (velocity and acceleration also in BODY_NED, rotated by the current yaw) and a yaw. A
-message that cannot be flown raises :class:`sim.rejections.MessageRejected`; PX4 answers
+message that cannot be flown raises :class:`sim.autopilot.rejections.MessageRejected`; PX4 answers
 neither kind, so neither do we.
 """
 
@@ -13,11 +13,10 @@ import math
 from typing import Any
 
 from flightmath.quaternion import euler_from_quaternion, is_unit_quaternion, wrap_pi
-
-from .firmware import Setpoint
-from .link import mavlink as M
-from .physics import AttitudeCommand
-from .rejections import MessageRejected
+from sim.autopilot.firmware import Setpoint
+from sim.autopilot.rejections import MessageRejected
+from sim.link import mavlink as M
+from sim.physics import AttitudeCommand
 
 Vec3 = tuple[float, float, float]
 
