@@ -11,6 +11,10 @@ from dataclasses import dataclass, fields
 from sim.exceptions import ParamsError
 
 
+OFFBOARD_LOSS_ACTIONS = {5: "Hold", 4: "Land"}
+"""The COM_OBL_RC_ACT values the simulator flies (PX4's numbers)."""
+
+
 @dataclass(frozen=True)
 class VehicleParams:
     """Everything that shapes one vehicle's flight; the defaults fly clean (no wind, no noise).
@@ -30,8 +34,14 @@ class VehicleParams:
         position_noise_std: Standard deviation of the reported position noise in [m].
         velocity_noise_std: Standard deviation of the reported velocity noise in [m/s].
         attitude_noise_std: Standard deviation of the reported attitude noise in [rad].
-        offboard_timeout: Setpoint silence after which OFFBOARD falls back to HOLD, in [s]
-            (PX4 COM_OF_LOSS_T).
+        offboard_timeout: Setpoint silence after which OFFBOARD falls back to its
+            offboard-loss action, in [s] (PX4 COM_OF_LOSS_T).
+        offboard_loss_action: What it does then (PX4 COM_OBL_RC_ACT): 5 Hold (braking as PX4
+            does, `sim.autopilot.braking`) or 4 Land.
+        hold_acc_hor: Horizontal deceleration of HOLD's braking [m/s^2] (PX4 MPC_ACC_HOR).
+        hold_jerk: Jerk limit of HOLD's braking [m/s^3] (PX4 MPC_JERK_AUTO).
+        hold_acc_up, hold_acc_down: Vertical acceleration limits of HOLD [m/s^2] (PX4
+            MPC_ACC_UP_MAX, MPC_ACC_DOWN_MAX).
         takeoff_altitude: Altitude above the ground a NAV_TAKEOFF climbs to, in [m]
             (PX4 MIS_TAKEOFF_ALT).
         physics_rate_hz: Fixed integration rate in [Hz] (250 or more).
@@ -54,6 +64,11 @@ class VehicleParams:
     velocity_noise_std: float = 0.0
     attitude_noise_std: float = 0.0
     offboard_timeout: float = 0.5
+    offboard_loss_action: int = 5
+    hold_acc_hor: float = 3.0
+    hold_jerk: float = 4.0
+    hold_acc_up: float = 4.0
+    hold_acc_down: float = 3.0
     takeoff_altitude: float = 2.5
     physics_rate_hz: float = 250.0
     home_lat_deg: float = 47.397742
@@ -67,7 +82,10 @@ class VehicleParams:
             if isinstance(value, float | int) and not isinstance(value, bool):
                 if not math.isfinite(value):
                     raise ParamsError(f.name, value, "a finite number")
-        positive = ("mass", "attitude_tau", "thrust_tau", "gust_tau", "offboard_timeout")
+        positive = (
+            "mass", "attitude_tau", "thrust_tau", "gust_tau", "offboard_timeout",
+            "hold_acc_hor", "hold_jerk", "hold_acc_up", "hold_acc_down",
+        )  # fmt: skip
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ParamsError(name, getattr(self, name), "> 0")
@@ -85,6 +103,11 @@ class VehicleParams:
         for name in nonnegative:
             if getattr(self, name) < 0.0:
                 raise ParamsError(name, getattr(self, name), ">= 0")
+        if self.offboard_loss_action not in OFFBOARD_LOSS_ACTIONS:
+            raise ParamsError(
+                "offboard_loss_action", self.offboard_loss_action,
+                " or ".join(f"{k} ({v})" for k, v in OFFBOARD_LOSS_ACTIONS.items()),
+            )
         if self.physics_rate_hz < 250.0:
             raise ParamsError("physics_rate_hz", self.physics_rate_hz, ">= 250 Hz")
         if not 0.5 <= self.takeoff_altitude <= 100.0:

@@ -105,13 +105,37 @@ def test_takeoff_altitude_is_amsl_and_range_checked() -> None:
     assert fw.hold_position[2] == -4.0
 
 
-def test_hold_entered_while_moving_brakes_ahead() -> None:
+def test_hold_entered_while_moving_brakes_to_px4s_stop_point() -> None:
+    """PX4's Hold: the hold point is v (v / (2 MPC_ACC_HOR) + 0.6) ahead, at the altitude of
+    the switch; the vehicle gets there on a jerk-limited trajectory (no position step: it
+    decelerates within MPC_ACC_HOR, ramping up no faster than MPC_JERK_AUTO allows)."""
     fw, _ = firmware()
     fw.setpoint = Setpoint(time=fw.time, attitude=LEVEL)
     fw.request_mode(Mode.OFFBOARD)
-    fw.physics.vx = 2.0
+    fw.physics.vx, fw.physics.vy, fw.physics.vz = 2.0, 0.0, -0.5
     fw.set_mode(Mode.HOLD, "test")
-    assert fw.hold_position[0] == pytest.approx(0.8)  # 2 m/s * BRAKE_LEAD
+    assert fw.hold_position == pytest.approx((2.0 * (2.0 / 6.0 + 0.6), 0.0, -2.0))
+    speeds, accelerations = [], []
+    for _ in range(int(6.0 / fw.physics.dt)):
+        fw.step()
+        speeds.append(fw.physics.vx)
+        accelerations.append(fw.physics.ax)
+    p = fw.physics
+    assert (p.x, p.y, p.z) == pytest.approx(fw.hold_position, abs=0.03)
+    assert math.hypot(p.vx, p.vy) < 0.02
+    assert min(accelerations) > -3.0 * 1.15  # MPC_ACC_HOR, with the attitude lag's overshoot
+    dt = fw.physics.dt
+    # the deceleration builds up over ~0.5 s (jerk-limited), not at once as a position step did
+    assert -accelerations[int(0.1 / dt)] < 1.0
+    assert max(speeds) <= 2.0 + 1e-6
+
+
+def test_offboard_loss_action_land_descends() -> None:
+    fw, _ = firmware(offboard_timeout=0.3, offboard_loss_action=4)
+    fw.setpoint = Setpoint(time=fw.time, attitude=LEVEL)
+    fw.request_mode(Mode.OFFBOARD)
+    run(fw, 0.35)
+    assert fw.mode is Mode.LAND
 
 
 def attitude_target(mask: int, q: list[float], rates: tuple[float, float, float], thrust: float):

@@ -18,6 +18,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sim.autopilot.braking import HoldLimits, HoldTrajectory
 from sim.autopilot.control import PositionController
 from sim.autopilot.modes import Mode
 from sim.autopilot.rejections import CommandRejected
@@ -29,8 +30,8 @@ logger = logging.getLogger(__name__)
 
 Vec3 = tuple[float, float, float]
 
-BRAKE_LEAD = 0.4
-"""HOLD entered while moving holds the position reached ``BRAKE_LEAD`` [s] ahead."""
+REST_SPEED = 0.02
+"""[m/s] HOLD's braking trajectory is done once its reference is this slow and at its target."""
 TAKEOFF_DONE_TOLERANCE = 0.15
 """TAKEOFF switches to HOLD within this distance [m] of the takeoff altitude."""
 LAND_DISARM_DELAY = 1.0
@@ -103,7 +104,16 @@ class Firmware:
         self._control_count = 0
         self._control_dirty = True
         self._takeoff_z = 0.0
+        self.hold_trajectory: HoldTrajectory | None = None  # HOLD braking (PX4's Hold)
+        self._trajectory_time = 0.0
 
+    def hold_limits(self) -> HoldLimits:
+        """HOLD's braking limits from the parameters (PX4's MPC_* names)."""
+        p = self.params
+        return HoldLimits(
+            acc_hor=p.hold_acc_hor, jerk=p.hold_jerk, acc_up=p.hold_acc_up,
+            acc_down=p.hold_acc_down,
+        )  # fmt: skip
     def set_params(self, params: VehicleParams) -> None:
         """Take new parameters (PARAM_SET) in the physics and the controller too."""
         self.params = params
@@ -121,15 +131,18 @@ class Firmware:
         self._control_dirty = True
         self.on_change()
         p = self.physics
+        self.hold_trajectory = None
         if mode in (Mode.HOLD, Mode.POSCTL):
             if p.on_ground:
                 self.hold_position = (p.x, p.y, 0.0)
-            else:
-                self.hold_position = (
-                    p.x + p.vx * BRAKE_LEAD,
-                    p.y + p.vy * BRAKE_LEAD,
-                    min(0.0, p.z + p.vz * BRAKE_LEAD),
+            elif mode is Mode.HOLD:  # brakes as PX4's Hold does (sim.autopilot.braking)
+                self.hold_trajectory = HoldTrajectory(
+                    (p.x, p.y, p.z), (p.vx, p.vy, p.vz), (p.ax, p.ay, p.az), self.hold_limits()
                 )
+                self._trajectory_time = self.time
+                self.hold_position = self.hold_trajectory.target
+            else:
+                self.hold_position = (p.x, p.y, p.z)
             self.hold_yaw = p.yaw
         elif mode is Mode.LAND:
             self.hold_position = (p.x, p.y, 0.0)
@@ -152,6 +165,7 @@ class Firmware:
             p = self.physics
             self.hold_position = (p.x, p.y, p.z)
             self.hold_yaw = p.yaw
+            self.hold_trajectory = None
 
     # requests (from commands) ------------------------------------------------------------
     def request_arm(self, arm: bool, force: bool) -> None:
@@ -238,13 +252,15 @@ class Firmware:
         sp = self.setpoint
         if sp is None or self.time - sp.time > self.params.offboard_timeout:
             age = math.inf if sp is None else self.time - sp.time
+            action = Mode.LAND if self.params.offboard_loss_action == 4 else Mode.HOLD
             logger.warning(
-                "sysid %s: offboard setpoints lost for %.2f s > %.2f s, failsafe HOLD",
+                "sysid %s: offboard setpoints lost for %.2f s > %.2f s, failsafe %s",
                 self.sysid,
                 age,
                 self.params.offboard_timeout,
+                action.name,
             )
-            self.set_mode(Mode.HOLD, "offboard timeout")
+            self.set_mode(action, "offboard timeout")
         elif sp.attitude is not None:
             if sp is not self._applied:  # body-rate commands integrate in place
                 p.set_command(sp.attitude)
@@ -287,6 +303,11 @@ class Firmware:
         if p.on_ground and mode in (Mode.HOLD, Mode.POSCTL, Mode.LAND):
             # Armed on the ground and not asked to climb: idle.
             p.set_command(AttitudeCommand(0.0, 0.0, p.yaw, 0.1 * self.params.hover_thrust))
+            self.hold_trajectory = None
+            return
+        trajectory = self.hold_trajectory if mode is Mode.HOLD else None
+        if trajectory is not None:
+            self._brake(trajectory)
             return
         p.set_command(
             self.controller.update(
@@ -297,6 +318,27 @@ class Firmware:
                 target_velocity=velocity_ff,
             )
         )
+
+    def _brake(self, trajectory: HoldTrajectory) -> None:
+        """HOLD's braking: track the jerk-limited reference to the stop point (feed-forward
+        of its velocity and acceleration), stepped by the time since its last step."""
+        p = self.physics
+        dt = self.time - self._trajectory_time
+        self._trajectory_time = self.time
+        ref_p, ref_v, ref_a = trajectory.step(max(dt, 0.0))
+        p.set_command(
+            self.controller.update(
+                (p.x, p.y, p.z), (p.vx, p.vy, p.vz), self.hold_yaw,
+                target_position=ref_p, target_velocity=ref_v, target_acceleration=ref_a,
+            )
+        )  # fmt: skip
+        target = trajectory.target
+        if (
+            max(abs(c) for c in ref_v) < REST_SPEED
+            and max(abs(c) for c in ref_a) < REST_SPEED
+            and max(abs(r - t) for r, t in zip(ref_p, target)) < 1e-3
+        ):
+            self.hold_trajectory = None  # there: hold the stop point as before
 
     def landed_state(self) -> int:
         """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""

@@ -51,6 +51,11 @@ def bytewise(value: float, param_type: int) -> float:
     return value
 
 
+def unbytewise(raw: float) -> int:
+    """An INT32 parameter from the float field that carries its four bytes (`bytewise`)."""
+    return int(struct.unpack("<i", struct.pack("<f", raw))[0])
+
+
 PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_THR_HOVER", "hover_thrust"),
     ParamSpec("SIM_MASS", "mass"),
@@ -60,6 +65,11 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_GUST_STD", "gust_std"),
     ParamSpec("MPC_TILTMAX_AIR", "max_tilt", scale=180.0 / math.pi),
     ParamSpec("COM_OF_LOSS_T", "offboard_timeout"),
+    ParamSpec("COM_OBL_RC_ACT", "offboard_loss_action", param_type=M.MAV_PARAM_TYPE_INT32),
+    ParamSpec("MPC_ACC_HOR", "hold_acc_hor"),
+    ParamSpec("MPC_JERK_AUTO", "hold_jerk"),
+    ParamSpec("MPC_ACC_UP_MAX", "hold_acc_up"),
+    ParamSpec("MPC_ACC_DOWN_MAX", "hold_acc_down"),
     ParamSpec("MIS_TAKEOFF_ALT", "takeoff_altitude"),
     ParamSpec("MAV_SYS_ID", None, param_type=M.MAV_PARAM_TYPE_INT32),
 )
@@ -138,15 +148,21 @@ class ParameterProtocol:
         if index is None:
             raise MessageRejected(f"unknown parameter {name!r}")
         spec = PARAMS[index]
-        value = float(msg.param_value)
+        value: float = float(msg.param_value)
         try:
             if spec.field is None:
                 raise ParamsError(name, value, "nothing: the parameter is read-only")
-            if int(msg.param_type) != M.MAV_PARAM_TYPE_REAL32:
-                raise ParamsError(name, value, "param_type MAV_PARAM_TYPE_REAL32")
+            if int(msg.param_type) != spec.param_type:
+                kind = "INT32" if spec.param_type == M.MAV_PARAM_TYPE_INT32 else "REAL32"
+                raise ParamsError(name, value, f"param_type MAV_PARAM_TYPE_{kind}")
+            if spec.param_type == M.MAV_PARAM_TYPE_INT32:
+                value = unbytewise(value)
             if not math.isfinite(value):
                 raise ParamsError(name, value, "a finite number")
-            changes: dict[str, Any] = {spec.field: value / spec.scale}
+            field_value: Any = (
+                int(value) if spec.param_type == M.MAV_PARAM_TYPE_INT32 else value / spec.scale
+            )
+            changes: dict[str, Any] = {spec.field: field_value}
             new = replace(self.firmware.params, **changes)
         except (ParamsError, TypeError) as e:
             self._send(index, addr)  # the refused value is answered with the one in force
