@@ -2,18 +2,20 @@
 them, judged on the simulator's truth.
 
 Each case launches `swarm-gcs sim SCENARIO --no-live --base-port P` as a child process and, at
-a moment of the flight (station time), either freezes the station (SIGSTOP, then SIGCONT `length` seconds later:
-its main process, or every process of it) or blacks out its MAVLink link (nftables drops the
-UDP of the vehicles' ports on loopback: every vehicle, or one). Prints one JSON line per case:
-truth min separation, violation samples, goals reached, failsafes and resumptions (from
-summary.json), and the fault's moment in station time (from the log).
+a moment of the flight (station time), either freezes the station (SIGSTOP, then SIGCONT
+`length` seconds later: its main process, or every process of it) or blacks out its MAVLink
+link (nftables drops the UDP of the vehicles' ports on loopback: every vehicle, or one).
+Prints one JSON line per case: truth min separation, violation samples, goals reached,
+failsafes and resumptions (from summary.json), and the fault's moment in station time.
 
     .venv/bin/python benchmarks/bench_faults.py [--scenario config/scenarios/sphere24_swap.toml]
         [--cases none freeze-main:0.8@9 freeze-all:1.5@12 blackout:1@9 blackout-one:3@10]
 
-A case is KIND:LENGTH@SECONDS (station time: seconds after the log says it flies); KIND is none, freeze-main, freeze-all,
-blackout or blackout-one (vehicle 0). Blackouts need root and `nft`. Run it under the flight
-lock (`flock /tmp/swarm-flight.lock ...`): it flies in real time.
+A case is "none" or faults KIND:LENGTH@SECONDS joined by "+" (station time: seconds after the
+log says it flies); KIND is freeze-main, freeze-all (every station process, not the simulated
+vehicles), blackout or blackout-one (vehicle 0). Blackouts need root and
+`nft`. Run it under the flight lock (`flock /tmp/swarm-flight.lock ...`): it flies in real
+time.
 """
 
 from __future__ import annotations
@@ -27,11 +29,14 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 NFT_TABLE = "failsafe_bench"
+SIM_FLEET_NAME = "swarm-sim-fleet"
+"""The simulated fleet's process name (sim.fleet_process): the vehicles, not the station."""
 FLYING = "station: streaming -> flying"
 
 
@@ -80,36 +85,84 @@ def wait_flying(log: Path, proc: subprocess.Popen[bytes], timeout: float = 120.0
     return None
 
 
-def run_case(scenario: Path, case: str, base_port: int, out: Path) -> dict[str, Any]:
-    kind, _, rest = case.partition(":")
-    length, at = (float(x) for x in rest.split("@")) if rest else (0.0, 0.0)
+@dataclass(frozen=True)
+class Fault:
+    """A fault at station time `at` [s] for `length` [s]: "freeze-main" (SIGSTOP of the
+    station's main process), "freeze-all" (of every station process: main, setpoint streamer,
+    planner; not the simulated vehicles), "blackout" (every vehicle's MAVLink UDP dropped) or
+    "blackout-one" (vehicle 0's)."""
+
+    kind: str
+    length: float
+    at: float
+
+    @classmethod
+    def parse(cls, text: str) -> Fault:
+        kind, _, rest = text.partition(":")
+        if kind not in KINDS:
+            raise ValueError(f"fault {text!r}: expected KIND:LENGTH@SECONDS, KIND one of {KINDS}")
+        length, at = (float(x) for x in rest.split("@"))
+        return cls(kind, length, at)
+
+
+KINDS = ("freeze-main", "freeze-all", "blackout", "blackout-one")
+
+
+def station_processes(pid: int) -> list[int]:
+    """The station's processes: `pid` and its descendants but the simulated fleet's."""
+    found = [pid]
+    for child in children_of(pid):
+        try:
+            comm = Path(f"/proc/{child}/comm").read_text().strip()
+        except OSError:
+            continue
+        if comm != SIM_FLEET_NAME:
+            found.append(child)
+    return found
+
+
+def apply(fault: Fault, proc: subprocess.Popen[bytes], base_port: int, size: int) -> None:
+    """Cause `fault` now, for its length (blocking)."""
+    if fault.kind.startswith("freeze"):
+        pids = station_processes(proc.pid) if fault.kind == "freeze-all" else [proc.pid]
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            time.sleep(fault.length)
+        finally:
+            for pid in pids:
+                os.kill(pid, signal.SIGCONT)
+    else:
+        ports = range(base_port, base_port + (1 if fault.kind == "blackout-one" else size))
+        blackout(ports, True)
+        try:
+            time.sleep(fault.length)
+        finally:
+            blackout(ports, False)
+
+
+def fly(scenario: Path, faults: list[Fault], base_port: int, out: Path,
+        overrides: list[str] = ()) -> dict[str, Any]:  # type: ignore[assignment]
+    """`swarm-gcs sim scenario` with `faults` caused at their station times; its summary
+    (empty if it failed) and what was caused when."""
     size = sum(1 for line in scenario.read_text().splitlines() if line.strip() == "[[drones]]")
     log = out / "sim.log"
     cmd = [sys.executable, "-m", "gcs.cli", "-v", "sim", str(scenario), "--no-live", "--out",
            str(out), "--base-port", str(base_port)]
+    for override in overrides:
+        cmd += ["--set", override]
     with open(log, "wb") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT,
                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    flying = wait_flying(log, proc)
-    fault_at = None
+    caused: list[tuple[str, float, float]] = []
     try:
-        if kind != "none" and flying is not None:
-            time.sleep(max(0.0, at - (time.monotonic() - flying)))
-            fault_at = time.monotonic() - flying
-            if kind.startswith("freeze"):
-                pids = [proc.pid] + (children_of(proc.pid) if kind == "freeze-all" else [])
-                for pid in pids:
-                    os.kill(pid, signal.SIGSTOP)
-                time.sleep(length)
-                for pid in pids:
-                    os.kill(pid, signal.SIGCONT)
-            else:
-                ports = range(base_port, base_port + (1 if kind == "blackout-one" else size))
-                blackout(ports, True)
-                try:
-                    time.sleep(length)
-                finally:
-                    blackout(ports, False)
+        flying = wait_flying(log, proc)
+        for fault in sorted(faults, key=lambda f: f.at):
+            if flying is None or proc.poll() is not None:
+                break
+            time.sleep(max(0.0, fault.at - (time.monotonic() - flying)))
+            caused.append((fault.kind, fault.length, time.monotonic() - flying))
+            apply(fault, proc, base_port, size)
         code = proc.wait(timeout=300)
     finally:
         if proc.poll() is None:
@@ -117,20 +170,28 @@ def run_case(scenario: Path, case: str, base_port: int, out: Path) -> dict[str, 
             proc.wait()
         blackout(range(0), False)
     summary = json.loads((out / "summary.json").read_text()) if code == 0 else {}
-    text = log.read_text(errors="replace")
-    holds = len(re.findall(r"failsafe HOLD", text))
+    return {"exit": code, "caused": caused, "summary": summary, "log": log}
+
+
+def run_case(scenario: Path, case: str, base_port: int, out: Path,
+             overrides: list[str] = ()) -> dict[str, Any]:  # type: ignore[assignment]
+    """One case ("none", or faults joined by "+") as a JSON-able line."""
+    faults = [] if case == "none" else [Fault.parse(f) for f in case.split("+")]
+    flown = fly(scenario, faults, base_port, out, overrides)
+    summary = flown["summary"]
+    text = flown["log"].read_text(errors="replace")
     return {
         "case": case,
-        "exit": code,
-        "fault_at": fault_at,
+        "exit": flown["exit"],
+        "caused": flown["caused"],
         "min_separation": summary.get("min_separation"),
         "violations": summary.get("violations"),
         "reached": sum(summary.get("reached", [])),
         "drones": summary.get("drones"),
-        "failsafes": summary.get("failsafes"),
-        "resumed": summary.get("resumed"),
+        "failsafes": len(summary.get("failsafes") or []),
+        "resumed": len(summary.get("resumed") or []),
         "longest_stall": summary.get("longest_stall"),
-        "sim_holds": holds,
+        "sim_holds": len(re.findall(r"failsafe HOLD", text)),
         "deadline_misses": summary.get("deadline_misses"),
         "lost": len(summary.get("lost_vehicles", [])),
         "out": str(out),
@@ -142,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenario", type=Path,
                         default=ROOT / "config" / "scenarios" / "sphere24_swap.toml")
     parser.add_argument("--cases", nargs="+", default=["none", "freeze-main:0.8@9"])
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE", help="scenario override, as swarm-gcs sim's")
     parser.add_argument("--base-port", type=int, default=24000)
     parser.add_argument("--out", type=Path, default=None)
     args = parser.parse_args(argv)
@@ -149,7 +212,8 @@ def main(argv: list[str] | None = None) -> int:
     for n, case in enumerate(args.cases):
         out = root / f"{n:02d}-{case.replace(':', '_').replace('@', '_at_')}"
         out.mkdir(parents=True, exist_ok=True)
-        print(json.dumps(run_case(args.scenario, case, args.base_port, out)), flush=True)
+        print(json.dumps(run_case(args.scenario, case, args.base_port, out, args.overrides)),
+              flush=True)
     return 0
 
 

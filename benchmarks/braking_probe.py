@@ -50,7 +50,7 @@ RAMP_ACC = 1.0
 """[m/s^2] the probe accelerates to the run's speed at this."""
 CRUISE = 1.5
 """[s] at the run's speed before the cut."""
-AFTER_CUT = 6.0
+AFTER_CUT = 8.0
 """[s] recorded after the cut."""
 REST_SPEED = 0.05
 """[m/s] at rest."""
@@ -218,6 +218,7 @@ class Probe:
         self.texts: list[str] = []
         self._last_heartbeat = 0.0
         self.silent = False  # the cut: nothing is sent
+        self.estimates: list[TruthSample] = []  # its own LOCAL_POSITION_NED, as received
 
     # -- plumbing --
     def pump(self) -> None:
@@ -234,6 +235,9 @@ class Probe:
             elif kind == "LOCAL_POSITION_NED":
                 self.p = np.array([m.x, m.y, m.z])
                 self.v = np.array([m.vx, m.vy, m.vz])
+                self.estimates.append(TruthSample(time.monotonic(), self.p, self.v))
+                if len(self.estimates) > 20_000:
+                    del self.estimates[:5000]
             elif kind == "PARAM_VALUE":
                 name = m.param_id if isinstance(m.param_id, str) else m.param_id.decode()
                 value = float(m.param_value)
@@ -253,6 +257,13 @@ class Probe:
             self._last_heartbeat = now
             self.link.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
                                          mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def idle(self, seconds: float) -> None:
+        """Only read (and heartbeat, unless cut) for `seconds`."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.tick()
+            time.sleep(0.02)
 
     def wait(self, condition: Callable[[], bool], timeout: float, what: str) -> None:
         deadline = time.monotonic() + timeout
@@ -308,16 +319,44 @@ class Probe:
         self.link.mav.set_attitude_target_send(0, self.sysid, 1, 0b0000_0111, q, 0, 0, 0,
                                                float(min(max(thrust, 0.0), 1.0)))
 
-    def hold_at(self, target: Array, seconds: float) -> None:
-        """Fly to `target` (NED) and hold it for `seconds` with the tracking law."""
+    def hold_at(self, target: Array, seconds: float,
+                until: Callable[[], bool] | None = None) -> None:
+        """Fly to `target` (NED) and hold it for `seconds` (or until `until()`, at most that
+        long) with the tracking law."""
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             self._track(target, np.zeros(3), np.zeros(3))
+            if until is not None and until():
+                return
+        if until is not None:
+            raise ProbeError(f"not within {seconds:g} s (mode {self.mode}, texts "
+                             f"{self.texts[-3:]})")
+
+    def offboard(self, custom_mode: int, is_offboard: Callable[[int], bool]) -> Array:
+        """Hold where it is, streaming; switch to the offboard mode (`custom_mode`, PX4 main
+        mode 6, ArduCopter GUIDED 4); hold there 2 s more. Returns the hold point (NED)."""
+        self.silent = False
+        self.wait(lambda: bool(np.all(np.isfinite(self.p))), 5.0, "a position")
+        here = self.p.copy()
+        self.hold_at(here, 0.5)
+        self.link.mav.command_long_send(self.sysid, 1, 176, 0, 1, custom_mode, 0, 0, 0, 0, 0)
+        self.hold_at(here, 5.0, until=lambda: self.mode is not None and is_offboard(self.mode))
+        self.hold_at(here, 2.0)
+        return here
+
+    def velocity(self) -> Array:
+        """The velocity from the last 0.2 s of positions (PX4 SITL's EKF velocity wanders
+        0.2-0.9 m/s off while its positions are right: the station corrects it the same way,
+        gcs.estimation.velocity_bias), the reported one until there are enough."""
+        recent = [e for e in self.estimates[-40:] if e.t > time.monotonic() - 0.25]
+        if len(recent) < 5 or recent[-1].t - recent[0].t < 0.1:
+            return self.v
+        return (recent[-1].p - recent[0].p) / (recent[-1].t - recent[0].t)
 
     def _track(self, p_ref: Array, v_ref: Array, a_ref: Array) -> None:
         self.tick()
         if np.all(np.isfinite(self.p)):
-            a = a_ref + KP * (p_ref - self.p) + KD * (v_ref - self.v)
+            a = a_ref + KP * (p_ref - self.p) + KD * (v_ref - self.velocity())
             self.send_acceleration(np.clip(a, -MAX_ACC, MAX_ACC))
         time.sleep(1.0 / RATE)
 
@@ -364,6 +403,7 @@ class BrakingRun:
         settle: [s] from the cut until within SETTLED of its rest point for good and at rest.
         peak_deceleration: [m/s^2] largest deceleration along the motion (0.1 s smoothing).
         mode_after: The vehicle's custom mode after the cut (what its failsafe chose).
+        trace: (t [s] since the cut, along [m], across [m]) samples, for the fit.
     """
 
     kind: str
@@ -377,9 +417,11 @@ class BrakingRun:
     settle: float
     peak_deceleration: float
     mode_after: int | None
+    trace: tuple[tuple[float, float, float], ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
-        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()}
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in asdict(self).items()
+                if k != "trace"}
 
 
 def analyse(samples: list[TruthSample], cut: float, kind: str, mode_after: int | None
@@ -417,42 +459,114 @@ def analyse(samples: list[TruthSample], cut: float, kind: str, mode_after: int |
         delay_distance=float(along[onset]), stop_distance=float(along[farthest]),
         overshoot=float(along[farthest] - rest @ u), lateral=float(across.max()),
         settle=settle, peak_deceleration=float(dec.max()), mode_after=mode_after,
+        trace=tuple(zip(t.tolist(), along.tolist(), across.tolist()))[::2],
     )
 
 
+def model_along(t: Array, speed: float, delay: float, deceleration: float, jerk: float
+                ) -> Array:
+    """[m] the envelope model's distance along the motion at times `t` [s] after the cut, from
+    `speed` [m/s] with nothing held: `delay` at speed, then the deceleration ramps up at `jerk`
+    [m/s^3] to `deceleration` [m/s^2] and is held to rest (BrakingEnvelope's semantics)."""
+    t = np.asarray(t, float)
+    v0, a, j = speed, deceleration, jerk
+    tau = np.maximum(t - delay, 0.0)
+    ramp = a / j
+    if v0 <= a * a / (2.0 * j):  # at rest before the full deceleration is reached
+        end = math.sqrt(2.0 * v0 / j)
+        tr = np.minimum(tau, end)
+        braking = v0 * tr - j * tr**3 / 6.0
+    else:
+        s1 = v0 * ramp - j * ramp**3 / 6.0
+        v1 = v0 - a * a / (2.0 * j)
+        tr = np.minimum(tau, ramp)
+        t2 = np.clip(tau - ramp, 0.0, v1 / a)
+        braking = np.where(tau <= ramp, v0 * tr - j * tr**3 / 6.0,
+                           s1 + v1 * t2 - 0.5 * a * t2 * t2)
+    return v0 * np.minimum(t, delay) + braking
+
+
 def model_stop_distance(speed: float, delay: float, deceleration: float, jerk: float) -> float:
-    """[m] the envelope model's stopping distance from `speed` [m/s] with nothing held
-    (a_held = 0): `delay` [s] at speed, then the deceleration ramps up at `jerk` [m/s^3] to
-    `deceleration` [m/s^2] and is held to rest (a triangle profile when it never gets there)."""
-    ramp = deceleration / jerk
-    dv_ramp = 0.5 * jerk * ramp * ramp
-    if speed <= dv_ramp:  # rest before the ramp ends: v = j t^2 / 2
-        t1 = math.sqrt(2.0 * speed / jerk)
-        return speed * delay + speed * t1 - jerk * t1**3 / 6.0
-    d_ramp = speed * ramp - jerk * ramp**3 / 6.0
-    v1 = speed - dv_ramp
-    return speed * delay + d_ramp + v1 * v1 / (2.0 * deceleration)
+    """[m] where the model comes to rest."""
+    t_stop = delay + deceleration / jerk + speed / deceleration + 1.0
+    return float(model_along(np.array([t_stop]), speed, delay, deceleration, jerk)[0])
 
 
-def fit_envelope(runs: list[BrakingRun], jerk: float) -> dict[str, float]:
-    """The envelope of `runs` (one autopilot kind): delay the largest measured; per axis the
-    largest deceleration whose model stopping distance (with that delay and `jerk`) is no
-    shorter than every run's; spread the largest of lateral excursion and overshoot (the
-    return to the hold point) over the runs."""
-    delay = max(r.delay for r in runs)
-    out: dict[str, float] = {"delay": round(delay, 3), "jerk": jerk}
-    for axis in ("horizontal", "vertical"):
-        chosen = [r for r in runs if r.axis == axis]
-        if not chosen:
-            continue
-        best = 0.05
-        for candidate in np.arange(0.05, 10.0, 0.05):
-            if all(model_stop_distance(r.speed, delay, float(candidate), jerk) >= r.stop_distance
-                   for r in chosen):
-                best = float(candidate)
-        out[f"{axis}_deceleration"] = round(best, 2)
-    out["spread"] = round(max(max(r.lateral, r.overshoot) for r in runs), 3)
-    out["runs"] = len(runs)
+def envelope_error(runs: list[BrakingRun], delay: float, deceleration: float, jerk: float,
+                   across: bool = True) -> float:
+    """[m] how far `runs` leave the envelope (delay, deceleration, jerk) as the planner's
+    certificate bounds it: until `delay` the model's motion (speed held, nothing commanded
+    in a steady run), after it the braking capsule from where the model is then, U ahead
+    (the model's stopping distance), nothing behind; with `across`, any distance across the
+    motion is outside too."""
+    worst = 0.0
+    for r in runs:
+        tr = np.asarray(r.trace)
+        t, along = tr[:, 0], tr[:, 1]
+        start = r.speed * delay
+        end = model_stop_distance(r.speed, delay, deceleration, jerk)
+        early = t <= delay
+        out = np.where(early, np.abs(along - r.speed * t),
+                       np.maximum(np.maximum(start - along, along - end), 0.0))
+        side = tr[:, 2] if across else 0.0
+        worst = max(worst, float(np.max(np.hypot(out, side))))
+    return worst
+
+
+def fit_envelope(runs: list[BrakingRun], jerk: float | None = None,
+                 tolerance: float = 0.1) -> dict[str, Any]:
+    """The tightest envelope of `runs` in the certificate's terms (`envelope_error`): among
+    (delay, deceleration, jerk) whose error along the motion is at most `tolerance` [m] (or
+    the least reachable one), the one with the shortest capsules (the sum over the runs of the
+    model's stopping distance: what the planner keeps clear). Fitted per axis and for both
+    axes with one delay and one jerk (the planner's `BrakingEnvelope` has one of each);
+    `spread` is then the error with the runs' distance across the motion counted too."""
+    jerks = [jerk] if jerk is not None else [0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0]
+    groups = {a: [r for r in runs if r.axis == a and r.trace] for a in ("horizontal", "vertical")}
+    groups = {a: g for a, g in groups.items() if g}
+    # per axis, per (jerk, delay): every deceleration's (along error, capsule cost)
+    table: dict[str, dict[tuple[float, float], list[tuple[float, float, float]]]] = {}
+    for axis, chosen in groups.items():
+        table[axis] = {}
+        for j in jerks:
+            for delay in np.round(np.arange(0.3, 1.2, 0.01), 2):
+                table[axis][(j, float(delay))] = [
+                    (envelope_error(chosen, float(delay), float(dec), j, across=False),
+                     sum(model_stop_distance(r.speed, float(delay), float(dec), j)
+                         for r in chosen), float(dec))
+                    for dec in np.arange(0.25, 6.01, 0.25)
+                ]
+
+    def pick(axes: list[str]) -> dict[str, Any]:
+        least = max(min(e for rows in table[a].values() for e, _, _ in rows) for a in axes)
+        bound = max(least + 0.01, tolerance)
+        best: tuple[float, float, float, dict[str, float]] | None = None
+        for key in table[axes[0]]:
+            decs: dict[str, float] = {}
+            cost = 0.0
+            for a in axes:
+                fits = [(c, d) for e, c, d in table[a][key] if e <= bound]
+                if not fits:
+                    break
+                c, d = min(fits)
+                decs[a], cost = d, cost + c
+            else:
+                if best is None or cost < best[0]:
+                    best = (cost, key[0], key[1], decs)
+        assert best is not None
+        _, j, delay, decs = best
+        chosen: dict[str, Any] = {"delay": delay, "jerk": j, **decs}
+        chosen["along_error"] = round(max(
+            envelope_error(groups[a], delay, decs[a], j, across=False) for a in axes), 3)
+        chosen["spread"] = round(max(envelope_error(groups[a], delay, decs[a], j) for a in axes),
+                                 3)
+        chosen["stop_at_2_m_s"] = {a: round(model_stop_distance(2.0, delay, decs[a], j), 2)
+                                   for a in axes}
+        return chosen
+
+    out: dict[str, Any] = {"runs": len(runs), "both": pick(list(groups))}
+    for axis in groups:
+        out[axis] = pick([axis])
     return out
 
 

@@ -6,7 +6,22 @@ from flightmath.errors import ConfigFileError, SwarmGcsError
 
 
 class GcsError(SwarmGcsError):
-    """Base class of every error the gcs package raises."""
+    """Base class of every error the gcs package raises.
+
+    Every one pickles whatever its constructor takes (its message and attributes are what
+    is kept): a vehicle command run in the setpoint streamer's process raises it in the
+    station's, as it is (`gcs.streaming.messages`).
+    """
+
+    def __reduce__(self) -> tuple[object, ...]:
+        return (_rebuild, (type(self), str(self), dict(self.__dict__)))
+
+
+def _rebuild(cls: type[GcsError], message: str, state: dict[str, object]) -> GcsError:
+    error = cls.__new__(cls)
+    Exception.__init__(error, message)
+    error.__dict__.update(state)
+    return error
 
 
 class FleetConfigError(ConfigFileError, GcsError):

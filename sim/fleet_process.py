@@ -44,6 +44,18 @@ START_TIMEOUT = 60.0
 STOP_TIMEOUT = 10.0
 """[s] for the child to stop its fleet and send the truth rows back."""
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s [fleet process]: %(message)s"
+PROCESS_NAME = "swarm-sim-fleet"
+"""The child's name in ps, top and /proc/PID/comm (Linux): the vehicles, not the station."""
+
+
+def _name_process(name: str) -> None:
+    """Name this process (`prctl(PR_SET_NAME)`, Linux; elsewhere nothing)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).prctl(15, name.encode()[:15], 0, 0, 0)  # 15: PR_SET_NAME
+    except (OSError, AttributeError):
+        pass
 
 
 class Companion(Protocol):
@@ -273,6 +285,7 @@ def _child(
     # The parent owns the child's life (Stop, or the pipe's end): a Ctrl-C at the terminal,
     # which reaches the whole process group, is the parent's to handle.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _name_process(PROCESS_NAME)
     logging.basicConfig(level=level, format=LOG_FORMAT)
     try:
         fleet = SimFleet(spawns, truth_memory=None, **options)

@@ -10,7 +10,6 @@ from dataclasses import dataclass, fields
 
 from sim.exceptions import ParamsError
 
-
 OFFBOARD_LOSS_ACTIONS = {5: "Hold", 4: "Land"}
 """The COM_OBL_RC_ACT values the simulator flies (PX4's numbers)."""
 

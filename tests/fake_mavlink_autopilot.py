@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 import socket
+import struct
 import threading
 import time
 from dataclasses import dataclass, field
@@ -18,8 +19,14 @@ from dataclasses import dataclass, field
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
-PARAM_TYPES = {"GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9, "GUID_TIMEOUT": 9}
-"""MAV_PARAM_TYPE: INT32, INT8, REAL32."""
+PARAM_TYPES = {
+    "GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9, "GUID_TIMEOUT": 9,
+    "FS_GCS_ENABLE": 2, "FS_GCS_TIMEOUT": 9, "SYSID_MYGCS": 4,
+    "COM_OF_LOSS_T": 9, "COM_OBL_RC_ACT": 6, "NAV_DLL_ACT": 6, "MPC_ACC_HOR": 9,
+    "MPC_JERK_AUTO": 9, "MPC_ACC_UP_MAX": 9, "MPC_ACC_DOWN_MAX": 9,
+}  # fmt: skip
+"""MAV_PARAM_TYPE: INT32 (6), INT16 (4), INT8 (2), REAL32 (9); ArduCopter's, then PX4's."""
+INT_TYPES = (2, 4, 6)
 
 
 @dataclass
@@ -43,7 +50,11 @@ class FakeAutopilot:
         self.armed = False
         self.params = {
             "GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38,
-            "GUID_TIMEOUT": 3.0,
+            "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0,
+            "SYSID_MYGCS": 255.0,
+        } if autopilot == 3 else {
+            "COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0.0, "NAV_DLL_ACT": 0.0, "MPC_ACC_HOR": 3.0,
+            "MPC_JERK_AUTO": 4.0, "MPC_ACC_UP_MAX": 4.0, "MPC_ACC_DOWN_MAX": 3.0,
         }  # fmt: skip
         self.received: list[Received] = []
         self.heartbeats = 0
@@ -103,11 +114,18 @@ class FakeAutopilot:
             name = msg.param_id  # type: ignore[attr-defined]
             if name not in self.params:
                 return
+            bytewise = self.autopilot == 12 and PARAM_TYPES[name] in INT_TYPES  # PX4's ints
             if kind == "PARAM_SET":
-                self.params[name] = float(msg.param_value)  # type: ignore[attr-defined]
+                raw = float(msg.param_value)  # type: ignore[attr-defined]
+                self.params[name] = (
+                    float(struct.unpack("<i", struct.pack("<f", raw))[0]) if bytewise else raw
+                )
             names = list(self.params)
+            value = self.params[name]
+            if bytewise:
+                value = struct.unpack("<f", struct.pack("<i", int(value)))[0]
             self._mav.param_value_send(
-                name.encode(), self.params[name], PARAM_TYPES[name], len(names), names.index(name)
+                name.encode(), value, PARAM_TYPES[name], len(names), names.index(name)
             )
 
     def _run(self) -> None:

@@ -49,6 +49,8 @@ class FakeVehicle:
         refuse_offboard: `start_offboard` fails (the vehicle stays in its own mode).
         ignore_offboard: `start_offboard` is acknowledged but the vehicle stays in HOLD.
         velocity_bias: Added to the velocity it reports, NED [m/s] (PX4's EKF did this).
+        offboard_timeout: [s] without a setpoint in OFFBOARD it switches to HOLD by itself (its
+            offboard-loss failsafe); None: never.
     """
 
     def __init__(
@@ -61,21 +63,28 @@ class FakeVehicle:
         ignore_offboard: bool = False,
         on_ground: bool = False,
         velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        offboard_timeout: float | None = None,
     ) -> None:
         self.index = index
+        self.offboard_timeout = offboard_timeout
+        self.last_setpoint = -float("inf")  # [s] clock time
+        self.stopped = False  # released: no setpoint taken until resumed
+        self.resumed = 0
         self.velocity_bias = np.array(velocity_bias, float)
         self.on_ground = on_ground
         self.vehicle = vehicle
         self.clock = clock
         self.telemetry = Telemetry()
         self.state = LinkState.IDLE
+        self.braking = None  # its failsafe: the HOLD below (not modelled)
         self.position = fleet_to_ned(start, vehicle.offset)  # NED [m]
         self.velocity = np.zeros(3)  # NED [m/s]
         self.acceleration = np.zeros(3)  # NED [m/s^2], what the last setpoint commands
         self.mode = "HOLD"
         self.refuse_offboard = refuse_offboard
         self.ignore_offboard = ignore_offboard
-        self.silent = False
+        self.silent = False  # sends no telemetry
+        self.deaf = False  # receives no setpoint
         self.setpoints = 0
         self.released: list[str] = []
         self.commands: list[str] = []  # commands the station sent, in order
@@ -90,8 +99,12 @@ class FakeVehicle:
     # --- what the tests do to it ---------------------------------------------------------
 
     def kill(self) -> None:
-        """Stop all telemetry (the vehicle is gone)."""
-        self.silent = True
+        """Stop all telemetry and hear nothing more (the vehicle, or its link, is gone)."""
+        self.silent = self.deaf = True
+
+    def revive(self) -> None:
+        """Its link is back, both ways."""
+        self.silent = self.deaf = False
 
     def failsafe(self, mode: str) -> None:
         """Leave offboard by itself for `mode` (e.g. "LAND"), as a PX4 failsafe would."""
@@ -118,6 +131,12 @@ class FakeVehicle:
     async def _run(self) -> None:
         while True:
             await asyncio.sleep(TELEMETRY_PERIOD)
+            timeout = self.offboard_timeout
+            if (
+                timeout is not None and self.mode == "OFFBOARD"
+                and self.clock() - self.last_setpoint > timeout
+            ):
+                self.mode = "HOLD"  # its offboard-loss failsafe: brakes as _run's HOLD does
             a = self.acceleration if self.mode == "OFFBOARD" else -self.velocity / 0.5
             dt = TELEMETRY_PERIOD
             self.position = self.position + self.velocity * dt + 0.5 * a * dt * dt
@@ -141,8 +160,9 @@ class FakeVehicle:
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
         if self.state not in (LinkState.CONNECTED, LinkState.STREAMING, LinkState.OFFBOARD):
             return False
-        if self.released:
-            return False
+        if self.stopped or self.deaf:
+            return False  # released, or its link is down
+        self.last_setpoint = self.clock()
         if self.state is LinkState.CONNECTED:
             self.set_state(LinkState.STREAMING)
         f = thrust / self.vehicle.hover_thrust * GRAVITY
@@ -150,6 +170,9 @@ class FakeVehicle:
         self.acceleration = vector_fleet_to_ned(a)
         self.setpoints += 1
         return True
+
+    def keepalive(self, now: float) -> None:
+        return None
 
     async def start_offboard(self) -> None:
         self.commands.append("offboard")
@@ -161,6 +184,13 @@ class FakeVehicle:
 
     def release(self, reason: str) -> None:
         self.released.append(reason)
+        self.stopped = True
+
+    async def resume(self) -> None:
+        self.commands.append("resume")
+        self.stopped = False
+        self.resumed += 1
+        self.set_state(LinkState.CONNECTED)
 
     def end(self) -> None:
         if self.state in (LinkState.CONNECTED, LinkState.STREAMING, LinkState.OFFBOARD):
@@ -198,8 +228,10 @@ class FakeVehicles:
         ignore_offboard: tuple[int, ...] = (),
         on_ground: tuple[int, ...] = (),
         velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        offboard_timeout: float | None = None,
     ) -> None:
         self.scenario = scenario
+        self.offboard_timeout = offboard_timeout
         self.on_ground = on_ground
         self.velocity_bias = velocity_bias
         self.refuse_offboard = refuse_offboard
@@ -218,6 +250,7 @@ class FakeVehicles:
             ignore_offboard=index in self.ignore_offboard,
             on_ground=index in self.on_ground,
             velocity_bias=self.velocity_bias,
+            offboard_timeout=self.offboard_timeout,
         )
         self.made.append(session)
         return session
@@ -311,13 +344,13 @@ class ScriptedPlanner:
 # --- a station on all of the above ------------------------------------------------------------
 
 
-def line_scenario(size: int = 3, **planner: Any) -> Scenario:
+def line_scenario(size: int = 3, duration: float = 5.0, **planner: Any) -> Scenario:
     """`size` drones 1 m apart along y, each to fly 1 m north; replan every 0.5 s."""
     table = {"horizon": 20, "dt": 0.1, "replan_period": 0.5, "min_separation": 0.3, **planner}
     return parse_scenario(
         {
             "name": "line",
-            "duration": 5.0,
+            "duration": duration,
             "planner": table,
             "drones": [
                 {"start": [0.0, float(i), 1.0], "goal": [1.0, float(i), 1.0]} for i in range(size)
@@ -334,13 +367,16 @@ def fake_station(
     ignore_offboard: tuple[int, ...] = (),
     on_ground: tuple[int, ...] = (),
     velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    offboard_timeout: float | None = None,
     **station: Any,
 ) -> tuple[GroundStation, list[FakeVehicle]]:
     """A station on fake vehicles (hover thrust 0.5, no offsets, every one reporting its
     velocity off by `velocity_bias`, NED [m/s]) and `planner`; the loop watchdog is off unless
     `stall_timeout` is given (virtual time has no stalls)."""
     vehicles = [VehicleConfig(url=f"fake://{i}", system_id=i + 1) for i in range(scenario.size)]
-    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground, velocity_bias)
+    factory = FakeVehicles(
+        scenario, refuse_offboard, ignore_offboard, on_ground, velocity_bias, offboard_timeout
+    )
     station.setdefault("stall_timeout", 0.0)
     gcs = GroundStation(
         scenario,

@@ -236,22 +236,27 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
 async def test_a_stall_of_the_station_brakes_the_vehicle(
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
-    """In-process `serve`, its loop blocked for 2 s in flight: ArduPilot has no offboard-loss
-    failsafe (GUIDED levels after GUID_TIMEOUT and drifts), so the watchdog's release sends
-    BRAKE from its thread; the health check then reports the vehicle once, not lost."""
+    """In-process `serve` with the setpoint streamer in its loop (`streamer = "inprocess"`),
+    the loop blocked for 2 s in flight: the watchdog's release sends BRAKE from its thread at
+    once (the heartbeats stop too: the GCS failsafe would brake 0.5 s later); the health check
+    reports the vehicle once (the station's doing), not lost, and it is resumed once the loop
+    runs again."""
     from gcs.config.fleet import load_fleet_config
 
     _, observer = copters[0]
     here = [round(float(c), 2) for c in observer.truth[-1].position[:2]] + [2.0]
-    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, here)]))
+    config = load_fleet_config(
+        fleet_file(tmp_path, [vehicle(0, here)], ['streamer = "inprocess"'])
+    )
     run = await stall_in_flight(config, lambda: observer.truth[-1].position,
                                 after=lambda: observer.mode_name)
     station, moved, mode_after = run.station, run.moved, run.after
     print(f"stall: moved {moved:.2f} m horizontally in the 2 s stall, {mode_after} by its end")
     assert station.log.stalls == 1 and station.log.lost == []
-    [(index, _, mode)] = station.log.failsafes
-    assert index == 0 and mode == "HOLD"  # BRAKE, in the station's words
+    [(index, _, mode, cause)] = station.log.failsafes
+    assert (index, mode, cause) == (0, "HOLD", "station")  # BRAKE, in the station's words
     assert mode_after == "BRAKE" and moved < 0.5
+    assert [i for i, _ in station.log.resumed] == [0]
 
 
 def px4_samples(truth: px4_sitl.Truth) -> list[Sample]:

@@ -11,9 +11,8 @@ from hypothesis import strategies as st
 from gcs.config.fleet import VehicleConfig
 from gcs.estimation.geodetic_frame import fleet_to_geodetic, geodetic_to_fleet
 from gcs.estimation.margin import estimation_margin
-from gcs.station.fleet_state import FleetState
-from gcs.station.log import StationLog
-from gcs.vehicles.session import LinkState, Telemetry
+from gcs.streaming.frame import VehicleFrame
+from gcs.vehicles.session import Telemetry
 
 ORIGIN = (47.397742, 8.545594, 489.4)
 
@@ -32,13 +31,6 @@ def test_round_trip(x: float, y: float, z: float) -> None:
     assert np.allclose(back, [x, y, z], atol=1e-6)
 
 
-class _Session:
-    def __init__(self, index: int, telemetry: Telemetry) -> None:
-        self.index = index
-        self.telemetry = telemetry
-        self.state = LinkState.OFFBOARD
-
-
 def test_with_an_origin_positions_come_from_the_global_position_not_the_local_one() -> None:
     """Two PX4s whose EKF origins differ by 0.7 m: their local positions disagree, their global
     ones do not."""
@@ -48,15 +40,12 @@ def test_with_an_origin_positions_come_from_the_global_position_not_the_local_on
     b = Telemetry(position_ned=np.array([0.0, 0.0, -2.0]), velocity_ned=np.zeros(3),
                   global_position=here)  # fmt: skip
     vehicles = [VehicleConfig("x", 1, origin=ORIGIN), VehicleConfig("y", 2, origin=ORIGIN)]
-    fleet = FleetState([_Session(0, a), _Session(1, b)], vehicles, StationLog.for_fleet(2),  # type: ignore[list-item]
-                       lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
-    (pa, va), (pb, _) = fleet.state_of(0), fleet.state_of(1)
+    (pa, va), (pb, _) = VehicleFrame(vehicles[0]).state(a), VehicleFrame(vehicles[1]).state(b)
     assert np.allclose(pa, [1.0, 2.0, 2.0], atol=1e-6) and np.allclose(pa, pb)
     assert np.allclose(va, [0.1, 0.0, -0.2])  # NED velocity, z flipped
     # without an origin: local NED plus the offset, as before
-    local = FleetState([_Session(0, a)], [VehicleConfig("x", 1, offset=np.array([1.0, 0, 0]))],  # type: ignore[list-item]
-                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
-    assert np.allclose(local.state_of(0)[0], [1.7, 0.0, 2.0])
+    local = VehicleFrame(VehicleConfig("x", 1, offset=np.array([1.0, 0, 0])))
+    assert np.allclose(local.state(a)[0], [1.7, 0.0, 2.0])
 
 
 def test_the_margin_is_the_two_largest_uncertainties_reported_or_configured() -> None:
@@ -99,12 +88,10 @@ def test_the_gps_correction_is_added_to_the_global_position_not_the_local_one() 
     correction = np.array([0.1, -0.2, 0.3])
     a = Telemetry(position_ned=np.array([1.0, 2.0, -3.0]), velocity_ned=np.zeros(3),
                   global_position=here, gps_correction=correction)  # fmt: skip
-    fleet = FleetState([_Session(0, a)], [VehicleConfig("x", 1, origin=ORIGIN)],  # type: ignore[list-item]
-                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
-    assert np.allclose(fleet.state_of(0)[0], [1.1, 1.8, 3.3], atol=1e-6)
-    local = FleetState([_Session(0, a)], [VehicleConfig("x", 1)],  # type: ignore[list-item]
-                       StationLog.for_fleet(1), lambda: 0.0, 10, 0.1, 1.0)  # fmt: skip
-    assert np.allclose(local.state_of(0)[0], [1.0, 2.0, 3.0])  # no GPS frame, no correction
+    geodetic = VehicleFrame(VehicleConfig("x", 1, origin=ORIGIN))
+    assert np.allclose(geodetic.state(a)[0], [1.1, 1.8, 3.3], atol=1e-6)
+    local = VehicleFrame(VehicleConfig("x", 1))
+    assert np.allclose(local.state(a)[0], [1.0, 2.0, 3.0])  # no GPS frame, no correction
 
 
 def test_the_default_planner_plans_with_the_margin_and_a_handed_in_one_is_kept() -> None:

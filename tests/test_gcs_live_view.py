@@ -22,7 +22,10 @@ class FakeStation:
     now: float = 1.5
     last_plan_time: float = 0.0123
     log: SimpleNamespace = field(
-        default_factory=lambda: SimpleNamespace(deadline_misses=2, uncertified=1, messages_lost=7)
+        default_factory=lambda: SimpleNamespace(
+            deadline_misses=2, uncertified=1, messages_lost=7,
+            failsafes=[(1, 0.9, "HOLD", "station")], resumed=[(1, 1.2)],
+        )
     )
 
     def __post_init__(self) -> None:
@@ -41,6 +44,9 @@ class FakeStation:
 
     def time(self) -> float:
         return self.now
+
+    def longest_stall(self) -> dict[str, float]:
+        return {"station": 3.04, "streamer": 0.02}
 
 
 def text_of(view: LiveView) -> str:
@@ -71,6 +77,7 @@ def test_live_view_rows_and_the_smallest_separation_seen() -> None:
     assert "t = 1.5 s" in text and "min separation so far 0.600 m (delta 0.4)" in text
     assert "replan 12.3 ms" in text and "misses 2" in text
     assert "uncertified 1" in text and "messages lost 7" in text
+    assert "failsafes 1" in text and "resumed 1" in text and "longest stall 3.04 s" in text
     assert "to goal [m]" in text  # units survive rich markup
     assert "1.000" in text and "0.400" in text  # drone 0 and 1 distances to their goals
     assert text.count("OFFBOARD") == 3

@@ -14,6 +14,7 @@ import pytest
 
 from gcs.planning.planner_process import RESTARTS
 from gcs.ports import free_udp_ports
+from gcs.streaming.child import PROCESS_NAME
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,7 +22,8 @@ pytestmark = pytest.mark.timeout(150)
 
 
 def planner_workers(parent: int) -> list[int]:
-    """The spawned multiprocessing children of `parent` (not its resource tracker)."""
+    """The spawned multiprocessing children of `parent` (not its resource tracker, nor its
+    setpoint streamer process)."""
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -29,10 +31,11 @@ def planner_workers(parent: int) -> list[int]:
         try:
             stat = (entry / "stat").read_text()
             cmdline = (entry / "cmdline").read_bytes().decode(errors="replace")
+            comm = (entry / "comm").read_text().strip()
         except OSError:
             continue
         ppid = int(stat.rsplit(")", 1)[1].split()[1])
-        if ppid == parent and "spawn_main" in cmdline:
+        if ppid == parent and "spawn_main" in cmdline and comm != PROCESS_NAME:
             found.append(int(entry.name))
     return found
 

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from flightmath.attitude import GRAVITY, Attitude, acceleration_from_attitude
-from gcs.station.setpoints import (
+from gcs.streaming.setpoints import (
     FeedbackGains,
     HoverThrustEstimator,
     compute_setpoint,
@@ -113,7 +113,7 @@ def test_hover_thrust_estimator_converges_on_a_simulated_plant() -> None:
 def test_the_acceleration_bias_observer_finds_a_constant_disturbance() -> None:
     """A vehicle that accelerates 0.3 m/s^2 north more than commanded: the estimate converges
     to it, and commanding a - b then gives a."""
-    from gcs.station.setpoints import AccelerationBiasEstimator
+    from gcs.streaming.setpoints import AccelerationBiasEstimator
 
     observer = AccelerationBiasEstimator(tau=1.0, delay=0.0, limit=1.0)
     v = np.zeros(3)
@@ -129,7 +129,7 @@ def test_the_acceleration_bias_observer_finds_a_constant_disturbance() -> None:
 def test_the_acceleration_bias_observer_learns_a_bias_larger_than_its_quiet_gate() -> None:
     """Hovering against a 0.45 m/s^2 push: the compensated command (-0.45) is outside the
     0.3 m/s^2 gate, but the vehicle is not manoeuvring, so the estimate still gets there."""
-    from gcs.station.setpoints import AccelerationBiasEstimator
+    from gcs.streaming.setpoints import AccelerationBiasEstimator
 
     observer = AccelerationBiasEstimator(tau=1.0, delay=0.0)
     rng = np.random.default_rng(0)
@@ -151,7 +151,7 @@ def test_the_acceleration_bias_observer_learns_a_bias_larger_than_its_quiet_gate
 def test_the_estimators_find_the_last_command_sent_by_a_time(times, t) -> None:
     """What the estimators match an observation with: the last of the kept commands sent at
     or before t, as a scan would find it (the oldest half is dropped past 200)."""
-    from gcs.station.setpoints import _Commands
+    from gcs.streaming.setpoints import _Commands
 
     commands = _Commands()
     kept: list[tuple[float, int]] = []

@@ -70,12 +70,13 @@ def test_setpoint_rate_is_the_slowest_vehicle_still_flown_inside_the_flight() ->
 
 
 def test_cpu_usage() -> None:
-    cpu = cpu_usage(1.5, 3.0, 0.25, 0.2)
+    cpu = cpu_usage(1.5, 3.0, 0.25, 0.2, 0.6)
     assert list(cpu) == [
-        "process_fraction_of_one_core", "sim_process_fraction_of_one_core", "cores",
-        "sim_skipped_s",
+        "process_fraction_of_one_core", "streamer_process_fraction_of_one_core",
+        "sim_process_fraction_of_one_core", "cores", "sim_skipped_s",
     ]  # fmt: skip
     assert cpu["process_fraction_of_one_core"] == 0.5 and cpu["sim_skipped_s"] == 0.25
+    assert cpu["streamer_process_fraction_of_one_core"] == pytest.approx(0.2)
     assert cpu["sim_process_fraction_of_one_core"] == 0.2
     assert cpu["cores"] >= 1
 
@@ -136,9 +137,12 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "messages_lost",
         "tracking_error",
         "setpoint_rate_hz",
+        "setpoint_latency_s",
         "deadline_misses",
         "lost_vehicles",
         "failsafes",
+        "resumed",
+        "longest_stall",
         "min_planned_separation",
         "late_plan_time_s",
         "goal_changes",

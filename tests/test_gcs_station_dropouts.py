@@ -44,7 +44,11 @@ def test_a_lost_vehicle_is_reported_dropped_and_planned_around_as_an_obstacle() 
         assert LOST_TIMEOUT < event.t - event.last_telemetry < LOST_TIMEOUT + 0.06
         assert 0.98 < event.last_telemetry <= 1.0
         assert np.allclose(event.position, last_p) and np.allclose(event.velocity, last_v)
-        assert LinkState.LOST in fakes[1].states and fakes[1].released == ["lost"]
+        assert LinkState.LOST in fakes[1].states
+        # its stream stopped once its telemetry was STALE_RELEASE old (no attitude is flown
+        # blind), well before it was declared lost
+        assert fakes[1].released[0].startswith("no telemetry for 0.5")
+        assert fakes[1].released[-1] == "lost"
         assert "hold" not in fakes[1].commands  # not commanded: it may be anywhere
         [request] = [r for r in planner.requests if r.t0 - DEADLINE > event.t][:1]
         assert request.active is not None and list(request.active) == [True, False, True]
@@ -74,8 +78,8 @@ def test_a_failsafe_is_reported_not_fought_and_planned_around() -> None:
             await wait_until(gcs, 3.0)
             where, _ = gcs.state_of(2)
             await gcs.finish()
-        [(vehicle, t, mode)] = gcs.log.failsafes
-        assert (vehicle, mode) == (2, "LAND")
+        [(vehicle, t, mode, cause)] = gcs.log.failsafes
+        assert (vehicle, mode, cause) == (2, "LAND", "other")  # the link was fine: not resumed
         assert 1.2 <= t < 1.2 + 0.02 + 0.05  # within a telemetry sample and a health check
         assert LinkState.FAILSAFE in fakes[2].states and fakes[2].released == ["failsafe"]
         # not fought: never switched back to offboard, nor to hold at the end
@@ -122,8 +126,8 @@ def test_a_vehicle_that_never_reports_offboard_is_a_failsafe_after_the_confirm_t
             assert gcs.log.failsafes == [] and gcs.active()[1]  # its heartbeat may be late
             await wait_until(gcs, OFFBOARD_CONFIRM_TIMEOUT + 0.1)
             await gcs.finish()
-        [(vehicle, t, mode)] = gcs.log.failsafes
-        assert (vehicle, mode) == (1, "HOLD")
+        [(vehicle, t, mode, cause)] = gcs.log.failsafes
+        assert (vehicle, mode, cause) == (1, "HOLD", "other")
         # first seen in offboard at a health check, declared at one after the timeout
         assert OFFBOARD_CONFIRM_TIMEOUT <= t <= OFFBOARD_CONFIRM_TIMEOUT + 2 * HEALTH_PERIOD + 1e-6
         assert fakes[1].released == ["failsafe"]

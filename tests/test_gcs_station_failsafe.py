@@ -47,7 +47,8 @@ def test_a_blocked_loop_stops_the_offboard_streams_from_the_watchdog_thread() ->
             time.sleep(1.0)  # noqa: ASYNC251 - the stall under test
             released = [list(f.released) for f in fakes]  # read before the loop runs again
             await gcs.finish()
-        assert all(len(r) == 1 and r[0].startswith("station stalled for 0.") for r in released)
+        stalled = "setpoint streamer stalled for 0."
+        assert all(len(r) == 1 and r[0].startswith(stalled) for r in released)
         assert gcs.log.stalls == 1
 
     asyncio.run(main())

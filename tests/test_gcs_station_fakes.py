@@ -11,7 +11,7 @@ from station_fakes import FakeVehicle
 from virtual_time import VirtualClock, run_virtual
 
 from gcs.config.fleet import VehicleConfig
-from gcs.station.setpoints import FeedbackGains, setpoint_from_acceleration
+from gcs.streaming.setpoints import FeedbackGains, setpoint_from_acceleration
 from gcs.vehicles.session import LinkState
 
 

@@ -13,7 +13,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -76,9 +76,11 @@ def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[Px4, Tr
             vehicle.stop()
 
 
-def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
+def fleet_file(
+    tmp: Path, vehicles: list[dict[str, Any]], station: Sequence[str] = (), **top: Any
+) -> Path:
     return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION,
-                                 ['gps_correction = "position"'], **top)
+                                 ['gps_correction = "position"', *station], **top)
 
 
 def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
@@ -213,17 +215,18 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
 async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     px4: list[tuple[Px4, Truth]], tmp_path: Path
 ) -> None:
-    """In-process `serve`, its loop blocked for 2 s in flight: the watchdog stops the stream
-    within `stall_timeout`, PX4's offboard-loss failsafe takes the vehicle instead of it flying
-    the stale attitude, and the vehicle is reported once, not lost."""
+    """In-process `serve` with the setpoint streamer in its loop (`streamer = "inprocess"`),
+    the loop blocked for 2 s in flight: the watchdog stops the stream within `stall_timeout`,
+    PX4's offboard-loss failsafe (Hold, which the station set) takes the vehicle instead of it
+    flying the stale attitude; reported once (the station's doing), not lost, and resumed once
+    the loop runs again. (With the default streamer process a blocked loop stops nothing.)"""
     from gcs.config.fleet import load_fleet_config
 
     _, truth = px4[0]
-    # hover above its home (the fleet origin): PX4's failsafe here is RTL, and 4 m from home
-    # (after the swap) the vehicle went homeward at up to 0.75 m/s, 1.3 m in the 2 s; above
-    # home RTL only descends, so horizontal motion is the stale setpoint's (0.16 m seen)
     home = [0.0, 0.0, 2.0]
-    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
+    config = load_fleet_config(
+        fleet_file(tmp_path, [vehicle(0, home)], ['streamer = "inprocess"'])
+    )
     run = await stall_in_flight(
         config, truth.latest,
         ready=lambda: bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3), settle=4.0,
@@ -232,9 +235,11 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     assert run.ready, "never above home: the stall would measure RTL's return"
     assert station.log.stalls == 1
     assert station.log.lost == []
-    # PX4's offboard-loss action in this build is RTL: reported once, not fought
-    [(index, _, mode)] = station.log.failsafes
-    assert index == 0 and mode != "OFFBOARD"
-    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall")
-    # not flown open loop on a stale attitude (0.8 m/s seen); above home PX4's RTL descends
+    # PX4's offboard-loss action is Hold (COM_OBL_RC_ACT = 5): reported once, the station's
+    [(index, _, mode, cause)] = station.log.failsafes
+    assert (index, mode, cause) == (0, "HOLD", "station")
+    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall; resumed "
+          f"{station.log.resumed}")
+    # not flown open loop on a stale attitude (0.8 m/s seen): Hold brakes where it is
     assert run.moved < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
+    assert [i for i, _ in station.log.resumed] == [0]

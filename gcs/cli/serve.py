@@ -91,12 +91,14 @@ def run(args: argparse.Namespace) -> int:
     except GcsError as e:
         logger.error("%s", e)
         return EXIT_FLIGHT_ERROR
-    if station.log.stalls:
+    resumed = {i for i, _ in station.log.resumed}
+    left_out = sorted({f[0] for f in station.log.failsafes if f[3] == "station"} - resumed)
+    if left_out:
         logger.error(
-            "the station stalled %d time(s): the vehicles it had flown were handed to their "
-            "own failsafe",
-            station.log.stalls,
-        )
+            "vehicles %s went to their own failsafe when the station or its link was out and "
+            "were not taken back (resume_after_failsafe = %s)",
+            left_out, config.station.resume_after_failsafe,
+        )  # fmt: skip
         return EXIT_FLIGHT_ERROR
     return EXIT_OK
 
@@ -152,14 +154,19 @@ async def serve(
                 raise flight.exception()  # type: ignore[misc]  # the finally holds the fleet
         stopped.cancel()
         await station.finish()
+        stall = station.log.longest_stall
         logger.info(
-            "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d stalls, "
-            "%d setpoints beyond the tracking margin, estimation margin %.2f m",
+            "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d resumed, %d "
+            "stalls, longest stall %.2f s (station) / %.2f s (streamer), %d setpoints beyond "
+            "the tracking margin, estimation margin %.2f m",
             station.log.replans,
             station.log.deadline_misses,
             len(station.log.lost),
             len(station.log.failsafes),
+            len(station.log.resumed),
             station.log.stalls,
+            stall["station"],
+            stall["streamer"],
             station.log.beyond_tracking_margin,
             station.log.estimation_margin,
         )

@@ -37,15 +37,22 @@
     position_uncertainty = 0.0        # [m] a vehicle's position error when its autopilot
                                       # reports no estimate accuracy (see gcs.estimation.margin)
     stall_timeout = 0.5               # [s] station loop without a fresh setpoint -> offboard
-                                      # streams stopped (0 = off; see gcs.station.loop_watchdog)
+                                      # streams stopped (0 = off; see gcs.streaming.loop_watchdog)
     estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
-                                      # its commands (real autopilots; see gcs.station.setpoints)
+                                      # its commands (real autopilots; see gcs.streaming.setpoints)
     gps_correction = "off"            # with origin: "altitude" or "position" (all axes) held
                                       # to the raw GPS on average (see
                                       # gcs.estimation.gps_correction)
     velocity_from_positions = true    # remove the reported velocity's slow error against the
                                       # positions (PX4's EKF: up to 0.9 m/s;
                                       # gcs.estimation.velocity_bias)
+    streamer = "process"              # where the setpoint streams run: "process" (a process of
+                                      # its own that owns the vehicle links: a stalled station
+                                      # cannot stop them) or "inprocess" (gcs.streaming)
+    resume_after_failsafe = true      # a vehicle whose failsafe the station caused (a link or
+                                      # station outage) is replanned from where it is and put
+                                      # back in offboard once the link is back; never one a
+                                      # pilot or another ground station took over
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
@@ -165,14 +172,19 @@ class StationConfig:
             margin (see gcs.estimation.margin).
         stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
             the loop watchdog stops the offboard streams (0: no watchdog;
-            gcs.station.loop_watchdog).
+            gcs.streaming.loop_watchdog).
         estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
-            online and take it off the commands (gcs.station.setpoints.AccelerationBiasEstimator).
+            online and take it off the commands (gcs.streaming.setpoints.AccelerationBiasEstimator).
         gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
             "position" (all axes) to its raw GPS fix on average, or "off"
             (gcs.estimation.gps_correction: EKF drift in PX4 SITL).
         velocity_from_positions: Correct each vehicle's reported velocity by its slow
             disagreement with the rate of its positions (gcs.estimation.velocity_bias).
+        streamer: Where the setpoint streams run: "process" (a process of its own owning the
+            vehicle links, gcs.streaming.process) or "inprocess" (the station's loop).
+        resume_after_failsafe: Put a vehicle whose failsafe the station caused (its link or
+            the station was out) back in offboard, replanned from where it is, once the link
+            is back (gcs.station.recovery); a pilot's takeover is never overridden.
     """
 
     setpoint_rate: float = 50.0
@@ -201,13 +213,19 @@ class StationConfig:
     estimate_acceleration_bias: bool = False
     gps_correction: str = "off"
     velocity_from_positions: bool = True
+    streamer: str = "process"
+    resume_after_failsafe: bool = True
 
 
 PLANNERS = ("inprocess", "processes", "zenoh")
 """Where the planner agents run (`StationConfig.planners`)."""
 GPS_CORRECTIONS = ("off", "altitude", "position")
 """What `StationConfig.gps_correction` may say (gcs.estimation.gps_correction)."""
-STATION_CHOICES = {"planners": PLANNERS, "gps_correction": GPS_CORRECTIONS}
+STREAMERS = ("process", "inprocess")
+"""Where the setpoint streams run (`StationConfig.streamer`)."""
+STATION_CHOICES = {
+    "planners": PLANNERS, "gps_correction": GPS_CORRECTIONS, "streamer": STREAMERS,
+}  # fmt: skip
 """The [station] keys that take one of a few strings, and those strings."""
 
 STATION_KEYS = tuple(f.name for f in fields(StationConfig))

@@ -57,7 +57,9 @@ class LiveView:
             f"{self.min_separation:.3f} m (delta {scenario.planner.min_separation:g})   replan "
             f"{station.last_plan_time * 1e3:.1f} ms   misses "
             f"{station.log.deadline_misses}   uncertified {station.log.uncertified}   "
-            f"messages lost {station.log.messages_lost}"
+            f"messages lost {station.log.messages_lost}   failsafes "
+            f"{len(station.log.failsafes)}   resumed {len(station.log.resumed)}   longest stall "
+            f"{max(station.longest_stall().values()):.2f} s"
         )
         for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
             table.add_column(escape(column), justify="right")

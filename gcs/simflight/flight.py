@@ -116,6 +116,7 @@ async def fly_scenario(
         await station.start()
         sim_offset = fleet.sim_time - station.time()  # sim time = station time + sim_offset
         cpu0, wall0 = time.process_time(), time.perf_counter()
+        streamer0 = station.streams.cpu_seconds()
         beside: list[Coroutine[Any, Any, None]] = [
             run_events(station, fleet, events or (), event_log)
         ]
@@ -123,10 +124,11 @@ async def fly_scenario(
             beside.append(LiveView(station, scenario).run())
         await _fly_beside(station, scenario.duration, beside)
         cpu_seconds, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+        streamer_cpu = station.streams.cpu_seconds() - streamer0
         await station.finish()
         await asyncio.sleep(SETTLE_AFTER)
     # the fleet has stopped (it was started before the station, so it stops after it)
-    cpu = cpu_usage(cpu_seconds, wall, fleet.skipped_time, fleet.cpu_fraction)
+    cpu = cpu_usage(cpu_seconds, wall, fleet.skipped_time, fleet.cpu_fraction, streamer_cpu)
     flight = SimFlight(
         scenario=scenario,
         offset=offset,
@@ -134,7 +136,7 @@ async def fly_scenario(
         sim_offset=sim_offset,
         goals=station.mission.goals(),
         log=station.log,
-        hover_thrust=[round(h.value, 4) for h in station.hover],
+        hover_thrust=[round(h, 4) for h in station.hover_thrusts()],
         events=event_log,
         cpu=cpu,
         tlog_packets=[fleet.summaries[0].get(i + 1, 0) for i in range(m)],

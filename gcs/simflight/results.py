@@ -64,13 +64,16 @@ class SimFlight:
 
 
 def cpu_usage(
-    cpu_seconds: float, wall_seconds: float, sim_skipped: float, sim_fraction: float
+    cpu_seconds: float, wall_seconds: float, sim_skipped: float, sim_fraction: float,
+    streamer_seconds: float = 0.0,
 ) -> dict[str, Any]:
-    """The summary's "cpu" object: the station process's CPU time [s] over wall time [s], the
+    """The summary's "cpu" object: the station process's CPU time [s] over wall time [s], its
+    setpoint streamer process's (0 when the streamer runs in the station's process), the
     simulator process's (CPU seconds per second), cores, and the simulated time [s] the
     simulator skipped because its loop stalled."""
     return {
         "process_fraction_of_one_core": cpu_seconds / max(wall_seconds, 1e-9),
+        "streamer_process_fraction_of_one_core": streamer_seconds / max(wall_seconds, 1e-9),
         "sim_process_fraction_of_one_core": float(sim_fraction),
         "cores": os.cpu_count() or 1,
         "sim_skipped_s": float(sim_skipped),
@@ -152,7 +155,8 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         scenario,
         drones=tuple(replace(d, goal=flight.goals[i]) for i, d in enumerate(scenario.drones)),
     )
-    lost_ids = {e.vehicle for e in log.lost} | {f[0] for f in log.failsafes}
+    resumed = {r[0] for r in log.resumed}
+    lost_ids = {e.vehicle for e in log.lost} | {f[0] for f in log.failsafes if f[0] not in resumed}
     unflown = lost_ids | set(events.killed) | set(events.switched)
     tracking = [e for i in range(m) if i not in lost_ids for e in log.tracking_errors[i]]
     worst = worst_tracking(log, lost_ids)
@@ -172,9 +176,12 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
     extra = {
         "tracking_error": results.stats(tracking),
         "setpoint_rate_hz": setpoint_rate(log, scenario.duration, unflown),
+        "setpoint_latency_s": results.stats(log.setpoint_latencies, ("p50", "p99", "max")),
         "deadline_misses": log.deadline_misses,
         "lost_vehicles": lost,
         "failsafes": [list(f) for f in log.failsafes],
+        "resumed": [list(r) for r in log.resumed],
+        "longest_stall": dict(log.longest_stall),
         "min_planned_separation": log.min_planned_separation,
         "late_plan_time_s": results.stats(log.late_plan_times),
         "goal_changes": [[g[0], g[1], list(g[2])] for g in events.goals],

@@ -64,6 +64,8 @@ class FleetHealth:
         self._watch = [_Watch() for _ in sessions]
         self._last_check = math.nan
         self.stalls = 0
+        self.longest_stall = 0.0
+        """[s] The longest pause of the station's loop seen between two checks."""
 
     async def run(self) -> None:
         """Check every `HEALTH_PERIOD` until cancelled."""
@@ -80,6 +82,8 @@ class FleetHealth:
         """
         late = now - self._last_check
         self._last_check = now
+        if late > HEALTH_PERIOD:
+            self.longest_stall = max(self.longest_stall, late - HEALTH_PERIOD)
         if late > self.lost_timeout / 2:
             self.stalls += 1
             logger.warning(

@@ -15,10 +15,8 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.config.fleet import VehicleConfig
-from gcs.estimation.frames import ned_to_fleet, vector_ned_to_fleet
-from gcs.estimation.geodetic_frame import geodetic_to_fleet
-from gcs.estimation.velocity_bias import VelocityBiasObserver
 from gcs.station.log import LostEvent, StationLog
+from gcs.streaming.plan_book import PlanBook
 from gcs.vehicles.session import LinkState, VehicleSession
 from planner.protocol.plan import Obstacle, Plan
 
@@ -41,8 +39,9 @@ class FleetState:
         horizon: Planner horizon N (steps) of the obstacles.
         dt: Planner step [s].
         lost_coast: A dropped vehicle also coasts at its last velocity for this long [s].
-        velocity_from_positions: Correct each reported velocity by its slow disagreement with
-            the positions' rate (`gcs.estimation.velocity_bias`).
+        state_of: Vehicle i's fleet-frame position [m] and velocity [m/s], as the setpoint
+            streamer maps them (`gcs.streaming.frame`; NaN without data).
+        book: The plans flown; its changes reach the streamer's book.
     """
 
     def __init__(
@@ -54,7 +53,8 @@ class FleetState:
         horizon: int,
         dt: float,
         lost_coast: float,
-        velocity_from_positions: bool = False,
+        state_of: Callable[[int], tuple[Array, Array]],
+        book: PlanBook,
     ) -> None:
         m = len(sessions)
         self.sessions = sessions
@@ -64,15 +64,20 @@ class FleetState:
         self.horizon = horizon
         self.dt = dt
         self.lost_coast = lost_coast
-        self.plans: list[Plan | None] = [None] * m  # being flown
-        self.pending: list[Plan | None] = [None] * m  # staged: flown from their t0 on
-        self.hold_positions: list[Array | None] = [None] * m
+        self._state_of = state_of
+        self.book = book
         self._active = np.ones(m, dtype=bool)
         # vehicles out of the plan: last position [m], velocity [m/s], time [s] of that state
         self.dropped: dict[int, tuple[Array, Array, float]] = {}
-        self.velocity_bias = (
-            [VelocityBiasObserver() for _ in range(m)] if velocity_from_positions else None
-        )
+
+    @property
+    def plans(self) -> list[Plan | None]:
+        """The plans being flown (their staged successors not yet in force)."""
+        return self.book.plans
+
+    @property
+    def hold_positions(self) -> list[Array | None]:
+        return self.book.holds
 
     @property
     def size(self) -> int:
@@ -86,24 +91,9 @@ class FleetState:
         return bool(self._active.any())
 
     def state_of(self, i: int) -> tuple[Array, Array]:
-        """Vehicle i's latest position [m] and velocity [m/s] (NaN without data).
-
-        With a fleet origin the position is the vehicle's global one converted
-        (`gcs.estimation.geodetic_frame`) plus its GPS correction (`gcs.estimation.gps_correction`),
-        else its local NED plus its `offset`; the velocity is its local NED one either way (the axes
-        agree), corrected against the positions' rate where `velocity_from_positions` says so.
-        """
-        tel = self.sessions[i].telemetry
-        vehicle = self.vehicles[i]
-        velocity = vector_ned_to_fleet(tel.velocity_ned)
-        if vehicle.origin is not None:
-            position = geodetic_to_fleet(*tel.global_position, vehicle.origin)
-            position = position + tel.gps_correction
-        else:
-            position = ned_to_fleet(tel.position_ned, vehicle.offset)
-        if self.velocity_bias is not None:
-            velocity = self.velocity_bias[i].observe(tel.position_time, position, velocity)
-        return position, velocity
+        """Vehicle i's latest position [m] and velocity [m/s] in the fleet frame (NaN without
+        data; see `gcs.streaming.frame`)."""
+        return self._state_of(i)
 
     def states(self) -> tuple[Array, Array]:
         """All positions [m] and velocities [m/s], shape (M, 3) each."""
@@ -113,13 +103,14 @@ class FleetState:
     def hold_here(self) -> None:
         """Hold every vehicle where it is until it has a plan."""
         positions, _ = self.states()
-        self.hold_positions = [p.copy() for p in positions]
+        for i, p in enumerate(positions):
+            self.book.hold(i, p)
 
     # --- plans -------------------------------------------------------------------------------
 
     def flown(self) -> tuple[Plan | None, ...]:
         """What each vehicle flies once the staged plans have taken over."""
-        return tuple(p if p is not None else q for p, q in zip(self.pending, self.plans))
+        return tuple(self.book.flown(i) for i in range(self.size))
 
     def stage(self, plans: Sequence[Plan | None]) -> None:
         """Stage new plans: each vehicle still flown switches to its plan at the plan's t0."""
@@ -127,17 +118,11 @@ class FleetState:
         for i, plan in enumerate(plans):
             if plan is None or not self._active[i]:
                 continue
-            if plan.t0 <= now:
-                self.plans[i], self.pending[i] = plan, None
-            else:
-                self.pending[i] = plan
+            self.book.stage(i, plan, now)
 
     def plan_at(self, i: int, t: float) -> Plan | None:
         """The plan vehicle i flies at station time t [s] (None before the start: hold)."""
-        staged = self.pending[i]
-        if staged is not None and t >= staged.t0:
-            self.plans[i], self.pending[i] = staged, None
-        return self.plans[i] if t >= 0 else None
+        return self.book.plan_at(i, t)
 
     def read(self, t_read: float, lead: float) -> tuple[Array, Array]:
         """The states read at `t_read` [s], as they will be at t0 = t_read + lead.
@@ -164,6 +149,7 @@ class FleetState:
                     velocities[i] = 0.0
                 continue
             if lead > 0:
+                self.book.plan_at(i, t_read)  # a staged plan in force by now takes over
                 plan = self.plans[i]
                 if plan is None:
                     positions[i] = positions[i] + velocities[i] * lead
@@ -197,7 +183,7 @@ class FleetState:
         """Stop flying vehicle i; with `since` [s], plan around its current state from then."""
         p, v = self.state_of(i)
         self._active[i] = False
-        self.plans[i] = self.pending[i] = None
+        self.book.clear(i)
         if since is not None and np.all(np.isfinite(p)):
             self.dropped[i] = (p.copy(), v.copy(), since)
         return p, v
@@ -218,19 +204,29 @@ class FleetState:
         )
         session.release("lost")
 
-    def on_failsafe(self, session: VehicleSession, mode: str) -> None:
-        """Vehicle left offboard for `mode`: reported, not fought; `read` plans around it."""
+    def on_failsafe(self, session: VehicleSession, mode: str, cause: str = "other") -> None:
+        """Vehicle left offboard for `mode` (`cause`: "station", its failsafe after an outage
+        of the station or its link; "other", anyone else's doing): reported, not fought;
+        `read` plans around it."""
         i, now = session.index, self.time()
         self._drop(i)
-        self.log.failsafes.append((i, now, mode))
-        logger.error(
-            "vehicle %d left offboard for %s at t=%.2f s (its failsafe): not fought, "
-            "planning around it",
-            i,
-            mode,
-            now,
+        self.log.failsafes.append((i, now, mode, cause))
+        why = (
+            "its failsafe, the station's outage: resumed once the link is back"
+            if cause == "station"
+            else "not the station's doing: a pilot, another ground station or the autopilot"
         )
+        logger.error(
+            "vehicle %d left offboard for %s at t=%.2f s (%s): not fought, planning around it",
+            i, mode, now, why,
+        )  # fmt: skip
         session.release("failsafe")
+
+    def rejoin(self, i: int) -> None:
+        """Vehicle i is back in offboard (resumed after a failsafe the station caused): it
+        is planned again, from where it is."""
+        self.dropped.pop(i, None)
+        self._active[i] = True
 
     def on_no_offboard(self, i: int, error: BaseException) -> None:
         """Vehicle i did not enter offboard: it stays in its own mode, the others fly around."""

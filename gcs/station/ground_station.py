@@ -6,7 +6,9 @@ It composes the pieces, each in its own module:
 `gcs.vehicles.sessions.MavsdkSessions`);
 - `gcs.station.fleet_state.FleetState`: states in the fleet frame, plans flown, drop-outs;
 - `gcs.station.fleet_health.FleetHealth`: one task that declares vehicles lost or in their failsafe;
-- `gcs.station.setpoint_streams.SetpointStreams`: per vehicle, attitude + thrust at `setpoint_rate`;
+- a `gcs.streaming.host.StreamHost`: the setpoint streamer, attitude + thrust at `setpoint_rate`
+  from the committed plans (in a process of its own that owns the vehicle links, the default
+  `gcs.streaming.process.StreamerProcess`, or in this loop, `gcs.streaming.host.LocalStreams`);
 - `gcs.station.replan.Replanner`: the replan loop and its deadline / late-plan rule;
 - `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts.
 
@@ -42,11 +44,12 @@ from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import LostEvent, StationLog
-from gcs.station.loop_watchdog import LoopWatchdog
+from gcs.station.recovery import Recovery
 from gcs.station.replan import Replanner, replan_ended
-from gcs.station.setpoint_streams import SetpointStreams
-from gcs.station.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
 from gcs.station.warmup import warm_up
+from gcs.streaming.host import LocalStreams, StreamHost
+from gcs.streaming.plan_book import PlanBook
+from gcs.streaming.process import StreamerProcess
 from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.vehicles.sessions import MavsdkSessions
 from planner.scenarios.mission import Mission
@@ -131,22 +134,32 @@ class GroundStation:
         self._planner_given = planner is not None
         self._fleet_name, self._log_dir = fleet, log_dir
         self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
-        self.gains = FeedbackGains(
-            kp=cfg.kp, kd=cfg.kd, max_acc=cfg.max_acc, max_tilt=math.radians(cfg.max_tilt)
-        )
         self.mission = Mission(
             routes_of(scenario),
             tolerance=scenario.goal_tolerance,
             waypoint_period=scenario.waypoint_period,
             slow_speed=SLOW_SPEED,
         )
-        self.sessions = sessions or MavsdkSessions(cfg)
+        self.log = StationLog.for_fleet(scenario.size)
+        if sessions is None:
+            sessions = (
+                StreamerProcess(cfg, self.log) if cfg.streamer == "process"
+                else MavsdkSessions(cfg)
+            )  # fmt: skip
+        self.sessions: SessionFactory = sessions
         self.links: list[VehicleSession] = [
             self.sessions.create(i, v, clock) for i, v in enumerate(self.vehicles)
         ]
-        self.hover = [HoverThrustEstimator(v.hover_thrust) for v in self.vehicles]
-        self.log = StationLog.for_fleet(scenario.size)
         self.t_start: float | None = None
+        self.streams: StreamHost
+        if isinstance(sessions, StreamerProcess):
+            if clock is not time.monotonic:
+                raise GcsError("the streamer process runs on time.monotonic: give that clock")
+            self.streams = sessions
+            book = PlanBook(scenario.size, sessions.on_book_change)
+        else:
+            book = PlanBook(scenario.size)
+            self.streams = LocalStreams(self.links, self.vehicles, cfg, book, self.log, clock)
         self.fleet = FleetState(
             self.links,
             self.vehicles,
@@ -155,28 +168,15 @@ class GroundStation:
             scenario.planner.horizon,
             scenario.planner.dt,
             cfg.lost_coast,
-            cfg.velocity_from_positions,
+            self.streams.state_of,
+            book,
         )
+        self.recovery = Recovery(
+            self.links, self.fleet, self.streams.board.gaps, self.log, clock, self.time,
+            cfg.resume_after_failsafe,
+        )  # fmt: skip
         self.health = FleetHealth(
-            self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self.fleet.on_failsafe
-        )
-        self.watchdog = (
-            LoopWatchdog(cfg.stall_timeout, self._on_stall) if cfg.stall_timeout > 0 else None
-        )
-        self.streams = SetpointStreams(
-            self.fleet,
-            self.hover,
-            self.gains,
-            cfg.setpoint_rate,
-            cfg.estimate_hover_thrust,
-            self.log,
-            clock,
-            self.time,
-            self.watchdog,
-            [AccelerationBiasEstimator() for _ in self.vehicles]
-            if cfg.estimate_acceleration_bias
-            else None,
-            tracking_margin=cfg.tracking_margin,
+            self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self._on_failsafe
         )
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
@@ -184,6 +184,7 @@ class GroundStation:
         )  # fmt: skip
         self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
         self._health: asyncio.Task[None] | None = None
+        self._recovery: asyncio.Task[None] | None = None
         self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
 
@@ -229,17 +230,18 @@ class GroundStation:
         """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
         self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
 
-    def _on_stall(self, silence: float) -> None:
-        """The loop watchdog's thread: the loop has produced no setpoint for `silence` [s].
+    def _on_failsafe(self, session: VehicleSession, mode: str) -> None:
+        """Vehicle `session` left offboard for `mode`: who caused it decides whether it is
+        resumed once the link is back (`gcs.station.recovery`)."""
+        self.fleet.on_failsafe(session, mode, self.recovery.on_failsafe(session, mode))
 
-        Every vehicle still flown is released (MAVSDK stops re-sending its stale setpoint), so
-        its own offboard-loss failsafe takes over; the health check then reports it as having
-        left offboard, and it stays out of the flight (one line each, no fight).
-        """
-        for link in self.links:
-            if link.state in FLOWN_STATES:
-                link.release(f"station stalled for {silence:.2f} s")
-        self.log.stalls += 1
+    def longest_stall(self) -> dict[str, float]:
+        """[s] the longest pause so far of this station's loop and of the setpoint streamer."""
+        return {"station": self.health.longest_stall, "streamer": self.streams.longest_stall()}
+
+    def hover_thrusts(self) -> list[float]:
+        """Each vehicle's hover thrust (estimate) now."""
+        return self.streams.hover_thrusts()
 
     # --- flight sequence ---------------------------------------------------------------------
 
@@ -259,6 +261,7 @@ class GroundStation:
             for e in errors:
                 logger.error("%s", e)
             raise errors[0]
+        self.streams.run()  # states on the board from now on
         self._health = self._spawn(self.health.run(), "fleet-health")
 
     def _build_planner(self) -> None:
@@ -309,7 +312,8 @@ class GroundStation:
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
-        self.streams.start()
+        self.streams.set_start(self.t_start)
+        self.streams.start_streams()
         self.mission.start(0.0)
         await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
         first, request, elapsed = await warm_up(self.replanner)
@@ -322,10 +326,12 @@ class GroundStation:
         if not self.fleet.any_active():
             raise GcsError("no vehicle entered offboard: nothing to fly")
         self.t_start = self.clock()
+        self.streams.set_start(self.t_start)
         self.replanner.install(first, request, elapsed)
         self._set_state("flying")
         self._replan = self._spawn(self.replanner.run(first=1), "replan")
         self._replan.add_done_callback(replan_ended)
+        self._recovery = self._spawn(self.recovery.run(), "recovery")
 
     async def fly(self, duration: float | None) -> None:
         """Fly for `duration` [s] of station time (None: until cancelled).
@@ -365,11 +371,15 @@ class GroundStation:
         """End the flight: every vehicle still flown holds (or lands)."""
         land = self.config.land_at_end if land is None else land
         self._set_state("finishing")
+        self.log.longest_stall = self.longest_stall()
+        if self._recovery is not None:  # no vehicle is taken back while the flight ends
+            await self._cancel([self._recovery])
+            self._recovery = None
         # vehicles still arming or taking off are stopped too (a stop during the start)
         flown = [link for link in self.links if link.state in FLOWN_STATES + STARTING_STATES]
         for link in flown:
             link.end()
-        await self.streams.stop()
+        await self.streams.stop_streams()
         # the health task stays: a vehicle lost while it holds or lands is still reported
         await self._cancel([t for t in self._tasks if t is not self._health])
 
@@ -384,10 +394,11 @@ class GroundStation:
 
     async def stop(self) -> None:
         """Cancel every task, close every session and the planner (idempotent)."""
-        await self.streams.stop()
+        await self.streams.stop_streams()
         await self._cancel(list(self._tasks))
         await self.replanner.settle()
         await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
+        await self.streams.stop()
         self.sessions.close()
         await self.planner.close()
         self._set_state("stopped")

@@ -40,7 +40,13 @@ class StationLog:
             previous one was still running).
         min_planned_separation: Smallest planned separation over the replans [m].
         lost: Vehicles declared lost.
-        failsafes: (vehicle, station time [s], mode) of vehicles that left offboard.
+        failsafes: (vehicle, station time [s], mode, cause) of vehicles that left offboard;
+            cause "station" (its failsafe after the station's or the link's outage) or
+            "other" (a pilot, another ground station, the autopilot's own checks).
+        resumed: (vehicle, station time [s]) of vehicles put back in offboard after a
+            failsafe the station caused (`gcs.station.recovery`).
+        longest_stall: [s] the longest pause of the station's own loop and of the setpoint
+            streamer's, {"station": s, "streamer": s}.
         setpoint_times: Per vehicle, station times of the setpoints sent [s].
         commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
         tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
@@ -50,7 +56,9 @@ class StationLog:
         planner_restarts: Times a dead planner (worker process) was started again.
         stalls: Times the loop watchdog found the station stalled and stopped the streams.
         beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
-            than the tracking margin (`gcs.station.setpoint_streams`).
+            than the tracking margin (`gcs.streaming.streamer`).
+        setpoint_latencies: [s] from each telemetry sample's arrival to the setpoint computed
+            from it (the first `gcs.streaming.host.LATENCY_SAMPLES`).
     """
 
     replans: int = 0
@@ -62,7 +70,11 @@ class StationLog:
     deadline_misses: int = 0
     min_planned_separation: float = math.inf
     lost: list[LostEvent] = field(default_factory=list)
-    failsafes: list[tuple[int, float, str]] = field(default_factory=list)
+    failsafes: list[tuple[int, float, str, str]] = field(default_factory=list)
+    resumed: list[tuple[int, float]] = field(default_factory=list)
+    longest_stall: dict[str, float] = field(
+        default_factory=lambda: {"station": 0.0, "streamer": 0.0}
+    )
     setpoint_times: list[list[float]] = field(default_factory=list)
     commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
     tracking_errors: list[list[float]] = field(default_factory=list)
@@ -71,6 +83,7 @@ class StationLog:
     planner_restarts: int = 0
     stalls: int = 0
     beyond_tracking_margin: int = 0
+    setpoint_latencies: list[float] = field(default_factory=list)
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import dataclasses
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
+import planner.config
 from flightmath.log_throttle import Throttle
 from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.backends import Planner
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import StationLog
+from gcs.vehicles.session import VehicleSession
 from planner.graph import adjacency
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenarios.mission import Mission
@@ -47,6 +51,23 @@ runs (0 misses in four of five at 0.75)."""
 MIN_SHARE = 0.1
 """The least share of the deadline given to the iterations, whatever the fixed cost."""
 COST_MEMORY = 3
+
+
+REQUEST_FIELDS = frozenset(f.name for f in dataclasses.fields(ReplanRequest))
+
+
+def planner_envelopes(sessions: Sequence[VehicleSession]) -> tuple[Any, ...] | None:
+    """Each vehicle's braking envelope as the planner takes it (`planner.config.
+    BrakingEnvelope(delay, horizontal, vertical, jerk, spread)`, in fleet order; None for a
+    vehicle whose failsafe is not known), from its autopilot adapter (learnt from its
+    HEARTBEAT, `VehicleSession.braking`); None while the planner has no such type."""
+    envelope = getattr(planner.config, "BrakingEnvelope", None)
+    if envelope is None:
+        return None
+    return tuple(
+        None if b is None else envelope(b.delay, b.horizontal, b.vertical, b.jerk, b.spread)
+        for b in (s.braking for s in sessions)
+    )
 
 
 class Replanner:
@@ -99,6 +120,9 @@ class Replanner:
         active = self.fleet.active()
         t0 = t_read + lead
         self.mission.update(t_read, positions, velocities)
+        extra: dict[str, Any] = {}
+        if "envelopes" in REQUEST_FIELDS:  # the planner keeps every failsafe braking clear
+            extra["envelopes"] = planner_envelopes(self.fleet.sessions)
         request = ReplanRequest(
             round_id=self._round,
             t0=t0,
@@ -111,6 +135,7 @@ class Replanner:
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
             iteration_budget=self.iteration_budget(),
+            **extra,
         )
         self._round += 1
         return request

@@ -28,6 +28,7 @@ from gcs.estimation.gps_correction import GpsCorrection
 from gcs.exceptions import VehicleCommandError, VehicleConnectionError
 from gcs.vehicles.autopilots import Autopilot, wait_ready
 from gcs.vehicles.autopilots.base import GPS_RAW_INT, MAV_CMD_SET_MESSAGE_INTERVAL
+from gcs.vehicles.autopilots.braking import FailsafeBraking
 from gcs.vehicles.autopilots.mavsdk_channel import (
     learn_autopilot,
     read_param,
@@ -56,6 +57,8 @@ TELEMETRY_RATE = 50.0
 GPS_RATE = 10.0
 """[Hz] GPS_RAW_INT asked of any autopilot where the station corrects positions to it, and only
 there (PX4 SIH's GPS updates at 8 Hz, ArduPilot SITL's at 5 Hz; neither sends faster)."""
+STATION_SYSTEM_ID = 245
+"""MAVSDK's system id as a ground station (`Configuration` for GROUND_STATION)."""
 READY_TIMEOUT = 90.0
 """[s] Time to wait, after the heartbeat, for a position estimate (ArduCopter: ~40 s for GPS)."""
 
@@ -129,9 +132,22 @@ class VehicleLink:
         self._tasks: list[asyncio.Task[None]] = []
         # `release` may come from the loop watchdog's thread while the loop sends
         self._plugin_lock = threading.Lock()
+        self._system: Any = None
+        self.station_system_id = (
+            hub.station_system_id if hub is not None and hub.station_system_id is not None
+            else STATION_SYSTEM_ID
+        )  # fmt: skip
+        self._last_heartbeat = -math.inf
+        self.on_state: Callable[[LinkState, str], None] | None = None
+        """Called after every state change (the streamer process reports them)."""
 
     def __repr__(self) -> str:
         return f"VehicleLink({self.index}, {self.url!r}, state={self.state.value})"
+
+    @property
+    def braking(self) -> FailsafeBraking | None:
+        """Its own failsafe's braking envelope (its adapter's, known once connected)."""
+        return self.autopilot.braking
 
     def set_state(self, state: LinkState, reason: str = "") -> None:
         if state is self.state:
@@ -144,6 +160,8 @@ class VehicleLink:
             f" ({reason})" if reason else "",
         )
         self.state = state
+        if self.on_state is not None:
+            self.on_state(state, reason)
 
     # --- connection --------------------------------------------------------------------------
 
@@ -188,6 +206,7 @@ class VehicleLink:
                 f"autopilot on {self.url} has system id {sysid}, configured {self.system_id}",
             )
         self.system_id = sysid
+        self._system = system
         # no other plugin and no command before the heartbeat that names the autopilot (MAVSDK
         # fills unused command parameters with NaN until then)
         self._direct = MavlinkDirectAsync(system)
@@ -347,6 +366,23 @@ class VehicleLink:
         self.setpoints_sent += 1
         return True
 
+    def keepalive(self, now: float) -> None:
+        """The streamer's tick: a GCS heartbeat when the adapter wants more than MAVSDK's
+        (`Autopilot.heartbeat_period`), from the streamer's loop, so that they stop when it
+        stops."""
+        period = self.autopilot.heartbeat_period
+        if period is None or now - self._last_heartbeat < period or self.system_id is None:
+            return
+        if self._direct is None or self.state in (LinkState.STOPPED, LinkState.IDLE):
+            return
+        self._last_heartbeat = now
+        send_message_now(
+            self._direct, self.system_id, self.index, "HEARTBEAT",
+            {"type": 6, "autopilot": 8, "base_mode": 0, "custom_mode": 0, "system_status": 4,
+             "mavlink_version": 3},
+            targeted=False,
+        )  # fmt: skip
+
     async def start_offboard(self) -> None:
         """Switch to offboard; the setpoint stream must already be running."""
         if self.state is not LinkState.STREAMING:
@@ -375,6 +411,21 @@ class VehicleLink:
             logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
         logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
         self.autopilot.released(self, reason)  # ArduPilot: BRAKE, it has no failsafe for this
+
+    async def resume(self) -> None:
+        """After a release (a failsafe the station caused): a new offboard plugin, so that the
+        setpoint stream can start again; state CONNECTED (streaming next, then
+        `start_offboard`)."""
+        from mavsdk.asyncio.plugins.offboard import OffboardAsync
+
+        if self._system is None:
+            raise VehicleCommandError(self.index, "resume", "not connected")
+        with self._plugin_lock:
+            if self._offboard_sync is None:
+                self._offboard = OffboardAsync(self._system)
+                self._offboard_sync = self._offboard._plugin
+        self.autopilot.resumed()
+        self.set_state(LinkState.CONNECTED, "resumed after a failsafe the station caused")
 
     def end(self) -> None:
         """Stop the setpoint stream for the end of the flight; a mode change after this is

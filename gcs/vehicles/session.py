@@ -12,12 +12,15 @@ import enum
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
 from gcs.config.fleet import VehicleConfig
+
+if TYPE_CHECKING:  # the adapters import this module
+    from gcs.vehicles.autopilots.braking import FailsafeBraking
 
 Array = npt.NDArray[np.float64]
 
@@ -93,11 +96,18 @@ class VehicleSession(Protocol):
         index: The vehicle's index in the fleet.
         telemetry: Its latest telemetry (updated by the session).
         state: Where the session stands; changed only through `set_state`.
+        braking: What its own failsafe flies when setpoints stop, once connected
+            (`gcs.vehicles.autopilots.braking`; None: not known).
     """
 
     index: int
-    telemetry: Telemetry
     state: LinkState
+
+    @property
+    def telemetry(self) -> Telemetry: ...
+
+    @property
+    def braking(self) -> FailsafeBraking | None: ...
 
     def set_state(self, state: LinkState, reason: str = "") -> None:
         """Change (and log) the state."""
@@ -113,11 +123,19 @@ class VehicleSession(Protocol):
     def send_attitude(self, roll: float, pitch: float, yaw: float, thrust: float) -> bool:
         """One attitude [rad] + normalised thrust setpoint; False when nothing was sent."""
 
+    def keepalive(self, now: float) -> None:
+        """Called by the setpoint streamer at every tick (clock time `now` [s]): whatever the
+        link must send while the streamer runs (an autopilot's extra GCS heartbeats)."""
+
     async def start_offboard(self) -> None:
         """Switch to offboard (setpoints must be streaming); state OFFBOARD after."""
 
     def release(self, reason: str) -> None:
         """Stop every setpoint to this vehicle without commanding it a mode."""
+
+    async def resume(self) -> None:
+        """Take the vehicle back after a failsafe the station caused: its setpoint stream may
+        start again (state CONNECTED; `start_offboard` next)."""
 
     def end(self) -> None:
         """End the setpoint stream for the end of the flight (state ENDING)."""

@@ -72,6 +72,8 @@ PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_ACC_DOWN_MAX", "hold_acc_down"),
     ParamSpec("MIS_TAKEOFF_ALT", "takeoff_altitude"),
     ParamSpec("MAV_SYS_ID", None, param_type=M.MAV_PARAM_TYPE_INT32),
+    # no datalink-loss action: PX4's NAV_DLL_ACT 0 ("disabled"), which a station may check
+    ParamSpec("NAV_DLL_ACT", None, param_type=M.MAV_PARAM_TYPE_INT32),
 )
 """Every parameter, in PARAM_VALUE index order."""
 

@@ -75,6 +75,12 @@ EARTH_RADIUS = 6378137.0
 """WGS84 equatorial radius in [m], for the flat-earth NED -> lat/lon used in telemetry."""
 
 
+FLIGHT_CUSTOM_VERSION = b"swarmsim"
+"""AUTOPILOT_VERSION.flight_custom_version (PX4 puts its git hash there): says to a station
+that this PX4 is our simulator, which brakes like PX4 (sim.autopilot.braking) but has its own
+measured braking envelope."""
+
+
 class Telemetry:
     """The streams of one vehicle and the builders behind them.
 
@@ -267,5 +273,6 @@ class Telemetry:
         """AUTOPILOT_VERSION (not streamed; sent on request)."""
         version = (1 << 24) | (14 << 16) | (0 << 8) | 255  # reads as PX4 v1.14.0 release
         return self.link.encoder.autopilot_version_encode(
-            CAPABILITIES, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, self.sysid
+            CAPABILITIES, version, 0, 0, 0, list(FLIGHT_CUSTOM_VERSION), [0] * 8, [0] * 8, 0, 0,
+            self.sysid,
         )

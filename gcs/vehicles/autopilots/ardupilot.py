@@ -30,7 +30,6 @@ from __future__ import annotations
 import asyncio
 import enum
 import logging
-from dataclasses import dataclass
 from typing import Any
 
 from gcs.exceptions import VehicleCommandError
@@ -39,7 +38,9 @@ from gcs.vehicles.autopilots.base import (
     Autopilot,
     AutopilotChannel,
 )
+from gcs.vehicles.autopilots.braking import ARDUCOPTER_SITL
 from gcs.vehicles.autopilots.errors import AutopilotParameterError
+from gcs.vehicles.autopilots.parameters import RequiredParameter, ensure
 from gcs.vehicles.session import Telemetry
 
 logger = logging.getLogger(__name__)
@@ -121,39 +122,14 @@ class EkfFlags(enum.IntFlag):
     GPS_GLITCH = 32768
 
 
-@dataclass(frozen=True)
-class RequiredParameter:
-    """A parameter the station sets before flying.
-
-    Attributes:
-        name: ArduPilot's name.
-        value: The value it writes when the one read is not acceptable.
-        bits: Nonzero: only these bits must be set (the others are kept); 0: `value` exactly
-            (or at most, with `at_most`).
-        expected: The requirement in words (for the refusal).
-        why: What the station needs it for.
-        at_most: Any value up to `value` will do.
-        integer: An integer parameter (else a float one).
-    """
-
-    name: str
-    value: float
-    bits: int
-    expected: str
-    why: str
-    at_most: bool = False
-    integer: bool = True
-
-    def accepts(self, got: float) -> bool:
-        if self.bits:
-            return int(got) & self.bits == self.bits
-        if self.at_most:
-            return 0 < got <= self.value + 1e-6
-        return got == self.value
-
-    def wanted(self, got: float) -> float:
-        return int(got) | self.bits if self.bits else self.value
-
+GCS_TIMEOUT = 0.5
+"""[s] FS_GCS_TIMEOUT the station sets: heartbeats this long missing (the link or the
+station's streamer gone) and ArduCopter's GCS failsafe brakes. The station's streamer sends
+HEARTBEATs every `HEARTBEAT_PERIOD`, MAVSDK's 1 Hz ones being too few for it."""
+HEARTBEAT_PERIOD = 0.1
+"""[s] The streamer's extra GCS heartbeats to an ArduPilot vehicle."""
+FS_GCS_BRAKE_OR_LAND = 7
+"""FS_GCS_ENABLE: always brake (land without a position)."""
 
 REQUIRED_PARAMETERS = (
     RequiredParameter(
@@ -171,7 +147,30 @@ REQUIRED_PARAMETERS = (
         at_most=True,
         integer=False,
     ),
+    RequiredParameter(
+        "FS_GCS_ENABLE", FS_GCS_BRAKE_OR_LAND, 0, "the value 7 (brake)",
+        "when the station's heartbeats stop (its link or its streamer gone) ArduCopter's GCS "
+        "failsafe must brake: in GUIDED with attitude targets it would otherwise only level "
+        "and hold its altitude, drifting on at its speed",
+    ),
+    RequiredParameter(
+        "FS_GCS_TIMEOUT", GCS_TIMEOUT, 0, f"a value of at most {GCS_TIMEOUT:g} s",
+        "the GCS failsafe then brakes within the delay of the braking envelope the planner "
+        "is given (5 s by default)",
+        at_most=True,
+        integer=False,
+    ),
 )  # fmt: skip
+
+
+def gcs_sysid_parameter(station_system_id: int) -> RequiredParameter:
+    """SYSID_MYGCS = the station's own system id: ArduCopter's GCS failsafe counts only that
+    system's heartbeats (and never fires for a GCS it has not seen)."""
+    return RequiredParameter(
+        "SYSID_MYGCS", station_system_id, 0, f"the value {station_system_id}",
+        "the station's system id: ArduCopter's GCS failsafe only watches that system's "
+        "heartbeats",
+    )  # fmt: skip
 
 
 class ArduPilot(Autopilot):
@@ -189,9 +188,11 @@ class ArduPilot(Autopilot):
     messages = ("HEARTBEAT", "EKF_STATUS_REPORT", "STATUSTEXT")
     takes_off_itself = True
     names_modes = True
+    heartbeat_period = HEARTBEAT_PERIOD
 
     def __init__(self, gps: bool = True, hover_thrust: float = 0.5) -> None:
         super().__init__(gps, hover_thrust)
+        self.braking = ARDUCOPTER_SITL
         self.mode: int | None = None
         self.ekf_flags: int | None = None
         self.status_texts: list[str] = []
@@ -265,30 +266,24 @@ class ArduPilot(Autopilot):
     # --- what the station needs set --------------------------------------------------------
 
     async def configure(self, channel: AutopilotChannel) -> None:
-        """GUID_OPTIONS bit 3, ATC_ANGLE_BOOST = 0 and GUID_TIMEOUT <= 1 s, written where
-        needed and read back.
+        """GUID_OPTIONS bit 3, ATC_ANGLE_BOOST = 0, GUID_TIMEOUT <= 1 s, and the GCS failsafe
+        braking (FS_GCS_ENABLE, FS_GCS_TIMEOUT, SYSID_MYGCS), written where needed and read
+        back.
 
         Raises:
             AutopilotParameterError: a parameter could not be set as needed (named).
         """
-        for p in REQUIRED_PARAMETERS:
-            try:
-                got = await channel.get_param(p.name, p.integer)
-            except VehicleCommandError as e:
-                raise AutopilotParameterError(channel.index, p.name, p.expected, None, p.why) from e
-            if p.accepts(got):
-                continue
-            logger.info(
-                "vehicle %d (ArduPilot): %s %g -> %g (%s)",
-                channel.index, p.name, got, p.wanted(got), p.why,
+        if not self.gps:
+            raise AutopilotParameterError(
+                channel.index, "FS_GCS_ENABLE", "a braking action", None,
+                "without GPS ArduCopter has no position to brake to: its GCS failsafe lands, "
+                "descending through the fleet, outside any braking envelope; fly it with a "
+                "position source (GPS, or motion capture reported as GPS)",
             )  # fmt: skip
-            try:
-                await channel.set_param(p.name, p.wanted(got), p.integer)
-                back = await channel.get_param(p.name, p.integer)
-            except VehicleCommandError as e:
-                raise AutopilotParameterError(channel.index, p.name, p.expected, got, p.why) from e
-            if not p.accepts(back):
-                raise AutopilotParameterError(channel.index, p.name, p.expected, back, p.why)
+        await ensure(
+            channel, (*REQUIRED_PARAMETERS, gcs_sysid_parameter(channel.station_system_id)),
+            self.name,
+        )  # fmt: skip
         try:
             hover = await channel.get_param("MOT_THST_HOVER", integer=False)
         except VehicleCommandError:
@@ -424,6 +419,9 @@ class ArduPilot(Autopilot):
         self._ending = True
         channel.release("land")
         await self.set_mode(channel, CopterMode.LAND)
+
+    def resumed(self) -> None:
+        self._ending = False
 
     def released(self, channel: AutopilotChannel, reason: str) -> None:
         """Setpoints released in GUIDED by anything but the station's own hold or land (a

@@ -11,11 +11,15 @@ one vehicle and may keep what it learns from the messages it follows (`messages`
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
+from gcs.vehicles.autopilots.braking import FailsafeBraking
 from gcs.vehicles.session import Telemetry
+
+logger = logging.getLogger(__name__)
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 LOCAL_POSITION_NED = 32
@@ -33,10 +37,12 @@ class AutopilotChannel(Protocol):
     Attributes:
         index: The vehicle's index in the fleet (for logs and errors).
         telemetry: Its latest telemetry.
+        station_system_id: The station's own MAVLink system id on the vehicle's network.
     """
 
     index: int
     telemetry: Telemetry
+    station_system_id: int
 
     def clock(self) -> float:
         """Monotonic time [s]."""
@@ -101,10 +107,15 @@ class Autopilot:
     """True: the link calls `takeoff`; False: the link's MAVSDK takeoff (PX4's TAKEOFF mode)."""
     names_modes = False
     """True: the adapter sets `telemetry.flight_mode` (from the HEARTBEAT) instead of MAVSDK."""
+    heartbeat_period: float | None = None
+    """[s] The station's streamer sends the vehicle GCS heartbeats this often besides MAVSDK's
+    1 Hz ones (None: only MAVSDK's), for a failsafe that watches them (ArduCopter's)."""
 
     def __init__(self, gps: bool = True, hover_thrust: float = 0.5) -> None:
         self.gps = gps
         self.hover_thrust = hover_thrust
+        self.braking: FailsafeBraking | None = None
+        """What its own failsafe flies when setpoints stop (None: unknown)."""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(gps={self.gps})"
@@ -134,7 +145,16 @@ class Autopilot:
         return None
 
     async def configure(self, channel: AutopilotChannel) -> None:
-        """Set (and verify) what the station needs of the vehicle before it flies."""
+        """Set (and verify) what the station needs of the vehicle before it flies.
+
+        The generic adapter knows nothing of the vehicle's own failsafe: no braking envelope
+        (`braking` None), said once, loudly: the planner cannot keep what that failsafe
+        flies clear of the others."""
+        logger.warning(
+            "vehicle %d (%s): no braking envelope is known for this autopilot: what its own "
+            "failsafe flies when setpoints stop is outside the planner's certificate",
+            channel.index, self.name,
+        )  # fmt: skip
 
     async def arm(self, channel: AutopilotChannel) -> None:
         await channel.mavsdk("arm")
@@ -157,6 +177,9 @@ class Autopilot:
         """The setpoint stream was released (`channel.release`), possibly from the loop
         watchdog's thread while the loop is stalled: nothing to do for an autopilot whose own
         offboard-loss failsafe takes over (PX4)."""
+
+    def resumed(self) -> None:
+        """The station takes the vehicle back after a failsafe it caused (`link.resume`)."""
 
     def thrust(self, thrust: float) -> float:
         """The attitude target's thrust field for a normalised thrust (0..1)."""

@@ -143,13 +143,15 @@ async def send_message(
 
 
 def send_message_now(
-    direct: Any, system_id: int, index: int, message: str, fields: dict[str, Any]
+    direct: Any, system_id: int, index: int, message: str, fields: dict[str, Any],
+    targeted: bool = True,
 ) -> None:
     """One MAVLink `message` at once through MavlinkDirect's ctypes plugin (no event loop: the
-    loop watchdog's thread may call it while the loop is stalled); errors are logged."""
+    loop watchdog's thread may call it while the loop is stalled); errors are logged.
+    `targeted`: the message has target fields (HEARTBEAT has none)."""
     from mavsdk.plugins.mavlink_direct import MavlinkMessage
 
-    full = {**fields, "target_system": system_id, "target_component": 1}
+    full = {**fields, "target_system": system_id, "target_component": 1} if targeted else fields
     try:
         direct._plugin.send_message(
             MavlinkMessage(message, 0, STATION_COMPONENT_ID, system_id, 1, json.dumps(full))

@@ -1,12 +1,13 @@
-"""A watchdog outside the event loop: stops the offboard stream of a stalled station.
+"""A watchdog outside the event loop: stops the offboard streams of a stalled streamer.
 
 MAVSDK's offboard plugin re-sends the last setpoint at about 20 Hz from its own C++ thread. If
-the station's event loop blocks (a long GC, a blocking call), the vehicles keep flying that
-stale attitude open loop (0.8 m/s seen over 2 s) and their own offboard-loss failsafe never
-fires. The setpoint streams `feed` this watchdog at every setpoint; its thread checks the time
-since the last feed and, past `timeout`, calls `on_stall` from the thread (the links then
-destroy their offboard plugins, which ends the re-sending), so the vehicle's failsafe (PX4:
-COM_OF_LOSS_T, then its COM_OBL_RC_ACT: RTL in the SITL build) takes over. It trips once per
+the setpoint streamer's event loop blocks (a long GC, a blocking call), the vehicles keep
+flying that stale attitude open loop (0.8 m/s seen over 2 s) and their own offboard-loss
+failsafe never fires. The streamer `feed`s this watchdog at every tick that sent a setpoint;
+its thread checks the time since the last feed and, past `timeout`, calls `on_stall` from the
+thread (the links then destroy their offboard plugins, which ends the re-sending), so each
+vehicle's own failsafe (PX4: COM_OF_LOSS_T, then COM_OBL_RC_ACT = Hold, which the station
+sets) takes over. It trips once per
 stall; `tripped` says whether it did. Once every stream has ended (`idle`) there is nothing to
 watch.
 
@@ -74,8 +75,8 @@ class LoopWatchdog:
                 self.tripped = True
                 self.stalls += 1
                 logger.error(
-                    "station stalled: no fresh setpoint for %.2f s: offboard streams stopped, "
-                    "the vehicles' own offboard-loss failsafe takes over",
+                    "setpoint streamer stalled: no fresh setpoint for %.2f s: offboard streams "
+                    "stopped, the vehicles' own offboard-loss failsafe takes over",
                     silence,
                 )
                 try:

@@ -1,0 +1,286 @@
+"""The setpoint streamer: one loop that streams every vehicle's committed plan, 50 times a second.
+
+Each tick it reads every vehicle's telemetry, maps it into the fleet frame
+(`gcs.streaming.frame`), publishes it on the telemetry board (`gcs.streaming.board`, which the
+station reads) and, for each vehicle it streams, sends the attitude + thrust setpoint of the
+plan it flies at that instant (`gcs.streaming.plan_book`: the committed plan, its braking
+tail, then rest) plus feedback on the measured state (`gcs.streaming.setpoints`). Without a
+plan, or before the start, the vehicle holds where it was told to.
+
+It runs where the station's stalls cannot stop it: in a process of its own that owns the
+vehicle links (`gcs.streaming.process`), so a station frozen for seconds leaves every vehicle
+on its committed plan; in tests with in-memory vehicles it runs in the station's loop.
+
+Guards, each logged:
+- the loop watchdog (`gcs.streaming.loop_watchdog`): a loop of its own that stops producing
+  setpoints releases every stream (MAVSDK would go on re-sending the stale attitude), so the
+  vehicles' own failsafe takes over;
+- stale telemetry: a setpoint is computed only from a state younger than `STALE_TELEMETRY`;
+  older, nothing new is sent, and after `STALE_RELEASE` the stream is released (a link out
+  both ways: the vehicle's failsafe brakes, and the station resumes it when the link is back);
+- the tracking margin: a vehicle farther from its plan than the planner's tracking margin is
+  counted and warned about (at most once per `LOG_PERIOD`).
+
+Times: `clock` is `time.monotonic` in the streamer's process; station time is
+`clock() - t_start`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from flightmath.log_throttle import Throttle
+from gcs.streaming.board import TelemetryBoard
+from gcs.streaming.frame import VehicleFrame
+from gcs.streaming.loop_watchdog import LoopWatchdog
+from gcs.streaming.plan_book import PlanBook
+from gcs.streaming.setpoints import (
+    AccelerationBiasEstimator,
+    FeedbackGains,
+    HoverThrustEstimator,
+    compute_setpoint,
+)
+from gcs.vehicles.session import FLOWN_STATES, VehicleSession
+
+Array = npt.NDArray[np.float64]
+
+logger = logging.getLogger(__name__)
+
+LOG_PERIOD = 5.0
+"""[s] A repeating warning (beyond the margin, stale telemetry) once per this at most."""
+STALE_TELEMETRY = 0.25
+"""[s] No setpoint is computed from a state older than this (50 Hz telemetry: 12 samples)."""
+STALE_RELEASE = 0.5
+"""[s] A stream without fresh telemetry for this long is released (the vehicle's failsafe)."""
+GAP = 0.15
+"""[s] A pause in the loop, a stream or the telemetry longer than this is put on the board
+(what tells a failsafe the station caused from a pilot's mode change)."""
+
+
+class SetpointRecords(Protocol):
+    """Where the setpoints sent are recorded (from station time 0 on)."""
+
+    def add(self, i: int, t: float, acceleration: Array, error: float, beyond: bool,
+            latency: float) -> None:
+        """Vehicle i's setpoint at station time t [s]: commanded acceleration [m/s^2], distance
+        from its plan [m], whether that is beyond the tracking margin, and how long after its
+        telemetry sample arrived it was sent [s]."""
+
+
+class Streamer:
+    """Streams the setpoints of `sessions` from `book`.
+
+    Args:
+        sessions: The vehicles (links in the streamer's process).
+        frames: Per vehicle, its fleet-frame mapping.
+        book: The plans flown (the streamer's copy).
+        board: Where states and stream health are published.
+        gains: Tracking law.
+        rate: Setpoints per second [Hz].
+        estimate_hover_thrust: Refine the hover thrusts from the observed accelerations.
+        hover: Per vehicle, its hover thrust (estimate).
+        records: Where the setpoints sent are recorded.
+        clock: Monotonic clock [s].
+        stall_timeout: [s] the loop watchdog's (0: none).
+        biases: Per vehicle, an acceleration-bias observer (None: none).
+        tracking_margin: [m] beyond which a setpoint is counted and warned about.
+        on_stall: Called (from the watchdog's thread) with the silence [s] after it released
+            the streams.
+    """
+
+    def __init__(
+        self,
+        sessions: Sequence[VehicleSession],
+        frames: Sequence[VehicleFrame],
+        book: PlanBook,
+        board: TelemetryBoard,
+        gains: FeedbackGains,
+        rate: float,
+        estimate_hover_thrust: bool,
+        hover: Sequence[HoverThrustEstimator],
+        records: SetpointRecords,
+        clock: Callable[[], float],
+        stall_timeout: float = 0.0,
+        biases: Sequence[AccelerationBiasEstimator] | None = None,
+        tracking_margin: float = math.inf,
+        on_stall: Callable[[float], None] | None = None,
+    ) -> None:
+        self.sessions = sessions
+        self.frames = frames
+        self.book = book
+        self.board = board
+        self.gains = gains
+        self.period = 1.0 / rate
+        self.estimate = estimate_hover_thrust
+        self.hover = hover
+        self.records = records
+        self.clock = clock
+        self.biases = biases
+        self.tracking_margin = tracking_margin
+        self.t_start = math.inf  # station time is -inf until the station sets it
+        self.streaming = False
+        self.on_stall = on_stall
+        self.watchdog = LoopWatchdog(stall_timeout, self._stalled) if stall_timeout > 0 else None
+        self.longest_gap = 0.0  # [s] the loop's longest pause
+        self._throttle = Throttle(logger, LOG_PERIOD, clock)
+        m = len(sessions)
+        self._last_tick = math.nan
+        self._last_sent = [math.nan] * m
+        self._last_sample = [-math.inf] * m
+        self._released_stale = [False] * m
+        self._task: asyncio.Task[None] | None = None
+
+    # --- life -----------------------------------------------------------------------------
+
+    def time(self) -> float:
+        """Station time [s]."""
+        return self.clock() - self.t_start
+
+    def run(self) -> None:
+        """Start the loop (states are published from now on; setpoints once `start_streams`)."""
+        if self._task is None:
+            self._task = asyncio.create_task(self._run(), name="setpoint-streamer")
+
+    def start_streams(self) -> None:
+        """Send setpoints to every vehicle in a flown state from the next tick on."""
+        self.streaming = True
+        if self.watchdog is not None:
+            self.watchdog.start()
+
+    async def stop_streams(self) -> None:
+        """No more setpoints (the loop goes on publishing states)."""
+        self.streaming = False
+        if self.watchdog is not None:
+            self.watchdog.stop()
+
+    async def stop(self) -> None:
+        await self.stop_streams()
+        task, self._task = self._task, None
+        if task is not None:
+            task.cancel()
+            await asyncio.gather(task, return_exceptions=True)
+
+    def _stalled(self, silence: float) -> None:
+        """The watchdog's thread: the loop has produced no setpoint for `silence` [s]. Every
+        stream is released (MAVSDK stops re-sending its stale setpoint) so that each
+        vehicle's own offboard-loss failsafe takes over."""
+        for session in self.sessions:
+            if session.state in FLOWN_STATES:
+                session.release(f"setpoint streamer stalled for {silence:.2f} s")
+        if self.on_stall is not None:
+            self.on_stall(silence)
+
+    # --- the loop ---------------------------------------------------------------------------
+
+    async def _run(self) -> None:
+        next_tick = self.clock()
+        while True:
+            try:
+                self.tick()
+            except Exception:  # one bad tick must not end every vehicle's stream
+                self._throttle.error("tick", "setpoint streamer tick failed", exc_info=True)
+            next_tick += self.period
+            delay = next_tick - self.clock()
+            if delay < -self.period:  # fell behind: skip the missed ticks instead of bursting
+                next_tick = self.clock()
+                delay = 0.0
+            await asyncio.sleep(max(delay, 0.0))
+
+    def tick(self) -> None:
+        """Publish every vehicle's state; send the setpoints due."""
+        now = self.clock()
+        gap = now - self._last_tick
+        self._last_tick = now
+        if gap > GAP:
+            self.longest_gap = max(self.longest_gap, gap)
+            self.board.tick(now, gap)
+        else:
+            self.board.tick(now)
+        sent = False
+        for i, session in enumerate(self.sessions):
+            tel = session.telemetry
+            if tel.position_time > self._last_sample[i]:
+                if tel.position_time - self._last_sample[i] > GAP and self._last_sample[i] > 0:
+                    self.board.gap(i, "telemetry", tel.position_time - self._last_sample[i],
+                                   tel.position_time)
+                self._last_sample[i] = tel.position_time
+            p, v = self.frames[i].state(tel)
+            self.board.publish(i, tel, p, v, session.state.value)
+            session.keepalive(now)
+            if self.streaming and session.state in FLOWN_STATES:
+                sent = self.send(i, p, v, now) or sent
+        if sent and self.watchdog is not None:
+            self.watchdog.feed()
+
+    def send(self, i: int, p: Array, v: Array, now: float) -> bool:
+        """Vehicle i's setpoint for now from its state (p [m], v [m/s]); True if sent."""
+        session = self.sessions[i]
+        tel = session.telemetry
+        age = now - tel.position_time
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+            held = self.book.holds[i]
+            p = held if held is not None else np.zeros(3)
+            v = np.zeros(3)
+        elif age > STALE_TELEMETRY and tel.samples > 0:
+            self._stale(i, age)
+            return False
+        self._released_stale[i] = False
+        t = self.time()
+        hover = self.hover[i]
+        if self.estimate:
+            hover.observe(tel.position_time, v)
+        bias = None
+        if self.biases is not None and t >= 0:  # from the start of the flight on
+            bias = self.biases[i].observe(tel.position_time, v)
+        sp = compute_setpoint(
+            self.book.plan_at(i, t), t, p, v, hover.value, self.gains,
+            hold_position=self.book.holds[i], bias=bias,
+        )  # fmt: skip
+        if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
+            return False
+        last = self._last_sent[i]
+        if now - last > GAP:
+            self.board.gap(i, "stream", now - last, now)
+        self._last_sent[i] = now
+        self.board.sent(i, now)
+        if self.estimate:
+            hover.command(now, sp.thrust)
+        if bias is not None and self.biases is not None:
+            self.biases[i].command(tel.position_time, sp.acceleration)
+        if t >= 0:
+            error = float(np.linalg.norm(sp.reference - p))
+            beyond = error > self.tracking_margin
+            self.records.add(i, t, sp.acceleration, error, beyond, self.clock() - tel.position_time)
+            if beyond:
+                self._throttle.warning(
+                    "beyond margin",
+                    "vehicle %d is %.2f m off its plan at t=%.2f s, beyond the %.2f m tracking "
+                    "margin: its separation is not certified (an overloaded station, or a "
+                    "vehicle that cannot follow: if it persists, raise [station] "
+                    "tracking_margin)",
+                    i, error, t, self.tracking_margin,
+                )  # fmt: skip
+        return True
+
+    def _stale(self, i: int, age: float) -> None:
+        """Vehicle i's telemetry is `age` [s] old: nothing is sent; past STALE_RELEASE its
+        stream is released, so that MAVSDK's re-sending of the last attitude ends."""
+        if age > STALE_RELEASE and not self._released_stale[i]:
+            self._released_stale[i] = True
+            session = self.sessions[i]
+            logger.error(
+                "vehicle %d: no telemetry for %.2f s: setpoints stopped (no attitude is flown "
+                "blind), its own failsafe brakes", i, age,
+            )  # fmt: skip
+            session.release(f"no telemetry for {age:.2f} s")
+        else:
+            self._throttle.warning(
+                ("stale", i), "vehicle %d: telemetry %.2f s old: no setpoint sent", i, age
+            )

@@ -1,0 +1,129 @@
+"""The fault harness on `swarm-gcs sim config/scenarios/sphere24_swap.toml` (24 drones through
+one centre, delta 0.4 m), as the failsafe issue's "Done when" asks, judged on the simulator's
+truth (summary.json's separation and goals are computed from the simulated physics, not from
+the planner's certificate):
+
+- the station's main process frozen (SIGSTOP, then SIGCONT) 0.8, 1.5 and 3 s, each at three
+  moments between 5 and 15 s (two flights): the setpoint streamer, a process of its own that
+  owns the vehicle links, keeps every vehicle on its committed plan, so no vehicle's failsafe
+  fires at all, no violation, every goal;
+- the whole station (main, streamer and planner processes; not the simulated vehicles)
+  frozen 1.5 s, then the station-vehicle MAVLink link blacked out 1 s and 3 s (nftables on
+  loopback), then one vehicle's link blacked out 3 s (one flight): every vehicle's own failsafe
+  brakes, and every one is resumed from where it is once the station or the link is back,
+  every goal reached. Their separation through a fleet-wide failsafe is the planner's braking
+  certificate's to keep (branch `envelope`): until the request carries the envelopes it is an
+  expected failure, checked and reported, not asserted.
+
+Each fault is caused at a station time read from the station's log ("streaming -> flying").
+Blackouts need root and `nft` (skipped with the reason otherwise). About 1 minute per flight.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest_sim import free_base_port
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+from bench_faults import Fault, fly  # noqa: E402
+
+from gcs.station.replan import REQUEST_FIELDS  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SPHERE = ROOT / "config" / "scenarios" / "sphere24_swap.toml"
+DELTA = 0.4
+"""[m] sphere24's min_separation."""
+
+pytestmark = pytest.mark.timeout(400)
+
+
+def flight(tmp_path: Path, faults: list[Fault], duration: float) -> dict[str, Any]:
+    out = tmp_path / "out"
+    out.mkdir()
+    flown = fly(SPHERE, faults, free_base_port(25), out, [f"duration={duration}"])
+    log = flown["log"].read_text(errors="replace")
+    assert flown["exit"] == 0, log[-4000:]
+    summary = flown["summary"]
+    assert [c[0] for c in flown["caused"]] == [f.kind for f in sorted(faults, key=lambda f: f.at)]
+    print(json.dumps({
+        "caused": flown["caused"], "min_separation": summary["min_separation"],
+        "violations": summary["violations"], "reached": sum(summary["reached"]),
+        "failsafes": len(summary["failsafes"]), "resumed": len(summary["resumed"]),
+        "longest_stall": summary["longest_stall"],
+    }))
+    return summary
+
+
+def assert_safe_and_done(summary: dict[str, Any]) -> None:
+    assert summary["violations"] == 0 and summary["min_separation"] >= DELTA - 1e-9, summary
+    assert all(summary["reached"]), summary["goal_error"]
+
+
+MAIN_FREEZES = {
+    "a": [Fault("freeze-main", 0.8, 5.0), Fault("freeze-main", 3.0, 6.5),
+          Fault("freeze-main", 1.5, 11.0), Fault("freeze-main", 3.0, 13.0)],
+    "b": [Fault("freeze-main", 1.5, 5.0), Fault("freeze-main", 0.8, 8.0),
+          Fault("freeze-main", 3.0, 9.5), Fault("freeze-main", 1.5, 13.5),
+          Fault("freeze-main", 0.8, 15.0)],
+}
+"""0.8, 1.5 and 3 s, each at three moments between 5 and 15 s, over two flights."""
+
+
+@pytest.mark.parametrize(
+    "flight_name", ["a", pytest.param("b", marks=pytest.mark.slow)]
+)
+def test_the_main_process_frozen_leaves_every_vehicle_on_its_committed_plan(
+    tmp_path: Path, flight_name: str
+) -> None:
+    faults = MAIN_FREEZES[flight_name]
+    summary = flight(tmp_path, faults, duration=40.0)
+    # the station's loop really stopped that long; the streamer's never did
+    assert summary["longest_stall"]["station"] >= max(f.length for f in faults) - 0.1
+    assert summary["longest_stall"]["streamer"] < 0.25
+    assert summary["failsafes"] == []  # no vehicle ever left offboard
+    assert_safe_and_done(summary)
+
+
+def blackout_unavailable() -> str | None:
+    if os.geteuid() != 0:
+        return "blackouts need root (nftables)"
+    if shutil.which("nft") is None:
+        return "blackouts need `nft` (apt-get install nftables)"
+    return None
+
+
+def test_the_whole_station_frozen_and_the_link_blacked_out_are_resumed(tmp_path: Path) -> None:
+    faults = [Fault("freeze-all", 1.5, 5.0)]
+    why = blackout_unavailable()
+    if why is None:
+        faults += [Fault("blackout", 1.0, 14.0), Fault("blackout", 3.0, 22.0),
+                   Fault("blackout-one", 3.0, 31.0)]
+    summary = flight(tmp_path, faults, duration=55.0)
+    failsafes, resumed = summary["failsafes"], summary["resumed"]
+    # every vehicle went to its own braking when the station or its link was out ...
+    assert failsafes and all(f[2] == "HOLD" and f[3] == "station" for f in failsafes), failsafes
+    assert len({f[0] for f in failsafes}) == 24
+    # ... and every one of them was taken back, each after its failsafe
+    assert len(resumed) == len(failsafes), (failsafes, resumed)
+    for (vehicle, t_out, _, _), (again, t_back) in zip(
+        sorted(failsafes, key=lambda f: (f[0], f[1])), sorted(resumed)
+    ):
+        assert vehicle == again and t_out < t_back < t_out + 5.0
+    assert all(summary["reached"]), summary["goal_error"]
+    if why is not None:
+        print(f"(blackouts skipped: {why})")
+    if "envelopes" not in REQUEST_FIELDS:
+        if summary["violations"]:
+            pytest.xfail(
+                f"a fleet-wide failsafe came to {summary['min_separation']:.3f} m (delta "
+                f"{DELTA}): the planner does not keep the braking envelopes clear yet"
+            )
+    assert_safe_and_done(summary)
