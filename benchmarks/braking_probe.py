@@ -435,9 +435,9 @@ def analyse(samples: list[TruthSample], cut: float, kind: str, mode_after: int |
         raise ProbeError("no truth after the cut")
     after = slice(k0, len(ts))
     t = ts[after] - cut
-    p = ps[after] - ps[k0]
-    v = vs[after]
     v0 = vs[k0]
+    p = ps[after] - (ps[k0] - v0 * t[0])  # from where it was at the cut itself
+    v = vs[after]
     u = v0 / max(float(np.linalg.norm(v0)), 1e-9)
     along = p @ u
     across = np.linalg.norm(p - np.outer(along, u), axis=1)

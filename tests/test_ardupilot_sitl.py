@@ -15,9 +15,11 @@ Real time throughout: about 4 minutes on two cores (40 s of it ArduCopter's GPS)
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import px4_sitl
@@ -38,6 +40,8 @@ from ardupilot_sitl import (
     vehicle,
 )
 from sitl_serve import flight_end, messages, stall_in_flight
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -305,3 +309,63 @@ def test_ardupilot_and_px4_swap_places_with_separation_on_the_truth(
     assert separation >= MIN_SEPARATION
     assert max(errors) <= MIXED_GOAL_ERROR
     assert observer.mode_name == "BRAKE" and copter.alive()
+
+
+def observed_truth(observer: Observer) -> list[Any]:
+    """The observer's SIM_STATE positions as the braking probe's truth samples (NED, the
+    velocity from 0.1 s differences)."""
+    from braking_probe import TruthSample
+
+    samples = list(observer.truth)
+    ned = [np.array([s.position[0], s.position[1], -s.position[2]]) for s in samples]
+    out = []
+    for k in range(2, len(samples) - 2):
+        dt = samples[k + 2].t - samples[k - 2].t
+        out.append(TruthSample(samples[k].t, ned[k], (ned[k + 2] - ned[k - 2]) / max(dt, 1e-3)))
+    return out
+
+
+async def test_its_gcs_failsafe_brakes_inside_the_envelope_the_planner_is_given(
+    copters: list[tuple[ArduCopter, Observer]],
+) -> None:
+    """The station's adapter sets ArduCopter up (FS_GCS_ENABLE 7, FS_GCS_TIMEOUT 0.5 s,
+    SYSID_MYGCS, GUID_TIMEOUT), then a minimal station of its own (benchmarks/braking_probe:
+    no station code) flies it north and south at 1 and 2 m/s and cuts the link as the
+    station's loss would (no setpoint, no heartbeat): its GCS failsafe switches it to BRAKE,
+    and on SITL's truth its braking stays inside `ARDUCOPTER_SITL`, the envelope the planner
+    is given for it (its delay, deceleration and jerk; within its spread)."""
+    from bench_braking import COPTER_GUIDED
+    from braking_probe import Probe, analyse, envelope_error
+
+    from gcs.vehicles.autopilots.braking import ARDUCOPTER_SITL
+    from gcs.vehicles.link import VehicleLink
+
+    copter, observer = copters[0]
+    link = VehicleLink(0, f"udpin://0.0.0.0:{copter.port}", copter.system_id, hover_thrust=0.38)
+    await link.connect()  # configure(): the failsafe parameters written and read back
+    await link.stop()
+    probe = Probe(f"udpin:0.0.0.0:{copter.port}", copter.system_id, "ardupilot", HOVER_THRUST)
+    try:
+        probe.wait(lambda: probe.mode is not None, 20, "heartbeat")
+        for message, rate in ((32, 50.0), (33, 50.0)):
+            probe.request_rate(message, rate)
+        assert probe.get_param("FS_GCS_ENABLE") == 7 and probe.get_param("FS_GCS_TIMEOUT") <= 0.5
+        if observer.height() < 1.0:  # on the ground: into the air first
+            from bench_braking import ardupilot_takeoff
+
+            ardupilot_takeoff(probe)
+        env = ARDUCOPTER_SITL
+        for velocity in (np.array([1.0, 0.0, 0.0]), np.array([-2.0, 0.0, 0.0])):
+            start = probe.offboard(COPTER_GUIDED, lambda m: m == COPTER_GUIDED)
+            cut = probe.run_line(start, velocity)
+            probe.idle(8.0)
+            run = analyse(observed_truth(observer), cut, "arducopter", probe.mode)
+            error = envelope_error([run], env.delay, env.horizontal, env.jerk)
+            print(f"cut at {run.speed:.2f} m/s: stopped {run.stop_distance:.2f} m on, onset "
+                  f"{run.delay:.2f} s, lateral {run.lateral:.3f} m, mode {probe.mode}; outside "
+                  f"the envelope by {error:.3f} m (spread {env.spread} m)")
+            assert probe.mode == 17  # BRAKE: its GCS failsafe, as the station set it
+            assert error <= env.spread
+    finally:
+        probe.silent = False
+        probe.link.close()

@@ -10,6 +10,7 @@ Real time throughout (PX4 SITL is lockstep-free): about 3 minutes on two cores.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -31,6 +32,8 @@ from px4_sitl import (
     min_separation,
 )
 from sitl_serve import flight_end, messages, stall_in_flight
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -210,6 +213,70 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     assert separation >= MIN_SEPARATION
     assert max(settled) < GOAL_ERROR and max(held) < HELD_ERROR
     assert modes == ["HOLD", "HOLD"]
+
+
+CROSSING = 2.0
+"""[m] the swap back is frozen once the two vehicles' truth is this close (they start 4 m
+apart)."""
+FREEZE = 1.5
+"""[s] the whole station (every process of `serve`) frozen at the crossing."""
+
+
+def test_the_whole_station_frozen_at_the_crossing_is_resumed_with_separation_on_the_truth(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    """The swap back, the whole station (serve, its setpoint streamer and its planner) frozen
+    with SIGSTOP for 1.5 s when the two vehicles are 2 m apart: each PX4's offboard-loss
+    failsafe (Hold, set by the station) brakes it 0.5 s in, and once the station runs again
+    both are resumed from where they are and reach their goals; SIH's truth keeps
+    min_separation throughout."""
+    from bench_faults import station_processes
+
+    goals = [[0.0, 0.0, 2.0], [0.0, 4.0, 2.0]]
+    (_, truth0), (_, truth1) = px4
+    path = fleet_file(
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
+    )
+    t0 = time.monotonic()
+    log_path = tmp_path / "serve.log"
+    with open(log_path, "w") as log_file:  # not a pipe: nothing reads it during the flight
+        proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "serve", str(path)], cwd=ROOT,
+                                stderr=log_file, stdout=subprocess.DEVNULL, text=True)
+    frozen_at = None
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if float(np.linalg.norm(truth0.latest() - truth1.latest())) < CROSSING:
+                frozen_at = time.monotonic()
+                pids = station_processes(proc.pid)
+                for pid in pids:
+                    os.kill(pid, signal.SIGSTOP)
+                time.sleep(FREEZE)
+                for pid in pids:
+                    os.kill(pid, signal.SIGCONT)
+                break
+            time.sleep(0.02)
+        proc.wait(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    t1 = time.monotonic()
+    err = log_path.read_text()
+    assert frozen_at is not None, "the vehicles never came within the crossing distance"
+    assert proc.returncode == 0, err[-3000:]  # 1 if a vehicle was not taken back
+    log = messages(err)
+    separation = min_separation(truth0, truth1, t0, t1)
+    settled, _ = goal_errors([truth0, truth1], goals, err)
+    failsafes = [m for m in log if "left offboard for HOLD" in m]
+    resumed = [m for m in log if "resumed at t=" in m]
+    print(f"frozen {FREEZE} s at the crossing ({frozen_at - t0:.1f} s in): truth min "
+          f"separation {separation:.2f} m, goal errors {np.round(settled, 2)} m; "
+          f"{len(failsafes)} failsafes, {len(resumed)} resumed")
+    assert len(failsafes) == 2 and all("the station's outage" in m for m in failsafes)
+    assert len(resumed) == 2
+    assert max(settled) < GOAL_ERROR
+    assert separation >= MIN_SEPARATION
 
 
 async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(

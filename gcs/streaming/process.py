@@ -216,6 +216,11 @@ class StreamerProcess:
             pass
         finally:
             code = None if self._process is None else self._process.exitcode
+            if self._process is not None and self._process.is_alive() is False and code != 0:
+                logger.error(
+                    "the setpoint streamer process exited (code %s): no vehicle gets setpoints "
+                    "any more, each one's own failsafe brakes", code,
+                )  # fmt: skip
             for future in self._calls.values():
                 if not future.done():
                     future.set_exception(StreamerError(

@@ -94,7 +94,10 @@ class PX4(Autopilot):
     def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
         if message == "AUTOPILOT_VERSION":
             raw = fields.get("flight_custom_version", [])
-            self.version = bytes(int(b) & 0xFF for b in raw)
+            try:
+                self.version = bytes(int(b) & 0xFF for b in raw)
+            except (TypeError, ValueError):  # not the 8 bytes MAVLink defines: not ours
+                self.version = b""
 
     async def configure(self, channel: AutopilotChannel) -> None:
         """The offboard-loss failsafe set to brake (COM_OF_LOSS_T, COM_OBL_RC_ACT, NAV_DLL_ACT)
