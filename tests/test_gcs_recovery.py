@@ -33,9 +33,12 @@ def blackout_then_back(fake, seconds: float):  # type: ignore[no-untyped-def]
     return outage()
 
 
+@pytest.mark.parametrize("outage", [OUTAGE, 2.5])
 def test_a_failsafe_after_the_links_outage_is_resumed_and_the_goal_reached(
-    caplog: pytest.LogCaptureFixture,
+    caplog: pytest.LogCaptureFixture, outage: float
 ) -> None:
+    """An outage shorter than lost_timeout (1.5 s), and a longer one (the vehicle is declared
+    lost, then its telemetry comes back in HOLD: a failsafe from where it is now)."""
     scenario = line_scenario(duration=12.0)
     planner = ScriptedPlanner(scenario.planner)
 
@@ -44,9 +47,9 @@ def test_a_failsafe_after_the_links_outage_is_resumed_and_the_goal_reached(
         async with gcs:
             await gcs.start()
             await wait_until(gcs, 1.0)
-            await blackout_then_back(fakes[1], OUTAGE)
+            await blackout_then_back(fakes[1], outage)
             assert fakes[1].mode == "HOLD"  # its own failsafe, 0.5 s into the outage
-            await wait_until(gcs, 2.5)
+            await wait_until(gcs, 1.0 + outage + 1.5)
             assert gcs.log.resumed and gcs.log.resumed[0][0] == 1
             assert gcs.active()[1] and fakes[1].mode == "OFFBOARD"
             await wait_until(gcs, scenario.duration)
@@ -54,7 +57,8 @@ def test_a_failsafe_after_the_links_outage_is_resumed_and_the_goal_reached(
             await gcs.finish()
         [(vehicle, t, mode, cause)] = gcs.log.failsafes
         assert (vehicle, mode, cause) == (1, "HOLD", STATION)
-        assert 1.0 + OUTAGE <= t < 1.0 + OUTAGE + 0.1  # seen when the telemetry came back
+        assert 1.0 + outage <= t < 1.0 + outage + 0.1  # seen when the telemetry came back
+        assert [e.vehicle for e in gcs.log.lost] == ([1] if outage > 1.5 else [])
         [(_, resumed_at)] = gcs.log.resumed
         assert t < resumed_at < t + 1.0
         assert fakes[1].commands == ["offboard", "resume", "offboard", "hold"]

@@ -152,7 +152,7 @@ def test_a_vehicle_off_its_plan_beyond_the_tracking_margin_is_counted_and_warned
         assert max(gcs.log.tracking_errors[2]) > 0.39
         assert max(max(gcs.log.tracking_errors[i]) for i in (0, 1)) < 0.2
 
-    with caplog.at_level(logging.WARNING, logger="gcs.station.setpoint_streams"):
+    with caplog.at_level(logging.WARNING, logger="gcs.streaming.streamer"):
         run_virtual(main)
     warned = [r.getMessage() for r in caplog.records if "tracking margin" in r.getMessage()]
     assert warned and all(m.startswith("vehicle 2 is 0.") for m in warned)

@@ -70,7 +70,8 @@ class _Session:
 
 def test_a_stall_of_the_station_is_not_taken_for_a_lost_vehicle() -> None:
     """After a 2 s stall of the loop the first health check sees 2 s of silence, but the
-    telemetry is only queued: no vehicle is declared lost for it."""
+    telemetry is only queued: no vehicle is declared lost for it, for STALL_GRACE (the
+    setpoint streamer's process, frozen with the station, catches up meanwhile)."""
     session = _Session()
     lost: list[float] = []
     health = FleetHealth([session], 1.5, lambda: 0.0, lambda s, t: lost.append(t), print)  # type: ignore[list-item]
@@ -78,11 +79,13 @@ def test_a_stall_of_the_station_is_not_taken_for_a_lost_vehicle() -> None:
     health.check(0.05)
     health.check(2.05)  # the loop was blocked from 0.05 to 2.05 s
     assert lost == [] and session.state is LinkState.OFFBOARD and health.stalls == 1
-    session.telemetry.last_update = 2.06  # the queued samples are read
-    health.check(2.1)
+    health.check(2.1)  # the queued samples not read yet: within the grace
     assert lost == []
-    health.check(3.7)  # a real silence is still found
-    health.check(3.75)
+    session.telemetry.last_update = 2.06  # the queued samples are read
+    health.check(2.15)
+    assert lost == []
+    for k in range(1, 40):  # a real silence is still found: checks every 50 ms to 4.1 s
+        health.check(2.15 + 0.05 * k)
     assert lost and session.state is LinkState.LOST
 
 

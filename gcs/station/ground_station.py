@@ -171,13 +171,14 @@ class GroundStation:
             self.streams.state_of,
             book,
         )
-        self.recovery = Recovery(
-            self.links, self.fleet, self.streams.board.gaps, self.log, clock, self.time,
-            cfg.resume_after_failsafe,
-        )  # fmt: skip
         self.health = FleetHealth(
             self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self._on_failsafe
         )
+        self.recovery = Recovery(
+            self.links, self.fleet, lambda i: self.streams.board.gaps(i), self.log, clock,
+            self.time,
+            cfg.resume_after_failsafe, lambda: self.health.last_stall,
+        )  # fmt: skip
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
             clock, self.time,

@@ -86,6 +86,8 @@ class Recovery:
         clock: Monotonic clock [s] (the board's times are on it).
         time: Station time [s].
         enabled: `[station] resume_after_failsafe`.
+        station_stall: (length [s], clock time it ended [s]) of the station loop's last pause
+            (`gcs.station.fleet_health.FleetHealth.last_stall`).
     """
 
     def __init__(
@@ -97,6 +99,7 @@ class Recovery:
         clock: Callable[[], float],
         time: Callable[[], float],
         enabled: bool = True,
+        station_stall: Callable[[], tuple[float, float]] = lambda: (0.0, -float("inf")),
     ) -> None:
         self.sessions = sessions
         self.fleet = fleet
@@ -105,6 +108,7 @@ class Recovery:
         self.clock = clock
         self.time = time
         self.enabled = enabled
+        self.station_stall = station_stall
         self.out: dict[int, _Out] = {}
         self._tasks: set[asyncio.Task[None]] = set()
 
@@ -113,8 +117,12 @@ class Recovery:
         g = self.gaps(i)
         now = self.clock()
         outage = 0.0
-        for kind in ("loop", "stream", "telemetry"):
-            length, end = g[f"{kind}_gap"], g[f"{kind}_gap_end"]
+        pauses = [(g[f"{kind}_gap"], g[f"{kind}_gap_end"]) for kind in ("loop", "stream",
+                                                                         "telemetry")]
+        # the station's own loop: frozen with its streamer, it may wake before the streamer
+        # has ticked and put its own pause on the board
+        pauses.append(self.station_stall())
+        for length, end in pauses:
             if length >= LOSS_GAP and now - end <= WINDOW:
                 outage = max(outage, length)
         return (STATION if outage > 0 else OTHER), outage
