@@ -13,7 +13,7 @@ from station_fakes import (
 )
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.station.replan import FINISH_BY, ITERATION_SHARE, MIN_SHARE
+from gcs.station.replan import FINISH_BY, ITERATION_SHARE, MIN_SHARE, STALL_COST
 
 PERIOD = 0.5  # line_scenario's replan period [s]
 DEADLINE = 0.8 * PERIOD  # the default deadline_fraction [s]
@@ -73,6 +73,29 @@ def test_the_iteration_budget_leaves_room_for_the_round_s_fixed_cost() -> None:
     assert abs(budgets[5] - (FINISH_BY * DEADLINE - 0.20)) < 0.02
     # after round 5 the fixed cost exceeds what the deadline leaves: the floor
     assert budgets[6] == MIN_SHARE * DEADLINE
+
+
+def test_a_round_that_spanned_a_stall_does_not_starve_the_next_rounds_iterations() -> None:
+    """Round 3 took 2 s (its planner frozen with the station): more than STALL_COST deadlines
+    of fixed cost is a stall, not a cost, and the next rounds keep their budget (they would
+    have had MIN_SHARE, and 24 drones planned from rest fell back every round)."""
+    scenario = line_scenario()
+    delays = {2: 0.30, 3: 2.0}
+    planner = ScriptedPlanner(scenario.planner, delays=delays,
+                              iterating={0: 0.0, 1: 0.0, 2: 0.10, 3: 0.10})
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 4.0 + 0.01)
+            await gcs.finish()
+
+    run_virtual(main)
+    budgets = {r.round_id: r.iteration_budget for r in planner.requests}
+    assert 2.0 > STALL_COST * DEADLINE
+    after = [b for k, b in budgets.items() if k > 3]
+    assert after and all(abs(b - (FINISH_BY * DEADLINE - 0.20)) < 0.02 for b in after), budgets
 
 
 def test_a_late_plan_is_counted_logged_and_never_flown() -> None:

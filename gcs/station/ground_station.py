@@ -183,6 +183,7 @@ class GroundStation:
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
             clock, self.time,
         )  # fmt: skip
+        self.recovery.on_resumed = lambda i: self.replanner.forget_costs()
         self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
         self._health: asyncio.Task[None] | None = None
         self._recovery: asyncio.Task[None] | None = None

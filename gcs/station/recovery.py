@@ -109,6 +109,8 @@ class Recovery:
         self.time = time
         self.enabled = enabled
         self.station_stall = station_stall
+        self.on_resumed: Callable[[int], None] = lambda i: None
+        """Called with each vehicle resumed (the station starts its iteration budget afresh)."""
         self.out: dict[int, _Out] = {}
         self._tasks: set[asyncio.Task[None]] = set()
 
@@ -122,6 +124,10 @@ class Recovery:
         # the station's own loop: frozen with its streamer, it may wake before the streamer
         # has ticked and put its own pause on the board
         pauses.append(self.station_stall())
+        # an outage still going on: a heartbeat (the mode) may come back before the next
+        # position sample does
+        stale = now - self.sessions[i].telemetry.position_time
+        pauses.append((stale, now))
         for length, end in pauses:
             if length >= LOSS_GAP and now - end <= WINDOW:
                 outage = max(outage, length)
@@ -202,6 +208,7 @@ class Recovery:
                 out.resuming = False
             return
         self.fleet.rejoin(i)
+        self.on_resumed(i)
         del self.out[i]
         t = self.time()
         self.log.resumed.append((i, t))

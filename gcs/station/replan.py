@@ -48,6 +48,8 @@ share less the largest fixed cost (round trip, start, certificate) of the last
 50-drone round's grows from 0.15 s to 0.26 s within a round or two as the fleet starts to
 interact, and at 0.85 `sim` of a random 50-drone fleet missed 1-3 deadlines in two of three
 runs (0 misses in four of five at 0.75)."""
+STALL_COST = 2.0
+"""A round whose fixed cost is more than this many deadlines spanned a stall: not learnt."""
 MIN_SHARE = 0.1
 """The least share of the deadline given to the iterations, whatever the fixed cost."""
 COST_MEMORY = 3
@@ -149,8 +151,20 @@ class Replanner:
         return max(budget, MIN_SHARE * self.deadline)
 
     def _learn_cost(self, result: FleetPlan, elapsed: float) -> None:
-        if result.iteration_time is not None:
-            self._fixed_costs.append(max(elapsed - result.iteration_time, 0.0))
+        if result.iteration_time is None:
+            return
+        fixed = max(elapsed - result.iteration_time, 0.0)
+        if fixed > STALL_COST * self.deadline:
+            # a round that spanned a stall of the station (its planner frozen with it) says
+            # nothing of the next one's cost: learnt, it would leave the next rounds almost
+            # no iterations (seen after a frozen station: 24 fallbacks a round, no progress)
+            return
+        self._fixed_costs.append(fixed)
+
+    def forget_costs(self) -> None:
+        """Start the iteration budget afresh (the fleet changed: vehicles taken back after a
+        failsafe plan from rest, the rounds before say nothing of theirs)."""
+        self._fixed_costs.clear()
 
     async def plan(self, request: ReplanRequest) -> tuple[FleetPlan, float]:
         """The plans of `request`, however long they take, and that time [s]."""

@@ -55,12 +55,14 @@ SIMULATOR = FailsafeBraking(
 )
 """Our simulator: fitted with a 0.03 m tolerance along the motion (spread 0.06 m)."""
 PX4_SITL = FailsafeBraking(
-    0.71, 1.5, 0.25, 0.25, 1.42,
-    "PX4 SITL (SIH), COM_OF_LOSS_T 0.5 s, COM_OBL_RC_ACT Hold: 16 runs at 0.5-2 m/s on SIH's "
-    "truth, onset 0.50-0.84 s; SIH's EKF (0.3 m rms, velocity off 0.2-0.9 m/s) puts the hold "
-    "point up to 1.4 m aside",
+    0.99, 1.5, 1.0, 0.5, 1.8,
+    "PX4 SITL (SIH), COM_OF_LOSS_T 0.5 s, COM_OBL_RC_ACT Hold: 32 runs at 0.5-2 m/s on SIH's "
+    "truth, onset 0.49-0.99 s, stop 1.1-1.6 m at 0.4-0.9 m/s and 2.2-3.3 m at 1.7-1.9 m/s; "
+    "Hold's point and the hold itself wander 0.4-1.8 m aside within 8 s (SIH's EKF: 0.3 m "
+    "rms, velocities 0.2-0.9 m/s off)",
 )
-"""PX4 SITL with SIH: its scatter is SIH's estimator's (a real PX4 needs its own runs)."""
+"""PX4 SITL with SIH: the onset and stop distances bounded with margin, its scatter SIH's
+estimator's (a real PX4 needs its own runs)."""
 ARDUCOPTER_SITL = FailsafeBraking(
     0.94, 1.5, 1.5, 0.5, 0.10,
     "ArduCopter 4.6.2 SITL, FS_GCS_ENABLE 7 (BRAKE), FS_GCS_TIMEOUT 0.5 s, GUID_TIMEOUT 0.5 s: "
