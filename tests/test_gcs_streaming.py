@@ -11,10 +11,11 @@ import pytest
 from station_fakes import ScriptedPlanner, fake_station, line_scenario, straight_plan, wait_until
 from virtual_time import VirtualClock, run_virtual
 
+from gcs.estimation.frames import ned_to_fleet
 from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.messages import Book, Call, Records, Result, picklable_error
 from gcs.streaming.plan_book import Cleared, PlanBook
-from gcs.streaming.streamer import STALE_RELEASE, STALE_TELEMETRY
+from gcs.streaming.streamer import STALE_RELEASE
 from gcs.vehicles.autopilots.errors import AutopilotParameterError
 from gcs.vehicles.session import Telemetry
 from planner.protocol.plan import ReplanRequest
@@ -83,10 +84,11 @@ def test_what_crosses_the_socket_pickles() -> None:
         assert pickle.loads(pickle.dumps(message)) == message
 
 
-def test_no_setpoint_is_computed_from_stale_telemetry_and_the_stream_is_then_released() -> None:
-    """A vehicle whose telemetry stops (its link out both ways) gets no new setpoint once its
-    state is STALE_TELEMETRY old, and its stream is released at STALE_RELEASE (MAVSDK would
-    re-send the last attitude for ever): no attitude is flown blind."""
+def test_late_telemetry_is_carried_along_the_plan_and_none_is_flown_blind() -> None:
+    """A vehicle whose telemetry stops (its link out one way) gets setpoints computed from
+    its last state carried along its plan to now (not the raw stale state: its feedback would
+    push it on by speed x age), until the state is STALE_RELEASE old; then its stream is
+    released (MAVSDK would re-send the last attitude for ever): no attitude is flown blind."""
     scenario = line_scenario(2)
     planner = ScriptedPlanner(scenario.planner)
 
@@ -96,13 +98,23 @@ def test_no_setpoint_is_computed_from_stale_telemetry_and_the_stream_is_then_rel
             await gcs.start()
             await wait_until(gcs, 1.0)
             fakes[1].silent = True  # its telemetry stops; it still hears us
-            fakes[1].telemetry.last_update = fakes[1].telemetry.position_time
             sent = fakes[1].setpoints
-            await wait_until(gcs, 1.0 + STALE_TELEMETRY + 0.05)
-            assert fakes[1].setpoints - sent <= STALE_TELEMETRY / 0.02 + 2
+            errors_before = len(gcs.log.tracking_errors[1])
+            await wait_until(gcs, 1.0 + STALE_RELEASE - 0.05)
+            assert fakes[1].setpoints - sent >= (STALE_RELEASE - 0.1) / 0.02  # all of them
+            # the state carried along the plan: the feedback sees no error growing with the
+            # age (from the stale state it reaches 0.13 m here, carried along the plan 0.08)
+            before = max(gcs.log.tracking_errors[1][errors_before - 5 : errors_before])
+            late_errors = gcs.log.tracking_errors[1][errors_before:]
+            assert late_errors and max(late_errors) < before + 0.05, (before, late_errors)
+            # the fake flies the commands exactly: carried along the plan, it stays on it
+            plan = gcs.fleet.plan_at(1, gcs.time())
+            assert plan is not None
+            where = ned_to_fleet(fakes[1].position)
+            assert np.linalg.norm(where - plan.sample(gcs.time())[0]) < 0.03
             late = fakes[1].setpoints
-            await wait_until(gcs, 1.0 + STALE_RELEASE + 0.05)
-            assert fakes[1].setpoints == late
+            await wait_until(gcs, 1.0 + STALE_RELEASE + 0.1)
+            assert fakes[1].setpoints - late <= 4
             assert fakes[1].released and fakes[1].released[0].startswith("no telemetry for")
             await gcs.finish()
 

@@ -15,9 +15,13 @@ Guards, each logged:
 - the loop watchdog (`gcs.streaming.loop_watchdog`): a loop of its own that stops producing
   setpoints releases every stream (MAVSDK would go on re-sending the stale attitude), so the
   vehicles' own failsafe takes over;
-- stale telemetry: a setpoint is computed only from a state younger than `STALE_TELEMETRY`;
-  older, nothing new is sent, and after `STALE_RELEASE` the stream is released (a link out
-  both ways: the vehicle's failsafe brakes, and the station resumes it when the link is back);
+- late telemetry: a state older than `DEAD_RECKONING` (a loaded machine delivers telemetry
+  late) is carried along the vehicle's plan to now before the feedback (at its velocity where
+  the plan began after the sample): the feedback on a stale position against the plan's
+  present would push it on by its speed times the age;
+  older than `STALE_RELEASE` the stream is released (a link out both ways, or a streamer too
+  starved to hear its vehicles: nothing is flown blind; the vehicle's failsafe brakes, and
+  the station resumes it when the link is back);
 - the tracking margin: a vehicle farther from its plan than the planner's tracking margin is
   counted and warned about (at most once per `LOG_PERIOD`).
 
@@ -55,8 +59,9 @@ logger = logging.getLogger(__name__)
 
 LOG_PERIOD = 5.0
 """[s] A repeating warning (beyond the margin, stale telemetry) once per this at most."""
-STALE_TELEMETRY = 0.25
-"""[s] No setpoint is computed from a state older than this (50 Hz telemetry: 12 samples)."""
+DEAD_RECKONING = 0.05
+"""[s] A state older than this is carried along the plan to now (50 Hz telemetry: 2.5
+samples)."""
 STALE_RELEASE = 0.5
 """[s] A stream without fresh telemetry for this long is released (the vehicle's failsafe)."""
 GAP = 0.15
@@ -216,23 +221,38 @@ class Streamer:
             session.keepalive(now)
             if self.streaming and session.state in FLOWN_STATES:
                 sent = self.send(i, p, v, now) or sent
+            if self.streaming and session.state in FLOWN_STATES:
+                pause = now - self._last_sent[i]
+                if pause > GAP:  # still going on: released, or its sends refused
+                    self.board.gap(i, "stream", pause, now)
         if sent and self.watchdog is not None:
             self.watchdog.feed()
+        elif self.watchdog is not None:
+            self.watchdog.idle()
 
     def send(self, i: int, p: Array, v: Array, now: float) -> bool:
         """Vehicle i's setpoint for now from its state (p [m], v [m/s]); True if sent."""
         session = self.sessions[i]
         tel = session.telemetry
         age = now - tel.position_time
+        t = self.time()
+        plan = self.book.plan_at(i, t)
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
             held = self.book.holds[i]
             p = held if held is not None else np.zeros(3)
             v = np.zeros(3)
-        elif age > STALE_TELEMETRY and tel.samples > 0:
+        elif age > STALE_RELEASE and tel.samples > 0:
             self._stale(i, age)
             return False
+        elif age > DEAD_RECKONING:
+            if plan is not None and plan.t0 <= t - age:
+                # where it is now if it went on tracking its plan since the sample
+                p_then, v_then, _ = plan.sample(t - age)
+                p_now, v_now, _ = plan.sample(t)
+                p, v = p + (p_now - p_then), v + (v_now - v_then)
+            else:  # its plan began after the sample: at its sampled velocity
+                p = p + v * age
         self._released_stale[i] = False
-        t = self.time()
         hover = self.hover[i]
         if self.estimate:
             hover.observe(tel.position_time, v)
@@ -240,9 +260,8 @@ class Streamer:
         if self.biases is not None and t >= 0:  # from the start of the flight on
             bias = self.biases[i].observe(tel.position_time, v)
         sp = compute_setpoint(
-            self.book.plan_at(i, t), t, p, v, hover.value, self.gains,
-            hold_position=self.book.holds[i], bias=bias,
-        )  # fmt: skip
+            plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i], bias=bias
+        )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
         last = self._last_sent[i]
@@ -270,17 +289,12 @@ class Streamer:
         return True
 
     def _stale(self, i: int, age: float) -> None:
-        """Vehicle i's telemetry is `age` [s] old: nothing is sent; past STALE_RELEASE its
-        stream is released, so that MAVSDK's re-sending of the last attitude ends."""
-        if age > STALE_RELEASE and not self._released_stale[i]:
+        """Vehicle i's telemetry is `age` [s] old, past STALE_RELEASE: its stream is released
+        (once), so that MAVSDK's re-sending of the last attitude ends too."""
+        if not self._released_stale[i]:
             self._released_stale[i] = True
-            session = self.sessions[i]
             logger.error(
                 "vehicle %d: no telemetry for %.2f s: setpoints stopped (no attitude is flown "
                 "blind), its own failsafe brakes", i, age,
             )  # fmt: skip
-            session.release(f"no telemetry for {age:.2f} s")
-        else:
-            self._throttle.warning(
-                ("stale", i), "vehicle %d: telemetry %.2f s old: no setpoint sent", i, age
-            )
+            self.sessions[i].release(f"no telemetry for {age:.2f} s")

@@ -30,6 +30,7 @@ from gcs.vehicles.autopilots import Autopilot, wait_ready
 from gcs.vehicles.autopilots.base import GPS_RAW_INT, MAV_CMD_SET_MESSAGE_INTERVAL
 from gcs.vehicles.autopilots.braking import FailsafeBraking
 from gcs.vehicles.autopilots.mavsdk_channel import (
+    fetch_message,
     learn_autopilot,
     read_param,
     send_command,
@@ -299,6 +300,12 @@ class VehicleLink:
     async def send_message(self, message: str, fields: dict[str, Any]) -> None:
         assert self.system_id is not None
         await send_message(self._direct, self.system_id, self.index, message, fields)
+
+    async def fetch_message(self, message: str, message_id: int, timeout: float) -> dict[str, Any]:
+        assert self.system_id is not None
+        return await fetch_message(
+            self._direct, self.system_id, self.index, message, message_id, timeout, self.command
+        )
 
     def send_now(self, message: str, fields: dict[str, Any]) -> None:
         if self._direct is not None and self.system_id is not None:

@@ -74,6 +74,14 @@ class AutopilotChannel(Protocol):
         """Send one MAVLink message at once, from any thread (no acknowledgement awaited: the
         station's loop may be stalled); errors are logged."""
 
+    async def fetch_message(self, message: str, message_id: int, timeout: float) -> dict[str, Any]:
+        """Ask for one `message` (MAV_CMD_REQUEST_MESSAGE `message_id`) and return its fields
+        (a subscription for that one message only: none stays open).
+
+        Raises:
+            VehicleCommandError: not answered within `timeout` [s].
+        """
+
 
 def finite_params(name: str, params: Sequence[float]) -> tuple[float, ...]:
     """`params` padded with zeros to the 7 of a COMMAND_LONG; a NaN or inf is refused.

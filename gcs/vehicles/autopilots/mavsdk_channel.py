@@ -25,6 +25,7 @@ MAVSDK_AGREE_TIMEOUT = 3.0
 """[s] to wait for MAVSDK to name the autopilot as its HEARTBEAT does."""
 STATION_COMPONENT_ID = 190
 """MAV_COMP_ID_MISSIONPLANNER: the component id of the station's explicit commands."""
+MAV_CMD_REQUEST_MESSAGE = 512
 
 
 async def learn_autopilot(
@@ -158,6 +159,37 @@ def send_message_now(
         )
     except Exception as e:
         logger.error("vehicle %d: could not send %s: %s", index, message, e)
+
+
+async def fetch_message(
+    direct: Any, system_id: int, index: int, message: str, message_id: int, timeout: float,
+    command: Any,
+) -> dict[str, Any]:
+    """One `message` asked for with MAV_CMD_REQUEST_MESSAGE (`command`, the link's
+    COMMAND_LONG) and read from a subscription opened for it and closed after.
+
+    Raises:
+        VehicleCommandError: not answered within `timeout` [s].
+    """
+    stream = direct.subscribe_message(message)
+
+    async def first() -> dict[str, Any]:
+        async for data in stream:
+            if data.system_id == system_id:
+                fields: dict[str, Any] = json.loads(data.fields_json)
+                return fields
+        raise AssertionError("unreachable: MAVSDK's subscription does not end")
+
+    try:
+        waiting = asyncio.ensure_future(first())
+        await command(f"request {message}", MAV_CMD_REQUEST_MESSAGE, (message_id,))
+        return await asyncio.wait_for(waiting, timeout)
+    except TimeoutError as e:
+        raise VehicleCommandError(index, f"request {message}", f"no answer in {timeout:g} s") from e
+    finally:
+        if not waiting.done():
+            waiting.cancel()
+        await stream.aclose()
 
 
 async def read_param(param: Any, index: int, name: str, integer: bool) -> float:

@@ -16,14 +16,13 @@ Hold would fly the vehicle away from where it braked after COM_DL_LOSS_T: Hold i
 
 from __future__ import annotations
 
-import asyncio
 import logging
 from typing import Any
 
+from gcs.exceptions import VehicleCommandError
 from gcs.vehicles.autopilots.base import Autopilot, AutopilotChannel
 from gcs.vehicles.autopilots.braking import PX4_SITL, SIMULATOR, FailsafeBraking
 from gcs.vehicles.autopilots.parameters import RequiredParameter, ensure
-from gcs.vehicles.session import Telemetry
 
 logger = logging.getLogger(__name__)
 
@@ -33,7 +32,6 @@ HOLD = 5
 """COM_OBL_RC_ACT and NAV_DLL_ACT: Hold mode."""
 SIMULATOR_VERSION = b"swarmsim"
 """AUTOPILOT_VERSION.flight_custom_version of our simulator (PX4 puts its git hash there)."""
-MAV_CMD_REQUEST_MESSAGE = 512
 AUTOPILOT_VERSION = 148
 VERSION_WAIT = 2.0
 """[s] for the AUTOPILOT_VERSION asked for."""
@@ -84,20 +82,19 @@ class PX4(Autopilot):
     says so in AUTOPILOT_VERSION (it gets its own measured braking envelope)."""
 
     name = "PX4"
-    messages = ("AUTOPILOT_VERSION",)
 
     def __init__(self, gps: bool = True, hover_thrust: float = 0.5) -> None:
         super().__init__(gps, hover_thrust)
         self.version: bytes | None = None
         self.braking: FailsafeBraking | None = PX4_SITL
 
-    def observe(self, message: str, fields: dict[str, Any], telemetry: Telemetry) -> None:
-        if message == "AUTOPILOT_VERSION":
-            raw = fields.get("flight_custom_version", [])
-            try:
-                self.version = bytes(int(b) & 0xFF for b in raw)
-            except (TypeError, ValueError):  # not the 8 bytes MAVLink defines: not ours
-                self.version = b""
+    def read_version(self, fields: dict[str, Any]) -> None:
+        """AUTOPILOT_VERSION's flight_custom_version (8 bytes)."""
+        raw = fields.get("flight_custom_version", [])
+        try:
+            self.version = bytes(int(b) & 0xFF for b in raw)
+        except (TypeError, ValueError):  # not the 8 bytes MAVLink defines: not ours
+            self.version = b""
 
     async def configure(self, channel: AutopilotChannel) -> None:
         """The offboard-loss failsafe set to brake (COM_OF_LOSS_T, COM_OBL_RC_ACT, NAV_DLL_ACT)
@@ -109,15 +106,12 @@ class PX4(Autopilot):
         await ensure(channel, REQUIRED_PARAMETERS, self.name)
         if self.version is None:
             try:
-                await channel.command(
-                    "request AUTOPILOT_VERSION", MAV_CMD_REQUEST_MESSAGE, (AUTOPILOT_VERSION,)
+                self.read_version(
+                    await channel.fetch_message("AUTOPILOT_VERSION", AUTOPILOT_VERSION,
+                                                VERSION_WAIT)
                 )
-            except Exception as e:  # an old PX4 that does not answer: it is PX4
+            except VehicleCommandError as e:  # an old PX4 that does not answer: it is PX4
                 logger.debug("vehicle %d: AUTOPILOT_VERSION not answered: %s", channel.index, e)
-            for _ in range(int(VERSION_WAIT / 0.05)):
-                if self.version is not None:
-                    break
-                await asyncio.sleep(0.05)
         simulator = self.version is not None and self.version.startswith(SIMULATOR_VERSION)
         self.braking = SIMULATOR if simulator else PX4_SITL
         logger.info("vehicle %d (%s): offboard loss brakes in Hold; braking envelope %s",
