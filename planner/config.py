@@ -1,14 +1,32 @@
-"""Planner settings: the seed's design variables (N, T, delta, a_max, rho, Q, R) and ours."""
+"""Planner settings: the seed's design variables (N, T, delta, a_max, rho, Q, R) and ours.
+
+These dataclasses are also the tables of the scenario and fleet files ([planner], [graph],
+[network]): each field is a key, and what it may hold is its type, with annotated_types
+bounds and, where the words of the error message cannot be derived from them, an `Expect`
+(read by planner/scenarios/reader.py).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import numpy.typing as npt
+from annotated_types import Ge, Gt, Interval
 
 from planner.exceptions import ConfigurationError
+
+
+@dataclass(frozen=True)
+class Expect:
+    """What a configuration key should hold, as its error message says it ("expected ...")."""
+
+    text: str
+
+
+Positive = Annotated[float, Gt(0), Expect("a number > 0")]
+"""A finite number > 0 (a number that is not finite is told "a finite number")."""
 
 GraphKind = Literal["complete", "none", "sequence", "range"]
 
@@ -109,9 +127,11 @@ class GraphConfig:
 
     kind: GraphKind = "complete"
     sequence: tuple[npt.NDArray[np.bool_], ...] = field(default_factory=tuple)
-    update_every: int = 1
-    range: float = 3.0
-    max_neighbours: int = 0
+    update_every: Annotated[int, Ge(1), Expect("an integer >= 1 (replans per graph)")] = 1
+    range: Positive = 3.0
+    max_neighbours: Annotated[
+        int, Ge(0), Expect("an integer >= 0 (neighbours per drone; 0: no cap)")
+    ] = 0
 
 
 @dataclass(frozen=True)
@@ -123,7 +143,7 @@ class NetworkConfig:
         seed: Seed of the random draws that decide which messages are lost.
     """
 
-    loss: float = 0.0
+    loss: Annotated[float, Interval(ge=0, le=1)] = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:

@@ -20,8 +20,12 @@ class ScenarioError(ConfigFileError, PlannerError):
     """
 
 
-class ConfigurationError(PlannerError):
-    """Planner settings that cannot work together (e.g. a non-positive time step)."""
+class ConfigurationError(PlannerError, ValueError):
+    """Planner settings that cannot work together (e.g. a non-positive time step).
+
+    A ValueError, so that the configuration reader reports it at the table whose
+    `__post_init__` raised it (planner/scenarios/reader.py).
+    """
 
 
 class SolverError(PlannerError):

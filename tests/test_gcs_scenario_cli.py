@@ -76,7 +76,7 @@ def test_count_still_needs_no_scenario(tmp_path: Path) -> None:
     [
         (TWO_DRONES.replace("[1.0, 2.0, 3.0]", "[1, 2]"), "bad.toml: drones[0].start: expected"),
         ("[[drones]\n", "bad.toml: <toml>: expected valid TOML"),
-        ('name = "t"\n', "bad.toml: duration: expected this key"),
+        ('name = "t"\n', "bad.toml: duration: expected a number > 0 (required)"),
         (TWO_DRONES.replace("[1.0, 2.0, 3.0]", "[1.0, 2.0, -1.0]"), "the ground is z = 0"),
     ],
 )

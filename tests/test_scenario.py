@@ -192,19 +192,19 @@ def test_unknown_key_without_close_match() -> None:
         ("planner.model", "rk4", 'one of "zoh" | "euler"'),
         ("planner.commands", 1, 'one of "prediction" | "coordination"'),
         ("graph.kind", "star", 'one of "complete" | "none" | "sequence" | "range"'),
-        ("graph.update_every", 1.0, "an integer"),
+        ("graph.update_every", 1.0, "an integer >= 1 (replans per graph)"),
         ("graph.update_every", 0, "an integer >= 1 (replans per graph)"),
         ("graph.range", 0, "a number > 0"),
         ("graph.range", -1.5, "a number > 0"),
         ("graph.range", False, "a number > 0"),
-        ("graph.max_neighbours", 2.5, "an integer"),
+        ("graph.max_neighbours", 2.5, "an integer >= 0 (neighbours per drone; 0: no cap)"),
         ("graph.max_neighbours", -1, "an integer >= 0 (neighbours per drone; 0: no cap)"),
         ("duration", 0, "a number > 0"),
         ("duration", "10", "a number > 0"),
         ("duration", math.inf, "a finite number"),
         ("goal_tolerance", -0.1, "a number > 0"),
         ("waypoint_period", 0.0, "a number > 0"),
-        ("name", 3, "a string"),
+        ("name", 3, "a non-empty string"),
         ("name", "  ", "a non-empty string"),
         ("description", ["x"], "a string"),
     ],
@@ -260,13 +260,8 @@ def test_missing_start() -> None:
     data = minimal()
     del data["drones"][1]["start"]
     e = error_of(data)
-    assert (e.key, e.expected) == (
-        "drones[1].start",
-        "a start position [x, y, z] in [m] (required)",
-    )
-    assert (
-        str(e) == "scn.toml: drones[1].start: expected a start position [x, y, z] in [m] (required)"
-    )
+    assert (e.key, e.expected) == ("drones[1].start", f"{VECTOR} (required)")
+    assert str(e) == f"scn.toml: drones[1].start: expected {VECTOR} (required)"
 
 
 def test_missing_goal() -> None:
@@ -283,7 +278,7 @@ def test_no_drones(drones: Any) -> None:
     if drones is None:
         del data["drones"]
         e = error_of(data)
-        assert (e.key, e.expected) == ("drones", "this key (it is required)")
+        assert (e.key, e.expected) == ("drones", "at least one [[drones]] table (required)")
     else:
         data["drones"] = drones
         e = error_of(data)
@@ -297,12 +292,15 @@ def test_drone_not_a_table() -> None:
     assert (e.key, e.expected) == ("drones[1]", "a table")
 
 
-@pytest.mark.parametrize("key", ["name", "duration"])
-def test_required_top_level(key: str) -> None:
+@pytest.mark.parametrize(
+    ("key", "expected"),
+    [("name", "a non-empty string (required)"), ("duration", "a number > 0 (required)")],
+)
+def test_required_top_level(key: str, expected: str) -> None:
     data = minimal()
     del data[key]
     e = error_of(data)
-    assert (e.key, e.expected) == (key, "this key (it is required)")
+    assert (e.key, e.expected, e.got) == (key, expected, None)
 
 
 def test_section_not_a_table() -> None:

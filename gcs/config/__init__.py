@@ -1,6 +1,7 @@
-"""The fleet file (`swarm-gcs serve FLEET.toml`): vehicles, MAVLink networks and URLs, and
-the station's settings, read and checked before any vehicle is touched.
+"""The fleet file (`swarm-gcs serve FLEET.toml`, `fleet`): vehicles, MAVLink networks and URLs
+(`mavlink_urls`), and the station's settings (`station`), read by planner.scenarios.reader and
+checked before any vehicle is touched.
 
-May import `gcs.exceptions`, `planner.scenarios` (the planner, graph and drone tables are the
-scenario format's) and `flightmath`; nothing else of `gcs`.
+May import `gcs.exceptions`, `planner` (the planner, graph and drone tables are the scenario
+format's) and `flightmath`; nothing else of `gcs`.
 """

@@ -14,6 +14,10 @@ from dataclasses import dataclass
 SCHEMES = ("udpin", "udpout", "tcpin", "tcpout", "serial")
 """URL schemes MAVSDK 4 opens."""
 _RENAMED = {"udp": "udpin:// (listen) or udpout:// (send to)", "tcp": "tcpout:// or tcpin://"}
+URL_EXAMPLE = 'a MAVSDK connection URL such as "udpin://0.0.0.0:14540" (schemes: ' + (
+    ", ".join(s + "://" for s in SCHEMES) + ")"
+)
+"""What a vehicle's or a network's URL should be, in words."""
 
 
 @dataclass(frozen=True)
@@ -29,16 +33,13 @@ def check_url(url: object) -> UrlProblem | None:
     Host names are resolved here (`socket.getaddrinfo`), so a typo fails before any vehicle is
     touched rather than in MAVSDK's I/O thread.
     """
-    example = 'a MAVSDK connection URL such as "udpin://0.0.0.0:14540" (schemes: ' + (
-        ", ".join(s + "://" for s in SCHEMES) + ")"
-    )
     if not isinstance(url, str) or "://" not in url:
-        return UrlProblem(example)
+        return UrlProblem(URL_EXAMPLE)
     scheme, rest = url.split("://", 1)
     if scheme in _RENAMED:
         return UrlProblem(f"{_RENAMED[scheme]}: MAVSDK 4 no longer opens {scheme}://")
     if scheme not in SCHEMES:
-        return UrlProblem(example)
+        return UrlProblem(URL_EXAMPLE)
     if scheme == "serial":
         device, _, baud = rest.partition(":")
         if not device or (baud and not baud.isdigit()):

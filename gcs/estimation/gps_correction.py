@@ -29,7 +29,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import GPS_CORRECTIONS
+from gcs.config.station import GPS_CORRECTIONS
 from gcs.estimation.geodetic_frame import geodetic_to_fleet
 
 Array = npt.NDArray[np.float64]

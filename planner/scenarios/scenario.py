@@ -28,32 +28,35 @@ A scenario is a TOML file (a contract other tools read and write)::
     goal  = [1.0, 1.4, 0.0]   # [m]
     waypoints = [[0.5, 1.0, 0.0]]   # optional, visited in order before goal
 
-A drone that gives waypoints but no goal takes its last waypoint as its goal (that point is then
-the goal, not also a waypoint). Every mistake raises `ScenarioError(path, key, expected, got)`;
-drones starting (or goals lying) closer than `min_separation` only warn.
+The keys are the fields of `ScenarioFile` (the tables' are those of planner.config's types),
+read by planner.scenarios.reader: a new key is a new typed field. A drone that gives waypoints
+but no goal takes its last waypoint as its goal (that point is then the goal, not also a
+waypoint). Every mistake raises `ScenarioError(path, key, expected, got)`; drones starting (or
+goals lying) closer than `min_separation` only warn.
 
 `load_scenario(path, overrides)` applies the CLI's `--set KEY=VALUE` overrides (grammar in
-`planner.scenarios.overrides`, e.g. `--set network.loss=0.1`) before validating; a bad value that
+`planner.scenarios.reader`, e.g. `--set network.loss=0.1`) before validating; a bad value that
 came from an override is reported with the path "<override>".
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
 import numpy.typing as npt
+from annotated_types import MinLen, Predicate
 
-from planner.config import GraphConfig, NetworkConfig, PlannerConfig
+from flightmath.errors import ConfigFileError
+from planner.config import Expect, GraphConfig, NetworkConfig, PlannerConfig, Positive
 from planner.exceptions import ScenarioError
-from planner.scenarios import overrides as _overrides
-from planner.scenarios.tables import GRAPH_KEYS, NETWORK_KEYS, PLANNER_KEYS, SettingsTables
-from planner.scenarios.toml_tables import read_toml
+from planner.scenarios import reader
+from planner.scenarios.checks import adjacency_sequence, separation_warnings
 
 logger = logging.getLogger(__name__)
 
@@ -62,24 +65,49 @@ Array = npt.NDArray[np.float64]
 DEFAULT_GOAL_TOLERANCE = 0.05
 """[m] Distance to its goal within which a drone counts as arrived."""
 
-TOP_KEYS = (
-    "name",
-    "description",
-    "duration",
-    "goal_tolerance",
-    "waypoint_period",
-    "planner",
-    "graph",
-    "network",
-    "drones",
-)
-DRONE_KEYS = ("start", "goal", "waypoints")
-SCHEMA = _overrides.OverrideSchema(
-    top=TOP_KEYS,
-    tables={"planner": PLANNER_KEYS, "graph": GRAPH_KEYS, "network": NETWORK_KEYS},
-    arrays={"drones": DRONE_KEYS},
-)
-"""What --set overrides may name."""
+Vector = Annotated[
+    tuple[float, float, float], Expect("a list of 3 finite numbers [x, y, z] in [m]")
+]
+"""A position [m] in the fleet frame (x north, y east, z up)."""
+Waypoints = Annotated[tuple[Vector, ...], Expect("a list of [x, y, z] positions")]
+NonEmpty = Annotated[str, Predicate(str.strip), Expect("a non-empty string")]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Settings:
+    """The keys scenario files and fleet files share (the fleet file is a scenario's settings
+    plus its vehicles and station: gcs.config.fleet)."""
+
+    description: str = ""
+    goal_tolerance: Positive = DEFAULT_GOAL_TOLERANCE
+    waypoint_period: Positive | None = None
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    graph: GraphConfig = field(default_factory=GraphConfig)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DroneTable:
+    """One [[drones]] table as written (goal None: the last waypoint is the goal)."""
+
+    start: Vector
+    goal: Vector | None = None
+    waypoints: Waypoints = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioFile(Settings):
+    """A scenario file as written: its keys, their types and their defaults."""
+
+    name: NonEmpty
+    duration: Positive
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    drones: Annotated[tuple[DroneTable, ...], MinLen(1)]
+
+
+TOP_KEYS = tuple(f.name for f in fields(ScenarioFile))
+PLANNER_KEYS = tuple(f.name for f in fields(PlannerConfig))
+RAW = (("graph", "sequence"),)
+"""Keys checked by hand, not by the reader: the matrices' size is the number of drones."""
 
 
 @dataclass(frozen=True)
@@ -156,7 +184,7 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
     Raises:
         ScenarioError: The file is missing, not TOML, or not a valid scenario.
     """
-    return parse_scenario(read_toml(path), source=str(path), overrides=overrides)
+    return parse_scenario(reader.read_toml(path), source=str(path), overrides=overrides)
 
 
 def parse_scenario(
@@ -173,18 +201,23 @@ def parse_scenario(
         ScenarioError: Naming `source` (or "<override>" for a bad override), the key and what
             was expected.
     """
-    data = apply_overrides(data, overrides, source)
-    try:
-        return _Parser(source).scenario(data)
-    except ScenarioError as e:
-        blamed = _overrides.blame_override(e, overrides)
-        if blamed is e:
-            raise
-        raise blamed from e
+
+    def build(file: ScenarioFile, document: Mapping[str, Any]) -> Scenario:
+        return scenario_of(
+            file,
+            document,
+            file.drones,
+            name=file.name,
+            duration=file.duration,
+            network=file.network,
+            source=source,
+        )
+
+    return reader.load(data, ScenarioFile, build, source, ScenarioError, overrides, RAW)
 
 
 def apply_overrides(
-    data: Mapping[str, Any], overrides: Sequence[str], source: str
+    data: Mapping[str, Any], overrides: Sequence[str], source: str = ""
 ) -> dict[str, Any]:
     """A deep copy of the scenario document `data` with each "dotted.key=value" override set;
     keys may index drones (`drones[1].goal=[0, 0, 1]`). Values are validated later.
@@ -192,100 +225,58 @@ def apply_overrides(
     Raises:
         ScenarioError: path "<override>": the override has no "=", or names an unknown key.
     """
-    return _overrides.apply_overrides(data, overrides, source, SCHEMA)
+    return reader.apply_overrides(data, overrides, ScenarioFile, source)
 
 
-# --------------------------------------------------------------------------------------------
-# Validation
-
-
-class _Parser(SettingsTables):
-    """Validates one scenario document."""
-
-    def scenario(self, data: Mapping[str, Any]) -> Scenario:
-        self.check_keys(data, TOP_KEYS, "")
-        for key in ("name", "duration", "drones"):
-            if key not in data:
-                raise self.error(key, "this key (it is required)")
-        name = self.string(data["name"], "name")
-        if not name.strip():
-            raise self.error("name", "a non-empty string", name)
-        description = self.string(data.get("description", ""), "description")
-        duration = self.number(data["duration"], "duration", positive=True)
-        goal_tolerance = self.number(
-            data.get("goal_tolerance", DEFAULT_GOAL_TOLERANCE), "goal_tolerance", positive=True
-        )
-        waypoint_period = None
-        if "waypoint_period" in data:
-            waypoint_period = self.number(data["waypoint_period"], "waypoint_period", positive=True)
-        planner = self.planner(self.table(data.get("planner", {}), "planner"))
-        drones = self.drones(data["drones"])
-        graph = self.graph(self.table(data.get("graph", {}), "graph"), len(drones))
-        network = self.network(self.table(data.get("network", {}), "network"))
-        warnings = self.separation_warnings(drones, planner.min_separation)
-        for warning in warnings:
-            logger.warning("%s", warning)
-        return Scenario(
-            name=name,
-            description=description,
-            duration=duration,
-            planner=planner,
-            graph=graph,
-            drones=drones,
-            goal_tolerance=goal_tolerance,
-            waypoint_period=waypoint_period,
-            network=network,
-            source=self.source,
-            warnings=warnings,
-        )
-
-    def drones(self, value: Any) -> tuple[DroneSpec, ...]:
-        if not isinstance(value, list) or not value:
-            raise self.error("drones", "at least one [[drones]] table", value)
-        specs = []
-        for n, item in enumerate(value):
-            prefix = f"drones[{n}]"
-            table = self.table(item, prefix)
-            self.check_keys(table, DRONE_KEYS, prefix + ".")
-            if "start" not in table:
-                raise self.error(prefix + ".start", "a start position [x, y, z] in [m] (required)")
-            start = self.vector(table["start"], prefix + ".start")
-            waypoints = np.zeros((0, 3))
-            if "waypoints" in table:
-                raw = table["waypoints"]
-                if not isinstance(raw, list):
-                    raise self.error(prefix + ".waypoints", "a list of [x, y, z] positions", raw)
-                points = [self.vector(p, f"{prefix}.waypoints[{k}]") for k, p in enumerate(raw)]
-                waypoints = np.array(points, dtype=float).reshape(-1, 3)
-            if "goal" in table:
-                goal = self.vector(table["goal"], prefix + ".goal")
-            elif len(waypoints):
-                goal, waypoints = waypoints[-1].copy(), waypoints[:-1].copy()
-            else:
-                raise self.error(
-                    prefix + ".goal", "a goal position [x, y, z] in [m] (or a list of waypoints)"
-                )
-            specs.append(DroneSpec(start=start, goal=goal, waypoints=waypoints))
-        return tuple(specs)
-
-    def separation_warnings(
-        self, drones: Sequence[DroneSpec], min_separation: float
-    ) -> tuple[str, ...]:
-        warnings = []
-        for what, points in (
-            ("start", [d.start for d in drones]),
-            ("goal", [d.goal for d in drones]),
-        ):
-            for i, j in itertools.combinations(range(len(points)), 2):
-                distance = float(np.linalg.norm(points[i] - points[j]))
-                if distance < min_separation:
-                    subject = (
-                        f"drones {i} and {j} start"
-                        if what == "start"
-                        else (f"the goals of drones {i} and {j} lie")
-                    )
-                    warnings.append(
-                        f"{self.source}: {subject} {distance:.3f} m apart, closer than "
-                        f"planner.min_separation = {min_separation:g} m"
-                    )
-        return tuple(warnings)
+def scenario_of(
+    settings: Settings,
+    document: Mapping[str, Any],
+    drones: Sequence[DroneTable],
+    *,
+    name: str,
+    duration: float,
+    network: NetworkConfig,
+    source: str,
+    error: type[ConfigFileError] = ScenarioError,
+    prefix: str = "drones",
+) -> Scenario:
+    """The scenario of a file's `settings` and `drones`: goals from waypoints, the graph's
+    matrices checked in `document`, the separation warnings. The fleet file's vehicles are its
+    drones (`prefix` "vehicles"). Raises `error` naming `source`."""
+    specs = []
+    for n, drone in enumerate(drones):
+        waypoints = np.array(drone.waypoints, dtype=float).reshape(-1, 3)
+        if drone.goal is not None:
+            goal = np.array(drone.goal, dtype=float)
+        elif len(waypoints):
+            goal, waypoints = waypoints[-1].copy(), waypoints[:-1].copy()
+        else:
+            raise error(
+                source,
+                f"{prefix}[{n}].goal",
+                "a goal position [x, y, z] in [m] (or a list of waypoints)",
+            )
+        specs.append(DroneSpec(np.array(drone.start, dtype=float), goal, waypoints))
+    fail = partial(error, source)
+    graph = replace(settings.graph, sequence=adjacency_sequence(document, len(specs), fail))
+    if graph.kind == "sequence" and not graph.sequence:
+        size = len(specs)
+        raise fail("graph.sequence", f'a list of {size}x{size} 0/1 matrices (kind = "sequence")')
+    warnings = separation_warnings(
+        [d.start for d in specs], [d.goal for d in specs], settings.planner.min_separation, source
+    )
+    for warning in warnings:
+        logger.warning("%s", warning)
+    return Scenario(
+        name=name,
+        description=settings.description,
+        duration=duration,
+        planner=settings.planner,
+        graph=graph,
+        drones=tuple(specs),
+        goal_tolerance=settings.goal_tolerance,
+        waypoint_period=settings.waypoint_period,
+        network=network,
+        source=source,
+        warnings=warnings,
+    )

@@ -24,7 +24,7 @@ def scenario_toml(document: Mapping[str, Any], comment: str = "") -> str:
     """
     lines = [f"# {line}".rstrip() for line in comment.splitlines()]
     tables = {k: v for k, v in document.items() if isinstance(v, Mapping)}
-    for key in TOP_KEYS:
+    for key in dict.fromkeys(("name", "description", "duration") + TOP_KEYS):  # the head first
         if key in document and key not in tables and key != "drones":
             lines.append(f"{key} = {_value(document[key])}")
     for key, table in tables.items():

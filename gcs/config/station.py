@@ -1,0 +1,107 @@
+"""The ground station's settings (a fleet file's [station] table, gcs.config.fleet): each field
+is a key, its type and bounds what the key may hold (read by planner.scenarios.reader)."""
+
+from __future__ import annotations
+
+import typing
+from dataclasses import dataclass
+from typing import Annotated, Literal
+
+from annotated_types import Ge, Gt, Interval, Predicate
+
+from planner.config import Expect
+
+Above0 = Annotated[float, Gt(0)]
+AtLeast0 = Annotated[float, Ge(0)]
+Endpoint = Annotated[
+    str,
+    Predicate(lambda s: not s or "/" in s),
+    Expect('a zenoh endpoint such as "tcp/127.0.0.1:7447"'),
+]
+Planners = Literal["inprocess", "processes", "zenoh"]
+"""Where the planner agents run (`StationConfig.planners`)."""
+GpsCorrections = Literal["off", "altitude", "position"]
+"""What `StationConfig.gps_correction` may say (gcs.estimation.gps_correction)."""
+PLANNERS = typing.get_args(Planners)
+GPS_CORRECTIONS = typing.get_args(GpsCorrections)
+
+
+@dataclass(frozen=True)
+class StationConfig:
+    """Ground-station settings (FLEET.toml `[station]`; `swarm-gcs sim` uses the defaults).
+
+    Attributes:
+        setpoint_rate: Attitude setpoints per vehicle per second [Hz].
+        kp: Position feedback gain [1/s^2].
+        kd: Velocity feedback gain [1/s].
+        max_acc: Per-axis clip of the commanded acceleration [m/s^2].
+        max_tilt: Largest roll or pitch sent [deg].
+        estimate_hover_thrust: Refine each vehicle's hover thrust online.
+        lost_timeout: Time without telemetry after which a vehicle is lost [s].
+        lost_coast: A lost vehicle is also planned around as coasting at its last velocity for
+            this long [s] (besides its last known position).
+        connect_timeout: Time to wait for each vehicle's first heartbeat [s].
+        ready_timeout: Time to wait after it for each vehicle's position estimate [s].
+        deadline_fraction: A replan must be done within this fraction of replan_period.
+        takeoff_altitude: Default start height above a landed vehicle's origin [m].
+        land_at_end: Land at the end of the flight (else hold).
+        zenoh: Listen for goal changes on zenoh (serve only).
+        zenoh_listen: Zenoh endpoint the daemon listens on, e.g. "tcp/127.0.0.1:7447"
+            ("" = zenoh's defaults).
+        shared_mavsdk: One MAVSDK instance for every vehicle (cheaper, see
+            gcs.vehicles.mavsdk_hub.MavsdkHub) rather than one per vehicle.
+        planner_process: Run the planner in a worker process (its own GIL and core, see
+            gcs.planning.planner_process) rather than a thread of the station's process.
+        tracking_margin: Distance [m] the planner keeps (and certifies) on top of
+            min_separation, for the vehicles' tracking error (both vehicles of a pair). 0.1 m:
+            in the simulator's 24-drone sphere swap the truth came 0.01-0.03 m inside the
+            planned separation in five runs and 0.072 m in one (a hard acceleration reversal
+            at the closest approach), which 0.05 m let through to 0.38 m of 0.4.
+        planners: Where the agents run: "inprocess" (one FleetPlanner, in a worker process as
+            `planner_process` says), "processes" (one `swarm-gcs agent` process per drone on
+            loopback, started and stopped by the station) or "zenoh" (external agents over
+            zenoh: the station waits for their liveliness tokens, gcs/planning/zenoh_planner.py).
+        planners_zenoh: Path of the zenoh JSON5 config of the station's planner session
+            ("" = a router listening on `planners_listen`, multicast scouting off).
+        planners_listen: Endpoint of that router, e.g. "tcp/0.0.0.0:7448".
+        position_uncertainty: A vehicle's position error [m] (1 sigma, 3-D) when its autopilot
+            reports no estimate accuracy; the planner's separation grows by the estimation
+            margin (see gcs.estimation.margin).
+        stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
+            the loop watchdog stops the offboard streams (0: no watchdog;
+            gcs.station.loop_watchdog).
+        estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
+            online and take it off the commands (gcs.station.setpoints.AccelerationBiasEstimator).
+        gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
+            "position" (all axes) to its raw GPS fix on average, or "off"
+            (gcs.estimation.gps_correction: EKF drift in PX4 SITL).
+        velocity_from_positions: Correct each vehicle's reported velocity by its slow
+            disagreement with the rate of its positions (gcs.estimation.velocity_bias).
+    """
+
+    setpoint_rate: Annotated[float, Interval(gt=2, le=500)] = 50.0
+    kp: Above0 = 4.0  # zero gains fly the plan open loop: any error grows without bound
+    kd: Above0 = 3.5
+    max_acc: Above0 = 4.0
+    max_tilt: Annotated[float, Interval(gt=0, le=80)] = 35.0
+    estimate_hover_thrust: bool = False
+    lost_timeout: Above0 = 1.5
+    lost_coast: AtLeast0 = 1.0
+    connect_timeout: Above0 = 15.0
+    ready_timeout: Above0 = 90.0
+    deadline_fraction: Annotated[float, Interval(gt=0, le=1)] = 0.8
+    takeoff_altitude: Above0 = 2.0
+    land_at_end: bool = False
+    zenoh: bool = True
+    zenoh_listen: Endpoint = ""
+    shared_mavsdk: bool = True
+    planner_process: bool = True
+    tracking_margin: AtLeast0 = 0.1
+    planners: Planners = "inprocess"
+    planners_zenoh: Annotated[str, Expect("the path of a zenoh JSON5 file")] = ""
+    planners_listen: Endpoint = "tcp/127.0.0.1:7448"
+    position_uncertainty: AtLeast0 = 0.0
+    stall_timeout: AtLeast0 = 0.5
+    estimate_acceleration_bias: bool = False
+    gps_correction: GpsCorrections = "off"
+    velocity_from_positions: bool = True
