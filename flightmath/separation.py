@@ -15,6 +15,11 @@ import numpy.typing as npt
 
 Array = npt.NDArray[np.float64]
 
+VIOLATION_TOLERANCE = 1e-6
+"""[m] A pair-sample counts as a violation when closer than delta by more than this: a pair that
+rests exactly at delta (or one float step below it) is not one (the planner's certificate has
+the same slack, planner/safety/continuous.py CERTIFICATE_TOLERANCE)."""
+
 CHUNK_BYTES = 32 * 1024 * 1024
 """Memory bound of one chunk of pairwise distances (M=24, K=20000 is about 130 MB at once)."""
 
@@ -57,12 +62,46 @@ def min_pairwise_distance(positions: npt.ArrayLike) -> Array:
     return result
 
 
-def count_violations(positions: npt.ArrayLike, delta: float) -> int:
-    """Number of (pair, sample) combinations closer than delta [m]."""
+def count_violations(
+    positions: npt.ArrayLike, delta: float, tolerance: float = VIOLATION_TOLERANCE
+) -> int:
+    """Number of (pair, sample) combinations closer than delta [m] by more than `tolerance`."""
     array = check_positions(positions)
     if array.shape[1] < 2:
         return 0
-    return int(sum(int(np.count_nonzero(d < delta)) for _, d in _pair_distance_chunks(array)))
+    limit = delta - tolerance
+    return int(sum(int(np.count_nonzero(d < limit)) for _, d in _pair_distance_chunks(array)))
+
+
+def min_separation_between_samples(positions: npt.ArrayLike) -> float:
+    """Smallest distance [m] between two drones over the whole motion, the motion between two
+    samples taken as the straight segment between them (each pair's relative motion is then a
+    segment, and its distance from the origin exact): the same continuous-time grid for every
+    flight, whatever its graph (two drones flying through each other between 100 Hz samples
+    report 0, not the 2 cm of the nearest sample). inf for fewer than two drones.
+
+    Args:
+        positions: Shape (K, M, 3) [m].
+    """
+    array = check_positions(positions)
+    count, size, _ = array.shape
+    if size < 2 or count == 0:
+        return float("inf")
+    i, j = np.triu_indices(size, k=1)
+    step = max(1, CHUNK_BYTES // max(1, i.size * 3 * 8 * 3))
+    best = float("inf")
+    for begin in range(0, max(count - 1, 1), step):
+        chunk = array[begin : begin + step + 1]
+        d = chunk[:, i, :] - chunk[:, j, :]  # (k + 1, P, 3)
+        if chunk.shape[0] == 1:
+            return float(np.sqrt(np.einsum("kpc,kpc->kp", d, d)).min())
+        a, b = d[:-1], d[1:]
+        e = b - a
+        ee = np.einsum("kpc,kpc->kp", e, e)
+        s = np.clip(-np.einsum("kpc,kpc->kp", a, e) / np.maximum(ee, 1e-300), 0.0, 1.0)
+        closest = a + s[..., None] * e
+        best = min(best, float(np.sqrt(np.einsum("kpc,kpc->kp", closest, closest)).min()))
+    return best
 
 
 def nearest_neighbour_distance(positions: npt.ArrayLike) -> Array:

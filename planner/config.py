@@ -9,6 +9,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.exceptions import ConfigurationError
+from planner.world import World
 
 GraphKind = Literal["complete", "none", "sequence", "range"]
 
@@ -36,6 +37,12 @@ class PlannerConfig:
             (the seed's second difference of w).
         tilt: Angle in [rad] by which each pair's constraint normal is turned sideways, so that
             head-on encounters pass each other instead of deadlocking.
+        corridor: Half-width [m] of the corridor around each drone's leg (from its last target,
+            or its start, to its current target) that its plans keep to (0: none): a prism of
+            eight sides and two end caps (planner/admm/area_rows.py).
+        world: The flight area: floor, ceiling, fence, speed limits and static obstacles
+            (planner/world.py); a scenario's or fleet file's [world] table, not a [planner]
+            key.
     """
 
     horizon: int = 30
@@ -53,6 +60,8 @@ class PlannerConfig:
     model: Literal["zoh", "euler"] = "zoh"
     commands: Literal["prediction", "coordination"] = "prediction"
     tilt: float = 0.25
+    corridor: float = 1.5
+    world: World = World()
 
     def __post_init__(self) -> None:
         checks = [
@@ -71,6 +80,8 @@ class PlannerConfig:
             (self.r_acceleration > 0, "r_acceleration must be > 0"),
             (self.safety_margin >= 0, "safety_margin must be >= 0 [m]"),
             (self.tolerance > 0, "tolerance must be > 0 [m]"),
+            (self.corridor >= 0, "corridor must be >= 0 [m] (0: none)"),
+            (isinstance(self.world, World), "world must be a planner.world.World"),
             (self.model in ("zoh", "euler"), "model must be 'zoh' or 'euler'"),
             (
                 self.commands in ("prediction", "coordination"),

@@ -129,6 +129,10 @@ def test_summary_keys_and_values() -> None:
         "fallbacks",
         "uncertified",
         "messages_lost",
+        "off_path",
+        "rounds_stuck",
+        "area_excess",
+        "speed_excess",
         "tracking_error",
     ]
     assert summary["scenario"] == "known"

@@ -26,13 +26,15 @@ from planner.scenarios.scenario import (
     load_scenario,
     parse_scenario,
 )
+from planner.world import World
 
 
 def test_defaults() -> None:
     scenario = parse_scenario(minimal())
     assert scenario.name == "test"
     assert scenario.description == ""
-    assert scenario.planner == PlannerConfig()
+    # a scenario's world has a floor: 0.5 m above `sim`'s ground, 2 m below the origin
+    assert scenario.planner == PlannerConfig(world=World(floor=-1.5))
     assert scenario.graph == GraphConfig()
     assert scenario.goal_tolerance == 0.05
     assert scenario.waypoint_period is None
@@ -68,6 +70,7 @@ def test_every_planner_field_is_a_key() -> None:
         "model": "euler",
         "commands": "coordination",
         "tilt": 0.0,
+        "corridor": 0.5,
     }
     assert set(data["planner"]) == set(PLANNER_KEYS)
     scenario = parse_scenario(data)

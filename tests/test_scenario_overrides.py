@@ -244,7 +244,7 @@ def toml_value(value: Any) -> str:
 
 def to_toml(data: dict[str, Any]) -> str:
     lines = [f"{k} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, (dict, list))]
-    for section in ("planner", "graph", "network"):
+    for section in ("planner", "graph", "network", "world"):
         if section in data:
             lines.append(f"[{section}]")
             lines += [f"{k} = {toml_value(v)}" for k, v in data[section].items()]
@@ -304,6 +304,7 @@ def scenario_dicts(draw: st.DrawFn) -> dict[str, Any]:
         "planner": planner,
         "graph": graph,
         "drones": drones,
+        "world": {"floor": -101.0},  # below every point (the default floor is z = -1.5)
     }
     if draw(st.booleans()):
         data["waypoint_period"] = draw(positive)

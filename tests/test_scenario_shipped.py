@@ -20,6 +20,7 @@ from planner.config import PlannerConfig
 from planner.scenarios.scenario import (
     load_scenario,
 )
+from planner.world import World
 
 
 def test_scenarios_are_shipped() -> None:
@@ -52,7 +53,8 @@ def test_seed_custom_is_the_seed() -> None:
     np.testing.assert_array_equal(scenario.goals(), SEED_GOALS)
     assert scenario.duration == 10.0
     assert scenario.graph.kind == "complete"
-    assert scenario.planner == PlannerConfig()  # every value spelled out is the seed's
+    # every value spelled out is the seed's; its world is the default floor only
+    assert scenario.planner == PlannerConfig(world=World(floor=-1.5))
     # ... and spelled out it is: the [planner] table holds every seed value.
     data = tomllib.loads((ROOT / "config/scenarios/seed_custom.toml").read_text())
     seed_keys = {"horizon", "dt", "replan_period", "min_separation", "max_acc", "rho"}

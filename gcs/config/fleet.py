@@ -49,6 +49,10 @@
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
+    [world]                           # as in scenarios (planner/scenarios/world.py); the
+                                      # default floor is z = 0.5 m, the fleet frame's z = 0
+                                      # being the ground; `serve` checks every vehicle against
+                                      # it before take-off (gcs/station/area_check.py)
 
     [[networks]]                      # optional: a MAVLink network, one system-id namespace
     name = "radio1"                   # (one MAVSDK instance each)
@@ -92,6 +96,7 @@ from gcs.exceptions import FleetConfigError
 from planner.exceptions import ScenarioError
 from planner.scenarios.scenario import Scenario, parse_scenario
 from planner.scenarios.toml_tables import TableParser, read_toml
+from planner.world import FLEET_GROUND
 
 Array = npt.NDArray[np.float64]
 
@@ -104,6 +109,7 @@ TOP_KEYS = (
     "station",
     "planner",
     "graph",
+    "world",
     "vehicles",
     "networks",
     "origin",
@@ -552,11 +558,11 @@ class _FleetParser(TableParser):
             "duration": duration or 1.0,
             "drones": drones,
         }
-        for key in ("goal_tolerance", "waypoint_period", "planner", "graph"):
+        for key in ("goal_tolerance", "waypoint_period", "planner", "graph", "world"):
             if key in data:
                 scenario_doc[key] = data[key]
         try:
-            scenario = parse_scenario(scenario_doc, source=self.source)
+            scenario = parse_scenario(scenario_doc, source=self.source, ground=FLEET_GROUND)
         except ScenarioError as e:
             key = e.key.replace("drones", "vehicles", 1) if e.key.startswith("drones") else e.key
             raise FleetConfigError(self.source, key, e.expected, e.got) from e

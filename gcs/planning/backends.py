@@ -73,10 +73,14 @@ def agents_budget(scenario: Scenario, station: StationConfig) -> float:
 
 def planned_config(scenario: Scenario, station: StationConfig) -> PlannerConfig:
     """The scenario's planner settings as the station plans with them: min_separation [m]
-    widened by the station's tracking margin."""
+    widened by the station's tracking margin, and the flight area shrunk by it (floor up,
+    ceiling down, fence in, obstacles' margins out: `World.shrunk`), so that the vehicles,
+    within that margin of their plans, keep both."""
+    margin = station.tracking_margin
     return replace(
         scenario.planner,
-        min_separation=scenario.planner.min_separation + station.tracking_margin,
+        min_separation=scenario.planner.min_separation + margin,
+        world=scenario.planner.world.shrunk(margin),
     )
 
 

@@ -21,10 +21,13 @@ import numpy as np
 import numpy.typing as npt
 
 from flightmath.separation import (
+    VIOLATION_TOLERANCE,
     check_positions,
     count_violations,
     min_pairwise_distance,
+    min_separation_between_samples,
 )
+from gcs.results import progress
 from planner.scenarios.scenario import Scenario
 
 __all__ = [
@@ -57,10 +60,12 @@ class Summary:
         scenario: Scenario name.
         drones: Number of drones.
         duration: Flown time in [s].
-        min_separation: Minimum pairwise distance over the executed motion in [m]
-            (None with fewer than two drones).
+        min_separation: Minimum pairwise distance over the executed motion in [m], between
+            samples too (each drone's motion between two samples a straight segment: the
+            same grid for every graph kind; None with fewer than two drones).
         min_separation_required: delta in [m].
-        violations: Pair-samples closer than delta.
+        violations: Pair-samples closer than delta by more than VIOLATION_TOLERANCE (1e-6 m):
+            a pair resting exactly at delta is not one.
         goal_error: Final distance of each drone to its goal in [m].
         reached: Whether each drone ended within the scenario's goal_tolerance.
         replans: Number of replans of the fleet.
@@ -69,6 +74,12 @@ class Summary:
         fallbacks: Drone-rounds that flew a fallback (a shortened plan or the committed tail).
         uncertified: Drone-rounds flown without a certificate (see planner Plan.certified).
         messages_lost: Messages between the planner's agents that were lost.
+        off_path: Per drone, its largest distance [m] from its start-waypoints-goal path.
+        rounds_stuck: Per drone, the replan periods it spent without moving 5 cm, short of
+            its goal and away from its waypoints (gcs/results/progress.py).
+        area_excess: The flown samples' worst excess [m] over the flight area (floor, ceiling,
+            fence, obstacles grown by their margins; <= 0 inside; None when unbounded).
+        speed_excess: The worst excess [m/s] over the world's speed limits (None without).
         extra: More keys merged at the top level (e.g. the simulator's tracking error).
     """
 
@@ -86,6 +97,10 @@ class Summary:
     fallbacks: int
     uncertified: int = 0
     messages_lost: int = 0
+    off_path: list[float] = field(default_factory=list)
+    rounds_stuck: list[int] = field(default_factory=list)
+    area_excess: float | None = None
+    speed_excess: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -141,15 +156,17 @@ def make_summary(
     if times.shape != (array.shape[0],):
         raise ValueError(f"t must have shape ({array.shape[0]},), got {times.shape}")
     delta = scenario.planner.min_separation
-    separation = float(min_pairwise_distance(array).min()) if array.shape[1] >= 2 else None
+    separation = min_separation_between_samples(array) if array.shape[1] >= 2 else None
     goal_error = np.linalg.norm(array[-1] - scenario.goals(), axis=1)
+    paths = [np.vstack([d.start, d.waypoints.reshape(-1, 3), d.goal]) for d in scenario.drones]
+    world = scenario.planner.world
     return Summary(
         scenario=scenario.name,
         drones=int(array.shape[1]),
         duration=float(times[-1] - times[0]) if times.size else 0.0,
         min_separation=separation,
         min_separation_required=float(delta),
-        violations=count_violations(array, delta),
+        violations=count_violations(array, delta, VIOLATION_TOLERANCE),
         goal_error=[float(e) for e in goal_error],
         reached=[bool(e <= scenario.goal_tolerance) for e in goal_error],
         replans=int(replans),
@@ -158,6 +175,11 @@ def make_summary(
         fallbacks=int(fallbacks),
         uncertified=int(uncertified),
         messages_lost=int(messages_lost),
+        off_path=progress.off_path(paths, array),
+        rounds_stuck=progress.rounds_stuck(times, array, paths, scenario.planner.replan_period,
+                                           scenario.goal_tolerance),
+        area_excess=progress.area_excess(world, array),
+        speed_excess=progress.speed_excess(world, times, array),
         extra=dict(extra or {}),
     )
 
@@ -191,7 +213,8 @@ def build_summary(
     Returns:
         scenario, drones, duration, min_separation, min_separation_required, violations,
         goal_error, reached, replans, plan_time_s {p50, p99, max}, admm_iterations {mean, max},
-        fallbacks, uncertified, messages_lost, then the extra keys.
+        fallbacks, uncertified, messages_lost, off_path, rounds_stuck, area_excess,
+        speed_excess, then the extra keys.
     """
     summary = make_summary(
         scenario, t, positions, plan_times_s, iterations, fallbacks, replans, extra,

@@ -232,6 +232,15 @@ class FleetState:
         )
         session.release("failsafe")
 
+    def on_outside_area(self, i: int, reason: str) -> None:
+        """Vehicle i is outside the flight area at the start (gcs/station/area_check.py): it
+        does not take off or get a setpoint; the others fly around where it is."""
+        logger.error("vehicle %d is outside the flight area: %s; it does not take off (the "
+                     "others plan around it)", i, reason)
+        self.log.outside_area.append((i, reason))
+        self._drop(i, since=self.time())
+        self.sessions[i].set_state(LinkState.GROUNDED, "outside the flight area")
+
     def on_no_offboard(self, i: int, error: BaseException) -> None:
         """Vehicle i did not enter offboard: it stays in its own mode, the others fly around."""
         logger.error("vehicle %d did not enter offboard (%s): planned around", i, error)

@@ -39,6 +39,7 @@ from gcs.config.fleet import StationConfig, VehicleConfig
 from gcs.estimation.margin import estimation_margin
 from gcs.exceptions import GcsError
 from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_planner
+from gcs.station import area_check
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import LostEvent, StationLog
@@ -261,6 +262,22 @@ class GroundStation:
             raise errors[0]
         self._health = self._spawn(self.health.run(), "fleet-health")
 
+    def _check_area(self) -> None:
+        """Keep on the ground every vehicle outside the flight area (`area_check`); fail when
+        none is left."""
+        world = self.scenario.planner.world
+        for i in range(self.size):
+            position, _ = self.fleet.state_of(i)
+            airborne = self.links[i].telemetry.airborne
+            height = self.vehicles[i].takeoff_height
+            start = float(self.scenario.drones[i].start[2])
+            to = start if height is None else float(position[2]) + height
+            why = area_check.refusal(world, position, airborne, to)
+            if why is not None:
+                self.fleet.on_outside_area(i, why)
+        if not self.fleet.any_active():
+            raise GcsError("every vehicle is outside the flight area ([world]): nothing to fly")
+
     def _build_planner(self) -> None:
         """The estimation margin from the connected vehicles, and the default planner with it."""
         margin = estimation_margin(
@@ -302,10 +319,12 @@ class GroundStation:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
         await self.connect()
+        self._check_area()
         self._build_planner()
         self._set_state("preparing")
         # the planner (a worker process) starts while the vehicles take off
-        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in range(self.size)))
+        flying = [i for i in range(self.size) if self.fleet.active()[i]]
+        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in flying))
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
@@ -314,9 +333,11 @@ class GroundStation:
         await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
         first, request, elapsed = await warm_up(self.replanner)
         switched = await asyncio.gather(
-            *(link.start_offboard() for link in self.links), return_exceptions=True
+            *(link.start_offboard() for link in self.links if link.state is not
+              LinkState.GROUNDED), return_exceptions=True
         )
-        for i, outcome in enumerate(switched):
+        started = [i for i, link in enumerate(self.links) if link.state is not LinkState.GROUNDED]
+        for i, outcome in zip(started, switched):
             if isinstance(outcome, BaseException):
                 self.fleet.on_no_offboard(i, outcome)  # not fought: the others fly around it
         if not self.fleet.any_active():

@@ -51,6 +51,8 @@ class StationLog:
         stalls: Times the loop watchdog found the station stalled and stopped the streams.
         beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
             than the tracking margin (`gcs.station.setpoint_streams`).
+        outside_area: (vehicle, why) of the vehicles kept on the ground because they were
+            outside the flight area at the start (`gcs.station.area_check`).
     """
 
     replans: int = 0
@@ -71,6 +73,7 @@ class StationLog:
     planner_restarts: int = 0
     stalls: int = 0
     beyond_tracking_margin: int = 0
+    outside_area: list[tuple[int, str]] = field(default_factory=list)
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

@@ -37,6 +37,7 @@ class LinkState(enum.Enum):
     HOLD = "hold"  # commanded by us at the end
     LANDING = "landing"
     LOST = "lost"
+    GROUNDED = "grounded"  # kept out of the flight before take-off: no setpoint, no command
     STOPPED = "stopped"
 
 

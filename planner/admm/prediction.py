@@ -25,6 +25,7 @@ import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 
+from planner.admm.area_rows import AreaRows, solve_with_rows, violations
 from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
@@ -62,6 +63,13 @@ class PredictionQP:
     max_acc: float
     n_copies: int
     _solver: osqp.OSQP | None = field(default=None, repr=False)
+    _factor: Array | None = field(default=None, repr=False)
+
+    def inverse_factor(self) -> Array:
+        """R^-1 with H = R'R (R upper triangular): quadprog's factorised Hessian, once."""
+        if self._factor is None:
+            self._factor = np.asarray(np.linalg.inv(np.linalg.cholesky(self.H).T))
+        return self._factor
 
     def box_solver(self) -> osqp.OSQP:
         if self._solver is None:
@@ -93,12 +101,14 @@ class PredictionResult:
         positions: p(0..N), (N + 1, 3) [m].
         velocities: v(0..N), (N + 1, 3) [m/s].
         box_active: True when OSQP was needed on at least one axis.
+        area_active: True when the flight area's rows (planner/admm/area_rows.py) were.
     """
 
     u: Array
     positions: Array
     velocities: Array
     box_active: bool
+    area_active: bool = False
 
 
 def build_prediction(
@@ -160,6 +170,7 @@ class PredictionCall:
     r: Array
     S: Array | None = None
     guess: Array | None = None
+    area: AreaRows | None = None
 
 
 def solve_prediction(
@@ -169,6 +180,7 @@ def solve_prediction(
     r: Array,
     S: Array | None = None,
     guess: Array | None = None,
+    area: AreaRows | None = None,
 ) -> PredictionResult:
     """Solve the prediction QP.
 
@@ -178,8 +190,9 @@ def solve_prediction(
         r: Reference position [m], (3,).
         S: sum over copies c of (lambda_c - rho * c), (N, 3); None when n_copies is 0.
         guess: A previous solution u (N, 3) whose saturated steps seed the box's active set.
+        area: The flight area's rows of this drone (planner/admm/area_rows.py), if any.
     """
-    return solve_predictions([PredictionCall(qp, p0, v0, r, S, guess)])[0]
+    return solve_predictions([PredictionCall(qp, p0, v0, r, S, guess, area)])[0]
 
 
 def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]:
@@ -225,7 +238,23 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
         u = np.clip(u, -qp.max_acc, qp.max_acc)
         p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
         v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
-        out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed))
+        area = call.area
+        active = False
+        if area is not None:
+            # The rows are on the exact rollout (the plan that is flown).
+            pe = np.vstack([call.p0, area.const_p(x0) + area.Pu @ u])
+            ve = np.vstack([call.v0, area.const_v(x0) + area.Vu @ u])
+            if violations(area, pe, ve):
+                g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+                if call.S is not None:
+                    g = g + qp.Ga @ call.S
+                with_rows = solve_with_rows(qp.inverse_factor(), g, qp.max_acc, area, u)
+                if with_rows is not None:
+                    u, active = with_rows, True
+                    p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
+                    v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed,
+                                    area_active=active))
     return out
 
 

@@ -36,10 +36,12 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
+from planner.admm.area_rows import AreaRows, area_rows
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
 from planner.admm.model import DoubleIntegrator, model_for
+from planner.admm.obstacles import obstacle_constraints
 from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
@@ -55,7 +57,7 @@ from planner.graph import component_of, diameter
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.safety import certificate
-from planner.safety.candidates import commit, escape, tail_plan
+from planner.safety.candidates import commit, escape_target, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
 from planner.safety.constraints import fixed_constraints
 
@@ -71,8 +73,17 @@ AHEADS = 4
 """Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
 
 JAM_ROUNDS = 2
-"""Rounds in a row without its full plan after which a drone at rest steps away from the
-crowd (planner/safety/candidates.py, `escape`)."""
+"""Rounds in a row without its full plan after which a drone at rest steps aside
+(planner/safety/candidates.py, `escape_target`)."""
+
+IDLE_ROUNDS = 3
+"""Rounds in a row at rest and short of its target, without getting nearer, after which a
+drone steps aside even though its plans pass (a deadlock of plans that all pass: a head-on pair
+that does not talk, each at its side of the pair's separating plane)."""
+IDLE_SPEED = 0.05
+"""[m/s] Slower than this, a drone is at rest for `IDLE_ROUNDS`."""
+IDLE_PROGRESS = 0.02
+"""[m] Getting nearer its target by less than this in a round is no progress."""
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
@@ -100,6 +111,10 @@ class Agent:
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
         self._stuck = 0  # rounds in a row without the full plan
+        self._idle = 0  # rounds in a row at rest short of the target, getting no nearer
+        self._last_distance = np.inf  # [m] to the target at the last round
+        self._leg: tuple[Array, Array] | None = None  # (from, to) [m]: the corridor's axis
+        self.area: AreaRows | None = None
         # The last few full plans past the replan, by round, for warm starts (the station may
         # fly one a few rounds old: a late plan is not flown).
         self._aheads: dict[int, Plan] = {}
@@ -134,6 +149,7 @@ class Agent:
         self.p0 = np.asarray(request.positions[i], float)
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
+        self._follow_leg()
         active = (
             np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
         )
@@ -166,14 +182,40 @@ class Agent:
             basis = ahead
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)
+        # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
+        cfg = self.config
+        self.area = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, cfg.corridor)
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
-        intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
+        intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r,
+                                  area=self.area).positions
         p_bar = warm.positions.copy() if warm is not None else intent.copy()
         p_bar[0] = self.p0
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
+
+    def _follow_leg(self) -> None:
+        """The corridor's axis: from the last target (the start at first) to the current one;
+        from where the drone is when that last target is beyond the corridor (a goal changed
+        in flight), and the idle count against the current target."""
+        distance = float(np.linalg.norm(self.p0 - self.r))
+        if self._leg is None or not np.array_equal(self._leg[1], self.r):
+            start = self.p0.copy()
+            if self._leg is not None:
+                last = self._leg[1]
+                e = self.r - last
+                s = float(np.clip((self.p0 - last) @ e / max(float(e @ e), 1e-18), 0.0, 1.0))
+                if float(np.linalg.norm(self.p0 - last - s * e)) <= self.config.corridor:
+                    start = last.copy()
+            self._leg = (start, self.r.copy())
+            self._idle, self._last_distance = 0, np.inf
+        resting = float(np.abs(self.v0).max()) < IDLE_SPEED
+        away = distance > max(IDLE_PROGRESS, 0.25 * self.config.min_separation)
+        nearer = self._last_distance - distance >= IDLE_PROGRESS
+        self._idle = self._idle + 1 if resting and away and not nearer else 0
+        if nearer or not resting:
+            self._last_distance = distance
 
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
@@ -229,6 +271,14 @@ class Agent:
             [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
             self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
         )
+        if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
+            eta, o, delta = obstacle_constraints(cfg, cfg.world, self.p0, self.v0, self.p_bar,
+                                                 self.intent, COUPLING_DISTANCE)
+            if eta.shape[0]:
+                f = self.fixed
+                self.fixed = dataclasses.replace(
+                    f, eta=np.concatenate([f.eta, eta]), o=np.concatenate([f.o, o]),
+                    delta=np.concatenate([f.delta, delta]))
         self.certifier = certificate.Certifier(
             self.index, cfg, self.committed, self.others, self.fixed.lost
         )
@@ -253,7 +303,7 @@ class Agent:
                 S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
         guess = self.pred.u if self.iteration > 0 else None
         self._elapsed = time.perf_counter() - tick
-        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess)
+        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess, self.area)
 
     def predicted(self, result: PredictionResult, solve_time: float = 0.0) -> Trajectory:
         """The second half of `predict`: keep the solution, and the Trajectory to send.
@@ -382,17 +432,24 @@ class Agent:
         def margins(plans: list[Motion]) -> Array:
             return self.certifier.before_finals(plans, self.neighbours)
 
+        checked = self.others or self.certifier.checks_world
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
-                                          margin if self.others else None, margins)
-        if self.short and self._stuck >= JAM_ROUNDS:
-            # Stuck at rest for rounds: step away from the crowd instead, if that is safe.
-            near = np.stack([self.committed[j].positions[0] for j in self.others])
-            out = escape(self.p0, self.v0, near, cfg)
-            if out is not None:
+                                          margin if checked else None, margins)
+        jammed = self.short and self._stuck >= JAM_ROUNDS
+        if jammed or self._idle >= IDLE_ROUNDS:
+            # Stuck at rest for rounds: step aside (bounded, inside the corridor and the area),
+            # if that is safe.
+            near = np.stack([self.committed[j].positions[0] for j in self.others]) \
+                if self.others else np.zeros((0, 3))
+            target = escape_target(self.p0, self.v0, self.r, near, cfg)
+            if target is not None:
+                out = solve_prediction(self._qp(0), self.p0, self.v0, target,
+                                       area=self.area).u
                 plan, _, passed = commit(self.p0, self.v0, out, cfg,
                                          lambda m: float(margins([m])[0]), margins)
                 if passed and float(np.abs(plan.accelerations).max()) > 0:
                     self.full, self.short = plan, True
+                    self._idle = 0
         return Final(self.index, self.round_id, *self.full_arrays)
 
     @property

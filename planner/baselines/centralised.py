@@ -7,7 +7,10 @@ subject to each drone's input box, the coupled pairs' linearised constraints
     eta_ij(k)' (p_i(k) - p_j(k)) >= delta_ij(k),   k = 1..N
 
 and each drone's own constraints (planner/safety/constraints.py: lost vehicles, committed plans it
-plans around, separating planes) eta(k)' (p_i(k) - o(k)) >= delta(k). `build_centralised`
+plans around, separating planes, and static obstacles, planner/admm/obstacles.py)
+eta(k)' (p_i(k) - o(k)) >= delta(k), and the flight area's rows of its prediction
+(planner/admm/area_rows.py: floor, ceiling, fence, speed limits, braking tails, corridor)
+n_p' p_i(k) + n_v' v_i(k) <= b(k), so that the side-by-side is fair. `build_centralised`
 writes that problem as one sparse QP from the agents' own data (so it is exactly the round they
 solved), and `solve_centralised` solves it with OSQP.
 
@@ -39,6 +42,7 @@ import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 
+from planner.admm.area_rows import AreaRows
 from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
@@ -68,6 +72,8 @@ class LinearisedAgent(Protocol):
     def delta(self) -> Array: ...
     @property
     def fixed(self) -> _Fixed: ...
+    @property
+    def area(self) -> AreaRows | None: ...
 
 
 class _Fixed(Protocol):
@@ -89,7 +95,8 @@ class CentralisedQP:
         P: Hessian, sparse (9MN, 9MN).
         q: Gradient (9MN,).
         A: Constraint matrix; rows: pair constraints (N per pair), own constraints (N each),
-            dynamics (2N per drone and axis, equalities), the input box (N per drone and axis).
+            dynamics (2N per drone and axis, equalities), the input box (N per drone and axis),
+            then the flight area's rows (upper bounds only).
         lower, upper: Its bounds (upper is inf on the separation rows).
         constant: So that 1/2 z'Pz + q'z + constant is the total cost, the sum of J.
         pairs: The coupled pairs (i, j), i < j, in the order of their rows.
@@ -322,6 +329,22 @@ def build_centralised(
     cols.append(u_cols)
     vals.append(np.ones(u_cols.size))
     offset += u_cols.size
+    area_upper = []
+    for d, i in enumerate(drones):
+        area = agents[i].area
+        if area is None:
+            continue
+        for f, k in zip(*np.nonzero(np.isfinite(area.bound))):
+            for axis in range(3):
+                base = (3 * d + axis) * width
+                for col, coef in ((base + n + k, area.n_p[f, axis]),
+                                  (base + 2 * n + k, area.n_v[f, axis])):
+                    if coef != 0.0:
+                        rows.append(np.array([offset]))
+                        cols.append(np.array([col]))
+                        vals.append(np.array([coef]))
+            area_upper.append(area.bound[f, k])
+            offset += 1
     A = sp.csc_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(offset, nv)
     )
@@ -333,8 +356,8 @@ def build_centralised(
         P=P,
         q=q,
         A=A,
-        lower=np.concatenate([separation_lower, rhs, -box]),
-        upper=np.concatenate([np.full(separation, np.inf), rhs, box]),
+        lower=np.concatenate([separation_lower, rhs, -box, np.full(len(area_upper), -np.inf)]),
+        upper=np.concatenate([np.full(separation, np.inf), rhs, box, np.asarray(area_upper)]),
         constant=constant,
         pairs=tuple(pairs),
         own_rows=own_rows,

@@ -11,7 +11,9 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
 request. Version 2 carries a sender's copies of an exchange as one COPIES message, each
 receiver taking its own row (version 1's COPY, one copy to one receiver, kind 3, is gone).
 Version 3's TRAJECTORY carries who converged (planner/admm/stopping.py) as bit masks, where version
-2 carried a table of residuals.
+2 carried a table of residuals. Version 4's REQUEST settings carry the flight area, `world`
+(planner/world.py, `World.to_dict`: floor, ceiling, fence, speed limits, obstacles) and the
+corridor; a version 3 agent would plan without them, so it is refused by the version check.
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
@@ -56,10 +58,11 @@ from planner.config import PlannerConfig
 from planner.exceptions import ConfigurationError, WireError
 from planner.protocol.messages import Copies, Final, Hello, Message, Trajectory
 from planner.protocol.plan import Obstacle, Plan, ReplanRequest
+from planner.world import World
 
 Array = npt.NDArray[np.float64]
 
-VERSION = 3
+VERSION = 4
 MAGIC = b"SG"
 HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
@@ -180,6 +183,14 @@ def _header(kind: int, fleet: str, round_id: int, step: int, sender: int, receiv
                        horizon)
 
 
+def _settings(cfg: PlannerConfig) -> dict[str, object]:
+    """The planner settings as JSON: every field, the world as `World.to_dict` says."""
+    out: dict[str, object] = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)
+                              if f.name != "world"}
+    out["world"] = cfg.world.to_dict()
+    return out
+
+
 def _write_plan(w: _Writer, plan: Plan) -> None:
     n = plan.horizon
     w.pack("HIHddBBHdd", plan.drone, plan.round_id, n, plan.t0, plan.dt,
@@ -261,7 +272,7 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
     """The bytes of the station's replan request."""
     req, cfg = envelope.request, envelope.config
     m, n = req.size, cfg.horizon
-    settings = json.dumps(dataclasses.asdict(cfg), separators=(",", ":")).encode("utf-8")
+    settings = json.dumps(_settings(cfg), separators=(",", ":")).encode("utf-8")
     topology = req.components is not None and req.diameters is not None
     flags = (INDEPENDENT * req.independent | HAS_ITERATION_BUDGET * (req.iteration_budget is
              not None) | HAS_TOPOLOGY * topology)
@@ -374,8 +385,11 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     raw = bytes(r.array((length,), "u1"))
     try:
         settings = json.loads(raw.decode("utf-8"))
-        config = PlannerConfig(**settings)
-    except (UnicodeDecodeError, ValueError, TypeError, ConfigurationError) as e:
+        if not isinstance(settings, dict):
+            raise TypeError(f"a JSON object, not {type(settings).__name__}")
+        world = World.from_dict(settings.pop("world", {}))
+        config = PlannerConfig(**settings, world=world)
+    except (UnicodeDecodeError, ValueError, TypeError, KeyError, ConfigurationError) as e:
         raise WireError("malformed", f"planner settings: {e}") from e
     n = config.horizon
     if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_TOPOLOGY:

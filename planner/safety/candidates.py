@@ -60,22 +60,44 @@ def commit(
     return plans[int(good[0]) if good.size else -1], True, bool(good.size)
 
 
-def escape(p0: Array, v0: Array, others: Array, config: PlannerConfig) -> Array | None:
-    """Inputs (N, 3) [m/s^2] that move a drone at rest away from the others' committed
-    positions `others` (J, 3) [m] within twice the separation: the way out of a jam, where
-    every drone's plan runs into another one's stopping place. None when nothing is near."""
-    d = p0[None] - others
-    dist = np.linalg.norm(d, axis=-1)
-    near = dist < 2.0 * config.planning_separation
-    if not near.any() or float(np.abs(v0).max()) > 0.1:
+ESCAPE_SPEED = 0.1
+"""[m/s] A drone faster than this does not step aside: it is not stuck."""
+
+
+def escape_target(
+    p0: Array, v0: Array, target: Array, others: Array, config: PlannerConfig
+) -> Array | None:
+    """Where a stuck drone at rest steps to: one planning separation to the right of its way
+    to `target` (about the up axis, as every pair's constraint normal is tilted, so two drones
+    stuck face to face step apart), turned away from the others' committed positions `others`
+    (J, 3) [m] within twice the separation, never backwards. The step is planned by the
+    prediction QP with the area's and the corridor's rows (planner/admm/area_rows.py), so it
+    stays inside both however often it repeats. None when the drone moves or has no way."""
+    if float(np.abs(v0).max()) > ESCAPE_SPEED:
         return None
-    push = (d[near] / np.maximum(dist[near], 1e-9)[:, None] ** 2).sum(axis=0)
-    norm = float(np.linalg.norm(push))
-    if norm < 1e-9:
+    way = np.asarray(target, float) - p0
+    distance = float(np.linalg.norm(way))
+    if distance < 1e-6:
         return None
-    u = np.zeros((config.horizon, 3))
-    u[:] = 0.5 * config.max_acc * push / norm / np.abs(push / norm).max()
-    return u
+    heading = way / distance
+    right = np.cross([0.0, 0.0, 1.0], heading)
+    if float(np.linalg.norm(right)) < 1e-6:  # a vertical way: to the east of it
+        right = np.array([0.0, 1.0, 0.0])
+    direction = right / np.linalg.norm(right)
+    if others.size:
+        d = p0[None] - others
+        dist = np.linalg.norm(d, axis=-1)
+        near = dist < 2.0 * config.planning_separation
+        if near.any():
+            push = (d[near] / np.maximum(dist[near], 1e-9)[:, None] ** 2).sum(axis=0)
+            back = float(push @ heading)
+            if back < 0.0:
+                push = push - back * heading
+            norm = float(np.linalg.norm(push))
+            if norm > 1e-9:
+                direction = direction + 0.5 * push / norm
+    direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
+    return np.asarray(p0 + config.planning_separation * direction)
 
 
 def tail_plan(

@@ -33,6 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.config import PlannerConfig
+from planner.safety.area import AreaCheck
 from planner.safety.commitment import (
     CommittedMotions,
     Motion,
@@ -171,6 +172,8 @@ class Certifier:
         self.committed = committed
         self.others = list(others)
         self.lost = lost
+        # The flight area (planner/safety/area.py): a plan that leaves it is not certified.
+        self.area = AreaCheck(config.world, config.dt)
         self._pairs: dict[int, Pairs] = {}
         self._part: tuple[int, Array, tuple[Array, Array]] | None = None
 
@@ -219,7 +222,16 @@ class Certifier:
             part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
         out = margins(full, tail, against, theirs, obstacles, dt, blocking, part)
+        if self.area.active and finite:
+            world = float(self.area.margins(stack_motions([full]), stack_motions([tail]))[0])
+            out = (min(out[0], world), out[1])
         return out if finite else (-math.inf, out[1])
+
+    @property
+    def checks_world(self) -> bool:
+        """Whether the flight area bounds this drone's plans (then every plan is checked,
+        alone or not)."""
+        return self.area.active
 
     def before_finals(
         self, plans: Sequence[Motion], pending: Collection[int],
@@ -245,6 +257,8 @@ class Certifier:
             planes[:, [j in pending for j in against.others]] = math.inf
             out = np.minimum(vs_tail, planes).min(axis=-1)
         out = np.minimum(out, _vs_obstacles(X, obstacles, cfg.dt))
+        if self.area.active:
+            out = np.minimum(out, self.area.margins(X, stack_motions([tail])))
         return np.where(finite, out, -math.inf)
 
 

@@ -39,6 +39,7 @@ came from an override is reported with the path "<override>".
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import logging
 from collections.abc import Mapping, Sequence
@@ -54,6 +55,8 @@ from planner.exceptions import ScenarioError
 from planner.scenarios import overrides as _overrides
 from planner.scenarios.tables import GRAPH_KEYS, NETWORK_KEYS, PLANNER_KEYS, SettingsTables
 from planner.scenarios.toml_tables import read_toml
+from planner.scenarios.world import WORLD_KEYS, check_points, parse_world
+from planner.world import SCENARIO_GROUND
 
 logger = logging.getLogger(__name__)
 
@@ -71,12 +74,14 @@ TOP_KEYS = (
     "planner",
     "graph",
     "network",
+    "world",
     "drones",
 )
 DRONE_KEYS = ("start", "goal", "waypoints")
 SCHEMA = _overrides.OverrideSchema(
     top=TOP_KEYS,
-    tables={"planner": PLANNER_KEYS, "graph": GRAPH_KEYS, "network": NETWORK_KEYS},
+    tables={"planner": PLANNER_KEYS, "graph": GRAPH_KEYS, "network": NETWORK_KEYS,
+            "world": tuple(k for k in WORLD_KEYS if k != "obstacles")},
     arrays={"drones": DRONE_KEYS},
 )
 """What --set overrides may name."""
@@ -160,7 +165,8 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
 
 def parse_scenario(
-    data: Mapping[str, Any], source: str = "<memory>", overrides: Sequence[str] = ()
+    data: Mapping[str, Any], source: str = "<memory>", overrides: Sequence[str] = (),
+    ground: float = SCENARIO_GROUND,
 ) -> Scenario:
     """Validate a scenario already read from TOML (or built as a dict).
 
@@ -168,6 +174,8 @@ def parse_scenario(
         data: The TOML document as a mapping.
         source: Where it came from, named in error messages.
         overrides: "dotted.key=value" strings applied before validation.
+        ground: [m] The ground's z in the document's frame (the [world] table's default
+            floor is 0.5 m above it): a scenario's, or a fleet file's (planner/world.py).
 
     Raises:
         ScenarioError: Naming `source` (or "<override>" for a bad override), the key and what
@@ -175,7 +183,7 @@ def parse_scenario(
     """
     data = apply_overrides(data, overrides, source)
     try:
-        return _Parser(source).scenario(data)
+        return _Parser(source, ground).scenario(data)
     except ScenarioError as e:
         blamed = _overrides.blame_override(e, overrides)
         if blamed is e:
@@ -202,6 +210,10 @@ def apply_overrides(
 class _Parser(SettingsTables):
     """Validates one scenario document."""
 
+    def __init__(self, source: str, ground: float = SCENARIO_GROUND) -> None:
+        super().__init__(source)
+        self.ground = ground
+
     def scenario(self, data: Mapping[str, Any]) -> Scenario:
         self.check_keys(data, TOP_KEYS, "")
         for key in ("name", "duration", "drones"):
@@ -222,6 +234,13 @@ class _Parser(SettingsTables):
         drones = self.drones(data["drones"])
         graph = self.graph(self.table(data.get("graph", {}), "graph"), len(drones))
         network = self.network(self.table(data.get("network", {}), "network"))
+        world = parse_world(self, self.table(data.get("world", {}), "world"), self.ground)
+        check_points(self, world, [
+            (f"drones[{i}].{what}", point) for i, d in enumerate(drones)
+            for what, point in (("start", d.start), *((f"waypoints[{k}]", w) for k, w in
+                                                      enumerate(d.waypoints)), ("goal", d.goal))
+        ])
+        planner = dataclasses.replace(planner, world=world)
         warnings = self.separation_warnings(drones, planner.min_separation)
         for warning in warnings:
             logger.warning("%s", warning)

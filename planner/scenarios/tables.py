@@ -18,7 +18,8 @@ from planner.config import GraphConfig, NetworkConfig, PlannerConfig
 from planner.exceptions import ConfigurationError
 from planner.scenarios.toml_tables import TableParser
 
-PLANNER_KEYS = tuple(f.name for f in fields(PlannerConfig))
+PLANNER_KEYS = tuple(f.name for f in fields(PlannerConfig) if f.name != "world")
+"""The [planner] keys: every PlannerConfig field but `world` (the [world] table's)."""
 GRAPH_KEYS = tuple(f.name for f in fields(GraphConfig))
 GRAPH_KINDS = typing.get_args(typing.get_type_hints(GraphConfig)["kind"])
 NETWORK_KEYS = tuple(f.name for f in fields(NetworkConfig))

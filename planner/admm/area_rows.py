@@ -1,0 +1,298 @@
+"""The flight area as rows of a drone's prediction QP (planner/admm/prediction.py): its floor,
+ceiling, fence and speed limits, the braking tail from every step, and its corridor.
+
+Every row reads one step k = 1..N of the prediction,
+
+    n_p' p(k) + n_v' v(k) <= b(k),
+
+linear in the inputs u through the exact zero-order-hold rollout (whatever model the objective
+uses: the plan is flown on the exact one):
+
+- the area (planner/world.py, n'p <= b): n_p = n, with the bulge of a step between its samples,
+  |n|_1 a T^2 / 8, taken off b;
+- braking to rest from step k at max_acc per axis (what a committed plan does after its replan,
+  and every shorter commitment, planner/safety/candidates.py) stays inside: along an axis-aligned
+  normal the stop takes w^2 / (2 a) + a T^2 / 8 more, w = n'v, and w^2 is bounded by the chords
+  of a piecewise-linear interpolation (one row per chord: max of chords >= w^2 on [0, v_max]);
+  along a fence edge at an angle, the per-axis stops are bounded the same way axis by axis, one
+  row per combination of chords;
+- speed: v_z <= max_speed_up, -v_z <= max_speed_down, and the horizontal velocity inside the
+  regular 16-gon inscribed in the circle of radius max_speed_horizontal (a braking tail only
+  shrinks each axis's speed, and the 16-gon is symmetric in each axis, so the tail stays in);
+- the corridor: an octagonal prism of half-width `corridor` around the drone's leg (from the
+  last target, or its start, to its current target), grown to hold the drone where it is: no
+  step-away, escape or ADMM iterate leaves it (planner/agents/agent.py).
+
+A row that cannot be met (a state already beyond it) is relaxed to what full effort away from it
+achieves at each step, so the rows always admit the full push away. `violations` checks a
+prediction against the rows; `solve_with_rows` solves the QP with them exactly (quadprog,
+Goldfarb-Idnani), adding violated rows until none is.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from flightmath.log_throttle import Throttle
+from planner.admm.model import DoubleIntegrator
+from planner.config import PlannerConfig
+from planner.world import World
+
+logger = logging.getLogger(__name__)
+_throttle = Throttle(logger)
+
+Array = npt.NDArray[np.float64]
+
+AXIS_CHORDS = (0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+"""[m/s] Nodes of the braking chords along axis-aligned normals without a speed limit (with
+one, they are scaled to end at it): the stop w^2 / (2 a) is overestimated by at most
+(w_{i+1} - w_i)^2 / (8 a) between nodes, 3 cm below 1 m/s at 1 m/s^2."""
+OBLIQUE_CHORDS = (0.0, 1.5, 4.0)
+"""[m/s] The same for a fence edge at an angle (rows per edge: the chords' count squared)."""
+HORIZONTAL_FACES = 16
+"""Faces of the polygon that stands in for the horizontal speed circle."""
+CORRIDOR_FACES = 8
+"""Side faces of the corridor's prism (plus its two end caps)."""
+RELAX = 1e-3
+"""[m] A row beyond reach is relaxed to this above what full effort achieves."""
+FEASIBILITY = 1e-7
+"""[m] A row counts as violated beyond this."""
+NEAR = 0.05
+"""[m] Rows within this of their bound at the box's solution enter the first exact solve."""
+MAX_ROUNDS = 6
+"""Rounds of adding violated rows to the exact solve."""
+
+
+@dataclass(frozen=True)
+class AreaRows:
+    """One drone's rows for one round: n_p' p(k) + n_v' v(k) <= bound(k), k = 1..N.
+
+    Attributes:
+        n_p, n_v: (F, 3) per family of rows.
+        bound: (F, N) [m] per step (inf: no row), relaxed to what is reachable.
+        const: (F, N) the initial state's part of each row's left-hand side.
+        Px, Pu, Vx, Vu: The exact rollout's matrices (planner/admm/model.py).
+    """
+
+    n_p: Array
+    n_v: Array
+    bound: Array
+    const: Array
+    Px: Array
+    Pu: Array
+    Vx: Array
+    Vu: Array
+
+    @property
+    def count(self) -> int:
+        return int(np.isfinite(self.bound).sum())
+
+    @functools.cached_property
+    def rows_u(self) -> Array:
+        """(F, N, 3, N) each row's coefficients on the inputs u (axis, step): the rows are
+        C u <= d (built only when a prediction breaks a row)."""
+        return np.asarray(self.n_p[:, None, :, None] * self.Pu[None, :, None, :]
+                          + self.n_v[:, None, :, None] * self.Vu[None, :, None, :])
+
+    def const_p(self, x0: Array) -> Array:
+        """The exact rollout's positions p(1..N) (N, 3) with no input, from x0 = [p0, v0]."""
+        return np.asarray(self.Px @ x0)
+
+    def const_v(self, x0: Array) -> Array:
+        """The same for the velocities."""
+        return np.asarray(self.Vx @ x0)
+
+    @property
+    def d(self) -> Array:
+        """(F, N) the rows' right-hand side on u."""
+        return np.asarray(self.bound - self.const)
+
+    def excess(self, positions: Array, velocities: Array) -> Array:
+        """How far (F, N) [m] a prediction (p, v (N + 1, 3)) goes beyond each row."""
+        values = self.n_p @ positions[1:].T + self.n_v @ velocities[1:].T
+        return np.asarray(values - self.bound)
+
+
+@functools.lru_cache(maxsize=16)
+def _exact(dt: float, n: int) -> tuple[Array, Array, Array, Array]:
+    return DoubleIntegrator(dt, exact=True).rollout_matrices(n)
+
+
+def _chords(nodes: tuple[float, ...], top: float) -> list[tuple[float, float]]:
+    """(slope, intercept) of the chords of w^2 between consecutive nodes (scaled to end at
+    `top` when it is finite): w^2 <= slope w - intercept on [node_i, node_i+1]."""
+    ws = np.asarray(nodes) * (top / nodes[-1] if math.isfinite(top) else 1.0)
+    return [(float(a + b), float(a * b)) for a, b in zip(ws[:-1], ws[1:])]
+
+
+def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
+              corridor: float) -> tuple[Array, Array, Array]:
+    """The families of rows before relaxation: n_p, n_v (F, 3), b (F,) [m] or [m/s]."""
+    a, T = cfg.max_acc, cfg.dt
+    n_p: list[Array] = []
+    n_v: list[Array] = []
+    b: list[float] = []
+
+    def add(p: Array, v: Array, bound: float) -> None:
+        n_p.append(np.asarray(p, float))
+        n_v.append(np.asarray(v, float))
+        b.append(float(bound))
+
+    normals, offsets = world.half_spaces()
+    bulge = a * T * T / 8.0
+    for n, off in zip(normals, offsets):
+        add(n, np.zeros(3), off - np.abs(n).sum() * bulge)
+        axis = np.flatnonzero(np.abs(n) > 1e-12)
+        if axis.size == 1:  # along an axis: the stop is exact per axis
+            k = int(axis[0])
+            if k == 2:
+                top = world.max_speed_down if n[2] < 0 else world.max_speed_up
+            else:
+                top = world.max_speed_horizontal
+            for slope, cut in _chords(AXIS_CHORDS, top):
+                add(n, n * slope / (2 * a), off - bulge + cut / (2 * a))
+        else:  # a fence edge at an angle: per-axis stops, chords combined axis by axis
+            chords = [(0.0, 0.0), *_chords(OBLIQUE_CHORDS, world.max_speed_horizontal)]
+            for cx in chords:
+                for cy in chords:
+                    if cx == (0.0, 0.0) and cy == (0.0, 0.0):
+                        continue
+                    v = np.array([n[0] * cx[0], n[1] * cy[0], 0.0]) / (2 * a)
+                    extra = (abs(n[0]) * cx[1] + abs(n[1]) * cy[1]) / (2 * a)
+                    add(n, v, off - bulge * np.abs(n).sum() + extra)
+    zero = np.zeros(3)
+    if math.isfinite(world.max_speed_up):
+        add(zero, np.array([0.0, 0.0, 1.0]), world.max_speed_up)
+    if math.isfinite(world.max_speed_down):
+        add(zero, np.array([0.0, 0.0, -1.0]), world.max_speed_down)
+    if math.isfinite(world.max_speed_horizontal):
+        apothem = world.max_speed_horizontal * math.cos(math.pi / HORIZONTAL_FACES)
+        for f in range(HORIZONTAL_FACES):
+            angle = 2.0 * math.pi * f / HORIZONTAL_FACES
+            add(zero, np.array([math.cos(angle), math.sin(angle), 0.0]), apothem)
+    if leg is not None and corridor > 0:
+        start, end = (np.asarray(x, float) for x in leg)
+        axis_vec = end - start
+        length = float(np.linalg.norm(axis_vec))
+        e = axis_vec / length if length > 1e-9 else np.array([1.0, 0.0, 0.0])
+        up = np.array([0.0, 0.0, 1.0]) if abs(e[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        u1 = np.cross(up, e)
+        u1 /= np.linalg.norm(u1)
+        u2 = np.cross(e, u1)
+        add(-e, zero, corridor - e @ start)
+        add(e, zero, corridor + e @ end)
+        for f in range(CORRIDOR_FACES):
+            angle = 2.0 * math.pi * f / CORRIDOR_FACES
+            d = math.cos(angle) * u1 + math.sin(angle) * u2
+            add(d, zero, corridor + d @ start)
+    if not b:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+    return np.stack(n_p), np.stack(n_v), np.asarray(b)
+
+
+def corridor_width(corridor: float, p0: Array, leg: tuple[Array, Array]) -> float:
+    """The corridor's half-width [m] for a drone at p0: `corridor`, grown to hold the drone
+    (with 5 cm to spare) when it is outside (a timed-out waypoint, a tracking error)."""
+    start, end = (np.asarray(x, float) for x in leg)
+    e = end - start
+    s = float(np.clip((p0 - start) @ e / max(float(e @ e), 1e-18), 0.0, 1.0))
+    off = float(np.linalg.norm(p0 - (start + s * e)))
+    return max(corridor, off + 0.05)
+
+
+def area_rows(
+    cfg: PlannerConfig, world: World, p0: Array, v0: Array,
+    leg: tuple[Array, Array] | None = None, corridor: float = 0.0,
+) -> AreaRows | None:
+    """The rows of a drone at (p0 [m], v0 [m/s]) in `world`, with its corridor around `leg`
+    (half-width `corridor` [m], 0: none); None when there are none."""
+    if leg is not None and corridor > 0:
+        corridor = corridor_width(corridor, p0, leg)
+    n_p, n_v, b = _families(world, cfg, leg, corridor)
+    if not b.size:
+        return None
+    n = cfg.horizon
+    Px, Pu, Vx, Vu = _exact(cfg.dt, n)
+    x0 = np.vstack([p0, v0])  # (2, 3)
+    p_free = Px @ x0  # (N, 3): the state's part of p(k), v(k)
+    v_free = Vx @ x0
+    const = n_p @ p_free.T + n_v @ v_free.T  # (F, N)
+    # Full effort: each input's coefficient is n_p,a Pu + n_v,a Vu (the same sign per axis).
+    pu_sum, vu_sum = Pu.sum(axis=1), Vu.sum(axis=1)  # (N,)
+    reach = cfg.max_acc * (np.abs(n_p).sum(axis=1)[:, None] * pu_sum[None]
+                           + np.abs(n_v).sum(axis=1)[:, None] * vu_sum[None])
+    lowest = const - reach
+    highest = const + reach
+    bound = np.maximum(np.broadcast_to(b[:, None], const.shape), lowest + RELAX)
+    keep = (highest > bound - FEASIBILITY).any(axis=1)  # rows that can ever be active
+    if not keep.any():
+        return None
+    n_p, n_v, bound, const = n_p[keep], n_v[keep], bound[keep], const[keep]
+    bound = np.where(highest[keep] > bound - FEASIBILITY, bound, np.inf)
+    return AreaRows(n_p, n_v, bound, const, Px, Pu, Vx, Vu)
+
+
+def violations(rows: AreaRows, positions: Array, velocities: Array) -> bool:
+    """Whether a prediction (p, v (N + 1, 3)) breaks any of the rows."""
+    return bool((rows.excess(positions, velocities) > FEASIBILITY).any())
+
+
+def solve_with_rows(
+    H_inv_factor: Array, g: Array, max_acc: float, rows: AreaRows, u_box: Array,
+) -> Array | None:
+    """The prediction QP min 1/2 u'Hu + g'u, |u| <= max_acc, with the area rows, exactly.
+
+    Args:
+        H_inv_factor: R^-1 of one axis's Hessian H = R'R (quadprog's factorised form).
+        g: The gradient per axis, (N, 3).
+        max_acc: The box [m/s^2].
+        rows: The drone's rows.
+        u_box: The solution with the box alone, (N, 3): its violated and nearly active rows
+            start the active set.
+
+    Returns:
+        u (N, 3), or None when the rows cannot all be met (the caller keeps the box's
+        solution, and the certificate judges it).
+    """
+    import quadprog
+
+    n = g.shape[0]
+    G_inv = np.kron(np.eye(3), H_inv_factor)  # blocks of x, y, z
+    a = -g.T.ravel()
+    d = rows.d
+    finite = np.isfinite(d)
+    C_all = rows.rows_u.reshape(*d.shape, 3 * n)  # (F, N, 3N), axis-major columns
+    eye = np.eye(3 * n)
+    box_C = np.vstack([eye, -eye])
+    box_b = -max_acc * np.ones(6 * n)
+
+    def excess_of(u: Array) -> Array:
+        flat = u.T.ravel()
+        return np.where(finite, C_all @ flat - d, -np.inf)
+
+    chosen = finite & (excess_of(u_box) > -NEAR)
+    u = u_box
+    for _ in range(MAX_ROUNDS):
+        C = C_all[chosen]
+        A = np.vstack([box_C, -C]).T
+        b = np.concatenate([box_b, -d[chosen]])
+        try:
+            x = quadprog.solve_qp(G_inv, a, A, b, 0, True)[0]
+        except ValueError as e:  # "constraints are inconsistent, no solution"
+            _throttle.log(logging.DEBUG, "area", "prediction: the area rows cannot all be "
+                          "met (%s)", e)
+            return None
+        u = np.ascontiguousarray(x.reshape(3, n).T)
+        over = finite & ~chosen & (excess_of(u) > FEASIBILITY)
+        if not over.any():
+            return np.clip(u, -max_acc, max_acc)
+        chosen |= over
+    _throttle.log(logging.DEBUG, "area", "prediction: area rows still violated after %d "
+                  "rounds", MAX_ROUNDS)
+    return np.clip(u, -max_acc, max_acc)
