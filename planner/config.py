@@ -39,7 +39,8 @@ class PlannerConfig:
             head-on encounters pass each other instead of deadlocking.
         corridor: Half-width [m] of the corridor around each drone's leg (from its last target,
             or its start, to its current target) that its plans keep to (0: none): a prism of
-            eight sides and two end caps (planner/admm/area_rows.py).
+            eight sides, capped and chamfered at its ends (planner/admm/area_rows.py); its
+            vertices are at most 1.17 half-widths from the leg.
         world: The flight area: floor, ceiling, fence, speed limits and static obstacles
             (planner/world.py); a scenario's or fleet file's [world] table, not a [planner]
             key.
@@ -60,7 +61,7 @@ class PlannerConfig:
     model: Literal["zoh", "euler"] = "zoh"
     commands: Literal["prediction", "coordination"] = "prediction"
     tilt: float = 0.25
-    corridor: float = 1.5
+    corridor: float = 1.3
     world: World = World()
 
     def __post_init__(self) -> None:

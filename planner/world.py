@@ -342,7 +342,12 @@ class World:
                 A = np.stack([n2[i - 1], n2[i]])
                 x, y = np.linalg.solve(A, np.array([b[i - 1], b[i]]))
                 verts.append((float(x), float(y)))
+            poly, before = np.asarray(verts), np.asarray(fence)
+            kept = np.sum((np.roll(poly, -1, axis=0) - poly)
+                          * (np.roll(before, -1, axis=0) - before), axis=1)
             try:
+                if (kept <= 1e-9).any():  # an edge turned round: the margin eats the fence
+                    raise ConfigurationError("an edge vanished")
                 fence = convex_polygon(verts)
             except ConfigurationError as e:
                 raise ConfigurationError(

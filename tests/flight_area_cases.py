@@ -68,8 +68,8 @@ class Case:
         doc: The scenario document (with its [world] table).
         world: The [world] table alone.
         paths: Per drone, its start, waypoints and goal, (K, 3) [m].
-        straight: [s] the straight-line time of the slowest drone's path at max_acc (each leg
-            from rest to rest: 2 sqrt(L / a)).
+        straight: [s] the straight-line time of the slowest drone's path at max_acc and within
+            the speed limits (each leg from rest to rest, `leg_time`).
     """
 
     params: CaseParams
@@ -193,9 +193,10 @@ def make_case(params: CaseParams) -> Case:
     low = float(points[:, 2].min())
     world["floor"] = low - float(rng.choice([0.0, rng.uniform(0.05, 1.5)]))
     if params.ceiling:
-        world["ceiling"] = float(points[:, 2].max()) + float(rng.uniform(0.2, 2.0))
+        world["ceiling"] = float(points[:, 2].max()) + float(rng.uniform(0.3, 2.0))
     lo_xy, hi_xy = points[:, :2].min(axis=0), points[:, :2].max(axis=0)
-    pad = float(rng.uniform(0.3, 1.5))
+    # room to step aside within the fence: at least 0.8 m and 1.5 delta round every point
+    pad = float(rng.uniform(max(0.8, 1.5 * delta), 2.0))
     if params.fence == "box":
         world["fence"] = {"min": (lo_xy - pad).tolist(), "max": (hi_xy + pad).tolist()}
     elif params.fence == "polygon":
@@ -209,7 +210,7 @@ def make_case(params: CaseParams) -> Case:
     while len(obstacles) < params.obstacles and tries < 200:
         tries += 1
         ob = _obstacle(rng, starts, goals)
-        if _clear_of(ob, points, delta):
+        if _clear_of(ob, points, delta) and _passable(ob, world, obstacles, delta):
             obstacles.append(ob)
     if obstacles:
         world["obstacles"] = obstacles
@@ -222,11 +223,7 @@ def make_case(params: CaseParams) -> Case:
     if params.capped:
         graph["max_neighbours"] = int(rng.integers(1, 4))
     paths = [np.vstack([starts[i], *waypoints[i], goals[i]]) for i in range(m)]
-    straight = max(
-        sum(2.0 * math.sqrt(float(np.linalg.norm(b - a)) / max_acc)
-            for a, b in zip(path[:-1], path[1:]))
-        for path in paths
-    )
+    straight = max(path_time(path, max_acc, world) for path in paths)
     duration = max(MIN_BUDGET, 3.0 * straight) + 2.0
     drones = []
     for i in range(m):
@@ -246,6 +243,31 @@ def make_case(params: CaseParams) -> Case:
         "world": world,
     }
     return Case(params, doc, world, paths, straight)
+
+
+def leg_time(a: Array, b: Array, max_acc: float, world: dict[str, Any]) -> float:
+    """[s] From rest at a to rest at b [m] in a straight line at max_acc [m/s^2], no faster
+    than the world's speed limits along that line (a trapezoid of speed)."""
+    d = np.asarray(b, float) - np.asarray(a, float)
+    length = float(np.linalg.norm(d))
+    if length < 1e-12:
+        return 0.0
+    e = d / length
+    top = math.inf
+    horizontal = math.hypot(e[0], e[1])
+    if horizontal > 1e-9 and "max_speed_horizontal" in world:
+        top = min(top, world["max_speed_horizontal"] / horizontal)
+    key = "max_speed_up" if e[2] > 0 else "max_speed_down"
+    if abs(e[2]) > 1e-9 and key in world:
+        top = min(top, world[key] / abs(e[2]))
+    if length >= top * top / max_acc:
+        return length / top + top / max_acc
+    return 2.0 * math.sqrt(length / max_acc)
+
+
+def path_time(path: Array, max_acc: float, world: dict[str, Any]) -> float:
+    """[s] `leg_time` summed over a path's legs (start, waypoints, goal)."""
+    return sum(leg_time(a, b, max_acc, world) for a, b in zip(path[:-1], path[1:]))
 
 
 def _hull_fence(xy: Array, pad: float) -> list[list[float]]:
@@ -274,6 +296,35 @@ def _obstacle(rng: np.random.Generator, starts: Array, goals: Array) -> dict[str
 def _clear_of(ob: dict[str, Any], points: Array, delta: float) -> bool:
     """No start, goal or waypoint within the obstacle's margin plus delta."""
     return bool((obstacle_distance(ob, points) > ob["margin"] + delta).all())
+
+
+def _passable(ob: dict[str, Any], world: dict[str, Any], others: list[dict[str, Any]],
+              delta: float) -> bool:
+    """A way round the obstacle: its grown extent at least 2 delta + 0.3 m from the fence and
+    from every other obstacle's (sampled on a ring round it)."""
+    gap = 2.0 * delta + 0.3
+    if ob["kind"] == "box":
+        lo, hi = np.array(ob["min"]), np.array(ob["max"])
+        centre, reach = 0.5 * (lo + hi), float(np.linalg.norm(0.5 * (hi - lo)[:2]))
+    else:
+        centre = np.array([*ob["centre"], 0.0])
+        reach = ob["radius"]
+    reach += ob["margin"]
+    poly = fence_polygon(world.get("fence"))
+    if poly is not None and float(fence_excess(poly, centre[:2])) > -(reach + gap):
+        return False
+    ring = np.array([[centre[0] + (reach + gap) * math.cos(a), centre[1] + (reach + gap)
+                      * math.sin(a)] for a in np.linspace(0, 2 * math.pi, 16, endpoint=False)])
+    for other in others:
+        if other["kind"] == "box":
+            lo, hi = np.array(other["min"]), np.array(other["max"])
+            z = 0.5 * (lo[2] + hi[2])
+        else:
+            z = 0.5 * (other["bottom"] + other["top"])
+        points = np.column_stack([ring, np.full(len(ring), z)])
+        if (obstacle_distance(other, points) < other["margin"]).any():
+            return False
+    return True
 
 
 def _sequence(rng: np.random.Generator, m: int) -> list[list[list[int]]]:
@@ -451,20 +502,20 @@ def judge(case: Case, t: Array, P: Array, V: Array, A: Array) -> Verdict:
 
 
 def _case_of(name: str, starts: Array, goals: Array, planner: dict[str, Any],
-             graph: dict[str, Any], loss: float, params: CaseParams) -> Case:
+             graph: dict[str, Any], loss: float, params: CaseParams,
+             duration: float = 45.0) -> Case:
     m = len(starts)
     paths = [np.vstack([starts[i], goals[i]]) for i in range(m)]
-    straight = max(2.0 * math.sqrt(float(np.linalg.norm(g - s)) / planner["max_acc"])
-                   for s, g in zip(starts, goals))
+    world = {"floor": SCENARIO_DEFAULT_FLOOR}
+    straight = max(path_time(path, planner["max_acc"], world) for path in paths)
     doc: dict[str, Any] = {
         "name": name,
-        "duration": max(MIN_BUDGET, 3.0 * straight) + 2.0,
+        "duration": duration,
         "planner": planner,
         "graph": graph,
         "network": {"loss": loss, "seed": params.seed},
         "drones": [{"start": s.tolist(), "goal": g.tolist()} for s, g in zip(starts, goals)],
     }
-    world = {"floor": SCENARIO_DEFAULT_FLOOR}
     return Case(params, doc, world, paths, straight)
 
 

@@ -198,8 +198,10 @@ class FakeVehicles:
         ignore_offboard: tuple[int, ...] = (),
         on_ground: tuple[int, ...] = (),
         velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        at: Mapping[int, Any] | None = None,
     ) -> None:
         self.scenario = scenario
+        self.at = dict(at or {})  # vehicles that are elsewhere than their start [m]
         self.on_ground = on_ground
         self.velocity_bias = velocity_bias
         self.refuse_offboard = refuse_offboard
@@ -208,7 +210,7 @@ class FakeVehicles:
         self.closed = False
 
     def create(self, index: int, vehicle: VehicleConfig, clock: Callable[[], float]) -> FakeVehicle:
-        start = self.scenario.drones[index].start
+        start = np.asarray(self.at.get(index, self.scenario.drones[index].start), float)
         session = FakeVehicle(
             index,
             vehicle,
@@ -334,13 +336,16 @@ def fake_station(
     ignore_offboard: tuple[int, ...] = (),
     on_ground: tuple[int, ...] = (),
     velocity_bias: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    at: Mapping[int, Any] | None = None,
     **station: Any,
 ) -> tuple[GroundStation, list[FakeVehicle]]:
     """A station on fake vehicles (hover thrust 0.5, no offsets, every one reporting its
-    velocity off by `velocity_bias`, NED [m/s]) and `planner`; the loop watchdog is off unless
-    `stall_timeout` is given (virtual time has no stalls)."""
+    velocity off by `velocity_bias`, NED [m/s], vehicle i at `at[i]` [m] rather than its start)
+    and `planner`; the loop watchdog is off unless `stall_timeout` is given (virtual time has no
+    stalls)."""
     vehicles = [VehicleConfig(url=f"fake://{i}", system_id=i + 1) for i in range(scenario.size)]
-    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground, velocity_bias)
+    factory = FakeVehicles(scenario, refuse_offboard, ignore_offboard, on_ground, velocity_bias,
+                           at)
     station.setdefault("stall_timeout", 0.0)
     gcs = GroundStation(
         scenario,

@@ -63,9 +63,15 @@ def test_rows_are_the_agents_constraints(round_) -> None:
     dynamics = 2 * n * 3 * len(qp.drones)
     np.testing.assert_allclose(slack[row : row + dynamics], 0.0, atol=1e-12)
     np.testing.assert_array_equal(qp.lower[row : row + dynamics], qp.upper[row : row + dynamics])
-    box = slice(row + dynamics, None)
+    inputs = 3 * n * len(qp.drones)
+    box = slice(row + dynamics, row + dynamics + inputs)
     np.testing.assert_allclose(slack[box] - cfg.max_acc, u.transpose(0, 2, 1).ravel(), atol=1e-12)
     assert np.all(qp.upper[box] == cfg.max_acc) and np.all(np.isinf(qp.upper[:row]))
+    # then the prediction's own rows (planner/admm/area_rows.py): upper bounds only
+    area = slice(row + dynamics + inputs, None)
+    assert np.all(np.isinf(qp.lower[area]))
+    count = sum(0 if agents[i].area is None else agents[i].area.count for i in qp.drones)
+    assert qp.A[area].shape[0] == count > 0
     np.testing.assert_allclose(qp.inputs(qp.variables(u)), u)
 
 

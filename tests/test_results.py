@@ -357,3 +357,44 @@ def test_nearest_neighbours_of_a_large_fleet_match_the_pairwise_minimum() -> Non
     distances = np.sqrt(np.einsum("kmnc,kmnc->kmn", diff, diff))
     distances[:, np.arange(120), np.arange(120)] = np.inf
     np.testing.assert_array_equal(nearest_neighbour_distance(positions), distances.min(axis=2))
+
+
+def test_a_pair_exactly_at_delta_is_no_violation() -> None:
+    """A pair resting at delta, or one float step below it (the planner's own sums land
+    there), is within VIOLATION_TOLERANCE (1e-6 m); 2 um below is one violation per sample."""
+    at = two_drones([0.4, 0.4, float(np.nextafter(0.4, 0.0)), 0.4 - 5e-7])
+    assert count_violations(at, 0.4) == 0
+    assert count_violations(two_drones([0.4, 0.4 - 2e-6, 0.4 - 2e-6]), 0.4) == 2
+    summary = build_summary(scenario(), np.linspace(0, 1, 4), at, [], [], 0, 1)
+    assert summary["violations"] == 0
+
+
+def test_min_separation_between_samples_for_every_graph() -> None:
+    """Two drones flying through each other between two 100 Hz samples (2 cm apart at each):
+    the summary's minimum is the segments' 0.0, not the samples' 0.02."""
+    positions = np.zeros((3, 2, 3))
+    positions[:, 0, 0] = [-0.03, -0.01, 0.01]
+    positions[:, 1, 0] = [0.03, 0.01, -0.01]
+    assert min_pairwise_distance(positions).min() == pytest.approx(0.02)
+    summary = build_summary(scenario(), np.array([0.0, 0.01, 0.02]), positions, [], [], 0, 1)
+    assert summary["min_separation"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_progress_per_drone() -> None:
+    """Drone 0 flies its path straight; drone 1 leaves it by 0.5 m and stands still, short of
+    its goal, for two of its four 0.25 s replan periods."""
+    t = np.linspace(0.0, 1.0, 5)
+    positions = np.zeros((5, 2, 3))
+    positions[:, 0, 0] = t
+    positions[:, 1] = [[0, 1, 0], [0.2, 1.5, 0], [0.2, 1.5, 0], [0.2, 1.5, 0], [1.0, 1, 0]]
+    sc = parse_scenario({
+        "name": "p", "duration": 1.0, "planner": {"replan_period": 0.25, "horizon": 10},
+        "world": {"floor": -0.1, "max_speed_horizontal": 3.0},
+        "drones": [{"start": [0.0, float(i), 0.0], "goal": [1.0, float(i), 0.0]}
+                   for i in range(2)],
+    })
+    summary = build_summary(sc, t, positions, [], [], 0, 4)
+    assert summary["off_path"] == pytest.approx([0.0, 0.5])
+    assert summary["rounds_stuck"] == [0, 2]
+    assert summary["area_excess"] == pytest.approx(-0.1)
+    assert summary["speed_excess"] == pytest.approx(np.hypot(3.2, 2.0) - 3.0)

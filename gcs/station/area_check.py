@@ -41,8 +41,8 @@ def refusal(world: World, position: npt.ArrayLike, airborne: bool, takeoff_to: f
         return f"its position is unknown ({p.tolist()})"
     if airborne:
         why = world.refusal(p)
-        return None if why is None else f"it is in the air at {np.round(p, 3).tolist()}, " \
-            f"expected {why}"
+        return None if why is None else f"it is in the air at {np.round(p, 3).tolist()}, not " \
+            f"{why}"
     if world.fence:
         inside = p.copy()
         inside[2] = min(max(inside[2], world.floor), world.ceiling)  # the fence alone

@@ -20,8 +20,9 @@ uses: the plan is flown on the exact one):
   regular 16-gon inscribed in the circle of radius max_speed_horizontal (a braking tail only
   shrinks each axis's speed, and the 16-gon is symmetric in each axis, so the tail stays in);
 - the corridor: an octagonal prism of half-width `corridor` around the drone's leg (from the
-  last target, or its start, to its current target), grown to hold the drone where it is: no
-  step-away, escape or ADMM iterate leaves it (planner/agents/agent.py).
+  last target, or its start, to its current target), its ends capped and chamfered round the
+  capsule of that radius, grown to hold the drone where it is: no step-away, escape or ADMM
+  iterate leaves it (planner/agents/agent.py).
 
 A row that cannot be met (a state already beyond it) is relaxed to what full effort away from it
 achieves at each step, so the rows always admit the full push away. `violations` checks a
@@ -58,7 +59,9 @@ OBLIQUE_CHORDS = (0.0, 1.5, 4.0)
 HORIZONTAL_FACES = 16
 """Faces of the polygon that stands in for the horizontal speed circle."""
 CORRIDOR_FACES = 8
-"""Side faces of the corridor's prism (plus its two end caps)."""
+"""Side faces of the corridor's prism, plus its two end caps and eight chamfers at each end:
+every face touches the capsule of the half-width round the leg, and no vertex is further than
+1.17 half-widths from it."""
 RELAX = 1e-3
 """[m] A row beyond reach is relaxed to this above what full effort achieves."""
 FEASIBILITY = 1e-7
@@ -71,10 +74,10 @@ MAX_ROUNDS = 6
 
 @dataclass(frozen=True)
 class AreaRows:
-    """One drone's rows for one round: n_p' p(k) + n_v' v(k) <= bound(k), k = 1..N.
+    """One drone's rows for one round: n_p(k)' p(k) + n_v(k)' v(k) <= bound(k), k = 1..N.
 
     Attributes:
-        n_p, n_v: (F, 3) per family of rows.
+        n_p, n_v: (F, N, 3) per family of rows and step.
         bound: (F, N) [m] per step (inf: no row), relaxed to what is reachable.
         const: (F, N) the initial state's part of each row's left-hand side.
         Px, Pu, Vx, Vu: The exact rollout's matrices (planner/admm/model.py).
@@ -97,8 +100,8 @@ class AreaRows:
     def rows_u(self) -> Array:
         """(F, N, 3, N) each row's coefficients on the inputs u (axis, step): the rows are
         C u <= d (built only when a prediction breaks a row)."""
-        return np.asarray(self.n_p[:, None, :, None] * self.Pu[None, :, None, :]
-                          + self.n_v[:, None, :, None] * self.Vu[None, :, None, :])
+        return np.asarray(self.n_p[:, :, :, None] * self.Pu[None, :, None, :]
+                          + self.n_v[:, :, :, None] * self.Vu[None, :, None, :])
 
     def const_p(self, x0: Array) -> Array:
         """The exact rollout's positions p(1..N) (N, 3) with no input, from x0 = [p0, v0]."""
@@ -115,7 +118,8 @@ class AreaRows:
 
     def excess(self, positions: Array, velocities: Array) -> Array:
         """How far (F, N) [m] a prediction (p, v (N + 1, 3)) goes beyond each row."""
-        values = self.n_p @ positions[1:].T + self.n_v @ velocities[1:].T
+        values = np.einsum("fkd,kd->fk", self.n_p, positions[1:]) + \
+            np.einsum("fkd,kd->fk", self.n_v, velocities[1:])
         return np.asarray(values - self.bound)
 
 
@@ -187,18 +191,24 @@ def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
         u2 = np.cross(e, u1)
         add(-e, zero, corridor - e @ start)
         add(e, zero, corridor + e @ end)
-        for f in range(CORRIDOR_FACES):
-            angle = 2.0 * math.pi * f / CORRIDOR_FACES
-            d = math.cos(angle) * u1 + math.sin(angle) * u2
+        sides = [math.cos(2.0 * math.pi * f / CORRIDOR_FACES) * u1
+                 + math.sin(2.0 * math.pi * f / CORRIDOR_FACES) * u2
+                 for f in range(CORRIDOR_FACES)]
+        for d in sides:
             add(d, zero, corridor + d @ start)
+            # the ends' chamfers, tangent to the sphere of the half-width round each end
+            for sign, point in ((-1.0, start), (1.0, end)):
+                c = (sign * e + d) / math.sqrt(2.0)
+                add(c, zero, corridor + c @ point)
     if not b:
         return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
     return np.stack(n_p), np.stack(n_v), np.asarray(b)
 
 
 def corridor_width(corridor: float, p0: Array, leg: tuple[Array, Array]) -> float:
-    """The corridor's half-width [m] for a drone at p0: `corridor`, grown to hold the drone
-    (with 5 cm to spare) when it is outside (a timed-out waypoint, a tracking error)."""
+    """The corridor's half-width [m] for a leg that starts with the drone at p0: `corridor`,
+    grown to hold the drone (with 5 cm to spare) when it is outside (a timed-out waypoint);
+    fixed for the leg, so that nothing ratchets it wider."""
     start, end = (np.asarray(x, float) for x in leg)
     e = end - start
     s = float(np.clip((p0 - start) @ e / max(float(e @ e), 1e-18), 0.0, 1.0))
@@ -211,31 +221,64 @@ def area_rows(
     leg: tuple[Array, Array] | None = None, corridor: float = 0.0,
 ) -> AreaRows | None:
     """The rows of a drone at (p0 [m], v0 [m/s]) in `world`, with its corridor around `leg`
-    (half-width `corridor` [m], 0: none); None when there are none."""
-    if leg is not None and corridor > 0:
-        corridor = corridor_width(corridor, p0, leg)
+    (half-width `corridor` [m], `corridor_width`; 0: none); None when there are none."""
     n_p, n_v, b = _families(world, cfg, leg, corridor)
     if not b.size:
         return None
+    n = cfg.horizon
+    return rows_of(cfg, p0, v0, np.repeat(n_p[:, None], n, axis=1),
+                   np.repeat(n_v[:, None], n, axis=1), np.repeat(b[:, None], n, axis=1))
+
+
+def rows_of(cfg: PlannerConfig, p0: Array, v0: Array, n_p: Array, n_v: Array,
+            b: Array) -> AreaRows | None:
+    """Rows n_p(k)' p(k) + n_v(k)' v(k) <= b(k) of a drone at (p0 [m], v0 [m/s]): n_p, n_v
+    (F, N, 3), b (F, N); each relaxed to what full effort away from it reaches, and left out
+    where it can never be active (None when none is left)."""
     n = cfg.horizon
     Px, Pu, Vx, Vu = _exact(cfg.dt, n)
     x0 = np.vstack([p0, v0])  # (2, 3)
     p_free = Px @ x0  # (N, 3): the state's part of p(k), v(k)
     v_free = Vx @ x0
-    const = n_p @ p_free.T + n_v @ v_free.T  # (F, N)
+    const = np.einsum("fkd,kd->fk", n_p, p_free) + np.einsum("fkd,kd->fk", n_v, v_free)
     # Full effort: each input's coefficient is n_p,a Pu + n_v,a Vu (the same sign per axis).
     pu_sum, vu_sum = Pu.sum(axis=1), Vu.sum(axis=1)  # (N,)
-    reach = cfg.max_acc * (np.abs(n_p).sum(axis=1)[:, None] * pu_sum[None]
-                           + np.abs(n_v).sum(axis=1)[:, None] * vu_sum[None])
+    reach = cfg.max_acc * (np.abs(n_p).sum(axis=2) * pu_sum[None]
+                           + np.abs(n_v).sum(axis=2) * vu_sum[None])
     lowest = const - reach
     highest = const + reach
-    bound = np.maximum(np.broadcast_to(b[:, None], const.shape), lowest + RELAX)
-    keep = (highest > bound - FEASIBILITY).any(axis=1)  # rows that can ever be active
+    bound = np.maximum(b, lowest + RELAX)
+    live = highest > bound - FEASIBILITY  # rows that can ever be active
+    keep = live.any(axis=1)
     if not keep.any():
         return None
-    n_p, n_v, bound, const = n_p[keep], n_v[keep], bound[keep], const[keep]
-    bound = np.where(highest[keep] > bound - FEASIBILITY, bound, np.inf)
-    return AreaRows(n_p, n_v, bound, const, Px, Pu, Vx, Vu)
+    bound = np.where(live, bound, np.inf)
+    return AreaRows(n_p[keep], n_v[keep], bound[keep], const[keep], Px, Pu, Vx, Vu)
+
+
+def joined(a: AreaRows | None, b: AreaRows | None) -> AreaRows | None:
+    """The rows of both (of one drone and round)."""
+    if a is None or b is None:
+        return a if b is None else b
+    return AreaRows(np.concatenate([a.n_p, b.n_p]), np.concatenate([a.n_v, b.n_v]),
+                    np.concatenate([a.bound, b.bound]), np.concatenate([a.const, b.const]),
+                    a.Px, a.Pu, a.Vx, a.Vu)
+
+
+def half_space_rows(cfg: PlannerConfig, p0: Array, v0: Array, eta: Array, o: Array,
+                    delta: Array) -> AreaRows | None:
+    """The coordination step's own constraints eta(k)' (p(k) - o(k)) >= delta(k) (eta, o
+    (Q, N, 3), delta (Q, N): planes of the drones not talked to, obstacles, lost vehicles,
+    planner/safety/constraints.py) as rows of the prediction too, so that its plan keeps them
+    exactly at the samples (the ADMM's gap cost the plan its certificate: a silent drone's
+    plane cut it short in 61 of 70 shortened rounds of an 11-drone line reversal), with the
+    bulge of a step between its samples (its own and the plane's mid-motion's), a T^2 / 4
+    |eta|_1, to spare."""
+    if not eta.shape[0]:
+        return None
+    bulge = cfg.max_acc * cfg.dt * cfg.dt / 4.0 * np.abs(eta).sum(axis=-1)
+    bound = -(np.sum(eta * o, axis=-1) + delta) - bulge
+    return rows_of(cfg, p0, v0, -eta, np.zeros_like(eta), bound)
 
 
 def violations(rows: AreaRows, positions: Array, velocities: Array) -> bool:

@@ -6,11 +6,11 @@ For a convex obstacle O with support function h, every unit eta gives one: o(k) 
 lies on O's supporting plane of normal eta, so eta'w >= h(eta) + delta keeps w at least delta
 from O. The normals are those of a pair of drones: the first from the obstacle to the drone now,
 the others towards the direction from the obstacle to the linearisation point of each step,
-turning at most MAX_TURN per step and within what the drone can reach (so a linearisation that
-goes straight through the obstacle, or through a thin one between two samples, turns the
-normals round it instead of flipping them), tilted "keep right" so that a drone pressing
-against an obstacle head-on slides round it. The separation ramps from where the drone is to
-the margin plus the safety margin, as for a pair (`separation_schedule`).
+turning at most MAX_TURN per step and within what the drone can reach, and held where the
+linearisation point is within the margin (so a linearisation that goes straight through the
+obstacle, or through a thin one between two samples, never flips them), tilted "keep right" so
+that a drone pressing against an obstacle head-on slides round it. The separation ramps from
+where the drone is to the margin plus the safety margin, as for a pair (`separation_schedule`).
 """
 
 from __future__ import annotations
@@ -47,6 +47,11 @@ def obstacle_constraints(
         if near - ob.margin > need + reach:
             continue
         d_bar = ob.outward(p_bar)[None]  # (1, N + 1, 3)
+        # Where the linearisation runs through the obstacle (a plan that went straight at it)
+        # its direction from the obstacle says nothing: hold the last normal there, which the
+        # tilt then slides round the obstacle, instead of a half-turn within a second that no
+        # drone can follow (the round's ADMM did not converge: a pole in seed_obstacles).
+        d_bar[0, ob.distance(p_bar) < need] = 0.0
         d0 = ob.outward(p0)[None]
         limit = reachable_turn(d0, v0[None], need, cfg.max_acc, cfg.dt, n + 1)
         eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit)[0]  # (N + 1, 3)

@@ -36,7 +36,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from planner.admm.area_rows import AreaRows, area_rows
+from planner.admm.area_rows import AreaRows, area_rows, corridor_width, half_space_rows, joined
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
@@ -114,6 +114,7 @@ class Agent:
         self._idle = 0  # rounds in a row at rest short of the target, getting no nearer
         self._last_distance = np.inf  # [m] to the target at the last round
         self._leg: tuple[Array, Array] | None = None  # (from, to) [m]: the corridor's axis
+        self._width = 0.0  # [m] the corridor's half-width on this leg
         self.area: AreaRows | None = None
         # The last few full plans past the replan, by round, for warm starts (the station may
         # fly one a few rounds old: a late plan is not flown).
@@ -184,7 +185,8 @@ class Agent:
             warm = basis.shifted(self.t0, self.config.max_acc)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
         cfg = self.config
-        self.area = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, cfg.corridor)
+        self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, self._width)
+        self.area = self._world_rows
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
         intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r,
@@ -209,6 +211,8 @@ class Agent:
                 if float(np.linalg.norm(self.p0 - last - s * e)) <= self.config.corridor:
                     start = last.copy()
             self._leg = (start, self.r.copy())
+            self._width = corridor_width(self.config.corridor, self.p0, self._leg) \
+                if self.config.corridor > 0 else 0.0
             self._idle, self._last_distance = 0, np.inf
         resting = float(np.abs(self.v0).max()) < IDLE_SPEED
         away = distance > max(IDLE_PROGRESS, 0.25 * self.config.min_separation)
@@ -282,6 +286,10 @@ class Agent:
         self.certifier = certificate.Certifier(
             self.index, cfg, self.committed, self.others, self.fixed.lost
         )
+        # ... and kept exactly by every prediction too (planner/admm/area_rows.py)
+        f = self.fixed
+        self.area = joined(self._world_rows,
+                           half_space_rows(cfg, self.p0, self.v0, f.eta, f.o, f.delta))
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
@@ -441,7 +449,7 @@ class Agent:
             # if that is safe.
             near = np.stack([self.committed[j].positions[0] for j in self.others]) \
                 if self.others else np.zeros((0, 3))
-            target = escape_target(self.p0, self.v0, self.r, near, cfg)
+            target = escape_target(self.p0, self.v0, self.r, near, cfg, cfg.world)
             if target is not None:
                 out = solve_prediction(self._qp(0), self.p0, self.v0, target,
                                        area=self.area).u

@@ -34,7 +34,7 @@ from planner.protocol.messages import Copies, Final, Hello, Message, Trajectory
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.protocol.transport import Transport
 
-FINAL_COPIES = 2
+FINAL_COPIES = 3
 
 GRACE = 0.05
 """[s] A receive waits at least this long (within the iterating time) before it counts a

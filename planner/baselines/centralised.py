@@ -337,8 +337,8 @@ def build_centralised(
         for f, k in zip(*np.nonzero(np.isfinite(area.bound))):
             for axis in range(3):
                 base = (3 * d + axis) * width
-                for col, coef in ((base + n + k, area.n_p[f, axis]),
-                                  (base + 2 * n + k, area.n_v[f, axis])):
+                for col, coef in ((base + n + k, area.n_p[f, k, axis]),
+                                  (base + 2 * n + k, area.n_v[f, k, axis])):
                     if coef != 0.0:
                         rows.append(np.array([offset]))
                         cols.append(np.array([col]))

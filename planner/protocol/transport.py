@@ -83,7 +83,13 @@ class InProcessTransport(WaitingBoard):
             return
         key = message_key(msg)
         with self._cond:
-            self._broadcast.setdefault(key, {})[msg.sender] = (msg, targets)
+            posts = self._broadcast.setdefault(key, {})
+            old = posts.get(msg.sender)
+            if old is not None and old[0] is msg:
+                # the same message again (the Final's copies): it reaches whoever any copy
+                # reached (a copy replacing the last one's receivers made the copies useless)
+                targets = targets | old[1]
+            posts[msg.sender] = (msg, targets)
             self.sent += len(targets)
             if self._waiting:
                 self._cond.notify_all()

@@ -20,6 +20,7 @@ from planner.config import PlannerConfig
 from planner.protocol.plan import Plan
 from planner.safety.commitment import Motion
 from planner.safety.continuous import CERTIFICATE_TOLERANCE
+from planner.world import World
 
 Array = npt.NDArray[np.float64]
 
@@ -64,15 +65,22 @@ ESCAPE_SPEED = 0.1
 """[m/s] A drone faster than this does not step aside: it is not stuck."""
 
 
+ESCAPE_BONUS = 0.05
+"""[m] Clearance the step to the right is given over the others, so that two drones stuck face
+to face, seeing the same room, step apart (each to its own right)."""
+
+
 def escape_target(
-    p0: Array, v0: Array, target: Array, others: Array, config: PlannerConfig
+    p0: Array, v0: Array, target: Array, others: Array, config: PlannerConfig,
+    world: World | None = None,
 ) -> Array | None:
-    """Where a stuck drone at rest steps to: one planning separation to the right of its way
-    to `target` (about the up axis, as every pair's constraint normal is tilted, so two drones
-    stuck face to face step apart), turned away from the others' committed positions `others`
-    (J, 3) [m] within twice the separation, never backwards. The step is planned by the
-    prediction QP with the area's and the corridor's rows (planner/admm/area_rows.py), so it
-    stays inside both however often it repeats. None when the drone moves or has no way."""
+    """Where a stuck drone at rest steps to: one planning separation across its way to
+    `target`, to its right, left, up or down (about the up axis), whichever leaves the most
+    room from the others' committed positions `others` (J, 3) [m], the obstacles and the
+    area's bounds (the right wins a tie, by ESCAPE_BONUS: two drones stuck face to face step
+    apart). The step is planned by the prediction QP with the area's and the corridor's rows
+    (planner/admm/area_rows.py), so it stays inside both however often it repeats. None when
+    the drone moves or has no way."""
     if float(np.abs(v0).max()) > ESCAPE_SPEED:
         return None
     way = np.asarray(target, float) - p0
@@ -83,21 +91,28 @@ def escape_target(
     right = np.cross([0.0, 0.0, 1.0], heading)
     if float(np.linalg.norm(right)) < 1e-6:  # a vertical way: to the east of it
         right = np.array([0.0, 1.0, 0.0])
-    direction = right / np.linalg.norm(right)
+    right = right / np.linalg.norm(right)
+    up = np.cross(heading, right)
+    step = config.planning_separation
+    best, best_room = None, -np.inf
+    for k, direction in enumerate((right, -right, up, -up)):
+        point = p0 + step * direction
+        room = _room(point, others, config, world) + (ESCAPE_BONUS if k == 0 else 0.0)
+        if room > best_room:
+            best, best_room = point, room
+    return best
+
+
+def _room(point: Array, others: Array, config: PlannerConfig, world: World | None) -> float:
+    """[m] How far `point` is from the nearest committed position beyond the separation, the
+    nearest obstacle beyond its margin, and the area's bounds (capped at 2 separations)."""
+    room = 2.0 * config.planning_separation
     if others.size:
-        d = p0[None] - others
-        dist = np.linalg.norm(d, axis=-1)
-        near = dist < 2.0 * config.planning_separation
-        if near.any():
-            push = (d[near] / np.maximum(dist[near], 1e-9)[:, None] ** 2).sum(axis=0)
-            back = float(push @ heading)
-            if back < 0.0:
-                push = push - back * heading
-            norm = float(np.linalg.norm(push))
-            if norm > 1e-9:
-                direction = direction + 0.5 * push / norm
-    direction = direction / max(float(np.linalg.norm(direction)), 1e-9)
-    return np.asarray(p0 + config.planning_separation * direction)
+        room = min(room, float(np.linalg.norm(others - point, axis=-1).min())
+                   - config.planning_separation)
+    if world is not None:
+        room = min(room, float(world.obstacle_clearance(point)), -float(world.area_excess(point)))
+    return room
 
 
 def tail_plan(
