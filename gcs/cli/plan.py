@@ -191,4 +191,12 @@ def summary_table(summary: dict[str, Any]) -> Any:
     colour = "green" if summary.get("uncertified", 0) == 0 else "red"
     add("uncertified (drone-rounds)", f"[{colour}]{summary.get('uncertified', 0)}[/]")
     add("messages lost", str(summary.get("messages_lost", 0)))
+    excess = summary.get("area_excess")
+    if excess is not None:
+        colour = "green" if excess <= 1e-6 else "red"
+        add("flight area: worst excess [m]", f"[{colour}]{shown(excess)}[/] (<= 0: inside)")
+    off = summary.get("off_path") or []
+    if off:
+        add("largest distance off a path [m]", shown(max(off)))
+        add("rounds stuck (all drones)", str(sum(summary.get("rounds_stuck") or [])))
     return table

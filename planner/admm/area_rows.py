@@ -35,6 +35,7 @@ from __future__ import annotations
 import functools
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,8 @@ FEASIBILITY = 1e-7
 """[m] A row counts as violated beyond this."""
 NEAR = 0.05
 """[m] Rows within this of their bound at the box's solution enter the first exact solve."""
+AREA, CORRIDOR, HALF_SPACES = 0, 1, 2
+"""The ranks of the rows (`AreaRows.rank`)."""
 MAX_ROUNDS = 6
 """Rounds of adding violated rows to the exact solve."""
 
@@ -80,6 +83,9 @@ class AreaRows:
         n_p, n_v: (F, N, 3) per family of rows and step.
         bound: (F, N) [m] per step (inf: no row), relaxed to what is reachable.
         const: (F, N) the initial state's part of each row's left-hand side.
+        rank: (F,) what each family is: AREA (the world: floor, ceiling, fence, speeds),
+            CORRIDOR, HALF_SPACES (the coordination's own constraints); when the rows cannot
+            all be met, the higher ranks are dropped first.
         Px, Pu, Vx, Vu: The exact rollout's matrices (planner/admm/model.py).
     """
 
@@ -87,6 +93,7 @@ class AreaRows:
     n_v: Array
     bound: Array
     const: Array
+    rank: npt.NDArray[np.int64]
     Px: Array
     Pu: Array
     Vx: Array
@@ -136,17 +143,21 @@ def _chords(nodes: tuple[float, ...], top: float) -> list[tuple[float, float]]:
 
 
 def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
-              corridor: float) -> tuple[Array, Array, Array]:
-    """The families of rows before relaxation: n_p, n_v (F, 3), b (F,) [m] or [m/s]."""
+              corridor: float) -> tuple[Array, Array, Array, npt.NDArray[np.int64]]:
+    """The families of rows before relaxation: n_p, n_v (F, 3), b (F,) [m] or [m/s], and
+    their ranks (F,)."""
     a, T = cfg.max_acc, cfg.dt
     n_p: list[Array] = []
     n_v: list[Array] = []
     b: list[float] = []
+    ranks: list[int] = []
+    rank = AREA
 
     def add(p: Array, v: Array, bound: float) -> None:
         n_p.append(np.asarray(p, float))
         n_v.append(np.asarray(v, float))
         b.append(float(bound))
+        ranks.append(rank)
 
     normals, offsets = world.half_spaces()
     bulge = a * T * T / 8.0
@@ -181,6 +192,7 @@ def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
             angle = 2.0 * math.pi * f / HORIZONTAL_FACES
             add(zero, np.array([math.cos(angle), math.sin(angle), 0.0]), apothem)
     if leg is not None and corridor > 0:
+        rank = CORRIDOR
         start, end = (np.asarray(x, float) for x in leg)
         axis_vec = end - start
         length = float(np.linalg.norm(axis_vec))
@@ -201,8 +213,8 @@ def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
                 c = (sign * e + d) / math.sqrt(2.0)
                 add(c, zero, corridor + c @ point)
     if not b:
-        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
-    return np.stack(n_p), np.stack(n_v), np.asarray(b)
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0, np.int64)
+    return np.stack(n_p), np.stack(n_v), np.asarray(b), np.asarray(ranks, np.int64)
 
 
 def corridor_width(corridor: float, p0: Array, leg: tuple[Array, Array]) -> float:
@@ -222,19 +234,19 @@ def area_rows(
 ) -> AreaRows | None:
     """The rows of a drone at (p0 [m], v0 [m/s]) in `world`, with its corridor around `leg`
     (half-width `corridor` [m], `corridor_width`; 0: none); None when there are none."""
-    n_p, n_v, b = _families(world, cfg, leg, corridor)
+    n_p, n_v, b, ranks = _families(world, cfg, leg, corridor)
     if not b.size:
         return None
     n = cfg.horizon
     return rows_of(cfg, p0, v0, np.repeat(n_p[:, None], n, axis=1),
-                   np.repeat(n_v[:, None], n, axis=1), np.repeat(b[:, None], n, axis=1))
+                   np.repeat(n_v[:, None], n, axis=1), np.repeat(b[:, None], n, axis=1), ranks)
 
 
 def rows_of(cfg: PlannerConfig, p0: Array, v0: Array, n_p: Array, n_v: Array,
-            b: Array) -> AreaRows | None:
+            b: Array, rank: npt.NDArray[np.int64]) -> AreaRows | None:
     """Rows n_p(k)' p(k) + n_v(k)' v(k) <= b(k) of a drone at (p0 [m], v0 [m/s]): n_p, n_v
-    (F, N, 3), b (F, N); each relaxed to what full effort away from it reaches, and left out
-    where it can never be active (None when none is left)."""
+    (F, N, 3), b (F, N), of ranks `rank` (F,); each relaxed to what full effort away from it
+    reaches, and left out where it can never be active (None when none is left)."""
     n = cfg.horizon
     Px, Pu, Vx, Vu = _exact(cfg.dt, n)
     x0 = np.vstack([p0, v0])  # (2, 3)
@@ -253,7 +265,7 @@ def rows_of(cfg: PlannerConfig, p0: Array, v0: Array, n_p: Array, n_v: Array,
     if not keep.any():
         return None
     bound = np.where(live, bound, np.inf)
-    return AreaRows(n_p[keep], n_v[keep], bound[keep], const[keep], Px, Pu, Vx, Vu)
+    return AreaRows(n_p[keep], n_v[keep], bound[keep], const[keep], rank[keep], Px, Pu, Vx, Vu)
 
 
 def joined(a: AreaRows | None, b: AreaRows | None) -> AreaRows | None:
@@ -262,7 +274,7 @@ def joined(a: AreaRows | None, b: AreaRows | None) -> AreaRows | None:
         return a if b is None else b
     return AreaRows(np.concatenate([a.n_p, b.n_p]), np.concatenate([a.n_v, b.n_v]),
                     np.concatenate([a.bound, b.bound]), np.concatenate([a.const, b.const]),
-                    a.Px, a.Pu, a.Vx, a.Vu)
+                    np.concatenate([a.rank, b.rank]), a.Px, a.Pu, a.Vx, a.Vu)
 
 
 def half_space_rows(cfg: PlannerConfig, p0: Array, v0: Array, eta: Array, o: Array,
@@ -278,12 +290,33 @@ def half_space_rows(cfg: PlannerConfig, p0: Array, v0: Array, eta: Array, o: Arr
         return None
     bulge = cfg.max_acc * cfg.dt * cfg.dt / 4.0 * np.abs(eta).sum(axis=-1)
     bound = -(np.sum(eta * o, axis=-1) + delta) - bulge
-    return rows_of(cfg, p0, v0, -eta, np.zeros_like(eta), bound)
+    return rows_of(cfg, p0, v0, -eta, np.zeros_like(eta), bound,
+                   np.full(eta.shape[0], HALF_SPACES, np.int64))
 
 
 def violations(rows: AreaRows, positions: Array, velocities: Array) -> bool:
     """Whether a prediction (p, v (N + 1, 3)) breaks any of the rows."""
     return bool((rows.excess(positions, velocities) > FEASIBILITY).any())
+
+
+_PARTS: dict[tuple[int, float], tuple[Array, Array, Array, Array]] = {}
+
+
+def _quadprog_parts(H_inv_factor: Array, max_acc: float) -> tuple[Array, Array, Array]:
+    """quadprog's factorised Hessian of the three axes and the box as C'x >= b, once per
+    Hessian (a handful per process: one per count of copies)."""
+    key = (id(H_inv_factor), max_acc)
+    hit = _PARTS.get(key)
+    if hit is not None and hit[0] is H_inv_factor:
+        return hit[1], hit[2], hit[3]
+    if len(_PARTS) > 64:
+        _PARTS.clear()
+    n3 = 3 * H_inv_factor.shape[0]
+    eye = np.eye(n3)
+    parts = (np.asarray(np.kron(np.eye(3), H_inv_factor)), np.hstack([eye, -eye]),
+             -max_acc * np.ones(2 * n3))
+    _PARTS[key] = (H_inv_factor, *parts)
+    return parts
 
 
 def solve_with_rows(
@@ -300,42 +333,57 @@ def solve_with_rows(
             start the active set.
 
     Returns:
-        u (N, 3), or None when the rows cannot all be met (the caller keeps the box's
-        solution, and the certificate judges it).
+        u (N, 3), or None when not even the area's rows can all be met (the caller keeps
+        the box's solution, and the certificate judges it).
     """
-    import quadprog
-
     n = g.shape[0]
-    G_inv = np.kron(np.eye(3), H_inv_factor)  # blocks of x, y, z
+    G_inv, box_C, box_b = _quadprog_parts(H_inv_factor, max_acc)
     a = -g.T.ravel()
     d = rows.d
     finite = np.isfinite(d)
     C_all = rows.rows_u.reshape(*d.shape, 3 * n)  # (F, N, 3N), axis-major columns
-    eye = np.eye(3 * n)
-    box_C = np.vstack([eye, -eye])
-    box_b = -max_acc * np.ones(6 * n)
 
     def excess_of(u: Array) -> Array:
         flat = u.T.ravel()
         return np.where(finite, C_all @ flat - d, -np.inf)
 
-    chosen = finite & (excess_of(u_box) > -NEAR)
+    for level in (HALF_SPACES, CORRIDOR, AREA):
+        # the rows up to `level`; when they cannot all be met, the half-spaces go first (the
+        # coordination step and the certificate still hold the drone to them), then the
+        # corridor; the area's rows never
+        allowed = finite & (rows.rank <= level)[:, None]
+        if not allowed.any():
+            return None
+        u = _solve_level(G_inv, a, box_C, box_b, C_all, d, allowed, excess_of, u_box, n)
+        if u is not None:
+            return np.clip(u, -max_acc, max_acc)
+        if not (rows.rank < level).any():
+            break
+    _throttle.log(logging.DEBUG, "area", "prediction: the area's rows cannot all be met")
+    return None
+
+
+def _solve_level(G_inv: Array, a: Array, box_C: Array, box_b: Array, C_all: Array, d: Array,
+                 allowed: npt.NDArray[np.bool_], excess_of: Callable[[Array], Array],
+                 u_box: Array, n: int) -> Array | None:
+    """quadprog with the `allowed` rows, adding the violated ones round by round (None:
+    inconsistent)."""
+    import quadprog
+
+    chosen = allowed & (excess_of(u_box) > -NEAR)
     u = u_box
     for _ in range(MAX_ROUNDS):
-        C = C_all[chosen]
-        A = np.vstack([box_C, -C]).T
+        A = np.hstack([box_C, -C_all[chosen].T])
         b = np.concatenate([box_b, -d[chosen]])
         try:
             x = quadprog.solve_qp(G_inv, a, A, b, 0, True)[0]
-        except ValueError as e:  # "constraints are inconsistent, no solution"
-            _throttle.log(logging.DEBUG, "area", "prediction: the area rows cannot all be "
-                          "met (%s)", e)
+        except ValueError:  # "constraints are inconsistent, no solution"
             return None
         u = np.ascontiguousarray(x.reshape(3, n).T)
-        over = finite & ~chosen & (excess_of(u) > FEASIBILITY)
+        over = allowed & ~chosen & (excess_of(u) > FEASIBILITY)
         if not over.any():
-            return np.clip(u, -max_acc, max_acc)
+            return u
         chosen |= over
     _throttle.log(logging.DEBUG, "area", "prediction: area rows still violated after %d "
                   "rounds", MAX_ROUNDS)
-    return np.clip(u, -max_acc, max_acc)
+    return u
