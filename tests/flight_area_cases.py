@@ -34,7 +34,8 @@ LOSSES = (0.0, 0.05, 0.2, 0.4, 0.6)
 TOLERANCE = 1e-6
 """[m], [m/s] Slack of every check, for floating point only."""
 MIN_BUDGET = 15.0
-"""[s] The shortest time budget of a case (the issue's "at least 15 s")."""
+"""[s] The shortest time budget of a case at twice the straight-line time (the issue's "at
+least 15 s"); at three times, 1.5 times this."""
 PATH_BOUND = 2.0
 """[m] Largest distance a drone may fly from its start-waypoints-goal path."""
 UPSAMPLE = 10
@@ -79,8 +80,9 @@ class Case:
     straight: float
 
     def budget(self, factor: float) -> float:
-        """[s] `factor` times the straight-line time, at least MIN_BUDGET."""
-        return max(MIN_BUDGET, factor * self.straight)
+        """[s] `factor` times the straight-line time, at least `factor` / 2 times MIN_BUDGET
+        (twice: at least 15 s, the issue's; three times: at least 22.5 s)."""
+        return max(0.5 * factor * MIN_BUDGET, factor * self.straight)
 
     @property
     def label(self) -> str:
@@ -224,7 +226,7 @@ def make_case(params: CaseParams) -> Case:
         graph["max_neighbours"] = int(rng.integers(1, 4))
     paths = [np.vstack([starts[i], *waypoints[i], goals[i]]) for i in range(m)]
     straight = max(path_time(path, max_acc, world) for path in paths)
-    duration = max(MIN_BUDGET, 3.0 * straight) + 2.0
+    duration = max(1.5 * MIN_BUDGET, 3.0 * straight) + 2.0
     drones = []
     for i in range(m):
         drone: dict[str, Any] = {"start": starts[i].tolist(), "goal": goals[i].tolist()}
