@@ -37,14 +37,14 @@ def bench(path: Path, repeat: int) -> dict:
     replan_ms: list[float] = []
     agent_us: list[float] = []
     iterations: list[int] = []
-    created: list[planner.fleet.FleetPlanner] = []
-    original = planner.fleet.FleetPlanner.__init__
+    created: list[planner.agents.fleet.FleetPlanner] = []
+    original = planner.agents.fleet.FleetPlanner.__init__
 
     def spy(self, *args, **kwargs) -> None:  # keep the planner to read its agents' timers
         original(self, *args, **kwargs)
         created.append(self)
 
-    planner.fleet.FleetPlanner.__init__ = spy  # type: ignore[method-assign]
+    planner.agents.fleet.FleetPlanner.__init__ = spy  # type: ignore[method-assign]
     tick = time.perf_counter()
     try:
         for _ in range(repeat):
@@ -52,7 +52,7 @@ def bench(path: Path, repeat: int) -> dict:
             replan_ms += [fp.wall_time * 1e3 for fp in flight.fleet_plans]
             iterations += [fp.iterations for fp in flight.fleet_plans]
     finally:
-        planner.fleet.FleetPlanner.__init__ = original  # type: ignore[method-assign]
+        planner.agents.fleet.FleetPlanner.__init__ = original  # type: ignore[method-assign]
     total = time.perf_counter() - tick
     for fleet in created:
         for agent in fleet.agents.values():
