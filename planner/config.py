@@ -61,7 +61,7 @@ class PlannerConfig:
     model: Literal["zoh", "euler"] = "zoh"
     commands: Literal["prediction", "coordination"] = "prediction"
     tilt: float = 0.25
-    corridor: float = 1.3
+    corridor: float = 1.5
     world: World = World()
 
     def __post_init__(self) -> None:

@@ -123,10 +123,26 @@ class AreaRows:
         """(F, N) the rows' right-hand side on u."""
         return np.asarray(self.bound - self.const)
 
+    @functools.cached_property
+    def _stacked(self) -> tuple[Array, npt.NDArray[np.bool_], Array, Array,
+                                npt.NDArray[np.intp]]:
+        """For `excess`: which families have one normal for every step, their (n_p | n_v)
+        (Fc, 6), the others' (Fv, N, 6), and each row's allowed excess (F, 1) [m]."""
+        W = np.concatenate([self.n_p, self.n_v], axis=-1)
+        constant = (W == W[:, :1]).all(axis=(1, 2))
+        limit = np.where(self.rank == AREA, FEASIBILITY, SOFT)[:, None]
+        return (np.asarray(limit), np.asarray(constant, bool), W[constant, 0], W[~constant],
+                np.flatnonzero(constant))
+
     def excess(self, positions: Array, velocities: Array) -> Array:
         """How far (F, N) [m] a prediction (p, v (N + 1, 3)) goes beyond each row."""
-        values = np.einsum("fkd,kd->fk", self.n_p, positions[1:]) + \
-            np.einsum("fkd,kd->fk", self.n_v, velocities[1:])
+        _, constant, Wc, Wv, _ = self._stacked
+        x = np.concatenate([positions[1:], velocities[1:]], axis=-1)  # (N, 6)
+        if not Wv.shape[0]:  # one matrix product for the area's and corridor's rows
+            return np.asarray(Wc @ x.T - self.bound)
+        values = np.empty(self.bound.shape)
+        values[constant] = Wc @ x.T
+        values[~constant] = np.einsum("fkd,kd->fk", Wv, x)
         return np.asarray(values - self.bound)
 
 
@@ -294,9 +310,17 @@ def half_space_rows(cfg: PlannerConfig, p0: Array, v0: Array, eta: Array, o: Arr
                    np.full(eta.shape[0], HALF_SPACES, np.int64))
 
 
+SOFT = 0.005
+"""[m] How far a prediction may go beyond a corridor or half-space row before the exact solve
+is called for (the area's rows: FEASIBILITY): those rows only help the ADMM along, the
+certificate judges the plan, and an iterate pressing against them went beyond by a few
+millimetres in most of the 1149 exact solves of six rounds of sphere24."""
+
+
 def violations(rows: AreaRows, positions: Array, velocities: Array) -> bool:
-    """Whether a prediction (p, v (N + 1, 3)) breaks any of the rows."""
-    return bool((rows.excess(positions, velocities) > FEASIBILITY).any())
+    """Whether a prediction (p, v (N + 1, 3)) breaks any of the area's rows, or a corridor or
+    half-space row by more than SOFT."""
+    return bool((rows.excess(positions, velocities) > rows._stacked[0]).any())
 
 
 _PARTS: dict[tuple[int, float], tuple[Array, Array, Array, Array]] = {}
@@ -317,6 +341,37 @@ def _quadprog_parts(H_inv_factor: Array, max_acc: float) -> tuple[Array, Array, 
              -max_acc * np.ones(2 * n3))
     _PARTS[key] = (H_inv_factor, *parts)
     return parts
+
+
+def batch_violations(rows: list[AreaRows], motions: list[tuple[Array, Array]]) -> list[bool]:
+    """`violations` of several predictions (p, v (N + 1, 3) each) against their rows, the
+    rows with one normal for every step (the area's and the corridor's) of all of them in one
+    batched product: a check per agent cost a third of its ADMM iteration in seed_custom."""
+    if not rows:
+        return []
+    n = motions[0][0].shape[0] - 1
+    width = max(r._stacked[2].shape[0] for r in rows)
+    W = np.zeros((len(rows), width, 6))
+    bound = np.full((len(rows), width, n), np.inf)
+    limit = np.zeros((len(rows), width, 1))
+    for c, r in enumerate(rows):
+        lim, constant, Wc, _, index = r._stacked
+        W[c, : Wc.shape[0]] = Wc
+        bound[c, : Wc.shape[0]] = r.bound[index]
+        limit[c, : Wc.shape[0]] = lim[index]
+    X = np.stack([np.concatenate([p[1:], v[1:]], axis=-1) for p, v in motions])  # (C, N, 6)
+    broken = ((W @ X.transpose(0, 2, 1) - bound) > limit).any(axis=(1, 2))
+    out = []
+    for c, r in enumerate(rows):
+        lim, constant, _, Wv, _ = r._stacked
+        hit = bool(broken[c])
+        if not hit and Wv.shape[0]:
+            p, v = motions[c]
+            x = np.concatenate([p[1:], v[1:]], axis=-1)
+            values = np.einsum("fkd,kd->fk", Wv, x)
+            hit = bool((values - r.bound[~constant] > lim[~constant]).any())
+        out.append(hit)
+    return out
 
 
 def solve_with_rows(

@@ -25,7 +25,7 @@ import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 
-from planner.admm.area_rows import AreaRows, solve_with_rows, violations
+from planner.admm.area_rows import AreaRows, batch_violations, solve_with_rows
 from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
@@ -231,28 +231,48 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
         for b, (c, axis, g) in enumerate(box):
             us[c][:, axis] = exact[b] if ok[b] else _box_osqp(calls[c].qp, g, us[c][:, axis])
     boxed = {c for c, _, _ in box}
-    out = []
-    for c, (call, u) in enumerate(zip(calls, us)):
+    rolled = []
+    for call, u in zip(calls, us):
         qp = call.qp
         x0 = np.vstack([call.p0, call.v0])
         u = np.clip(u, -qp.max_acc, qp.max_acc)
         p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
         v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        rolled.append((u, p, v))
+    # The area's rows of every call at once (planner/admm/area_rows.py), on the exact rollout
+    # (the plan that is flown: the model's own unless it is the seed's Euler one).
+    checked: list[int] = []
+    areas: list[AreaRows] = []
+    motions: list[tuple[Array, Array]] = []
+    for c, call in enumerate(calls):
+        area = call.area
+        if area is None:
+            continue
+        u, p, v = rolled[c]
+        checked.append(c)
+        areas.append(area)
+        if area.Pu is call.qp.Pu:
+            motions.append((p, v))
+        else:
+            x0 = np.vstack([call.p0, call.v0])
+            motions.append((np.vstack([call.p0, area.const_p(x0) + area.Pu @ u]),
+                            np.vstack([call.v0, area.const_v(x0) + area.Vu @ u])))
+    broken = dict(zip(checked, batch_violations(areas, motions)))
+    out = []
+    for c, (call, (u, p, v)) in enumerate(zip(calls, rolled)):
+        qp = call.qp
         area = call.area
         active = False
-        if area is not None:
-            # The rows are on the exact rollout (the plan that is flown).
-            pe = np.vstack([call.p0, area.const_p(x0) + area.Pu @ u])
-            ve = np.vstack([call.v0, area.const_v(x0) + area.Vu @ u])
-            if violations(area, pe, ve):
-                g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
-                if call.S is not None:
-                    g = g + qp.Ga @ call.S
-                with_rows = solve_with_rows(qp.inverse_factor(), g, qp.max_acc, area, u)
-                if with_rows is not None:
-                    u, active = with_rows, True
-                    p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
-                    v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        if area is not None and broken[c]:
+            x0 = np.vstack([call.p0, call.v0])
+            g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+            if call.S is not None:
+                g = g + qp.Ga @ call.S
+            with_rows = solve_with_rows(qp.inverse_factor(), g, qp.max_acc, area, u)
+            if with_rows is not None:
+                u, active = with_rows, True
+                p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
+                v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
         out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed,
                                     area_active=active))
     return out

@@ -286,10 +286,13 @@ class Agent:
         self.certifier = certificate.Certifier(
             self.index, cfg, self.committed, self.others, self.fixed.lost
         )
-        # ... and kept exactly by every prediction too (planner/admm/area_rows.py)
+        # ... the planes of the drones not talked to and the obstacles kept exactly by every
+        # prediction too (planner/admm/area_rows.py; the committed plans planned around and
+        # the lost vehicles, which move, are left to the coordination step)
         f = self.fixed
-        self.area = joined(self._world_rows,
-                           half_space_rows(cfg, self.p0, self.v0, f.eta, f.o, f.delta))
+        bodies = len(self.obstacles) + len(avoid)
+        self.area = joined(self._world_rows, half_space_rows(
+            cfg, self.p0, self.v0, f.eta[bodies:], f.o[bodies:], f.delta[bodies:]))
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
