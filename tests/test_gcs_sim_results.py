@@ -134,6 +134,10 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
     assert list(summary)[12:] == [
         "uncertified",
         "messages_lost",
+        "off_path",
+        "rounds_stuck",
+        "area_excess",
+        "speed_excess",
         "tracking_error",
         "setpoint_rate_hz",
         "deadline_misses",
