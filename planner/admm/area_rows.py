@@ -130,7 +130,9 @@ class AreaRows:
         (Fc, 6), the others' (Fv, N, 6), and each row's allowed excess (F, 1) [m]."""
         W = np.concatenate([self.n_p, self.n_v], axis=-1)
         constant = (W == W[:, :1]).all(axis=(1, 2))
-        limit = np.where(self.rank == AREA, FEASIBILITY, SOFT)[:, None]
+        limit = np.where(self.rank == AREA, FEASIBILITY,
+                         np.where(self.rank == CORRIDOR, SOFT[CORRIDOR], SOFT[HALF_SPACES]))
+        limit = limit[:, None]
         return (np.asarray(limit), np.asarray(constant, bool), W[constant, 0], W[~constant],
                 np.flatnonzero(constant))
 
@@ -158,8 +160,34 @@ def _chords(nodes: tuple[float, ...], top: float) -> list[tuple[float, float]]:
     return [(float(a + b), float(a * b)) for a, b in zip(ws[:-1], ws[1:])]
 
 
+Families = tuple[Array, Array, Array, npt.NDArray[np.int64]]
+
+
 def _families(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
-              corridor: float) -> tuple[Array, Array, Array, npt.NDArray[np.int64]]:
+              corridor: float) -> Families:
+    """The families of rows before relaxation (`_built`), the world's once per world and
+    settings, a corridor's once per leg (building them was a third of a round's own cost)."""
+    parts = [_world_families(world, cfg)]
+    if leg is not None and corridor > 0:
+        start, end = (tuple(float(x) for x in np.asarray(a, float)) for a in leg)
+        parts.append(_corridor_families(start, end, corridor, cfg))
+    return tuple(np.concatenate([part[k] for part in parts])  # type: ignore[return-value]
+                 for k in range(4))
+
+
+@functools.lru_cache(maxsize=64)
+def _world_families(world: World, cfg: PlannerConfig) -> Families:
+    return _built(world, cfg, None, 0.0)
+
+
+@functools.lru_cache(maxsize=4096)
+def _corridor_families(start: tuple[float, ...], end: tuple[float, ...], corridor: float,
+                       cfg: PlannerConfig) -> Families:
+    return _built(World(), cfg, (np.array(start), np.array(end)), corridor)
+
+
+def _built(world: World, cfg: PlannerConfig, leg: tuple[Array, Array] | None,
+           corridor: float) -> Families:
     """The families of rows before relaxation: n_p, n_v (F, 3), b (F,) [m] or [m/s], and
     their ranks (F,)."""
     a, T = cfg.max_acc, cfg.dt
@@ -310,16 +338,17 @@ def half_space_rows(cfg: PlannerConfig, p0: Array, v0: Array, eta: Array, o: Arr
                    np.full(eta.shape[0], HALF_SPACES, np.int64))
 
 
-SOFT = 0.005
+SOFT = {CORRIDOR: 0.05, HALF_SPACES: 0.005}
 """[m] How far a prediction may go beyond a corridor or half-space row before the exact solve
-is called for (the area's rows: FEASIBILITY): those rows only help the ADMM along, the
-certificate judges the plan, and an iterate pressing against them went beyond by a few
-millimetres in most of the 1149 exact solves of six rounds of sphere24."""
+is called for (the area's rows: FEASIBILITY): those rows only help the ADMM along (the corridor
+bounds fly-aways, 5 cm more is none; the certificate judges the plan against the planes), and
+an iterate pressing against them went beyond by a few millimetres in most of the 1149 exact
+solves of six rounds of sphere24."""
 
 
 def violations(rows: AreaRows, positions: Array, velocities: Array) -> bool:
     """Whether a prediction (p, v (N + 1, 3)) breaks any of the area's rows, or a corridor or
-    half-space row by more than SOFT."""
+    half-space row by more than its SOFT."""
     return bool((rows.excess(positions, velocities) > rows._stacked[0]).any())
 
 
