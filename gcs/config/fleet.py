@@ -49,6 +49,10 @@
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
+    [world]                           # as in scenarios (planner/scenarios/world.py); the
+                                      # default floor is z = 0.5 m, the fleet frame's z = 0
+                                      # being the ground; `serve` checks every vehicle against
+                                      # it before take-off (gcs/station/area_check.py)
 
     [[networks]]                      # optional: a MAVLink network, one system-id namespace
     name = "radio1"                   # (one MAVSDK instance each)
@@ -103,6 +107,7 @@ from planner.scenarios.scenario import (
     Waypoints,
     scenario_of,
 )
+from planner.world import FLEET_GROUND
 
 Array = npt.NDArray[np.float64]
 
@@ -411,6 +416,7 @@ class _Fleet:
             source=self.source,
             error=FleetConfigError,
             prefix="vehicles",
+            ground=FLEET_GROUND,
         )
         period = scenario.planner.replan_period
         if period < MIN_REPLAN_PERIOD:

@@ -29,7 +29,7 @@ import tomllib
 import types
 import typing
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import is_dataclass
+from dataclasses import fields, is_dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -249,7 +249,8 @@ def _check_key(parts: Key, key: str, data: Any, schema: type) -> None:
             count = len(data) if isinstance(data, list) else 0
             if part >= count:
                 name = str(parts[i - 1])
-                raise fail(f"a {name[:-1]} index below {count} (the file's {name})")
+                article = "an" if name[0] in "aeiou" else "a"
+                raise fail(f"{article} {name[:-1]} index below {count} (the file's {name})")
             kind, data = _items(kind), data[part]
         elif part is not None:
             if i == 1:
@@ -274,8 +275,11 @@ def _adapter(schema: Any) -> Any:
 
 @functools.cache
 def _keys(table: type) -> dict[str, Any]:
-    """The keys of a table (a dataclass) and their types, in declaration order."""
-    return typing.get_type_hints(table, include_extras=True)
+    """The keys of a table (a dataclass) and their types, in declaration order; a field with
+    `metadata={"key": False}` is none (it is set from elsewhere)."""
+    hidden = {f.name for f in fields(table) if not f.metadata.get("key", True)}
+    hints = typing.get_type_hints(table, include_extras=True)
+    return {name: kind for name, kind in hints.items() if name not in hidden}
 
 
 def _unwrap(kind: Any) -> tuple[Any, list[Any]]:

@@ -57,6 +57,8 @@ from planner.config import Expect, GraphConfig, NetworkConfig, PlannerConfig, Po
 from planner.exceptions import ScenarioError
 from planner.scenarios import reader
 from planner.scenarios.checks import adjacency_sequence, separation_warnings
+from planner.scenarios.world import WorldTable, check_points, world_of
+from planner.world import SCENARIO_GROUND
 
 logger = logging.getLogger(__name__)
 
@@ -83,6 +85,7 @@ class Settings:
     waypoint_period: Positive | None = None
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
+    world: WorldTable = field(default_factory=WorldTable)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -105,9 +108,11 @@ class ScenarioFile(Settings):
 
 
 TOP_KEYS = tuple(f.name for f in fields(ScenarioFile))
-PLANNER_KEYS = tuple(f.name for f in fields(PlannerConfig))
-RAW = (("graph", "sequence"),)
-"""Keys checked by hand, not by the reader: the matrices' size is the number of drones."""
+PLANNER_KEYS = tuple(f.name for f in fields(PlannerConfig) if f.metadata.get("key", True))
+RAW = (("graph", "sequence"), ("planner", "world"))
+"""Keys checked by hand, not by the reader: the matrices' size is the number of drones; the
+fence is a polygon or a box; `planner.world` is no key (PlannerConfig carries the [world]
+table's area to the agents)."""
 
 
 @dataclass(frozen=True)
@@ -188,7 +193,10 @@ def load_scenario(path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
 
 
 def parse_scenario(
-    data: Mapping[str, Any], source: str = "<memory>", overrides: Sequence[str] = ()
+    data: Mapping[str, Any],
+    source: str = "<memory>",
+    overrides: Sequence[str] = (),
+    ground: float = SCENARIO_GROUND,
 ) -> Scenario:
     """Validate a scenario already read from TOML (or built as a dict).
 
@@ -196,6 +204,8 @@ def parse_scenario(
         data: The TOML document as a mapping.
         source: Where it came from, named in error messages.
         overrides: "dotted.key=value" strings applied before validation.
+        ground: [m] The ground's z in the document's frame (the [world] table's default
+            floor is 0.5 m above it): a scenario's, or a fleet file's (planner/world.py).
 
     Raises:
         ScenarioError: Naming `source` (or "<override>" for a bad override), the key and what
@@ -211,6 +221,7 @@ def parse_scenario(
             duration=file.duration,
             network=file.network,
             source=source,
+            ground=ground,
         )
 
     return reader.load(data, ScenarioFile, build, source, ScenarioError, overrides, RAW)
@@ -239,10 +250,13 @@ def scenario_of(
     source: str,
     error: type[ConfigFileError] = ScenarioError,
     prefix: str = "drones",
+    ground: float = SCENARIO_GROUND,
 ) -> Scenario:
     """The scenario of a file's `settings` and `drones`: goals from waypoints, the graph's
-    matrices checked in `document`, the separation warnings. The fleet file's vehicles are its
-    drones (`prefix` "vehicles"). Raises `error` naming `source`."""
+    matrices checked in `document`, the flight area (`ground` [m]: the ground's z in the
+    file's frame) with every start, waypoint and goal inside it, the separation warnings. The
+    fleet file's vehicles are its drones (`prefix` "vehicles"). Raises `error` naming
+    `source`."""
     specs = []
     for n, drone in enumerate(drones):
         waypoints = np.array(drone.waypoints, dtype=float).reshape(-1, 3)
@@ -262,8 +276,18 @@ def scenario_of(
     if graph.kind == "sequence" and not graph.sequence:
         size = len(specs)
         raise fail("graph.sequence", f'a list of {size}x{size} 0/1 matrices (kind = "sequence")')
+    planner_table = document.get("planner")
+    if isinstance(planner_table, Mapping) and "world" in planner_table:
+        raise fail("planner.world", reader.known_key_expected("world", PLANNER_KEYS, "planner."))
+    world = world_of(settings.world, document, ground, fail)
+    check_points(world, [
+        (f"{prefix}[{i}].{what}", point) for i, d in enumerate(specs)
+        for what, point in (("start", d.start), *((f"waypoints[{k}]", w) for k, w in
+                                                  enumerate(d.waypoints)), ("goal", d.goal))
+    ], fail)
+    planner = replace(settings.planner, world=world)
     warnings = separation_warnings(
-        [d.start for d in specs], [d.goal for d in specs], settings.planner.min_separation, source
+        [d.start for d in specs], [d.goal for d in specs], planner.min_separation, source
     )
     for warning in warnings:
         logger.warning("%s", warning)
@@ -271,7 +295,7 @@ def scenario_of(
         name=name,
         description=settings.description,
         duration=duration,
-        planner=settings.planner,
+        planner=planner,
         graph=graph,
         drones=tuple(specs),
         goal_tolerance=settings.goal_tolerance,
