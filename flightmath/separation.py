@@ -82,3 +82,33 @@ def nearest_neighbour_distance(positions: npt.ArrayLike) -> Array:
         matrix[:, j, i] = distances
         result[samples] = matrix.min(axis=2)
     return result
+
+
+def closest_pairs(positions: npt.ArrayLike) -> tuple[npt.NDArray[np.int64], Array]:
+    """The closest pair of drones at each sample and their distance.
+
+    Rows of NaN (a drone without a position) never make a pair.
+
+    Args:
+        positions: Shape (K, M, 3) [m].
+
+    Returns:
+        pairs: Shape (K, 2), the pair (i < j) at each sample; (-1, -1) where fewer than two
+            drones have a position.
+        distances: Shape (K,) [m], inf where there is no pair.
+    """
+    array = check_positions(positions)
+    count, size, _ = array.shape
+    pairs = np.full((count, 2), -1, dtype=np.int64)
+    result = np.full(count, np.inf)
+    if size < 2:
+        return pairs, result
+    i, j = np.triu_indices(size, k=1)
+    for samples, distances in _pair_distance_chunks(array):
+        distances = np.where(np.isnan(distances), np.inf, distances)
+        best = distances.argmin(axis=1)
+        found = np.isfinite(distances[np.arange(len(best)), best])
+        rows = np.arange(samples.start, samples.stop)[found]
+        pairs[rows, 0], pairs[rows, 1] = i[best[found]], j[best[found]]
+        result[rows] = distances[found, best[found]]
+    return pairs, result

@@ -68,3 +68,31 @@ class PlannerUnavailableError(GcsError):
             f"the planner is gone and could not be restarted ({reason}): holding the fleet; "
             "check the planner worker's log and the machine's memory"
         )
+
+
+class OperatorCommandError(GcsError):
+    """An operator's command the station cannot carry out now (the console answers 409).
+
+    Attributes:
+        command: The command, e.g. "hold".
+        reason: Why, and what to do instead.
+    """
+
+    def __init__(self, command: str, reason: str) -> None:
+        self.command = command
+        self.reason = reason
+        super().__init__(f"{command}: {reason}")
+
+
+class RunDirectoryError(GcsError):
+    """A run directory `swarm-gcs view` cannot replay.
+
+    Attributes:
+        path: The file or directory at fault.
+        reason: What is wrong with it and what was expected.
+    """
+
+    def __init__(self, path: object, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")

@@ -1,5 +1,8 @@
 """The live terminal view of a flight (rich): one row per drone, the minimum separation so far,
-the last replan time, deadline misses, and a progress bar over the scenario's duration."""
+the last replan time, deadline misses, and a progress bar over the scenario's duration.
+
+It draws the station's published snapshot (`gcs.station.snapshot`), the one the operator
+console shows too, so both say the same."""
 
 from __future__ import annotations
 
@@ -7,30 +10,31 @@ import asyncio
 import math
 from typing import TYPE_CHECKING
 
-import numpy as np
-
-from flightmath.separation import min_pairwise_distance
 from planner.scenarios.scenario import Scenario
 
 if TYPE_CHECKING:
     from rich.console import Group
 
     from gcs.station.ground_station import GroundStation
+    from gcs.station.snapshot import StationSnapshot
 
 REFRESH_PERIOD = 0.25
 """[s] Between two renders."""
 
 
+def _shown(value: float | None, digits: int = 2, width: int = 6) -> str:
+    return "-".rjust(width) if value is None else f"{value:{width}.{digits}f}"
+
+
 class LiveView:
-    """Renders `station`'s fleet while it flies `scenario`; `run()` until cancelled."""
+    """Renders `station`'s published snapshots while it flies `scenario`; `run()` until
+    cancelled."""
 
     def __init__(self, station: GroundStation, scenario: Scenario) -> None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         self.station = station
         self.scenario = scenario
-        self.min_separation = math.inf
-        """[m] The smallest distance between two live drones seen at a render."""
         self._progress = Progress(
             TextColumn("[bold]{task.description}"),
             BarColumn(),
@@ -39,47 +43,57 @@ class LiveView:
         )
         self._bar = self._progress.add_task(scenario.name, total=scenario.duration)
 
+    @property
+    def min_separation(self) -> float:
+        """[m] The smallest distance between two drones the snapshots have seen (inf: none)."""
+        snapshot = self.station.snapshots.latest
+        value = None if snapshot is None else snapshot.figures.min_separation
+        return math.inf if value is None else value
+
     def render(self) -> Group:
         from rich.console import Group
         from rich.markup import escape
         from rich.table import Table
 
-        station, scenario = self.station, self.scenario
-        positions, _ = station.states()
-        goals = station.mission.goals()
-        alive = np.all(np.isfinite(positions), axis=1) & station.active()
-        if alive.sum() >= 2:
-            gap = float(min_pairwise_distance(positions[alive][None])[0])
-            self.min_separation = min(self.min_separation, gap)
-        t = max(station.time(), 0.0)
+        snapshot: StationSnapshot | None = self.station.snapshots.latest
+        if snapshot is None:
+            return Group(f"{self.scenario.name}: waiting for the station", self._progress)
+        f = snapshot.figures
+        t = max(snapshot.t or 0.0, 0.0)
+        last = None if f.last_replan is None else f.last_replan * 1e3
         table = Table(
-            title=f"{scenario.name}: t = {t:5.1f} s   min separation so far "
-            f"{self.min_separation:.3f} m (delta {scenario.planner.min_separation:g})   replan "
-            f"{station.last_plan_time * 1e3:.1f} ms   misses "
-            f"{station.log.deadline_misses}   uncertified {station.log.uncertified}   "
-            f"messages lost {station.log.messages_lost}"
+            title=f"{snapshot.scenario}: t = {t:5.1f} s   min separation so far "
+            f"{_shown(f.min_separation, 3, 0)} m (delta {f.required:g})   replan "
+            f"{_shown(last, 1, 0)} ms   misses {f.deadline_misses}   uncertified "
+            f"{f.uncertified}   messages lost {f.messages_lost}"
         )
         for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
             table.add_column(escape(column), justify="right")
-        for i, link in enumerate(station.links):
-            p = positions[i]
-            d = float(np.linalg.norm(p - goals[i])) if np.all(np.isfinite(p)) else math.nan
-            table.add_row(
-                str(i),
-                f"{p[0]:6.2f}",
-                f"{p[1]:6.2f}",
-                f"{p[2]:6.2f}",
-                f"{d:6.3f}",
-                link.telemetry.flight_mode,
-                link.state.value,
+        for v in snapshot.vehicles:
+            p = v.position
+            d = (
+                math.dist(p, v.goal)  # type: ignore[arg-type]
+                if p is not None and v.goal is not None
+                else None
             )
-        self._progress.update(self._bar, completed=min(t, scenario.duration))
+            table.add_row(
+                str(v.id),
+                *(_shown(None if p is None else p[k]) for k in range(3)),
+                _shown(d, 3),
+                v.mode,
+                v.state,
+            )
+        self._progress.update(self._bar, completed=min(t, self.scenario.duration))
         return Group(table, self._progress)
 
     async def run(self) -> None:
         from rich.live import Live
 
-        with Live(self.render(), refresh_per_second=4, transient=False) as view:
-            while True:
-                await asyncio.sleep(REFRESH_PERIOD)
-                view.update(self.render())
+        self.station.snapshots.watch()
+        try:
+            with Live(self.render(), refresh_per_second=4, transient=False) as view:
+                while True:
+                    await asyncio.sleep(REFRESH_PERIOD)
+                    view.update(self.render())
+        finally:
+            self.station.snapshots.unwatch()

@@ -26,6 +26,9 @@ Array = npt.NDArray[np.float64]
 
 logger = logging.getLogger(__name__)
 
+REPORTING_OUT = (LinkState.FAILSAFE, LinkState.HOLD, LinkState.LANDING)
+"""A vehicle out of the flight in these states (its failsafe, an operator's hold or land, a
+failed stream's hold) still reports: it is planned around from where it is at each replan."""
 MOVING_SPEED = 0.05
 """[m/s] A dropped vehicle faster than this is also planned around as coasting."""
 
@@ -151,7 +154,7 @@ class FleetState:
         positions, velocities = self.states()
         t0 = t_read + lead
         for i, session in enumerate(self.sessions):
-            if session.state is LinkState.FAILSAFE and np.all(np.isfinite(positions[i])):
+            if session.state in REPORTING_OUT and np.all(np.isfinite(positions[i])):
                 # still reporting: planned around from where it is now
                 self.dropped[i] = (positions[i].copy(), velocities[i].copy(), t_read)
         for i in range(self.size):
@@ -201,6 +204,19 @@ class FleetState:
         if since is not None and np.all(np.isfinite(p)):
             self.dropped[i] = (p.copy(), v.copy(), since)
         return p, v
+
+    def set_aside(self, i: int) -> None:
+        """The operator holds or lands vehicle i: no longer flown, planned around from now."""
+        self._drop(i, since=self.time())
+
+    def rejoin(self, i: int) -> None:
+        """The operator resumes vehicle i: flown again, holding where it is until the next
+        replan plans it (from its measured state: its committed motion is braking from it)."""
+        p, _ = self.state_of(i)
+        self.dropped.pop(i, None)
+        self.plans[i] = self.pending[i] = None
+        self.hold_positions[i] = p.copy()
+        self._active[i] = True
 
     def on_lost(self, session: VehicleSession, silence: float) -> None:
         """Vehicle silent for `silence` [s]: planned around from its last known state."""

@@ -34,6 +34,38 @@ def goal_key(fleet: str, drone: int | str = "*") -> str:
     return f"{KEY_PREFIX}/{fleet}/goal/{drone}"
 
 
+def check_drone(drone: int, size: int) -> int:
+    """`drone` when it is an index of a fleet of `size`; ValueError otherwise."""
+    if not 0 <= drone < size:
+        raise ValueError(f"drone {drone} is not in this fleet of {size}")
+    return drone
+
+
+def check_goal(value: object) -> tuple[float, float, float]:
+    """A goal [m] from a decoded JSON value; ValueError unless it is [x, y, z] of finite
+    numbers. The one check of a goal, whether it came over zenoh or from the console."""
+    items: list[object] = value if isinstance(value, list) else []
+    numbers = [c for c in items if isinstance(c, (int, float)) and not isinstance(c, bool)]
+    if len(items) != 3 or len(numbers) != 3 or not all(math.isfinite(c) for c in numbers):
+        raise ValueError("expected a JSON list [x, y, z] of finite numbers [m]")
+    return float(numbers[0]), float(numbers[1]), float(numbers[2])
+
+
+def apply_goal(
+    on_goal: Callable[[int, tuple[float, float, float]], None],
+    drone: int,
+    goal: tuple[float, float, float],
+) -> str | None:
+    """Hand a checked goal to `on_goal` (the station's `set_goal`); the reason it was refused
+    (logged), or None."""
+    try:
+        on_goal(drone, goal)
+    except (ValueError, IndexError) as e:
+        logger.warning("goal for drone %d refused: %s", drone, e)
+        return str(e)
+    return None
+
+
 def parse_goal(key: str, payload: bytes, size: int) -> tuple[int, tuple[float, float, float]]:
     """(drone, goal) from a goal message.
 
@@ -43,20 +75,17 @@ def parse_goal(key: str, payload: bytes, size: int) -> tuple[int, tuple[float, f
     last = key.rsplit("/", 1)[-1]
     if not last.isdigit():
         raise ValueError(f"key {key!r}: expected .../goal/<drone index>")
-    drone = int(last)
-    if drone >= size:
-        raise ValueError(f"key {key!r}: drone {drone} is not in this fleet of {size}")
     try:
+        drone = check_drone(int(last), size)
         value = json.loads(payload.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise ValueError(f"key {key!r}: payload is not JSON ({e})") from e
-    ok = isinstance(value, list) and len(value) == 3
-    ok = ok and all(
-        isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) for c in value
-    )
-    if not ok:
-        raise ValueError(f"key {key!r}: expected a JSON list [x, y, z] of finite numbers [m]")
-    return drone, (float(value[0]), float(value[1]), float(value[2]))
+    except ValueError as e:
+        raise ValueError(f"key {key!r}: {e}") from e
+    try:
+        return drone, check_goal(value)
+    except ValueError as e:
+        raise ValueError(f"key {key!r}: {e}") from e
 
 
 class GoalListener:
@@ -112,11 +141,8 @@ class GoalListener:
             loop.call_soon_threadsafe(self._apply, drone, goal)
 
     def _apply(self, drone: int, goal: tuple[float, float, float]) -> None:
-        try:
-            self.on_goal(drone, goal)
-        except (ValueError, IndexError) as e:
+        if apply_goal(self.on_goal, drone, goal) is not None:
             self.rejected += 1
-            logger.warning("goal for drone %d refused: %s", drone, e)
 
     def stop(self) -> None:
         if self._subscriber is not None:

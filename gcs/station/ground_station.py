@@ -8,7 +8,8 @@ It composes the pieces, each in its own module:
 - `gcs.station.fleet_health.FleetHealth`: one task that declares vehicles lost or in their failsafe;
 - `gcs.station.setpoint_streams.SetpointStreams`: per vehicle, attitude + thrust at `setpoint_rate`;
 - `gcs.station.replan.Replanner`: the replan loop and its deadline / late-plan rule;
-- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts.
+- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts;
+- `snapshot.SnapshotPublisher` (what the console shows), `operator_commands` (what it commands).
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -43,9 +44,11 @@ from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import LostEvent, StationLog
 from gcs.station.loop_watchdog import LoopWatchdog
+from gcs.station.operator_commands import OperatorCommands
 from gcs.station.replan import Replanner, replan_ended
 from gcs.station.setpoint_streams import SetpointStreams
 from gcs.station.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
+from gcs.station.snapshot import SnapshotPublisher
 from gcs.station.warmup import warm_up
 from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.vehicles.sessions import MavsdkSessions
@@ -182,8 +185,11 @@ class GroundStation:
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
             clock, self.time,
         )  # fmt: skip
-        self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
+        self.snapshots = SnapshotPublisher(self, fleet)  # published from `connect` on
+        self.commands = OperatorCommands(self)
+        self._tasks: list[asyncio.Task[Any]] = []  # snapshots, health, the replan loop
         self._health: asyncio.Task[None] | None = None
+        self._publisher: asyncio.Task[None] | None = None
         self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
 
@@ -251,6 +257,7 @@ class GroundStation:
     async def connect(self) -> None:
         """Connect every vehicle (in parallel), then watch their health."""
         self._set_state("connecting")
+        self._publisher = self._spawn(self.snapshots.run(), "snapshots")
         results = await asyncio.gather(
             *(link.connect() for link in self.links), return_exceptions=True
         )
@@ -371,7 +378,8 @@ class GroundStation:
             link.end()
         await self.streams.stop()
         # the health task stays: a vehicle lost while it holds or lands is still reported
-        await self._cancel([t for t in self._tasks if t is not self._health])
+        # (and the snapshots with it)
+        await self._cancel([t for t in self._tasks if t not in (self._health, self._publisher)])
 
         async def end(link: VehicleSession) -> None:
             try:

@@ -51,6 +51,8 @@ class StationLog:
         stalls: Times the loop watchdog found the station stalled and stopped the streams.
         beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
             than the tracking margin (`gcs.station.setpoint_streams`).
+        operator_commands: (station time [s], command, vehicle, outcome) of each operator
+            command carried out or refused per vehicle (`gcs.station.operator_commands`).
     """
 
     replans: int = 0
@@ -71,6 +73,7 @@ class StationLog:
     planner_restarts: int = 0
     stalls: int = 0
     beyond_tracking_margin: int = 0
+    operator_commands: list[tuple[float, str, int, str]] = field(default_factory=list)
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

@@ -100,6 +100,14 @@ class SetpointStreams:
             for i in range(self.fleet.size)
         ]
 
+    def restart(self, i: int) -> None:
+        """Stream vehicle i again, its session back in a flown state (an operator's resume);
+        a stream of i still running (it ends at its next tick otherwise) just goes on."""
+        name = f"setpoints{i}"
+        self._tasks = [t for t in self._tasks if not t.done()]
+        if not any(t.get_name() == name for t in self._tasks):
+            self._tasks.append(asyncio.create_task(self._stream_safely(i), name=name))
+
     async def stop(self) -> None:
         if self.watchdog is not None:
             self.watchdog.stop()

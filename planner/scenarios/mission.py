@@ -95,6 +95,10 @@ class Mission:
         """Targets after the current one for drone i."""
         return len(self._routes[i]) - 1 - self._index[i]
 
+    def route(self, i: int) -> list[Array]:
+        """Drone i's targets still ahead, from the current one to its goal [m]."""
+        return [p.copy() for p in self._routes[i][self._index[i] :]]
+
     def start(self, t: float) -> None:
         """Start the waypoint clocks at time t [s]."""
         self._since = [t] * self.size

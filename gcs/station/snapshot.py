@@ -1,0 +1,425 @@
+"""The one published picture of the station: what the operator console, the terminal live view
+and the tests read.
+
+`SnapshotPublisher.run` builds a `StationSnapshot` every `SNAPSHOT_PERIOD` from the station's
+public state (its own task, never the 50 Hz setpoint path) while a reader `watch`es, and keeps
+the latest; readers take `latest` and never make the station do work (the JSON of a snapshot is
+encoded once, on first request, and cached). Building one costs about 1.4 ms of the loop for 24
+vehicles, its JSON (20 kB) 0.9 ms more (`benchmarks/bench_console.py` reports it from a flight).
+
+A snapshot holds, per vehicle, its state, position and velocity in the fleet frame (x north,
+y east, z up) [m], [m/s], its goal and the targets before it, the rest of the plan it flies,
+that plan's candidate and certificate, its tracking error and link health; for the fleet, the
+figures of `FleetFigures`; and the latest `StationEvent`s (warnings from the station's loggers,
+state changes seen between two snapshots). The publisher also keeps a trail of the flown path
+(`trail`), sampled every `TRAIL_PERIOD`.
+
+Numbers are rounded for the page ([m] to 1 mm); anything unknown is None (null in JSON).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from flightmath.log_throttle import Throttle
+from flightmath.separation import closest_pairs
+from gcs.vehicles.session import LinkState
+from planner.protocol.plan import Plan
+
+if TYPE_CHECKING:
+    from gcs.station.ground_station import GroundStation
+
+logger = logging.getLogger(__name__)
+
+SNAPSHOT_PERIOD = 0.1
+"""[s] Between two snapshots (the page redraws at this rate)."""
+TRAIL_PERIOD = 0.5
+"""[s] Between two samples of the flown path."""
+TRAIL_SAMPLES = 600
+"""Samples of the flown path kept (5 min at `TRAIL_PERIOD`)."""
+EVENTS_KEPT = 200
+"""Events kept by the feed; the latest `EVENTS_SHOWN` are in each snapshot."""
+EVENTS_SHOWN = 50
+PLAN_STRIDE = 2
+"""Every this many of a plan's points are in a snapshot (0.2 s apart at the seed's dt; the
+plan's end always): half the JSON, the same line on the page."""
+LOG_PERIOD = 5.0
+"""[s] A snapshot that fails to build is logged at most once per this."""
+RATE_WINDOW = 1.0
+"""[s] Telemetry rates are counted over at least this long."""
+WATCHED_LOGGERS = ("gcs", "planner")
+"""The feed keeps the warnings (and worse) of these loggers and their children."""
+NOT_SHOWN = (LinkState.LOST, LinkState.STOPPED, LinkState.IDLE, LinkState.CONNECTING)
+"""Vehicles in these states have no position worth measuring separation on."""
+
+
+def _num(x: float, digits: int = 3) -> float | None:
+    return round(float(x), digits) if math.isfinite(x) else None
+
+
+Rows = list[list[float] | None]
+"""Points [m] (or vectors) as JSON-ready rows, None for one that is not known."""
+
+
+def _rows(a: Any, digits: int = 3) -> Rows:
+    """The rows of array `a`, rounded; None for a row with a NaN or inf (one numpy pass: a
+    snapshot of 24 vehicles' plans is some 2,000 numbers)."""
+    rounded = np.round(np.asarray(a, dtype=float), digits)
+    rows: Rows = rounded.tolist()
+    finite = np.isfinite(rounded).all(axis=1)
+    if not finite.all():
+        rows = [r if ok else None for r, ok in zip(rows, finite)]
+    return rows
+
+
+@dataclass(frozen=True)
+class StationEvent:
+    """A line of the event log: `seq` increasing, station time `t` [s] (None before the
+    flight), `level` ("info", "warning", "error"), `text`."""
+
+    seq: int
+    t: float | None
+    level: str
+    text: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"seq": self.seq, "t": self.t, "level": self.level, "text": self.text}
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """One vehicle, fleet frame. `plan` is the rest of the plan it flies, from now, (k, 3) [m]
+    (None: it flies none); `route` its targets ahead, the goal last; `telemetry_age` [s] since
+    its last telemetry and `telemetry_rate` [Hz] of its position samples; `tracking_error` [m]
+    at its last setpoint (None when not flown)."""
+
+    id: int
+    state: str
+    mode: str
+    autopilot: str
+    active: bool
+    position: list[float] | None
+    velocity: list[float] | None
+    goal: list[float] | None
+    route: Rows
+    plan: Rows | None
+    candidate: str | None
+    certified: bool | None
+    tracking_error: float | None
+    telemetry_age: float | None
+    telemetry_rate: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class FleetFigures:
+    """The fleet's figures: the smallest distance between two vehicles seen at a snapshot so
+    far [m] against the `required` min_separation; the closest pair now and its distance [m];
+    replan time p50 and last [s]; then the station log's counts."""
+
+    min_separation: float | None
+    required: float
+    closest_pair: list[int] | None
+    closest_distance: float | None
+    replans: int
+    replan_p50: float | None
+    last_replan: float | None
+    deadline_misses: int
+    fallbacks: int
+    uncertified: int
+    messages_lost: int
+    estimation_margin: float | None
+    min_planned_separation: float | None
+    lost: int
+    failsafes: int
+    stalls: int
+    beyond_tracking_margin: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class StationSnapshot:
+    """The station at one moment: `seq` increasing, `wall_time` (Unix) [s], station time `t`
+    [s] (None before the flight starts), its `state`, the scenario's `name` and `duration` [s];
+    `build_time` [s] is what building it cost the station's loop."""
+
+    seq: int
+    wall_time: float
+    t: float | None
+    state: str
+    fleet: str
+    scenario: str
+    duration: float
+    vehicles: tuple[VehicleSnapshot, ...]
+    figures: FleetFigures
+    events: tuple[StationEvent, ...]
+    build_time: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "seq": self.seq,
+            "wall_time": self.wall_time,
+            "t": self.t,
+            "state": self.state,
+            "fleet": self.fleet,
+            "scenario": self.scenario,
+            "duration": self.duration,
+            "vehicles": [v.as_dict() for v in self.vehicles],
+            "figures": self.figures.as_dict(),
+            "events": [e.as_dict() for e in self.events],
+            "build_time": self.build_time,
+        }
+
+    @cached_property
+    def json(self) -> bytes:
+        """The snapshot as JSON (encoded once, by its first reader)."""
+        return json.dumps(self.as_dict(), separators=(",", ":"), allow_nan=False).encode()
+
+
+class EventFeed(logging.Handler):
+    """Keeps the latest `EVENTS_KEPT` events: warnings of the watched loggers (from any
+    thread) and the lines the publisher adds."""
+
+    def __init__(self, time: Any) -> None:
+        super().__init__(logging.WARNING)
+        self._lock = threading.RLock()  # `add` comes from the loop and from logging threads
+        self.time = time
+        self.events: collections.deque[StationEvent] = collections.deque(maxlen=EVENTS_KEPT)
+        self._seq = 0
+
+    def add(self, level: str, text: str) -> None:
+        with self._lock:
+            self._seq += 1
+            t = self.time()
+            self.events.append(StationEvent(self._seq, _num(t, 2) if t >= 0 else None, level, text))
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self.add(record.levelname.lower(), record.getMessage())
+        except Exception:  # a log line the feed cannot take is not the station's problem
+            self.handleError(record)
+
+    def attach(self) -> None:
+        for name in WATCHED_LOGGERS:
+            logging.getLogger(name).addHandler(self)
+
+    def detach(self) -> None:
+        for name in WATCHED_LOGGERS:
+            logging.getLogger(name).removeHandler(self)
+
+    def latest(self, count: int = EVENTS_SHOWN) -> tuple[StationEvent, ...]:
+        events = list(self.events)
+        return tuple(events[-count:])
+
+
+class SnapshotPublisher:
+    """Builds the station's snapshot every `period` [s] (`run`, a task of the station)."""
+
+    def __init__(self, station: GroundStation, fleet: str, period: float = SNAPSHOT_PERIOD) -> None:
+        self.station = station
+        self.fleet = fleet
+        self.period = period
+        self.latest: StationSnapshot | None = None
+        self.watchers = 0
+        self.feed = EventFeed(station.time)
+        self._seq = 0
+        self._min_separation = math.inf
+        self._states: list[str] | None = None
+        self._station_state = ""
+        self._samples: list[collections.deque[tuple[float, int]]] = [
+            collections.deque() for _ in station.links
+        ]
+        self._trail: collections.deque[tuple[float, list[list[float] | None]]] = (
+            collections.deque(maxlen=TRAIL_SAMPLES)
+        )
+        self._next_trail = -math.inf
+
+    def watch(self) -> None:
+        """A reader (the console, the live view) starts reading: snapshots are built from
+        now on, while any reader watches (none: the station does no work for them)."""
+        self.watchers += 1
+
+    def unwatch(self) -> None:
+        self.watchers = max(self.watchers - 1, 0)
+
+    async def run(self) -> None:
+        """Publish while watched until cancelled (the feed listens meanwhile); a snapshot
+        that cannot be built is logged (at most every `LOG_PERIOD`), the last one stays."""
+        throttle = Throttle(logger, LOG_PERIOD, self.station.clock)
+        self.feed.attach()
+        try:
+            while True:
+                if self.watchers:
+                    try:
+                        self.publish()
+                    except Exception as e:  # the picture of a flight must never stop it
+                        throttle.error("build", "station snapshot not built: %r", e)
+                await asyncio.sleep(self.period)
+        finally:
+            self.feed.detach()
+
+    def trail(self) -> dict[str, Any]:
+        """The flown path so far: station times `t` [s] and per sample every vehicle's
+        position (fleet frame [m], None without one)."""
+        samples = list(self._trail)
+        return {"t": [t for t, _ in samples], "positions": [p for _, p in samples]}
+
+    def publish(self) -> StationSnapshot:
+        """Build a snapshot now and make it the latest."""
+        self.latest = snapshot = self.build()
+        return snapshot
+
+    def build(self) -> StationSnapshot:
+        started = time.perf_counter()
+        station = self.station
+        now = station.clock()
+        t = station.time()
+        positions, velocities = station.fleet.states()
+        shown = np.array([link.state not in NOT_SHOWN for link in station.links])
+        measured = np.where(shown[:, None], positions, np.nan)
+        pairs, distances = closest_pairs(measured[None])
+        pair = [int(pairs[0, 0]), int(pairs[0, 1])] if pairs[0, 0] >= 0 else None
+        closest = float(distances[0])
+        if pair is not None:
+            self._min_separation = min(self._min_separation, closest)
+        self._note_changes()
+        active, fleet = station.fleet.active(), station.fleet
+        # the plan each flies now (a staged one once its t0 has come), as `plan_at` says
+        flown = [q if q is not None and t >= q.t0 else p
+                 for p, q in zip(fleet.plans, fleet.pending)]  # fmt: skip
+        paths, routes = self._paths(t, flown)
+        state_rows = zip(_rows(positions), _rows(velocities))
+        vehicles = tuple(
+            self._vehicle(i, now, p, v, bool(active[i]), flown[i], paths[i], routes[i])
+            for i, (p, v) in enumerate(state_rows)
+        )
+        if t >= 0 and t >= self._next_trail - self.period / 2:  # the flight's path
+            self._next_trail = t + TRAIL_PERIOD
+            self._trail.append((round(t, 2), [v.position for v in vehicles]))
+        self._seq += 1
+        return StationSnapshot(
+            seq=self._seq,
+            wall_time=round(time.time(), 3),
+            t=_num(t, 3) if t >= 0 else None,
+            state=station.state,
+            fleet=self.fleet,
+            scenario=station.scenario.name,
+            duration=station.scenario.duration,
+            vehicles=vehicles,
+            figures=self._figures(pair, closest),
+            events=self.feed.latest(),
+            build_time=round(time.perf_counter() - started, 6),
+        )
+
+    def _note_changes(self) -> None:
+        """Station and vehicle state changes since the last snapshot, as events."""
+        station = self.station
+        if station.state != self._station_state:
+            self.feed.add("info", f"station: {station.state}")
+            self._station_state = station.state
+        states = [link.state.value for link in station.links]
+        if self._states is not None:
+            for i, (was, now) in enumerate(zip(self._states, states)):
+                if was != now:
+                    level = "warning" if now in ("lost", "failsafe") else "info"
+                    self.feed.add(level, f"vehicle {i}: {was} -> {now}")
+        self._states = states
+
+    def _rate(self, i: int, now: float, samples: int) -> float | None:
+        window = self._samples[i]
+        window.append((now, samples))
+        while len(window) > 2 and now - window[1][0] >= RATE_WINDOW:
+            window.popleft()
+        then, before = window[0]
+        return round((samples - before) / (now - then), 1) if now - then > 0 else None
+
+    def _paths(
+        self, t: float, flown: Sequence[Plan | None]
+    ) -> tuple[list[Rows | None], list[Rows]]:
+        """Each vehicle's plan from now on (None without one) and its route, as rows [m],
+        rounded in one numpy pass for the whole fleet (per-vehicle passes cost 10 times more)."""
+        parts: list[Any] = []
+        for i, plan in enumerate(flown):
+            parts.append(np.asarray(self.station.mission.route(i)))
+            if plan is not None and t >= 0:
+                k = min(max(int((t - plan.t0) / plan.dt) + 1, 0), plan.horizon)
+                ahead = plan.positions[k:]
+                ahead = ahead[::-1][::PLAN_STRIDE][::-1]  # every PLAN_STRIDE-th, its end kept
+                parts.append(np.vstack([plan.sample(t)[0], ahead]))
+            else:
+                parts.append(np.empty((0, 3)))
+        rows = _rows(np.vstack(parts))
+        out: list[Rows] = []
+        start = 0
+        for part in parts:
+            out.append(rows[start : start + len(part)])
+            start += len(part)
+        routes, paths = out[0::2], out[1::2]
+        return [p if q is not None and p else None for p, q in zip(paths, flown)], routes
+
+    def _vehicle(
+        self, i: int, now: float, p: list[float] | None, v: list[float] | None, active: bool,
+        plan: Plan | None, path: Rows | None, route: Rows,
+    ) -> VehicleSnapshot:
+        link = self.station.links[i]
+        tel = link.telemetry
+        flown = link.state in (LinkState.STREAMING, LinkState.OFFBOARD)
+        errors = self.station.log.tracking_errors[i]
+        autopilot = getattr(link, "autopilot", None)
+        return VehicleSnapshot(
+            id=i,
+            state=link.state.value,
+            mode=tel.flight_mode,
+            autopilot=str(getattr(autopilot, "name", "-")),
+            active=active,
+            position=p,
+            velocity=v,
+            goal=route[-1],
+            route=route,
+            plan=path,
+            candidate=None if plan is None else plan.candidate,
+            certified=None if plan is None else bool(plan.certified),
+            tracking_error=_num(errors[-1]) if errors and flown else None,
+            telemetry_age=_num(now - tel.last_update, 3),
+            telemetry_rate=self._rate(i, now, tel.samples),
+        )  # fmt: skip
+
+    def _figures(self, pair: list[int] | None, closest: float) -> FleetFigures:
+        station = self.station
+        log = station.log
+        times: Sequence[float] = log.plan_times
+        return FleetFigures(
+            min_separation=_num(self._min_separation),
+            required=station.scenario.planner.min_separation,
+            closest_pair=pair,
+            closest_distance=_num(closest) if pair is not None else None,
+            replans=log.replans,
+            replan_p50=_num(float(np.median(times)), 4) if len(times) else None,
+            last_replan=_num(station.last_plan_time, 4),
+            deadline_misses=log.deadline_misses,
+            fallbacks=log.fallbacks,
+            uncertified=log.uncertified,
+            messages_lost=log.messages_lost,
+            estimation_margin=_num(log.estimation_margin),
+            min_planned_separation=_num(log.min_planned_separation),
+            lost=len(log.lost),
+            failsafes=len(log.failsafes),
+            stalls=log.stalls,
+            beyond_tracking_margin=log.beyond_tracking_margin,
+        )
