@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "agent": ("gcs.cli.agent", "run the planner agents of some drones over zenoh until stopped"),
     "router": ("gcs.cli.router", "a zenoh router for planner agents on several machines"),
     "scenario": ("gcs.cli.scenario", "write a generated scenario (sphere, circle, grid, random)"),
+    "view": ("gcs.cli.view", "replay a finished run in the operator console (a web page)"),
 }
 
 

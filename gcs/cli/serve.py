@@ -7,6 +7,9 @@ SIGINT or SIGTERM end it cleanly: the setpoint streams stop and every vehicle st
 switched to HOLD (or lands, with `station.land_at_end`). Goals can be changed while flying on
 zenoh (see `gcs.station.goal_listener`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]).
 
+`--console HOST:PORT` serves the operator console (`gcs.console`; its URL with the access token
+is printed on stdout at start), `--console-read-only` without commands.
+
 Logs are structured: one JSON object per line on stderr (ts, level, logger, msg), and a status
 line (`gcs.serve` logger) every `STATUS_PERIOD` seconds.
 
@@ -27,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.config.fleet import FleetConfig
+from gcs.console.settings import ConsoleSettings, add_console_arguments, console_settings
 from gcs.exceptions import FleetConfigError, GcsError
 
 logger = logging.getLogger("gcs.serve")
@@ -63,6 +67,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="stop after S seconds of flight (default: the file's duration, else until stopped)",
     )
+    add_console_arguments(parser)
 
 
 def _structured_logging() -> None:
@@ -87,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     _structured_logging()
     duration = args.duration if args.duration is not None else config.duration
     try:
-        station = asyncio.run(serve(config, duration=duration))
+        station = asyncio.run(serve(config, duration=duration, console=console_settings(args)))
     except GcsError as e:
         logger.error("%s", e)
         return EXIT_FLIGHT_ERROR
@@ -102,9 +107,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 async def serve(
-    config: FleetConfig, duration: float | None = None, stop: asyncio.Event | None = None
+    config: FleetConfig,
+    duration: float | None = None,
+    stop: asyncio.Event | None = None,
+    console: ConsoleSettings | None = None,
 ) -> Any:
-    """Fly the fleet until `stop` is set, SIGINT/SIGTERM arrives or `duration` [s] has passed.
+    """Fly the fleet until `stop` is set, SIGINT/SIGTERM arrives or `duration` [s] has passed,
+    with the operator console on `console`'s address if given.
 
     Returns the (stopped) `GroundStation`, for its log and mission.
     """
@@ -123,6 +132,7 @@ async def serve(
     # the station builds its planner once the vehicles have reported their accuracy
     station = GroundStation(config.scenario, config.vehicles, config.station, fleet=config.name)
     listener: GoalListener | None = None
+    server: Any = None  # the console's
     logger.info(
         "serving fleet %r: %d vehicles from %s", config.name, len(config.vehicles), config.source
     )
@@ -133,6 +143,11 @@ async def serve(
                 settings["listen/endpoints"] = json.dumps([config.station.zenoh_listen])
             listener = GoalListener(config.name, station.size, station.set_goal, settings)
             listener.start()
+        if console is not None:
+            from gcs.console.server import ConsoleServer, announce  # aiohttp only when asked
+
+            server = ConsoleServer(console, station=station)
+            announce(await server.start())
         starting = asyncio.create_task(station.start())
         stopped = asyncio.create_task(stop.wait())
         await asyncio.wait({starting, stopped}, return_when=asyncio.FIRST_COMPLETED)
@@ -172,6 +187,8 @@ async def serve(
                 logger.exception("holding the fleet after a failure failed")
         if listener is not None:
             listener.stop()
+        if server is not None:
+            await server.stop()
         await station.stop()
         for sig in installed:
             loop.remove_signal_handler(sig)

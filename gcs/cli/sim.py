@@ -13,6 +13,8 @@ runs/<name>-<timestamp>/):
   against actual acceleration per axis, the seed's fig. 3);
 - vehicle<i>.tlog per vehicle (pymavlink / MAVExplorer).
 
+`--console HOST:PORT` serves the operator console while flying (`gcs.console`).
+
 Exit codes: 0 flown, 1 the flight failed, 2 the scenario (or an override) is invalid.
 """
 
@@ -24,6 +26,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from gcs.console.settings import add_console_arguments, console_settings
 from planner.exceptions import ScenarioError
 
 EXIT_OK = 0
@@ -50,6 +53,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="PORT",
         help="vehicle i sends to 127.0.0.1:PORT+i, a GCS copy to PORT+M (default: free ports)",
     )
+    add_console_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     station = StationConfig(planners=getattr(args, "planners", "inprocess"))
     try:
         summary = asyncio.run(fly_scenario(scenario, out, live=live, station_config=station,
-                                           base_port=base_port))
+                                           base_port=base_port, console=console_settings(args)))
     except FLIGHT_ERRORS as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR

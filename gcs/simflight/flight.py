@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.console.settings import ConsoleSettings
 from gcs.estimation.frames import fleet_to_ned
 from gcs.exceptions import GcsError
 from gcs.ports import HOST, free_udp_ports
@@ -66,6 +67,7 @@ async def fly_scenario(
     altitude: float = SIM_ALTITUDE,
     hover_thrust: float | None = None,
     base_port: int | None = None,
+    console: ConsoleSettings | None = None,
 ) -> dict[str, Any]:
     """Fly `scenario` in the simulator with the ground station; write the results; return the
     summary (also written to out_dir/summary.json).
@@ -82,6 +84,7 @@ async def fly_scenario(
             e.g. a wrong one to exercise `station_config.estimate_hover_thrust`.
         base_port: Vehicle i sends to HOST:base_port + i (and a GCS copy to base_port + M);
             default: free ports.
+        console: Serve the operator console there while flying (its URL printed at start).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -112,6 +115,12 @@ async def fly_scenario(
         started.push_async_callback(fleet.stop)
         station = GroundStation(scenario, vehicles, config, fleet="sim", log_dir=out / "agents")
         started.push_async_callback(station.stop)
+        if console is not None:
+            from gcs.console.server import ConsoleServer, announce  # aiohttp only when asked
+
+            server = ConsoleServer(console, station=station)
+            announce(await server.start())
+            started.push_async_callback(server.stop)
         logger.info("sim: %d vehicles on %s:%d.., planner and GCS starting", m, HOST, base)
         await station.start()
         sim_offset = fleet.sim_time - station.time()  # sim time = station time + sim_offset

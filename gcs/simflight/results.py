@@ -153,7 +153,8 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         drones=tuple(replace(d, goal=flight.goals[i]) for i, d in enumerate(scenario.drones)),
     )
     lost_ids = {e.vehicle for e in log.lost} | {f[0] for f in log.failsafes}
-    unflown = lost_ids | set(events.killed) | set(events.switched)
+    held = {c[2] for c in log.operator_commands if c[1] in ("hold", "land")}  # by the console
+    unflown = lost_ids | set(events.killed) | set(events.switched) | held
     tracking = [e for i in range(m) if i not in lost_ids for e in log.tracking_errors[i]]
     worst = worst_tracking(log, lost_ids)
     lost = []
@@ -186,6 +187,9 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "beyond_tracking_margin": log.beyond_tracking_margin,
         "worst_tracking": worst,
         "planner_restarts": log.planner_restarts,
+        "operator_commands": [list(c) for c in log.operator_commands],
+        "goals": flight.goals.tolist(),
+        "sim_offset_s": flight.sim_offset,
     }
     summary = results.build_summary(
         flown, t_w, p_w, log.plan_times, log.iterations, log.fallbacks, log.replans, extra,

@@ -1,0 +1,116 @@
+"""What the operator console costs a flight: `swarm-gcs sim SCENARIO` without it, then with
+`--console` and the page open in headless Chromium (Debian's, through playwright), `--runs`
+times each way, alternating.
+
+Prints one JSON line per flight: ``console`` (bool), the summary's ``setpoint_rate_hz``,
+``deadline_misses``, ``min_separation`` [m], ``violations``, ``plan_time_p50_s``, the station
+process's CPU (``station_cpu_fraction``, of one core), and with the console the snapshots'
+``snapshot_build_ms`` (median and max of what building one cost the station's loop, as the
+snapshots say) and ``state_bytes`` (one /api/state answer). Run it under the flight lock:
+
+    flock /tmp/swarm-flight.lock .venv/bin/python benchmarks/bench_console.py [--runs 3]
+        [--scenario config/scenarios/sphere24_swap.toml]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = "/usr/bin/chromium"
+FLAGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip
+
+
+def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
+    command = [str(Path(sys.executable).with_name("swarm-gcs")), "sim", str(scenario),
+               "--no-live", "--out", str(out)]  # fmt: skip
+    if console:
+        command += ["--console", "127.0.0.1:0"]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    assert proc.stdout is not None
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)  # type: ignore[arg-type]
+    reader.start()
+    builds: list[float] = []
+    size = 0
+    if console:
+        url = None
+        while url is None and proc.poll() is None:
+            url = next((m.group(1) for m in map(re.compile(r"^console: (\S+)").search, lines)
+                        if m), None)  # fmt: skip
+            time.sleep(0.05)
+        from playwright.sync_api import sync_playwright
+
+        base, token = str(url).split("/?token=")
+        with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+            context = pw.chromium.launch_persistent_context(
+                profile, executable_path=CHROMIUM, args=FLAGS, headless=True,
+                viewport={"width": 1480, "height": 1000},
+            )  # fmt: skip
+            context.new_page().goto(str(url))
+            while proc.poll() is None:  # the page polls at 10 Hz; we sample once a second
+                time.sleep(1.0)
+                try:
+                    request = urllib.request.Request(
+                        base + "/api/state", headers={"Authorization": f"Bearer {token}"}
+                    )
+                    with urllib.request.urlopen(request, timeout=2) as r:
+                        body = r.read()
+                    size = len(body)
+                    builds.append(json.loads(body)["build_time"])
+                except OSError:
+                    pass  # the flight ended
+            context.close()
+    proc.wait()
+    reader.join(5)
+    if proc.returncode != 0:
+        raise SystemExit("".join(lines[-30:]))
+    summary = json.loads((out / "summary.json").read_text())
+    result = {
+        "scenario": summary["scenario"],
+        "console": console,
+        "setpoint_rate_hz": summary["setpoint_rate_hz"],
+        "deadline_misses": summary["deadline_misses"],
+        "min_separation": summary["min_separation"],
+        "violations": summary["violations"],
+        "plan_time_p50_s": summary["plan_time_s"]["p50"],
+        "station_cpu_fraction": summary["cpu"]["process_fraction_of_one_core"],
+    }
+    if console:
+        result["snapshot_build_ms"] = {
+            "p50": round(statistics.median(builds) * 1e3, 3) if builds else None,
+            "max": round(max(builds) * 1e3, 3) if builds else None,
+        }
+        result["state_bytes"] = size
+    return result
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--scenario", type=Path,
+                        default=ROOT / "config" / "scenarios" / "sphere24_swap.toml")  # fmt: skip
+    parser.add_argument("--runs", type=int, default=3)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(args.runs):
+            for console in (False, True):
+                out = Path(tmp) / f"{'console' if console else 'plain'}-{k}"
+                print(json.dumps(fly(args.scenario, out, console)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
