@@ -11,6 +11,7 @@ import hashlib
 import json
 import re
 import time
+from pathlib import Path
 from typing import Any
 
 import aiohttp
@@ -173,3 +174,21 @@ def test_tokens_are_random_and_taken_from_query_or_bearer_only() -> None:
     assert not a.allows({"token": a.token[:-1]}, {})
     assert not a.allows({"token": ""}, {"Authorization": f"Bearer {a.token}"})  # query first
     assert not Access(read_only=True).can_command and a.can_command
+
+
+def test_a_console_on_a_port_in_use_is_a_clear_error() -> None:
+    from gcs.console.replay import Replay
+    from gcs.exceptions import GcsError
+
+    async def main() -> None:
+        replay = Replay(Path("run"), {"t": []})
+        first = ConsoleServer(ConsoleSettings("127.0.0.1", 0), replay=replay)
+        await first.start()
+        try:
+            second = ConsoleServer(ConsoleSettings("127.0.0.1", first.port or 0), replay=replay)
+            with pytest.raises(GcsError, match=f"console: cannot listen on 127.0.0.1:{first.port}"):
+                await second.start()
+        finally:
+            await first.stop()
+
+    asyncio.run(main())

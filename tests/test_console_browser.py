@@ -185,7 +185,7 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
 
 
 def test_five_vehicles_are_drawn_where_the_snapshot_says_and_move(flight: Flight) -> None:
-    flight.wait_time(1.5)
+    flight.wait_time(0.0)
     page = flight.page
     first = flight.vehicles()
     assert sorted(first) == [0, 1, 2, 3, 4]
@@ -196,9 +196,10 @@ def test_five_vehicles_are_drawn_where_the_snapshot_says_and_move(flight: Flight
         const c = swarmConsole.clientPoint(+g.dataset.x, +g.dataset.y);
         return [r.x + r.width / 2 - c.x, r.y + r.height / 2 - c.y]; })""")
     assert len(offsets) == 5 and np.all(np.abs(offsets) < 1.0), offsets
-    # and they move: each one's drawn position goes at least 5 cm from where it was at 1.5 s
+    # and they move: each one's drawn position goes at least 5 cm from where it was at the
+    # start (some wait for the others in the crowd for seconds: bounded by 8 s)
     farthest = dict.fromkeys(first, 0.0)
-    deadline = time.monotonic() + 3.0
+    deadline = time.monotonic() + 8.0
     while min(farthest.values()) < 0.05 and time.monotonic() < deadline:
         time.sleep(0.1)
         for i, p in flight.vehicles().items():
@@ -209,26 +210,32 @@ def test_five_vehicles_are_drawn_where_the_snapshot_says_and_move(flight: Flight
 
 
 def test_the_min_separation_figure_is_the_one_of_api_state(flight: Flight) -> None:
+    """The figure drawn is the one of the /api/state answer the page drew (its own request,
+    seen by playwright); and an answer to us a moment later never says more (the figure only
+    shrinks)."""
     page = flight.page
     matched = 0
-    for _ in range(60):
-        seq, value, text = page.evaluate(
-            "[+document.body.dataset.seq, document.getElementById('fig-min_separation')"
-            ".dataset.value, document.getElementById('fig-min_separation').textContent]"
+    for _ in range(20):
+        with page.expect_response(lambda r: "/api/state" in r.url) as answer:
+            pass  # the page's next poll
+        state = answer.value.json()
+        deadline = time.monotonic() + 1.0
+        while (seq := page.evaluate("+document.body.dataset.seq")) < state["seq"]:
+            assert time.monotonic() < deadline, "the page did not draw the snapshot it got"
+            time.sleep(0.01)
+        value, text = page.evaluate(
+            "[document.getElementById('fig-min_separation').dataset.value,"
+            " document.getElementById('fig-min_separation').textContent]"
         )
-        status, state = flight.api("/api/state")
-        assert status == 200
-        figure = state["figures"]["min_separation"]
         assert text.startswith(f"{float(value):.3f} m (required 0.400)")
-        if state["seq"] == seq:
-            assert float(value) == figure
+        if seq == state["seq"]:  # else it drew the next one already: try again
+            assert float(value) == state["figures"]["min_separation"]
             matched += 1
-            if matched >= 3:
-                break
-        else:
-            assert state["seq"] > seq and figure <= float(value)  # it only ever shrinks
-        time.sleep(0.03)
-    assert matched >= 3, "the page and /api/state never showed the same snapshot"
+        status, now = flight.api("/api/state")
+        assert status == 200 and now["figures"]["min_separation"] <= float(value)
+        if matched >= 3:
+            break
+    assert matched >= 3, "the page never showed the snapshot it had just been given"
 
 
 def test_a_request_without_the_token_gets_401(flight: Flight) -> None:
@@ -239,7 +246,7 @@ def test_a_request_without_the_token_gets_401(flight: Flight) -> None:
     assert flight.api("/api/command", token=None, data=hold)[0] == 401
     time.sleep(0.3)
     assert flight.row_states() == ["offboard"] * 5
-    flight.wait_time(3.0)
+    flight.wait_time(4.0)  # trails and plans to show
     flight.page.screenshot(path=str(flight.out.parent / "console.png"))
     target = os.environ.get("SWARM_GCS_SCREENSHOT")
     if target:

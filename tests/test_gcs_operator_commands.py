@@ -41,6 +41,16 @@ def test_hold_takes_a_vehicle_out_and_the_others_plan_around_where_it_is() -> No
             assert nearest < 0.05
             assert [f.mode for f in fakes] == ["OFFBOARD", "HOLD", "OFFBOARD"]
             assert gcs.log.operator_commands == [(pytest.approx(1.0, abs=0.05), "hold", 1, "hold")]
+            # a landing vehicle too is planned around where it is
+            [landed] = await gcs.commands.run("land", [2])
+            assert landed.ok and fakes[2].mode == "LAND"
+            rounds = len(planner.requests)
+            await wait_until(gcs, 4.5)
+            later = planner.requests[rounds:]
+            assert later and all(not r.is_active(2) and r.is_active(0) for r in later)
+            p2, _ = gcs.state_of(2)
+            nearest = min(float(np.linalg.norm(o.positions[0] - p2)) for o in later[-1].obstacles)
+            assert nearest < 0.05
             await gcs.finish()
 
     run_virtual(main)
@@ -99,7 +109,7 @@ def test_a_vehicle_that_refuses_offboard_on_resume_is_held_again() -> None:
     run_virtual(main)
 
 
-def test_hold_all_then_land_one_and_only_held_vehicles_resume() -> None:
+def test_hold_all_land_one_only_held_vehicles_resume_then_land_all() -> None:
     scenario = line_scenario(3)
     planner = ScriptedPlanner(scenario.planner)
 
@@ -120,6 +130,11 @@ def test_hold_all_then_land_one_and_only_held_vehicles_resume() -> None:
             assert [o.ok for o in outcomes] == [False, True, True]
             assert outcomes[0].detail == "not held by the operator (landing): not resumed"
             assert [f.mode for f in fakes] == ["LAND", "OFFBOARD", "OFFBOARD"]
+            outcomes = await gcs.commands.run("land", gcs.commands.vehicles("all"))
+            assert [(o.ok, o.detail) for o in outcomes] == [
+                (True, "landing: not commanded"), (True, "landing"), (True, "landing")
+            ]
+            assert [f.mode for f in fakes] == ["LAND"] * 3
             await gcs.finish()
 
     run_virtual(main)

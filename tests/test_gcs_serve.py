@@ -14,6 +14,7 @@ import pytest
 
 from gcs.cli.serve import serve
 from gcs.config.fleet import parse_fleet_config
+from gcs.console.settings import ConsoleSettings
 from gcs.ports import free_udp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,7 +22,11 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.timeout(120)
 
 
-async def test_serve_takes_off_flies_changes_goal_and_holds() -> None:
+async def test_serve_takes_off_flies_changes_goal_and_holds(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """... and its operator console (`--console`) answers with its token and holds vehicle 0."""
+    import aiohttp
     import zenoh
 
     from sim.fleet import SimFleet, Spawn
@@ -71,15 +76,30 @@ async def test_serve_takes_off_flies_changes_goal_and_holds() -> None:
                     await asyncio.sleep(0.2)
             finally:
                 session.close()
+            url = next(line.split(" ", 1)[1] for line in capsys.readouterr().out.splitlines()
+                       if line.startswith("console: "))  # fmt: skip
+            base_url, token = url.split("/?token=")
+            auth = {"Authorization": f"Bearer {token}"}
+            async with aiohttp.ClientSession() as http:
+                async with http.get(base_url + "/api/state", headers=auth) as r:
+                    state = await r.json()
+                    assert r.status == 200 and state["state"] == "flying"
+                    assert [v["state"] for v in state["vehicles"]] == ["offboard"] * 2
+                hold = {"command": "hold", "vehicles": [0]}
+                async with http.post(base_url + "/api/command", json=hold, headers=auth) as r:
+                    answer = await r.json()
+                    assert r.status == 200, answer
+                    assert answer["outcomes"] == [{"vehicle": 0, "ok": True, "detail": "hold"}]
             await asyncio.sleep(6.0)
             stop.set()  # what SIGINT / SIGTERM do
 
         task = asyncio.create_task(operator())
-        station = await serve(config, stop=stop)
+        station = await serve(config, stop=stop, console=ConsoleSettings("127.0.0.1", 0))
         await task
         await asyncio.sleep(0.3)
         truth = [fleet.truth(i) for i in range(2)]
     assert np.allclose(station.mission.goal(1), new_goal)
+    assert [c[1:3] for c in station.log.operator_commands] == [("hold", 0)]
     assert station.log.lost == [] and station.log.failsafes == []
     assert station.log.replans >= 5
     for state in truth:

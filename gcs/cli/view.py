@@ -5,7 +5,8 @@ wrote it; `gcs.console.replay`), serves the console's page with a time slider on
 (default 127.0.0.1 and a free port), prints its URL with the access token, and runs until
 SIGINT or SIGTERM.
 
-Exit codes: 0 stopped, 2 the run directory cannot be replayed (the message names the file).
+Exit codes: 0 stopped, 2 the run directory cannot be replayed (the message names the file) or
+the address cannot be listened on.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gcs.console.replay import load_replay
-    from gcs.exceptions import RunDirectoryError
+    from gcs.exceptions import GcsError, RunDirectoryError
 
     try:
         replay = load_replay(args.run_dir)
@@ -47,7 +48,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarm-gcs view: error: {e}", file=sys.stderr)
         return EXIT_RUN_ERROR
     host, port = args.console
-    asyncio.run(_serve(replay, ConsoleSettings(host, port, read_only=True)))
+    try:
+        asyncio.run(_serve(replay, ConsoleSettings(host, port, read_only=True)))
+    except GcsError as e:  # the address cannot be listened on
+        print(f"swarm-gcs view: error: {e}", file=sys.stderr)
+        return EXIT_RUN_ERROR
     return EXIT_OK
 
 

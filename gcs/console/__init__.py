@@ -7,7 +7,8 @@ or replays a finished run (`swarm-gcs view`).
 - `access`: the token every route asks for (query `token` or `Authorization: Bearer`);
 - `server`: the aiohttp application, live (a `GroundStation`'s published snapshot and its
   operator commands) or replaying (`replay`: a run directory's files);
-- `static/`: the page (plain HTML, CSS and JavaScript with SVG; no build step, nothing vendored).
+- `static/`: the page (plain HTML, CSS and JavaScript with SVG, no build step, nothing vendored):
+  `views.js` draws the top and side views, `console.js` the tables, the log and the commands.
 
 In the layer of `gcs.results`: may import `gcs.station` and below, `planner` and `flightmath`;
 `gcs.simflight` and `gcs.cli` use it.

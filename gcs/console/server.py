@@ -19,6 +19,7 @@ snapshot, and no handler touches the setpoint streams.
 
 from __future__ import annotations
 
+import asyncio
 import base64
 import hashlib
 import json
@@ -32,7 +33,7 @@ from aiohttp import web
 
 from gcs.console.access import Access
 from gcs.console.settings import ConsoleSettings
-from gcs.exceptions import OperatorCommandError
+from gcs.exceptions import GcsError, OperatorCommandError
 
 if TYPE_CHECKING:
     from gcs.console.replay import Replay
@@ -44,6 +45,8 @@ MAX_BODY = 64 * 1024
 """[bytes] Largest request body (a command is tens of bytes)."""
 
 ACCESS = web.AppKey("access", Access)
+SCRIPTS = ("views.js", "console.js")
+"""The page's scripts, inlined in this order: the views, then the console that uses them."""
 
 
 def _hash(text: str) -> str:
@@ -57,7 +60,9 @@ class Page:
         static = files("gcs.console") / "static"
         html = (static / "console.html").read_text(encoding="utf-8")
         style = (static / "console.css").read_text(encoding="utf-8")
-        script = (static / "console.js").read_text(encoding="utf-8")
+        script = "\n".join(
+            (static / name).read_text(encoding="utf-8") for name in SCRIPTS
+        )
         html = html.replace("{{MODE}}", mode).replace("{{READ_ONLY}}", str(read_only).lower())
         html = html.replace("/*{{STYLE}}*/", style).replace("/*{{SCRIPT}}*/", script)
         self.body = html.encode()
@@ -137,7 +142,17 @@ class ConsoleServer:
         self._runner = web.AppRunner(self.app(), access_log=None, handle_signals=False)
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.settings.host, self.settings.port)
-        await site.start()
+        try:
+            await site.start()
+        except OSError as e:
+            await self._runner.cleanup()
+            self._runner = None
+            if self.station is not None:
+                self.station.snapshots.unwatch()
+            raise GcsError(
+                f"console: cannot listen on {self.settings.host}:{self.settings.port} ({e}); "
+                "give another HOST:PORT to --console (port 0: a free one)"
+            ) from e
         self.port = int(self._runner.addresses[0][1])  # the bound one (0 asks the kernel)
         logger.info("console on %s:%d", self.settings.host, self.port)
         return self.url
@@ -200,7 +215,8 @@ class ConsoleServer:
         commands = self.station.commands
         try:
             vehicles = commands.vehicles(body.get("vehicles", "all"))
-            outcomes = await commands.run(str(body.get("command")), vehicles)
+            # shielded: a page that goes away mid-command must not leave it half done
+            outcomes = await asyncio.shield(commands.run(str(body.get("command")), vehicles))
         except ValueError as e:
             return _json({"error": str(e)}, 400)
         except OperatorCommandError as e:

@@ -1,6 +1,6 @@
-// swarm-gcs operator console: draws the station's published snapshot (live, /api/state) or a
-// finished run (replay, /api/replay) and sends the operator's commands. Plain JavaScript + SVG.
-// World coordinates are the fleet frame [m]: x north, y east, z up.
+// swarm-gcs operator console: shows the station's published snapshot (live, /api/state) or a
+// finished run (replay, /api/replay) in the views (views.js), the tables and the event log, and
+// sends the operator's commands. Plain JavaScript; fleet frame [m]: x north, y east, z up.
 "use strict";
 (() => {
   const MODE = document.body.dataset.mode; // "live" | "replay"
@@ -9,11 +9,11 @@
   const POLL_MS = 100; // the station publishes every 0.1 s
   const TRAIL_POINTS = 3000; // per vehicle
   const EVENTS_KEPT = 200;
-  const COLORS = ["#4e9cff", "#ff8c42", "#3ebd93", "#e05cf0", "#f0d43a", "#5ee0e0", "#ff5f7e",
-    "#a3d65c", "#b48cff", "#ffb3a1"];
-  const SVGNS = "http://www.w3.org/2000/svg";
   const $ = (id) => document.getElementById(id);
-  const color = (i) => COLORS[i % COLORS.length];
+  const top = $("top");
+  const views = window.SwarmViews(top, $("side"), (i) => select(i));
+  const color = views.color, trails = views.trails;
+  let selected = null, goalMode = false, last = null;
 
   function api(path, options = {}) {
     const headers = Object.assign({ Authorization: "Bearer " + TOKEN }, options.headers || {});
@@ -23,167 +23,6 @@
   function fmt(v, digits = 2, unit = "") {
     if (v === null || v === undefined || (typeof v === "number" && !isFinite(v))) return "-";
     return (typeof v === "number" ? v.toFixed(digits) : String(v)) + unit;
-  }
-
-  function el(parent, name, attrs = {}) {
-    const e = document.createElementNS(SVGNS, name);
-    for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
-    parent.appendChild(e);
-    return e;
-  }
-
-  // --- the two views: one horizontal scale (east), so the side view lines up under the top -----
-
-  const top = $("top"), side = $("side");
-  const TOP = { w: 800, h: 560, pad: 30 }, SIDE = { w: 800, h: 180, pad: 22 };
-  const layers = {};
-  for (const [svg, names] of [[top, ["grid", "trail", "plan", "goal", "ring", "pair", "body"]],
-    [side, ["grid", "trail", "plan", "body"]]]) {
-    layers[svg.id] = {};
-    for (const n of names) layers[svg.id][n] = el(svg, "g", { class: "layer-" + n });
-  }
-  // extent of everything drawn so far [m]; it only grows, so the picture stays still
-  const box = { xmin: Infinity, xmax: -Infinity, ymin: Infinity, ymax: -Infinity,
-    zmin: Infinity, zmax: -Infinity };
-  let frame = null;
-
-  function include(p) {
-    if (!p || p[0] === null || p[1] === null || p[2] === null) return false;
-    let grew = false;
-    for (const [axis, v] of [["x", p[0]], ["y", p[1]], ["z", p[2]]]) {
-      if (v < box[axis + "min"]) { box[axis + "min"] = v; grew = true; }
-      if (v > box[axis + "max"]) { box[axis + "max"] = v; grew = true; }
-    }
-    return grew;
-  }
-
-  function fit(margin) {
-    const span = (lo, hi, least) => {
-      const mid = (lo + hi) / 2, half = Math.max((hi - lo) / 2 + margin, least / 2);
-      return [mid - half, mid + half];
-    };
-    const [x0, x1] = span(box.xmin, box.xmax, 2), [y0, y1] = span(box.ymin, box.ymax, 2);
-    const [z0, z1] = span(box.zmin, box.zmax, 1);
-    const s = Math.min((TOP.w - 2 * TOP.pad) / (y1 - y0), (TOP.h - 2 * TOP.pad) / (x1 - x0));
-    const u0 = TOP.w / 2 - s * (y0 + y1) / 2;
-    const sz = Math.min(s, (SIDE.h - 2 * SIDE.pad) / (z1 - z0));
-    frame = {
-      s, sz,
-      u: (y) => u0 + s * y, // east -> right, both views
-      v: (x) => TOP.h / 2 + s * (x0 + x1) / 2 - s * x, // north -> up
-      w: (z) => SIDE.h / 2 + sz * (z0 + z1) / 2 - sz * z, // up -> up
-      east: (u) => (u - u0) / s,
-      north: (v) => (TOP.h / 2 + s * (x0 + x1) / 2 - v) / s,
-      bounds: { x0, x1, y0, y1, z0, z1 },
-    };
-    drawGrid();
-  }
-
-  function niceStep(span) {
-    const raw = span / 8, p = Math.pow(10, Math.floor(Math.log10(raw)));
-    return [1, 2, 5, 10].map((k) => k * p).find((k) => k >= raw);
-  }
-
-  function drawGrid() {
-    const { x0, x1, y0, y1, z0, z1 } = frame.bounds;
-    for (const g of [layers.top.grid, layers.side.grid]) g.replaceChildren();
-    const step = niceStep(Math.max(x1 - x0, y1 - y0));
-    for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
-      const u = frame.u(y);
-      el(layers.top.grid, "line", { x1: u, x2: u, y1: 0, y2: TOP.h, class: Math.abs(y) < 1e-9 ? "axis" : "grid" });
-      el(layers.side.grid, "line", { x1: u, x2: u, y1: 0, y2: SIDE.h, class: "grid" });
-      el(layers.top.grid, "text", { x: u + 2, y: TOP.h - 4 }).textContent = `${+y.toFixed(2)} E`;
-    }
-    for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
-      const v = frame.v(x);
-      el(layers.top.grid, "line", { x1: 0, x2: TOP.w, y1: v, y2: v, class: Math.abs(x) < 1e-9 ? "axis" : "grid" });
-      el(layers.top.grid, "text", { x: 3, y: v - 2 }).textContent = `${+x.toFixed(2)} N`;
-    }
-    const zstep = niceStep((z1 - z0) * 3);
-    for (let z = Math.ceil(z0 / zstep) * zstep; z <= z1; z += zstep) {
-      const w = frame.w(z);
-      el(layers.side.grid, "line", { x1: 0, x2: SIDE.w, y1: w, y2: w, class: Math.abs(z) < 1e-9 ? "axis" : "grid" });
-      el(layers.side.grid, "text", { x: 3, y: w - 2 }).textContent = `z ${+z.toFixed(2)}`;
-    }
-  }
-
-  const points = (path, a, b) => path.filter((p) => p && p[0] !== null)
-    .map((p) => `${a(p).toFixed(1)},${b(p).toFixed(1)}`).join(" ");
-  const topUV = [(p) => frame.u(p[1]), (p) => frame.v(p[0])];
-  const sideUW = [(p) => frame.u(p[1]), (p) => frame.w(p[2])];
-
-  // --- per vehicle drawings ---------------------------------------------------------------
-
-  const marks = new Map();
-  const trails = new Map(); // id -> [[x, y, z], ...]
-  let selected = null, goalMode = false, last = null;
-
-  function marksOf(i) {
-    if (marks.has(i)) return marks.get(i);
-    const c = color(i), L = layers.top, S = layers.side;
-    const g = el(L.body, "g", { class: "vehicle", "data-id": i });
-    const m = {
-      g,
-      trail: el(L.trail, "polyline", { fill: "none", stroke: c, "stroke-width": 1.5, opacity: 0.45 }),
-      plan: el(L.plan, "polyline", { fill: "none", stroke: c, "stroke-width": 1.5, "stroke-dasharray": "5 3" }),
-      goal: el(L.goal, "path", { fill: "none", stroke: c, "stroke-width": 2 }),
-      route: el(L.goal, "g", { fill: "none", stroke: c, "stroke-width": 1.2 }),
-      ring: el(L.ring, "circle", { fill: "none", stroke: c, "stroke-width": 1, "stroke-dasharray": "3 3", opacity: 0.7 }),
-      body: el(g, "circle", { class: "body", r: 6, fill: c, stroke: "#fff", "stroke-width": 0 }),
-      label: el(g, "text", { class: "label", dx: 8, dy: -8 }),
-      sideTrail: el(S.trail, "polyline", { fill: "none", stroke: c, "stroke-width": 1.2, opacity: 0.45 }),
-      sidePlan: el(S.plan, "polyline", { fill: "none", stroke: c, "stroke-width": 1.2, "stroke-dasharray": "5 3" }),
-      sideBody: el(S.body, "circle", { class: "side-body", r: 4.5, fill: c }),
-    };
-    m.label.textContent = String(i);
-    g.addEventListener("click", (e) => { e.stopPropagation(); select(i); });
-    marks.set(i, m);
-    return m;
-  }
-
-  function drawVehicle(v, required) {
-    const m = marksOf(v.id), p = v.position, shown = p !== null;
-    m.g.setAttribute("visibility", shown ? "visible" : "hidden");
-    m.sideBody.setAttribute("visibility", shown ? "visible" : "hidden");
-    m.ring.setAttribute("visibility", shown ? "visible" : "hidden");
-    if (shown) {
-      const u = frame.u(p[1]), vv = frame.v(p[0]);
-      m.g.dataset.x = p[0]; m.g.dataset.y = p[1]; m.g.dataset.z = p[2];
-      m.body.setAttribute("cx", u.toFixed(2)); m.body.setAttribute("cy", vv.toFixed(2));
-      m.body.setAttribute("stroke-width", v.id === selected ? 2.5 : 0);
-      m.label.setAttribute("x", u.toFixed(2)); m.label.setAttribute("y", vv.toFixed(2));
-      m.ring.setAttribute("cx", u.toFixed(2)); m.ring.setAttribute("cy", vv.toFixed(2));
-      m.ring.setAttribute("r", (required * frame.s).toFixed(2));
-      m.sideBody.setAttribute("cx", u.toFixed(2)); m.sideBody.setAttribute("cy", frame.w(p[2]).toFixed(2));
-    }
-    const plan = v.plan || [];
-    m.plan.setAttribute("points", points(plan, ...topUV));
-    m.sidePlan.setAttribute("points", points(plan, ...sideUW));
-    const trail = trails.get(v.id) || [];
-    m.trail.setAttribute("points", points(trail, ...topUV));
-    m.sideTrail.setAttribute("points", points(trail, ...sideUW));
-    const goal = v.goal;
-    m.goal.setAttribute("d", goal ? cross(frame.u(goal[1]), frame.v(goal[0]), 6) : "");
-    m.route.replaceChildren();
-    for (const q of (v.route || []).slice(0, -1)) {
-      if (q) el(m.route, "rect", { x: frame.u(q[1]) - 4, y: frame.v(q[0]) - 4, width: 8, height: 8 });
-    }
-  }
-
-  const cross = (u, v, r) => `M${u - r},${v - r}L${u + r},${v + r}M${u - r},${v + r}L${u + r},${v - r}`;
-
-  function drawPair(vehicles, pair, distance, required) {
-    const L = layers.top.pair;
-    L.replaceChildren();
-    if (!pair) return;
-    const a = vehicles[pair[0]].position, b = vehicles[pair[1]].position;
-    if (!a || !b) return;
-    const cls = distance < required ? "bad" : "";
-    el(L, "line", { x1: frame.u(a[1]), y1: frame.v(a[0]), x2: frame.u(b[1]), y2: frame.v(b[0]),
-      stroke: "#ef4e4e", "stroke-width": 2, id: "closest-pair" });
-    const t = el(L, "text", { class: "pair-label " + cls, x: (frame.u(a[1]) + frame.u(b[1])) / 2 + 6,
-      y: (frame.v(a[0]) + frame.v(b[0])) / 2 - 6 });
-    t.textContent = `${pair[0]}-${pair[1]}: ${fmt(distance, 3)} m`;
   }
 
   // --- the tables ---------------------------------------------------------------------------
@@ -294,18 +133,8 @@
 
   function render(s) {
     last = s;
-    let grew = !frame;
-    for (const v of s.vehicles) {
-      grew = include(v.position) || grew;
-      grew = include(v.goal) || grew;
-      for (const q of v.route || []) grew = include(q) || grew;
-      for (const q of v.plan || []) grew = include(q) || grew;
-    }
-    if (grew && isFinite(box.xmin)) fit(0.6);
-    if (!frame) return;
-    const required = s.figures.required;
-    for (const v of s.vehicles) { drawVehicle(v, required); drawRow(v); }
-    drawPair(s.vehicles, s.figures.closest_pair, s.figures.closest_distance, required);
+    if (!views.draw(s, selected)) return;
+    for (const v of s.vehicles) drawRow(v);
     drawFigures(s.figures);
     $("scenario").textContent = s.scenario;
     $("station-state").textContent = s.state;
@@ -331,12 +160,6 @@
     top.classList.toggle("goal-mode", goalMode);
     $("goal-hint").hidden = !goalMode;
     $("goal-vehicle").textContent = selected === null ? "" : String(selected);
-  }
-
-  function viewPoint(svg, clientX, clientY) {
-    const pt = svg.createSVGPoint();
-    pt.x = clientX; pt.y = clientY;
-    return pt.matrixTransform(svg.getScreenCTM().inverse());
   }
 
   function status(text, bad = false) {
@@ -366,9 +189,9 @@
   }
 
   top.addEventListener("click", (e) => {
-    if (!goalMode || !frame) return;
-    const p = viewPoint(top, e.clientX, e.clientY);
-    const goal = [+frame.north(p.y).toFixed(3), +frame.east(p.x).toFixed(3), +(+$("goal-z").value).toFixed(3)];
+    const at = goalMode ? views.worldAt(e.clientX, e.clientY) : null;
+    if (!at) return;
+    const goal = [+at[0].toFixed(3), +at[1].toFixed(3), +(+$("goal-z").value).toFixed(3)];
     const drone = selected;
     setGoalMode(false);
     post("api/goal", { drone, goal }, `goal of ${drone}`);
@@ -467,9 +290,9 @@
     const r = await api("api/replay");
     if (!r.ok) { status(`the run could not be read (${r.status})`, true); return; }
     run = await r.json();
-    for (const sample of run.positions) for (const p of sample) include(p);
-    for (const g of run.goals || []) include(g);
-    fit(0.6);
+    for (const sample of run.positions) for (const p of sample) views.include(p);
+    for (const g of run.goals || []) views.include(g);
+    views.fit(0.6);
     const slider = $("slider");
     slider.max = run.t.length - 1;
     slider.addEventListener("input", () => showSample(+slider.value));
@@ -492,15 +315,7 @@
   }
 
   // test hooks: where a world point is on the screen, and the state drawn last
-  window.swarmConsole = {
-    clientPoint(x, y) {
-      const m = top.getScreenCTM(), pt = top.createSVGPoint();
-      pt.x = frame.u(y); pt.y = frame.v(x);
-      const c = pt.matrixTransform(m);
-      return { x: c.x, y: c.y };
-    },
-    state: () => last,
-  };
+  window.swarmConsole = { clientPoint: views.clientPoint, state: () => last };
 
   if (MODE === "replay") startReplay(); else startLive();
 })();
