@@ -150,8 +150,14 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "beyond_tracking_margin",
         "worst_tracking",
         "planner_restarts",
+        "operator_commands",
+        "goals",
+        "sim_offset_s",
     ]
     assert summary["beyond_tracking_margin"] == 3
+    assert summary["operator_commands"] == [] and summary["goals"] == [[1.0, 0.0, 0.0],
+                                                                        [0.0, 1.0, 0.0]]
+    assert summary["sim_offset_s"] == two_drone_flight().sim_offset
     # the fleet's worst setpoint, not the lost vehicle's (0.5 m): drone 0's last one
     assert summary["worst_tracking"] == {"vehicle": 0, "t": pytest.approx(0.98),
                                          "error": pytest.approx(0.03)}
