@@ -6,7 +6,8 @@ Prints one JSON line per flight: ``console`` (bool), the summary's ``setpoint_ra
 ``deadline_misses``, ``min_separation`` [m], ``violations``, ``plan_time_p50_s``, the station
 process's CPU (``station_cpu_fraction``, of one core), and with the console the snapshots'
 ``snapshot_build_ms`` (median and max of what building one cost the station's loop, as the
-snapshots say) and ``state_bytes`` (one /api/state answer). Run it under the flight lock:
+snapshots say), ``state_bytes`` (one /api/state answer) and ``browser_cpu_fraction`` (what the
+page's chromium took, of one core, on the same machine). Run it under the flight lock:
 
     flock /tmp/swarm-flight.lock .venv/bin/python benchmarks/bench_console.py [--runs 3]
         [--scenario config/scenarios/sphere24_swap.toml]
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import statistics
 import subprocess
@@ -33,6 +35,20 @@ FLAGS = [
     "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
 ]  # fmt: skip
+
+
+def chromium_cpu() -> float:
+    """CPU seconds used so far by the live chromium processes (the page's browser)."""
+    total = 0.0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)
+            if fields[0].endswith("(chromium"):
+                values = fields[1].split()
+                total += (int(values[11]) + int(values[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, IndexError, ValueError):
+            continue
+    return total
 
 
 def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
@@ -62,6 +78,7 @@ def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
                 viewport={"width": 1480, "height": 1000},
             )  # fmt: skip
             context.new_page().goto(str(url))
+            cpu0, wall0 = chromium_cpu(), time.monotonic()
             while proc.poll() is None:  # the page polls at 10 Hz; we sample once a second
                 time.sleep(1.0)
                 try:
@@ -74,6 +91,7 @@ def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
                     builds.append(json.loads(body)["build_time"])
                 except OSError:
                     pass  # the flight ended
+            browser = (chromium_cpu() - cpu0) / (time.monotonic() - wall0)
             context.close()
     proc.wait()
     reader.join(5)
@@ -96,6 +114,7 @@ def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
             "max": round(max(builds) * 1e3, 3) if builds else None,
         }
         result["state_bytes"] = size
+        result["browser_cpu_fraction"] = round(browser, 3)
     return result
 
 

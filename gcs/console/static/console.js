@@ -20,6 +20,11 @@
     return fetch(path, Object.assign({}, options, { headers, cache: "no-store" }));
   }
 
+  // only what changed is written: the browser then lays out and paints only that
+  function setText(e, text) {
+    if (e.textContent !== text) e.textContent = text;
+  }
+
   function fmt(v, digits = 2, unit = "") {
     if (v === null || v === undefined || (typeof v === "number" && !isFinite(v))) return "-";
     return (typeof v === "number" ? v.toFixed(digits) : String(v)) + unit;
@@ -50,7 +55,7 @@
   }
 
   function drawFigures(f) {
-    for (const [key, , show] of FIGURES) figureCells.get(key).textContent = show(f);
+    for (const [key, , show] of FIGURES) setText(figureCells.get(key), show(f));
     const sep = figureCells.get("min_separation");
     sep.dataset.value = f.min_separation === null ? "" : f.min_separation;
     sep.className = f.min_separation !== null && f.min_separation < f.required ? "bad" : "good";
@@ -99,7 +104,7 @@
       track: fmt(v.tracking_error, 3), age: fmt(v.telemetry_age, 2), rate: fmt(v.telemetry_rate, 0),
       plan: v.candidate || "-", cert: v.certified === null || v.certified === undefined ? "-" : (v.certified ? "yes" : "NO"),
     };
-    for (const c of COLUMNS) cells[c].textContent = values[c];
+    for (const c of COLUMNS) setText(cells[c], values[c]);
     cells.state.className = "c-state " + ({ lost: "bad", failsafe: "bad", hold: "warn", landing: "warn" }[v.state] || "");
     cells.cert.className = "c-cert " + (v.certified === false ? "bad" : "");
     cells.plan.className = "c-plan " + (v.candidate && v.candidate !== "full" ? "warn" : "");
@@ -136,9 +141,9 @@
     if (!views.draw(s, selected)) return;
     for (const v of s.vehicles) drawRow(v);
     drawFigures(s.figures);
-    $("scenario").textContent = s.scenario;
-    $("station-state").textContent = s.state;
-    $("clock").textContent = `t = ${fmt(s.t, 1)} / ${fmt(s.duration, 0)} s`;
+    setText($("scenario"), s.scenario);
+    setText($("station-state"), s.state);
+    setText($("clock"), `t = ${fmt(s.t, 1)} / ${fmt(s.duration, 0)} s`);
     document.body.dataset.seq = s.seq;
     document.body.dataset.t = s.t === null ? "" : s.t;
   }

@@ -9,6 +9,13 @@ window.SwarmViews = (top, side, onSelect) => {
   const color = (i) => COLORS[i % COLORS.length];
   const fmt = (v, digits) => (v === null || v === undefined || !isFinite(v) ? "-" : v.toFixed(digits));
 
+  // the page redraws 10 times a second: only what changed is written (the browser then lays
+  // out and paints only that), on a machine it may share with the station
+  function set(e, name, value) {
+    const text = String(value);
+    if (e.getAttribute(name) !== text) e.setAttribute(name, text);
+  }
+
   function el(parent, name, attrs = {}) {
     const e = document.createElementNS(SVGNS, name);
     for (const [k, v] of Object.entries(attrs)) e.setAttribute(k, v);
@@ -126,48 +133,61 @@ window.SwarmViews = (top, side, onSelect) => {
 
   function drawVehicle(v, required) {
     const m = marksOf(v.id), p = v.position, shown = p !== null;
-    m.g.setAttribute("visibility", shown ? "visible" : "hidden");
-    m.sideBody.setAttribute("visibility", shown ? "visible" : "hidden");
-    m.ring.setAttribute("visibility", shown ? "visible" : "hidden");
+    set(m.g, "visibility", shown ? "visible" : "hidden");
+    set(m.sideBody, "visibility", shown ? "visible" : "hidden");
+    set(m.ring, "visibility", shown ? "visible" : "hidden");
     if (shown) {
       const u = frame.u(p[1]), vv = frame.v(p[0]);
       m.g.dataset.x = p[0]; m.g.dataset.y = p[1]; m.g.dataset.z = p[2];
-      m.body.setAttribute("cx", u.toFixed(2)); m.body.setAttribute("cy", vv.toFixed(2));
-      m.body.setAttribute("stroke-width", v.id === selected ? 2.5 : 0);
-      m.label.setAttribute("x", u.toFixed(2)); m.label.setAttribute("y", vv.toFixed(2));
-      m.ring.setAttribute("cx", u.toFixed(2)); m.ring.setAttribute("cy", vv.toFixed(2));
-      m.ring.setAttribute("r", (required * frame.s).toFixed(2));
-      m.sideBody.setAttribute("cx", u.toFixed(2)); m.sideBody.setAttribute("cy", frame.w(p[2]).toFixed(2));
+      set(m.body, "cx", u.toFixed(2)); set(m.body, "cy", vv.toFixed(2));
+      set(m.body, "stroke-width", v.id === selected ? 2.5 : 0);
+      set(m.label, "x", u.toFixed(2)); set(m.label, "y", vv.toFixed(2));
+      set(m.ring, "cx", u.toFixed(2)); set(m.ring, "cy", vv.toFixed(2));
+      set(m.ring, "r", (required * frame.s).toFixed(2));
+      set(m.sideBody, "cx", u.toFixed(2)); set(m.sideBody, "cy", frame.w(p[2]).toFixed(2));
     }
     const plan = v.plan || [];
-    m.plan.setAttribute("points", points(plan, ...topUV));
-    m.sidePlan.setAttribute("points", points(plan, ...sideUW));
+    set(m.plan, "points", points(plan, ...topUV));
+    set(m.sidePlan, "points", points(plan, ...sideUW));
     const trail = trails.get(v.id) || [];
-    m.trail.setAttribute("points", points(trail, ...topUV));
-    m.sideTrail.setAttribute("points", points(trail, ...sideUW));
+    set(m.trail, "points", points(trail, ...topUV));
+    set(m.sideTrail, "points", points(trail, ...sideUW));
     const goal = v.goal;
-    m.goal.setAttribute("d", goal ? cross(frame.u(goal[1]), frame.v(goal[0]), 6) : "");
-    m.route.replaceChildren();
-    for (const q of (v.route || []).slice(0, -1)) {
-      if (q) el(m.route, "rect", { x: frame.u(q[1]) - 4, y: frame.v(q[0]) - 4, width: 8, height: 8 });
+    set(m.goal, "d", goal ? cross(frame.u(goal[1]), frame.v(goal[0]), 6) : "");
+    const waypoints = (v.route || []).slice(0, -1).filter((q) => q);
+    const key = JSON.stringify(waypoints) + frame.s;
+    if (m.route.dataset.key !== key) {
+      m.route.dataset.key = key;
+      m.route.replaceChildren();
+      for (const q of waypoints) {
+        el(m.route, "rect", { x: frame.u(q[1]) - 4, y: frame.v(q[0]) - 4, width: 8, height: 8 });
+      }
     }
   }
 
   const cross = (u, v, r) => `M${u - r},${v - r}L${u + r},${v + r}M${u - r},${v + r}L${u + r},${v - r}`;
 
+  let pairLine = null, pairLabel = null;
+
   function drawPair(vehicles, pair, distance, required) {
-    const L = layers.top.pair;
-    L.replaceChildren();
-    if (!pair) return;
-    const a = vehicles[pair[0]].position, b = vehicles[pair[1]].position;
-    if (!a || !b) return;
-    const cls = distance < required ? "bad" : "";
-    el(L, "line", { x1: frame.u(a[1]), y1: frame.v(a[0]), x2: frame.u(b[1]), y2: frame.v(b[0]),
-      stroke: "#ef4e4e", "stroke-width": 2, id: "closest-pair" });
-    const t = el(L, "text", { class: "pair-label " + cls, x: (frame.u(a[1]) + frame.u(b[1])) / 2 + 6,
-      y: (frame.v(a[0]) + frame.v(b[0])) / 2 - 6 });
-    t.textContent = `${pair[0]}-${pair[1]}: ${fmt(distance, 3)} m`;
+    if (!pairLine) {
+      pairLine = el(layers.top.pair, "line", { stroke: "#ef4e4e", "stroke-width": 2, id: "closest-pair" });
+      pairLabel = el(layers.top.pair, "text", { class: "pair-label" });
+    }
+    const a = pair && vehicles[pair[0]].position, b = pair && vehicles[pair[1]].position;
+    const shown = Boolean(a && b);
+    set(pairLine, "visibility", shown ? "visible" : "hidden");
+    set(pairLabel, "visibility", shown ? "visible" : "hidden");
+    if (!shown) return;
+    set(pairLine, "x1", frame.u(a[1]).toFixed(2)); set(pairLine, "y1", frame.v(a[0]).toFixed(2));
+    set(pairLine, "x2", frame.u(b[1]).toFixed(2)); set(pairLine, "y2", frame.v(b[0]).toFixed(2));
+    set(pairLabel, "class", "pair-label" + (distance < required ? " bad" : ""));
+    set(pairLabel, "x", ((frame.u(a[1]) + frame.u(b[1])) / 2 + 6).toFixed(2));
+    set(pairLabel, "y", ((frame.v(a[0]) + frame.v(b[0])) / 2 - 6).toFixed(2));
+    const text = `${pair[0]}-${pair[1]}: ${fmt(distance, 3)} m`;
+    if (pairLabel.textContent !== text) pairLabel.textContent = text;
   }
+
 
   // --- one state: every vehicle, then the closest pair -----------------------------------------
 
