@@ -285,8 +285,10 @@ def test_a_click_on_the_map_sends_a_vehicle_to_a_new_goal(flight: Flight) -> Non
         page.mouse.click(c["x"], c["y"])
     [outcome] = answer.value.json()["outcomes"]
     assert outcome["ok"], outcome
-    status, state = flight.api("/api/state")
-    sent = state["vehicles"][2]["goal"]
+    deadline = time.monotonic() + 2.0  # the next snapshot has it (the latest may be older)
+    while (sent := flight.api("/api/state")[1]["vehicles"][2]["goal"])[2] != 0.5:
+        assert time.monotonic() < deadline, sent
+        time.sleep(0.05)
     assert abs(sent[0] - goal[0]) < 0.01 and abs(sent[1] - goal[1]) < 0.01 and sent[2] == 0.5
     flight.marks["goal"] = sent
     with page.expect_response("**/api/command") as answer:
@@ -329,7 +331,7 @@ def test_the_simulator_truth_saw_the_commands(flight: Flight) -> None:
 
 
 def test_view_replays_the_run_with_the_positions_of_trajectories_csv(flight: Flight) -> None:
-    assert flight.proc.poll() is not None, "the flight is still running"
+    flight.proc.wait(90)  # the run directory is complete
     rows = np.loadtxt(flight.out / "trajectories.csv", delimiter=",", skiprows=1)
     proc = subprocess.Popen(
         [*swarm_gcs(), "view", str(flight.out)],

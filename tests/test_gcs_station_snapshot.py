@@ -43,9 +43,9 @@ def test_the_snapshot_holds_each_vehicle_its_plan_and_the_fleet_figures() -> Non
                 assert v.telemetry_age is not None and v.telemetry_age <= 0.03
                 assert v.telemetry_rate is not None and abs(v.telemetry_rate - 50) < 3
             f = snapshot.figures
-            assert f.required == 0.3 and f.closest_pair == [0, 1]
-            (pair,), (d,) = closest_pairs(positions[None])
-            assert f.closest_distance == round(float(d), 3)
+            (pair,), (d,) = closest_pairs(positions[None])  # 1 m apart in a line: a tie
+            assert f.required == 0.3 and f.closest_pair == pair.tolist()
+            assert f.closest_pair in ([0, 1], [1, 2]) and f.closest_distance == round(float(d), 3)
             assert f.replans == gcs.log.replans and f.deadline_misses == 0
             assert f.replan_p50 == round(float(np.median(gcs.log.plan_times)), 4)
             # the JSON readers get is this snapshot, nulls for what is unknown

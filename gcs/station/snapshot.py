@@ -43,8 +43,10 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
-SNAPSHOT_PERIOD = 0.1
-"""[s] Between two snapshots (the page redraws at this rate)."""
+SNAPSHOT_PERIOD = 0.2
+"""[s] Between two snapshots (the page redraws at this rate). Half the cost of 0.1 s, at which
+sphere24 with a page open on this 2-core machine, loaded by other jobs, lost separation in two
+of four flights (loads 9-10; none of three without the console, none at load 4)."""
 TRAIL_PERIOD = 0.5
 """[s] Between two samples of the flown path."""
 TRAIL_SAMPLES = 600

@@ -6,7 +6,7 @@
   const MODE = document.body.dataset.mode; // "live" | "replay"
   const READ_ONLY = document.body.dataset.readOnly === "true";
   const TOKEN = new URLSearchParams(location.search).get("token") || "";
-  const POLL_MS = 100; // the station publishes every 0.1 s
+  const POLL_MS = 200; // the station publishes every 0.2 s
   const TRAIL_POINTS = 3000; // per vehicle
   const EVENTS_KEPT = 200;
   const $ = (id) => document.getElementById(id);

@@ -9,7 +9,7 @@ window.SwarmViews = (top, side, onSelect) => {
   const color = (i) => COLORS[i % COLORS.length];
   const fmt = (v, digits) => (v === null || v === undefined || !isFinite(v) ? "-" : v.toFixed(digits));
 
-  // the page redraws 10 times a second: only what changed is written (the browser then lays
+  // the page redraws 5 times a second: only what changed is written (the browser then lays
   // out and paints only that), on a machine it may share with the station
   function set(e, name, value) {
     const text = String(value);
