@@ -53,6 +53,8 @@ class StationLog:
             than the tracking margin (`gcs.station.setpoint_streams`).
         outside_area: (vehicle, why) of the vehicles kept on the ground because they were
             outside the flight area at the start (`gcs.station.area_check`).
+        operator_commands: (station time [s], command, vehicle, outcome) of each operator
+            command carried out or refused per vehicle (`gcs.station.operator_commands`).
     """
 
     replans: int = 0
@@ -74,6 +76,7 @@ class StationLog:
     stalls: int = 0
     beyond_tracking_margin: int = 0
     outside_area: list[tuple[int, str]] = field(default_factory=list)
+    operator_commands: list[tuple[float, str, int, str]] = field(default_factory=list)
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:
