@@ -13,8 +13,8 @@ from flight_area_cases import fence_excess, fence_polygon, obstacle_distance
 
 from gcs.simflight.flight import fly_scenario
 from planner.mpc import fly_ideal
+from planner.scenarios.reader import read_toml
 from planner.scenarios.scenario import Scenario, load_scenario
-from planner.scenarios.toml_tables import read_toml
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "config" / "scenarios"
 
