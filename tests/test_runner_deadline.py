@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 
 from planner.agents.agent import Agent
 from planner.agents.fleet import FleetPlanner
 from planner.agents.runner import FINISH_SHARE, RoundStats, run_round
 from planner.config import PlannerConfig
+from planner.protocol.messages import Copies
 from planner.protocol.plan import ReplanRequest
 from planner.protocol.transport import InProcessTransport
 
@@ -82,3 +86,72 @@ def test_no_waiting_when_everyone_answers() -> None:
     lockstep = FleetPlanner(cfg).plan(req)
     for i in range(2):
         np.testing.assert_array_equal(plans[i].accelerations, lockstep.plans[i].accelerations)
+
+
+class FastFinishes(InProcessTransport):
+    """The race of a loaded machine, forced: after the last drone of the slow set sends its
+    Copies of an iteration, its thread is held until drone `fast` has taken them (it posted
+    its next Trajectory, or its Final when it stopped at that iteration). The slow set then
+    finds `fast`'s Final already posted when it turns to `fast`'s Copies."""
+
+    def __init__(self, last_slow: int, fast: int) -> None:
+        super().__init__()
+        self.last_slow, self.fast = last_slow, fast
+        self.finished_first = 0
+
+    def send(self, msg, receivers) -> None:
+        super().send(msg, receivers)
+        if not (isinstance(msg, Copies) and msg.sender == self.last_slow):
+            return
+        final = ("final", msg.round_id, 0)
+        after = ("trajectory", msg.round_id, msg.iteration + 1)
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            if self.receive(msg.sender, final, [self.fast], 0.0):
+                self.finished_first += 1
+                return
+            if self.receive(msg.sender, after, [self.fast], 0.0):
+                return
+            time.sleep(0.001)
+
+
+def _plan_into(plans: dict, agents: dict, request: ReplanRequest, transport, deadline: float,
+               ) -> None:
+    plans.update(run_round(agents, request, transport, deadline))
+
+
+def test_a_neighbour_that_finishes_first_still_gives_its_last_copies() -> None:
+    """Agents in two threads (as two processes over zenoh) plan exactly as in lockstep, even
+    when one finishes its round first: what it sent before its Final is still taken (when it
+    was not, the saved duals differed and the next round's plans by 6e-7 m)."""
+    cfg = PlannerConfig(horizon=10, dt=0.1, replan_period=0.5, max_iterations=30)
+    starts = np.array([[0.0, 0.0, 1.0], [1.2, 0.0, 1.0], [0.6, 0.8, 1.0]])
+    goals = np.array([[1.2, 0.0, 1.0], [0.0, 0.0, 1.0], [0.6, -0.8, 1.0]])
+    req = ReplanRequest(0, 0.0, starts, np.zeros((3, 3)), goals, ~np.eye(3, dtype=bool))
+    lockstep = FleetPlanner(cfg)
+    transport = FastFinishes(last_slow=1, fast=2)
+    sets = [{0: Agent(0, cfg), 1: Agent(1, cfg)}, {2: Agent(2, cfg)}]
+    flown = None
+    for r in range(3):
+        plans: dict = {}
+        request = ReplanRequest(r, req.t0, req.positions, req.velocities, goals,
+                                req.adjacency, flown=flown)
+        deadline = time.monotonic() + 20.0  # a deadline: the path that agents over zenoh take
+        threads = [threading.Thread(target=_plan_into, args=(plans, s, request, transport,
+                                                             deadline)) for s in sets]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(30.0)
+        want = lockstep.plan(req)
+        assert set(plans) == {0, 1, 2}
+        for i in range(3):
+            assert plans[i].iterations == want.plans[i].iterations
+            np.testing.assert_array_equal(plans[i].positions, want.plans[i].positions,
+                                          err_msg=f"round {r}, drone {i}")
+        flown = tuple(plans[i] for i in range(3))
+        t1 = (r + 1) * cfg.replan_period
+        samples = [p.sample(t1) for p in flown]
+        req = ReplanRequest(r + 1, t1, np.array([s[0] for s in samples]),
+                            np.array([s[1] for s in samples]), goals, req.adjacency)
+    assert transport.finished_first > 0  # the race was run

@@ -116,14 +116,22 @@ def run_round(
     def receive(i: int, key: tuple[str, int, int], senders: Iterable[int],
                 iteration: int) -> dict[int, Message]:
         wanted = list(senders)
+        finished: list[int] = []
         if key[0] in ("trajectory", "copies") and wanted and deadline is not None:
             # A neighbour that has stopped sends no more of this round: do not wait for it.
             done = transport.receive(i, ("final", rid, 0), wanted, 0.0)
+            finished = [j for j in wanted if j in done]
             wanted = [j for j in wanted if j not in done]
         tick = time.perf_counter()
         box = transport.receive(i, key, wanted, budget.share(iteration))
         stats.waited += time.perf_counter() - tick
         stats.missing += sum(1 for j in wanted if j not in box)
+        if finished:
+            # But take what it sent before its Final: a neighbour that stopped at this
+            # iteration sent this exchange's message first. Skipping it made the saved duals,
+            # and so the next round's plans, depend on which agent finished first (5.7e-7 m
+            # over zenoh against lockstep on a loaded machine).
+            box.update(transport.receive(i, key, finished, 0.0))
         return box
 
     for agent in agents.values():
