@@ -95,9 +95,10 @@ def test_agents_over_zenoh_plan_as_in_process(router: Any, endpoint: str) -> Non
             assert got.iterations == want.iterations
             for a, b in zip(got.plans, want.plans):
                 assert a is not None and b is not None
-                # the issue's 1e-6 m (one loaded CI run differed by 5.7e-7 m)
-                np.testing.assert_allclose(
-                    a.positions, b.positions, atol=1e-6, rtol=0,
+                # exactly: the same code on the same floats (a neighbour that finished first
+                # once cost the next round 5.7e-7 m; test_runner_deadline.py forces that race)
+                np.testing.assert_array_equal(
+                    a.positions, b.positions,
                     err_msg=f"round {r}, {got.messages_lost} messages missing over zenoh")
                 assert a.candidate == b.candidate
             # fly the plans for one period, on both sides alike
@@ -232,11 +233,28 @@ def test_liveliness_says_which_agents_are_alive(router: Any, endpoint: str) -> N
 ZENOH_CONFIGS = Path(__file__).resolve().parent.parent / "config" / "zenoh"
 
 
+def routed_put(session: Any, key: str, payload: bytes, timeout: float) -> float | None:
+    """Put `payload` on `key` once `session` knows a subscriber of it, and return how long
+    that took [s]; None when it did not within `timeout` [s] (the payload is put anyway)."""
+    publisher = session.declare_publisher(key)
+    try:
+        start = time.monotonic()
+        routed = wait_until(lambda: publisher.matching_status.matching, timeout)
+        took = time.monotonic() - start
+        publisher.put(payload)
+        return took if routed else None
+    finally:
+        publisher.undeclare()
+
+
 def test_a_peer_with_wrong_credentials_cannot_publish_into_the_fleet(
     tmp_path: Path, endpoint: str
 ) -> None:
     """The shipped multi-machine configs, pointed at loopback: the router with its users'
-    dictionary, an agent with its password, intruders with a wrong one."""
+    dictionary, agents with their password, intruders with a wrong one. All take the same
+    route (the agent's config and endpoint, the same key, a put once the route is known):
+    each agent's put arrives; an intruder, given five times as long as the agents took to
+    learn the route, never learns of the subscriber, and its put never arrives."""
     users = tmp_path / "users.txt"
     users.write_text((ZENOH_CONFIGS / "users.example.txt").read_text())
     router = open_session(ZENOH_CONFIGS / "router.json5", {
@@ -245,27 +263,37 @@ def test_a_peer_with_wrong_credentials_cannot_publish_into_the_fleet(
     got: list[bytes] = []
     sub = router.declare_subscriber(request_key(FLEET), lambda s: got.append(s.payload.to_bytes()))
     agent_file = ZENOH_CONFIGS / "agent-remote.json5"
-    try:
-        for mode in ("client", "peer"):
-            try:
-                intruder = open_session(agent_file, {
-                    "mode": mode, "connect/endpoints": [endpoint],
-                    "transport/auth/usrpwd/password": "wrong",
-                })
-            except TransportError:
-                continue  # refused at once (a client must reach its router)
-            try:
-                intruder.put(request_key(FLEET), b"intruder " + mode.encode())
-            finally:
-                intruder.close()
-        agent = open_session(agent_file, {"connect/endpoints": [endpoint]})
+
+    def put_as(mode: str, payload: bytes, timeout: float, **settings: str) -> float | None:
+        """A session of the agent's config in `mode` puts `payload` (None: refused, or not
+        routed within `timeout` [s])."""
         try:
-            agent.put(request_key(FLEET), b"agent")
-            assert wait_until(lambda: b"agent" in got)
+            session = open_session(agent_file, {"mode": mode, "connect/endpoints": [endpoint],
+                                                **settings})
+        except TransportError:
+            return None  # refused at once (a client must reach its router)
+        try:
+            return routed_put(session, request_key(FLEET), payload, timeout)
         finally:
-            agent.close()
-        time.sleep(0.2)  # anything the intruders could have sent has had its time
-        assert got == [b"agent"]
+            session.close()
+
+    try:
+        took = []
+        for mode in ("client", "peer"):
+            payload = b"agent " + mode.encode()
+            routed = put_as(mode, payload, 10.0)
+            assert routed is not None, f"the agent ({mode}) found no route in 10 s"
+            assert wait_until(lambda p=payload: p in got), mode
+            took.append(routed)
+        patience = max(0.5, 5 * max(took))
+        for mode in ("client", "peer"):
+            routed = put_as(mode, b"intruder " + mode.encode(), patience,
+                            **{"transport/auth/usrpwd/password": "wrong"})
+            assert routed is None, f"an intruder ({mode}) was routed in {routed:.3f} s"
+        # and the route still works: what an intruder put before this did not arrive
+        assert put_as("client", b"agent again", 10.0) is not None
+        assert wait_until(lambda: b"agent again" in got)
+        assert got == [b"agent client", b"agent peer", b"agent again"]
     finally:
         sub.undeclare()
         router.close()
