@@ -179,6 +179,8 @@ def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
     for name in ("positions", "velocities", "references", "adjacency", "active"):
         np.testing.assert_array_equal(getattr(r, name), getattr(request, name))
     assert len(r.obstacles) == len(request.obstacles)
+    for a, b in zip(r.obstacles, request.obstacles, strict=True):
+        same(a, b)  # by value: every predicted position
     assert r.flown is not None and request.flown is not None
     for a, b in zip(r.flown, request.flown, strict=True):
         assert (a is None) == (b is None)
