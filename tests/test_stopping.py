@@ -4,7 +4,7 @@ the iteration a central observer of all residuals would pick."""
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import event, given, settings
 from hypothesis import strategies as st
 
 from planner.admm.stopping import StoppingRule
@@ -27,6 +27,22 @@ def connected_graphs(draw: st.DrawFn) -> np.ndarray:
     return adj
 
 
+@st.composite
+def convergence(draw: st.DrawFn, m: int, cap: int) -> list[list[bool]]:
+    """Each agent's residual below the tolerance (True) or not, per iteration: an agent
+    converges from an iteration of its own on (around a common one, so that the component
+    can stop before the cap), or never, and may dip below the tolerance a few times before
+    (a residual is not monotone)."""
+    base = draw(st.integers(0, cap))
+    out = []
+    for _ in range(m):
+        late = draw(st.integers(-1, 6))  # -1: never converges this round
+        dips = draw(st.sets(st.integers(0, cap - 1), max_size=3))
+        start = None if late < 0 else base + late
+        out.append([(start is not None and t >= start) or t in dips for t in range(cap)])
+    return out
+
+
 @settings(max_examples=60, deadline=None)
 @given(connected_graphs(), st.data())
 def test_every_agent_stops_where_a_central_rule_would(adj: np.ndarray, data: st.DataObject) -> None:
@@ -34,11 +50,10 @@ def test_every_agent_stops_where_a_central_rule_would(adj: np.ndarray, data: st.
     nodes = list(range(m))
     d = diameter(adj, nodes)
     cap = 25
-    # Each agent's residual per iteration: converged (0) or not (1), drawn.
-    below = data.draw(st.lists(st.lists(st.booleans(), min_size=cap, max_size=cap),
-                               min_size=m, max_size=m))
+    below = data.draw(convergence(m, cap))
     expected = next((t for t in range(cap) if t + 1 >= cap
                      or (t >= d and all(below[i][t - d] for i in nodes))), cap - 1)
+    event("stops before the cap" if expected < cap - 1 else "stops at the cap")
     rules = [StoppingRule(i, nodes, d, TOL) for i in nodes]
     stopped: dict[int, int] = {}
     for t in range(cap):
