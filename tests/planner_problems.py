@@ -99,3 +99,45 @@ def flown_min_distances(flight, rate: float = 1000.0) -> np.ndarray:
 def _round_start(fp) -> float:
     """A round's plans start at its request's t0 (a tail may be timed a little earlier)."""
     return max(p.t0 for p in fp.plans if p is not None)
+
+
+def committed_violations(
+    fleet_plans, starts: np.ndarray, min_separation: float, rate: float = 1000.0,
+    tol: float = 1e-6,
+) -> list[tuple[int, int, int, float]]:
+    """Where a plan flown as the round's new plan (candidate "full" or "short", so one the
+    certificate passed) comes closer to another drone's committed plan than the pair's
+    floor: (round, drone, other drone, distance [m]) for each, none when every such plan
+    was rightly certified. The certificate's first condition, checked on the plans'
+    motion sampled at `rate` [Hz], by code that shares none of it.
+
+    A drone's committed plan in round r is the plan it flew in round r - 1 (in round 0: at
+    rest at its start, `starts` (M, 3) [m]), at rest after its horizon; the pair's floor is
+    `min_separation`, or less when the two committed plans come closer (a close start).
+    """
+    out = []
+    previous: list = [None] * len(starts)
+    for r, fp in enumerate(fleet_plans):
+        t0 = _round_start(fp)
+        flying = [p for p in fp.plans if p is not None]
+        ends = [p.t_end for p in flying] + [p.t_end for p in previous if p is not None]
+        ts = np.linspace(t0, max(ends), max(2, int(round((max(ends) - t0) * rate)) + 1))
+        committed = np.stack([
+            np.broadcast_to(starts[j], (ts.size, 3)) if p is None else _positions(p, ts)
+            for j, p in enumerate(previous)], axis=1)  # (K, M, 3)
+        for plan in flying:
+            assert np.allclose(plan.velocities[-1], 0.0, atol=1e-6), "a plan not ending at rest"
+        for i, plan in enumerate(fp.plans):
+            if plan is None or plan.candidate == "tail":
+                continue
+            own = _positions(plan, ts)
+            for j in range(len(starts)):
+                if j == i or fp.plans[j] is None:
+                    continue
+                floor = min(min_separation, float(np.linalg.norm(
+                    committed[:, i] - committed[:, j], axis=-1).min()))
+                gap = float(np.linalg.norm(own - committed[:, j], axis=-1).min())
+                if gap < floor - tol:
+                    out.append((r, i, j, gap))
+        previous = [p if p is not None else q for p, q in zip(fp.plans, previous)]
+    return out

@@ -7,13 +7,21 @@ import threading
 
 import numpy as np
 import pytest
-from planner_problems import CROSSING, HEAD_ON, request, sampled_min_distance, small_config
+from planner_problems import (
+    CROSSING,
+    HEAD_ON,
+    committed_violations,
+    request,
+    sampled_min_distance,
+    small_config,
+)
 
 from planner.agents.agent import Agent
 from planner.agents.fleet import FleetPlanner
 from planner.agents.runner import run_agent
 from planner.baselines.centralised import build_centralised, solve_centralised
 from planner.protocol.messages import Hello, Trajectory
+from planner.protocol.plan import Obstacle, ReplanRequest
 from planner.protocol.transport import InProcessTransport, LossyTransport
 
 
@@ -100,6 +108,9 @@ def test_lost_messages_never_give_an_unsafe_plan(seed: int) -> None:
     assert transport.dropped > 0 and result.messages_lost == transport.dropped
     flown = [p for p in result.plans if p is not None]
     assert all(p.certified for p in flown)
+    # what it flies as a new plan keeps its floor from the other's committed plan (at rest)
+    starts = np.asarray(HEAD_ON[0])
+    assert committed_violations([result], starts, cfg.min_separation) == []
     # Checked on the motion itself, sampled densely, over the plans and their braking to rest.
     assert sampled_min_distance(flown, 0.0, 3 * cfg.horizon * cfg.dt) >= cfg.min_separation - 1e-6
 
@@ -201,3 +212,36 @@ def test_shifted_plans_brake_instead_of_stopping_dead() -> None:
     np.testing.assert_allclose(p[1:], p[:-1] + v[:-1] * dt + 0.5 * a * dt * dt, atol=1e-12)
     np.testing.assert_allclose(v[1:], v[:-1] + a * dt, atol=1e-12)
     assert np.abs(a).max() <= cfg.max_acc + 1e-12
+
+
+def _lost_vehicle_ahead(velocity: list[float]) -> tuple:
+    """One drone at rest bound 3 m along x, a lost vehicle 0.8 m ahead of it moving at
+    `velocity` [m/s]: the fleet plan, and the smallest distance [m] of the drone's plan from
+    the vehicle over the horizon, sampled at 1 kHz."""
+    cfg = small_config()
+    n, dt = cfg.horizon, cfg.dt
+    lost = Obstacle.constant_velocity(np.array([0.8, 0.0, 1.0]), np.array(velocity), n, dt,
+                                      coast=n * dt)
+    req = ReplanRequest(0, 0.0, np.array([[0.0, 0.0, 1.0]]), np.zeros((1, 3)),
+                        np.array([[3.0, 0.0, 1.0]]), np.zeros((1, 1), bool), obstacles=(lost,))
+    result = FleetPlanner(cfg).plan(req)
+    plan = result.plans[0]
+    ts = np.linspace(0.0, n * dt, 1001)
+    where = np.stack([np.interp(ts, np.arange(n + 1) * dt, lost.positions[:, a])
+                      for a in range(3)], axis=1)
+    gap = min(float(np.linalg.norm(plan.sample(t)[0] - w)) for t, w in zip(ts, where))
+    return cfg, result, gap
+
+
+def test_the_certified_flag_is_false_when_no_candidate_keeps_off_a_lost_vehicle() -> None:
+    """`certified` and `uncertified` are live: without a lost vehicle the tail's margin is
+    +inf (only lost vehicles can make every candidate fail), so a flight without one cannot
+    show them false. A lost vehicle at rest ahead is planned around and certified; one that
+    comes at the drone at 1 m/s from 0.8 m leaves no candidate its floor: the plan is
+    flown, marked uncertified and counted, and does come within min_separation of it."""
+    cfg, result, gap = _lost_vehicle_ahead([0.0, 0.0, 0.0])
+    assert result.plans[0].certified and result.uncertified == ()
+    assert gap >= cfg.min_separation - 1e-6
+    cfg, result, gap = _lost_vehicle_ahead([-1.0, 0.0, 0.0])
+    assert not result.plans[0].certified and result.uncertified == (0,)
+    assert gap < cfg.min_separation
