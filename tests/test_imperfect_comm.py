@@ -1,16 +1,19 @@
 """Safety under imperfect communication: lost messages of every kind, graphs that change each
 replan, range graphs, close starts. Every check is on the flown motion, resampled at 1 kHz
-(tests/planner_problems.py), never on the planner's own certificate."""
+(tests/planner_problems.py), never on the planner's own certificate; and every flight that
+keeps delta must also get somewhere (a planner that always falls back and hovers keeps
+delta too): its goals, or where they cannot all be reached in the time, a share of the way."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from planner_problems import flown_min_distances
+from planner_problems import committed_violations, flown_min_distances
 
 from planner.mpc import fly_ideal
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -52,6 +55,19 @@ def goal_errors(flight, sc: Scenario) -> np.ndarray:
     return np.linalg.norm(flight.positions[-1] - sc.goals(), axis=-1)
 
 
+def progress(flight, sc: Scenario) -> np.ndarray:
+    """Each drone's share of its way to its goal covered by the end (1: there; 0: where it
+    started, as a planner that only hovers)."""
+    way = np.linalg.norm(sc.starts() - sc.goals(), axis=-1)
+    return 1.0 - goal_errors(flight, sc) / way
+
+
+def rightly_certified(flight, sc: Scenario) -> bool:
+    """Every plan flown as the round's new plan keeps its floor from the others' committed
+    plans (planner_problems.committed_violations): `certified` checked on the motion."""
+    return committed_violations(flight.fleet_plans, sc.starts(), sc.planner.min_separation) == []
+
+
 class DropKind(InProcessTransport):
     """A link that loses every message of one kind."""
 
@@ -73,16 +89,26 @@ SEED = load_scenario("config/scenarios/seed_custom.toml")
 
 @pytest.mark.parametrize("kind", [Hello, Trajectory, Copies, Final])
 def test_losing_every_message_of_one_kind_is_safe(kind: type) -> None:
+    # Without any Final, every pair keeps to its separating planes, which a crossing pair
+    # cannot pass (one drone of the seed's stays 1.04 m from its goal for 30 s): more time,
+    # and most of the way rather than every goal.
+    sc = SEED if kind is not Final else parse_scenario({**_as_dict(SEED), "duration": 20.0})
     transport = DropKind(kind)
-    flight = fly_ideal(SEED, transport=transport)
+    flight = fly_ideal(sc, transport=transport)
     assert transport.dropped > 0
-    assert min_distance(flight) >= SEED.planner.min_separation - TOL
+    assert min_distance(flight) >= sc.planner.min_separation - TOL
     plans = [p for fp in flight.fleet_plans for p in fp.plans]
-    assert all(p.certified for p in plans)
+    assert all(p.certified for p in plans) and rightly_certified(flight, sc)
     if kind is Hello:
         # Everything a Hello says is in the request: nothing is lost with it.
         assert sum(p.fallback for p in plans) <= 5
-    assert goal_errors(flight, SEED).max() < 0.5 or kind in (Trajectory, Copies, Final)
+    if kind is Final:
+        # 73% of the summed way here; 4 of 5 drones within 0.25 m
+        assert progress(flight, sc).mean() >= 0.5
+        assert np.sort(goal_errors(flight, sc))[-2] <= 0.25
+    else:
+        # a lost Trajectory or Copies leaves the last one in use: the goals all the same
+        assert goal_errors(flight, sc).max() <= sc.goal_tolerance
 
 
 @pytest.mark.parametrize("loss", [0.05, 0.1, 0.3])
@@ -93,6 +119,9 @@ def test_seed_scenario_under_random_loss(loss: float, seed: int) -> None:
     assert transport.dropped > 0
     assert min_distance(flight) >= SEED.planner.min_separation - TOL
     assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
+    assert rightly_certified(flight, SEED)
+    # at 30% one drone of seed 2 is still 0.18 m away at 10 s (the 20 s test below: there)
+    assert goal_errors(flight, SEED).max() <= (SEED.goal_tolerance if loss <= 0.1 else 0.25)
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
@@ -122,11 +151,19 @@ def test_seed_varying_comm_pairings(m: int) -> None:
                   graph={"kind": "sequence", "sequence": pairings(m)})
     flight = fly_ideal(sc)
     assert min_distance(flight) >= 0.5 - TOL
+    if m == 4:
+        assert goal_errors(flight, sc).max() <= sc.goal_tolerance
+    else:
+        # Five through one point, each pair talking one round in four: one drone is there
+        # and the others 1.3-1.8 m of 2.4 m away at 16 s (all within 0.5 m at 32 s).
+        assert progress(flight, sc).mean() >= 0.4
 
 
 def test_the_seed_sequence_scenario_keeps_delta() -> None:
     sc = load_scenario("config/scenarios/seed_sequence.toml")
-    assert min_distance(fly_ideal(sc)) >= sc.planner.min_separation - TOL
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= sc.planner.min_separation - TOL
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
 
 
 def test_a_graph_that_toggles_between_linked_and_empty() -> None:
@@ -156,6 +193,7 @@ def test_sixteen_random_drones_under_a_range_graph() -> None:
                   graph={"kind": "range", "range": 3.0})
     flight = fly_ideal(sc)
     assert min_distance(flight) >= 0.6 - TOL
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
 
 
 def test_a_swap_through_one_point_with_two_neighbours_each() -> None:
@@ -195,11 +233,16 @@ def test_a_close_start_never_gets_closer_and_separates() -> None:
     assert min(d[0, 2], d[1, 2]) >= 0.5 - TOL
     final = np.linalg.norm(flight.positions[-1, 0] - flight.positions[-1, 1])
     assert final >= 0.5 - TOL
+    # drone 2 gets there; 0 and 1 as near their goals (0.25 m apart) as 0.5 m apart lets them
+    errors = goal_errors(flight, sc)
+    assert errors[2] <= sc.goal_tolerance and errors[:2].max() <= 0.2
 
 
 def test_a_pair_starting_at_delta_never_goes_below_it() -> None:
     sc = scenario([[0, 0, 1], [0.5, 0, 1]], [[0.5, 0, 1], [0, 0, 1]], duration=12.0, delta=0.5)
-    assert min_distance(fly_ideal(sc)) >= 0.5 - TOL
+    flight = fly_ideal(sc)
+    assert min_distance(flight) >= 0.5 - TOL
+    assert goal_errors(flight, sc).max() <= sc.goal_tolerance
 
 
 @st.composite
@@ -220,9 +263,11 @@ def fleets(draw):
     return starts, goals, delta, mats, loss, cap, draw(st.integers(0, 1000))
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@pytest.mark.slow
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(fleets())
 def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
+    """~0.2 s an example, ~20 s in all."""
     starts, goals, delta, mats, loss, cap, seed = case
     sc = scenario(starts, goals, duration=5.0, delta=delta,
                   graph={"kind": "sequence", "sequence": mats, "max_neighbours": cap})
@@ -230,6 +275,9 @@ def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
     flight = fly_ideal(sc, transport=transport)
     assert min_distance(flight) >= delta - TOL
     assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
+    assert rightly_certified(flight, sc)
+    # Up to 3 m to go in 5 s: each drone at least half its way (100 examples: at least 68%).
+    assert progress(flight, sc).min() >= 0.5
 
 
 def test_a_jammed_dense_swap_unjams() -> None:
@@ -239,3 +287,16 @@ def test_a_jammed_dense_swap_unjams() -> None:
     flight = fly_ideal(sc)
     assert goal_errors(flight, sc).max() <= sc.goal_tolerance
     assert float(flown_min_distances(flight, rate=200.0).min()) >= 0.45 - TOL
+
+
+def test_the_committed_plan_check_catches_a_tampered_plan() -> None:
+    """`rightly_certified` can be false: drone 0's plan of round 1 replaced by drone 1's
+    (flown as its new plan, it starts where drone 1's committed plan is)."""
+    sc = parse_scenario({**_as_dict(SEED), "duration": 3.0})
+    flight = fly_ideal(sc)
+    assert rightly_certified(flight, sc)
+    plans = list(flight.fleet_plans)
+    tampered = dataclasses.replace(plans[1].plans[1], drone=0, candidate="full")
+    plans[1] = dataclasses.replace(plans[1], plans=(tampered, *plans[1].plans[1:]))
+    found = committed_violations(plans, sc.starts(), sc.planner.min_separation)
+    assert [(r, i, j) for r, i, j, _ in found] == [(1, 0, 1)]
