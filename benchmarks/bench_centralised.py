@@ -8,30 +8,48 @@ follows the ADMM's plans, so both solve the same problem at every round of the s
 linearisation loop. One JSON line per fleet size:
 
     python benchmarks/bench_centralised.py [--kind random] [--sizes 5 10 25 50] [--rounds R]
+                                           [--quick]
 
-Costs are sums over drones and rounds of the prediction QP's objective J(u) (no ADMM terms;
-planner.baselines.centralised.prediction_cost) from the round's state towards its reference:
-
-- cost_admm: u = the ADMM's plan of the round (`Agent.ahead`, the prediction step's inputs at
-  the last iteration; the flown plan follows it up to the next replan);
-- cost_flown: u = the flown plan's inputs over the horizon (braking to rest after the replan,
-  or a fallback's tail), an upper bound the centralised solve does not pay;
-- cost_centralised: the joined QP's optimum (OSQP, eps 1e-6, polished).
-
-ratio = cost_admm / cost_centralised; an ADMM stopped by its iteration cap may violate the
-linearised constraints a little (max_violation_m) and so cost less than the optimum.
-
-Times are wall times on one thread: admm_s the whole replan (start, linearise, iterations,
-certificate) of all agents in lock step; admm_parallel_s the sum over rounds of the slowest
-agent's iterations (`Agent.iteration_times`: what a drone waits when each runs on its own
-computer); centralised_s the QP build, OSQP setup (factorisation) and solve of the rounds it
-solved, centralised_failed_s the time OSQP took to find the others infeasible.
+--quick (what CI runs, seconds): 3 random drones (seed 1: one coupled pair), 2 replans.
 
 A round's linearised problem may have no solution at all (the constraint normals of a pair
 whose linearisation trajectories cross turn round within the horizon, asking the pair to swap
 sides faster than max_acc allows): OSQP then reports it primal infeasible, the round is left
 out of the ratio (centralised_failures), and the ADMM, which cannot converge on it, runs to its
 iteration cap.
+
+Costs are sums over drones and rounds of the prediction QP's objective J(u) (no ADMM terms;
+planner.baselines.centralised.prediction_cost) from the round's state towards its reference.
+Times are wall times [s] on one thread.
+
+Fields (one bullet per field, or per fields described together):
+- benchmark: "admm_vs_centralised".
+- kind, drones, seed: the generated layout, its size and seed.
+- rounds: replans.
+- rounds_compared: those OSQP solved.
+- centralised_failures: the others.
+- ratio: cost_admm / cost_centralised (None when no round was solved).
+- ratio_flown: the same for cost_flown.
+- cost_admm: u = the ADMM's plan of the round (`Agent.ahead`, the prediction step's inputs
+  at the last iteration; the flown plan follows it up to the next replan).
+- cost_flown: u = the flown plan's inputs over the horizon (braking to rest after the replan,
+  or a fallback's tail), an upper bound the centralised solve does not pay.
+- cost_centralised: the joined QP's optimum (OSQP, eps 1e-6, polished).
+- max_violation_m: [m] the ADMM's largest violation of the linearised constraints (one
+  stopped by its iteration cap may violate them a little, and so cost less than the optimum).
+- admm_s: the whole replans (start, linearise, iterations, certificate) of all agents in
+  lock step.
+- admm_parallel_s: the sum over rounds of the slowest agent's iterations
+  (`Agent.iteration_times`: what a drone waits when each runs on its own computer).
+- centralised_s: the QP build, OSQP setup (factorisation) and solve of the rounds it solved.
+- centralised_build_s: the builds alone.
+- centralised_failed_s: the time OSQP took to find the others infeasible.
+- centralised_statuses: OSQP's statuses of those.
+- replan_ms_p50.{admm,centralised}: [ms] median time of a round.
+- admm_iterations_mean, osqp_iterations_mean: iterations per round.
+- coupled_pairs_mean: coupled pairs per round.
+- fallbacks: drone-rounds.
+- python: its version.
 """
 
 from __future__ import annotations
@@ -186,7 +204,11 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rounds", type=int, default=None, help="replans per flight at most")
     parser.add_argument("--eps", type=float, default=ComparedPlanner.eps, help="OSQP tolerance")
+    parser.add_argument("--quick", action="store_true",
+                        help="3 random drones (seed 1: one coupled pair), 2 replans (a smoke run)")
     args = parser.parse_args()
+    if args.quick:
+        args.kind, args.sizes, args.rounds, args.seed = "random", [3], 2, 1
     ComparedPlanner.eps = args.eps
     out = json_lines()
     for m in args.sizes:

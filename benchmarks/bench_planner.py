@@ -3,9 +3,24 @@
 Flies scenarios on the ideal plant (in-process transport, one thread, BLAS pinned to one core)
 and prints one JSON line per scenario:
 
-    python benchmarks/bench_planner.py [--repeat R] [SCENARIO.toml ...]
+    python benchmarks/bench_planner.py [--repeat R] [--quick] [SCENARIO.toml ...]
 
-Default: the seed's 5-drone scenario (N = 30, up to 45 iterations), 5 repetitions.
+Default: the seed's 5-drone scenario (N = 30, up to 45 iterations), 5 repetitions. --quick
+(what CI runs, seconds): one repetition of the first 2 s (2 replans).
+
+Fields (one bullet per field, or per fields described together):
+- benchmark: "planner_replan".
+- scenario, drones, horizon, max_iterations: the scenario's name, drones, N and iteration cap.
+- replans: replans timed (over all repetitions).
+- replan_ms.{p50,p99,max}: [ms] wall time of one replan of the whole fleet.
+- agent_iteration_us.{p50,p99}: [us] one agent's ADMM iteration (its own work, no waiting).
+- admm_iterations.{mean,max}: ADMM iterations per replan.
+- flight_wall_s: [s] wall time of one flight.
+- flight_s: [s] the flight's simulated time.
+- min_separation: [m] smallest distance between two drones in the last flight (at the
+  plant's samples).
+- fallbacks: drone-rounds of the last flight flying a fallback.
+- python: its version.
 """
 
 from __future__ import annotations
@@ -16,6 +31,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import platform  # noqa: E402
 import time  # noqa: E402
@@ -31,20 +47,26 @@ from planner.scenarios.scenario import load_scenario  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def bench(path: Path, repeat: int) -> dict:
+QUICK_S = 2.0
+"""[s] Of the flight --quick flies."""
+
+
+def bench(path: Path, repeat: int, duration: float | None = None) -> dict:
     scenario = load_scenario(path)
+    if duration is not None:
+        scenario = dataclasses.replace(scenario, duration=min(scenario.duration, duration))
     fly_ideal(scenario)  # warm-up: imports, QP matrices
     replan_ms: list[float] = []
     agent_us: list[float] = []
     iterations: list[int] = []
-    created: list[planner.fleet.FleetPlanner] = []
-    original = planner.fleet.FleetPlanner.__init__
+    created: list[planner.agents.fleet.FleetPlanner] = []
+    original = planner.agents.fleet.FleetPlanner.__init__
 
     def spy(self, *args, **kwargs) -> None:  # keep the planner to read its agents' timers
         original(self, *args, **kwargs)
         created.append(self)
 
-    planner.fleet.FleetPlanner.__init__ = spy  # type: ignore[method-assign]
+    planner.agents.fleet.FleetPlanner.__init__ = spy  # type: ignore[method-assign]
     tick = time.perf_counter()
     try:
         for _ in range(repeat):
@@ -52,7 +74,7 @@ def bench(path: Path, repeat: int) -> dict:
             replan_ms += [fp.wall_time * 1e3 for fp in flight.fleet_plans]
             iterations += [fp.iterations for fp in flight.fleet_plans]
     finally:
-        planner.fleet.FleetPlanner.__init__ = original  # type: ignore[method-assign]
+        planner.agents.fleet.FleetPlanner.__init__ = original  # type: ignore[method-assign]
     total = time.perf_counter() - tick
     for fleet in created:
         for agent in fleet.agents.values():
@@ -86,10 +108,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("scenarios", nargs="*", type=Path)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--quick", action="store_true",
+                        help=f"one repetition of the first {QUICK_S:g} s (a smoke run)")
     args = parser.parse_args()
     paths = args.scenarios or [ROOT / "config" / "scenarios" / "seed_custom.toml"]
     for path in paths:
-        print(json.dumps(bench(path, args.repeat)), flush=True)
+        result = bench(path, 1, QUICK_S) if args.quick else bench(path, args.repeat)
+        print(json.dumps(result), flush=True)
 
 
 if __name__ == "__main__":

@@ -9,15 +9,31 @@ of the generated scenarios).
 
     python benchmarks/bench_scale.py [--kinds sphere-swap random ...] [--sizes 5 10 25 ...]
                                      [--rounds R] [--seed S] [--max-neighbours K]
-                                     [--plot scale.png]
+                                     [--plot scale.png] [--quick]
 
-Each case runs in a forked child process, so that its peak memory (`peak_rss_mb`, the child's
-maximum resident set, including the roughly 100 MB of imports it shares with the parent) is
-its own. Keys: replan_ms {p50, p99, max} (wall time of one fleet replan, all agents in lock
-step), iterations {mean, max} (ADMM iterations per replan), violations (pair-samples of the
-flown motion closer than min_separation, gcs.results), min_separation_m, goals_reached (within
-the scenario's goal_tolerance at the end; a --rounds cap cuts the flight short), fallbacks and
-uncertified (drone-rounds), max_neighbours (the graph's cap, 0 for none).
+--quick (what CI runs, seconds): every kind with 3 drones, 2 replans each.
+
+Each case runs in a forked child process, so that its peak memory is its own.
+
+Fields (one bullet per field, or per fields described together):
+- benchmark: "planner_scale".
+- kind, drones, seed, scenario: the generated layout, its size, seed and name.
+- max_neighbours: the graph's cap (0 for none).
+- flight_s: [s] simulated time flown.
+- rounds: replans.
+- truncated: true when --rounds cut the flight short.
+- replan_ms.{p50,p99,max}: [ms] wall time of one fleet replan, all agents in lock step.
+- iterations.{mean,max}: ADMM iterations per replan.
+- max_iterations: the cap.
+- violations: pair-samples of the flown motion closer than min_separation (gcs.results).
+- min_separation_m: [m] the smallest distance flown.
+- goals_reached: drones within the scenario's goal_tolerance at the end.
+- fallbacks, uncertified: drone-rounds.
+- flight_wall_s: [s] wall time of the flight.
+- peak_rss_mb: [MB] the child's maximum resident set (with the roughly 100 MB of imports it
+  shares with the parent).
+- python: its version.
+A case that fails prints benchmark, kind, drones and error instead.
 """
 
 from __future__ import annotations
@@ -187,7 +203,11 @@ def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> None:
                         help="cap each drone's graph to its K nearest (0: the complete graph; "
                         "default: the generator's, 24 above 25 drones)")
     parser.add_argument("--plot", type=Path, default=Path("scale.png"), help="figure to write")
+    parser.add_argument("--quick", action="store_true",
+                        help="every kind with 3 drones, 2 replans each (a smoke run)")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.kinds, args.sizes, args.rounds = list(KINDS), [3], 2
     out = out or sys.stdout
     # Warm-up in the parent, inherited by every child: imports and the first QP matrices.
     run_case("random", 2, rounds=1)

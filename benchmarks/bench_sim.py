@@ -2,14 +2,24 @@
 
 Prints one JSON line per fleet size:
 
-- ``real_time_factor``: simulated seconds / wall seconds with the physics (and each
-  vehicle's flight-mode logic and position controller) stepped as fast as possible at the
-  fixed physics rate, no network;
-- ``realtime_cpu_load``: CPU seconds / wall seconds of the real-time fleet (sockets open,
-  full telemetry sent on loopback to nobody) over ``--realtime-seconds``;
-- ``realtime_tx_packets_per_s``: MAVLink packets the real-time fleet sent per second.
-
     .venv/bin/python benchmarks/bench_sim.py [--sizes 1 10 50] [--seconds 4] [--realtime-seconds 3]
+                                             [--quick]
+
+--quick (what CI runs, seconds): 1 and 10 vehicles, 0.5 s of each part.
+
+Fields (one bullet per field, or per fields described together):
+- benchmark: "sim".
+- vehicles: the fleet's size.
+- physics_rate_hz: [Hz] the fixed physics rate.
+- sim_seconds, wall_seconds: [s] simulated and wall time of the physics stepped as fast as
+  possible (each vehicle's flight-mode logic and position controller too), no network.
+- real_time_factor: sim_seconds / wall_seconds.
+- vehicle_steps_per_s: vehicle steps per wall second.
+- realtime_cpu_load: CPU seconds / wall seconds of the real-time fleet (sockets open, full
+  telemetry sent on loopback to nobody) over --realtime-seconds (this and the next two
+  only when it is > 0).
+- realtime_tx_packets_per_s: MAVLink packets the real-time fleet sent per second.
+- realtime_skipped_seconds: [s] simulated time the real-time fleet skipped, being late.
 """
 
 from __future__ import annotations
@@ -69,7 +79,11 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds")
     parser.add_argument("--realtime-seconds", type=float, default=3.0)
     parser.add_argument("--base-port", type=int, default=47000)
+    parser.add_argument("--quick", action="store_true",
+                        help="1 and 10 vehicles, 0.5 s of each part (a smoke run)")
     args = parser.parse_args()
+    if args.quick:
+        args.sizes, args.seconds, args.realtime_seconds = [1, 10], 0.5, 0.5
     for count in args.sizes:
         result: dict[str, object] = {"benchmark": "sim", "vehicles": count,
                                      "physics_rate_hz": 250.0}

@@ -4,25 +4,37 @@ Flies `seed_custom` on the ideal plant twice: all agents in this process (`Fleet
 one `swarm-gcs agent` process per drone over zenoh on loopback (the station's session is the
 router). Prints one JSON object:
 
-    python benchmarks/bench_zenoh.py [--repeat R] [--scenario FILE.toml]
+    python benchmarks/bench_zenoh.py [--repeat R] [--scenario FILE.toml] [--quick]
 
-- replan_ms_inprocess / replan_ms_zenoh: {"p50", "p99"} of the station's replan wall time;
-- iterations_mean: ADMM iterations per round (the same in both);
-- one_way_latency_ms: median one-way time of a Trajectory-sized message between two zenoh
-  sessions over loopback TCP (ping-pong between this process and a child process, halved);
-- bytes_per_round_per_drone / messages_per_round_per_drone: ADMM message bytes (payloads, all
+--quick (what CI runs, seconds): the scenario's first two drones, one repetition of its first
+3 s (3 rounds: with 2, the agents took the next flight's round 0 for a late round of the last
+one and did not answer), 30 pings.
+
+Fields (one bullet per field, or per fields described together):
+- scenario, drones: the scenario's name and size.
+- rounds: rounds timed over zenoh.
+- replan_ms_inprocess.{p50,p99}, replan_ms_zenoh.{p50,p99}: [ms] the station's replan wall
+  time, all agents in this process / one agent process per drone over zenoh.
+- iterations_mean: ADMM iterations per round (the same in both).
+- one_way_latency_ms: [ms] median one-way time of a Trajectory-sized message (the
+  scenario's horizon, one convergence mask) between two zenoh sessions over loopback TCP
+  (ping-pong between this process and a child process, halved).
+- bytes_per_round_per_drone, messages_per_round_per_drone: ADMM message bytes (payloads, all
   kinds) and puts per round and drone, counted by a subscriber on the router in one more
-  flight (not timed: it is one more receiver of every message); request_bytes_per_round and
-  plan_bytes_per_drone;
+  flight (not timed: it is one more receiver of every message).
 - deliveries_per_round_per_drone: messages received per round and drone (a put reaches each
-  receiver its key names);
-- cpu_ms_per_round_inprocess / agents_cpu_ms_per_round: [ms] CPU of a round, all agents in
-  this process (its planner's wall time, one busy thread) against the agent processes' CPU
-  (user + system, from /proc) over the timed flights, by part (`thread_cpu`) and in all;
-- exchange_cpu_us: [us] CPU of this process per ping-pong of the latency measurement (one put
-  and one receive of a Trajectory): what a message costs to handle, whatever the planner;
-- target_ms and within_target: the issue's target, p50 over zenoh within
-  2 x in-process p50 + iterations x 2 x latency.
+  receiver its key names).
+- request_bytes_per_round: the station's request.
+- plan_bytes_per_drone: one plan's reply.
+- cpu_ms_per_round_inprocess: [ms] CPU of a round, all agents in this process (its planner's
+  wall time, one busy thread).
+- agents_cpu_ms_per_round.{planner,callbacks,zenoh,total}: [ms] the agent processes' CPU per
+  round (user + system, from /proc) over the timed flights, by part (`thread_cpu`) and in all.
+- exchange_cpu_us: [us] CPU of this process per ping-pong of the latency measurement (one
+  put and one receive of a Trajectory): what a message costs to handle, whatever the planner.
+- target_ms: [ms] the issue's target, 2 x in-process p50 + iterations x 2 x latency.
+- within_target: p50 over zenoh within target_ms.
+- machine.{cpus,python}: CPUs and Python version.
 """
 
 from __future__ import annotations
@@ -33,6 +45,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import multiprocessing as mp  # noqa: E402
 import platform  # noqa: E402
@@ -53,6 +66,8 @@ from planner.scenarios.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 PINGS = 300
+QUICK_S = 3.0
+"""[s] Of the flights --quick flies."""
 PARTS = ("planner", "callbacks", "zenoh")
 """The parts of an agent process's CPU (`thread_cpu`)."""
 
@@ -101,9 +116,10 @@ def _echo(endpoint: str, ready: Any) -> None:
     session.close()
 
 
-def one_way_latency(horizon: int) -> tuple[float, float]:
-    """[s] Median one-way time of a Trajectory of `horizon` steps over loopback TCP, and [s]
-    this process's CPU per ping-pong (a put and a receive)."""
+def one_way_latency(horizon: int, drones: int, pings: int = PINGS) -> tuple[float, float]:
+    """[s] Median one-way time of a Trajectory of `horizon` steps over loopback TCP (with one
+    convergence mask: every one of `drones` converged, as a complete graph's last
+    iteration), and [s] this process's CPU per ping-pong (a put and a receive), of `pings`."""
     endpoint = f"tcp/{HOST}:{free_tcp_port()}"
     session = open_session(None, {"mode": "router", "listen/endpoints": [endpoint]})
     ctx = mp.get_context("spawn")
@@ -112,20 +128,21 @@ def one_way_latency(horizon: int) -> tuple[float, float]:
     child.start()
     try:
         ready.wait(60)
-        payload = wire.encode(Trajectory(0, 0, 0, np.zeros((horizon, 3)), ((0, 0, 0.1, 0),)), "b")
+        everyone = (1 << drones) - 1
+        payload = wire.encode(Trajectory(0, 0, 1, np.zeros((horizon, 3)), ((0, everyone),)), "b")
         back = threading.Event()
         sub = session.declare_subscriber("bench/pong", lambda s: back.set())
         pub = session.declare_publisher("bench/ping", express=True)
         time.sleep(0.5)  # the child's subscriber is routed
         rtts = []
         cpu = time.process_time()
-        for _ in range(PINGS):
+        for _ in range(pings):
             back.clear()
             t = time.perf_counter()
             pub.put(payload)
             if back.wait(1.0):
                 rtts.append(time.perf_counter() - t)
-        cpu = (time.process_time() - cpu) / PINGS
+        cpu = (time.process_time() - cpu) / pings
         sub.undeclare()
         pub.undeclare()
     finally:
@@ -140,8 +157,16 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--scenario", type=Path,
                         default=ROOT / "config" / "scenarios" / "seed_custom.toml")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"two drones, one repetition of the first {QUICK_S:g} s, 30 pings "
+                        "(a smoke run)")
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
+    pings = PINGS
+    if args.quick:
+        scenario = dataclasses.replace(scenario, drones=scenario.drones[:2],
+                                       duration=min(scenario.duration, QUICK_S))
+        args.repeat, pings = 1, 30
     m = scenario.size
 
     fly_ideal(scenario)  # warm-up
@@ -194,7 +219,7 @@ def main() -> None:
     finally:
         processes.stop()
         fleet.close_blocking()
-    latency, exchange_cpu = one_way_latency(scenario.planner.horizon)
+    latency, exchange_cpu = one_way_latency(scenario.planner.horizon, m, pings)
     p50_here = float(np.median(here))
     mean_it = float(np.mean(iterations))
     target = 2 * p50_here + mean_it * 2 * latency

@@ -1,31 +1,114 @@
-"""Smoke tests of the benchmarks' builders at a tiny size (the benchmarks themselves print
-JSON and are run by hand; unit tests never assert on wall time)."""
+"""Benchmarks that cannot rot: each script in benchmarks/ runs its --quick mode (seconds) as
+a subprocess and must print JSON with exactly the fields its docstring's "Fields:" list
+documents (the one place they are written; nested fields as `name.sub` or `name.{a,b}`).
+Unit tests never assert on wall time: the figures are the scripts' to print."""
 
 from __future__ import annotations
 
+import ast
+import json
+import re
+import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import bench_centralised  # noqa: E402
-import bench_scale  # noqa: E402
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+NAME = re.compile(r"[a-z_][a-z0-9_]*(\.([a-z0-9_]+|\{[a-z0-9_]+(,[a-z0-9_]+)*\}))?")
 
 
-def test_centralised_comparison_of_a_tiny_fleet() -> None:
-    result = bench_centralised.bench("random", 3, seed=1, rounds=2)
-    assert result["rounds"] == 2 and result["rounds_compared"] == 2
-    # Few coupled pairs converge: the ADMM's plans cost what the optimum costs.
-    assert result["ratio"] == pytest.approx(1.0, abs=1e-3)
-    assert result["cost_flown"] >= result["cost_admm"]
+def documented_fields(script: Path) -> set[str]:
+    """The dotted field names of the script docstring's "Fields" list: bullets
+    "- name[, name ...]: description", continued on indented lines."""
+    doc = ast.get_docstring(ast.parse(script.read_text()))
+    assert doc is not None and "\nFields" in doc, f"{script.name}: no Fields list in its docstring"
+    lines = doc.split("\nFields", 1)[1].splitlines()[1:]
+    fields: set[str] = set()
+    for line in lines:
+        if line.startswith("  "):  # a description's next line
+            continue
+        if not line.startswith("- "):
+            break
+        names, sep, _ = line[2:].partition(": ")
+        assert sep, f"{script.name}: {line!r} is not '- name[, name]: description'"
+        for name in names.split(", "):
+            assert NAME.fullmatch(name), f"{script.name}: {name!r} is not a field name"
+            head, _, tail = name.partition(".")
+            subs = tail.strip("{}").split(",") if tail else []
+            fields.update([f"{head}.{s}" for s in subs] or [head])
+    assert fields, f"{script.name}: an empty Fields list"
+    return fields
 
 
-def test_scale_case_and_figure(tmp_path: Path) -> None:
-    result = bench_scale.run_case("grid-swap", 2, rounds=2)
-    assert result["rounds"] == 2 and result["truncated"] and result["violations"] == 0
-    assert set(result["replan_ms"]) == {"p50", "p99", "max"}
-    path = tmp_path / "scale.png"
-    bench_scale.scale_figure([result, {**result, "drones": 4}]).savefig(path)
-    assert path.stat().st_size > 0
+def flat(row: dict[str, Any], prefix: str = "") -> set[str]:
+    """The dotted names of a JSON object's fields (nested objects' fields as `name.sub`)."""
+    out: set[str] = set()
+    for key, value in row.items():
+        if isinstance(value, dict):
+            out |= flat(value, f"{prefix}{key}.")
+        else:
+            out.add(prefix + key)
+    return out
+
+
+def check_planner(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["replans"] == 2 and row["fallbacks"] <= 2 * row["drones"]
+
+
+def check_sim(rows: list[dict[str, Any]], tmp: Path) -> None:
+    assert [r["vehicles"] for r in rows] == [1, 10]
+    assert all(r["realtime_tx_packets_per_s"] > 0 for r in rows)
+
+
+def check_scale(rows: list[dict[str, Any]], tmp: Path) -> None:
+    assert len(rows) == 4  # every kind
+    assert all(r["rounds"] == 2 and r["truncated"] and r["violations"] == 0 for r in rows)
+    assert (tmp / "scale.png").stat().st_size > 0
+
+
+def check_centralised(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["rounds"] == 2 and row["rounds_compared"] == 2 and row["coupled_pairs_mean"] > 0
+    # One coupled pair, converged: the ADMM's plans cost what the optimum costs.
+    assert row["ratio"] == pytest.approx(1.0, abs=1e-3)
+    assert row["cost_flown"] >= row["cost_admm"]
+
+
+def check_zenoh(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["rounds"] == 3 and row["one_way_latency_ms"] > 0
+    assert row["messages_per_round_per_drone"] > 0 and row["plan_bytes_per_drone"] > 0
+
+
+QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
+    "bench_planner": ([], check_planner),
+    "bench_sim": ([], check_sim),
+    "bench_scale": (["--plot", "{tmp}/scale.png"], check_scale),
+    "bench_centralised": ([], check_centralised),
+    "bench_zenoh": ([], check_zenoh),
+}
+
+
+def test_every_benchmark_has_a_quick_run_here() -> None:
+    assert sorted(p.stem for p in BENCHMARKS.glob("*.py")) == sorted(QUICK)
+
+
+@pytest.mark.parametrize("name", sorted(QUICK))
+def test_quick_mode_prints_every_documented_field(name: str, tmp_path: Path) -> None:
+    extra, check = QUICK[name]
+    args = [a.format(tmp=tmp_path) for a in extra]
+    done = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--quick", *args],
+                          capture_output=True, text=True, timeout=240, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = [json.loads(line) for line in done.stdout.splitlines() if line.strip()]
+    assert rows, f"{name} printed nothing\n{done.stderr[-3000:]}"
+    documented = documented_fields(BENCHMARKS / f"{name}.py")
+    for row in rows:
+        got = flat(row)
+        assert got == documented, (f"undocumented: {sorted(got - documented)}, "
+                                   f"missing: {sorted(documented - got)}")
+    check(rows, tmp_path)
