@@ -10,7 +10,8 @@ It composes the pieces, each in its own module:
   from the committed plans (in a process of its own that owns the vehicle links, the default
   `gcs.streaming.process.StreamerProcess`, or in this loop, `gcs.streaming.host.LocalStreams`);
 - `gcs.station.replan.Replanner`: the replan loop and its deadline / late-plan rule;
-- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts.
+- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts;
+- `snapshot.SnapshotPublisher` (what the console shows), `operator_commands` (what it commands).
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -41,11 +42,14 @@ from gcs.config.fleet import StationConfig, VehicleConfig
 from gcs.estimation.margin import estimation_margin
 from gcs.exceptions import GcsError
 from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_planner
+from gcs.station import area_check
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import LostEvent, StationLog
+from gcs.station.operator_commands import OperatorCommands
 from gcs.station.recovery import Recovery
 from gcs.station.replan import Replanner, replan_ended
+from gcs.station.snapshot import SnapshotPublisher
 from gcs.station.warmup import warm_up
 from gcs.streaming.host import LocalStreams, StreamHost
 from gcs.streaming.plan_book import PlanBook
@@ -184,8 +188,11 @@ class GroundStation:
             clock, self.time,
         )  # fmt: skip
         self.recovery.on_resumed = lambda i: self.replanner.forget_costs()
-        self._tasks: list[asyncio.Task[Any]] = []  # the health task and the replan loop
+        self.snapshots = SnapshotPublisher(self, fleet)  # published from `connect` on
+        self.commands = OperatorCommands(self)
+        self._tasks: list[asyncio.Task[Any]] = []  # snapshots, health, recovery, replan loop
         self._health: asyncio.Task[None] | None = None
+        self._publisher: asyncio.Task[None] | None = None
         self._recovery: asyncio.Task[None] | None = None
         self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
@@ -255,6 +262,7 @@ class GroundStation:
     async def connect(self) -> None:
         """Connect every vehicle (in parallel), then watch their health."""
         self._set_state("connecting")
+        self._publisher = self._spawn(self.snapshots.run(), "snapshots")
         results = await asyncio.gather(
             *(link.connect() for link in self.links), return_exceptions=True
         )
@@ -264,7 +272,24 @@ class GroundStation:
                 logger.error("%s", e)
             raise errors[0]
         self.streams.run()  # states on the board from now on
+        await self.streams.published()  # the connected vehicles' states, before any check
         self._health = self._spawn(self.health.run(), "fleet-health")
+
+    def _check_area(self) -> None:
+        """Keep on the ground every vehicle outside the flight area (`area_check`); fail when
+        none is left."""
+        world = self.scenario.planner.world
+        for i in range(self.size):
+            position, _ = self.fleet.state_of(i)
+            airborne = self.links[i].telemetry.airborne
+            height = self.vehicles[i].takeoff_height
+            start = float(self.scenario.drones[i].start[2])
+            to = start if height is None else float(position[2]) + height
+            why = area_check.refusal(world, position, airborne, to)
+            if why is not None:
+                self.fleet.on_outside_area(i, why)
+        if not self.fleet.any_active():
+            raise GcsError("every vehicle is outside the flight area ([world]): nothing to fly")
 
     def _build_planner(self) -> None:
         """The estimation margin from the connected vehicles, and the default planner with it."""
@@ -307,10 +332,12 @@ class GroundStation:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
         await self.connect()
+        self._check_area()
         self._build_planner()
         self._set_state("preparing")
         # the planner (a worker process) starts while the vehicles take off
-        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in range(self.size)))
+        flying = [i for i in range(self.size) if self.fleet.active()[i]]
+        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in flying))
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
@@ -320,9 +347,11 @@ class GroundStation:
         await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
         first, request, elapsed = await warm_up(self.replanner)
         switched = await asyncio.gather(
-            *(link.start_offboard() for link in self.links), return_exceptions=True
+            *(link.start_offboard() for link in self.links if link.state is not
+              LinkState.GROUNDED), return_exceptions=True
         )
-        for i, outcome in enumerate(switched):
+        started = [i for i, link in enumerate(self.links) if link.state is not LinkState.GROUNDED]
+        for i, outcome in zip(started, switched):
             if isinstance(outcome, BaseException):
                 self.fleet.on_no_offboard(i, outcome)  # not fought: the others fly around it
         if not self.fleet.any_active():
@@ -383,7 +412,8 @@ class GroundStation:
             link.end()
         await self.streams.stop_streams()
         # the health task stays: a vehicle lost while it holds or lands is still reported
-        await self._cancel([t for t in self._tasks if t is not self._health])
+        # (and the snapshots with it)
+        await self._cancel([t for t in self._tasks if t not in (self._health, self._publisher)])
 
         async def end(link: VehicleSession) -> None:
             try:

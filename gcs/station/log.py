@@ -59,6 +59,10 @@ class StationLog:
             than the tracking margin (`gcs.streaming.streamer`).
         setpoint_latencies: [s] from each telemetry sample's arrival to the setpoint computed
             from it (the first `gcs.streaming.host.LATENCY_SAMPLES`).
+        outside_area: (vehicle, why) of the vehicles kept on the ground because they were
+            outside the flight area at the start (`gcs.station.area_check`).
+        operator_commands: (station time [s], command, vehicle, outcome) of each operator
+            command carried out or refused per vehicle (`gcs.station.operator_commands`).
     """
 
     replans: int = 0
@@ -84,6 +88,8 @@ class StationLog:
     stalls: int = 0
     beyond_tracking_margin: int = 0
     setpoint_latencies: list[float] = field(default_factory=list)
+    outside_area: list[tuple[int, str]] = field(default_factory=list)
+    operator_commands: list[tuple[float, str, int, str]] = field(default_factory=list)
 
     @classmethod
     def for_fleet(cls, size: int) -> StationLog:

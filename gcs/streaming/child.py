@@ -34,6 +34,7 @@ from gcs.streaming.messages import (
     Channel,
     Ready,
     Records,
+    Restart,
     Result,
     Shutdown,
     Stalled,
@@ -195,6 +196,8 @@ def _handle(
             streamer.streaming = False
             if streamer.watchdog is not None:
                 streamer.watchdog.stop()
+    elif isinstance(message, Restart):
+        streamer.restart(message.vehicle)
     elif isinstance(message, Call):
         if message.method in SYNC_METHODS:
             _call_now(links[message.vehicle], message, channel)

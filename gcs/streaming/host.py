@@ -89,7 +89,14 @@ class StreamHost(Protocol):
     def start_streams(self) -> None:
         """Send setpoints to every vehicle in a flown state."""
 
+    def restart(self, i: int) -> None:
+        """Stream vehicle i again (an operator's resume): its session is back in a flown
+        state, which every tick streams; its pause while held is not an outage."""
+
     async def stop_streams(self) -> None: ...
+
+    async def published(self) -> None:
+        """Return once the board holds every vehicle's state of now (after a connect)."""
 
     def hover_thrusts(self) -> list[float]:
         """Each vehicle's hover thrust (estimate) now."""
@@ -190,8 +197,14 @@ class LocalStreams:
     def start_streams(self) -> None:
         self.streamer.start_streams()
 
+    def restart(self, i: int) -> None:
+        self.streamer.restart(i)
+
     async def stop_streams(self) -> None:
         await self.streamer.stop_streams()
+
+    async def published(self) -> None:
+        return None  # `state_of` reads the sessions' telemetry now
 
     def hover_thrusts(self) -> list[float]:
         return [h.value for h in self.streamer.hover]

@@ -6,7 +6,8 @@ so a frozen station never stalls the streamer. Telemetry does not go this way: i
 shared telemetry board (`gcs.streaming.board`).
 
 To the streamer: `Call` (a session method, answered by `Result`), `Book` (a plan book change),
-`Start` (station time 0), `Streams` (start or stop the setpoints), `Shutdown`.
+`Start` (station time 0), `Streams` (start or stop the setpoints), `Restart` (a vehicle streamed
+again after an operator's hold), `Shutdown`.
 To the station: `Ready`, `Result`, `StateChanged` (a session's state, every change, in order:
 the streamer's sessions are the authority, the station's copies follow), `Records` (setpoints
 sent, for the station's log), `Stalled` (its loop watchdog released the streams).
@@ -60,6 +61,11 @@ class Start:
 @dataclass(frozen=True)
 class Streams:
     on: bool
+
+
+@dataclass(frozen=True)
+class Restart:
+    vehicle: int
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -44,6 +45,7 @@ from gcs.streaming.messages import (
     Channel,
     Ready,
     Records,
+    Restart,
     Result,
     Shutdown,
     Stalled,
@@ -63,6 +65,10 @@ START_TIMEOUT = 60.0
 """[s] for the child to import MAVSDK and say it is ready."""
 STOP_TIMEOUT = 15.0
 """[s] for the child to stop its links and exit after Shutdown."""
+PUBLISHED_POLL = 0.005
+PUBLISHED_POLLS = 400
+"""Polls of the board, `PUBLISHED_POLL` [s] apart, for the child's next tick (2 s: a loaded
+machine; its loop ticks at the setpoint rate)."""
 
 
 class StreamerError(GcsError):
@@ -285,9 +291,23 @@ class StreamerProcess:
         if self._channel is not None:
             self._channel.send(Streams(True))
 
+    def restart(self, i: int) -> None:
+        if self._channel is not None:
+            self._channel.send(Restart(i))
+
     async def stop_streams(self) -> None:
         if self._channel is not None:
             self._channel.send(Streams(False))
+
+    async def published(self) -> None:
+        # the child publishes every vehicle's row at each tick: one tick after now will do
+        now = time.monotonic()
+        for _ in range(PUBLISHED_POLLS):
+            if float(self.board.header["tick"][0]) > now:
+                return
+            await asyncio.sleep(PUBLISHED_POLL)
+        raise StreamerError(f"the streamer process published no state for "
+                            f"{PUBLISHED_POLLS * PUBLISHED_POLL:.1f} s")
 
     def hover_thrusts(self) -> list[float]:
         return list(self._hover) or [v.hover_thrust for v in self.vehicles]

@@ -159,6 +159,13 @@ class Streamer:
         if self.watchdog is not None:
             self.watchdog.start()
 
+    def restart(self, i: int) -> None:
+        """Vehicle i is streamed again after an operator's hold (its session back in a flown
+        state: every tick streams those): the pause since its last setpoint is no gap in its
+        stream (no outage of the station's, `gcs.station.recovery`)."""
+        self._last_sent[i] = math.nan
+        self._released_stale[i] = False
+
     async def stop_streams(self) -> None:
         """No more setpoints (the loop goes on publishing states)."""
         self.streaming = False
