@@ -4,10 +4,8 @@ One `VehicleLink` per vehicle (a `gcs.vehicles.session.VehicleSession`), made by
 `gcs.vehicles.sessions.MavsdkSessions`.
 It connects through `mavsdk.asyncio` (`Mavsdk`, `first_autopilot`, `ActionAsync`, `OffboardAsync`,
 `TelemetryAsync`) and follows its telemetry with MAVSDK's `async for` subscriptions, one task
-per topic that stores the latest sample. One hot path bypasses the asyncio wrapper:
-`Offboard.set_attitude` only queues a MAVLink message, so `send_attitude` calls the ctypes
-plugin the wrapper holds (`OffboardAsync._plugin`) directly from the 50 Hz setpoint task
-rather than through a thread-pool executor.
+per topic that stores the latest sample. Its setpoints go through
+`gcs.vehicles.offboard_stream.OffboardStream` (the hot path, and their release).
 
 Each link owns its telemetry tasks and cancels them in `stop()`; every state change goes through
 `set_state` and is logged. Whether a vehicle is lost or in its failsafe is decided by the
@@ -19,9 +17,8 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-import threading
 import time
-from collections.abc import AsyncIterator, Callable, Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from gcs.estimation.gps_correction import GpsCorrection
@@ -34,14 +31,16 @@ from gcs.vehicles.autopilots.mavsdk_channel import (
     learn_autopilot,
     read_param,
     send_command,
+    send_gcs_heartbeat,
     send_message,
     send_message_now,
     write_param,
 )
 from gcs.vehicles.mavsdk_hub import MavsdkHub, route_mavsdk_logs
+from gcs.vehicles.offboard_stream import OffboardStream
 from gcs.vehicles.session import FLOWN_STATES, LinkState, Telemetry
 from gcs.vehicles.takeoff import wait_airborne
-from gcs.vehicles.telemetry_topics import telemetry_topics
+from gcs.vehicles.telemetry_topics import follow, telemetry_topics
 
 __all__ = ["LinkState", "Telemetry", "VehicleLink"]
 
@@ -120,10 +119,8 @@ class VehicleLink:
         self.setpoints_sent = 0
         self._sdk: Any = None
         self._action: Any = None
-        self._offboard: Any = None
-        self._offboard_sync: Any = None
+        self._stream = OffboardStream(index)
         self._telemetry_async: Any = None
-        self._attitude_type: Any = None
         self.gps = gps
         self.hover_thrust = hover_thrust
         self.ready_timeout = ready_timeout
@@ -131,8 +128,6 @@ class VehicleLink:
         self._direct: Any = None  # MavlinkDirectAsync: explicit commands, adapter messages
         self._param: Any = None
         self._tasks: list[asyncio.Task[None]] = []
-        # `release` may come from the loop watchdog's thread while the loop sends
-        self._plugin_lock = threading.Lock()
         self._system: Any = None
         self.station_system_id = (
             hub.station_system_id if hub is not None and hub.station_system_id is not None
@@ -176,7 +171,6 @@ class VehicleLink:
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action import ActionAsync
         from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
-        from mavsdk.asyncio.plugins.offboard import Attitude, OffboardAsync
         from mavsdk.asyncio.plugins.param import ParamAsync
         from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 
@@ -220,11 +214,9 @@ class VehicleLink:
             self.set_state(LinkState.STOPPED, "no heartbeat naming the autopilot")
             raise VehicleConnectionError(self.index, self.url, self.connect_timeout) from e
         self._action = ActionAsync(system)
-        self._offboard = OffboardAsync(system)
-        self._offboard_sync = self._offboard._plugin  # see the module docstring
+        self._stream.open(system)
         self._telemetry_async = TelemetryAsync(system)
         self._param = ParamAsync(system)
-        self._attitude_type = Attitude
         self._follow_telemetry()
         intervals = self.autopilot.telemetry_intervals(
             self.follow_global, self.subscribe_attitude, TELEMETRY_RATE
@@ -248,27 +240,10 @@ class VehicleLink:
     def _follow_telemetry(self) -> None:
         """One task per telemetry topic, each storing the latest sample."""
         assert self.system_id is not None  # known once connected
-        topics = telemetry_topics(
+        self._tasks += follow(telemetry_topics(
             self._telemetry_async, self._direct, self.autopilot, self.system_id,
             self.telemetry, self.clock, self.gps_correction, self.subscribe_attitude,
-        )  # fmt: skip
-        for name, stream, store in topics:
-            self._tasks.append(
-                asyncio.create_task(
-                    self._follow(name, stream, store), name=f"link{self.index}-{name}"
-                )
-            )
-
-    async def _follow(
-        self, name: str, stream: AsyncIterator[Any], store: Callable[[Any], None]
-    ) -> None:
-        try:
-            async for sample in stream:
-                store(sample)
-        except asyncio.CancelledError:
-            raise
-        except Exception:  # a broken topic is logged; silence then makes the vehicle lost
-            logger.exception("vehicle %d: telemetry %s ended", self.index, name)
+        ), self.index)  # fmt: skip
 
     # --- commands ----------------------------------------------------------------------------
 
@@ -292,8 +267,8 @@ class VehicleLink:
             "takeoff": lambda: self._action.takeoff(),
             "hold": lambda: self._action.hold(),
             "land": lambda: self._action.land(),
-            "offboard start": lambda: self._offboard.start(),
-            "offboard stop": lambda: self._offboard.stop(),
+            "offboard start": lambda: self._stream.plugin.start(),
+            "offboard stop": lambda: self._stream.plugin.stop(),
         }
         await self._command(action, calls[action]())
 
@@ -354,22 +329,12 @@ class VehicleLink:
 
         Returns False (and sends nothing) when the link is not streaming or offboard.
         """
-        if self.state not in FLOWN_STATES or self._offboard_sync is None:
+        if self.state not in FLOWN_STATES or not self._stream.is_open:
             return False
         if self.state is LinkState.CONNECTED:
             self.set_state(LinkState.STREAMING)
-        attitude = self._attitude_type(
-            math.degrees(roll), math.degrees(pitch), math.degrees(yaw),
-            float(self.autopilot.thrust(thrust)),
-        )  # fmt: skip
-        with self._plugin_lock:
-            if self._offboard_sync is None:  # released meanwhile (the watchdog's thread)
-                return False
-            try:
-                self._offboard_sync.set_attitude(attitude)
-            except Exception as e:  # a refused setpoint is logged, never fatal
-                logger.debug("vehicle %d: setpoint refused: %s", self.index, e)
-                return False
+        if not self._stream.send(roll, pitch, yaw, self.autopilot.thrust(thrust)):
+            return False
         self.setpoints_sent += 1
         return True
 
@@ -383,12 +348,7 @@ class VehicleLink:
         if self._direct is None or self.state in (LinkState.STOPPED, LinkState.IDLE):
             return
         self._last_heartbeat = now
-        send_message_now(
-            self._direct, self.system_id, self.index, "HEARTBEAT",
-            {"type": 6, "autopilot": 8, "base_mode": 0, "custom_mode": 0, "system_status": 4,
-             "mavlink_version": 3},
-            targeted=False,
-        )  # fmt: skip
+        send_gcs_heartbeat(self._direct, self.system_id, self.index)
 
     async def start_offboard(self) -> None:
         """Switch to offboard; the setpoint stream must already be running."""
@@ -400,22 +360,11 @@ class VehicleLink:
         self.set_state(LinkState.OFFBOARD)
 
     def release(self, reason: str) -> None:
-        """Stop every setpoint to this vehicle without commanding it a mode.
-
-        MAVSDK keeps re-sending the last setpoint at 20 Hz; for a vehicle that is lost or in
-        its failsafe that stale setpoint must stop, but `Offboard.stop` would also ask for
-        HOLD, fighting a failsafe that chose LAND or RTL. Destroying the offboard plugin ends
-        the re-sending and nothing else; the link sends no setpoint after this. Safe to call
-        from another thread (the loop watchdog's).
-        """
-        with self._plugin_lock:
-            plugin, self._offboard_sync = self._offboard_sync, None
-        if plugin is None:
+        """Stop every setpoint to this vehicle without commanding it a mode (for a vehicle
+        lost or in its failsafe the stale setpoint MAVSDK re-sends must stop too; see
+        `OffboardStream.release`). Safe to call from another thread (the loop watchdog's)."""
+        if not self._stream.release(reason):
             return
-        try:
-            plugin.destroy()
-        except Exception as e:
-            logger.debug("vehicle %d: releasing offboard after %s: %s", self.index, reason, e)
         logger.info("vehicle %d: setpoints stopped (%s)", self.index, reason)
         self.autopilot.released(self, reason)  # ArduPilot: BRAKE, it has no failsafe for this
 
@@ -423,14 +372,9 @@ class VehicleLink:
         """After a release (a failsafe the station caused): a new offboard plugin, so that the
         setpoint stream can start again; state CONNECTED (streaming next, then
         `start_offboard`)."""
-        from mavsdk.asyncio.plugins.offboard import OffboardAsync
-
         if self._system is None:
             raise VehicleCommandError(self.index, "resume", "not connected")
-        with self._plugin_lock:
-            if self._offboard_sync is None:
-                self._offboard = OffboardAsync(self._system)
-                self._offboard_sync = self._offboard._plugin
+        self._stream.reopen(self._system)
         self.autopilot.resumed()
         self.set_state(LinkState.CONNECTED, "resumed after a failsafe the station caused")
 
@@ -445,7 +389,7 @@ class VehicleLink:
         if self.state in (LinkState.LOST, LinkState.STOPPED, LinkState.FAILSAFE):
             return
         streaming = self.state in (LinkState.OFFBOARD, LinkState.STREAMING, LinkState.ENDING)
-        await self.autopilot.hold(self, streaming and self._offboard_sync is not None)
+        await self.autopilot.hold(self, streaming and self._stream.is_open)
         self.set_state(LinkState.HOLD)
 
     async def land(self) -> None:
@@ -462,15 +406,13 @@ class VehicleLink:
         self._tasks.clear()
         # Plugins before the instance: an offboard plugin left to the garbage collector after
         # its Mavsdk was destroyed corrupts the heap at exit (seen with 24 vehicles).
-        for plugin in (
-            self._offboard, self._action, self._telemetry_async, self._direct, self._param
-        ):
+        self._stream.close()
+        for plugin in (self._action, self._telemetry_async, self._direct, self._param):
             if plugin is not None:
                 try:
                     plugin.destroy()  # idempotent
                 except Exception as e:
                     logger.debug("vehicle %d: plugin destroy: %s", self.index, e)
-        self._offboard_sync = None
         if self._sdk is not None:
             sdk, self._sdk = self._sdk, None
             sdk.destroy()

@@ -6,8 +6,10 @@ armed and landed states, and the autopilot adapter's own messages).
 
 from __future__ import annotations
 
+import asyncio
+import logging
 import math
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator, Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -17,8 +19,28 @@ from gcs.vehicles.autopilots import Autopilot
 from gcs.vehicles.autopilots.mavsdk_channel import message_observer
 from gcs.vehicles.session import Telemetry
 
+logger = logging.getLogger(__name__)
+
 Topic = tuple[str, AsyncIterator[Any], Callable[[Any], None]]
 """A topic's name, MAVSDK's stream of its samples and what stores each."""
+
+
+def follow(topics: Iterable[Topic], index: int) -> list[asyncio.Task[None]]:
+    """Vehicle `index`'s tasks, one per topic, each storing the latest sample (its owner
+    cancels them)."""
+    return [asyncio.create_task(_follow(index, name, stream, store), name=f"link{index}-{name}")
+            for name, stream, store in topics]  # fmt: skip
+
+
+async def _follow(index: int, name: str, stream: AsyncIterator[Any],
+                  store: Callable[[Any], None]) -> None:
+    try:
+        async for sample in stream:
+            store(sample)
+    except asyncio.CancelledError:
+        raise
+    except Exception:  # a broken topic is logged; silence then makes the vehicle lost
+        logger.exception("vehicle %d: telemetry %s ended", index, name)
 
 
 def telemetry_topics(

@@ -161,6 +161,16 @@ def send_message_now(
         logger.error("vehicle %d: could not send %s: %s", index, message, e)
 
 
+def send_gcs_heartbeat(direct: Any, system_id: int, index: int) -> None:
+    """A ground station's HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, active) at once."""
+    send_message_now(
+        direct, system_id, index, "HEARTBEAT",
+        {"type": 6, "autopilot": 8, "base_mode": 0, "custom_mode": 0, "system_status": 4,
+         "mavlink_version": 3},
+        targeted=False,
+    )  # fmt: skip
+
+
 async def fetch_message(
     direct: Any, system_id: int, index: int, message: str, message_id: int, timeout: float,
     command: Any,
