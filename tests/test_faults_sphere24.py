@@ -120,7 +120,7 @@ def test_the_whole_station_frozen_and_the_link_blacked_out_are_resumed(tmp_path:
     assert all(summary["reached"]), summary["goal_error"]
     if why is not None:
         print(f"(blackouts skipped: {why})")
-    if "envelopes" not in REQUEST_FIELDS:
+    if "braking" not in REQUEST_FIELDS:
         if summary["violations"]:
             pytest.xfail(
                 f"a fleet-wide failsafe came to {summary['min_separation']:.3f} m (delta "

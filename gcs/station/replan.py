@@ -123,8 +123,8 @@ class Replanner:
         t0 = t_read + lead
         self.mission.update(t_read, positions, velocities)
         extra: dict[str, Any] = {}
-        if "envelopes" in REQUEST_FIELDS:  # the planner keeps every failsafe braking clear
-            extra["envelopes"] = planner_envelopes(self.fleet.sessions)
+        if "braking" in REQUEST_FIELDS:  # the planner keeps every failsafe braking clear
+            extra["braking"] = planner_envelopes(self.fleet.sessions)
         request = ReplanRequest(
             round_id=self._round,
             t0=t0,
