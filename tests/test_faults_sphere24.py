@@ -6,17 +6,21 @@ the planner's certificate):
 - the station's main process frozen (SIGSTOP, then SIGCONT) 0.8, 1.5 and 3 s, each at three
   moments between 5 and 15 s (two flights): the setpoint streamer, a process of its own that
   owns the vehicle links, keeps every vehicle on its committed plan, so no vehicle's failsafe
-  fires at all, no violation, every goal;
+  fires, no violation, every goal; the first flight then blacks out one vehicle's link for
+  3 s (nftables on loopback): its own failsafe brakes, it is resumed from where it is once
+  the link is back, and the fleet keeps apart and reaches every goal;
 - the whole station (main, streamer and planner processes; not the simulated vehicles)
-  frozen 1.5 s, then the station-vehicle MAVLink link blacked out 1 s and 3 s (nftables on
-  loopback), then one vehicle's link blacked out 3 s (one flight): every vehicle's own failsafe
-  brakes, and every one is resumed from where it is once the station or the link is back,
-  every goal reached. Their separation through a fleet-wide failsafe is the planner's braking
-  certificate's to keep (branch `envelope`): until the request carries the envelopes it is an
-  expected failure, checked and reported, not asserted.
+  frozen 1.5 s, then the station-vehicle MAVLink link blacked out 1 s and 3 s (one flight):
+  every vehicle's own failsafe brakes, and every one is resumed from where it is once the
+  station or the link is back, every goal reached. Their separation through a fleet-wide
+  failsafe is the planner's braking certificate's to keep (branch `envelope`): until the
+  request carries the vehicles' braking it is an expected failure, checked and reported,
+  not asserted.
 
+The suite's default set is the first flight (about a minute); the second main-freeze flight
+and the whole-station flight are `slow` (they run in CI too).
 Each fault is caused at a station time read from the station's log ("streaming -> flying").
-Blackouts need root and `nft` (skipped with the reason otherwise). About 1 minute per flight.
+Blackouts need root and `nft` (skipped with the reason otherwise).
 """
 
 from __future__ import annotations
@@ -77,21 +81,6 @@ MAIN_FREEZES = {
 """0.8, 1.5 and 3 s, each at three moments between 5 and 15 s, over two flights."""
 
 
-@pytest.mark.parametrize(
-    "flight_name", ["a", pytest.param("b", marks=pytest.mark.slow)]
-)
-def test_the_main_process_frozen_leaves_every_vehicle_on_its_committed_plan(
-    tmp_path: Path, flight_name: str
-) -> None:
-    faults = MAIN_FREEZES[flight_name]
-    summary = flight(tmp_path, faults, duration=40.0)
-    # the station's loop really stopped that long; the streamer's never did
-    assert summary["longest_stall"]["station"] >= max(f.length for f in faults) - 0.1
-    assert summary["longest_stall"]["streamer"] < 0.25
-    assert summary["failsafes"] == []  # no vehicle ever left offboard
-    assert_safe_and_done(summary)
-
-
 def blackout_unavailable() -> str | None:
     if os.geteuid() != 0:
         return "blackouts need root (nftables)"
@@ -100,13 +89,42 @@ def blackout_unavailable() -> str | None:
     return None
 
 
+ONE_BLACKOUT = Fault("blackout-one", 3.0, 19.0)
+"""Vehicle 0's link out 3 s, once the main-process freezes of flight "a" are over."""
+
+
+@pytest.mark.parametrize("flight_name", ["a", pytest.param("b", marks=pytest.mark.slow)])
+def test_the_main_process_frozen_leaves_every_vehicle_on_its_committed_plan(
+    tmp_path: Path, flight_name: str
+) -> None:
+    freezes = MAIN_FREEZES[flight_name]
+    why = blackout_unavailable()
+    blackout = flight_name == "a" and why is None
+    summary = flight(tmp_path, freezes + [ONE_BLACKOUT] * blackout,
+                     duration=45.0)
+    # the station's loop really stopped that long; the streamer's never did
+    assert summary["longest_stall"]["station"] >= max(f.length for f in freezes) - 0.1
+    assert summary["longest_stall"]["streamer"] < 0.25
+    failsafes, resumed = summary["failsafes"], summary["resumed"]
+    if blackout:  # only vehicle 0, its link out: its failsafe, then taken back
+        assert [f[0] for f in failsafes] == [0] and failsafes[0][2:] == ["HOLD", "station"]
+        assert failsafes[0][1] >= ONE_BLACKOUT.at - 1.0, failsafes  # none during the freezes
+        [(vehicle, t_back)] = resumed
+        assert vehicle == 0 and failsafes[0][1] < t_back < failsafes[0][1] + ONE_BLACKOUT.length + 5
+    else:
+        assert failsafes == [] and resumed == []  # no vehicle ever left offboard
+        if flight_name == "a":
+            print(f"(the one-vehicle blackout skipped: {why})")
+    assert_safe_and_done(summary)
+
+
+@pytest.mark.slow
 def test_the_whole_station_frozen_and_the_link_blacked_out_are_resumed(tmp_path: Path) -> None:
     faults = [Fault("freeze-all", 1.5, 5.0)]
     why = blackout_unavailable()
     if why is None:
-        faults += [Fault("blackout", 1.0, 14.0), Fault("blackout", 3.0, 22.0),
-                   Fault("blackout-one", 3.0, 31.0)]
-    summary = flight(tmp_path, faults, duration=55.0)
+        faults += [Fault("blackout", 1.0, 14.0), Fault("blackout", 3.0, 22.0)]
+    summary = flight(tmp_path, faults, duration=45.0)
     failsafes, resumed = summary["failsafes"], summary["resumed"]
     # every vehicle went to its own braking when the station or its link was out ...
     assert failsafes and all(f[2] == "HOLD" and f[3] == "station" for f in failsafes), failsafes
