@@ -16,6 +16,22 @@ log says it flies); KIND is freeze-main, freeze-all (every station process, not 
 vehicles), blackout or blackout-one (vehicle 0). Blackouts need root and
 `nft`. Run it under the flight lock (`flock /tmp/swarm-flight.lock ...`): it flies in real
 time.
+
+--quick (what CI runs, seconds): seed_custom for 8 s, its main process frozen 0.5 s at 2 s.
+
+Fields (one bullet per field, or per fields described together):
+- case: the case as given.
+- exit: the sim's exit code.
+- caused: [kind, length [s], station time [s]] of each fault as caused.
+- min_separation, violations: [m] the truth's smallest distance between two vehicles and its
+  samples closer than min_separation (summary.json; null when the sim failed).
+- reached, drones: vehicles at their goals at the end, and of the fleet.
+- failsafes, resumed: vehicles that left offboard, and those put back (summary.json).
+- longest_stall.{station,streamer}: [s] the longest pause of the station's loop and of the
+  setpoint streamer's loop.
+- sim_holds: failsafe HOLDs the simulated vehicles logged.
+- deadline_misses, lost: replans that missed their deadline; vehicles declared lost.
+- out: the case's output directory.
 """
 
 from __future__ import annotations
@@ -207,7 +223,12 @@ def main(argv: list[str] | None = None) -> int:
                         metavar="KEY=VALUE", help="scenario override, as swarm-gcs sim's")
     parser.add_argument("--base-port", type=int, default=24000)
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--quick", action="store_true",
+                        help="seed_custom for 8 s, one 0.5 s freeze of the main process")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
+        args.cases, args.overrides = ["freeze-main:0.5@2"], [*args.overrides, "duration=8"]
     root = args.out or Path(tempfile.mkdtemp(prefix="bench-faults-"))
     for n, case in enumerate(args.cases):
         out = root / f"{n:02d}-{case.replace(':', '_').replace('@', '_at_')}"

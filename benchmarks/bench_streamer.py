@@ -6,9 +6,23 @@ of the streamer's and of the simulator's (fractions of one core over the flight)
 deadline misses and the truth's min separation.
 
     .venv/bin/python benchmarks/bench_streamer.py [--scenario config/scenarios/sphere24_swap.toml]
-        [--runs 1] [--streamers process inprocess]
+        [--runs 1] [--streamers process inprocess] [--quick]
+
+--quick (what CI runs, seconds): seed_custom for 4 s, the streamer in its own process.
 
 Real time: run it under the flight lock (`flock /tmp/swarm-flight.lock ...`).
+
+Fields (one bullet per field, or per fields described together):
+- scenario: the scenario's name.
+- streamer: where the setpoint streams ran: "process" or "inprocess" ([station] streamer).
+- setpoint_rate_hz: [Hz] the lowest setpoint rate over the vehicles flown.
+- latency_ms.{p50,p99,max}: [ms] from a telemetry sample's arrival to the setpoint computed
+  from it (null without samples).
+- station_cpu, streamer_cpu, sim_cpu: CPU seconds of the station's process, of the streamer's
+  (0 in process) and of the simulator's, over the flight's wall seconds.
+- replans, deadline_misses: the station's replans and those that missed their deadline.
+- min_separation: [m] the truth's smallest distance between two vehicles.
+- reached: vehicles within goal_tolerance of their goals at the end.
 """
 
 from __future__ import annotations
@@ -31,8 +45,11 @@ from planner.scenarios.scenario import load_scenario  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def run(scenario_path: Path, streamer: str, out: Path) -> dict[str, Any]:
+def run(scenario_path: Path, streamer: str, out: Path, duration: float | None = None
+        ) -> dict[str, Any]:
     scenario = load_scenario(scenario_path)
+    if duration is not None:
+        scenario = replace(scenario, duration=duration)
     config = replace(StationConfig(), streamer=streamer)
     summary = asyncio.run(fly_scenario(scenario, out, station_config=config))
     cpu = summary["cpu"]
@@ -58,11 +75,18 @@ def main(argv: list[str] | None = None) -> int:
                         default=ROOT / "config" / "scenarios" / "sphere24_swap.toml")
     parser.add_argument("--runs", type=int, default=1)
     parser.add_argument("--streamers", nargs="+", default=["process", "inprocess"])
+    parser.add_argument("--quick", action="store_true",
+                        help="seed_custom for 4 s, the streamer process only (seconds)")
     args = parser.parse_args(argv)
+    duration = None
+    if args.quick:
+        args.scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
+        args.runs, args.streamers, duration = 1, ["process"], 4.0
     root = Path(tempfile.mkdtemp(prefix="bench-streamer-"))
     for k in range(args.runs):
         for streamer in args.streamers:
-            print(json.dumps(run(args.scenario, streamer, root / f"{streamer}-{k}")), flush=True)
+            row = run(args.scenario, streamer, root / f"{streamer}-{k}", duration)
+            print(json.dumps(row), flush=True)
     return 0
 
 

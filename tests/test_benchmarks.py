@@ -84,12 +84,27 @@ def check_zenoh(rows: list[dict[str, Any]], tmp: Path) -> None:
     assert row["messages_per_round_per_drone"] > 0 and row["plan_bytes_per_drone"] > 0
 
 
+def check_streamer(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["streamer"] == "process" and row["streamer_cpu"] > 0
+    assert row["setpoint_rate_hz"] > 0 and row["latency_ms"]["p50"] is not None
+
+
+def check_faults(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["exit"] == 0 and [c[0] for c in row["caused"]] == ["freeze-main"]
+    # the main process really stopped; its streamer did not
+    assert row["longest_stall"]["station"] >= 0.4 > row["longest_stall"]["streamer"]
+
+
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
     "bench_planner": ([], check_planner),
     "bench_sim": ([], check_sim),
     "bench_scale": (["--plot", "{tmp}/scale.png"], check_scale),
     "bench_centralised": ([], check_centralised),
     "bench_zenoh": ([], check_zenoh),
+    "bench_streamer": ([], check_streamer),
+    "bench_faults": ([], check_faults),
 }
 
 
