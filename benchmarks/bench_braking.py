@@ -5,16 +5,32 @@ For each kind (our simulator; PX4 SITL with SIH where ../shared/px4-sitl is; Ard
 where ../shared/arducopter-sitl is) one vehicle is set up as the station sets it up (the
 failsafe parameters below, read back), flown in a straight line at each speed with attitude +
 thrust setpoints at 50 Hz by `braking_probe.Probe` (a minimal pymavlink station, none of the
-station's code), and cut: no setpoint, no heartbeat. Prints one JSON line per run (truth and
-the vehicle's own estimate: delay before braking, stopping distance, lateral spread,
-overshoot, settle time) and one per kind with the fitted envelope (`braking_probe.fit_envelope`:
-delay, horizontal and vertical deceleration for the PX4 jerk limit, spread), on the truth and
-on the estimate.
+station's code), and cut: no setpoint, no heartbeat. Each run (truth and the vehicle's own
+estimate: delay before braking, stopping distance, lateral spread, overshoot, settle time,
+the trace) is a JSON line of `runs_file`, followed by the per-axis fits; stdout gets one line
+per kind with the envelope fitted to both axes (`probes/braking_probe.fit_envelope`: one delay
+and one jerk, horizontal and vertical deceleration, spread), on the truth and on the estimate.
 
     .venv/bin/python benchmarks/bench_braking.py [--kinds sim px4 arducopter]
-        [--speeds 0.5 1 1.5 2] [--instance 3] [--repeat 1]
+        [--speeds 0.5 1 1.5 2] [--instance 3] [--repeat 1] [--quick]
+
+--quick (what CI runs, about 25 s): our simulator, one horizontal run at 1 m/s, 4 s of truth
+after the cut (vertical: null).
 
 Real time: run it under the flight lock (`flock /tmp/swarm-flight.lock ...`).
+
+Fields (one bullet per field, or per fields described together):
+- kind: "sim", "px4" or "arducopter".
+- skipped: null, or why the kind was not flown (its SITL is missing: the line then has only
+  kind and skipped).
+- parameters: [name, value] of each failsafe parameter set and read back.
+- runs, runs_file: the runs flown, and the JSON-lines file that holds them and the per-axis
+  fits.
+- truth.{delay,jerk,horizontal,vertical,along_error,spread}: the envelope fitted to the
+  truth: delay [s], jerk [m/s^3], horizontal and vertical deceleration [m/s^2], the model's
+  worst error along the motion [m] and with the distance across it (the spread) [m].
+- estimate.{delay,jerk,horizontal,vertical,along_error,spread}: the same on the vehicle's own
+  estimate.
 """
 
 from __future__ import annotations
@@ -37,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent / "probes"))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from braking_probe import (  # noqa: E402
@@ -184,9 +200,16 @@ def ardupilot_takeoff(probe: Probe) -> None:
 # --- runs -----------------------------------------------------------------------------------
 
 
-def directions(speeds: list[float], repeat: int) -> Iterator[np.ndarray]:
+AFTER_CUT = 8.0
+"""[s] of truth read after each cut (the stop, then the hold's wander)."""
+QUICK_AFTER_CUT = 4.0
+"""[s] the same in --quick (a stop from 1 m/s is over in about 2 s)."""
+
+
+def directions(speeds: list[float], repeat: int, vertical: bool = True) -> Iterator[np.ndarray]:
     """North and south alternately, then up and down alternately, at each speed."""
-    for axis in (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0])):
+    axes = [np.array([1.0, 0.0, 0.0])] + [np.array([0.0, 0.0, -1.0])] * vertical
+    for axis in axes:
         sign = 1.0
         for speed in speeds:
             for _ in range(repeat):
@@ -194,16 +217,16 @@ def directions(speeds: list[float], repeat: int) -> Iterator[np.ndarray]:
                 sign = -sign
 
 
-def fly_runs(kind: str, probe: Probe, truth: Truth, speeds: list[float], repeat: int
-             ) -> tuple[list[BrakingRun], list[BrakingRun]]:
+def fly_runs(kind: str, probe: Probe, truth: Truth, speeds: list[float], repeat: int,
+             runs_file: Any, quick: bool = False) -> tuple[list[BrakingRun], list[BrakingRun]]:
     offboard_mode = COPTER_GUIDED if kind == "arducopter" else PX4_OFFBOARD
     is_offboard = ((lambda m: m == COPTER_GUIDED) if kind == "arducopter"
                    else (lambda m: (m >> 16) & 0xFF == PX4_OFFBOARD))
     on_truth, on_estimate = [], []
-    for velocity in directions(speeds, repeat):
+    for velocity in directions(speeds, repeat, vertical=not quick):
         start = probe.offboard(offboard_mode, is_offboard)
         cut = probe.run_line(start, velocity)
-        probe.idle(8.0)
+        probe.idle(QUICK_AFTER_CUT if quick else AFTER_CUT)
         run = analyse(truth.samples, cut, kind, probe.mode)
         est = analyse(probe.estimates, cut, kind + "-estimate", probe.mode)
         on_truth.append(run)
@@ -211,12 +234,12 @@ def fly_runs(kind: str, probe: Probe, truth: Truth, speeds: list[float], repeat:
         print(json.dumps({"truth": run.as_dict(), "estimate": est.as_dict(),
                           "commanded_speed": float(np.linalg.norm(velocity)),
                           "trace": [[round(x, 3) for x in row] for row in run.trace]}),
-              flush=True)
+              file=runs_file, flush=True)
     return on_truth, on_estimate
 
 
 def measure(kind: str, speeds: list[float], repeat: int, instance: int, loss_timeout: float,
-            work: Path) -> dict[str, Any]:
+            work: Path, quick: bool = False) -> dict[str, Any]:
     with contextlib.ExitStack() as stack:
         if kind == "sim":
             from gcs.ports import free_udp_ports
@@ -247,14 +270,22 @@ def measure(kind: str, speeds: list[float], repeat: int, instance: int, loss_tim
         else:
             params = px4_setup(probe, loss_timeout)
             px4_takeoff(probe, kind)
-        print(json.dumps({"kind": kind, "parameters": params}), flush=True)
-        on_truth, on_estimate = fly_runs(kind, probe, truth, speeds, repeat)
-    return {
-        "kind": kind,
-        "parameters": params,
-        "envelope_truth": fit_envelope(on_truth),
-        "envelope_estimate": fit_envelope(on_estimate),
+        path = work / f"{kind}-runs.jsonl"
+        with open(path, "w") as runs_file:
+            on_truth, on_estimate = fly_runs(kind, probe, truth, speeds, repeat, runs_file,
+                                             quick)
+            fits = {"truth": fit_envelope(on_truth), "estimate": fit_envelope(on_estimate)}
+            print(json.dumps({"fits": fits}), file=runs_file)
+    row: dict[str, Any] = {
+        "kind": kind, "skipped": None, "parameters": [list(p) for p in params.items()],
+        "runs": len(on_truth),
+        "runs_file": str(path),
     }
+    for name, fit in fits.items():
+        both = fit["both"]
+        row[name] = {k: both.get(k) for k in ("delay", "jerk", "horizontal", "vertical",
+                                               "along_error", "spread")}
+    return row
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -265,7 +296,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--instance", type=int, default=3)
     parser.add_argument("--loss-timeout", type=float, default=0.5,
                         help="COM_OF_LOSS_T / FS_GCS_TIMEOUT [s] (the station's)")
+    parser.add_argument("--quick", action="store_true",
+                        help="our simulator, one horizontal run at 1 m/s (about 25 s)")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.kinds, args.speeds, args.repeat = ["sim"], [1.0], 1
     work = Path(tempfile.mkdtemp(prefix="bench-braking-"))
     for kind in args.kinds:
         if kind == "px4" and not PX4.is_file():
@@ -275,7 +310,7 @@ def main(argv: list[str] | None = None) -> int:
             print(json.dumps({"kind": kind, "skipped": f"no {ARDUCOPTER}"}))
             continue
         print(json.dumps(measure(kind, args.speeds, args.repeat, args.instance,
-                                 args.loss_timeout, work)), flush=True)
+                                 args.loss_timeout, work, args.quick)), flush=True)
     return 0
 
 

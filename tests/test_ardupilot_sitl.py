@@ -42,6 +42,7 @@ from ardupilot_sitl import (
 from sitl_serve import flight_end, messages, stall_in_flight
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "probes"))
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),

@@ -97,6 +97,17 @@ def check_faults(rows: list[dict[str, Any]], tmp: Path) -> None:
     assert row["longest_stall"]["station"] >= 0.4 > row["longest_stall"]["streamer"]
 
 
+def check_braking(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["kind"] == "sim" and row["runs"] == 1  # one north
+    # the simulator's Hold, fitted horizontally: 0.72 s in the 16 runs behind
+    # gcs/vehicles/autopilots/braking.py's SIMULATOR (0.50 s fitted with the vertical ones)
+    assert 0.4 <= row["truth"]["delay"] <= 0.8 and row["truth"]["spread"] <= 0.2
+    assert row["truth"]["vertical"] is None
+    lines = Path(row["runs_file"]).read_text().splitlines()
+    assert len(lines) == 2 and "fits" in json.loads(lines[-1])
+
+
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
     "bench_planner": ([], check_planner),
     "bench_sim": ([], check_sim),
@@ -105,6 +116,7 @@ QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]]
     "bench_zenoh": ([], check_zenoh),
     "bench_streamer": ([], check_streamer),
     "bench_faults": ([], check_faults),
+    "bench_braking": ([], check_braking),
 }
 
 

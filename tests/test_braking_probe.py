@@ -1,4 +1,4 @@
-"""The braking probe's analysis (benchmarks/braking_probe.py, used by bench_braking.py): on
+"""The braking probe's analysis (benchmarks/probes/braking_probe.py, used by bench_braking.py): on
 motions the envelope model itself flies, it reads the onset and the stopping distance, and
 its fit holds them."""
 
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "probes"))
 
 
 def synthetic_run(speed: float, delay: float, deceleration: float, jerk: float) -> list:
