@@ -19,7 +19,7 @@ out of the ratio (centralised_failures), and the ADMM, which cannot converge on 
 iteration cap.
 
 Costs are sums over drones and rounds of the prediction QP's objective J(u) (no ADMM terms;
-planner.baselines.centralised.prediction_cost) from the round's state towards its reference.
+planner.baselines.cost.prediction_cost) from the round's state towards its reference.
 Times are wall times [s] on one thread.
 
 Fields (one bullet per field, or per fields described together):
@@ -71,7 +71,8 @@ import numpy as np  # noqa: E402
 
 import planner.mpc  # noqa: E402
 from planner.agents.fleet import FleetPlanner  # noqa: E402
-from planner.baselines.centralised import build_centralised, prediction_cost, solve_centralised  # noqa: E402
+from planner.baselines.centralised import build_centralised, solve_centralised  # noqa: E402
+from planner.baselines.cost import prediction_cost  # noqa: E402
 from planner.exceptions import SolverError  # noqa: E402
 from planner.protocol.plan import FleetPlan, ReplanRequest  # noqa: E402
 from planner.scenarios.generator import KINDS, generate, scenario_document  # noqa: E402

@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from planner_problems import request, small_config
 
-from planner.admm.area_rows import area_rows, violations
+from planner.admm.area_rows import area_rows
+from planner.admm.area_solve import violations
 from planner.admm.model import DoubleIntegrator
 from planner.admm.prediction import build_prediction, solve_prediction
 from planner.agents.fleet import FleetPlanner

@@ -12,7 +12,8 @@ from planner_problems import request, small_config
 from planner.admm.model import model_for
 from planner.admm.prediction import build_prediction
 from planner.agents.fleet import FleetPlanner
-from planner.baselines.centralised import build_centralised, prediction_cost, solve_centralised
+from planner.baselines.centralised import build_centralised, solve_centralised
+from planner.baselines.cost import prediction_cost
 from planner.protocol.plan import Obstacle
 
 # Three drones crossing near one point, with an obstacle in the way of one of them.

@@ -22,7 +22,7 @@ from gcs.cli.main import build_parser
 from gcs.console.access import Access
 from gcs.console.server import ConsoleServer
 from gcs.console.settings import ConsoleSettings, console_settings, parse_address
-from gcs.station.goal_listener import parse_goal
+from gcs.station.operator.goals import parse_goal
 
 ROUTES = [("GET", "/"), ("GET", "/api/state"), ("GET", "/api/trail"),
           ("POST", "/api/command"), ("POST", "/api/goal")]  # fmt: skip

@@ -12,8 +12,8 @@ from station_fakes import ScriptedPlanner, fake_station, line_scenario, wait_unt
 from virtual_time import VirtualClock, run_virtual
 
 from gcs.exceptions import OperatorCommandError
-from gcs.station.goal_listener import parse_goal
-from gcs.station.operator_commands import RESUME_SPEED
+from gcs.station.operator.commands import RESUME_SPEED
+from gcs.station.operator.goals import parse_goal
 from gcs.vehicles.session import LinkState
 
 

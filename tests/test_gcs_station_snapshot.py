@@ -13,7 +13,8 @@ from virtual_time import VirtualClock, run_virtual
 
 from flightmath.separation import closest_pairs
 from gcs.results.live_view import LiveView
-from gcs.station.snapshot import SNAPSHOT_PERIOD, TRAIL_PERIOD, StationSnapshot
+from gcs.station.operator.publisher import SNAPSHOT_PERIOD, TRAIL_PERIOD
+from gcs.station.operator.snapshot import StationSnapshot
 
 
 def test_the_snapshot_holds_each_vehicle_its_plan_and_the_fleet_figures() -> None:

@@ -16,7 +16,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from gcs.results.tlog import PacketParser, TlogRecorder, TlogWriter, timestamp_us  # noqa: E402
-from gcs.station.goal_listener import GoalListener, goal_key, parse_goal  # noqa: E402
+from gcs.station.operator.goals import GoalListener, goal_key, parse_goal  # noqa: E402
 
 
 def packet(sysid: int, t_ms: int) -> bytes:

@@ -5,7 +5,7 @@ vehicle is touched), connects to every vehicle, takes off the landed ones, flies
 with the planner, and runs until stopped (or for `duration` seconds when the file sets one).
 SIGINT or SIGTERM end it cleanly: the setpoint streams stop and every vehicle still flown is
 switched to HOLD (or lands, with `station.land_at_end`). Goals can be changed while flying on
-zenoh (see `gcs.station.goal_listener`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]).
+zenoh (see `gcs.station.operator.goals`: key `swarm-gcs/<name>/goal/<i>`, payload JSON [x, y, z]).
 
 `--console HOST:PORT` serves the operator console (`gcs.console`; its URL with the access token
 is printed on stdout at start), `--console-read-only` without commands.
@@ -117,8 +117,8 @@ async def serve(
 
     Returns the (stopped) `GroundStation`, for its log and mission.
     """
-    from gcs.station.goal_listener import GoalListener
     from gcs.station.ground_station import GroundStation
+    from gcs.station.operator.goals import GoalListener
 
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()

@@ -24,7 +24,7 @@
     takeoff_altitude = 2.0            # [m] default start height above a landed vehicle's origin
     land_at_end = false               # at the end: land (true) or hold (false)
     zenoh = true                      # listen for goal changes on zenoh
-                                      # (see gcs.station.goal_listener)
+                                      # (see gcs.station.operator.goals)
     zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
     planner_process = true            # plan in a worker process (else in a thread)

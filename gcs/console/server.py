@@ -5,8 +5,8 @@ Routes, each behind the token (`gcs.console.access`):
 - `GET /`: the page (HTML with its CSS and JavaScript inline, under a Content-Security-Policy
   that allows exactly those by hash and requests to this server);
 - live (`swarm-gcs serve` / `sim --console`): `GET /api/state`, the station's latest published
-  snapshot (`gcs.station.snapshot`, the same object the terminal live view reads; 503 before
-  the first), `GET /api/trail`, the flown path so far, `POST /api/command` with
+  snapshot (`gcs.station.operator.snapshot`, the same object the terminal live view reads;
+  503 before the first), `GET /api/trail`, the flown path so far, `POST /api/command` with
   `{"command": "hold" | "land" | "resume", "vehicles": "all" | [i, ...]}` and
   `POST /api/goal` with `{"drone": i, "goal": [x, y, z]}` (fleet frame [m]); commands answer
   one outcome per vehicle, 403 for a read-only token, 400 for a malformed body, 409 when the

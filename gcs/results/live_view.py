@@ -1,7 +1,7 @@
 """The live terminal view of a flight (rich): one row per drone, the minimum separation so far,
 the last replan time, deadline misses, and a progress bar over the scenario's duration.
 
-It draws the station's published snapshot (`gcs.station.snapshot`), the one the operator
+It draws the station's published snapshot (`gcs.station.operator.snapshot`), the one the operator
 console shows too, so both say the same."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from rich.console import Group
 
     from gcs.station.ground_station import GroundStation
-    from gcs.station.snapshot import StationSnapshot
+    from gcs.station.operator.snapshot import StationSnapshot
 
 REFRESH_PERIOD = 0.25
 """[s] Between two renders."""

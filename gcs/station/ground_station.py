@@ -45,11 +45,11 @@ from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import LostEvent, StationLog
 from gcs.station.loop_watchdog import LoopWatchdog
-from gcs.station.operator_commands import OperatorCommands
+from gcs.station.operator.commands import OperatorCommands
+from gcs.station.operator.publisher import SnapshotPublisher
 from gcs.station.replan import Replanner, replan_ended
 from gcs.station.setpoint_streams import SetpointStreams
 from gcs.station.setpoints import AccelerationBiasEstimator, FeedbackGains, HoverThrustEstimator
-from gcs.station.snapshot import SnapshotPublisher
 from gcs.station.warmup import warm_up
 from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.vehicles.sessions import MavsdkSessions

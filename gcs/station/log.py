@@ -54,7 +54,7 @@ class StationLog:
         outside_area: (vehicle, why) of the vehicles kept on the ground because they were
             outside the flight area at the start (`gcs.station.area_check`).
         operator_commands: (station time [s], command, vehicle, outcome) of each operator
-            command carried out or refused per vehicle (`gcs.station.operator_commands`).
+            command carried out or refused per vehicle (`gcs.station.operator.commands`).
     """
 
     replans: int = 0

@@ -25,7 +25,8 @@ import numpy.typing as npt
 import osqp
 import scipy.sparse as sp
 
-from planner.admm.area_rows import AreaRows, batch_violations, solve_with_rows
+from planner.admm.area_rows import AreaRows
+from planner.admm.area_solve import batch_violations, solve_with_rows
 from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError

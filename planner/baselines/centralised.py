@@ -19,14 +19,7 @@ rows (the prediction QP eliminates them instead): each separation row then reads
 positions at one step (6 entries, not the 6k of the condensed form), and the KKT matrix OSQP
 factorises stays sparse however many pairs are coupled. The optimum is the same.
 
-Cost: `prediction_cost` is the prediction QP's objective of an input sequence u flown from the
-round's state (p0, v0) towards the round's reference r,
-
-    J(u) = sum_{k=1}^{N-1} (x(k) - r)' Q (x(k) - r) + sum_{k=0}^{N-1} R u(k)'u(k)
-         + (x(N) - r)' Q_N (x(N) - r),    x = (p, v) per axis, r at rest,
-
-on the planning model; the prediction QP's 1/2 u'Hu + g'u is J(u) - J(0), and the joined QP's
-1/2 z'Pz + q'z + constant is the sum of J over the drones.
+The cost is planner/baselines/cost.py's `prediction_cost`, summed over the drones.
 """
 
 from __future__ import annotations
@@ -43,7 +36,8 @@ import osqp
 import scipy.sparse as sp
 
 from planner.admm.area_rows import AreaRows
-from planner.admm.model import DoubleIntegrator, model_for, stage_weights, terminal_weight
+from planner.admm.model import DoubleIntegrator, model_for
+from planner.baselines.cost import objective
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
 
@@ -180,31 +174,6 @@ class CentralisedResult:
     solve_time: float
 
 
-def prediction_cost(config: PlannerConfig, p0: Array, v0: Array, r: Array, u: Array) -> float:
-    """J(u) of inputs u (N, 3) [m/s^2] from p0 [m], v0 [m/s] towards r [m] (module docstring);
-    a shorter u is padded with zeros, a longer one cut to the horizon N."""
-    n = config.horizon
-    u = np.asarray(u, float)[:n]
-    if u.shape[0] < n:
-        u = np.vstack([u, np.zeros((n - u.shape[0], 3))])
-    Q, R, Q_N, (Px, Pu, Vx, Vu) = _objective(config)
-    x0 = np.vstack([p0, v0])
-    p = Px @ x0 + Pu @ u - np.asarray(r, float)[None]  # p(1..N) - r
-    v = Vx @ x0 + Vu @ u
-    stage = Q[0, 0] * np.sum(p[:-1] ** 2) + Q[1, 1] * np.sum(v[:-1] ** 2)
-    end = np.stack([p[-1], v[-1]])  # (2, 3): per axis (position error, velocity)
-    terminal = float(np.einsum("ia,ij,ja->", end, Q_N, end))
-    return float(stage + R * np.sum(u**2) + terminal)
-
-
-@functools.lru_cache(maxsize=16)
-def _objective(config: PlannerConfig) -> tuple[Array, float, Array, tuple[Array, ...]]:
-    """Q, R, Q_N and the rollout matrices (Px, Pu, Vx, Vu) of `config`, computed once."""
-    model = model_for(config)
-    Q, R = stage_weights(config)
-    return Q, R, terminal_weight(model, Q, R), model.rollout_matrices(config.horizon)
-
-
 @functools.lru_cache(maxsize=16)
 def _model(dt: float, exact: bool) -> DoubleIntegrator:
     return DoubleIntegrator(dt, exact=exact)
@@ -216,7 +185,7 @@ def _block(config: PlannerConfig) -> tuple[sp.csc_matrix, Array, Array, sp.csc_m
     reference, its constant per unit reference squared, and its dynamics rows (2N, 3N), whose
     right-hand side is `_dynamics_rhs`."""
     n = config.horizon
-    Q, R, Q_N, _ = _objective(config)
+    Q, R, Q_N, _ = objective(config)
     diag = np.concatenate([
         np.full(n, 2.0 * R),
         np.r_[np.full(n - 1, 2.0 * Q[0, 0]), 2.0 * Q_N[0, 0]],

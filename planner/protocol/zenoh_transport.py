@@ -12,7 +12,7 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/protocol/
                                     drone j subscribes to admm/*/*/to/**/<j>/**
     alive/agent/<drone>             liveliness token of the agent of <drone> (while its
                                     process lives); the station subscribes with history
-    goal/<drone>                    a goal change (gcs/station/goal_listener.py, JSON)
+    goal/<drone>                    a goal change (gcs/station/operator/goals.py, JSON)
 
 A message is put once, whatever its number of receivers: the receivers are in the key, so
 zenoh routes it to each of them (and to no other agent), and an agent receives only what is

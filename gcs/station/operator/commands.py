@@ -12,7 +12,7 @@ vehicle (a fleet command never stops at the first vehicle that refuses).
   planned around it where it stood. A vehicle that refuses offboard is held again. A vehicle
   in its failsafe, lost, landing or held by someone else is never resumed (not fought).
 - **goal**: the same checks and the same path as a goal put over zenoh
-  (`gcs.station.goal_listener`), then `GroundStation.set_goal`.
+  (`gcs.station.operator.goals`), then `GroundStation.set_goal`.
 
 Commands are taken only while the station flies (`OperatorCommandError` otherwise). Each
 outcome is logged and recorded in `StationLog.operator_commands`.
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gcs.exceptions import GcsError, OperatorCommandError
-from gcs.station.goal_listener import apply_goal, check_drone, check_goal
+from gcs.station.operator.goals import apply_goal, check_drone, check_goal
 from gcs.vehicles.session import FLOWN_STATES, LinkState
 
 if TYPE_CHECKING:
