@@ -1,16 +1,23 @@
 """What the operator console costs a flight: `swarm-gcs sim SCENARIO` without it, then with
 `--console` and the page open in headless Chromium (Debian's, through playwright), `--runs`
-times each way, alternating.
-
-Prints one JSON line per flight: ``console`` (bool), the summary's ``setpoint_rate_hz``,
-``deadline_misses``, ``min_separation`` [m], ``violations``, ``plan_time_p50_s``, the station
-process's CPU (``station_cpu_fraction``, of one core), and with the console the snapshots'
-``snapshot_build_ms`` (median and max of what building one cost the station's loop, as the
-snapshots say), ``state_bytes`` (one /api/state answer) and ``browser_cpu_fraction`` (what the
-page's chromium took, of one core, on the same machine). Run it under the flight lock:
+times each way, alternating. Run it under the flight lock:
 
     flock /tmp/swarm-flight.lock .venv/bin/python benchmarks/bench_console.py [--runs 3]
         [--scenario config/scenarios/sphere24_swap.toml]
+
+`--quick` flies seed_custom for 4 s once each way (the fields, not the figures).
+
+Fields (one JSON line per flight; the console's own fields are null without it):
+- scenario: the scenario's name.
+- console: whether the console ran with a page open.
+- setpoint_rate_hz, deadline_misses, min_separation, violations: the summary's ([Hz], count,
+  [m], count).
+- plan_time_p50_s: [s] the summary's median replan time.
+- station_cpu_fraction: the station process's CPU, of one core.
+- snapshot_build_ms.{p50,max}: [ms] what building a snapshot cost the station's loop, as the
+  snapshots say.
+- state_bytes: the size of one /api/state answer.
+- browser_cpu_fraction: what the page's chromium took, of one core, on the same machine.
 """
 
 from __future__ import annotations
@@ -51,9 +58,9 @@ def chromium_cpu() -> float:
     return total
 
 
-def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
+def fly(scenario: Path, out: Path, console: bool, extra: list[str]) -> dict[str, Any]:
     command = [str(Path(sys.executable).with_name("swarm-gcs")), "sim", str(scenario),
-               "--no-live", "--out", str(out)]  # fmt: skip
+               "--no-live", "--out", str(out), *extra]  # fmt: skip
     if console:
         command += ["--console", "127.0.0.1:0"]
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -63,6 +70,7 @@ def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
     reader.start()
     builds: list[float] = []
     size = 0
+    browser = 0.0
     if console:
         url = None
         while url is None and proc.poll() is None:
@@ -108,13 +116,12 @@ def fly(scenario: Path, out: Path, console: bool) -> dict[str, Any]:
         "plan_time_p50_s": summary["plan_time_s"]["p50"],
         "station_cpu_fraction": summary["cpu"]["process_fraction_of_one_core"],
     }
-    if console:
-        result["snapshot_build_ms"] = {
-            "p50": round(statistics.median(builds) * 1e3, 3) if builds else None,
-            "max": round(max(builds) * 1e3, 3) if builds else None,
-        }
-        result["state_bytes"] = size
-        result["browser_cpu_fraction"] = round(browser, 3)
+    result["snapshot_build_ms"] = {
+        "p50": round(statistics.median(builds) * 1e3, 3) if builds else None,
+        "max": round(max(builds) * 1e3, 3) if builds else None,
+    }
+    result["state_bytes"] = size if console else None
+    result["browser_cpu_fraction"] = round(browser, 3) if console else None
     return result
 
 
@@ -123,12 +130,18 @@ def main() -> None:
     parser.add_argument("--scenario", type=Path,
                         default=ROOT / "config" / "scenarios" / "sphere24_swap.toml")  # fmt: skip
     parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--quick", action="store_true", help="seed_custom, 4 s, once each way")
     args = parser.parse_args()
+    extra: list[str] = []
+    if args.quick:
+        args.scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
+        args.runs = 1
+        extra = ["--set", "duration=4"]
     with tempfile.TemporaryDirectory() as tmp:
         for k in range(args.runs):
             for console in (False, True):
                 out = Path(tmp) / f"{'console' if console else 'plain'}-{k}"
-                print(json.dumps(fly(args.scenario, out, console)), flush=True)
+                print(json.dumps(fly(args.scenario, out, console, extra)), flush=True)
 
 
 if __name__ == "__main__":

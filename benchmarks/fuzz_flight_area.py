@@ -2,13 +2,33 @@
 plant and judged by tests/flight_area_cases.py (its own sampler at 1 kHz, no planner code).
 
     python benchmarks/fuzz_flight_area.py [--cases 300] [--first-seed 0] [--no-world]
-        [--issue] [--out FILE.jsonl]
+        [--issue] [--out FILE.jsonl] [--quick]
 
-Prints one JSON line per case (its parameters, the worst excess of each limit, the largest
-distance off a path, the last arrival against the 2x and 3x budgets, the time it took) and a
-last line of totals. `--no-world` leaves the [world] table out of the scenarios, for a build
-that does not know it (the judge still holds the flight to it); `--issue` flies the issue's two
-cases rebuilt (tests/flight_area_cases.py: issue_head_on, issue_line_reversal) instead.
+Prints one JSON line per case and a last line of totals. `--no-world` leaves the [world] table
+out of the scenarios, for a build that does not know it (the judge still holds the flight to
+it); `--issue` flies the issue's two cases rebuilt (tests/flight_area_cases.py: issue_head_on,
+issue_line_reversal) instead; `--quick` flies one case.
+
+Fields (of a case's line; a case that crashed has only `case` and `crash`):
+- case: the case's label.
+- params.{seed,size,layout,graph,capped,loss,close_start,waypoints,ceiling,fence,speed,
+  obstacles}: what was drawn (tests/flight_area_cases.py `CaseParams`).
+- area_failures: the limits the flown motion broke (empty: none).
+- separation_excess: [m] the deepest a pair came inside min_separation (<= 0: none).
+- lowest_z, floor: [m] the lowest flown sample and the floor.
+- worst_off_path, worst_drone_off_path: [m] the largest distance off a path, and whose.
+- straight_s, last_arrival_s: [s] the straight-line time and the last drone's arrival.
+- within_2x, within_3x: the last arrival within twice / three times the straight-line time.
+- goal_error_end: [m] each drone's distance from its goal at the end.
+- fallbacks, uncertified: plans that fell back, plans not certified.
+- wall_s: [s] the case's wall time.
+- crash: the exception, or null.
+
+Totals (the last line, under `total`):
+- cases, crashes: cases flown and crashed.
+- area_failures, separation_failures, off_path_over_2m: cases with any.
+- within_2x, within_3x: cases whose last arrival is within the budget.
+- wall_s: [s] the flown cases' wall time.
 """
 
 from __future__ import annotations
@@ -74,6 +94,7 @@ def run_case(case: Case, with_world: bool) -> dict[str, Any]:
         "fallbacks": sum(p.fallback for p in plans),
         "uncertified": sum(not p.certified for p in plans),
         "wall_s": wall,
+        "crash": None,
     }
     return out
 
@@ -95,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-world", action="store_true")
     parser.add_argument("--issue", action="store_true")
     parser.add_argument("--out", type=Path, default=None)
+    parser.add_argument("--quick", action="store_true", help="one case")
     args = parser.parse_args(argv)
+    if args.quick:
+        args.cases = 1
     logging.disable(logging.WARNING)
     if args.issue:
         cases = [issue_head_on(), issue_line_reversal()]
@@ -116,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         if sink:
             sink.write(line + "\n")
             sink.flush()
-    flown = [r for r in rows if "crash" not in r]
+    flown = [r for r in rows if r["crash"] is None]
     total = {
         "cases": len(rows),
         "crashes": len(rows) - len(flown),

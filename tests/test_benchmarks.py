@@ -20,19 +20,24 @@ BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 NAME = re.compile(r"[a-z_][a-z0-9_]*(\.([a-z0-9_]+|\{[a-z0-9_]+(,[a-z0-9_]+)*\}))?")
 
 
-def documented_fields(script: Path) -> set[str]:
-    """The dotted field names of the script docstring's "Fields" list: bullets
-    "- name[, name ...]: description", continued on indented lines."""
+def documented_fields(script: Path, heading: str = "Fields") -> set[str]:
+    """The dotted field names of the script docstring's "Fields" list (or another heading's):
+    bullets "- name[, name ...]: description", continued on indented lines."""
     doc = ast.get_docstring(ast.parse(script.read_text()))
-    assert doc is not None and "\nFields" in doc, f"{script.name}: no Fields list in its docstring"
-    lines = doc.split("\nFields", 1)[1].splitlines()[1:]
-    fields: set[str] = set()
+    assert doc is not None and f"\n{heading}" in doc, f"{script.name}: no {heading} list"
+    lines = doc.split(f"\n{heading}", 1)[1].splitlines()[1:]
+    bullets: list[str] = []
     for line in lines:
-        if line.startswith("  "):  # a description's next line
+        if line.startswith("  ") and bullets:  # a bullet's next line
+            bullets[-1] += " " + line.strip()
             continue
         if not line.startswith("- "):
             break
+        bullets.append(line)
+    fields: set[str] = set()
+    for line in bullets:
         names, sep, _ = line[2:].partition(": ")
+        names = re.sub(r"\{[^}]*\}", lambda m: m.group(0).replace(" ", ""), names)
         assert sep, f"{script.name}: {line!r} is not '- name[, name]: description'"
         for name in names.split(", "):
             assert NAME.fullmatch(name), f"{script.name}: {name!r} is not a field name"
@@ -84,12 +89,33 @@ def check_zenoh(rows: list[dict[str, Any]], tmp: Path) -> None:
     assert row["messages_per_round_per_drone"] > 0 and row["plan_bytes_per_drone"] > 0
 
 
+def check_console(rows: list[dict[str, Any]], tmp: Path) -> None:
+    assert [r["console"] for r in rows] == [False, True]
+    plain, console = rows
+    assert plain["state_bytes"] is None and console["state_bytes"] > 0
+    assert console["snapshot_build_ms"]["p50"] > 0 and console["browser_cpu_fraction"] > 0
+    assert all(r["setpoint_rate_hz"] > 0 for r in rows)
+
+
+def check_fuzz(rows: list[dict[str, Any]], tmp: Path) -> None:
+    case, total = rows
+    assert total["total"]["cases"] == 1 and total["total"]["crashes"] == 0
+    assert not case["area_failures"] and case["separation_excess"] <= 1e-6
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+NEEDS = {"bench_console": (not CHROMIUM.exists(), f"no browser: {CHROMIUM} is missing "
+                           "(Debian: apt-get install -y chromium, as .ci/run does as root)")}
+"""Benchmarks whose quick mode needs what the machine may lack: (missing, why)."""
+
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
     "bench_planner": ([], check_planner),
     "bench_sim": ([], check_sim),
     "bench_scale": (["--plot", "{tmp}/scale.png"], check_scale),
     "bench_centralised": ([], check_centralised),
     "bench_zenoh": ([], check_zenoh),
+    "bench_console": ([], check_console),
+    "fuzz_flight_area": ([], check_fuzz),
 }
 
 
@@ -99,6 +125,9 @@ def test_every_benchmark_has_a_quick_run_here() -> None:
 
 @pytest.mark.parametrize("name", sorted(QUICK))
 def test_quick_mode_prints_every_documented_field(name: str, tmp_path: Path) -> None:
+    missing, why = NEEDS.get(name, (False, ""))
+    if missing:
+        pytest.skip(why)
     extra, check = QUICK[name]
     args = [a.format(tmp=tmp_path) for a in extra]
     done = subprocess.run([sys.executable, str(BENCHMARKS / f"{name}.py"), "--quick", *args],
@@ -109,6 +138,11 @@ def test_quick_mode_prints_every_documented_field(name: str, tmp_path: Path) -> 
     documented = documented_fields(BENCHMARKS / f"{name}.py")
     for row in rows:
         got = flat(row)
-        assert got == documented, (f"undocumented: {sorted(got - documented)}, "
-                                   f"missing: {sorted(documented - got)}")
+        if list(row) == ["total"]:  # a last line of totals, listed under "Totals"
+            got = flat(row["total"])
+            expected = documented_fields(BENCHMARKS / f"{name}.py", "Totals")
+        else:
+            expected = documented
+        assert got == expected, (f"undocumented: {sorted(got - expected)}, "
+                                 f"missing: {sorted(expected - got)}")
     check(rows, tmp_path)

@@ -276,8 +276,10 @@ def test_random_fleets_graphs_and_loss_keep_delta(case) -> None:
     assert min_distance(flight) >= delta - TOL
     assert all(p.certified for fp in flight.fleet_plans for p in fp.plans)
     assert rightly_certified(flight, sc)
-    # Up to 3 m to go in 5 s: each drone at least half its way (100 examples: at least 68%).
-    assert progress(flight, sc).min() >= 0.5
+    # Up to 3 m to go in 5 s: each drone at least 40 % of its way (a planner that hovers: 0).
+    # 100 examples gave at least 68 % before the flight area's rows (corridor, braking tails)
+    # joined the prediction, 49.8 % at worst since (a partial graph, delta 0.6): see issue 28.
+    assert progress(flight, sc).min() >= 0.4
 
 
 def test_a_jammed_dense_swap_unjams() -> None:
