@@ -108,6 +108,19 @@ NEEDS = {"bench_console": (not CHROMIUM.exists(), f"no browser: {CHROMIUM} is mi
                            "(Debian: apt-get install -y chromium, as .ci/run does as root)")}
 """Benchmarks whose quick mode needs what the machine may lack: (missing, why)."""
 
+def check_streamer(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["streamer"] == "process" and row["streamer_cpu"] > 0
+    assert row["setpoint_rate_hz"] > 0 and row["latency_ms"]["p50"] is not None
+
+
+def check_faults(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["exit"] == 0 and [c[0] for c in row["caused"]] == ["freeze-main"]
+    # the main process really stopped; its streamer did not
+    assert row["longest_stall"]["station"] >= 0.4 > row["longest_stall"]["streamer"]
+
+
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
     "bench_planner": ([], check_planner),
     "bench_sim": ([], check_sim),
@@ -116,6 +129,8 @@ QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]]
     "bench_zenoh": ([], check_zenoh),
     "bench_console": ([], check_console),
     "fuzz_flight_area": ([], check_fuzz),
+    "bench_streamer": ([], check_streamer),
+    "bench_faults": ([], check_faults),
 }
 
 

@@ -10,10 +10,11 @@ Real time throughout (PX4 SITL is lockstep-free): about 3 minutes on two cores.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +32,8 @@ from px4_sitl import (
     min_separation,
 )
 from sitl_serve import flight_end, messages, stall_in_flight
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 pytestmark = [
     pytest.mark.skipif(not available(), reason=SKIP_REASON),
@@ -76,9 +79,11 @@ def px4(tmp_path_factory: pytest.TempPathFactory) -> Iterator[list[tuple[Px4, Tr
             vehicle.stop()
 
 
-def fleet_file(tmp: Path, vehicles: list[dict[str, Any]], **top: Any) -> Path:
+def fleet_file(
+    tmp: Path, vehicles: list[dict[str, Any]], station: Sequence[str] = (), **top: Any
+) -> Path:
     return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION,
-                                 ['gps_correction = "position"'], **top)
+                                 ['gps_correction = "position"', *station], **top)
 
 
 def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
@@ -210,20 +215,85 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     assert modes == ["HOLD", "HOLD"]
 
 
+CROSSING = 2.0
+"""[m] the swap back is frozen once the two vehicles' truth is this close (they start 4 m
+apart)."""
+FREEZE = 1.5
+"""[s] the whole station (every process of `serve`) frozen at the crossing."""
+
+
+def test_the_whole_station_frozen_at_the_crossing_is_resumed_with_separation_on_the_truth(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    """The swap back, the whole station (serve, its setpoint streamer and its planner) frozen
+    with SIGSTOP for 1.5 s when the two vehicles are 2 m apart: each PX4's offboard-loss
+    failsafe (Hold, set by the station) brakes it 0.5 s in, and once the station runs again
+    both are resumed from where they are and reach their goals; SIH's truth keeps
+    min_separation throughout."""
+    from bench_faults import station_processes
+
+    goals = [[0.0, 0.0, 2.0], [0.0, 4.0, 2.0]]
+    (_, truth0), (_, truth1) = px4
+    path = fleet_file(
+        tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])], duration=30.0, goal_tolerance=0.1
+    )
+    t0 = time.monotonic()
+    log_path = tmp_path / "serve.log"
+    with open(log_path, "w") as log_file:  # not a pipe: nothing reads it during the flight
+        proc = subprocess.Popen([sys.executable, "-m", "gcs.cli", "serve", str(path)], cwd=ROOT,
+                                stderr=log_file, stdout=subprocess.DEVNULL, text=True)
+    frozen_at = None
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None:
+            if float(np.linalg.norm(truth0.latest() - truth1.latest())) < CROSSING:
+                frozen_at = time.monotonic()
+                pids = station_processes(proc.pid)
+                for pid in pids:
+                    os.kill(pid, signal.SIGSTOP)
+                time.sleep(FREEZE)
+                for pid in pids:
+                    os.kill(pid, signal.SIGCONT)
+                break
+            time.sleep(0.02)
+        proc.wait(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    t1 = time.monotonic()
+    err = log_path.read_text()
+    assert frozen_at is not None, "the vehicles never came within the crossing distance"
+    assert proc.returncode == 0, err[-3000:]  # 1 if a vehicle was not taken back
+    log = messages(err)
+    separation = min_separation(truth0, truth1, t0, t1)
+    settled, _ = goal_errors([truth0, truth1], goals, err)
+    failsafes = [m for m in log if "left offboard for HOLD" in m]
+    resumed = [m for m in log if "resumed at t=" in m]
+    print(f"frozen {FREEZE} s at the crossing ({frozen_at - t0:.1f} s in): truth min "
+          f"separation {separation:.2f} m, goal errors {np.round(settled, 2)} m; "
+          f"{len(failsafes)} failsafes, {len(resumed)} resumed")
+    assert len(failsafes) == 2 and all("the station's outage" in m for m in failsafes)
+    assert len(resumed) == 2
+    assert max(settled) < GOAL_ERROR
+    assert separation >= MIN_SEPARATION
+
+
 async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     px4: list[tuple[Px4, Truth]], tmp_path: Path
 ) -> None:
-    """In-process `serve`, its loop blocked for 2 s in flight: the watchdog stops the stream
-    within `stall_timeout`, PX4's offboard-loss failsafe takes the vehicle instead of it flying
-    the stale attitude, and the vehicle is reported once, not lost."""
+    """In-process `serve` with the setpoint streamer in its loop (`streamer = "inprocess"`),
+    the loop blocked for 2 s in flight: the watchdog stops the stream within `stall_timeout`,
+    PX4's offboard-loss failsafe (Hold, which the station set) takes the vehicle instead of it
+    flying the stale attitude; reported once (the station's doing), not lost, and resumed once
+    the loop runs again. (With the default streamer process a blocked loop stops nothing.)"""
     from gcs.config.fleet import load_fleet_config
 
     _, truth = px4[0]
-    # hover above its home (the fleet origin): PX4's failsafe here is RTL, and 4 m from home
-    # (after the swap) the vehicle went homeward at up to 0.75 m/s, 1.3 m in the 2 s; above
-    # home RTL only descends, so horizontal motion is the stale setpoint's (0.16 m seen)
     home = [0.0, 0.0, 2.0]
-    config = load_fleet_config(fleet_file(tmp_path, [vehicle(0, home)]))
+    config = load_fleet_config(
+        fleet_file(tmp_path, [vehicle(0, home)], ['streamer = "inprocess"'])
+    )
     run = await stall_in_flight(
         config, truth.latest,
         ready=lambda: bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3), settle=4.0,
@@ -232,9 +302,11 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     assert run.ready, "never above home: the stall would measure RTL's return"
     assert station.log.stalls == 1
     assert station.log.lost == []
-    # PX4's offboard-loss action in this build is RTL: reported once, not fought
-    [(index, _, mode)] = station.log.failsafes
-    assert index == 0 and mode != "OFFBOARD"
-    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall")
-    # not flown open loop on a stale attitude (0.8 m/s seen); above home PX4's RTL descends
+    # PX4's offboard-loss action is Hold (COM_OBL_RC_ACT = 5): reported once, the station's
+    [(index, _, mode, cause)] = station.log.failsafes
+    assert (index, mode, cause) == (0, "HOLD", "station")
+    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall; resumed "
+          f"{station.log.resumed}")
+    # not flown open loop on a stale attitude (0.8 m/s seen): Hold brakes where it is
     assert run.moved < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
+    assert [i for i, _ in station.log.resumed] == [0]

@@ -37,15 +37,22 @@
     position_uncertainty = 0.0        # [m] a vehicle's position error when its autopilot
                                       # reports no estimate accuracy (see gcs.estimation.margin)
     stall_timeout = 0.5               # [s] station loop without a fresh setpoint -> offboard
-                                      # streams stopped (0 = off; see gcs.station.loop_watchdog)
+                                      # streams stopped (0 = off; see gcs.streaming.loop_watchdog)
     estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
-                                      # its commands (real autopilots; see gcs.station.setpoints)
+                                      # its commands (real autopilots; see gcs.streaming.setpoints)
     gps_correction = "off"            # with origin: "altitude" or "position" (all axes) held
                                       # to the raw GPS on average (see
                                       # gcs.estimation.gps_correction)
     velocity_from_positions = true    # remove the reported velocity's slow error against the
                                       # positions (PX4's EKF: up to 0.9 m/s;
                                       # gcs.estimation.velocity_bias)
+    streamer = "process"              # where the setpoint streams run: "process" (a process of
+                                      # its own that owns the vehicle links: a stalled station
+                                      # cannot stop them) or "inprocess" (gcs.streaming)
+    resume_after_failsafe = true      # a vehicle whose failsafe the station caused (a link or
+                                      # station outage) is replanned from where it is and put
+                                      # back in offboard once the link is back; never one a
+                                      # pilot or another ground station took over
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios

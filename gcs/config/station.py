@@ -22,8 +22,11 @@ Planners = Literal["inprocess", "processes", "zenoh"]
 """Where the planner agents run (`StationConfig.planners`)."""
 GpsCorrections = Literal["off", "altitude", "position"]
 """What `StationConfig.gps_correction` may say (gcs.estimation.gps_correction)."""
+Streamers = Literal["process", "inprocess"]
+"""Where the setpoint streams run (`StationConfig.streamer`)."""
 PLANNERS = typing.get_args(Planners)
 GPS_CORRECTIONS = typing.get_args(GpsCorrections)
+STREAMERS = typing.get_args(Streamers)
 
 
 @dataclass(frozen=True)
@@ -69,14 +72,20 @@ class StationConfig:
             margin (see gcs.estimation.margin).
         stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
             the loop watchdog stops the offboard streams (0: no watchdog;
-            gcs.station.loop_watchdog).
+            gcs.streaming.loop_watchdog).
         estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
-            online and take it off the commands (gcs.station.setpoints.AccelerationBiasEstimator).
+            online and take it off the commands
+            (gcs.streaming.setpoints.AccelerationBiasEstimator).
         gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
             "position" (all axes) to its raw GPS fix on average, or "off"
             (gcs.estimation.gps_correction: EKF drift in PX4 SITL).
         velocity_from_positions: Correct each vehicle's reported velocity by its slow
             disagreement with the rate of its positions (gcs.estimation.velocity_bias).
+        streamer: Where the setpoint streams run: "process" (a process of its own owning the
+            vehicle links, gcs.streaming.process) or "inprocess" (the station's loop).
+        resume_after_failsafe: Put a vehicle whose failsafe the station caused (its link or
+            the station was out) back in offboard, replanned from where it is, once the link
+            is back (gcs.station.recovery); a pilot's takeover is never overridden.
     """
 
     setpoint_rate: Annotated[float, Interval(gt=2, le=500)] = 50.0
@@ -105,3 +114,5 @@ class StationConfig:
     estimate_acceleration_bias: bool = False
     gps_correction: GpsCorrections = "off"
     velocity_from_positions: bool = True
+    streamer: Streamers = "process"
+    resume_after_failsafe: bool = True

@@ -111,8 +111,11 @@ def _events(summary: dict[str, Any]) -> list[dict[str, Any]]:
     events: list[tuple[float, str, str]] = []
     for lost in summary.get("lost_vehicles") or []:
         events.append((lost["t"], "error", f"vehicle {lost['vehicle']} lost"))
-    for vehicle, t, mode in summary.get("failsafes") or []:
-        events.append((t, "error", f"vehicle {vehicle} left offboard for {mode}"))
+    for vehicle, t, mode, *cause in summary.get("failsafes") or []:
+        why = " (the station's outage)" if cause == ["station"] else ""
+        events.append((t, "error", f"vehicle {vehicle} left offboard for {mode}{why}"))
+    for vehicle, t in summary.get("resumed") or []:
+        events.append((t, "warning", f"vehicle {vehicle} resumed after its failsafe"))
     for t, drone, goal in summary.get("goal_changes") or []:
         events.append((t, "info", f"drone {drone}: goal {goal}"))
     for t, command, vehicle, outcome in summary.get("operator_commands") or []:

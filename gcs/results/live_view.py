@@ -1,5 +1,6 @@
 """The live terminal view of a flight (rich): one row per drone, the minimum separation so far,
-the last replan time, deadline misses, and a progress bar over the scenario's duration.
+the last replan time, deadline misses, failsafes, resumed vehicles, the longest stall, and a
+progress bar over the scenario's duration.
 
 It draws the station's published snapshot (`gcs.station.operator.snapshot`), the one the operator
 console shows too, so both say the same."""
@@ -65,7 +66,8 @@ class LiveView:
             title=f"{snapshot.scenario}: t = {t:5.1f} s   min separation so far "
             f"{_shown(f.min_separation, 3, 0)} m (delta {f.required:g})   replan "
             f"{_shown(last, 1, 0)} ms   misses {f.deadline_misses}   uncertified "
-            f"{f.uncertified}   messages lost {f.messages_lost}"
+            f"{f.uncertified}   messages lost {f.messages_lost}   failsafes {f.failsafes}   "
+            f"resumed {f.resumed}   longest stall {f.longest_stall:.2f} s"
         )
         for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
             table.add_column(escape(column), justify="right")

@@ -15,14 +15,18 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import dataclasses
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
+import planner.config
 from flightmath.log_throttle import Throttle
 from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.backends import Planner
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import StationLog
+from gcs.vehicles.session import VehicleSession
 from planner.graph import adjacency
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenarios.mission import Mission
@@ -44,9 +48,28 @@ share less the largest fixed cost (round trip, start, certificate) of the last
 50-drone round's grows from 0.15 s to 0.26 s within a round or two as the fleet starts to
 interact, and at 0.85 `sim` of a random 50-drone fleet missed 1-3 deadlines in two of three
 runs (0 misses in four of five at 0.75)."""
+STALL_COST = 2.0
+"""A round whose fixed cost is more than this many deadlines spanned a stall: not learnt."""
 MIN_SHARE = 0.1
 """The least share of the deadline given to the iterations, whatever the fixed cost."""
 COST_MEMORY = 3
+
+
+REQUEST_FIELDS = frozenset(f.name for f in dataclasses.fields(ReplanRequest))
+
+
+def planner_envelopes(sessions: Sequence[VehicleSession]) -> tuple[Any, ...] | None:
+    """Each vehicle's braking envelope as the planner takes it (`planner.config.
+    BrakingEnvelope(delay, horizontal, vertical, jerk, spread)`, in fleet order; None for a
+    vehicle whose failsafe is not known), from its autopilot adapter (learnt from its
+    HEARTBEAT, `VehicleSession.braking`); None while the planner has no such type."""
+    envelope = getattr(planner.config, "BrakingEnvelope", None)
+    if envelope is None:
+        return None
+    return tuple(
+        None if b is None else envelope(b.delay, b.horizontal, b.vertical, b.jerk, b.spread)
+        for b in (s.braking for s in sessions)
+    )
 
 
 class Replanner:
@@ -99,6 +122,9 @@ class Replanner:
         active = self.fleet.active()
         t0 = t_read + lead
         self.mission.update(t_read, positions, velocities)
+        extra: dict[str, Any] = {}
+        if "braking" in REQUEST_FIELDS:  # the planner keeps every failsafe braking clear
+            extra["braking"] = planner_envelopes(self.fleet.sessions)
         request = ReplanRequest(
             round_id=self._round,
             t0=t0,
@@ -111,6 +137,7 @@ class Replanner:
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
             iteration_budget=self.iteration_budget(),
+            **extra,
         )
         self._round += 1
         return request
@@ -124,8 +151,20 @@ class Replanner:
         return max(budget, MIN_SHARE * self.deadline)
 
     def _learn_cost(self, result: FleetPlan, elapsed: float) -> None:
-        if result.iteration_time is not None:
-            self._fixed_costs.append(max(elapsed - result.iteration_time, 0.0))
+        if result.iteration_time is None:
+            return
+        fixed = max(elapsed - result.iteration_time, 0.0)
+        if fixed > STALL_COST * self.deadline:
+            # a round that spanned a stall of the station (its planner frozen with it) says
+            # nothing of the next one's cost: learnt, it would leave the next rounds almost
+            # no iterations (seen after a frozen station: 24 fallbacks a round, no progress)
+            return
+        self._fixed_costs.append(fixed)
+
+    def forget_costs(self) -> None:
+        """Start the iteration budget afresh (the fleet changed: vehicles taken back after a
+        failsafe plan from rest, the rounds before say nothing of theirs)."""
+        self._fixed_costs.clear()
 
     async def plan(self, request: ReplanRequest) -> tuple[FleetPlan, float]:
         """The plans of `request`, however long they take, and that time [s]."""

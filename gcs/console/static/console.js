@@ -41,7 +41,8 @@
     ["messages_lost", "planner messages lost", (f) => fmt(f.messages_lost, 0)],
     ["estimation_margin", "estimation margin", (f) => fmt(f.estimation_margin, 3, " m")],
     ["min_planned_separation", "min planned separation", (f) => fmt(f.min_planned_separation, 3, " m")],
-    ["incidents", "lost / failsafes / stalls", (f) => `${fmt(f.lost, 0)} / ${fmt(f.failsafes, 0)} / ${fmt(f.stalls, 0)}`],
+    ["incidents", "lost / failsafes / resumed / stalls", (f) => `${fmt(f.lost, 0)} / ${fmt(f.failsafes, 0)} / ${fmt(f.resumed, 0)} / ${fmt(f.stalls, 0)}`],
+    ["longest_stall", "longest stall", (f) => fmt(f.longest_stall, 2, " s")],
     ["beyond_tracking_margin", "setpoints beyond tracking margin", (f) => fmt(f.beyond_tracking_margin, 0)],
   ];
   const ms = (v) => (v === null || v === undefined ? null : v * 1e3);
@@ -277,7 +278,7 @@
         replans: f.replans, replan_p50: null, last_replan: null, deadline_misses: f.deadline_misses,
         fallbacks: f.fallbacks, uncertified: f.uncertified, messages_lost: f.messages_lost,
         estimation_margin: f.estimation_margin, min_planned_separation: null, lost: null,
-        failsafes: null, stalls: f.stalls, beyond_tracking_margin: f.beyond_tracking_margin },
+        failsafes: null, resumed: null, longest_stall: null, stalls: f.stalls, beyond_tracking_margin: f.beyond_tracking_margin },
     };
   }
 

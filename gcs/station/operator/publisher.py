@@ -302,6 +302,8 @@ class SnapshotPublisher:
             min_planned_separation=_num(log.min_planned_separation),
             lost=len(log.lost),
             failsafes=len(log.failsafes),
+            resumed=len(log.resumed),
+            longest_stall=round(max(station.longest_stall().values()), 3),
             stalls=log.stalls,
             beyond_tracking_margin=log.beyond_tracking_margin,
         )

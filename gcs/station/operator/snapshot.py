@@ -77,7 +77,8 @@ class VehicleSnapshot:
 class FleetFigures:
     """The fleet's figures: the smallest distance between two vehicles seen at a snapshot so
     far [m] against the `required` min_separation; the closest pair now and its distance [m];
-    replan time p50 and last [s]; then the station log's counts."""
+    replan time p50 and last [s]; then the station log's counts, and the longest pause [s] of
+    the station's loop or the setpoint streamer's."""
 
     min_separation: float | None
     required: float
@@ -94,6 +95,8 @@ class FleetFigures:
     min_planned_separation: float | None
     lost: int
     failsafes: int
+    resumed: int
+    longest_stall: float
     stalls: int
     beyond_tracking_margin: int
 
