@@ -183,14 +183,15 @@ def separation_schedule(
     d0: Array,
     eta0: Array,
     v_rel: Array,
-    delta_plan: float,
+    delta_plan: float | Array,
     delta: float,
     a_sep: float,
     dt: float,
     horizon: int,
     relaxed: npt.NDArray[np.bool_],
 ) -> Array:
-    """Separation the coordination step requires, delta_ij(k), (P, N + 1) [m], for k = 0..N.
+    """Separation the coordination step requires, delta_ij(k), (P, N + 1) [m], for k = 0..N
+    (`delta_plan` may be given per pair and step, (P, N + 1)).
 
     With s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2, how far apart along the pair's (tilted)
     normal eta0 the pair gets by pushing apart at `a_sep` [m/s^2] from its relative position d0

@@ -58,6 +58,8 @@ from planner.safety import certificate
 from planner.safety.candidates import commit, escape, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
 from planner.safety.constraints import fixed_constraints
+from planner.safety.failsafe import committed_reach
+from planner.safety.spacing import STEADY_GAIN, Capsules, speed_allowed
 
 logger = logging.getLogger(__name__)
 
@@ -75,6 +77,9 @@ JAM_ROUNDS = 2
 crowd (planner/safety/candidates.py, `escape`)."""
 
 RELAXATION = 1.6
+
+_FAR = 1e9
+"""[m] A point no drone comes near (for the capsules of vehicles without a failsafe model)."""
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
 
 
@@ -166,6 +171,8 @@ class Agent:
             basis = ahead
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)
+        if self.committed.failsafes and self.others:
+            self.r = self._paced(self.r)
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
         intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r).positions
@@ -174,6 +181,44 @@ class Agent:
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
+
+    def _stops(self, reach: float) -> list[Capsules]:
+        """The braking capsules this round's plan keeps clear of (planner/safety/spacing.py):
+        the other drones' committed ones within `reach` [m] of its linearisation trajectory.
+        (The new ones of the neighbours it yields to are not: their linearisation
+        trajectories have not turned aside yet, and as obstacles they hold the yielding drone
+        back until the other has passed.)"""
+        cfg = self.config
+        n = cfg.horizon
+        out: list[Capsules] = []
+        caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
+        for k in range(caps.count):
+            if caps.modelled[k]:
+                out.append((caps.start[k], caps.end[k], caps.radius[k], caps.active[k]))
+        near = cfg.planning_separation + reach
+        return [c for c in out if _near(self.p_bar, c, near)]
+
+    def _paced(self, r: Array) -> Array:
+        """The reference moved nearer, so that the plan's speed towards it stays within what
+        its failsafe braking has room for before the others' committed paths
+        (planner/safety/spacing.py); `r` itself when there is room or no model."""
+        own = self.committed.envelope(self.index)
+        ahead = r - self.p0
+        dist = float(np.linalg.norm(ahead))
+        if own is None or dist < 1e-6:
+            return r
+        n = self.config.horizon
+        caps = committed_reach(self.committed, n + 1, self.others, self.config.dt)
+        # Where the others' committed motions go and can stop at (capsules' ends).
+        points = np.concatenate([
+            np.stack([self.committed[j].positions[: n + 1] for j in self.others]),
+            np.where(caps.modelled[:, None, None], caps.start, _FAR),
+            np.where(caps.modelled[:, None, None], caps.end, _FAR)], axis=1)
+        width = np.where(caps.modelled[:, None], caps.radius, 0.0).max(axis=1)
+        clearance = self.config.planning_separation + own.spread + width
+        speed = speed_allowed(self.p0, ahead / dist, points, clearance, own)
+        carrot = speed / STEADY_GAIN
+        return r if carrot >= dist else self.p0 + ahead * (carrot / dist)
 
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
@@ -189,7 +234,7 @@ class Agent:
                 for j in self.rebuilt
             }}
         coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
-                          self.neighbours)
+                          self.neighbours, self.request.envelopes or ())
         self.coupled = list(coupling.coupled)
         self.eta, self.delta = coupling.eta, coupling.delta
         self.w_to, self.p_nb = coupling.p_bar.copy(), coupling.p_bar.copy()
@@ -224,10 +269,12 @@ class Agent:
         ahead = self.committed.extended(n + 1)
         talking = set(self.neighbours)
         silent = [j for j in self.others if j not in talking]
+        stops = self._stops(COUPLING_DISTANCE) if self.committed.failsafes else []
         self.fixed = fixed_constraints(
             self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
             [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
             self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
+            self.committed.envelope(self.index), stops,
         )
         self.certifier = certificate.Certifier(
             self.index, cfg, self.committed, self.others, self.fixed.lost
@@ -383,7 +430,8 @@ class Agent:
             return self.certifier.before_finals(plans, self.neighbours)
 
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
-                                          margin if self.others else None, margins)
+                                          margin if self.others else None, margins,
+                                          self.committed.failsafes)
         if self.short and self._stuck >= JAM_ROUNDS:
             # Stuck at rest for rounds: step away from the crowd instead, if that is safe.
             near = np.stack([self.committed[j].positions[0] for j in self.others])
@@ -407,7 +455,8 @@ class Agent:
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
         blocking: list[int] = []
-        margins = self.certifier.margins(self.full, theirs, blocking=blocking)
+        margins = self.certifier.margins(self.full, theirs, blocking=blocking,
+                                         neighbours=self.neighbours)
         self.blocking = sorted(set(self.blocking) | set(blocking))
         return margins
 
@@ -442,3 +491,13 @@ class Agent:
         )
         self.previous = plan
         return plan
+
+
+def _near(p_bar: Array, caps: Capsules, reach: float) -> bool:
+    """Whether any of the capsules' ends lies within `reach` [m] (plus its radius) of p_bar."""
+    start, end, radius, _ = caps
+    ends = np.concatenate([start, end])
+    r = np.concatenate([radius, radius])
+    d = np.linalg.norm(p_bar[:, None] - ends[None], axis=-1) - r[None]
+    return bool((d <= reach).any())
+

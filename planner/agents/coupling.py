@@ -19,10 +19,11 @@ from planner.admm.linearisation import (
     unavoidable,
 )
 from planner.admm.prediction import PredictionQP, solve_prediction
-from planner.config import PlannerConfig
+from planner.config import BrakingEnvelope, PlannerConfig
 from planner.protocol.messages import Hello
 from planner.protocol.plan import ReplanRequest
 from planner.safety.commitment import Motion
+from planner.safety.spacing import CAP, SPACING_MARGIN, envelope_extent, envelope_radius
 
 Array = npt.NDArray[np.float64]
 
@@ -59,6 +60,7 @@ def couple(
     intent: Array,
     hellos: Mapping[int, Hello],
     neighbours: Sequence[int],
+    envelopes: Sequence[BrakingEnvelope | None] = (),
 ) -> Coupling:
     """Drone i's coupling with its `neighbours` from their Hellos.
 
@@ -67,6 +69,8 @@ def couple(
         p_bar: Its linearisation trajectory [m], shape (N + 1, 3).
         intent: Its collision-ignoring optimum [m], shape (N + 1, 3).
         hellos: Every neighbour's Hello (lost ones rebuilt from the request).
+        envelopes: Each drone's failsafe model (`ReplanRequest.envelopes`): each pair's
+            separation is raised by both envelopes' widths (planner/safety/spacing.py).
     """
     n = cfg.horizon
     comm = list(neighbours)
@@ -98,13 +102,38 @@ def couple(
         np.linalg.norm(intent[None] - intent_nb, axis=-1).min(axis=1),
     )
     keep = np.flatnonzero(closest <= delta + COUPLING_DISTANCE)
+    required: float | Array = delta
+    if any(e is not None for e in envelopes) and keep.size:
+        required = delta + failsafe_spacing(i, cfg, p_bar, v0, d_bar[keep], d0[keep],
+                                            limit[keep], sign[keep], p_bar_nb[keep],
+                                            v0_nb[keep], [comm[k] for k in keep], envelopes)
     schedule = separation_schedule(
-        d0_own[keep], eta0[keep], v_rel[keep], delta, cfg.min_separation, cfg.max_acc,
+        d0_own[keep], eta0[keep], v_rel[keep], required, cfg.min_separation, cfg.max_acc,
         cfg.dt, n, relaxed[keep],
     )
     return Coupling(
         tuple(comm[k] for k in keep), eta[keep, 1:], schedule[:, 1:], p_bar_nb[keep, 1:].copy()
     )
+
+
+def failsafe_spacing(
+    i: int, cfg: PlannerConfig, p_bar: Array, v0: Array, d_bar: Array, d0: Array,
+    limit: Array, sign: Array, p_bar_nb: Array, v0_nb: Array, comm: Sequence[int],
+    envelopes: Sequence[BrakingEnvelope | None],
+) -> Array:
+    """(P, N + 1) [m] what drone i's pairs add to their separation for their failsafes
+    (planner/safety/spacing.py): a margin, then the larger of both envelopes' widths and how far
+    both reach along the pair's line (capped), from both linearisation trajectories, so that
+    both drones of a pair compute it from the same floats (their Hellos)."""
+    model = list(envelopes) + [None] * (max(i, *comm) + 1 - len(envelopes))
+    width = envelope_radius(p_bar, v0, model[i], cfg.dt)[None] + np.stack(
+        [envelope_radius(p, v, model[j], cfg.dt) for p, v, j in zip(p_bar_nb, v0_nb, comm)])
+    # Along the pairs' lines (untilted: the tilt only slides head-on pairs round).
+    line = pair_normals(d_bar, d0, 0.0, limit=limit) * sign[:, None, None]
+    reach = envelope_extent(p_bar, v0, model[i], -line, cfg.dt) + np.stack(
+        [envelope_extent(p, v, model[j], line[q][None], cfg.dt)[0]
+         for q, (p, v, j) in enumerate(zip(p_bar_nb, v0_nb, comm))])
+    return np.asarray(SPACING_MARGIN + np.maximum(width, np.minimum(reach, CAP)))
 
 
 def rebuilt_hello(

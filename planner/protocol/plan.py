@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from planner.config import BrakingEnvelope
+
 Array = npt.NDArray[np.float64]
 
 
@@ -62,6 +64,11 @@ class ReplanRequest:
             Computed once by the station (`planner.graph.topology`) so that no agent needs the
             whole fleet's adjacency for it; None: each agent computes its own from `adjacency`.
         diameters: The hop diameter of each drone's component, shape (M,) (with `components`).
+        envelopes: What each vehicle's own failsafe does when its setpoints stop (one per
+            drone, None for a drone whose failsafe is not modelled; None: none is). The
+            certificate then holds whichever vehicles switch to that braking, at any instant
+            of the plans they fly (planner/safety/certificate.py). The station fills it from
+            each vehicle's autopilot, `plan` and `sim` from the scenario's [failsafe].
     """
 
     round_id: int
@@ -77,6 +84,7 @@ class ReplanRequest:
     iteration_budget: float | None = None
     components: tuple[int, ...] | None = None
     diameters: tuple[int, ...] | None = None
+    envelopes: tuple[BrakingEnvelope | None, ...] | None = None
 
     @property
     def size(self) -> int:

@@ -40,22 +40,45 @@ def shorter(k: int) -> list[int]:
     return sorted({max(0, (k * q) // 4) for q in (3, 2, 1, 0)} - {k}, reverse=True)
 
 
+SLOWER = (0.75, 0.5, 0.25)
+"""Fractions of the plan's own inputs (the rest braking) of the slower commitments tried
+before each shorter one: near others a slower plan's failsafe braking reaches less far
+(planner/safety/braking.py)."""
+
+
+def slower(p0: Array, v0: Array, u: Array, k: int, config: PlannerConfig,
+           alpha: float) -> Motion:
+    """The plan of inputs alpha u + (1 - alpha) b, b braking from v0 at max_acc (both within
+    the box, so is the blend), for k steps, then braking to rest: its speed is the plan's and
+    the braking's in that proportion."""
+    b = brake_inputs(v0, config.horizon, config.dt, config.max_acc)
+    return braking_after(p0, v0, alpha * u + (1.0 - alpha) * b, k, config)
+
+
 def commit(
     p0: Array, v0: Array, u: Array, config: PlannerConfig,
     margin: Callable[[Motion], float] | None,
     margins: Callable[[list[Motion]], Array],
+    slowing: bool = False,
 ) -> tuple[Motion, bool, bool]:
     """The plan to commit to from inputs u, whether it was cut short, and whether it passed:
     the longest of (until the next replan, then `shorter` ones) whose margin (what can be
     certified before any Final is sent: `margin` of one plan, `margins` of the shorter ones
-    all at once) is >= 0; the shortest when none is. Without `margin`, the longest."""
+    all at once) is >= 0; the shortest when none is. Without `margin`, the longest. With
+    `slowing` (the vehicles' failsafes are modelled), a `slower` plan is tried before each
+    shorter one."""
     k = min(config.steps_per_replan, config.horizon)
     plan = braking_after(p0, v0, u, k, config)
     if margin is None:
         return plan, False, True
     if margin(plan) >= -CERTIFICATE_TOLERANCE:
         return plan, False, True
-    plans = [braking_after(p0, v0, u, cut, config) for cut in shorter(k)]
+    plans = []
+    slow = list(SLOWER) if slowing else []
+    for cut in shorter(k):
+        if slow:
+            plans.append(slower(p0, v0, u, k, config, slow.pop(0)))
+        plans.append(braking_after(p0, v0, u, cut, config))
     good = np.flatnonzero(margins(plans) >= -CERTIFICATE_TOLERANCE)
     return plans[int(good[0]) if good.size else -1], True, bool(good.size)
 

@@ -44,6 +44,15 @@ from planner.safety.commitment import (
 )
 from planner.safety.constraints import LostVehicles
 from planner.safety.continuous import CERTIFICATE_TOLERANCE, clearance_floor, clearance_margin
+from planner.safety.failsafe import (
+    FailsafePairs,
+    Reach,
+    committed_reach,
+    envelope_margins,
+    failsafe_pairs,
+    plane_margins,
+    reach,
+)
 
 Array = npt.NDArray[np.float64]
 
@@ -74,12 +83,21 @@ def certificate_length(
     return max(horizon, longest) + rest + 1
 
 
-def committed_part(X: Stack, against: Pairs, dt: float) -> tuple[Array, Array]:
+def committed_part(
+    X: Stack, against: Pairs, dt: float,
+    failsafe: FailsafePairs | None = None, reach_x: Reach | None = None,
+) -> tuple[Array, Array]:
     """The margins (V, J) [m] of V stacked plans X against each committed motion, and by
-    each pair's planes."""
+    each pair's planes; with `failsafe` (and the plans' `reach_x`) the least of those and of
+    their envelopes' (planner/safety/failsafe.py)."""
     vs_tail = _many(X, against.T, against.floor, dt)
     gap = plane_gap(Motion(*(x[:, None] for x in X)), against.normal, against.mid, 1.0, dt)
     planes = 2.0 * (gap - 0.5 * against.floor).min(axis=-1)
+    if failsafe is not None and reach_x is not None:
+        vs_tail = np.minimum(vs_tail, envelope_margins(reach_x, failsafe.committed,
+                                                       failsafe.floor, failsafe.swap))
+        planes = np.minimum(planes, plane_margins(reach_x, against.normal, failsafe.offset,
+                                                  failsafe.floor))
     return vs_tail, planes
 
 
@@ -92,6 +110,9 @@ def margins(
     dt: float,
     blocking: list[int] | None = None,
     part: tuple[Array, Array] | None = None,
+    failsafe: FailsafePairs | None = None,
+    reaches: tuple[Reach, Reach] | None = None,
+    yields: tuple[int, Collection[int]] | None = None,
 ) -> tuple[float, float]:
     """The margins [m] of the full plan and of the tail: certified when >= 0.
 
@@ -104,21 +125,45 @@ def margins(
         dt: Step T [s].
         blocking: If given, receives the drones whose committed motion the full plan fails.
         part: `committed_part` of the full plan, (J,) each, if already computed.
+        failsafe: The pairs under the vehicles' failsafes (None: none is modelled).
+        reaches: With `failsafe`, the `Reach` of the full plan and of `finals` (in the
+            order of `against.others`).
+        yields: With the failsafes modelled, this drone's index and its neighbours of the
+            round: to those of a lower index it yields (their Final must have arrived and be
+            kept from), to those of a higher index it does not (the module docstring).
     """
     margin = math.inf
     others = against.others
     x = stack_motions([full])
     if others:
+        fs = failsafe if failsafe is not None and reaches is not None else None
         if part is None:
-            vs_tail, planes = (p[0] for p in committed_part(x, against, dt))
+            vs_tail, planes = (p[0] for p in committed_part(
+                x, against, dt, fs, None if reaches is None else reaches[0]))
         else:
             vs_tail, planes = part
         best = planes.copy()
         heard = [k for k, j in enumerate(others) if j in finals]
+        full_of: dict[int, float] = {}
         if heard:
             F = stack_motions([finals[others[k]] for k in heard])
             vs_full = _many(x, F, against.floor[heard], dt)[0]
+            if fs is not None and reaches is not None:
+                xr, fr = reaches
+                vs_full = np.minimum(
+                    vs_full, envelope_margins(xr, fr, fs.floor[heard], fs.swap[heard])[0])
             best[heard] = np.maximum(planes[heard], vs_full)
+            full_of = {others[k]: float(m) for k, m in zip(heard, vs_full)}
+        if yields is not None:
+            me, talking = yields
+            heard_set = {others[k] for k in heard}
+            for k, j in enumerate(others):
+                if j in talking:
+                    # The lower index goes first; the higher keeps from its Final, or waits.
+                    best[k] = math.inf if me < j else (
+                        full_of[j] if j in heard_set else -math.inf)
+                    if me > j and best[k] < -CERTIFICATE_TOLERANCE and blocking is not None:
+                        blocking.append(j)
         margin = float(np.minimum(vs_tail, best).min())
         if blocking is not None:
             blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
@@ -172,7 +217,9 @@ class Certifier:
         self.others = list(others)
         self.lost = lost
         self._pairs: dict[int, Pairs] = {}
+        self._failsafe: dict[int, FailsafePairs | None] = {}
         self._part: tuple[int, Array, tuple[Array, Array]] | None = None
+        self.envelope = committed.envelope(index)
 
     def _setup(
         self, plans: Sequence[Motion], finite: Sequence[bool], more: Sequence[Motion] = ()
@@ -189,10 +236,18 @@ class Certifier:
         extended = self.committed.extended(length)
         tail = extended[self.index]
         if length not in self._pairs:
-            self._pairs[length] = pairs(
-                self.index, tail, self.others, self.committed.stacked(length, self.others),
-                cfg.min_separation, dt,
+            T = self.committed.stacked(length, self.others)
+            self._pairs[length] = against = pairs(
+                self.index, tail, self.others, T, cfg.min_separation, dt,
             )
+            fs = None
+            if self.committed.failsafes and self.others:
+                fs = failsafe_pairs(
+                    self.index, tail, self.envelope, self.others,
+                    committed_reach(self.committed, length, self.others, dt),
+                    against.mid, against.normal, cfg.min_separation, dt,
+                )
+            self._failsafe[length] = fs
         obstacles = [
             Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
             for k, m in enumerate(lost) if self.lost is not None
@@ -201,9 +256,10 @@ class Certifier:
 
     def margins(
         self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
+        neighbours: Collection[int] = (),
     ) -> tuple[float, float]:
         """`margins` of plan `own` (N steps) against the others' committed motions and the
-        full plans `theirs` (those whose Final arrived)."""
+        full plans `theirs` (those whose Final arrived) of the round's `neighbours`."""
         cfg = self.config
         dt, a = cfg.dt, cfg.max_acc
         finite = _finite(own)
@@ -211,14 +267,24 @@ class Certifier:
             logger.warning("agent %d: non-finite plan", self.index)
         length, tail, against, obstacles = self._setup([own], [finite], list(theirs.values()))
         full = own.extended(length, dt, a) if finite else tail
+        fs = self._failsafe.get(length)
+        xr = reach([full], [self.envelope], dt) if fs is not None else None
         part = None
         if against.others:
             if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
-                vs_tail, planes = committed_part(stack_motions([full]), against, dt)
+                vs_tail, planes = committed_part(stack_motions([full]), against, dt, fs, xr)
                 self._part = (length, own.positions, (vs_tail[0], planes[0]))
             part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
-        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part)
+        reaches = None
+        if fs is not None and xr is not None:
+            heard = [j for j in against.others if j in theirs]
+            fr = reach([theirs[j] for j in heard], [self.committed.envelope(j) for j in heard],
+                       dt) if heard else xr.rows([])
+            reaches = (xr, fr)
+        yields = (self.index, set(neighbours)) if fs is not None else None
+        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part, fs, reaches,
+                      yields)
         return out if finite else (-math.inf, out[1])
 
     def before_finals(
@@ -232,11 +298,14 @@ class Certifier:
         cfg = self.config
         finite = [_finite(m) for m in plans]
         length, tail, against, obstacles = self._setup(plans, finite)
-        X = stack_motions([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
-                           for m, f in zip(plans, finite)])
+        motions = [m.extended(length, cfg.dt, cfg.max_acc) if f else tail
+                   for m, f in zip(plans, finite)]
+        X = stack_motions(motions)
+        fs = self._failsafe.get(length)
+        xr = reach(motions, [self.envelope] * len(motions), cfg.dt) if fs is not None else None
         out = np.full(len(plans), math.inf)
         if against.others:
-            vs_tail, planes = committed_part(X, against, cfg.dt)
+            vs_tail, planes = committed_part(X, against, cfg.dt, fs, xr)
             # The certificate reuses this part when the first plan is the one sent.
             self._part = (length, plans[0].positions, (vs_tail[0], planes[0].copy()))
             if blocking is not None:

@@ -33,7 +33,7 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.admm.model import DoubleIntegrator, brake_inputs
-from planner.config import PlannerConfig
+from planner.config import BrakingEnvelope, PlannerConfig
 from planner.protocol.messages import Final
 from planner.protocol.plan import ReplanRequest
 from planner.safety.continuous import clearance, clearance_floor, norms
@@ -126,9 +126,11 @@ class CommittedMotions(dict[int, Motion]):
     process), and their extensions and stacks by length (memoised once per length for all
     the agents of the process)."""
 
-    def __init__(self, motions: dict[int, Motion], config: PlannerConfig) -> None:
+    def __init__(self, motions: dict[int, Motion], config: PlannerConfig,
+                 envelopes: Sequence[BrakingEnvelope | None] | None = None) -> None:
         super().__init__(motions)
         self._config = config
+        self._envelopes = tuple(envelopes) if envelopes is not None else ()
         #: (longest, most steps to rest) of the motions, for the certificate's length.
         self.extent = (
             max((m.steps for m in motions.values()), default=0),
@@ -137,6 +139,15 @@ class CommittedMotions(dict[int, Motion]):
         )
         self._extended: dict[int, dict[int, Motion]] = {}
         self._stacks: dict[int, tuple[dict[int, int], Stack]] = {}
+
+    def envelope(self, j: int) -> BrakingEnvelope | None:
+        """Drone j's failsafe model (`ReplanRequest.envelopes`), None without one."""
+        return self._envelopes[j] if j < len(self._envelopes) else None
+
+    @property
+    def failsafes(self) -> bool:
+        """Whether any drone has a failsafe model (planner/safety/failsafe.py)."""
+        return any(e is not None for e in self._envelopes)
 
     def extended(self, length: int) -> dict[int, Motion]:
         """Every motion extended to `length` steps (Motion.extended), once per length for
@@ -170,7 +181,7 @@ def committed_for(request: ReplanRequest, config: PlannerConfig) -> CommittedMot
     for req, cfg, out in _last:
         if req is request and cfg == config:
             return out
-    out = CommittedMotions(committed_motions(request, config), config)
+    out = CommittedMotions(committed_motions(request, config), config, request.envelopes)
     _last[:] = [(request, config, out)]
     return out
 

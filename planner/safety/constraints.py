@@ -23,8 +23,9 @@ from planner.admm.linearisation import (
     separation_schedule,
     unavoidable,
 )
-from planner.config import PlannerConfig
+from planner.config import BrakingEnvelope, PlannerConfig
 from planner.safety.commitment import Motion, Stack, pairs
+from planner.safety.spacing import Capsules, envelope_radius, stop_obstacles
 
 Array = npt.NDArray[np.float64]
 
@@ -84,6 +85,8 @@ def fixed_constraints(
     silent: Sequence[int],
     silent_motions: Stack,
     reach: float,
+    envelope: BrakingEnvelope | None = None,
+    stops: Sequence[Capsules] = (),
 ) -> FixedConstraints:
     """The constraints of drone `index` at state (p0 [m], v0 [m/s]) linearised around p_bar.
 
@@ -94,6 +97,9 @@ def fixed_constraints(
         silent: The drones not talked to; silent_motions: their committed motions over
             N + 1 steps, stacked in that order.
         reach: Planes further than this [m] from p_bar and the intent are left out.
+        envelope: This drone's failsafe model: its envelope is kept on its side of the
+            planes, and clear of `stops`, the braking capsules (start, end, radius,
+            active_from) of the committed motions it plans around (planner/safety/spacing.py).
     """
     cfg = config
     n = cfg.horizon
@@ -126,6 +132,8 @@ def fixed_constraints(
         normal = against.normal[:, 1 : n + 1]
         mid = against.mid.positions[:, 1 : n + 1]
         need = 0.5 * against.floor[:, 1 : n + 1] + 0.5 * cfg.safety_margin
+        if envelope is not None:
+            need = need + envelope_radius(p_bar, v0, envelope, cfg.dt)[None, 1:]
         slack = np.minimum(np.sum(normal * (p_bar[1:] - mid), axis=-1).min(axis=-1),
                            np.sum(normal * (intent[1:] - mid), axis=-1).min(axis=-1))
         near = slack <= need.max(axis=-1) + reach
@@ -133,6 +141,12 @@ def fixed_constraints(
             eta_parts.append(normal[near])
             o_parts.append(mid[near])
             delta_parts.append(need[near])
+    if stops:
+        eta_s, o_s, delta_s = stop_obstacles(
+            p_bar, envelope_radius(p_bar, v0, envelope, cfg.dt), list(stops), delta)
+        eta_parts.append(eta_s)
+        o_parts.append(o_s)
+        delta_parts.append(delta_s)
     if not eta_parts:
         return FixedConstraints(np.zeros((0, n, 3)), np.zeros((0, n, 3)), np.zeros((0, n)),
                                 lost_vehicles)

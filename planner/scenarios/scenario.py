@@ -23,6 +23,9 @@ A scenario is a TOML file (a contract other tools read and write)::
     loss = 0.0                # probability in [0, 1] that a message is lost
     seed = 0                  # seed of the draws that decide which messages are lost
 
+    [failsafe]                # optional: the vehicles' own braking when setpoints stop
+    kind = "simulator"        # planner.scenarios.failsafe_table ("px4", "none", fields)
+
     [[drones]]
     start = [0.0, 0.5, 0.0]   # [m] fleet frame: x north, y east, z up; starts at rest
     goal  = [1.0, 1.4, 0.0]   # [m]
@@ -49,9 +52,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from planner.config import GraphConfig, NetworkConfig, PlannerConfig
+from planner.config import BrakingEnvelope, GraphConfig, NetworkConfig, PlannerConfig
 from planner.exceptions import ScenarioError
 from planner.scenarios import overrides as _overrides
+from planner.scenarios.failsafe_table import DEFAULT_FAILSAFE, FAILSAFE_KEYS, parse_failsafe
 from planner.scenarios.tables import GRAPH_KEYS, NETWORK_KEYS, PLANNER_KEYS, SettingsTables
 from planner.scenarios.toml_tables import read_toml
 
@@ -71,12 +75,14 @@ TOP_KEYS = (
     "planner",
     "graph",
     "network",
+    "failsafe",
     "drones",
 )
 DRONE_KEYS = ("start", "goal", "waypoints")
 SCHEMA = _overrides.OverrideSchema(
     top=TOP_KEYS,
-    tables={"planner": PLANNER_KEYS, "graph": GRAPH_KEYS, "network": NETWORK_KEYS},
+    tables={"planner": PLANNER_KEYS, "graph": GRAPH_KEYS, "network": NETWORK_KEYS,
+            "failsafe": FAILSAFE_KEYS},
     arrays={"drones": DRONE_KEYS},
 )
 """What --set overrides may name."""
@@ -112,6 +118,8 @@ class Scenario:
         waypoint_period: Time in [s] given to each waypoint before moving on; None lets the
             mission advance when a waypoint is reached.
         network: The radio links between agents (message loss).
+        failsafe: What every vehicle's own failsafe does when its setpoints stop, for the
+            certificate (None: not modelled; planner/scenarios/failsafe_table.py).
         source: The file the scenario came from, or "<memory>".
         warnings: Non-fatal findings (e.g. drones starting closer than min_separation).
     """
@@ -125,6 +133,7 @@ class Scenario:
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     waypoint_period: float | None = None
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    failsafe: BrakingEnvelope | None = DEFAULT_FAILSAFE
     source: str = "<memory>"
     warnings: tuple[str, ...] = ()
 
@@ -222,6 +231,7 @@ class _Parser(SettingsTables):
         drones = self.drones(data["drones"])
         graph = self.graph(self.table(data.get("graph", {}), "graph"), len(drones))
         network = self.network(self.table(data.get("network", {}), "network"))
+        failsafe = parse_failsafe(self, self.table(data.get("failsafe", {}), "failsafe"))
         warnings = self.separation_warnings(drones, planner.min_separation)
         for warning in warnings:
             logger.warning("%s", warning)
@@ -235,6 +245,7 @@ class _Parser(SettingsTables):
             goal_tolerance=goal_tolerance,
             waypoint_period=waypoint_period,
             network=network,
+            failsafe=failsafe,
             source=self.source,
             warnings=warnings,
         )

@@ -1,0 +1,321 @@
+"""Where a vehicle can be once its own failsafe takes over: the braking model of
+`planner.config.BrakingEnvelope` and sound bounds of it, for one state and for every state of a
+plan.
+
+The model (BrakingEnvelope's docstring): from the last setpoint at t_s, with the vehicle at
+(p, v) and last commanded acceleration a, it keeps a for the `delay` d, then brakes along its
+velocity at that moment with a jerk-limited, time-optimal stop, then holds; anywhere within
+`spread` of that.
+
+One axis (`stop_*`). The stop from speed v and acceleration a with deceleration limit A and
+jerk limit J ramps the acceleration at -J to -a_p, holds it, and ramps it back to 0 at +J,
+reaching v = 0 and a = 0 together:
+
+    a_p = min(A, sqrt(J v + a^2 / 2)),   t1 = (a + a_p) / J,
+    t2 = max(0, (v + a^2 / (2 J) - A^2 / J) / A),   t3 = a_p / J,
+
+for v + a|a| / (2 J) >= 0 (else the same for (-v, -a), mirrored: the speed overshoots and comes
+back). `stop_reach(v, a)` for v, a >= 0 is its final displacement U(v, a): the motion is then
+monotone, and U grows with v and a and shrinks with A (tests/test_braking.py checks all three,
+and that U(v, max(a, 0)) bounds the forward reach and U(0, max(-a, 0)) the backward one for any
+a, against a fine simulation of the stop that shares none of this code).
+
+One state (`switch_bound`). Across the velocity u at brake start the model's acceleration a_perp
+is taken to zero by a stop of its own (reach U(0, |a_perp|)). So after the delay the vehicle
+stays in the capsule
+
+    [p_b + U(0, a_-) u, p_b + U(|v_b|, a_+) u]  (+)  ball(U(0, |a_perp|) + spread)
+
+with p_b, v_b the state at brake start, a_+ and a_- the parts of a along u ahead and behind.
+The certificate takes it as occupied from brake start on, forever: a stopped vehicle stays.
+
+Every state of a plan (`PlanEnvelope`). A plan of zero-order-hold steps holds a_k over step k
+[kT, (k+1)T). A switch at kT + s keeps a_k, so during its delay the vehicle is at
+
+    e_k(t) = p_k + v_k (t - kT) + a_k (t - kT)^2 / 2,
+
+whatever s is: the delay positions of step k's switches are that one curve over
+[kT, (k+1)T + d]. Over step n the vehicle is on its plan or on one of the curves of the steps
+whose delay reaches step n: `delay_tubes` holds them all in one capsule per step, along the
+plan's chord, time-indexed (it holds during step n only). After the delay, the
+capsules of all switches in step k lie in one capsule (`PlanEnvelope.start/end/radius[k]`),
+built around the switch at the step's middle: its brake-start point moves by at most
+|v_m| T/2 + |a_k| T^2/8 along u and |a_k| T^2/8 across it, u turns by at most
+eps = |a_perp| (T/2) / (|v_m| - |a_k| T/2) (only a's part across v_m turns it), which moves
+a reach xi by at most |xi| min(eps, 1) from the segment, and the reaches are
+taken at the extremes of the speed, of a's parts and of the deceleration over the step (U is
+monotone). It is occupied from step `active_from[k]` on: the first step that reaches
+kT + d.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.config import BrakingEnvelope
+from planner.safety.continuous import norms
+
+Array = npt.NDArray[np.float64]
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class StopPhases:
+    """The time-optimal stop of one axis, per element, in mirrored coordinates (sign * v,
+    sign * a): the acceleration goes from sign * a to -peak at jerk `jerk1` over t1 [s], holds
+    -peak over t2, and returns to 0 at +jerk over t3."""
+
+    sign: Array
+    peak: Array
+    t1: Array
+    jerk1: Array
+    t2: Array
+    t3: Array
+
+
+def stop_phases(v: npt.ArrayLike, a: npt.ArrayLike, decel: npt.ArrayLike,
+                jerk: float) -> StopPhases:
+    """The phases of the time-optimal stop from speed v [m/s] and acceleration a [m/s^2]
+    (arrays that broadcast) with deceleration limit `decel` [m/s^2] and jerk limit `jerk`
+    [m/s^3]."""
+    v, a, A = np.broadcast_arrays(np.asarray(v, float), np.asarray(a, float),
+                                  np.asarray(decel, float))
+    J = float(jerk)
+    residual = v + a * np.abs(a) / (2.0 * J)  # the speed left once a is ramped to zero
+    sign = np.where(residual >= 0.0, 1.0, -1.0)
+    vm, am = sign * v, sign * a
+    peak = np.minimum(A, np.sqrt(np.maximum(J * vm + 0.5 * am * am, 0.0)))
+    jerk1 = np.where(am >= -peak, -J, J)
+    t1 = np.abs(am + peak) / J
+    v1 = vm + am * t1 + 0.5 * jerk1 * t1 * t1
+    t2 = np.where(peak > _EPS, np.maximum(v1 - 0.5 * peak * peak / J, 0.0)
+                  / np.maximum(peak, _EPS), 0.0)
+    return StopPhases(sign, peak, t1, jerk1, t2, peak / J)
+
+
+def stop_state(v: npt.ArrayLike, a: npt.ArrayLike, decel: npt.ArrayLike, jerk: float,
+               tau: npt.ArrayLike) -> tuple[Array, Array, Array]:
+    """Displacement [m], speed [m/s] and acceleration [m/s^2] at `tau` [s] (>= 0) into the
+    stop from (v, a) (`stop_phases`); all arguments broadcast."""
+    ph = stop_phases(v, a, decel, jerk)
+    s, p, J = ph.sign, ph.peak, float(jerk)
+    vm = s * np.asarray(v, float)
+    am = s * np.asarray(a, float)
+    tau = np.asarray(tau, float)
+    t1 = np.minimum(tau, ph.t1)
+    x = vm * t1 + 0.5 * am * t1**2 + ph.jerk1 * t1**3 / 6.0
+    vel = vm + am * t1 + 0.5 * ph.jerk1 * t1**2
+    acc = am + ph.jerk1 * t1
+    t2 = np.clip(tau - ph.t1, 0.0, ph.t2)
+    x = x + vel * t2 - 0.5 * p * t2**2
+    vel = vel - p * t2
+    acc = np.where(tau > ph.t1, -p, acc)
+    t3 = np.clip(tau - ph.t1 - ph.t2, 0.0, ph.t3)
+    x = x + vel * t3 - 0.5 * p * t3**2 + J * t3**3 / 6.0
+    vel = vel - p * t3 + 0.5 * J * t3**2
+    acc = np.where(tau > ph.t1 + ph.t2, -p + J * t3, acc)
+    done = tau >= ph.t1 + ph.t2 + ph.t3
+    vel = np.where(done, 0.0, vel)
+    acc = np.where(done, 0.0, acc)
+    return s * x, s * vel, s * acc
+
+
+def stop_reach(v: npt.ArrayLike, a: npt.ArrayLike, decel: npt.ArrayLike,
+               jerk: float) -> Array:
+    """U(v, a): the final displacement [m] of the stop from speed v >= 0 [m/s] and
+    acceleration a >= 0 [m/s^2] (the motion is monotone, so it is also the farthest point):
+    `stop_state` at the stop's end, in closed form."""
+    v, a, A = (np.asarray(x, float) for x in (v, a, decel))
+    J = float(jerk)
+    peak = np.minimum(A, np.sqrt(J * v + 0.5 * a * a))
+    t1 = (a + peak) / J
+    v1 = v + a * t1 - 0.5 * J * t1 * t1
+    x = t1 * (v + t1 * (0.5 * a - J * t1 / 6.0))
+    safe = np.maximum(peak, _EPS)
+    t2 = np.where(peak > _EPS, np.maximum(v1 - 0.5 * peak * peak / J, 0.0) / safe, 0.0)
+    x = x + t2 * (v1 - 0.5 * peak * t2)
+    v2 = v1 - peak * t2
+    t3 = peak / J
+    return np.asarray(x + t3 * (v2 - t3 * (0.5 * peak - J * t3 / 6.0)))
+
+
+def decel_along(u: Array, envelope: BrakingEnvelope, slack: npt.ArrayLike = 0.0) -> Array:
+    """The braking deceleration [m/s^2] along unit vectors u (..., 3): `horizontal` for the
+    horizontal part and `vertical` for the vertical one, min(A_h / |u_h|, A_v / |u_z|); with
+    `slack`, the least of it over the unit vectors within that distance of u."""
+    h = np.minimum(np.hypot(u[..., 0], u[..., 1]) + slack, 1.0)
+    z = np.minimum(np.abs(u[..., 2]) + slack, 1.0)
+    with np.errstate(divide="ignore"):
+        return np.asarray(np.minimum(envelope.horizontal / h, envelope.vertical / z))
+
+
+def _unit(v: Array, fallback: Array) -> tuple[Array, Array]:
+    n = norms(v)
+    u = np.where(n[..., None] > _EPS, v / np.maximum(n, _EPS)[..., None], fallback)
+    return u, n
+
+
+def nominal(envelope: BrakingEnvelope, p: Array, v: Array, a: Array,
+            tau: npt.ArrayLike) -> Array:
+    """The model's position (T, 3) [m] at times `tau` (T,) [s] after a switch from position p,
+    velocity v and last commanded acceleration a (each (3,)), without the spread."""
+    tau = np.asarray(tau, float)
+    d = envelope.delay
+    held = np.minimum(tau, d)[:, None]
+    out = p[None] + v[None] * held + 0.5 * a[None] * held**2
+    pb, vb = p + v * d + 0.5 * a * d * d, v + a * d
+    u, speed = _unit(vb, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
+    along = float(a @ u)
+    across = a - along * u
+    w, side = _unit(across, np.zeros(3))
+    late = np.maximum(tau - d, 0.0)
+    xi = stop_state(speed, along, decel_along(u, envelope), envelope.jerk, late)[0]
+    eta = stop_state(0.0, side, decel_along(w, envelope) if side > _EPS else 1.0,
+                     envelope.jerk, late)[0]
+    braked = pb[None] + xi[:, None] * u[None] + eta[:, None] * w[None]
+    return np.where((tau > d)[:, None], braked, out)
+
+
+def switch_bound(envelope: BrakingEnvelope, p: Array, v: Array,
+                 a: Array) -> tuple[Array, Array, float]:
+    """The capsule (start [m], end [m], radius [m]) that holds the vehicle from its brake start
+    on, after a switch from (p, v, a), spread included (the module's docstring)."""
+    d = envelope.delay
+    pb, vb = p + v * d + 0.5 * a * d * d, v + a * d
+    u, speed = _unit(vb, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
+    along = float(a @ u)
+    side = float(norms(a - along * u))
+    A, J = decel_along(u, envelope), envelope.jerk
+    ahead = float(stop_reach(speed, max(along, 0.0), A, J))
+    behind = float(stop_reach(0.0, max(-along, 0.0), A, J))
+    lateral = float(stop_reach(0.0, side, min(envelope.horizontal, envelope.vertical), J))
+    return pb - behind * u, pb + ahead * u, lateral + envelope.spread
+
+
+def outside(envelope: BrakingEnvelope, p: npt.ArrayLike, v: npt.ArrayLike, a: npt.ArrayLike,
+            tau: npt.ArrayLike, positions: npt.ArrayLike) -> Array:
+    """How far [m] measured positions (T, 3) at times `tau` (T,) [s] after the last setpoint
+    lie outside what the certificate assumes of a switch from (p, v, a): during the delay the
+    ball of `spread` about the held-acceleration motion, after it the `switch_bound` capsule.
+    <= 0 inside; for checking a measured braking against its envelope."""
+    p, v, a = (np.asarray(x, float) for x in (p, v, a))
+    tau = np.asarray(tau, float)
+    x = np.asarray(positions, float)
+    d = envelope.delay
+    held = np.minimum(tau, d)[:, None]
+    early = norms(x - (p + v * held + 0.5 * a * held**2)) - envelope.spread
+    start, end, radius = switch_bound(envelope, p, v, a)
+    late = point_segment_distance(x, start, end) - radius
+    return np.where(tau <= d, early, np.minimum(early, late))
+
+
+def point_segment_distance(x: Array, a: Array, b: Array) -> Array:
+    """Distance (...) [m] of points x (..., 3) from the segments a -> b (..., 3)."""
+    e = b - a
+    ee = e[..., 0] ** 2 + e[..., 1] ** 2 + e[..., 2] ** 2
+    t = ((x - a) * e).sum(axis=-1) / np.maximum(ee, 1e-18)
+    return norms(x - (a + np.clip(t, 0.0, 1.0)[..., None] * e))
+
+
+@dataclass(frozen=True)
+class PlanEnvelope:
+    """Where a vehicle flying a plan of L zero-order-hold steps of T [s] can be once its
+    failsafe takes over at any instant (module docstring), spread included.
+
+    Attributes:
+        tube_start, tube_end: (L, 3) [m] over step n the vehicle, on its plan or in a delay,
+            is in the capsule from tube_start[n] to tube_end[n] of radius tube_radius[n].
+        tube_radius: (L,) [m].
+        start, end: (L, 3) [m] the capsule of the braking of the switches in each step.
+        radius: (L,) [m] its radius.
+        active_from: (L,) the first step each braking capsule may be occupied.
+    """
+
+    tube_start: Array
+    tube_end: Array
+    tube_radius: Array
+    start: Array
+    end: Array
+    radius: Array
+    active_from: npt.NDArray[np.int64]
+
+
+def delay_tubes(positions: Array, velocities: Array, accelerations: Array, dt: float,
+                lags: int, spread: float) -> tuple[Array, Array, Array]:
+    """Per step n of a plan (positions, velocities (L + 1, 3), accelerations (L, 3)), the
+    capsule (start, end (L, 3) [m], radius (L,) [m]) holding the plan and the delay
+    extrapolations e_k of the `lags` steps before it over that step, plus `spread`.
+
+    Its axis u is the plan's chord over the step. Each arc y(s) = y0 + w s + a s^2 / 2
+    (s in [0, T]) projects onto u as a scalar quadratic, whose range is exact (its ends and
+    its vertex); across u it stays within the larger end's distance plus |a_perp| T^2 / 8 of
+    the axis (a_perp: a across u). So a straight motion's tube is its chord exactly, and a
+    pair at its floor stays there when it moves apart."""
+    p, v, a = positions[:-1], velocities[:-1], accelerations
+    L, T = a.shape[0], float(dt)
+    n = np.arange(L)[:, None]
+    m = np.arange(lags + 1)[None, :]
+    valid = n - m >= 0
+    k = np.where(valid, n - m, n)  # no step before the plan: the plan itself
+    tm = (np.where(valid, m, 0) * T)[..., None]
+    pk, vk, ak = p[k], v[k], a[k]  # (L, M, 3)
+    origin = p
+    y0 = pk + vk * tm + 0.5 * ak * tm * tm - origin[:, None]  # each arc at the step's start
+    w = vk + ak * tm
+    chord = positions[1:] - positions[:-1]
+    length = norms(chord)
+    x_axis = np.broadcast_to(np.array([1.0, 0.0, 0.0]), (L, 3))
+    u = np.where((length > 1e-12)[:, None], chord / np.maximum(length, 1e-12)[:, None], x_axis)
+    q0 = (y0 * u[:, None]).sum(axis=-1)
+    q1v = (w * u[:, None]).sum(axis=-1)
+    q2 = (ak * u[:, None]).sum(axis=-1)
+    q1 = q0 + q1v * T + 0.5 * q2 * T * T
+    vertex = np.where(np.abs(q2) > _EPS, -q1v / np.where(np.abs(q2) > _EPS, q2, 1.0), -1.0)
+    inside = (vertex > 0.0) & (vertex < T)
+    qv = np.where(inside, q0 + q1v * vertex + 0.5 * q2 * vertex * vertex, q0)
+    lo = np.minimum(np.minimum(q0, q1), qv).min(axis=1)
+    hi = np.maximum(np.maximum(q0, q1), qv).max(axis=1)
+    y1 = y0 + w * T + 0.5 * ak * T * T
+    across0 = norms(y0 - q0[..., None] * u[:, None])
+    across1 = norms(y1 - q1[..., None] * u[:, None])
+    bend = norms(ak - q2[..., None] * u[:, None]) * T * T / 8.0
+    radius = (np.maximum(across0, across1) + bend).max(axis=1)
+    return origin + lo[:, None] * u, origin + hi[:, None] * u, radius + spread
+
+
+def plan_envelope(positions: Array, velocities: Array, accelerations: Array, dt: float,
+                  envelope: BrakingEnvelope) -> PlanEnvelope:
+    """The `PlanEnvelope` of a plan: positions, velocities (L + 1, 3), accelerations (L, 3)."""
+    p, v, a = positions[:-1], velocities[:-1], accelerations
+    L, T, d = a.shape[0], float(dt), envelope.delay
+    lags = max(int(math.ceil(d / T - 1e-9)), 0)
+    tube = delay_tubes(positions, velocities, accelerations, T, lags, envelope.spread)
+    h = 0.5 * T
+    pm = p + v * (h + d) + 0.5 * a * (h + d) ** 2
+    vm = v + a * (h + d)
+    u, speed = _unit(vm, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
+    acc = norms(a)
+    dv = acc * h
+    along = (a * u).sum(axis=-1)
+    side = norms(a - along[:, None] * u)
+    # Only a's part across v_m turns u: by at most atan(|a_perp| h / (|v_m| - |a| h)).
+    slow = speed - dv
+    turn = np.where(slow > _EPS, np.minimum(side * h / np.maximum(slow, _EPS), 2.0), 2.0)
+    A, J = decel_along(u, envelope, turn), envelope.jerk
+    ahead = stop_reach(speed + dv, np.clip(along + acc * turn, 0.0, acc), A, J)
+    behind = stop_reach(0.0, np.clip(-along + acc * turn, 0.0, acc), A, J)
+    lateral = stop_reach(0.0, np.minimum(side + acc * turn, acc),
+                         min(envelope.horizontal, envelope.vertical), J)
+    slide = speed * h + acc * h * h / 2.0  # the brake-start point along u over the step
+    start = pm - (behind + slide)[:, None] * u
+    end = pm + (ahead + slide)[:, None] * u
+    # A reach xi along u(s) is within |xi| min(eps, 1) of the segment along u_m.
+    radius = (lateral + envelope.spread + acc * h * h / 2.0
+              + np.maximum(ahead, behind) * np.minimum(turn, 1.0))
+    active = np.arange(L) + max(lags - 1, 0)
+    return PlanEnvelope(*tube, start, end, radius, active)
