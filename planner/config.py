@@ -138,41 +138,44 @@ class BrakingEnvelope:
     (planner/safety/braking.py holds the geometry and the proof; the measured envelopes per
     autopilot kind are in README's guarantee section).
 
-    The model, from the instant t_s of the last setpoint, with the vehicle at position p,
-    velocity v and last commanded acceleration a (fleet frame, x north, y east, z up):
+    The model, from the instant of the last setpoint, with the vehicle at position p, velocity
+    v and last commanded acceleration a (fleet frame, x north, y east, z up):
 
     1. For `delay` seconds it keeps the commanded acceleration a (PX4: COM_OF_LOSS_T, the
        attitude and thrust setpoint held until the offboard-loss failsafe fires).
-    2. Then it brakes along its velocity u = v_b / |v_b| at that moment: a jerk-limited,
-       time-optimal stop of the speed along u (the acceleration changes by at most `jerk`
-       per second and brakes by at most the deceleration along u, `horizontal` for the
-       horizontal part and `vertical` for the vertical part) while the acceleration across u
-       is taken to zero under the same limits; then it holds where it stopped.
-    3. Anywhere within `spread` of that motion (the measured scatter: tracking, wind, the
-       autopilot's own braking law). The certificate's bound also holds for any braking that
-       reaches no further along u, nor further across it.
+    2. Then it brakes, horizontally along its horizontal velocity at that moment and
+       vertically on its own: each a jerk-limited time-optimal stop (the acceleration changes
+       by at most `jerk` per second, brakes by at most `horizontal_deceleration` and
+       `vertical_deceleration`), the horizontal acceleration across the velocity taken to
+       zero the same way; then it holds where it stopped (or flies back to the altitude it
+       had at the switch, as PX4's Hold does: the bound covers both).
+    3. Anywhere within `spread` of that motion (the measured scatter about the model, from
+       the vehicle's actual state: wind, the autopilot's own law, velocity errors; the
+       station's tracking margin covers plan against actual position). The certificate's bound
+       also holds for any braking that reaches no further along each axis.
 
     Attributes:
         delay: [s] After the last setpoint, the time during which the vehicle keeps its last
             commanded acceleration before it brakes (>= 0).
-        horizontal: [m/s^2] Horizontal braking deceleration (> 0).
-        vertical: [m/s^2] Vertical braking deceleration, the smaller of up and down (> 0).
+        horizontal_deceleration: [m/s^2] Horizontal braking deceleration (> 0).
+        vertical_deceleration: [m/s^2] Vertical braking deceleration, the smaller of up and
+            down (> 0).
         jerk: [m/s^3] Jerk limit of the braking (> 0).
         spread: [m] Radius about the model's motion that covers the measured scatter (>= 0).
     """
 
     delay: float
-    horizontal: float
-    vertical: float
+    horizontal_deceleration: float
+    vertical_deceleration: float
     jerk: float
     spread: float
 
     def __post_init__(self) -> None:
         checks = [
             (math.isfinite(self.delay) and self.delay >= 0, "delay must be >= 0 [s]"),
-            (math.isfinite(self.horizontal) and self.horizontal > 0,
+            (math.isfinite(self.horizontal_deceleration) and self.horizontal_deceleration > 0,
              "horizontal deceleration must be > 0 [m/s^2]"),
-            (math.isfinite(self.vertical) and self.vertical > 0,
+            (math.isfinite(self.vertical_deceleration) and self.vertical_deceleration > 0,
              "vertical deceleration must be > 0 [m/s^2]"),
             (math.isfinite(self.jerk) and self.jerk > 0, "jerk must be > 0 [m/s^3]"),
             (math.isfinite(self.spread) and self.spread >= 0, "spread must be >= 0 [m]"),
@@ -182,13 +185,17 @@ class BrakingEnvelope:
                 raise ConfigurationError(f"braking envelope: {message}, got {self!r}")
 
 
-PX4_HOLD_DEFAULTS = BrakingEnvelope(delay=1.0, horizontal=3.0, vertical=3.0, jerk=4.0,
+PX4_HOLD_DEFAULTS = BrakingEnvelope(delay=1.0, horizontal_deceleration=3.0,
+                                    vertical_deceleration=3.0, jerk=4.0,
                                     spread=0.15)
 """PX4's documented defaults for its Hold braking (parameter reference): COM_OF_LOSS_T 1.0 s,
 MPC_ACC_HOR 3 m/s^2, the smaller of MPC_ACC_UP_MAX 4 and MPC_ACC_DOWN_MAX 3 m/s^2,
 MPC_JERK_AUTO 4 m/s^3; the spread a guess until measured on PX4 SITL."""
 
-SIMULATOR_HOLD = BrakingEnvelope(delay=0.5, horizontal=3.0, vertical=3.0, jerk=4.0,
-                                 spread=0.15)
-"""Our simulator's HOLD (sim/autopilot: offboard_timeout 0.5 s), provisional: PX4's Hold
-limits, which the simulator's HOLD is to follow (issue 23)."""
+SIMULATOR_HOLD = BrakingEnvelope(delay=0.5, horizontal_deceleration=3.0,
+                                 vertical_deceleration=3.0, jerk=4.0, spread=0.0)
+"""Our simulator's HOLD, provisional until measured (sim/autopilot: offboard_timeout 0.5 s,
+then PX4's Hold limits, which the simulator's HOLD is to follow: issue 23); no spread, as on
+the ideal plant (`swarm-gcs plan`), whose vehicles brake exactly so. A spread adds to the
+separation of every pair, stopped ones included: two vehicles at rest delta + 2 spread apart
+are at their floor, and any plan that widens their envelopes then fails."""

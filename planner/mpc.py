@@ -87,7 +87,7 @@ def fly_ideal(
             references=mission.targets(),
             adjacency=adjacency(scenario.graph, r, pos),
             independent=scenario.graph.kind == "none",
-            envelopes=None if scenario.failsafe is None else (scenario.failsafe,) * m,
+            braking=None if scenario.failsafe is None else (scenario.failsafe,) * m,
         )
         fp = planner.plan(request)
         fleet_plans.append(fp)

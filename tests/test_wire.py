@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from planner.config import PlannerConfig
+from planner.config import SIMULATOR_HOLD, BrakingEnvelope, PlannerConfig
 from planner.exceptions import WireError
 from planner.protocol import wire
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -158,11 +158,19 @@ def requests(draw: st.DrawFn) -> ReplanRequest:
     topology = draw(st.one_of(st.none(), st.tuples(
         st.tuples(*[st.integers(0, m - 1)] * m), st.tuples(*[st.integers(0, m - 1)] * m))))
     components, diameters = (None, None) if topology is None else topology
+    braking = draw(st.one_of(st.none(), st.tuples(*[st.one_of(st.none(), envelopes())] * m)))
     return ReplanRequest(draw(rounds), draw(finite), draw(arrays(m, 3)), draw(arrays(m, 3)),
                          draw(arrays(m, 3)), adj, draw(hnp.arrays(np.bool_, (m,))), obstacles,
                          flown, draw(st.booleans()),
                          draw(st.one_of(st.none(), st.floats(0.0, 10.0))), components,
-                         diameters)
+                         diameters, braking)
+
+
+@st.composite
+def envelopes(draw: st.DrawFn) -> BrakingEnvelope:
+    positive = st.floats(1e-3, 50.0)
+    return BrakingEnvelope(draw(st.floats(0.0, 5.0)), draw(positive), draw(positive),
+                           draw(positive), draw(st.floats(0.0, 2.0)))
 
 
 @settings(max_examples=25, deadline=None)
@@ -174,7 +182,7 @@ def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
     assert got.config == config and got.budget == budget
     r = got.request
     for name in ("round_id", "t0", "independent", "iteration_budget", "components",
-                 "diameters"):
+                 "diameters", "braking"):
         assert getattr(r, name) == getattr(request, name)
     for name in ("positions", "velocities", "references", "adjacency", "active"):
         np.testing.assert_array_equal(getattr(r, name), getattr(request, name))
@@ -223,3 +231,30 @@ def test_wrong_shapes_truncation_and_nan_are_refused() -> None:
 def test_the_header_is_22_bytes_and_arrays_are_float64() -> None:
     assert wire.HEADER.size == 22
     assert len(wire.encode(a_copy(), FLEET)) == 22 + 2 + 2 + 2 * 4 * 3 * 8
+
+
+def a_request(braking: tuple[BrakingEnvelope | None, ...] | None) -> bytes:
+    request = ReplanRequest(3, 1.0, np.zeros((2, 3)), np.zeros((2, 3)), np.ones((2, 3)),
+                            np.array([[False, True], [True, False]]), braking=braking)
+    config = PlannerConfig(horizon=4, replan_period=0.4)
+    return wire.encode_request(wire.RequestEnvelope(request, config, 1.0), FLEET)
+
+
+def test_a_bad_braking_envelope_on_the_wire_is_refused() -> None:
+    data = a_request((SIMULATOR_HOLD, None))
+    assert wire.decode_request(data, FLEET).request.braking == (SIMULATOR_HOLD, None)
+    # The first envelope's jerk (the fourth float of the first envelope) made negative: refused
+    # as malformed, naming the drone; a flag of 2 too; and one envelope for two drones.
+    start = len(data) - 1 - 5 * 8 - 1
+    jerk = start + 1 + 3 * 8
+    bad = data[:jerk] + struct.pack("<d", -1.0) + data[jerk + 8:]
+    with pytest.raises(WireError, match="drone 0") as e:
+        wire.decode_request(bad, FLEET)
+    assert e.value.reason == "malformed"
+    flag = data[:start] + b"\x02" + data[start + 1:]
+    with pytest.raises(WireError) as e:
+        wire.decode_request(flag, FLEET)
+    assert e.value.reason == "malformed"
+    with pytest.raises(WireError) as e:
+        a_request((SIMULATOR_HOLD,))
+    assert e.value.reason == "shape"

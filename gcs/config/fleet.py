@@ -107,6 +107,7 @@ TOP_KEYS = (
     "vehicles",
     "networks",
     "origin",
+    "failsafe",
 )
 VEHICLE_KEYS = (
     "url", "network", "system_id", "offset", "hover_thrust", "start", "goal", "waypoints",
@@ -555,6 +556,9 @@ class _FleetParser(TableParser):
         for key in ("goal_tolerance", "waypoint_period", "planner", "graph"):
             if key in data:
                 scenario_doc[key] = data[key]
+        # The vehicles' failsafe braking for the certificate: none modelled unless the fleet
+        # file says (real autopilots' envelopes are their own, not the simulator's).
+        scenario_doc["failsafe"] = data.get("failsafe", {"kind": "none"})
         try:
             scenario = parse_scenario(scenario_doc, source=self.source)
         except ScenarioError as e:

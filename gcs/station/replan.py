@@ -23,6 +23,7 @@ from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.backends import Planner
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import StationLog
+from planner.config import BrakingEnvelope
 from planner.graph import adjacency
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenarios.mission import Mission
@@ -111,9 +112,17 @@ class Replanner:
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
             iteration_budget=self.iteration_budget(),
+            braking=self.braking(),
         )
         self._round += 1
         return request
+
+    def braking(self) -> tuple[BrakingEnvelope | None, ...] | None:
+        """What each vehicle's own failsafe does when its setpoints stop, for the planner's
+        certificate (`ReplanRequest.braking`): the scenario's [failsafe] for every vehicle
+        (None: not modelled). The vehicles' autopilots are to say their own (issue 23)."""
+        envelope = self.scenario.failsafe
+        return None if envelope is None else (envelope,) * self.scenario.size
 
     def iteration_budget(self) -> float:
         """[s] the agents may iterate in the next round so that it is done by FINISH_BY of

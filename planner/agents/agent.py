@@ -190,13 +190,13 @@ class Agent:
         back until the other has passed.)"""
         cfg = self.config
         n = cfg.horizon
-        out: list[Capsules] = []
         caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
-        for k in range(caps.count):
-            if caps.modelled[k]:
-                out.append((caps.start[k], caps.end[k], caps.radius[k], caps.active[k]))
-        near = cfg.planning_separation + reach
-        return [c for c in out if _near(self.p_bar, c, near)]
+        ends = np.concatenate([caps.start, caps.end], axis=1)  # (J, 2K, 3)
+        radius = np.concatenate([caps.radius, caps.radius], axis=1)
+        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - radius[None]
+        near = caps.modelled & (gap <= cfg.planning_separation + reach).any(axis=(0, 2))
+        return [(caps.start[k], caps.end[k], caps.radius[k], caps.active[k])
+                for k in np.flatnonzero(near)]
 
     def _paced(self, r: Array) -> Array:
         """The reference moved nearer, so that the plan's speed towards it stays within what
@@ -234,7 +234,7 @@ class Agent:
                 for j in self.rebuilt
             }}
         coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
-                          self.neighbours, self.request.envelopes or ())
+                          self.neighbours, self.request.braking or ())
         self.coupled = list(coupling.coupled)
         self.eta, self.delta = coupling.eta, coupling.delta
         self.w_to, self.p_nb = coupling.p_bar.copy(), coupling.p_bar.copy()
@@ -491,13 +491,4 @@ class Agent:
         )
         self.previous = plan
         return plan
-
-
-def _near(p_bar: Array, caps: Capsules, reach: float) -> bool:
-    """Whether any of the capsules' ends lies within `reach` [m] (plus its radius) of p_bar."""
-    start, end, radius, _ = caps
-    ends = np.concatenate([start, end])
-    r = np.concatenate([radius, radius])
-    d = np.linalg.norm(p_bar[:, None] - ends[None], axis=-1) - r[None]
-    return bool((d <= reach).any())
 

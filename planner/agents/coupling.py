@@ -69,7 +69,7 @@ def couple(
         p_bar: Its linearisation trajectory [m], shape (N + 1, 3).
         intent: Its collision-ignoring optimum [m], shape (N + 1, 3).
         hellos: Every neighbour's Hello (lost ones rebuilt from the request).
-        envelopes: Each drone's failsafe model (`ReplanRequest.envelopes`): each pair's
+        envelopes: Each drone's failsafe model (`ReplanRequest.braking`): each pair's
             separation is raised by both envelopes' widths (planner/safety/spacing.py).
     """
     n = cfg.horizon
@@ -126,13 +126,17 @@ def failsafe_spacing(
     both reach along the pair's line (capped), from both linearisation trajectories, so that
     both drones of a pair compute it from the same floats (their Hellos)."""
     model = list(envelopes) + [None] * (max(i, *comm) + 1 - len(envelopes))
-    width = envelope_radius(p_bar, v0, model[i], cfg.dt)[None] + np.stack(
-        [envelope_radius(p, v, model[j], cfg.dt) for p, v, j in zip(p_bar_nb, v0_nb, comm)])
+    P = len(comm)
+    mine_p = np.broadcast_to(p_bar, (P, *p_bar.shape))
+    mine_v = np.broadcast_to(v0, (P, 3))
+    own = [model[i]] * P
+    theirs = [model[j] for j in comm]
+    width = envelope_radius(mine_p[:1], mine_v[:1], own[:1], cfg.dt) \
+        + envelope_radius(p_bar_nb, v0_nb, theirs, cfg.dt)
     # Along the pairs' lines (untilted: the tilt only slides head-on pairs round).
     line = pair_normals(d_bar, d0, 0.0, limit=limit) * sign[:, None, None]
-    reach = envelope_extent(p_bar, v0, model[i], -line, cfg.dt) + np.stack(
-        [envelope_extent(p, v, model[j], line[q][None], cfg.dt)[0]
-         for q, (p, v, j) in enumerate(zip(p_bar_nb, v0_nb, comm))])
+    reach = envelope_extent(mine_p, mine_v, own, -line, cfg.dt) \
+        + envelope_extent(p_bar_nb, v0_nb, theirs, line, cfg.dt)
     return np.asarray(SPACING_MARGIN + np.maximum(width, np.minimum(reach, CAP)))
 
 

@@ -64,7 +64,7 @@ class ReplanRequest:
             Computed once by the station (`planner.graph.topology`) so that no agent needs the
             whole fleet's adjacency for it; None: each agent computes its own from `adjacency`.
         diameters: The hop diameter of each drone's component, shape (M,) (with `components`).
-        envelopes: What each vehicle's own failsafe does when its setpoints stop (one per
+        braking: What each vehicle's own failsafe does when its setpoints stop (one per
             drone, None for a drone whose failsafe is not modelled; None: none is). The
             certificate then holds whichever vehicles switch to that braking, at any instant
             of the plans they fly (planner/safety/certificate.py). The station fills it from
@@ -84,7 +84,7 @@ class ReplanRequest:
     iteration_budget: float | None = None
     components: tuple[int, ...] | None = None
     diameters: tuple[int, ...] | None = None
-    envelopes: tuple[BrakingEnvelope | None, ...] | None = None
+    braking: tuple[BrakingEnvelope | None, ...] | None = None
 
     @property
     def size(self) -> int:

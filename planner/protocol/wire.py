@@ -11,7 +11,8 @@ Every message is a 22-byte header and float64 arrays of shapes the header fixes 
 request. Version 2 carries a sender's copies of an exchange as one COPIES message, each
 receiver taking its own row (version 1's COPY, one copy to one receiver, kind 3, is gone).
 Version 3's TRAJECTORY carries who converged (planner/admm/stopping.py) as bit masks, where version
-2 carried a table of residuals.
+2 carried a table of residuals. Version 4's REQUEST carries each vehicle's failsafe braking
+(`ReplanRequest.braking`).
 The bodies, with N the horizon:
 
     HELLO       position (3) velocity (3) p_bar (N+1, 3) intent (N+1, 3)
@@ -24,11 +25,13 @@ The bodies, with N the horizon:
     PLAN        a plan record (below), the agent's count of missing messages u32 and the
                 time it spent iterating f64 [s]
     REQUEST     drones M u16, obstacles K u16, flags u8 (1 independent, 2 an iteration
-                budget, 4 the topology), budget f64 [s], t0 f64 [s], iteration budget f64 [s],
-                planner settings (JSON, u16 length), positions/velocities/references (M, 3),
-                adjacency (M, M) u8, active (M) u8, with the topology components (M) u16
-                and diameters (M) u16, obstacles (K, N+1, 3), then per drone u8 (1 when a
-                flown plan follows) and its plan record
+                budget, 4 the topology, 8 the braking), budget f64 [s], t0 f64 [s], iteration
+                budget f64 [s], planner settings (JSON, u16 length), positions/velocities/
+                references (M, 3), adjacency (M, M) u8, active (M) u8, with the topology
+                components (M) u16 and diameters (M) u16, obstacles (K, N+1, 3), then per
+                drone u8 (1 when a flown plan follows) and its plan record, then with the
+                braking per drone u8 (1 when an envelope follows) and the envelope: delay,
+                horizontal and vertical deceleration, jerk, spread f64
 
     plan record: drone u16, round u32, horizon L u16, t0 f64, dt f64, candidate u8
                  (full/short/tail), certified u8, iterations u16, primal f64, dual f64,
@@ -52,14 +55,14 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from planner.config import PlannerConfig
+from planner.config import BrakingEnvelope, PlannerConfig
 from planner.exceptions import ConfigurationError, WireError
 from planner.protocol.messages import Copies, Final, Hello, Message, Trajectory
 from planner.protocol.plan import Obstacle, Plan, ReplanRequest
 
 Array = npt.NDArray[np.float64]
 
-VERSION = 3
+VERSION = 4
 MAGIC = b"SG"
 HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
@@ -69,7 +72,7 @@ HELLO, TRAJECTORY, FINAL, PLAN, REQUEST, COPIES = 1, 2, 4, 5, 6, 7  # 3 was vers
 KIND_NAMES = {HELLO: "hello", TRAJECTORY: "trajectory", FINAL: "final", PLAN: "plan",
               REQUEST: "request", COPIES: "copies"}
 CANDIDATES = ("full", "short", "tail")
-INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY = 1, 2, 4  # the request's flags
+INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY, HAS_BRAKING = 1, 2, 4, 8  # request flags
 MAX_MASK_BYTES = 8192
 """A convergence mask's length bound: one bit per drone id (u16)."""
 
@@ -264,7 +267,7 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
     settings = json.dumps(dataclasses.asdict(cfg), separators=(",", ":")).encode("utf-8")
     topology = req.components is not None and req.diameters is not None
     flags = (INDEPENDENT * req.independent | HAS_ITERATION_BUDGET * (req.iteration_budget is
-             not None) | HAS_TOPOLOGY * topology)
+             not None) | HAS_TOPOLOGY * topology | HAS_BRAKING * (req.braking is not None))
     w = _Writer()
     w.pack("HHBddd", m, len(req.obstacles), flags, envelope.budget, req.t0,
            0.0 if req.iteration_budget is None else req.iteration_budget)
@@ -285,6 +288,13 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
         w.pack("B", int(plan is not None))
         if plan is not None:
             _write_plan(w, plan)
+    if req.braking is not None:
+        if len(req.braking) != m:
+            raise WireError("shape", f"{len(req.braking)} braking envelopes for {m} drones")
+        for env in req.braking:
+            w.pack("B", int(env is not None))
+            if env is not None:
+                w.pack("5d", *(getattr(env, f.name) for f in dataclasses.fields(env)))
     return _header(REQUEST, fleet, req.round_id, 0, STATION, NOBODY, n) + w.bytes()
 
 
@@ -378,7 +388,7 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     except (UnicodeDecodeError, ValueError, TypeError, ConfigurationError) as e:
         raise WireError("malformed", f"planner settings: {e}") from e
     n = config.horizon
-    if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_TOPOLOGY:
+    if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_BRAKING:
         raise WireError("malformed", f"horizon {h.horizon} / settings {n}, budget {budget}, "
                         f"iteration budget {iteration_budget}, flags {flags}")
     positions, velocities, references = (r.array((m, 3)) for _ in range(3))
@@ -399,10 +409,27 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
         if plan is not None and plan.drone != j:
             raise WireError("malformed", f"flown plan {j} is drone {plan.drone}'s")
         flown.append(plan)
+    braking: tuple[BrakingEnvelope | None, ...] | None = None
+    if flags & HAS_BRAKING:
+        braking = tuple(_read_envelope(r, j) for j in range(m))
     r.done()
     request = ReplanRequest(
         h.round_id, t0, positions, velocities, references, adjacency, active, obstacles,
         tuple(flown), bool(flags & INDEPENDENT),
         iteration_budget if flags & HAS_ITERATION_BUDGET else None, components, diameters,
+        braking,
     )
     return RequestEnvelope(request, config, budget)
+
+
+def _read_envelope(r: _Reader, drone: int) -> BrakingEnvelope | None:
+    (present,) = r.unpack("B")
+    if present > 1:
+        raise WireError("malformed", f"braking envelope of drone {drone}: flag {present}")
+    if not present:
+        return None
+    values = r.finite("5d")
+    try:
+        return BrakingEnvelope(*values)
+    except ConfigurationError as e:
+        raise WireError("malformed", f"braking envelope of drone {drone}: {e}") from e

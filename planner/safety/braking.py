@@ -2,10 +2,11 @@
 `planner.config.BrakingEnvelope` and sound bounds of it, for one state and for every state of a
 plan.
 
-The model (BrakingEnvelope's docstring): from the last setpoint at t_s, with the vehicle at
-(p, v) and last commanded acceleration a, it keeps a for the `delay` d, then brakes along its
-velocity at that moment with a jerk-limited, time-optimal stop, then holds; anywhere within
-`spread` of that.
+The model (BrakingEnvelope's docstring): from the last setpoint, with the vehicle at (p, v) and
+last commanded acceleration a, it keeps a for the `delay` d, then brakes: horizontally along its
+horizontal velocity at that moment, vertically on its own, each a jerk-limited time-optimal
+stop; then it holds (PX4's Hold may come back to the altitude it had at the switch: the bound
+covers that too); anywhere within `spread` of that.
 
 One axis (`stop_*`). The stop from speed v and acceleration a with deceleration limit A and
 jerk limit J ramps the acceleration at -J to -a_p, holds it, and ramps it back to 0 at +J,
@@ -20,14 +21,18 @@ monotone, and U grows with v and a and shrinks with A (tests/test_braking.py che
 and that U(v, max(a, 0)) bounds the forward reach and U(0, max(-a, 0)) the backward one for any
 a, against a fine simulation of the stop that shares none of this code).
 
-One state (`switch_bound`). Across the velocity u at brake start the model's acceleration a_perp
-is taken to zero by a stop of its own (reach U(0, |a_perp|)). So after the delay the vehicle
-stays in the capsule
+One state (`switch_bound`). At brake start (p_b, v_b, a) take the frame u along the horizontal
+velocity, w across it (horizontal) and z up. The model moves along u by a stop from
+(|v_bh|, a.u), along w by a stop from (0, |a.w|) (the horizontal acceleration across u taken to
+zero), along z by a stop from (v_bz, a_z); so after the delay the vehicle stays in the box
 
-    [p_b + U(0, a_-) u, p_b + U(|v_b|, a_+) u]  (+)  ball(U(0, |a_perp|) + spread)
+    u in [-U(0, a_u-), U(|v_bh|, a_u+)],   w in +-U(0, |a_w|),
+    z in [-U(|v_bz-|, a_z-), U(v_bz+, a_z+)], widened to the altitude at the switch,
 
-with p_b, v_b the state at brake start, a_+ and a_- the parts of a along u ahead and behind.
-The certificate takes it as occupied from brake start on, forever: a stopped vehicle stays.
+about p_b (a_u+ and a_u- the parts of a.u ahead and behind, and so on), plus the spread. The
+certificate holds it in a capsule along its longest side (radius: the other two half-sides'
+diagonal, plus the spread) and takes it as occupied from brake start on, forever: a stopped
+vehicle stays.
 
 Every state of a plan (`PlanEnvelope`). A plan of zero-order-hold steps holds a_k over step k
 [kT, (k+1)T). A switch at kT + s keeps a_k, so during its delay the vehicle is at
@@ -37,15 +42,15 @@ Every state of a plan (`PlanEnvelope`). A plan of zero-order-hold steps holds a_
 whatever s is: the delay positions of step k's switches are that one curve over
 [kT, (k+1)T + d]. Over step n the vehicle is on its plan or on one of the curves of the steps
 whose delay reaches step n: `delay_tubes` holds them all in one capsule per step, along the
-plan's chord, time-indexed (it holds during step n only). After the delay, the
-capsules of all switches in step k lie in one capsule (`PlanEnvelope.start/end/radius[k]`),
-built around the switch at the step's middle: its brake-start point moves by at most
-|v_m| T/2 + |a_k| T^2/8 along u and |a_k| T^2/8 across it, u turns by at most
-eps = |a_perp| (T/2) / (|v_m| - |a_k| T/2) (only a's part across v_m turns it), which moves
-a reach xi by at most |xi| min(eps, 1) from the segment, and the reaches are
-taken at the extremes of the speed, of a's parts and of the deceleration over the step (U is
-monotone). It is occupied from step `active_from[k]` on: the first step that reaches
-kT + d.
+plan's chord, time-indexed (it holds during step n only). After the delay, the boxes of all
+switches in step k lie in one box in the frame of the switch at the step's middle (m), whose
+capsule is `PlanEnvelope.start/end/radius[k]`: its brake-start point moves by at most
+|v_mh| T/2 + |a_k| T^2/8 along u and |a_k| T^2/8 across it; u turns by at most
+eps = |a_w| (T/2) / (|v_mh| - |a_kh| T/2) (only the horizontal acceleration across u turns it),
+which moves an along-u reach xi by at most |xi| min(eps, 1) across; the reaches are taken at
+the extremes of the speeds and of a's parts over the step (U is monotone); and the altitudes
+at the switch and at brake start are ranges of quadratics. It is occupied from step
+`active_from[k]` on: the first step that reaches kT + d.
 """
 
 from __future__ import annotations
@@ -62,6 +67,8 @@ from planner.safety.continuous import norms
 Array = npt.NDArray[np.float64]
 
 _EPS = 1e-12
+_X = np.array([1.0, 0.0, 0.0])
+_Z = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -144,57 +151,94 @@ def stop_reach(v: npt.ArrayLike, a: npt.ArrayLike, decel: npt.ArrayLike,
     return np.asarray(x + t3 * (v2 - t3 * (0.5 * peak - J * t3 / 6.0)))
 
 
-def decel_along(u: Array, envelope: BrakingEnvelope, slack: npt.ArrayLike = 0.0) -> Array:
-    """The braking deceleration [m/s^2] along unit vectors u (..., 3): `horizontal` for the
-    horizontal part and `vertical` for the vertical one, min(A_h / |u_h|, A_v / |u_z|); with
-    `slack`, the least of it over the unit vectors within that distance of u."""
-    h = np.minimum(np.hypot(u[..., 0], u[..., 1]) + slack, 1.0)
-    z = np.minimum(np.abs(u[..., 2]) + slack, 1.0)
+def decel_along(u: Array, envelope: BrakingEnvelope) -> Array:
+    """The braking deceleration [m/s^2] along unit vectors u (..., 3) within both limits:
+    min(A_h / |u_h|, A_v / |u_z|) (for the planning side's speed limit)."""
+    h = np.hypot(u[..., 0], u[..., 1])
+    z = np.abs(u[..., 2])
     with np.errstate(divide="ignore"):
-        return np.asarray(np.minimum(envelope.horizontal / h, envelope.vertical / z))
+        return np.asarray(np.minimum(envelope.horizontal_deceleration / h,
+                                     envelope.vertical_deceleration / z))
 
 
-def _unit(v: Array, fallback: Array) -> tuple[Array, Array]:
-    n = norms(v)
-    u = np.where(n[..., None] > _EPS, v / np.maximum(n, _EPS)[..., None], fallback)
-    return u, n
+def _frame(v: Array, a: Array) -> tuple[Array, Array, Array]:
+    """The horizontal unit vectors u along v's horizontal part (..., 3) (else along a's, else
+    north), w = z x u across it, and v's horizontal speed."""
+    vh = v * np.array([1.0, 1.0, 0.0])
+    ah = a * np.array([1.0, 1.0, 0.0])
+    speed = norms(vh)
+    na = norms(ah)
+    fallback = np.where((na > _EPS)[..., None], ah / np.maximum(na, _EPS)[..., None], _X)
+    u = np.where((speed > _EPS)[..., None], vh / np.maximum(speed, _EPS)[..., None], fallback)
+    w = np.stack([-u[..., 1], u[..., 0], np.zeros_like(u[..., 0])], axis=-1)
+    return u, w, speed
 
 
 def nominal(envelope: BrakingEnvelope, p: Array, v: Array, a: Array,
             tau: npt.ArrayLike) -> Array:
     """The model's position (T, 3) [m] at times `tau` (T,) [s] after a switch from position p,
-    velocity v and last commanded acceleration a (each (3,)), without the spread."""
+    velocity v and last commanded acceleration a (each (3,)), without the spread (its
+    vertical stop stays where it stops: PX4's return to the switch altitude is not in it)."""
     tau = np.asarray(tau, float)
-    d = envelope.delay
+    d, J = envelope.delay, envelope.jerk
+    Ah, Av = envelope.horizontal_deceleration, envelope.vertical_deceleration
     held = np.minimum(tau, d)[:, None]
     out = p[None] + v[None] * held + 0.5 * a[None] * held**2
     pb, vb = p + v * d + 0.5 * a * d * d, v + a * d
-    u, speed = _unit(vb, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
-    along = float(a @ u)
-    across = a - along * u
-    w, side = _unit(across, np.zeros(3))
+    u, w, speed = _frame(vb, a)
     late = np.maximum(tau - d, 0.0)
-    xi = stop_state(speed, along, decel_along(u, envelope), envelope.jerk, late)[0]
-    eta = stop_state(0.0, side, decel_along(w, envelope) if side > _EPS else 1.0,
-                     envelope.jerk, late)[0]
-    braked = pb[None] + xi[:, None] * u[None] + eta[:, None] * w[None]
+    xi = stop_state(speed, float(a @ u), Ah, J, late)[0]
+    eta = stop_state(0.0, float(a @ w), Ah, J, late)[0]
+    zeta = stop_state(float(vb[2]), float(a[2]), Av, J, late)[0]
+    braked = pb[None] + xi[:, None] * u[None] + eta[:, None] * w[None] + zeta[:, None] * _Z
     return np.where((tau > d)[:, None], braked, out)
+
+
+def _vertical_reach(vz_lo: Array, vz_hi: Array, az: Array, A: float,
+                    J: float) -> tuple[Array, Array]:
+    """(down, up) [m]: the lowest and highest the vertical stop from any speed in
+    [vz_lo, vz_hi] [m/s] with acceleration az reaches (U is monotone in the speed)."""
+    up = stop_reach(np.maximum(vz_hi, 0.0), np.maximum(az, 0.0), A, J)
+    down = stop_reach(np.maximum(-vz_lo, 0.0), np.maximum(-az, 0.0), A, J)
+    return -down, up
+
+
+def _capsule(origin: Array, u: Array, w: Array, along: tuple[Array, Array], across: Array,
+             vertical: tuple[Array, Array], spread: float) -> tuple[Array, Array, Array]:
+    """The capsule (start, end, radius) holding the box origin + [along] u + [-across, across]
+    w + [vertical] z, plus `spread`: along its longest side, of radius the other two
+    half-sides' diagonal (a box lies within that of its long axis)."""
+    a_lo, a_hi = along
+    z_lo, z_hi = vertical
+    a_mid, z_mid = 0.5 * (a_lo + a_hi), 0.5 * (z_lo + z_hi)
+    a_half, z_half = 0.5 * (a_hi - a_lo), 0.5 * (z_hi - z_lo)
+    flat = (a_half >= z_half)[..., None]
+    start = np.where(flat, origin + a_lo[..., None] * u + z_mid[..., None] * _Z,
+                     origin + a_mid[..., None] * u + z_lo[..., None] * _Z)
+    end = np.where(flat, origin + a_hi[..., None] * u + z_mid[..., None] * _Z,
+                   origin + a_mid[..., None] * u + z_hi[..., None] * _Z)
+    side = np.where(flat[..., 0], z_half, a_half)
+    return start, end, np.sqrt(across * across + side * side) + spread
 
 
 def switch_bound(envelope: BrakingEnvelope, p: Array, v: Array,
                  a: Array) -> tuple[Array, Array, float]:
     """The capsule (start [m], end [m], radius [m]) that holds the vehicle from its brake start
     on, after a switch from (p, v, a), spread included (the module's docstring)."""
-    d = envelope.delay
+    d, J = envelope.delay, envelope.jerk
+    Ah, Av = envelope.horizontal_deceleration, envelope.vertical_deceleration
     pb, vb = p + v * d + 0.5 * a * d * d, v + a * d
-    u, speed = _unit(vb, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
-    along = float(a @ u)
-    side = float(norms(a - along * u))
-    A, J = decel_along(u, envelope), envelope.jerk
-    ahead = float(stop_reach(speed, max(along, 0.0), A, J))
-    behind = float(stop_reach(0.0, max(-along, 0.0), A, J))
-    lateral = float(stop_reach(0.0, side, min(envelope.horizontal, envelope.vertical), J))
-    return pb - behind * u, pb + ahead * u, lateral + envelope.spread
+    u, w, speed = _frame(vb, a)
+    au, aw = float(a @ u), abs(float(a @ w))
+    ahead = stop_reach(speed, max(au, 0.0), Ah, J)
+    behind = stop_reach(0.0, max(-au, 0.0), Ah, J)
+    across = stop_reach(0.0, aw, Ah, J)
+    down, up = _vertical_reach(np.asarray(vb[2]), np.asarray(vb[2]), np.asarray(a[2]), Av, J)
+    back = p[2] - pb[2]  # the altitude at the switch, which PX4's Hold flies back to
+    start, end, radius = _capsule(pb, u, w, (-behind, ahead), across,
+                                  (np.minimum(down, back), np.maximum(up, back)),
+                                  envelope.spread)
+    return start, end, float(radius)
 
 
 def outside(envelope: BrakingEnvelope, p: npt.ArrayLike, v: npt.ArrayLike, a: npt.ArrayLike,
@@ -288,34 +332,50 @@ def delay_tubes(positions: Array, velocities: Array, accelerations: Array, dt: f
     return origin + lo[:, None] * u, origin + hi[:, None] * u, radius + spread
 
 
+def _quadratic_range(c0: Array, c1: Array, c2: Array, lo: float,
+                     hi: float) -> tuple[Array, Array]:
+    """The range of c0 + c1 s + c2 s^2 / 2 over s in [lo, hi] (its ends and its vertex)."""
+    def at(s: Array | float) -> Array:
+        return np.asarray(c0 + c1 * s + 0.5 * c2 * s * s)
+    vertex = np.where(np.abs(c2) > _EPS, -c1 / np.where(np.abs(c2) > _EPS, c2, 1.0), lo)
+    inside = (vertex > lo) & (vertex < hi)
+    mid = np.where(inside, at(np.clip(vertex, lo, hi)), at(lo))
+    return (np.minimum(np.minimum(at(lo), at(hi)), mid),
+            np.maximum(np.maximum(at(lo), at(hi)), mid))
+
+
 def plan_envelope(positions: Array, velocities: Array, accelerations: Array, dt: float,
                   envelope: BrakingEnvelope) -> PlanEnvelope:
     """The `PlanEnvelope` of a plan: positions, velocities (L + 1, 3), accelerations (L, 3)."""
     p, v, a = positions[:-1], velocities[:-1], accelerations
     L, T, d = a.shape[0], float(dt), envelope.delay
+    Ah, Av, J = envelope.horizontal_deceleration, envelope.vertical_deceleration, envelope.jerk
     lags = max(int(math.ceil(d / T - 1e-9)), 0)
     tube = delay_tubes(positions, velocities, accelerations, T, lags, envelope.spread)
     h = 0.5 * T
-    pm = p + v * (h + d) + 0.5 * a * (h + d) ** 2
+    pm = p + v * (h + d) + 0.5 * a * (h + d) ** 2  # brake start of the middle switch
     vm = v + a * (h + d)
-    u, speed = _unit(vm, _unit(a, np.array([1.0, 0.0, 0.0]))[0])
-    acc = norms(a)
-    dv = acc * h
-    along = (a * u).sum(axis=-1)
-    side = norms(a - along[:, None] * u)
-    # Only a's part across v_m turns u: by at most atan(|a_perp| h / (|v_m| - |a| h)).
-    slow = speed - dv
-    turn = np.where(slow > _EPS, np.minimum(side * h / np.maximum(slow, _EPS), 2.0), 2.0)
-    A, J = decel_along(u, envelope, turn), envelope.jerk
-    ahead = stop_reach(speed + dv, np.clip(along + acc * turn, 0.0, acc), A, J)
-    behind = stop_reach(0.0, np.clip(-along + acc * turn, 0.0, acc), A, J)
-    lateral = stop_reach(0.0, np.minimum(side + acc * turn, acc),
-                         min(envelope.horizontal, envelope.vertical), J)
-    slide = speed * h + acc * h * h / 2.0  # the brake-start point along u over the step
-    start = pm - (behind + slide)[:, None] * u
-    end = pm + (ahead + slide)[:, None] * u
-    # A reach xi along u(s) is within |xi| min(eps, 1) of the segment along u_m.
-    radius = (lateral + envelope.spread + acc * h * h / 2.0
-              + np.maximum(ahead, behind) * np.minimum(turn, 1.0))
+    u, w, speed = _frame(vm, a)
+    ah = norms(a * np.array([1.0, 1.0, 0.0]))
+    au, aw = (a * u).sum(-1), np.abs((a * w).sum(-1))
+    # Only the horizontal acceleration across u turns u: by at most atan(|a_w| h / slow).
+    slow = speed - ah * h
+    turn = np.where(slow > _EPS, np.minimum(aw * h / np.maximum(slow, _EPS), 2.0), 2.0)
+    ahead = stop_reach(speed + ah * h, np.clip(au + ah * turn, 0.0, ah), Ah, J)
+    behind = stop_reach(0.0, np.clip(-au + ah * turn, 0.0, ah), Ah, J)
+    lateral = stop_reach(0.0, np.minimum(aw + ah * turn, ah), Ah, J)
+    # The brake-start point along u over the step, and the lateral stop turned with w.
+    slide = speed * h + ah * h * h / 2.0 + lateral * np.minimum(turn, 1.0)
+    across = lateral + ah * h * h / 2.0 + np.maximum(ahead, behind) * np.minimum(turn, 1.0)
+    vz, az = vm[:, 2], a[:, 2]
+    down, up = _vertical_reach(vz - np.abs(az) * h, vz + np.abs(az) * h, az, Av, J)
+    # Altitudes relative to the middle switch's brake start: its brake start over the step,
+    # and the altitude at the switch (which PX4's Hold flies back to).
+    b_lo, b_hi = _quadratic_range(np.zeros(L), vz, az, -h, h)
+    s_lo, s_hi = _quadratic_range(p[:, 2] - pm[:, 2], v[:, 2], az, 0.0, T)
+    z_lo = np.minimum(b_lo + down, s_lo)
+    z_hi = np.maximum(b_hi + up, s_hi)
+    start, end, radius = _capsule(pm, u, w, (-(behind + slide), ahead + slide), across,
+                                  (z_lo, z_hi), envelope.spread)
     active = np.arange(L) + max(lags - 1, 0)
     return PlanEnvelope(*tube, start, end, radius, active)

@@ -141,7 +141,7 @@ class CommittedMotions(dict[int, Motion]):
         self._stacks: dict[int, tuple[dict[int, int], Stack]] = {}
 
     def envelope(self, j: int) -> BrakingEnvelope | None:
-        """Drone j's failsafe model (`ReplanRequest.envelopes`), None without one."""
+        """Drone j's failsafe model (`ReplanRequest.braking`), None without one."""
         return self._envelopes[j] if j < len(self._envelopes) else None
 
     @property
@@ -181,7 +181,7 @@ def committed_for(request: ReplanRequest, config: PlannerConfig) -> CommittedMot
     for req, cfg, out in _last:
         if req is request and cfg == config:
             return out
-    out = CommittedMotions(committed_motions(request, config), config, request.envelopes)
+    out = CommittedMotions(committed_motions(request, config), config, request.braking)
     _last[:] = [(request, config, out)]
     return out
 

@@ -133,7 +133,7 @@ def fixed_constraints(
         mid = against.mid.positions[:, 1 : n + 1]
         need = 0.5 * against.floor[:, 1 : n + 1] + 0.5 * cfg.safety_margin
         if envelope is not None:
-            need = need + envelope_radius(p_bar, v0, envelope, cfg.dt)[None, 1:]
+            need = need + envelope_radius(p_bar[None], v0[None], [envelope], cfg.dt)[:, 1:]
         slack = np.minimum(np.sum(normal * (p_bar[1:] - mid), axis=-1).min(axis=-1),
                            np.sum(normal * (intent[1:] - mid), axis=-1).min(axis=-1))
         near = slack <= need.max(axis=-1) + reach
@@ -143,7 +143,8 @@ def fixed_constraints(
             delta_parts.append(need[near])
     if stops:
         eta_s, o_s, delta_s = stop_obstacles(
-            p_bar, envelope_radius(p_bar, v0, envelope, cfg.dt), list(stops), delta)
+            p_bar, envelope_radius(p_bar[None], v0[None], [envelope], cfg.dt)[0], list(stops),
+            delta)
         eta_parts.append(eta_s)
         o_parts.append(o_s)
         delta_parts.append(delta_s)

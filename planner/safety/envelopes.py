@@ -99,6 +99,66 @@ def tubes_vs_tubes(
     return np.asarray(loose.min(axis=-1))
 
 
+CHUNK = 8
+"""Pieces per chunk of the first, coarse look at piece-pairs: chunk-pairs whose bounding
+spheres clear the floor by PRUNE are not looked into."""
+
+
+def _chunks(centre: Array, radius: Array, first: npt.NDArray[np.int64] | None,
+            ) -> tuple[Array, Array, npt.NDArray[np.int64] | None]:
+    """Spheres (.., C, 3), (.., C) holding each CHUNK consecutive pieces' spheres (the last
+    chunk padded with pieces that hold nothing), and the least first step of each."""
+    V, K = radius.shape
+    C = -(-K // CHUNK)
+    pad = C * CHUNK - K
+    if pad:
+        centre = np.concatenate([centre, np.repeat(centre[:, -1:], pad, axis=1)], axis=1)
+        radius = np.concatenate([radius, np.full((V, pad), -np.inf)], axis=1)
+        if first is not None:
+            first = np.concatenate([first, np.repeat(first[:, -1:], pad, axis=1)], axis=1)
+    cc = centre.reshape(V, C, CHUNK, 3)
+    mid = 0.5 * (cc.min(axis=2) + cc.max(axis=2))
+    big = (norms(cc - mid[:, :, None]) + radius.reshape(V, C, CHUNK)).max(axis=2)
+    lo = None if first is None else first.reshape(V, C, CHUNK).min(axis=2)
+    return mid, big, lo
+
+
+def _near_pairs(
+    c1: Array, r1: Array, first: npt.NDArray[np.int64] | None, c2: Array, r2: Array,
+    floor: Array,
+) -> tuple[Array, tuple[npt.NDArray[np.int64], ...], Array]:
+    """The piece-pairs of V sets of K pieces (spheres c1, r1) and J sets of M pieces (c2, r2)
+    that may be nearer than PRUNE over the floor (V, J): the least loose bound (V, J) of
+    all the others, the near pairs' indices (v, j, k, m) and their loose bounds. With
+    `first` (V, K), piece k of the first sets is paired only with pieces m >= first[v, k]
+    (the last one, M - 1, stands for all later)."""
+    V, K = r1.shape
+    J, M = r2.shape
+    m1, b1, lo1 = _chunks(c1, r1, first)
+    m2, b2, _ = _chunks(c2, r2, None)
+    coarse = norms(m1[:, None, :, None] - m2[None, :, None, :]) \
+        - (b1[:, None, :, None] + b2[None, :, None, :]) - floor[:, :, None, None]
+    if lo1 is not None:
+        top = np.minimum(np.arange(m2.shape[1]) * CHUNK + CHUNK - 1, M - 1)
+        coarse = np.where(top[None, None, None, :] >= np.minimum(lo1, M - 1)[:, None, :, None],
+                          coarse, np.inf)
+    far = np.where(coarse >= PRUNE, coarse, np.inf).min(axis=(2, 3))
+    v, j, ck, cm = np.nonzero(coarse < PRUNE)
+    g = np.arange(CHUNK)
+    k = (ck[:, None, None] * CHUNK + g[None, :, None]) + 0 * g[None, None, :]
+    m = (cm[:, None, None] * CHUNK + g[None, None, :]) + 0 * g[None, :, None]
+    vv, jj = np.broadcast_to(v[:, None, None], k.shape), np.broadcast_to(j[:, None, None], k.shape)
+    ok = (k < K) & (m < M)
+    if first is not None:
+        ok &= np.minimum(m, M - 1) >= np.minimum(first[vv, np.minimum(k, K - 1)], M - 1)
+    vv, jj, k, m = vv[ok], jj[ok], k[ok], m[ok]
+    loose = norms(c1[vv, k] - c2[jj, m]) - (r1[vv, k] + r2[jj, m]) - floor[vv, jj]
+    near = loose < PRUNE
+    out = far.copy()
+    np.minimum.at(out, (vv[~near], jj[~near]), loose[~near])
+    return out, (vv[near], jj[near], k[near], m[near]), loose[near]
+
+
 def capsules_vs_tubes(
     start: Array, end: Array, radius: Array, active: npt.NDArray[np.int64],
     tube_start: Array, tube_end: Array, tube_radius: Array, floor: npt.ArrayLike,
@@ -111,20 +171,14 @@ def capsules_vs_tubes(
     if V == 0 or J == 0 or K == 0 or L == 0:
         return np.full((V, J), np.inf)
     floor = np.broadcast_to(np.asarray(floor, float), (V, J))
-    c1, r1 = _spheres(start, end, radius)  # (V, K)
-    c2, r2 = _spheres(tube_start, tube_end, tube_radius)  # (J, L)
-    loose = norms(c1[:, None, :, None] - c2[None, :, None, :]) \
-        - (r1[:, None, :, None] + r2[None, :, None, :]) - floor[:, :, None, None]
-    first = np.minimum(active, L - 1)
-    occupied = np.arange(L)[None, None, None, :] >= first[:, None, :, None]
-    loose = np.where(occupied, loose, np.inf)  # (V, J, K, L)
-    near = loose < PRUNE
-    if near.any():
-        v, j, k, n = np.nonzero(near)
+    c1, r1 = _spheres(start, end, radius)
+    c2, r2 = _spheres(tube_start, tube_end, tube_radius)
+    out, (v, j, k, n), _ = _near_pairs(c1, r1, active, c2, r2, floor)
+    if v.size:
         exact = segment_segment_distance(start[v, k], end[v, k], tube_start[j, n],
                                          tube_end[j, n])
-        loose[v, j, k, n] = exact - (radius[v, k] + tube_radius[j, n]) - floor[v, j]
-    return np.asarray(loose.min(axis=(2, 3)))
+        np.minimum.at(out, (v, j), exact - (radius[v, k] + tube_radius[j, n]) - floor[v, j])
+    return np.asarray(out)
 
 
 def capsules_vs_capsules(
@@ -142,18 +196,15 @@ def capsules_vs_capsules(
     floor = np.broadcast_to(np.asarray(floor, float), (V, J))
     c1, r1 = _spheres(start, end, radius)
     c2, r2 = _spheres(other_start, other_end, other_radius)
-    loose = norms(c1[:, None, :, None] - c2[None, :, None, :]) \
-        - (r1[:, None, :, None] + r2[None, :, None, :]) - floor[:, :, None, None]
-    near = loose < PRUNE
-    if near.any():
-        v, j, k, m = np.nonzero(near)
+    out, (v, j, k, m), _ = _near_pairs(c1, r1, None, c2, r2, floor)
+    if v.size:
         flip = swap[j][:, None]
         a1, b1 = start[v, k], end[v, k]
         a2, b2 = other_start[j, m], other_end[j, m]
         exact = segment_segment_distance(np.where(flip, a2, a1), np.where(flip, b2, b1),
                                          np.where(flip, a1, a2), np.where(flip, b1, b2))
-        loose[v, j, k, m] = exact - (radius[v, k] + other_radius[j, m]) - floor[v, j]
-    return np.asarray(loose.min(axis=(2, 3)))
+        np.minimum.at(out, (v, j), exact - (radius[v, k] + other_radius[j, m]) - floor[v, j])
+    return np.asarray(out)
 
 
 def tubes_vs_planes(

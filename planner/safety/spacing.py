@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -77,53 +78,71 @@ def trajectory_envelope(positions: Array, velocity: Array, envelope: BrakingEnve
                      float(dt))
 
 
-def envelope_radius(positions: Array, velocity: Array, envelope: BrakingEnvelope | None,
+def _stack(positions: Array, velocities: Array, envelopes: Sequence[BrakingEnvelope | None],
+           dt: float) -> tuple[PlanEnvelope | None, npt.NDArray[np.bool_]]:
+    """The `PlanEnvelope`s of J linearisation trajectories (J, N + 1, 3), stacked (J, N, ...)
+    with zeros for those without a model, and which have one."""
+    have = np.array([e is not None for e in envelopes], dtype=bool)
+    if not have.any():
+        return None, have
+    rows = [trajectory_envelope(p, v, e, dt) if e is not None else None
+            for p, v, e in zip(positions, velocities, envelopes)]
+    some = next(r for r in rows if r is not None)
+    fields = ("tube_start", "tube_end", "tube_radius", "start", "end", "radius", "active_from")
+    stacked = {f: np.stack([getattr(r if r is not None else some, f) for r in rows])
+               for f in fields}
+    return PlanEnvelope(**stacked), have
+
+
+def envelope_radius(positions: Array, velocities: Array,
+                    envelopes: Sequence[BrakingEnvelope | None], dt: float) -> Array:
+    """(J, N + 1) [m] how wide the envelopes of J trajectories `positions` (J, N + 1, 3)
+    (starting at `velocities` (J, 3)) are about their paths at each step: the larger of each
+    tube's radius and the radii of the braking capsules entered within `RECENT`, at most
+    `WIDTH_CAP`; zeros without a model."""
+    J, n1 = positions.shape[:2]
+    e, have = _stack(positions, velocities, envelopes, dt)
+    if e is None:
+        return np.zeros((J, n1))
+    n = n1 - 1
+    recent = int(round(RECENT / dt))
+    steps = np.arange(n)[None, :, None]
+    act = e.active_from[:, None, :]
+    occupied = (steps >= act) & (steps <= act + recent)  # (J, N, K)
+    caps = np.where(occupied, e.radius[:, None, :], 0.0).max(axis=-1)
+    out = np.where(have[:, None], np.minimum(np.maximum(e.tube_radius, caps), WIDTH_CAP), 0.0)
+    return np.concatenate([out, out[:, -1:]], axis=1)
+
+
+def envelope_extent(positions: Array, velocities: Array,
+                    envelopes: Sequence[BrakingEnvelope | None], directions: Array,
                     dt: float) -> Array:
-    """(N + 1,) [m] how wide the envelope of the trajectory `positions` (N + 1, 3) is about
-    its path at each step: the larger of its tube's radius and the radii of the braking
-    capsules entered within `RECENT`; zeros without a model."""
-    n1 = positions.shape[0]
-    if envelope is None:
-        return np.zeros(n1)
-    e = trajectory_envelope(positions, velocity, envelope, dt)
-    n = e.radius.shape[0]
+    """How far [m] the envelopes of J trajectories `positions` (J, N + 1, 3) (starting at
+    `velocities` (J, 3)) reach beyond positions[j, n] along the unit vectors `directions`
+    (J, N + 1, 3), at each step n: (J, N + 1); zeros without a model.
+
+    The pieces counted at step n are its tube and the braking capsules entered within
+    `RECENT` (a stop left behind is a place, not a spacing: as a spacing it would grow as
+    the drone flies on, and push the pair apart without end). Velocities and accelerations
+    are the positions' differences (a linearisation trajectory carries no more)."""
+    J, n1 = positions.shape[:2]
+    e, have = _stack(positions, velocities, envelopes, dt)
+    if e is None:
+        return np.zeros((J, n1))
+    n = n1 - 1
+    x = positions[:, :-1]
+    d = directions[:, :n]  # (J, N, 3)
+    base = (d * x).sum(-1)  # (J, N)
+    tube = np.maximum((d * e.tube_start).sum(-1), (d * e.tube_end).sum(-1)) \
+        + e.tube_radius - base
+    ends = np.maximum(np.einsum("jnc,jkc->jnk", d, e.start),
+                      np.einsum("jnc,jkc->jnk", d, e.end)) + e.radius[:, None, :]
     recent = int(round(RECENT / dt))
-    steps = np.arange(n)[:, None]
-    occupied = (steps >= e.active_from[None, :]) & (steps <= e.active_from[None, :] + recent)
-    caps = np.where(occupied, e.radius[None, :], 0.0).max(axis=-1)
-    out = np.minimum(np.maximum(e.tube_radius, caps), WIDTH_CAP)
-    return np.concatenate([out, out[-1:]])
-
-
-def envelope_extent(positions: Array, velocity: Array, envelope: BrakingEnvelope | None,
-                    directions: Array, dt: float) -> Array:
-    """How far [m] the envelope of the trajectory `positions` ((N + 1, 3), starting at
-    velocity (3,) [m/s]) reaches beyond positions[n] along the unit vectors `directions`
-    (P, N + 1, 3), at each step n: (P, N + 1); zeros without a model.
-
-    Velocities and accelerations are the positions' differences (a linearisation trajectory
-    carries no more)."""
-    P, n1 = directions.shape[:2]
-    if envelope is None:
-        return np.zeros((P, n1))
-    p = np.asarray(positions, float)
-    e = trajectory_envelope(positions, velocity, envelope, dt)
-    recent = int(round(RECENT / dt))
-    x = p[:-1]
-    n = e.radius.shape[0]
-    d = directions[:, :n]  # (P, N, 3)
-    tube = np.maximum(((e.tube_start - x)[None] * d).sum(-1),
-                      ((e.tube_end - x)[None] * d).sum(-1)) + e.tube_radius[None]
-    # Braking capsule k reaches x(m) + ... for every step m >= active_from[k].
-    ends = np.maximum(np.einsum("pmc,kc->pmk", d, e.start),
-                      np.einsum("pmc,kc->pmk", d, e.end)) + e.radius[None, None]
-    ends = ends - (d * x[None]).sum(-1)[..., None]
-    # Only the capsules still in flight: a stop left behind is a place, not a spacing (as a
-    # spacing it would grow as the drone moves on, and push the pair apart without end).
-    steps = np.arange(n)[:, None]
-    occupied = (steps >= e.active_from[None, :]) & (steps <= e.active_from[None, :] + recent)
-    caps = np.where(occupied[None], ends, -np.inf).max(axis=-1)
-    out = np.maximum(np.maximum(tube, caps), 0.0)
+    steps = np.arange(n)[None, :, None]
+    act = e.active_from[:, None, :]
+    occupied = (steps >= act) & (steps <= act + recent)
+    caps = np.where(occupied, ends, -np.inf).max(axis=-1) - base
+    out = np.where(have[:, None], np.maximum(np.maximum(tube, caps), 0.0), 0.0)
     return np.concatenate([out, out[:, -1:]], axis=1)
 
 
@@ -131,7 +150,7 @@ CAP = 1.0
 """[m] At most this much reach is added to a pair's separation along its line (a pair that
 cannot keep more apart is slowed instead, `speed_allowed`)."""
 
-SPACING_MARGIN = 0.1
+SPACING_MARGIN = 0.05
 """[m] Added to the separation of every pair with a failsafe model: the certificate judges
 whole steps of capsules, the ADMM samples of linearised constraints (with less, near-misses of
 a few centimetres made half the fallbacks of circle8_swap)."""
