@@ -128,9 +128,15 @@ def test_every_switch_of_a_plan_stays_in_the_plan_s_envelope(seed, env, back) ->
     # In its delay, each vehicle is in the tube of the step it is in ...
     tube = point_segment_distance(x, e.tube_start[n], e.tube_end[n]) - e.tube_radius[n]
     assert tube[held & (t < L * dt)].max(initial=-1.0) <= TOL
-    # ... and after it, in its switch step's braking capsule, occupied by then.
+    # ... and after it, in its switch step's braking capsule, occupied by then, until its
+    # last step; after that in its stop capsule (which it is in at its end too).
     cap = point_segment_distance(x, e.start[k][None], e.end[k][None]) - e.radius[k][None]
-    assert cap[~held].max(initial=-1.0) <= TOL
+    stop = point_segment_distance(x, e.stop_start[k][None], e.stop_end[k][None]) \
+        - e.stop_radius[k][None]
+    braking = ~held & (n <= e.settled_from[k][None])
+    assert cap[braking].max(initial=-1.0) <= TOL
+    assert stop[~held & ~braking].max(initial=-1.0) <= TOL
+    assert stop[-1].max() <= TOL
     first = np.minimum(e.active_from[k], L - 1)
     assert (np.where(held, L, n) >= first[None]).all()
 

@@ -191,12 +191,17 @@ class Agent:
         cfg = self.config
         n = cfg.horizon
         caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
-        ends = np.concatenate([caps.start, caps.end], axis=1)  # (J, 2K, 3)
-        radius = np.concatenate([caps.radius, caps.radius], axis=1)
-        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - radius[None]
+        pieces = caps.pieces
+        # The braking and stop capsules (the tubes are the others' plans: coupled, or planes).
+        hold = caps.capsule
+        start, end = pieces.start, pieces.end
+        radius = np.where(hold, pieces.radius, -np.inf)
+        first, last = pieces.first, pieces.last
+        ends = np.concatenate([start, end], axis=1)  # (J, 2K, 3)
+        r2 = np.concatenate([radius, radius], axis=1)
+        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - r2[None]
         near = caps.modelled & (gap <= cfg.planning_separation + reach).any(axis=(0, 2))
-        return [(caps.start[k], caps.end[k], caps.radius[k], caps.active[k])
-                for k in np.flatnonzero(near)]
+        return [(start[k], end[k], radius[k], first[k], last[k]) for k in np.flatnonzero(near)]
 
     def _paced(self, r: Array) -> Array:
         """The reference moved nearer, so that the plan's speed towards it stays within what
@@ -209,12 +214,13 @@ class Agent:
             return r
         n = self.config.horizon
         caps = committed_reach(self.committed, n + 1, self.others, self.config.dt)
-        # Where the others' committed motions go and can stop at (capsules' ends).
+        stops = caps.pieces
+        held = (caps.capsule & np.isfinite(stops.radius))[..., None]
+        # Where the others' committed motions go and can stop at (the capsules' ends).
         points = np.concatenate([
             np.stack([self.committed[j].positions[: n + 1] for j in self.others]),
-            np.where(caps.modelled[:, None, None], caps.start, _FAR),
-            np.where(caps.modelled[:, None, None], caps.end, _FAR)], axis=1)
-        width = np.where(caps.modelled[:, None], caps.radius, 0.0).max(axis=1)
+            np.where(held, stops.start, _FAR), np.where(held, stops.end, _FAR)], axis=1)
+        width = np.where(held[..., 0], stops.radius, 0.0).max(axis=1)
         clearance = self.config.planning_separation + own.spread + width
         speed = speed_allowed(self.p0, ahead / dist, points, clearance, own)
         carrot = speed / STEADY_GAIN

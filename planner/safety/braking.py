@@ -278,6 +278,10 @@ class PlanEnvelope:
         start, end: (L, 3) [m] the capsule of the braking of the switches in each step.
         radius: (L,) [m] its radius.
         active_from: (L,) the first step each braking capsule may be occupied.
+        settled_from: (L,) the last step of each braking: from the next on the vehicle is in
+            its stop capsule.
+        stop_start, stop_end, stop_radius: (L, 3), (L, 3), (L,) [m] the capsule of the
+            places the switches of each step stop at (from active_from on, for ever).
     """
 
     tube_start: Array
@@ -287,6 +291,10 @@ class PlanEnvelope:
     end: Array
     radius: Array
     active_from: npt.NDArray[np.int64]
+    settled_from: npt.NDArray[np.int64]
+    stop_start: Array
+    stop_end: Array
+    stop_radius: Array
 
 
 def delay_tubes(positions: Array, velocities: Array, accelerations: Array, dt: float,
@@ -300,36 +308,37 @@ def delay_tubes(positions: Array, velocities: Array, accelerations: Array, dt: f
     its vertex); across u it stays within the larger end's distance plus |a_perp| T^2 / 8 of
     the axis (a_perp: a across u). So a straight motion's tube is its chord exactly, and a
     pair at its floor stays there when it moves apart."""
-    p, v, a = positions[:-1], velocities[:-1], accelerations
-    L, T = a.shape[0], float(dt)
+    p, v, a = positions[..., :-1, :], velocities[..., :-1, :], accelerations
+    L, T = a.shape[-2], float(dt)
     n = np.arange(L)[:, None]
     m = np.arange(lags + 1)[None, :]
     valid = n - m >= 0
     k = np.where(valid, n - m, n)  # no step before the plan: the plan itself
     tm = (np.where(valid, m, 0) * T)[..., None]
-    pk, vk, ak = p[k], v[k], a[k]  # (L, M, 3)
+    pk, vk, ak = p[..., k, :], v[..., k, :], a[..., k, :]  # (..., L, M, 3)
     origin = p
-    y0 = pk + vk * tm + 0.5 * ak * tm * tm - origin[:, None]  # each arc at the step's start
+    y0 = pk + vk * tm + 0.5 * ak * tm * tm - origin[..., None, :]  # each arc at its start
     w = vk + ak * tm
-    chord = positions[1:] - positions[:-1]
+    chord = positions[..., 1:, :] - positions[..., :-1, :]
     length = norms(chord)
-    x_axis = np.broadcast_to(np.array([1.0, 0.0, 0.0]), (L, 3))
-    u = np.where((length > 1e-12)[:, None], chord / np.maximum(length, 1e-12)[:, None], x_axis)
-    q0 = (y0 * u[:, None]).sum(axis=-1)
-    q1v = (w * u[:, None]).sum(axis=-1)
-    q2 = (ak * u[:, None]).sum(axis=-1)
+    u = np.where((length > 1e-12)[..., None],
+                 chord / np.maximum(length, 1e-12)[..., None], _X)[..., None, :]
+    q0 = (y0 * u).sum(axis=-1)
+    q1v = (w * u).sum(axis=-1)
+    q2 = (ak * u).sum(axis=-1)
     q1 = q0 + q1v * T + 0.5 * q2 * T * T
     vertex = np.where(np.abs(q2) > _EPS, -q1v / np.where(np.abs(q2) > _EPS, q2, 1.0), -1.0)
     inside = (vertex > 0.0) & (vertex < T)
     qv = np.where(inside, q0 + q1v * vertex + 0.5 * q2 * vertex * vertex, q0)
-    lo = np.minimum(np.minimum(q0, q1), qv).min(axis=1)
-    hi = np.maximum(np.maximum(q0, q1), qv).max(axis=1)
+    lo = np.minimum(np.minimum(q0, q1), qv).min(axis=-1)
+    hi = np.maximum(np.maximum(q0, q1), qv).max(axis=-1)
     y1 = y0 + w * T + 0.5 * ak * T * T
-    across0 = norms(y0 - q0[..., None] * u[:, None])
-    across1 = norms(y1 - q1[..., None] * u[:, None])
-    bend = norms(ak - q2[..., None] * u[:, None]) * T * T / 8.0
-    radius = (np.maximum(across0, across1) + bend).max(axis=1)
-    return origin + lo[:, None] * u, origin + hi[:, None] * u, radius + spread
+    across0 = norms(y0 - q0[..., None] * u)
+    across1 = norms(y1 - q1[..., None] * u)
+    bend = norms(ak - q2[..., None] * u) * T * T / 8.0
+    radius = (np.maximum(across0, across1) + bend).max(axis=-1)
+    u = u[..., 0, :]
+    return origin + lo[..., None] * u, origin + hi[..., None] * u, radius + spread
 
 
 def _quadratic_range(c0: Array, c1: Array, c2: Array, lo: float,
@@ -346,9 +355,10 @@ def _quadratic_range(c0: Array, c1: Array, c2: Array, lo: float,
 
 def plan_envelope(positions: Array, velocities: Array, accelerations: Array, dt: float,
                   envelope: BrakingEnvelope) -> PlanEnvelope:
-    """The `PlanEnvelope` of a plan: positions, velocities (L + 1, 3), accelerations (L, 3)."""
-    p, v, a = positions[:-1], velocities[:-1], accelerations
-    L, T, d = a.shape[0], float(dt), envelope.delay
+    """The `PlanEnvelope` of a plan: positions, velocities (L + 1, 3), accelerations (L, 3)
+    (or of plans stacked along leading axes: (..., L + 1, 3) and so on)."""
+    p, v, a = positions[..., :-1, :], velocities[..., :-1, :], accelerations
+    L, T, d = a.shape[-2], float(dt), envelope.delay
     Ah, Av, J = envelope.horizontal_deceleration, envelope.vertical_deceleration, envelope.jerk
     lags = max(int(math.ceil(d / T - 1e-9)), 0)
     tube = delay_tubes(positions, velocities, accelerations, T, lags, envelope.spread)
@@ -367,15 +377,61 @@ def plan_envelope(positions: Array, velocities: Array, accelerations: Array, dt:
     # The brake-start point along u over the step, and the lateral stop turned with w.
     slide = speed * h + ah * h * h / 2.0 + lateral * np.minimum(turn, 1.0)
     across = lateral + ah * h * h / 2.0 + np.maximum(ahead, behind) * np.minimum(turn, 1.0)
-    vz, az = vm[:, 2], a[:, 2]
+    vz, az = vm[..., 2], a[..., 2]
     down, up = _vertical_reach(vz - np.abs(az) * h, vz + np.abs(az) * h, az, Av, J)
     # Altitudes relative to the middle switch's brake start: its brake start over the step,
     # and the altitude at the switch (which PX4's Hold flies back to).
-    b_lo, b_hi = _quadratic_range(np.zeros(L), vz, az, -h, h)
-    s_lo, s_hi = _quadratic_range(p[:, 2] - pm[:, 2], v[:, 2], az, 0.0, T)
+    b_lo, b_hi = _quadratic_range(np.zeros_like(vz), vz, az, -h, h)
+    s_lo, s_hi = _quadratic_range(p[..., 2] - pm[..., 2], v[..., 2], az, 0.0, T)
     z_lo = np.minimum(b_lo + down, s_lo)
     z_hi = np.maximum(b_hi + up, s_hi)
     start, end, radius = _capsule(pm, u, w, (-(behind + slide), ahead + slide), across,
                                   (z_lo, z_hi), envelope.spread)
-    active = np.arange(L) + max(lags - 1, 0)
-    return PlanEnvelope(*tube, start, end, radius, active)
+    active = np.broadcast_to(np.arange(L) + max(lags - 1, 0), radius.shape)
+    # Where the stops end: the final displacements grow with the speed and the acceleration
+    # (monotone, as the reach), so the step's extremes bound them; vertically PX4 may rest
+    # at the switch altitude instead.
+    speed_lo = np.maximum(speed - ah * h, 0.0)
+    along_lo = np.clip(au - ah * turn, -ah, ah)
+    along_hi = np.clip(au + ah * turn, -ah, ah)
+    last_lo = stop_final(speed_lo, along_lo, Ah, J)
+    last_hi = stop_final(speed + ah * h, along_hi, Ah, J)
+    z_stop = (stop_final(vz - np.abs(az) * h, az, Av, J),
+              stop_final(vz + np.abs(az) * h, az, Av, J))
+    zs_lo = np.minimum(b_lo + z_stop[0], s_lo)
+    zs_hi = np.maximum(b_hi + z_stop[1], s_hi)
+    reach = np.maximum(np.abs(last_lo), np.abs(last_hi))
+    stop = _capsule(pm, u, w, (last_lo - slide, last_hi + slide),
+                    lateral + ah * h * h / 2.0 + reach * np.minimum(turn, 1.0), (zs_lo, zs_hi),
+                    envelope.spread)
+    # The braking lasts at most `stop_time` after its start, (k + 1) T + d at the latest.
+    longest = np.maximum(np.maximum(stop_time(speed + ah * h, ah, Ah, J),
+                                    stop_time(0.0, ah, Ah, J)),
+                         stop_time(np.abs(vz) + np.abs(az) * h, np.abs(az), Av, J))
+    settled = np.ceil((np.arange(1, L + 1) * T + d + longest) / T - 1e-9).astype(np.int64)
+    return PlanEnvelope(*tube, start, end, radius, active, np.maximum(settled, active), *stop)
+
+
+def stop_final(v: npt.ArrayLike, a: npt.ArrayLike, decel: npt.ArrayLike,
+               jerk: float) -> Array:
+    """[m] Where the stop from speed v [m/s] and acceleration a [m/s^2] (any signs) ends:
+    `stop_state` at the stop's end, in closed form."""
+    ph = stop_phases(v, a, decel, jerk)
+    s, p, J = ph.sign, ph.peak, float(jerk)
+    vm = s * np.asarray(v, float)
+    am = s * np.asarray(a, float)
+    t1 = ph.t1
+    x = t1 * (vm + t1 * (0.5 * am + ph.jerk1 * t1 / 6.0))
+    v1 = vm + t1 * (am + 0.5 * ph.jerk1 * t1)
+    x = x + ph.t2 * (v1 - 0.5 * p * ph.t2)
+    v2 = v1 - p * ph.t2
+    t3 = ph.t3
+    return np.asarray(s * (x + t3 * (v2 - t3 * (0.5 * p - J * t3 / 6.0))))
+
+
+def stop_time(v: npt.ArrayLike, a: npt.ArrayLike, decel: float, jerk: float) -> Array:
+    """[s] An upper bound of how long the stop from any speed up to |v| [m/s] and any
+    acceleration up to |a| [m/s^2] lasts: (|a| + 2 A) / J + (|v| + a^2 / (2 J)) / A (its ramps
+    and its hold at most; it grows with |v| and |a|)."""
+    v, a = np.abs(np.asarray(v, float)), np.abs(np.asarray(a, float))
+    return np.asarray((a + 2.0 * decel) / jerk + (v + a * a / (2.0 * jerk)) / decel)

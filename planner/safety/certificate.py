@@ -86,18 +86,23 @@ def certificate_length(
 def committed_part(
     X: Stack, against: Pairs, dt: float,
     failsafe: FailsafePairs | None = None, reach_x: Reach | None = None,
+    talking: Collection[int] = (),
 ) -> tuple[Array, Array]:
     """The margins (V, J) [m] of V stacked plans X against each committed motion, and by
     each pair's planes; with `failsafe` (and the plans' `reach_x`) the least of those and of
-    their envelopes' (planner/safety/failsafe.py)."""
+    their envelopes' (planner/safety/failsafe.py), the planes' only for the drones not
+    `talking` (a talking pair under failsafes keeps from Finals, not planes: `margins`)."""
     vs_tail = _many(X, against.T, against.floor, dt)
     gap = plane_gap(Motion(*(x[:, None] for x in X)), against.normal, against.mid, 1.0, dt)
     planes = 2.0 * (gap - 0.5 * against.floor).min(axis=-1)
     if failsafe is not None and reach_x is not None:
         vs_tail = np.minimum(vs_tail, envelope_margins(reach_x, failsafe.committed,
                                                        failsafe.floor, failsafe.swap))
-        planes = np.minimum(planes, plane_margins(reach_x, against.normal, failsafe.offset,
-                                                  failsafe.floor))
+        silent = np.flatnonzero([j not in talking for j in against.others])
+        if silent.size:
+            planes[:, silent] = np.minimum(planes[:, silent], plane_margins(
+                reach_x, against.normal[silent], failsafe.offset[silent],
+                failsafe.floor[silent]))
     return vs_tail, planes
 
 
@@ -139,7 +144,8 @@ def margins(
         fs = failsafe if failsafe is not None and reaches is not None else None
         if part is None:
             vs_tail, planes = (p[0] for p in committed_part(
-                x, against, dt, fs, None if reaches is None else reaches[0]))
+                x, against, dt, fs, None if reaches is None else reaches[0],
+                () if yields is None else yields[1]))
         else:
             vs_tail, planes = part
         best = planes.copy()
@@ -272,7 +278,8 @@ class Certifier:
         part = None
         if against.others:
             if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
-                vs_tail, planes = committed_part(stack_motions([full]), against, dt, fs, xr)
+                vs_tail, planes = committed_part(stack_motions([full]), against, dt, fs, xr,
+                                                 neighbours)
                 self._part = (length, own.positions, (vs_tail[0], planes[0]))
             part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
@@ -305,7 +312,7 @@ class Certifier:
         xr = reach(motions, [self.envelope] * len(motions), cfg.dt) if fs is not None else None
         out = np.full(len(plans), math.inf)
         if against.others:
-            vs_tail, planes = committed_part(X, against, cfg.dt, fs, xr)
+            vs_tail, planes = committed_part(X, against, cfg.dt, fs, xr, pending)
             # The certificate reuses this part when the first plan is the one sent.
             self._part = (length, plans[0].positions, (vs_tail[0], planes[0].copy()))
             if blocking is not None:

@@ -1,29 +1,25 @@
-"""Pairs of failsafe envelopes (planner/safety/braking.py) as capsules: how close the places
-a drone can be in once its failsafe takes over come to the other drones' and to the
-separating planes.
+"""Pairs of failsafe envelopes (planner/safety/braking.py) as capsules occupied over windows of
+steps: how close the places a drone can be in once its failsafe takes over come to the other
+drones' and to the separating planes.
 
-A drone flying a plan of L steps (its `PlanEnvelope`) is, during step n, either in that step's
-tube (on its plan or in a delay: a capsule that holds during step n only) or in the braking
-capsule of a switch step k with `active_from[k]` <= n, which it never leaves. Two drones may
-switch at any instants, so their distance is at least the least of
+A drone flying a plan of L steps (its `PlanEnvelope`) is, during step n, in one of its
+`Pieces`: the step's tube (on its plan or in a delay; occupied over step n only), the braking
+capsule of a switch step k (from active_from[k] to settled_from[k]), or that step's stop
+capsule (from active_from[k] on, for ever: a stopped vehicle stays). Two drones may switch at
+any instants, so their distance is at least the least distance of two of their pieces whose
+windows share a step. The certificate's length ends with a step at rest, so its last step
+stands for all later times: windows are clipped to it.
 
-1. tube_i(n) vs tube_j(n), step by step (`tubes_vs_tubes`);
-2. braking capsule k of i vs tube_j(n) for every step n >= active_from_i[k], and the same
-   with i and j swapped (`capsules_vs_tubes`);
-3. every braking capsule of i vs every one of j: both are kept once entered
-   (`capsules_vs_capsules`).
-
-The certificate's length ends with a step at rest, so its last step stands for all later
-times: a capsule entered after it is checked against it.
-
-Each function returns margins over a floor: lower bounds, exact (up to rounding) where they
-matter: piece-pairs whose bounding spheres clear the floor by `PRUNE` keep that looser bound.
-The failsafe floors of a pair are computed by both of its drones from the same floats (their
-committed motions) with every piece-pair's arguments in one order (braking capsules first,
-else the lower index first: `swap`), so both get the same values.
+`margins` returns margins over a floor: lower bounds, exact (up to rounding) where they
+matter: pieces are looked at in chunks first, and pairs whose bounding spheres clear the floor
+by `PRUNE` keep that looser bound. The failsafe floors of a pair are computed by both of its
+drones from the same floats (their committed motions) with every piece-pair's arguments in one
+order (the lower index first: `swap`), so both get the same values.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -31,11 +27,40 @@ import numpy.typing as npt
 from planner.safety.continuous import norms
 
 Array = npt.NDArray[np.float64]
+Steps = npt.NDArray[np.int64]
 
 PRUNE = 0.25
 """[m] Piece-pairs whose bounding spheres clear the floor by this take that bound as margin."""
 
+CHUNK = 8
+"""Pieces per chunk of the first, coarse look at piece-pairs: chunk-pairs whose bounding
+spheres clear the floor by PRUNE (or whose windows share no step) are not looked into."""
+
+FOREVER = 2**40
+"""The last step of a piece occupied for ever (a stop)."""
+
 _EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class Pieces:
+    """V sets of K capsules (start, end (V, K, 3) [m], radius (V, K) [m]; -inf: none), each
+    occupied over the steps [first, last] (V, K)."""
+
+    start: Array
+    end: Array
+    radius: Array
+    first: Steps
+    last: Steps
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        V, K = self.radius.shape
+        return int(V), int(K)
+
+    def rows(self, take: npt.NDArray[np.int64]) -> Pieces:
+        return Pieces(self.start[take], self.end[take], self.radius[take], self.first[take],
+                      self.last[take])
 
 
 def _dot(x: Array, y: Array) -> Array:
@@ -66,173 +91,95 @@ def segment_segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Arra
     return norms((p1 + s[..., None] * d1) - (p2 + t[..., None] * d2))
 
 
-def _spheres(start: Array, end: Array, radius: Array) -> tuple[Array, Array]:
-    return 0.5 * (start + end), 0.5 * norms(end - start) + radius
+def _spheres(p: Pieces) -> tuple[Array, Array]:
+    return 0.5 * (p.start + p.end), 0.5 * norms(p.end - p.start) + p.radius
 
 
-def tubes_vs_tubes(
-    start: Array, end: Array, radius: Array,
-    other_start: Array, other_end: Array, other_radius: Array,
-    floor: npt.ArrayLike, swap: npt.NDArray[np.bool_],
-) -> Array:
-    """Margins (V, J) [m] of V plans' tubes (V, L, 3), (V, L, 3), (V, L) against J plans'
-    tubes (J, L, ...), step by step, less the floor (broadcast to (V, J)); pair j is
-    evaluated with the other's tubes first where `swap[j]`."""
-    V, L = radius.shape
-    J = other_radius.shape[0]
-    if V == 0 or J == 0 or L == 0:
-        return np.full((V, J), np.inf)
-    floor = np.broadcast_to(np.asarray(floor, float), (V, J))
-    c1, r1 = _spheres(start, end, radius)
-    c2, r2 = _spheres(other_start, other_end, other_radius)
-    loose = norms(c1[:, None] - c2[None]) - (r1[:, None] + r2[None]) \
-        - floor[:, :, None]  # (V, J, L)
-    near = loose < PRUNE
-    if near.any():
-        v, j, n = np.nonzero(near)
-        flip = swap[j][:, None]
-        a1, b1 = start[v, n], end[v, n]
-        a2, b2 = other_start[j, n], other_end[j, n]
-        exact = segment_segment_distance(np.where(flip, a2, a1), np.where(flip, b2, b1),
-                                         np.where(flip, a1, a2), np.where(flip, b1, b2))
-        loose[v, j, n] = exact - (radius[v, n] + other_radius[j, n]) - floor[v, j]
-    return np.asarray(loose.min(axis=-1))
-
-
-CHUNK = 8
-"""Pieces per chunk of the first, coarse look at piece-pairs: chunk-pairs whose bounding
-spheres clear the floor by PRUNE are not looked into."""
-
-
-def _chunks(centre: Array, radius: Array, first: npt.NDArray[np.int64] | None,
-            ) -> tuple[Array, Array, npt.NDArray[np.int64] | None]:
-    """Spheres (.., C, 3), (.., C) holding each CHUNK consecutive pieces' spheres (the last
-    chunk padded with pieces that hold nothing), and the least first step of each."""
+def _chunks(centre: Array, radius: Array, first: Steps,
+            last: Steps) -> tuple[Array, Array, Steps, Steps]:
+    """Spheres (V, C, 3), (V, C) holding each CHUNK consecutive pieces' spheres (the last
+    chunk padded with pieces that hold nothing), and each chunk's earliest first step and
+    latest last step."""
     V, K = radius.shape
     C = -(-K // CHUNK)
     pad = C * CHUNK - K
     if pad:
-        centre = np.concatenate([centre, np.repeat(centre[:, -1:], pad, axis=1)], axis=1)
-        radius = np.concatenate([radius, np.full((V, pad), -np.inf)], axis=1)
-        if first is not None:
-            first = np.concatenate([first, np.repeat(first[:, -1:], pad, axis=1)], axis=1)
+        def more(x: npt.NDArray, fill: object = None) -> npt.NDArray:
+            tail = np.repeat(x[:, -1:], pad, axis=1) if fill is None else np.full(
+                (V, pad, *x.shape[2:]), fill)
+            return np.concatenate([x, tail], axis=1)
+        centre, radius = more(centre), more(radius, -np.inf)
+        first, last = more(first), more(last)
     cc = centre.reshape(V, C, CHUNK, 3)
     mid = 0.5 * (cc.min(axis=2) + cc.max(axis=2))
     big = (norms(cc - mid[:, :, None]) + radius.reshape(V, C, CHUNK)).max(axis=2)
-    lo = None if first is None else first.reshape(V, C, CHUNK).min(axis=2)
-    return mid, big, lo
+    return (mid, big, first.reshape(V, C, CHUNK).min(axis=2),
+            last.reshape(V, C, CHUNK).max(axis=2))
 
 
-def _near_pairs(
-    c1: Array, r1: Array, first: npt.NDArray[np.int64] | None, c2: Array, r2: Array,
-    floor: Array,
-) -> tuple[Array, tuple[npt.NDArray[np.int64], ...], Array]:
-    """The piece-pairs of V sets of K pieces (spheres c1, r1) and J sets of M pieces (c2, r2)
-    that may be nearer than PRUNE over the floor (V, J): the least loose bound (V, J) of
-    all the others, the near pairs' indices (v, j, k, m) and their loose bounds. With
-    `first` (V, K), piece k of the first sets is paired only with pieces m >= first[v, k]
-    (the last one, M - 1, stands for all later)."""
-    V, K = r1.shape
-    J, M = r2.shape
-    m1, b1, lo1 = _chunks(c1, r1, first)
-    m2, b2, _ = _chunks(c2, r2, None)
+def margins(x: Pieces, y: Pieces, floor: npt.ArrayLike, swap: npt.NDArray[np.bool_],
+            steps: int) -> Array:
+    """Margins (V, J) [m] of every piece of V sets `x` against every piece of J sets `y`
+    whose windows (clipped to the `steps` of the certificate) share a step, less the floor
+    (broadcast to (V, J)); pair j is evaluated with y's pieces first where `swap[j]`."""
+    V, K = x.shape
+    J, M = y.shape
+    if V == 0 or J == 0 or K == 0 or M == 0:
+        return np.full((V, J), np.inf)
+    floor = np.broadcast_to(np.asarray(floor, float), (V, J))
+    end = steps - 1
+    f1, l1 = np.minimum(x.first, end), np.minimum(x.last, end)
+    f2, l2 = np.minimum(y.first, end), np.minimum(y.last, end)
+    c1, r1 = _spheres(x)
+    c2, r2 = _spheres(y)
+    m1, b1, cf1, cl1 = _chunks(c1, r1, f1, l1)
+    m2, b2, cf2, cl2 = _chunks(c2, r2, f2, l2)
     coarse = norms(m1[:, None, :, None] - m2[None, :, None, :]) \
         - (b1[:, None, :, None] + b2[None, :, None, :]) - floor[:, :, None, None]
-    if lo1 is not None:
-        top = np.minimum(np.arange(m2.shape[1]) * CHUNK + CHUNK - 1, M - 1)
-        coarse = np.where(top[None, None, None, :] >= np.minimum(lo1, M - 1)[:, None, :, None],
-                          coarse, np.inf)
-    far = np.where(coarse >= PRUNE, coarse, np.inf).min(axis=(2, 3))
+    meet = (cf1[:, None, :, None] <= cl2[None, :, None, :]) \
+        & (cf2[None, :, None, :] <= cl1[:, None, :, None])
+    coarse = np.where(meet, coarse, np.inf)
+    out = np.where(coarse >= PRUNE, coarse, np.inf).min(axis=(2, 3))
     v, j, ck, cm = np.nonzero(coarse < PRUNE)
     g = np.arange(CHUNK)
-    k = (ck[:, None, None] * CHUNK + g[None, :, None]) + 0 * g[None, None, :]
-    m = (cm[:, None, None] * CHUNK + g[None, None, :]) + 0 * g[None, :, None]
-    vv, jj = np.broadcast_to(v[:, None, None], k.shape), np.broadcast_to(j[:, None, None], k.shape)
+    k = ck[:, None, None] * CHUNK + g[None, :, None] + 0 * g[None, None, :]
+    m = cm[:, None, None] * CHUNK + g[None, None, :] + 0 * g[None, :, None]
+    vv = np.broadcast_to(v[:, None, None], k.shape)
+    jj = np.broadcast_to(j[:, None, None], k.shape)
     ok = (k < K) & (m < M)
-    if first is not None:
-        ok &= np.minimum(m, M - 1) >= np.minimum(first[vv, np.minimum(k, K - 1)], M - 1)
+    kk, mm = np.minimum(k, K - 1), np.minimum(m, M - 1)
+    ok &= (f1[vv, kk] <= l2[jj, mm]) & (f2[jj, mm] <= l1[vv, kk])
     vv, jj, k, m = vv[ok], jj[ok], k[ok], m[ok]
-    loose = norms(c1[vv, k] - c2[jj, m]) - (r1[vv, k] + r2[jj, m]) - floor[vv, jj]
+    reach = r1[vv, k] + r2[jj, m]
+    loose = norms(c1[vv, k] - c2[jj, m]) - reach - floor[vv, jj]
     near = loose < PRUNE
-    out = far.copy()
     np.minimum.at(out, (vv[~near], jj[~near]), loose[~near])
-    return out, (vv[near], jj[near], k[near], m[near]), loose[near]
-
-
-def capsules_vs_tubes(
-    start: Array, end: Array, radius: Array, active: npt.NDArray[np.int64],
-    tube_start: Array, tube_end: Array, tube_radius: Array, floor: npt.ArrayLike,
-) -> Array:
-    """Margins (V, J) [m] of V plans' braking capsules (V, K, 3), (V, K, 3), (V, K), first
-    occupied at steps `active` (V, K), against J plans' tubes (J, L, ...) over the steps the
-    capsule may be occupied, less the floor (broadcast to (V, J))."""
-    V, K = radius.shape
-    J, L = tube_radius.shape
-    if V == 0 or J == 0 or K == 0 or L == 0:
-        return np.full((V, J), np.inf)
-    floor = np.broadcast_to(np.asarray(floor, float), (V, J))
-    c1, r1 = _spheres(start, end, radius)
-    c2, r2 = _spheres(tube_start, tube_end, tube_radius)
-    out, (v, j, k, n), _ = _near_pairs(c1, r1, active, c2, r2, floor)
-    if v.size:
-        exact = segment_segment_distance(start[v, k], end[v, k], tube_start[j, n],
-                                         tube_end[j, n])
-        np.minimum.at(out, (v, j), exact - (radius[v, k] + tube_radius[j, n]) - floor[v, j])
+    vv, jj, k, m = vv[near], jj[near], k[near], m[near]
+    if vv.size:
+        flip = swap[jj][:, None]
+        a1, e1 = x.start[vv, k], x.end[vv, k]
+        a2, e2 = y.start[jj, m], y.end[jj, m]
+        exact = segment_segment_distance(np.where(flip, a2, a1), np.where(flip, e2, e1),
+                                         np.where(flip, a1, a2), np.where(flip, e1, e2))
+        np.minimum.at(out, (vv, jj), exact - (x.radius[vv, k] + y.radius[jj, m]) - floor[vv, jj])
     return np.asarray(out)
 
 
-def capsules_vs_capsules(
-    start: Array, end: Array, radius: Array,
-    other_start: Array, other_end: Array, other_radius: Array,
-    floor: npt.ArrayLike, swap: npt.NDArray[np.bool_],
-) -> Array:
-    """Margins (V, J) [m] of every braking capsule of V plans (V, K, ...) against every one
-    of J plans (J, K', ...), less the floor (broadcast to (V, J)); pair j is evaluated with
-    the other's capsules first where `swap[j]`."""
-    V, K = radius.shape
-    J, K2 = other_radius.shape
-    if V == 0 or J == 0 or K == 0 or K2 == 0:
-        return np.full((V, J), np.inf)
-    floor = np.broadcast_to(np.asarray(floor, float), (V, J))
-    c1, r1 = _spheres(start, end, radius)
-    c2, r2 = _spheres(other_start, other_end, other_radius)
-    out, (v, j, k, m), _ = _near_pairs(c1, r1, None, c2, r2, floor)
-    if v.size:
-        flip = swap[j][:, None]
-        a1, b1 = start[v, k], end[v, k]
-        a2, b2 = other_start[j, m], other_end[j, m]
-        exact = segment_segment_distance(np.where(flip, a2, a1), np.where(flip, b2, b1),
-                                         np.where(flip, a1, a2), np.where(flip, b1, b2))
-        np.minimum.at(out, (v, j), exact - (radius[v, k] + other_radius[j, m]) - floor[v, j])
-    return np.asarray(out)
-
-
-def tubes_vs_planes(
-    start: Array, end: Array, radius: Array, normal: Array, offset: Array, floor: Array,
-) -> Array:
-    """Margins (V, J) [m] of V plans' tubes (V, L, ...) on their side of J pairs' planes,
-    step by step: min over the tube's ends of normal_n' x + offset_n, less its radius and
-    half the floor (J,). Normals (J, L, 3) point to this drone's side; `offset` (J, L) is
-    the least of -normal_n' m(s) over step n (m the pair's mid-motion)."""
-    ends = np.minimum(_dot(start[:, None], normal[None]), _dot(end[:, None], normal[None]))
-    gap = ends + offset[None] - radius[:, None] - 0.5 * floor[None, :, None]
-    return np.asarray(gap.min(axis=-1)) if gap.shape[-1] else np.full(gap.shape[:2], np.inf)
-
-
-def capsules_vs_planes(
-    start: Array, end: Array, radius: Array, active: npt.NDArray[np.int64],
-    normal: Array, offset: Array, floor: Array,
-) -> Array:
-    """Margins (V, J) [m] of V plans' braking capsules on their side of J pairs' planes over
-    every step n each may be occupied (as `tubes_vs_planes`)."""
-    V, K = radius.shape
+def plane_margins(x: Pieces, normal: Array, offset: Array, floor: Array) -> Array:
+    """Margins (V, J) [m] of V sets of pieces on their side of J pairs' planes, over every
+    step n of each piece's window (clipped to the planes' L steps): min over the piece's ends
+    of normal_n' p + offset_n, less its radius and half the floor (J,). Normals (J, L, 3)
+    point to this drone's side; `offset` (J, L) is the least of -normal_n' m(s) over step n
+    (m the pair's mid-motion)."""
+    V, K = x.shape
     J, L = offset.shape
     if V == 0 or J == 0 or K == 0 or L == 0:
         return np.full((V, J), np.inf)
-    ends = np.minimum(_dot(start[:, None, :, None, :], normal[None, :, None, :, :]),
-                      _dot(end[:, None, :, None, :], normal[None, :, None, :, :]))  # (V,J,K,L)
-    gap = ends + offset[None, :, None, :] - radius[:, None, :, None] \
+    ends = np.minimum(_dot(x.start[:, None, :, None, :], normal[None, :, None, :, :]),
+                      _dot(x.end[:, None, :, None, :], normal[None, :, None, :, :]))  # V,J,K,L
+    gap = ends + offset[None, :, None, :] - x.radius[:, None, :, None] \
         - 0.5 * floor[None, :, None, None]
-    first = np.minimum(active, L - 1)
-    occupied = np.arange(L)[None, None, None, :] >= first[:, None, :, None]
-    return np.asarray(np.where(occupied, gap, np.inf).min(axis=(2, 3)))
+    n = np.arange(L)[None, None, None, :]
+    inside = (n >= np.minimum(x.first, L - 1)[:, None, :, None]) \
+        & (n <= np.minimum(x.last, L - 1)[:, None, :, None])
+    return np.asarray(np.where(inside, gap, np.inf).min(axis=(2, 3)))

@@ -78,20 +78,36 @@ def trajectory_envelope(positions: Array, velocity: Array, envelope: BrakingEnve
                      float(dt))
 
 
+_EXTENT_FIELDS = ("tube_start", "tube_end", "tube_radius", "start", "end", "radius",
+                  "active_from")
+
+
 def _stack(positions: Array, velocities: Array, envelopes: Sequence[BrakingEnvelope | None],
-           dt: float) -> tuple[PlanEnvelope | None, npt.NDArray[np.bool_]]:
-    """The `PlanEnvelope`s of J linearisation trajectories (J, N + 1, 3), stacked (J, N, ...)
-    with zeros for those without a model, and which have one."""
+           dt: float) -> tuple[dict[str, Array] | None, npt.NDArray[np.bool_]]:
+    """What `envelope_extent` reads of the `PlanEnvelope`s of J linearisation trajectories
+    (J, N + 1, 3), stacked (J, N, ...) (zeros for those without a model), and which have
+    one."""
     have = np.array([e is not None for e in envelopes], dtype=bool)
     if not have.any():
         return None, have
     rows = [trajectory_envelope(p, v, e, dt) if e is not None else None
             for p, v, e in zip(positions, velocities, envelopes)]
     some = next(r for r in rows if r is not None)
-    fields = ("tube_start", "tube_end", "tube_radius", "start", "end", "radius", "active_from")
-    stacked = {f: np.stack([getattr(r if r is not None else some, f) for r in rows])
-               for f in fields}
-    return PlanEnvelope(**stacked), have
+    return {f: np.stack([getattr(r if r is not None else some, f) for r in rows])
+            for f in _EXTENT_FIELDS}, have
+
+
+@functools.lru_cache(maxsize=512)
+def _width(positions: bytes, velocity: bytes, count: int, envelope: BrakingEnvelope,
+           dt: float) -> Array:
+    e = _envelope(positions, velocity, count, envelope, dt)
+    n = count - 1
+    recent = int(round(RECENT / dt))
+    steps = np.arange(n)[:, None]
+    occupied = (steps >= e.active_from[None, :]) & (steps <= e.active_from[None, :] + recent)
+    caps = np.where(occupied, e.radius[None, :], 0.0).max(axis=-1)
+    out = np.minimum(np.maximum(e.tube_radius, caps), WIDTH_CAP)
+    return np.concatenate([out, out[-1:]])
 
 
 def envelope_radius(positions: Array, velocities: Array,
@@ -99,19 +115,14 @@ def envelope_radius(positions: Array, velocities: Array,
     """(J, N + 1) [m] how wide the envelopes of J trajectories `positions` (J, N + 1, 3)
     (starting at `velocities` (J, 3)) are about their paths at each step: the larger of each
     tube's radius and the radii of the braking capsules entered within `RECENT`, at most
-    `WIDTH_CAP`; zeros without a model."""
+    `WIDTH_CAP`; zeros without a model (memoised per trajectory)."""
     J, n1 = positions.shape[:2]
-    e, have = _stack(positions, velocities, envelopes, dt)
-    if e is None:
-        return np.zeros((J, n1))
-    n = n1 - 1
-    recent = int(round(RECENT / dt))
-    steps = np.arange(n)[None, :, None]
-    act = e.active_from[:, None, :]
-    occupied = (steps >= act) & (steps <= act + recent)  # (J, N, K)
-    caps = np.where(occupied, e.radius[:, None, :], 0.0).max(axis=-1)
-    out = np.where(have[:, None], np.minimum(np.maximum(e.tube_radius, caps), WIDTH_CAP), 0.0)
-    return np.concatenate([out, out[:, -1:]], axis=1)
+    out = np.zeros((J, n1))
+    for q, (p, v, e) in enumerate(zip(positions, velocities, envelopes)):
+        if e is not None:
+            p = np.ascontiguousarray(p, dtype=float)
+            out[q] = _width(p.tobytes(), np.asarray(v, float).tobytes(), n1, e, float(dt))
+    return out
 
 
 def envelope_extent(positions: Array, velocities: Array,
@@ -133,13 +144,13 @@ def envelope_extent(positions: Array, velocities: Array,
     x = positions[:, :-1]
     d = directions[:, :n]  # (J, N, 3)
     base = (d * x).sum(-1)  # (J, N)
-    tube = np.maximum((d * e.tube_start).sum(-1), (d * e.tube_end).sum(-1)) \
-        + e.tube_radius - base
-    ends = np.maximum(np.einsum("jnc,jkc->jnk", d, e.start),
-                      np.einsum("jnc,jkc->jnk", d, e.end)) + e.radius[:, None, :]
+    tube = np.maximum((d * e["tube_start"]).sum(-1), (d * e["tube_end"]).sum(-1)) \
+        + e["tube_radius"] - base
+    ends = np.maximum(np.einsum("jnc,jkc->jnk", d, e["start"]),
+                      np.einsum("jnc,jkc->jnk", d, e["end"])) + e["radius"][:, None, :]
     recent = int(round(RECENT / dt))
     steps = np.arange(n)[None, :, None]
-    act = e.active_from[:, None, :]
+    act = e["active_from"][:, None, :]
     occupied = (steps >= act) & (steps <= act + recent)
     caps = np.where(occupied, ends, -np.inf).max(axis=-1) - base
     out = np.where(have[:, None], np.maximum(np.maximum(tube, caps), 0.0), 0.0)
@@ -156,16 +167,17 @@ whole steps of capsules, the ADMM samples of linearised constraints (with less, 
 a few centimetres made half the fallbacks of circle8_swap)."""
 
 
-Capsules = tuple[Array, Array, Array, npt.NDArray[np.int64]]
-"""Braking capsules: start, end (K, 3) [m], radius (K,) [m], first step occupied (K,)."""
+Capsules = tuple[Array, Array, Array, npt.NDArray[np.int64], npt.NDArray[np.int64]]
+"""Braking and stop capsules: start, end (K, 3) [m], radius (K,) [m], the first and the last
+step each is occupied (K,), (K,)."""
 
 
 def stop_obstacles(p_bar: Array, width: Array, others: list[Capsules],
                    delta: float) -> tuple[Array, Array, Array]:
     """Constraints eta(n)' (w(n) - o(n)) >= delta(n), n = 1..N, that keep a plan near its
     linearisation trajectory `p_bar` (N + 1, 3), of envelope width `width` (N + 1,), clear of
-    other drones' braking capsules (one `Capsules` each): per drone and step n, the capsule
-    occupied by then that is nearest to p_bar(n), its nearest point o(n), the normal from it
+    other drones' braking and stop capsules (one `Capsules` each): per drone and step n, the
+    capsule occupied then that is nearest to p_bar(n), its nearest point o(n), the normal from it
     to p_bar(n), and delta plus both widths, but not more than the drone is from o(n) along
     it now. Returns eta, o (Q, N, 3), delta (Q, N)."""
     n = p_bar.shape[0] - 1
@@ -174,13 +186,15 @@ def stop_obstacles(p_bar: Array, width: Array, others: list[Capsules],
     x = p_bar[1:]
     steps = np.arange(1, n + 1)
     etas, points, deltas = [], [], []
-    for start, end, radius, active in others:
+    for start, end, radius, active, until in others:
         e = end - start
         ee = np.maximum((e * e).sum(-1), 1e-18)
         t = np.clip(((x[:, None] - start[None]) * e[None]).sum(-1) / ee[None], 0.0, 1.0)
         closest = start[None] + t[..., None] * e[None]  # (N, K, 3)
         gap = np.linalg.norm(x[:, None] - closest, axis=-1) - radius[None]
-        gap = np.where(steps[:, None] >= np.minimum(active, n)[None, :], gap, np.inf)
+        occupied = (steps[:, None] >= np.minimum(active, n)[None, :]) \
+            & (steps[:, None] <= until[None, :])
+        gap = np.where(occupied, gap, np.inf)
         k = gap.argmin(axis=1)
         o = closest[np.arange(n), k]
         d = x - o
