@@ -16,6 +16,35 @@ checked the other's, fine; if neither did, both kept their sides of the same pla
 f apart. So every pair is covered whatever each drone chose; and the tail needs no check but
 against lost vehicles (obstacles), which no invariant covers.
 
+With the vehicles' failsafes (`ReplanRequest.braking`), each candidate X of a drone stands for
+every motion its vehicle may fly from the round's start: X itself, or X until any instant,
+then its failsafe's braking (planner/safety/braking.py), which is in X's envelope E(X): at
+each step, one of the pieces of planner/safety/envelopes.py whose windows hold it. Two drones
+switch independently (any subset, at any instants, all at once included), so a pair of
+candidates (X_i, X_j) is safe when X_i keeps its floor f from X_j (as above) and E(X_i) keeps
+the pair's failsafe floor g from E(X_j): every two pieces whose windows share a step are g
+apart. g = min(delta, the distance of E(T_i) from E(T_j)), computed by both drones from the
+same floats (planner/safety/failsafe.py), so E(T_i) and E(T_j) are g apart by construction. The
+rule becomes, for every other drone j:
+
+- E(X_i) keeps g from E(T_j) as well as X_i keeps f from T_j;
+- if i and j talk this round (neighbours of the request's graph, which both know), the lower
+  index goes first: for j > i nothing more; for j < i, j's Final must have arrived, and X_i
+  and E(X_i) must keep f and g from j's full plan F_j and E(F_j);
+- if they do not talk: the planes, with E(X_i) on i's side by g / 2 too (and the plane rule
+  for plans as above).
+
+Take i < j. Both fly tails: E(T_i), E(T_j) are g apart by g's definition, T_i, T_j f apart by
+f's. One flies a tail: the other checked its full plan and envelope against it. Both fly full
+plans: if they talk, j flew F_j only after checking it and E(F_j) against F_i and E(F_i), the
+plan i flew (a Final is the full plan); if they do not, both kept their envelopes on their
+sides of the same planes by g / 2. So every pair is covered whichever switches when, whatever
+each drone chose and whatever messages were lost: a lost Final only makes the later drone of a
+talking pair fly its tail. (Without a priority, two talking drones whose envelopes cross would
+both fall back, round after round.) Switches are covered from the round's start on; a vehicle
+that switched earlier without the station knowing is not (the station must take it out of the
+plan: README, the guarantee).
+
 (An intermediate candidate, such as "the full plan until the next replan, then braking", would
 have to be checked against every candidate of the other drone that it might fly by the plane
 rule: the full plan against the other's braking plans, which fails in every swap. Two
