@@ -1,15 +1,34 @@
-"""Planner settings: the seed's design variables (N, T, delta, a_max, rho, Q, R) and ours."""
+"""Planner settings: the seed's design variables (N, T, delta, a_max, rho, Q, R) and ours.
+
+These dataclasses are also the tables of the scenario and fleet files ([planner], [graph],
+[network]): each field is a key, and what it may hold is its type, with annotated_types
+bounds and, where the words of the error message cannot be derived from them, an `Expect`
+(read by planner/scenarios/reader.py).
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import numpy.typing as npt
+from annotated_types import Ge, Gt, Interval
 
 from planner.exceptions import ConfigurationError
+from planner.world import World
+
+
+@dataclass(frozen=True)
+class Expect:
+    """What a configuration key should hold, as its error message says it ("expected ...")."""
+
+    text: str
+
+
+Positive = Annotated[float, Gt(0), Expect("a number > 0")]
+"""A finite number > 0 (a number that is not finite is told "a finite number")."""
 
 GraphKind = Literal["complete", "none", "sequence", "range"]
 
@@ -37,6 +56,13 @@ class PlannerConfig:
             (the seed's second difference of w).
         tilt: Angle in [rad] by which each pair's constraint normal is turned sideways, so that
             head-on encounters pass each other instead of deadlocking.
+        corridor: Half-width [m] of the corridor around each drone's leg (from its last target,
+            or its start, to its current target) that its plans keep to (0: none): a prism of
+            eight sides, capped and chamfered at its ends (planner/admm/area_rows.py); its
+            vertices are at most 1.17 half-widths from the leg.
+        world: The flight area: floor, ceiling, fence, speed limits and static obstacles
+            (planner/world.py); a scenario's or fleet file's [world] table, not a [planner]
+            key.
     """
 
     horizon: int = 30
@@ -54,6 +80,8 @@ class PlannerConfig:
     model: Literal["zoh", "euler"] = "zoh"
     commands: Literal["prediction", "coordination"] = "prediction"
     tilt: float = 0.25
+    corridor: float = 1.5
+    world: World = field(default=World(), metadata={"key": False})
 
     def __post_init__(self) -> None:
         checks = [
@@ -72,6 +100,8 @@ class PlannerConfig:
             (self.r_acceleration > 0, "r_acceleration must be > 0"),
             (self.safety_margin >= 0, "safety_margin must be >= 0 [m]"),
             (self.tolerance > 0, "tolerance must be > 0 [m]"),
+            (self.corridor >= 0, "corridor must be >= 0 [m] (0: none)"),
+            (isinstance(self.world, World), "world must be a planner.world.World"),
             (self.model in ("zoh", "euler"), "model must be 'zoh' or 'euler'"),
             (
                 self.commands in ("prediction", "coordination"),
@@ -110,9 +140,11 @@ class GraphConfig:
 
     kind: GraphKind = "complete"
     sequence: tuple[npt.NDArray[np.bool_], ...] = field(default_factory=tuple)
-    update_every: int = 1
-    range: float = 3.0
-    max_neighbours: int = 0
+    update_every: Annotated[int, Ge(1), Expect("an integer >= 1 (replans per graph)")] = 1
+    range: Positive = 3.0
+    max_neighbours: Annotated[
+        int, Ge(0), Expect("an integer >= 0 (neighbours per drone; 0: no cap)")
+    ] = 0
 
 
 @dataclass(frozen=True)
@@ -124,7 +156,7 @@ class NetworkConfig:
         seed: Seed of the random draws that decide which messages are lost.
     """
 
-    loss: float = 0.0
+    loss: Annotated[float, Interval(ge=0, le=1)] = 0.0
     seed: int = 0
 
     def __post_init__(self) -> None:

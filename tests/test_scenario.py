@@ -26,13 +26,15 @@ from planner.scenarios.scenario import (
     load_scenario,
     parse_scenario,
 )
+from planner.world import World
 
 
 def test_defaults() -> None:
     scenario = parse_scenario(minimal())
     assert scenario.name == "test"
     assert scenario.description == ""
-    assert scenario.planner == PlannerConfig()
+    # a scenario's world has a floor: 0.5 m above `sim`'s ground, 2 m below the origin
+    assert scenario.planner == PlannerConfig(world=World(floor=-1.5))
     assert scenario.graph == GraphConfig()
     assert scenario.goal_tolerance == 0.05
     assert scenario.waypoint_period is None
@@ -68,6 +70,7 @@ def test_every_planner_field_is_a_key() -> None:
         "model": "euler",
         "commands": "coordination",
         "tilt": 0.0,
+        "corridor": 0.5,
     }
     assert set(data["planner"]) == set(PLANNER_KEYS)
     scenario = parse_scenario(data)
@@ -192,19 +195,19 @@ def test_unknown_key_without_close_match() -> None:
         ("planner.model", "rk4", 'one of "zoh" | "euler"'),
         ("planner.commands", 1, 'one of "prediction" | "coordination"'),
         ("graph.kind", "star", 'one of "complete" | "none" | "sequence" | "range"'),
-        ("graph.update_every", 1.0, "an integer"),
+        ("graph.update_every", 1.0, "an integer >= 1 (replans per graph)"),
         ("graph.update_every", 0, "an integer >= 1 (replans per graph)"),
         ("graph.range", 0, "a number > 0"),
         ("graph.range", -1.5, "a number > 0"),
         ("graph.range", False, "a number > 0"),
-        ("graph.max_neighbours", 2.5, "an integer"),
+        ("graph.max_neighbours", 2.5, "an integer >= 0 (neighbours per drone; 0: no cap)"),
         ("graph.max_neighbours", -1, "an integer >= 0 (neighbours per drone; 0: no cap)"),
         ("duration", 0, "a number > 0"),
         ("duration", "10", "a number > 0"),
         ("duration", math.inf, "a finite number"),
         ("goal_tolerance", -0.1, "a number > 0"),
         ("waypoint_period", 0.0, "a number > 0"),
-        ("name", 3, "a string"),
+        ("name", 3, "a non-empty string"),
         ("name", "  ", "a non-empty string"),
         ("description", ["x"], "a string"),
     ],
@@ -260,13 +263,8 @@ def test_missing_start() -> None:
     data = minimal()
     del data["drones"][1]["start"]
     e = error_of(data)
-    assert (e.key, e.expected) == (
-        "drones[1].start",
-        "a start position [x, y, z] in [m] (required)",
-    )
-    assert (
-        str(e) == "scn.toml: drones[1].start: expected a start position [x, y, z] in [m] (required)"
-    )
+    assert (e.key, e.expected) == ("drones[1].start", f"{VECTOR} (required)")
+    assert str(e) == f"scn.toml: drones[1].start: expected {VECTOR} (required)"
 
 
 def test_missing_goal() -> None:
@@ -283,7 +281,7 @@ def test_no_drones(drones: Any) -> None:
     if drones is None:
         del data["drones"]
         e = error_of(data)
-        assert (e.key, e.expected) == ("drones", "this key (it is required)")
+        assert (e.key, e.expected) == ("drones", "at least one [[drones]] table (required)")
     else:
         data["drones"] = drones
         e = error_of(data)
@@ -297,12 +295,15 @@ def test_drone_not_a_table() -> None:
     assert (e.key, e.expected) == ("drones[1]", "a table")
 
 
-@pytest.mark.parametrize("key", ["name", "duration"])
-def test_required_top_level(key: str) -> None:
+@pytest.mark.parametrize(
+    ("key", "expected"),
+    [("name", "a non-empty string (required)"), ("duration", "a number > 0 (required)")],
+)
+def test_required_top_level(key: str, expected: str) -> None:
     data = minimal()
     del data[key]
     e = error_of(data)
-    assert (e.key, e.expected) == (key, "this key (it is required)")
+    assert (e.key, e.expected, e.got) == (key, expected, None)
 
 
 def test_section_not_a_table() -> None:

@@ -1,50 +1,72 @@
-"""A scenario's [failsafe] table: what the vehicles' own failsafe does when setpoints stop, as
-the planner's certificate bounds it (`planner.config.BrakingEnvelope`), for every drone of
-`swarm-gcs plan` and `swarm-gcs sim` (the station fills it per vehicle from its autopilot)::
+"""A scenario's or fleet file's [failsafe] table: what the vehicles' own failsafe does when
+setpoints stop, as the planner's certificate bounds it (`planner.config.BrakingEnvelope`), for
+every drone of `swarm-gcs plan` and `swarm-gcs sim` (the station fills it per vehicle from its
+autopilot)::
 
     [failsafe]
-    kind = "simulator"    # "simulator" (default) | "px4": a preset | "none": not modelled
-    delay = 0.5           # [s] optional: any field of the preset replaced
-    horizontal = 3.0      # [m/s^2]
-    vertical = 3.0        # [m/s^2]
-    jerk = 4.0            # [m/s^3]
-    spread = 0.15         # [m]
+    kind = "simulator"              # "simulator" | "px4": a preset | "none": not modelled
+                                    # (default: "simulator" in scenarios, "none" in fleet files)
+    delay = 0.5                     # [s] optional: any field of the preset replaced
+    horizontal_deceleration = 3.0   # [m/s^2]
+    vertical_deceleration = 3.0     # [m/s^2]
+    jerk = 4.0                      # [m/s^3]
+    spread = 0.15                   # [m]
 
 With "none" the certificate assumes that every vehicle flies its plans (the guarantee before
-issue 23), and no other key may be given.
+issue 23), and no other key may be given. The types are checked by the one reader
+(planner/scenarios/reader.py) with the rest of the file; what spans keys (a field with kind
+"none", an envelope that does not work) is checked here, naming the key.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Annotated, Literal
 
-from planner.config import PX4_HOLD_DEFAULTS, SIMULATOR_HOLD, BrakingEnvelope
+from annotated_types import Ge
+
+from flightmath.errors import ConfigFileError
+from planner.config import PX4_HOLD_DEFAULTS, SIMULATOR_HOLD, BrakingEnvelope, Expect, Positive
 from planner.exceptions import ConfigurationError
-from planner.scenarios.toml_tables import TableParser
 
+Fail = Callable[..., ConfigFileError]
+"""`fail(key, expected, got=None)`: the file's error, naming its source."""
+
+Kind = Literal["simulator", "px4", "none"]
 PRESETS: dict[str, BrakingEnvelope | None] = {
     "simulator": SIMULATOR_HOLD, "px4": PX4_HOLD_DEFAULTS, "none": None,
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(BrakingEnvelope))
-FAILSAFE_KEYS = ("kind", *FIELDS)
 DEFAULT_FAILSAFE = SIMULATOR_HOLD
+NonNegative = Annotated[float, Ge(0.0), Expect("a number >= 0")]
 
 
-def parse_failsafe(parser: TableParser, table: Mapping[str, Any]) -> BrakingEnvelope | None:
-    """The [failsafe] table's envelope (None for kind "none"); errors name the key."""
-    parser.check_keys(table, FAILSAFE_KEYS, "failsafe.")
-    kind = parser.choice(table.get("kind", "simulator"), "failsafe.kind", tuple(PRESETS))
+@dataclass(frozen=True, kw_only=True)
+class FailsafeTable:
+    """The [failsafe] table as written (kind None: the file's default kind)."""
+
+    kind: Kind | None = None
+    delay: NonNegative | None = None
+    horizontal_deceleration: Positive | None = None
+    vertical_deceleration: Positive | None = None
+    jerk: Positive | None = None
+    spread: NonNegative | None = None
+
+
+def failsafe_of(table: FailsafeTable, default: Kind, fail: Fail) -> BrakingEnvelope | None:
+    """The envelope of a file's [failsafe] `table` (None for kind "none"), its kind `default`
+    where the table gives none; errors name the key."""
+    kind = table.kind or default
     preset = PRESETS[kind]
-    given = [k for k in FIELDS if k in table]
+    given = {k: getattr(table, k) for k in FIELDS if getattr(table, k) is not None}
     if preset is None:
         if given:
-            raise parser.error(f"failsafe.{given[0]}", 'no value with kind = "none"',
-                               table[given[0]])
+            key, value = next(iter(given.items()))
+            raise fail(f"failsafe.{key}", 'no value with kind = "none"', value)
         return None
-    values = {k: parser.number(table[k], f"failsafe.{k}") for k in given}
     try:
-        return dataclasses.replace(preset, **values)
-    except ConfigurationError as e:
-        raise parser.error("failsafe", f"an envelope that works ({e})") from e
+        return dataclasses.replace(preset, **given)
+    except ConfigurationError as e:  # pragma: no cover - the types' bounds come first
+        raise fail("failsafe", f"an envelope that works ({e})") from e
