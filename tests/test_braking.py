@@ -16,13 +16,13 @@ from planner.exceptions import ConfigurationError
 from planner.safety.braking import (
     nominal,
     outside,
-    plan_envelope,
     point_segment_distance,
     stop_reach,
     stop_state,
     switch_bound,
 )
 from planner.safety.commitment import Motion
+from planner.safety.plan_envelope import plan_envelope
 
 TOL = 3e-3
 """[m] The fine simulation's own error (its 0.5 ms steps: under 1.5 mm) and sampling."""

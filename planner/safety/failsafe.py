@@ -19,11 +19,11 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.config import BrakingEnvelope
-from planner.safety.braking import PlanEnvelope, plan_envelope
 from planner.safety.commitment import CommittedMotions, Motion, plane_gap
 from planner.safety.continuous import norms
 from planner.safety.envelopes import FOREVER, Pieces, Steps, margins
 from planner.safety.envelopes import plane_margins as envelope_plane_margins
+from planner.safety.plan_envelope import PlanEnvelope, plan_envelope
 
 Array = npt.NDArray[np.float64]
 

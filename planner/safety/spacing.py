@@ -37,7 +37,8 @@ import numpy as np
 import numpy.typing as npt
 
 from planner.config import BrakingEnvelope
-from planner.safety.braking import PlanEnvelope, decel_along, plan_envelope, stop_reach
+from planner.safety.braking import decel_along, stop_reach
+from planner.safety.plan_envelope import PlanEnvelope, plan_envelope
 
 Array = npt.NDArray[np.float64]
 
