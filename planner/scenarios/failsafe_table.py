@@ -5,7 +5,7 @@ autopilot)::
 
     [failsafe]
     kind = "simulator"              # "simulator" | "px4": a preset | "none": not modelled
-                                    # (default: "simulator" in scenarios, "none" in fleet files)
+                                    # (default "none": DEFAULT_KIND)
     delay = 0.5                     # [s] optional: any field of the preset replaced
     horizontal_deceleration = 3.0   # [m/s^2]
     vertical_deceleration = 3.0     # [m/s^2]
@@ -13,9 +13,13 @@ autopilot)::
     spread = 0.15                   # [m]
 
 With "none" the certificate assumes that every vehicle flies its plans (the guarantee before
-issue 23), and no other key may be given. The types are checked by the one reader
-(planner/scenarios/reader.py) with the rest of the file; what spans keys (a field with kind
-"none", an envelope that does not work) is checked here, naming the key.
+issue 23), and no other key may be given. It is the default while the envelopes cost what they
+cost today (seed_custom planned with "simulator": no drone within its tolerance after 10 s,
+4 of 5 after 20 s; replans 8 times slower): a scenario asks for them by naming a kind.
+
+The types are checked by the one reader (planner/scenarios/reader.py) with the rest of the
+file; what spans keys (a field with kind "none", an envelope that does not work) is checked
+here, naming the key.
 """
 
 from __future__ import annotations
@@ -39,7 +43,9 @@ PRESETS: dict[str, BrakingEnvelope | None] = {
     "simulator": SIMULATOR_HOLD, "px4": PX4_HOLD_DEFAULTS, "none": None,
 }
 FIELDS = tuple(f.name for f in dataclasses.fields(BrakingEnvelope))
-DEFAULT_FAILSAFE = SIMULATOR_HOLD
+DEFAULT_KIND: Kind = "none"
+"""The kind of a file whose [failsafe] table names none (scenario and fleet files alike)."""
+DEFAULT_FAILSAFE = PRESETS[DEFAULT_KIND]
 NonNegative = Annotated[float, Ge(0.0), Expect("a number >= 0")]
 
 

@@ -23,8 +23,9 @@ A scenario is a TOML file (a contract other tools read and write)::
     loss = 0.0                # probability in [0, 1] that a message is lost
     seed = 0                  # seed of the draws that decide which messages are lost
 
-    [failsafe]                # optional: the vehicles' own braking when setpoints stop
-    kind = "simulator"        # planner.scenarios.failsafe_table ("px4", "none", fields)
+    [failsafe]                # optional: the vehicles' own braking when setpoints stop, for
+    kind = "simulator"        # the certificate (planner.scenarios.failsafe_table: "px4",
+                              # fields; default "none": not modelled)
 
     [[drones]]
     start = [0.0, 0.5, 0.0]   # [m] fleet frame: x north, y east, z up; starts at rest
@@ -67,7 +68,13 @@ from planner.config import (
 from planner.exceptions import ScenarioError
 from planner.scenarios import reader
 from planner.scenarios.checks import adjacency_sequence, separation_warnings
-from planner.scenarios.failsafe_table import DEFAULT_FAILSAFE, FailsafeTable, Kind, failsafe_of
+from planner.scenarios.failsafe_table import (
+    DEFAULT_FAILSAFE,
+    DEFAULT_KIND,
+    FailsafeTable,
+    Kind,
+    failsafe_of,
+)
 from planner.scenarios.world import WorldTable, check_points, world_of
 from planner.world import SCENARIO_GROUND
 
@@ -266,7 +273,7 @@ def scenario_of(
     error: type[ConfigFileError] = ScenarioError,
     prefix: str = "drones",
     ground: float = SCENARIO_GROUND,
-    failsafe: Kind = "simulator",
+    failsafe: Kind = DEFAULT_KIND,
 ) -> Scenario:
     """The scenario of a file's `settings` and `drones`: goals from waypoints, the graph's
     matrices checked in `document`, the flight area (`ground` [m]: the ground's z in the
