@@ -3,11 +3,26 @@ replan time of scenarios on the ideal plant, or of `swarm-gcs sim` runs already 
 
     python benchmarks/bench_envelope.py plan [SCENARIO.toml ...] [--set KEY=VALUE ...]
     python benchmarks/bench_envelope.py sim SCENARIO.toml RUN_DIR [--set KEY=VALUE ...]
+    python benchmarks/bench_envelope.py --quick     # seed_custom's first 2 s, "simulator"
 
 One JSON line per scenario or run. Time to goals [s] is the first time from which every drone
 stays within the scenario's goal tolerance to the end (null when some drone never settles).
 Default scenarios: seed_custom, circle8_swap, sphere24_swap. Run it under the shared lock
 (flock /tmp/swarm-flight.lock ...): replan times measured on a busy machine mean nothing.
+Give `--set failsafe.kind=simulator` (or "px4") for the envelopes, and compare with the
+default "none" (the certificate without the vehicles' failsafes).
+
+Fields of a plan row:
+- benchmark: "envelope_plan"
+- scenario, overrides: the scenario's name and the --set overrides
+- time_to_goals_s: [s] or null
+- fallbacks, uncertified: drone-rounds that flew their tail, and that were not certified
+- min_separation: [m] the smallest distance of any pair on the ideal plant (100 Hz samples)
+- replan_ms_p50, replan_ms_max: [ms] wall time of the fleet's replans
+
+A sim row has benchmark "envelope_sim", run, scenario, time_to_goals_s, reached, drones,
+max_goal_error, fallbacks, uncertified, min_separation (the truth's), violations,
+replan_ms_p50 and deadline_misses.
 """
 
 from __future__ import annotations
@@ -93,10 +108,14 @@ def sim_case(scenario_path: Path, run: Path, overrides: list[str]) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mode", choices=("plan", "sim"))
+    parser.add_argument("mode", nargs="?", default="plan", choices=("plan", "sim"))
     parser.add_argument("paths", nargs="*", type=Path)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--quick", action="store_true", help="seed_custom's first 2 s only")
     args = parser.parse_intermixed_args()
+    if args.quick:
+        args.mode, args.paths = "plan", [ROOT / "config" / "scenarios" / "seed_custom.toml"]
+        args.overrides = ["failsafe.kind=simulator", *args.overrides, "duration=2.0"]
     if args.mode == "plan":
         paths = args.paths or [ROOT / "config" / "scenarios" / f"{n}.toml" for n in DEFAULT]
         for path in paths:

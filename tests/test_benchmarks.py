@@ -78,6 +78,12 @@ def check_centralised(rows: list[dict[str, Any]], tmp: Path) -> None:
     assert row["cost_flown"] >= row["cost_admm"]
 
 
+def check_envelope(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["scenario"] == "seed-custom" and row["uncertified"] == 0
+    assert row["min_separation"] >= 0.4 - 1e-3 and row["replan_ms_p50"] > 0
+
+
 def check_zenoh(rows: list[dict[str, Any]], tmp: Path) -> None:
     [row] = rows
     assert row["rounds"] == 3 and row["one_way_latency_ms"] > 0
@@ -90,6 +96,7 @@ QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]]
     "bench_scale": (["--plot", "{tmp}/scale.png"], check_scale),
     "bench_centralised": ([], check_centralised),
     "bench_zenoh": ([], check_zenoh),
+    "bench_envelope": ([], check_envelope),
 }
 
 
