@@ -13,9 +13,10 @@ the planner's certificate):
   frozen 1.5 s, then the station-vehicle MAVLink link blacked out 1 s and 3 s (one flight):
   every vehicle's own failsafe brakes, and every one is resumed from where it is once the
   station or the link is back, every goal reached. Their separation through a fleet-wide
-  failsafe is the planner's braking certificate's to keep (branch `envelope`): until the
-  request carries the vehicles' braking it is an expected failure, checked and reported,
-  not asserted.
+  failsafe is the planner's braking certificate's to keep ([failsafe] in the scenario:
+  `ReplanRequest.braking`). sphere24 flies with kind "none" (the default) while the envelopes
+  cost what they cost (a sphere24 with the simulator's envelope reached 0/24 goals), so a
+  violation there is an expected failure, checked and reported, not asserted.
 
 The suite's default set is the first flight (about a minute); the second main-freeze flight
 and the whole-station flight are `slow` (they run in CI too).
@@ -39,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from bench_faults import Fault, fly  # noqa: E402
 
-from gcs.station.replan import REQUEST_FIELDS  # noqa: E402
+from planner.scenarios.scenario import load_scenario  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SPHERE = ROOT / "config" / "scenarios" / "sphere24_swap.toml"
@@ -138,10 +139,9 @@ def test_the_whole_station_frozen_and_the_link_blacked_out_are_resumed(tmp_path:
     assert all(summary["reached"]), summary["goal_error"]
     if why is not None:
         print(f"(blackouts skipped: {why})")
-    if "braking" not in REQUEST_FIELDS:
-        if summary["violations"]:
-            pytest.xfail(
-                f"a fleet-wide failsafe came to {summary['min_separation']:.3f} m (delta "
-                f"{DELTA}): the planner does not keep the braking envelopes clear yet"
-            )
+    if load_scenario(SPHERE).failsafe is None and summary["violations"]:
+        pytest.xfail(
+            f"a fleet-wide failsafe came to {summary['min_separation']:.3f} m (delta {DELTA}): "
+            "sphere24's [failsafe] is \"none\", its braking envelopes are not planned around"
+        )
     assert_safe_and_done(summary)

@@ -60,6 +60,9 @@
                                       # default floor is z = 0.5 m, the fleet frame's z = 0
                                       # being the ground; `serve` checks every vehicle against
                                       # it before take-off (gcs/station/area_check.py)
+    [failsafe]                        # as in scenarios (planner/scenarios/failsafe_table.py),
+                                      # but kind "none" unless given: a real autopilot's
+                                      # braking is its own, not the simulator's
 
     [[networks]]                      # optional: a MAVLink network, one system-id namespace
     name = "radio1"                   # (one MAVSDK instance each)
@@ -424,6 +427,8 @@ class _Fleet:
             error=FleetConfigError,
             prefix="vehicles",
             ground=FLEET_GROUND,
+            # None modelled unless the file says: real autopilots' envelopes are their own.
+            failsafe="none",
         )
         period = scenario.planner.replan_period
         if period < MIN_REPLAN_PERIOD:

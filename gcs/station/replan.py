@@ -18,15 +18,14 @@ import collections
 import dataclasses
 import logging
 from collections.abc import Callable, Sequence
-from typing import Any
 
-import planner.config
 from flightmath.log_throttle import Throttle
 from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.backends import Planner
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import StationLog
 from gcs.vehicles.session import VehicleSession
+from planner.config import BrakingEnvelope
 from planner.graph import adjacency
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenarios.mission import Mission
@@ -58,16 +57,12 @@ COST_MEMORY = 3
 REQUEST_FIELDS = frozenset(f.name for f in dataclasses.fields(ReplanRequest))
 
 
-def planner_envelopes(sessions: Sequence[VehicleSession]) -> tuple[Any, ...] | None:
-    """Each vehicle's braking envelope as the planner takes it (`planner.config.
-    BrakingEnvelope(delay, horizontal, vertical, jerk, spread)`, in fleet order; None for a
-    vehicle whose failsafe is not known), from its autopilot adapter (learnt from its
-    HEARTBEAT, `VehicleSession.braking`); None while the planner has no such type."""
-    envelope = getattr(planner.config, "BrakingEnvelope", None)
-    if envelope is None:
-        return None
+def planner_envelopes(sessions: Sequence[VehicleSession]) -> tuple[BrakingEnvelope | None, ...]:
+    """Each vehicle's braking envelope as the planner takes it, in fleet order, from its
+    autopilot adapter (learnt from its HEARTBEAT, `VehicleSession.braking`; None for a vehicle
+    whose failsafe is not known)."""
     return tuple(
-        None if b is None else envelope(b.delay, b.horizontal, b.vertical, b.jerk, b.spread)
+        None if b is None else BrakingEnvelope(b.delay, b.horizontal, b.vertical, b.jerk, b.spread)
         for b in (s.braking for s in sessions)
     )
 
@@ -122,9 +117,6 @@ class Replanner:
         active = self.fleet.active()
         t0 = t_read + lead
         self.mission.update(t_read, positions, velocities)
-        extra: dict[str, Any] = {}
-        if "braking" in REQUEST_FIELDS:  # the planner keeps every failsafe braking clear
-            extra["braking"] = planner_envelopes(self.fleet.sessions)
         request = ReplanRequest(
             round_id=self._round,
             t0=t0,
@@ -137,10 +129,22 @@ class Replanner:
             flown=self.fleet.flown() if flown is None else flown,
             independent=self.scenario.graph.kind == "none",
             iteration_budget=self.iteration_budget(),
-            **extra,
+            braking=self.braking(),
         )
         self._round += 1
         return request
+
+    def braking(self) -> tuple[BrakingEnvelope | None, ...] | None:
+        """What each vehicle's own failsafe does when its setpoints stop, for the planner's
+        certificate (`ReplanRequest.braking`). None while the scenario's (or fleet file's)
+        [failsafe] kind is "none", the default: the certificate then assumes the plans are
+        flown. Otherwise each vehicle's envelope as its autopilot adapter measured it
+        (`VehicleSession.braking`), the file's for a vehicle whose adapter knows none."""
+        envelope = self.scenario.failsafe
+        if envelope is None:
+            return None
+        measured = planner_envelopes(self.fleet.sessions)
+        return tuple(envelope if m is None else m for m in measured)
 
     def iteration_budget(self) -> float:
         """[s] the agents may iterate in the next round so that it is done by FINISH_BY of

@@ -16,6 +16,35 @@ checked the other's, fine; if neither did, both kept their sides of the same pla
 f apart. So every pair is covered whatever each drone chose; and the tail needs no check but
 against lost vehicles (obstacles), which no invariant covers.
 
+With the vehicles' failsafes (`ReplanRequest.braking`), each candidate X of a drone stands for
+every motion its vehicle may fly from the round's start: X itself, or X until any instant,
+then its failsafe's braking (planner/safety/braking.py), which is in X's envelope E(X): at
+each step, one of the pieces of planner/safety/envelopes.py whose windows hold it. Two drones
+switch independently (any subset, at any instants, all at once included), so a pair of
+candidates (X_i, X_j) is safe when X_i keeps its floor f from X_j (as above) and E(X_i) keeps
+the pair's failsafe floor g from E(X_j): every two pieces whose windows share a step are g
+apart. g = min(delta, the distance of E(T_i) from E(T_j)), computed by both drones from the
+same floats (planner/safety/failsafe.py), so E(T_i) and E(T_j) are g apart by construction. The
+rule becomes, for every other drone j:
+
+- E(X_i) keeps g from E(T_j) as well as X_i keeps f from T_j;
+- if i and j talk this round (neighbours of the request's graph, which both know), the lower
+  index goes first: for j > i nothing more; for j < i, j's Final must have arrived, and X_i
+  and E(X_i) must keep f and g from j's full plan F_j and E(F_j);
+- if they do not talk: the planes, with E(X_i) on i's side by g / 2 too (and the plane rule
+  for plans as above).
+
+Take i < j. Both fly tails: E(T_i), E(T_j) are g apart by g's definition, T_i, T_j f apart by
+f's. One flies a tail: the other checked its full plan and envelope against it. Both fly full
+plans: if they talk, j flew F_j only after checking it and E(F_j) against F_i and E(F_i), the
+plan i flew (a Final is the full plan); if they do not, both kept their envelopes on their
+sides of the same planes by g / 2. So every pair is covered whichever switches when, whatever
+each drone chose and whatever messages were lost: a lost Final only makes the later drone of a
+talking pair fly its tail. (Without a priority, two talking drones whose envelopes cross would
+both fall back, round after round.) Switches are covered from the round's start on; a vehicle
+that switched earlier without the station knowing is not (the station must take it out of the
+plan: README, the guarantee).
+
 (An intermediate candidate, such as "the full plan until the next replan, then braking", would
 have to be checked against every candidate of the other drone that it might fly by the plane
 rule: the full plan against the other's braking plans, which fails in every swap. Two
@@ -45,6 +74,15 @@ from planner.safety.commitment import (
 )
 from planner.safety.constraints import LostVehicles
 from planner.safety.continuous import CERTIFICATE_TOLERANCE, clearance_floor, clearance_margin
+from planner.safety.failsafe import (
+    FailsafePairs,
+    Reach,
+    committed_reach,
+    envelope_margins,
+    failsafe_pairs,
+    plane_margins,
+    reach,
+)
 
 Array = npt.NDArray[np.float64]
 
@@ -75,12 +113,26 @@ def certificate_length(
     return max(horizon, longest) + rest + 1
 
 
-def committed_part(X: Stack, against: Pairs, dt: float) -> tuple[Array, Array]:
+def committed_part(
+    X: Stack, against: Pairs, dt: float,
+    failsafe: FailsafePairs | None = None, reach_x: Reach | None = None,
+    talking: Collection[int] = (),
+) -> tuple[Array, Array]:
     """The margins (V, J) [m] of V stacked plans X against each committed motion, and by
-    each pair's planes."""
+    each pair's planes; with `failsafe` (and the plans' `reach_x`) the least of those and of
+    their envelopes' (planner/safety/failsafe.py), the planes' only for the drones not
+    `talking` (a talking pair under failsafes keeps from Finals, not planes: `margins`)."""
     vs_tail = _many(X, against.T, against.floor, dt)
     gap = plane_gap(Motion(*(x[:, None] for x in X)), against.normal, against.mid, 1.0, dt)
     planes = 2.0 * (gap - 0.5 * against.floor).min(axis=-1)
+    if failsafe is not None and reach_x is not None:
+        vs_tail = np.minimum(vs_tail, envelope_margins(reach_x, failsafe.committed,
+                                                       failsafe.floor, failsafe.swap))
+        silent = np.flatnonzero([j not in talking for j in against.others])
+        if silent.size:
+            planes[:, silent] = np.minimum(planes[:, silent], plane_margins(
+                reach_x, against.normal[silent], failsafe.offset[silent],
+                failsafe.floor[silent]))
     return vs_tail, planes
 
 
@@ -93,6 +145,9 @@ def margins(
     dt: float,
     blocking: list[int] | None = None,
     part: tuple[Array, Array] | None = None,
+    failsafe: FailsafePairs | None = None,
+    reaches: tuple[Reach, Reach] | None = None,
+    yields: tuple[int, Collection[int]] | None = None,
 ) -> tuple[float, float]:
     """The margins [m] of the full plan and of the tail: certified when >= 0.
 
@@ -105,21 +160,46 @@ def margins(
         dt: Step T [s].
         blocking: If given, receives the drones whose committed motion the full plan fails.
         part: `committed_part` of the full plan, (J,) each, if already computed.
+        failsafe: The pairs under the vehicles' failsafes (None: none is modelled).
+        reaches: With `failsafe`, the `Reach` of the full plan and of `finals` (in the
+            order of `against.others`).
+        yields: With the failsafes modelled, this drone's index and its neighbours of the
+            round: to those of a lower index it yields (their Final must have arrived and be
+            kept from), to those of a higher index it does not (the module docstring).
     """
     margin = math.inf
     others = against.others
     x = stack_motions([full])
     if others:
+        fs = failsafe if failsafe is not None and reaches is not None else None
         if part is None:
-            vs_tail, planes = (p[0] for p in committed_part(x, against, dt))
+            vs_tail, planes = (p[0] for p in committed_part(
+                x, against, dt, fs, None if reaches is None else reaches[0],
+                () if yields is None else yields[1]))
         else:
             vs_tail, planes = part
         best = planes.copy()
         heard = [k for k, j in enumerate(others) if j in finals]
+        full_of: dict[int, float] = {}
         if heard:
             F = stack_motions([finals[others[k]] for k in heard])
             vs_full = _many(x, F, against.floor[heard], dt)[0]
+            if fs is not None and reaches is not None:
+                xr, fr = reaches
+                vs_full = np.minimum(
+                    vs_full, envelope_margins(xr, fr, fs.floor[heard], fs.swap[heard])[0])
             best[heard] = np.maximum(planes[heard], vs_full)
+            full_of = {others[k]: float(m) for k, m in zip(heard, vs_full)}
+        if yields is not None:
+            me, talking = yields
+            heard_set = {others[k] for k in heard}
+            for k, j in enumerate(others):
+                if j in talking:
+                    # The lower index goes first; the higher keeps from its Final, or waits.
+                    best[k] = math.inf if me < j else (
+                        full_of[j] if j in heard_set else -math.inf)
+                    if me > j and best[k] < -CERTIFICATE_TOLERANCE and blocking is not None:
+                        blocking.append(j)
         margin = float(np.minimum(vs_tail, best).min())
         if blocking is not None:
             blocking.extend(others[k] for k in np.flatnonzero(vs_tail < -CERTIFICATE_TOLERANCE))
@@ -175,7 +255,9 @@ class Certifier:
         # The flight area (planner/safety/area.py): a plan that leaves it is not certified.
         self.area = AreaCheck(config.world, config.dt)
         self._pairs: dict[int, Pairs] = {}
+        self._failsafe: dict[int, FailsafePairs | None] = {}
         self._part: tuple[int, Array, tuple[Array, Array]] | None = None
+        self.envelope = committed.envelope(index)
 
     def _setup(
         self, plans: Sequence[Motion], finite: Sequence[bool], more: Sequence[Motion] = ()
@@ -192,10 +274,18 @@ class Certifier:
         extended = self.committed.extended(length)
         tail = extended[self.index]
         if length not in self._pairs:
-            self._pairs[length] = pairs(
-                self.index, tail, self.others, self.committed.stacked(length, self.others),
-                cfg.min_separation, dt,
+            T = self.committed.stacked(length, self.others)
+            self._pairs[length] = against = pairs(
+                self.index, tail, self.others, T, cfg.min_separation, dt,
             )
+            fs = None
+            if self.committed.failsafes and self.others:
+                fs = failsafe_pairs(
+                    self.index, tail, self.envelope, self.others,
+                    committed_reach(self.committed, length, self.others, dt),
+                    against.mid, against.normal, cfg.min_separation, dt,
+                )
+            self._failsafe[length] = fs
         obstacles = [
             Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
             for k, m in enumerate(lost) if self.lost is not None
@@ -204,9 +294,10 @@ class Certifier:
 
     def margins(
         self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,
+        neighbours: Collection[int] = (),
     ) -> tuple[float, float]:
         """`margins` of plan `own` (N steps) against the others' committed motions and the
-        full plans `theirs` (those whose Final arrived)."""
+        full plans `theirs` (those whose Final arrived) of the round's `neighbours`."""
         cfg = self.config
         dt, a = cfg.dt, cfg.max_acc
         finite = _finite(own)
@@ -214,14 +305,25 @@ class Certifier:
             logger.warning("agent %d: non-finite plan", self.index)
         length, tail, against, obstacles = self._setup([own], [finite], list(theirs.values()))
         full = own.extended(length, dt, a) if finite else tail
+        fs = self._failsafe.get(length)
+        xr = reach([full], [self.envelope], dt) if fs is not None else None
         part = None
         if against.others:
             if self._part is None or self._part[0] != length or self._part[1] is not own.positions:
-                vs_tail, planes = committed_part(stack_motions([full]), against, dt)
+                vs_tail, planes = committed_part(stack_motions([full]), against, dt, fs, xr,
+                                                 neighbours)
                 self._part = (length, own.positions, (vs_tail[0], planes[0]))
             part = self._part[2]
         theirs = {j: m.extended(length, dt, a) for j, m in theirs.items()}
-        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part)
+        reaches = None
+        if fs is not None and xr is not None:
+            heard = [j for j in against.others if j in theirs]
+            fr = reach([theirs[j] for j in heard], [self.committed.envelope(j) for j in heard],
+                       dt) if heard else xr.rows([])
+            reaches = (xr, fr)
+        yields = (self.index, set(neighbours)) if fs is not None else None
+        out = margins(full, tail, against, theirs, obstacles, dt, blocking, part, fs, reaches,
+                      yields)
         if self.area.active and finite:
             world = float(self.area.margins(stack_motions([full]), stack_motions([tail]))[0])
             out = (min(out[0], world), out[1])
@@ -244,11 +346,14 @@ class Certifier:
         cfg = self.config
         finite = [_finite(m) for m in plans]
         length, tail, against, obstacles = self._setup(plans, finite)
-        X = stack_motions([m.extended(length, cfg.dt, cfg.max_acc) if f else tail
-                           for m, f in zip(plans, finite)])
+        motions = [m.extended(length, cfg.dt, cfg.max_acc) if f else tail
+                   for m, f in zip(plans, finite)]
+        X = stack_motions(motions)
+        fs = self._failsafe.get(length)
+        xr = reach(motions, [self.envelope] * len(motions), cfg.dt) if fs is not None else None
         out = np.full(len(plans), math.inf)
         if against.others:
-            vs_tail, planes = committed_part(X, against, cfg.dt)
+            vs_tail, planes = committed_part(X, against, cfg.dt, fs, xr, pending)
             # The certificate reuses this part when the first plan is the one sent.
             self._part = (length, plans[0].positions, (vs_tail[0], planes[0].copy()))
             if blocking is not None:
