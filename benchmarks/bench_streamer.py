@@ -38,7 +38,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gcs.config.fleet import StationConfig  # noqa: E402
+from gcs.config.station import StationConfig  # noqa: E402
 from gcs.simflight.flight import fly_scenario  # noqa: E402
 from planner.scenarios.scenario import load_scenario  # noqa: E402
 

@@ -20,7 +20,8 @@ import numpy as np
 from virtual_time import VirtualClock
 
 from flightmath.attitude import GRAVITY, Attitude, acceleration_from_attitude
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.estimation.frames import fleet_to_ned, vector_fleet_to_ned
 from gcs.exceptions import VehicleCommandError
 from gcs.station.ground_station import GroundStation

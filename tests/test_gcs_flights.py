@@ -19,7 +19,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from gcs.cli.main import main
-from gcs.config.fleet import StationConfig  # noqa: E402
+from gcs.config.station import StationConfig  # noqa: E402
 from gcs.planning.backends import planned_config  # noqa: E402
 from gcs.ports import free_udp_ports  # noqa: E402
 from gcs.simflight.events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402

@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.estimation.geodetic_frame import fleet_to_geodetic, geodetic_to_fleet
 from gcs.estimation.margin import estimation_margin
 from gcs.streaming.frame import VehicleFrame

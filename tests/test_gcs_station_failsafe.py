@@ -22,7 +22,7 @@ from station_fakes import (
 from virtual_time import VirtualClock, run_virtual
 
 from flightmath.log_throttle import Throttle
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.planner_process import RESTARTS, ProcessPlanner
 from gcs.station.fleet_health import FleetHealth

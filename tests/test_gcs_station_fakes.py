@@ -10,7 +10,7 @@ import numpy as np
 from station_fakes import FakeVehicle
 from virtual_time import VirtualClock, run_virtual
 
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.streaming.setpoints import FeedbackGains, setpoint_from_acceleration
 from gcs.vehicles.session import LinkState
 

@@ -303,7 +303,7 @@ async def test_the_station_with_planners_zenoh_waits_for_external_agents() -> No
     import asyncio
     from dataclasses import replace
 
-    from gcs.config.fleet import StationConfig
+    from gcs.config.station import StationConfig
     from gcs.planning.backends import default_planner
     from planner.scenarios.scenario import parse_scenario
 

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     out = args.out or default_run_dir(scenario.name)
     live = not getattr(args, "no_live", False) and sys.stdout.isatty()
-    from gcs.config.fleet import StationConfig
+    from gcs.config.station import StationConfig
     from gcs.simflight.flight import FLIGHT_ERRORS, fly_scenario
 
     base_port = getattr(args, "base_port", None)

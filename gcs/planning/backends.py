@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
-from gcs.config.fleet import StationConfig
+from gcs.config.station import StationConfig
 from planner.config import PlannerConfig
 from planner.protocol.plan import FleetPlan, ReplanRequest
 from planner.scenarios.scenario import Scenario

@@ -25,7 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.console.settings import ConsoleSettings
 from gcs.estimation.frames import fleet_to_ned
 from gcs.exceptions import GcsError

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.station.log import LostEvent, StationLog
 from gcs.streaming.plan_book import PlanBook
 from gcs.vehicles.session import LinkState, VehicleSession

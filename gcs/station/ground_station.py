@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.estimation.margin import estimation_margin
 from gcs.exceptions import GcsError
 from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_planner

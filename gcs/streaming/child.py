@@ -25,7 +25,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.host import build_streamer
 from gcs.streaming.messages import (

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.estimation.frames import ned_to_fleet, vector_ned_to_fleet
 from gcs.estimation.geodetic_frame import geodetic_to_fleet
 from gcs.estimation.velocity_bias import VelocityBiasObserver

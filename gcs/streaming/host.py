@@ -20,7 +20,8 @@ from typing import Protocol
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.frame import VehicleFrame
 from gcs.streaming.plan_book import BookChange, PlanBook

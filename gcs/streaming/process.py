@@ -34,7 +34,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import VehicleConfig
 from gcs.exceptions import GcsError
 from gcs.streaming import child
 from gcs.streaming.board import TelemetryBoard

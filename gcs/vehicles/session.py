@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import numpy.typing as npt
 
-from gcs.config.fleet import VehicleConfig
+from gcs.config.vehicles import VehicleConfig
 
 if TYPE_CHECKING:  # the adapters import this module
     from gcs.vehicles.autopilots.braking import FailsafeBraking

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from gcs.config.fleet import DEFAULT_NETWORK, StationConfig, VehicleConfig
+from gcs.config.station import StationConfig
+from gcs.config.vehicles import DEFAULT_NETWORK, VehicleConfig
 from gcs.estimation.gps_correction import GpsCorrection
 from gcs.vehicles.link import VehicleLink
 from gcs.vehicles.mavsdk_hub import MavsdkHub
