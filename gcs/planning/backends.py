@@ -11,14 +11,19 @@ from __future__ import annotations
 
 import asyncio
 import inspect
+import logging
 from dataclasses import replace
 from pathlib import Path
 from typing import Protocol
 
 from gcs.config.station import StationConfig
+from gcs.estimation.margin import EstimationMargin
+from gcs.exceptions import GcsError
 from planner.config import PlannerConfig
 from planner.protocol.plan import FleetPlan, ReplanRequest
 from planner.scenarios.scenario import Scenario
+
+logger = logging.getLogger(__name__)
 
 
 class Planner(Protocol):
@@ -51,6 +56,19 @@ class InThread:
 
     async def plan(self, request: ReplanRequest) -> FleetPlan:
         return await asyncio.to_thread(self.planner.plan, request)
+
+    async def close(self) -> None:
+        return None
+
+
+class UnbuiltPlanner:
+    """Stands in for the default planner until `GroundStation.start` builds it."""
+
+    async def start(self) -> None:
+        return None
+
+    async def plan(self, request: ReplanRequest) -> FleetPlan:
+        raise GcsError("the planner is built by GroundStation.start(): call it first")
 
     async def close(self) -> None:
         return None
@@ -119,3 +137,19 @@ def default_planner(
     from planner.protocol.transport import network_transport
 
     return InThread(FleetPlanner(planned, network_transport(scenario.network)))
+
+
+def margin_planner(
+    scenario: Scenario, station: StationConfig, margin: EstimationMargin, fleet: str = "sim",
+    log_dir: str | Path | None = None,
+) -> Planner:
+    """`default_planner` with the station's tracking margin widened by the vehicles' estimation
+    margin [m] (what they say of how well they know where they are), logged."""
+    separation = scenario.planner.min_separation
+    logger.info(
+        "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
+        margin.describe(), separation + station.tracking_margin + margin.margin, separation,
+        station.tracking_margin, margin.margin,
+    )
+    widened = replace(station, tracking_margin=station.tracking_margin + margin.margin)
+    return default_planner(scenario, widened, fleet, log_dir)

@@ -1,17 +1,14 @@
 """The ground station: flies a fleet of MAVLink vehicles on the planner's trajectories.
 
-It composes the pieces, each in its own module:
-
-- vehicle sessions from a `gcs.vehicles.session.SessionFactory` (default
-`gcs.vehicles.sessions.MavsdkSessions`);
-- `gcs.station.fleet_state.FleetState`: states in the fleet frame, plans flown, drop-outs;
-- `gcs.station.fleet_health.FleetHealth`: one task that declares vehicles lost or in their failsafe;
-- a `gcs.streaming.host.StreamHost`: the setpoint streamer, attitude + thrust at `setpoint_rate`
-  from the committed plans (in a process of its own that owns the vehicle links, the default
-  `gcs.streaming.process.StreamerProcess`, or in this loop, `gcs.streaming.host.LocalStreams`);
-- `gcs.station.replan.Replanner`: the replan loop and its deadline / late-plan rule;
-- `gcs.station.warmup.warm_up`: the first plan, from the hovering states, before the clock starts;
-- `snapshot.SnapshotPublisher` (what the console shows), `operator_commands` (what it commands).
+It composes the pieces, each in its own module: vehicle sessions from a
+`gcs.vehicles.session.SessionFactory`; `fleet_state.FleetState` (states in the fleet frame,
+plans flown, drop-outs); `fleet_health.FleetHealth` (declares vehicles lost or in their
+failsafe); a `gcs.streaming.host.StreamHost`, the setpoint streamer (attitude + thrust at
+`setpoint_rate` from the committed plans, in a process of its own that owns the vehicle links,
+`gcs.streaming.process.StreamerProcess`, or in this loop, `LocalStreams`); `recovery.Recovery`
+(takes back vehicles whose failsafe the station caused); `replan.Replanner` (the replan loop and
+its deadline); `warmup.warm_up` (the first plan, before the clock starts); and what the
+operator sees and commands (`operator.publisher.SnapshotPublisher`, `operator.commands`).
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
 (`active` False) and planned around as an obstacle at its last known position (and, for
@@ -31,7 +28,6 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +38,13 @@ from gcs.config.station import StationConfig
 from gcs.config.vehicles import VehicleConfig
 from gcs.estimation.margin import estimation_margin
 from gcs.exceptions import GcsError
-from gcs.planning.backends import BlockingPlanner, Planner, as_planner, default_planner
+from gcs.planning.backends import (
+    BlockingPlanner,
+    Planner,
+    UnbuiltPlanner,
+    as_planner,
+    margin_planner,
+)
 from gcs.station import area_check
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
@@ -74,19 +76,6 @@ NOT_STARTED = 1e6
 """[s] Until the flight starts, station time is this far in the past: setpoints hold."""
 STARTING_STATES = (LinkState.ARMING, LinkState.TAKING_OFF)
 """States of a vehicle the station is starting: a stop then holds it."""
-
-
-class _NoPlanner:
-    """Stands in for the default planner until `GroundStation.start` builds it."""
-
-    async def start(self) -> None:
-        return None
-
-    async def plan(self, request: Any) -> Any:
-        raise GcsError("the planner is built by GroundStation.start(): call it first")
-
-    async def close(self) -> None:
-        return None
 
 
 def routes_of(scenario: Scenario) -> list[list[Array]]:
@@ -138,7 +127,7 @@ class GroundStation:
         # they are (its separation includes the estimation margin): see `_build_planner`
         self._planner_given = planner is not None
         self._fleet_name, self._log_dir = fleet, log_dir
-        self.planner: Planner = _NoPlanner() if planner is None else as_planner(planner)
+        self.planner: Planner = UnbuiltPlanner() if planner is None else as_planner(planner)
         self.mission = Mission(
             routes_of(scenario),
             tolerance=scenario.goal_tolerance,
@@ -166,16 +155,9 @@ class GroundStation:
             book = PlanBook(scenario.size)
             self.streams = LocalStreams(self.links, self.vehicles, cfg, book, self.log, clock)
         self.fleet = FleetState(
-            self.links,
-            self.vehicles,
-            self.log,
-            self.time,
-            scenario.planner.horizon,
-            scenario.planner.dt,
-            cfg.lost_coast,
-            self.streams.state_of,
-            book,
-        )
+            self.links, self.vehicles, self.log, self.time, scenario.planner.horizon,
+            scenario.planner.dt, cfg.lost_coast, self.streams.state_of, book,
+        )  # fmt: skip
         self.health = FleetHealth(
             self.links, cfg.lost_timeout, clock, self.fleet.on_lost, self._on_failsafe
         )
@@ -299,20 +281,11 @@ class GroundStation:
             self.config.position_uncertainty,
         )
         self.log.estimation_margin = margin.margin
-        separation = self.scenario.planner.min_separation
         if self._planner_given:
             logger.info("%s: not applied (the planner was handed in)", margin.describe())
             return
-        logger.info(
-            "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
-            margin.describe(),
-            separation + self.config.tracking_margin + margin.margin,
-            separation,
-            self.config.tracking_margin,
-            margin.margin,
-        )
-        widened = replace(self.config, tracking_margin=self.config.tracking_margin + margin.margin)
-        self.planner = default_planner(self.scenario, widened, self._fleet_name, self._log_dir)
+        self.planner = margin_planner(self.scenario, self.config, margin, self._fleet_name,
+                                      self._log_dir)
         self.replanner.planner = self.planner
 
     async def _prepare(self, i: int) -> None:
