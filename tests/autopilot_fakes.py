@@ -17,7 +17,7 @@ import numpy as np
 
 from gcs.exceptions import VehicleCommandError
 from gcs.vehicles.autopilots import ArduPilot
-from gcs.vehicles.autopilots.ardupilot import CopterMode, EkfFlags
+from gcs.vehicles.autopilots.ardupilot_modes import CopterMode, EkfFlags
 from gcs.vehicles.session import Telemetry
 
 GPS_FLAGS = int(

@@ -23,7 +23,7 @@ from gcs.vehicles.autopilots import (
     kind_of_heartbeat,
     wait_ready,
 )
-from gcs.vehicles.autopilots.ardupilot import CopterMode
+from gcs.vehicles.autopilots.ardupilot_modes import CopterMode
 from gcs.vehicles.autopilots.base import GLOBAL_POSITION_INT, LOCAL_POSITION_NED
 from gcs.vehicles.session import Telemetry
 

@@ -1,6 +1,8 @@
 """Per-autopilot adapters, chosen from the vehicle's HEARTBEAT (see `gcs.vehicles.autopilots.base`).
 
-- `base.Autopilot`: generic (MAVSDK's actions), `px4.PX4`, `ardupilot.ArduPilot`.
+- `base.Autopilot`: generic (MAVSDK's actions), `px4.PX4`, `ardupilot.ArduPilot` (ArduCopter's
+  modes and EKF flags in `ardupilot_modes`); the parameters each sets and reads back
+  (`parameters`) and the failsafe braking each was measured to fly (`braking`).
 - `autopilot_for(kind, ...)`: the adapter for an autopilot kind ("PX4", "ARDUPILOT", ...),
   `kind_of_heartbeat(autopilot)`: the kind a HEARTBEAT's autopilot field names.
 - `readiness.wait_ready`: wait for a position estimate, saying what is missing.
