@@ -60,6 +60,8 @@ from planner.safety import certificate
 from planner.safety.candidates import commit, escape_target, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
 from planner.safety.constraints import fixed_constraints
+from planner.safety.failsafe import committed_reach
+from planner.safety.spacing import STEADY_GAIN, Capsules, speed_allowed
 
 logger = logging.getLogger(__name__)
 
@@ -87,6 +89,9 @@ IDLE_PROGRESS = 0.02
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
+
+_FAR = 1e9
+"""[m] A point no drone comes near (for the capsules of vehicles without a failsafe model)."""
 
 
 @functools.lru_cache(maxsize=256)
@@ -183,6 +188,8 @@ class Agent:
             basis = ahead
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)
+        if self.committed.failsafes and self.others:
+            self.r = self._paced(self.r)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
         cfg = self.config
         self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, self._width)
@@ -196,6 +203,50 @@ class Agent:
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
+
+    def _stops(self, reach: float) -> list[Capsules]:
+        """The braking capsules this round's plan keeps clear of (planner/safety/spacing.py):
+        the other drones' committed ones within `reach` [m] of its linearisation trajectory.
+        (The new ones of the neighbours it yields to are not: their linearisation
+        trajectories have not turned aside yet, and as obstacles they hold the yielding drone
+        back until the other has passed.)"""
+        cfg = self.config
+        n = cfg.horizon
+        caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
+        pieces = caps.pieces
+        # The braking and stop capsules (the tubes are the others' plans: coupled, or planes).
+        hold = caps.capsule
+        start, end = pieces.start, pieces.end
+        radius = np.where(hold, pieces.radius, -np.inf)
+        first, last = pieces.first, pieces.last
+        ends = np.concatenate([start, end], axis=1)  # (J, 2K, 3)
+        r2 = np.concatenate([radius, radius], axis=1)
+        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - r2[None]
+        near = caps.modelled & (gap <= cfg.planning_separation + reach).any(axis=(0, 2))
+        return [(start[k], end[k], radius[k], first[k], last[k]) for k in np.flatnonzero(near)]
+
+    def _paced(self, r: Array) -> Array:
+        """The reference moved nearer, so that the plan's speed towards it stays within what
+        its failsafe braking has room for before the others' committed paths
+        (planner/safety/spacing.py); `r` itself when there is room or no model."""
+        own = self.committed.envelope(self.index)
+        ahead = r - self.p0
+        dist = float(np.linalg.norm(ahead))
+        if own is None or dist < 1e-6:
+            return r
+        n = self.config.horizon
+        caps = committed_reach(self.committed, n + 1, self.others, self.config.dt)
+        stops = caps.pieces
+        held = (caps.capsule & np.isfinite(stops.radius))[..., None]
+        # Where the others' committed motions go and can stop at (the capsules' ends).
+        points = np.concatenate([
+            np.stack([self.committed[j].positions[: n + 1] for j in self.others]),
+            np.where(held, stops.start, _FAR), np.where(held, stops.end, _FAR)], axis=1)
+        width = np.where(held[..., 0], stops.radius, 0.0).max(axis=1)
+        clearance = self.config.planning_separation + own.spread + width
+        speed = speed_allowed(self.p0, ahead / dist, points, clearance, own)
+        carrot = speed / STEADY_GAIN
+        return r if carrot >= dist else self.p0 + ahead * (carrot / dist)
 
     def _follow_leg(self) -> None:
         """The corridor's axis: from the last target (the start at first) to the current one;
@@ -235,7 +286,7 @@ class Agent:
                 for j in self.rebuilt
             }}
         coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
-                          self.neighbours)
+                          self.neighbours, self.request.braking or ())
         self.coupled = list(coupling.coupled)
         self.eta, self.delta = coupling.eta, coupling.delta
         self.w_to, self.p_nb = coupling.p_bar.copy(), coupling.p_bar.copy()
@@ -270,10 +321,12 @@ class Agent:
         ahead = self.committed.extended(n + 1)
         talking = set(self.neighbours)
         silent = [j for j in self.others if j not in talking]
+        stops = self._stops(COUPLING_DISTANCE) if self.committed.failsafes else []
         self.fixed = fixed_constraints(
             self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
             [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
             self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
+            self.committed.envelope(self.index), stops,
         )
         if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
             eta, o, delta = obstacle_constraints(cfg, cfg.world, self.p0, self.v0, self.p_bar,
@@ -445,7 +498,8 @@ class Agent:
 
         checked = self.others or self.certifier.checks_world
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
-                                          margin if checked else None, margins)
+                                          margin if checked else None, margins,
+                                          self.committed.failsafes)
         jammed = self.short and self._stuck >= JAM_ROUNDS
         if jammed or self._idle >= IDLE_ROUNDS:
             # Stuck at rest for rounds: step aside (bounded, inside the corridor and the area),
@@ -475,7 +529,8 @@ class Agent:
                   if j in self.committed and j != self.index}
         self.missing_finals = [j for j in self.neighbours if j not in theirs]
         blocking: list[int] = []
-        margins = self.certifier.margins(self.full, theirs, blocking=blocking)
+        margins = self.certifier.margins(self.full, theirs, blocking=blocking,
+                                         neighbours=self.neighbours)
         self.blocking = sorted(set(self.blocking) | set(blocking))
         return margins
 
@@ -510,3 +565,4 @@ class Agent:
         )
         self.previous = plan
         return plan
+

@@ -23,6 +23,10 @@ A scenario is a TOML file (a contract other tools read and write)::
     loss = 0.0                # probability in [0, 1] that a message is lost
     seed = 0                  # seed of the draws that decide which messages are lost
 
+    [failsafe]                # optional: the vehicles' own braking when setpoints stop, for
+    kind = "simulator"        # the certificate (planner.scenarios.failsafe_table: "px4",
+                              # fields; default "none": not modelled)
+
     [[drones]]
     start = [0.0, 0.5, 0.0]   # [m] fleet frame: x north, y east, z up; starts at rest
     goal  = [1.0, 1.4, 0.0]   # [m]
@@ -53,10 +57,24 @@ import numpy.typing as npt
 from annotated_types import MinLen, Predicate
 
 from flightmath.errors import ConfigFileError
-from planner.config import Expect, GraphConfig, NetworkConfig, PlannerConfig, Positive
+from planner.config import (
+    BrakingEnvelope,
+    Expect,
+    GraphConfig,
+    NetworkConfig,
+    PlannerConfig,
+    Positive,
+)
 from planner.exceptions import ScenarioError
 from planner.scenarios import reader
 from planner.scenarios.checks import adjacency_sequence, separation_warnings
+from planner.scenarios.failsafe_table import (
+    DEFAULT_FAILSAFE,
+    DEFAULT_KIND,
+    FailsafeTable,
+    Kind,
+    failsafe_of,
+)
 from planner.scenarios.world import WorldTable, check_points, world_of
 from planner.world import SCENARIO_GROUND
 
@@ -86,6 +104,7 @@ class Settings:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     graph: GraphConfig = field(default_factory=GraphConfig)
     world: WorldTable = field(default_factory=WorldTable)
+    failsafe: FailsafeTable = field(default_factory=FailsafeTable)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,6 +164,8 @@ class Scenario:
         waypoint_period: Time in [s] given to each waypoint before moving on; None lets the
             mission advance when a waypoint is reached.
         network: The radio links between agents (message loss).
+        failsafe: What every vehicle's own failsafe does when its setpoints stop, for the
+            certificate (None: not modelled; planner/scenarios/failsafe_table.py).
         source: The file the scenario came from, or "<memory>".
         warnings: Non-fatal findings (e.g. drones starting closer than min_separation).
     """
@@ -158,6 +179,7 @@ class Scenario:
     goal_tolerance: float = DEFAULT_GOAL_TOLERANCE
     waypoint_period: float | None = None
     network: NetworkConfig = field(default_factory=NetworkConfig)
+    failsafe: BrakingEnvelope | None = DEFAULT_FAILSAFE
     source: str = "<memory>"
     warnings: tuple[str, ...] = ()
 
@@ -251,12 +273,13 @@ def scenario_of(
     error: type[ConfigFileError] = ScenarioError,
     prefix: str = "drones",
     ground: float = SCENARIO_GROUND,
+    failsafe: Kind = DEFAULT_KIND,
 ) -> Scenario:
     """The scenario of a file's `settings` and `drones`: goals from waypoints, the graph's
     matrices checked in `document`, the flight area (`ground` [m]: the ground's z in the
     file's frame) with every start, waypoint and goal inside it, the separation warnings. The
-    fleet file's vehicles are its drones (`prefix` "vehicles"). Raises `error` naming
-    `source`."""
+    fleet file's vehicles are its drones (`prefix` "vehicles"); `failsafe` is the [failsafe]
+    kind where the file gives none. Raises `error` naming `source`."""
     specs = []
     for n, drone in enumerate(drones):
         waypoints = np.array(drone.waypoints, dtype=float).reshape(-1, 3)
@@ -301,6 +324,7 @@ def scenario_of(
         goal_tolerance=settings.goal_tolerance,
         waypoint_period=settings.waypoint_period,
         network=network,
+        failsafe=failsafe_of(settings.failsafe, failsafe, fail),
         source=source,
         warnings=warnings,
     )
