@@ -130,12 +130,16 @@ def check_faults(rows: list[dict[str, Any]], tmp: Path) -> None:
 def check_braking(rows: list[dict[str, Any]], tmp: Path) -> None:
     [row] = rows
     assert row["kind"] == "sim" and row["runs"] == 1  # one north
-    # the simulator's Hold, fitted horizontally: 0.72 s in the 16 runs behind
-    # gcs/vehicles/autopilots/braking.py's SIMULATOR (0.50 s fitted with the vertical ones)
-    assert 0.4 <= row["truth"]["delay"] <= 0.8 and row["truth"]["spread"] <= 0.2
-    assert row["truth"]["vertical"] is None
     lines = Path(row["runs_file"]).read_text().splitlines()
     assert len(lines) == 2 and "fits" in json.loads(lines[-1])
+    # the simulator's Hold as measured in the 16 runs behind braking.py's SIMULATOR (README:
+    # onset 0.52-0.56 s, 1.22 m from 1 m/s, 2 mm aside); one run cannot pin the fit's delay
+    # against its deceleration, but the fit holds the run within its tolerance
+    run = json.loads(lines[0])["truth"]
+    assert 0.45 <= run["delay"] <= 0.65 and 1.0 <= run["stop_distance"] <= 1.5, run
+    assert run["lateral"] < 0.05 and abs(run["speed"] - 1.0) < 0.1, run
+    assert row["truth"]["along_error"] <= 0.11 and row["truth"]["spread"] <= 0.2
+    assert row["truth"]["vertical"] is None
 
 
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
