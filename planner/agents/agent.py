@@ -52,6 +52,7 @@ from planner.admm.prediction import (
 )
 from planner.admm.stopping import StoppingRule
 from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
+from planner.agents.pacing import paced, stops
 from planner.config import PlannerConfig
 from planner.graph import component_of, diameter
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -60,8 +61,6 @@ from planner.safety import certificate
 from planner.safety.candidates import commit, escape_target, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
 from planner.safety.constraints import fixed_constraints
-from planner.safety.failsafe import committed_reach
-from planner.safety.spacing import STEADY_GAIN, Capsules, speed_allowed
 
 logger = logging.getLogger(__name__)
 
@@ -89,10 +88,6 @@ IDLE_PROGRESS = 0.02
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
-
-_FAR = 1e9
-"""[m] A point no drone comes near (for the capsules of vehicles without a failsafe model)."""
-
 
 @functools.lru_cache(maxsize=256)
 def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
@@ -189,7 +184,7 @@ class Agent:
         if basis is not None and basis.t_end > self.t0 + 1e-9:
             warm = basis.shifted(self.t0, self.config.max_acc)
         if self.committed.failsafes and self.others:
-            self.r = self._paced(self.r)
+            self.r = paced(self.committed, i, self.others, self.p0, self.r, self.config)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
         cfg = self.config
         self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, self._width)
@@ -203,50 +198,6 @@ class Agent:
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
-
-    def _stops(self, reach: float) -> list[Capsules]:
-        """The braking capsules this round's plan keeps clear of (planner/safety/spacing.py):
-        the other drones' committed ones within `reach` [m] of its linearisation trajectory.
-        (The new ones of the neighbours it yields to are not: their linearisation
-        trajectories have not turned aside yet, and as obstacles they hold the yielding drone
-        back until the other has passed.)"""
-        cfg = self.config
-        n = cfg.horizon
-        caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
-        pieces = caps.pieces
-        # The braking and stop capsules (the tubes are the others' plans: coupled, or planes).
-        hold = caps.capsule
-        start, end = pieces.start, pieces.end
-        radius = np.where(hold, pieces.radius, -np.inf)
-        first, last = pieces.first, pieces.last
-        ends = np.concatenate([start, end], axis=1)  # (J, 2K, 3)
-        r2 = np.concatenate([radius, radius], axis=1)
-        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - r2[None]
-        near = caps.modelled & (gap <= cfg.planning_separation + reach).any(axis=(0, 2))
-        return [(start[k], end[k], radius[k], first[k], last[k]) for k in np.flatnonzero(near)]
-
-    def _paced(self, r: Array) -> Array:
-        """The reference moved nearer, so that the plan's speed towards it stays within what
-        its failsafe braking has room for before the others' committed paths
-        (planner/safety/spacing.py); `r` itself when there is room or no model."""
-        own = self.committed.envelope(self.index)
-        ahead = r - self.p0
-        dist = float(np.linalg.norm(ahead))
-        if own is None or dist < 1e-6:
-            return r
-        n = self.config.horizon
-        caps = committed_reach(self.committed, n + 1, self.others, self.config.dt)
-        stops = caps.pieces
-        held = (caps.capsule & np.isfinite(stops.radius))[..., None]
-        # Where the others' committed motions go and can stop at (the capsules' ends).
-        points = np.concatenate([
-            np.stack([self.committed[j].positions[: n + 1] for j in self.others]),
-            np.where(held, stops.start, _FAR), np.where(held, stops.end, _FAR)], axis=1)
-        width = np.where(held[..., 0], stops.radius, 0.0).max(axis=1)
-        clearance = self.config.planning_separation + own.spread + width
-        speed = speed_allowed(self.p0, ahead / dist, points, clearance, own)
-        carrot = speed / STEADY_GAIN
-        return r if carrot >= dist else self.p0 + ahead * (carrot / dist)
 
     def _follow_leg(self) -> None:
         """The corridor's axis: from the last target (the start at first) to the current one;
@@ -321,12 +272,13 @@ class Agent:
         ahead = self.committed.extended(n + 1)
         talking = set(self.neighbours)
         silent = [j for j in self.others if j not in talking]
-        stops = self._stops(COUPLING_DISTANCE) if self.committed.failsafes else []
+        braking = (stops(self.committed, self.others, self.p_bar, cfg, COUPLING_DISTANCE)
+                   if self.committed.failsafes else [])
         self.fixed = fixed_constraints(
             self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
             [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
             self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
-            self.committed.envelope(self.index), stops,
+            self.committed.envelope(self.index), braking,
         )
         if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
             eta, o, delta = obstacle_constraints(cfg, cfg.world, self.p0, self.v0, self.p_bar,
