@@ -36,7 +36,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from planner.admm.area_rows import AreaRows, area_rows, corridor_width, half_space_rows, joined
+from planner.admm.area_rows import AreaRows, area_rows, half_space_rows, joined
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
@@ -53,12 +53,13 @@ from planner.admm.prediction import (
 from planner.admm.stopping import StoppingRule
 from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
 from planner.agents.pacing import paced, stops
+from planner.agents.progress import Progress, step_aside
 from planner.config import PlannerConfig
 from planner.graph import component_of, diameter
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.safety import certificate
-from planner.safety.candidates import commit, escape_target, tail_plan
+from planner.safety.candidates import commit, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
 from planner.safety.constraints import fixed_constraints
 
@@ -72,19 +73,6 @@ around as well as coupled."""
 
 AHEADS = 4
 """Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
-
-JAM_ROUNDS = 2
-"""Rounds in a row without its full plan after which a drone at rest steps aside
-(planner/safety/candidates.py, `escape_target`)."""
-
-IDLE_ROUNDS = 3
-"""Rounds in a row at rest and short of its target, without getting nearer, after which a
-drone steps aside even though its plans pass (a deadlock of plans that all pass: a head-on pair
-that does not talk, each at its side of the pair's separating plane)."""
-IDLE_SPEED = 0.05
-"""[m/s] Slower than this, a drone is at rest for `IDLE_ROUNDS`."""
-IDLE_PROGRESS = 0.02
-"""[m] Getting nearer its target by less than this in a round is no progress."""
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
@@ -110,11 +98,7 @@ class Agent:
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
-        self._stuck = 0  # rounds in a row without the full plan
-        self._idle = 0  # rounds in a row at rest short of the target, getting no nearer
-        self._last_distance = np.inf  # [m] to the target at the last round
-        self._leg: tuple[Array, Array] | None = None  # (from, to) [m]: the corridor's axis
-        self._width = 0.0  # [m] the corridor's half-width on this leg
+        self.progress = Progress()  # the corridor leg, rounds stuck and idle
         self.area: AreaRows | None = None
         # The last few full plans past the replan, by round, for warm starts (the station may
         # fly one a few rounds old: a late plan is not flown).
@@ -150,7 +134,7 @@ class Agent:
         self.p0 = np.asarray(request.positions[i], float)
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
-        self._follow_leg()
+        self.progress.follow(self.p0, self.v0, self.r, self.config)
         active = (
             np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
         )
@@ -187,7 +171,8 @@ class Agent:
             self.r = paced(self.committed, i, self.others, self.p0, self.r, self.config)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
         cfg = self.config
-        self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, self._width)
+        self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self.progress.leg,
+                                     self.progress.width)
         self.area = self._world_rows
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
@@ -198,30 +183,6 @@ class Agent:
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
-
-    def _follow_leg(self) -> None:
-        """The corridor's axis: from the last target (the start at first) to the current one;
-        from where the drone is when that last target is beyond the corridor (a goal changed
-        in flight), and the idle count against the current target."""
-        distance = float(np.linalg.norm(self.p0 - self.r))
-        if self._leg is None or not np.array_equal(self._leg[1], self.r):
-            start = self.p0.copy()
-            if self._leg is not None:
-                last = self._leg[1]
-                e = self.r - last
-                s = float(np.clip((self.p0 - last) @ e / max(float(e @ e), 1e-18), 0.0, 1.0))
-                if float(np.linalg.norm(self.p0 - last - s * e)) <= self.config.corridor:
-                    start = last.copy()
-            self._leg = (start, self.r.copy())
-            self._width = corridor_width(self.config.corridor, self.p0, self._leg) \
-                if self.config.corridor > 0 else 0.0
-            self._idle, self._last_distance = 0, np.inf
-        resting = float(np.abs(self.v0).max()) < IDLE_SPEED
-        away = distance > max(IDLE_PROGRESS, 0.25 * self.config.min_separation)
-        nearer = self._last_distance - distance >= IDLE_PROGRESS
-        self._idle = self._idle + 1 if resting and away and not nearer else 0
-        if nearer or not resting:
-            self._last_distance = distance
 
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
@@ -452,21 +413,15 @@ class Agent:
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
                                           margin if checked else None, margins,
                                           self.committed.failsafes)
-        jammed = self.short and self._stuck >= JAM_ROUNDS
-        if jammed or self._idle >= IDLE_ROUNDS:
-            # Stuck at rest for rounds: step aside (bounded, inside the corridor and the area),
-            # if that is safe.
+        if self.progress.jammed(self.short):
+            # Stuck at rest for rounds: step aside, if that is safe.
             near = np.stack([self.committed[j].positions[0] for j in self.others]) \
                 if self.others else np.zeros((0, 3))
-            target = escape_target(self.p0, self.v0, self.r, near, cfg, cfg.world)
-            if target is not None:
-                out = solve_prediction(self._qp(0), self.p0, self.v0, target,
-                                       area=self.area).u
-                plan, _, passed = commit(self.p0, self.v0, out, cfg,
-                                         lambda m: float(margins([m])[0]), margins)
-                if passed and float(np.abs(plan.accelerations).max()) > 0:
-                    self.full, self.short = plan, True
-                    self._idle = 0
+            aside = step_aside(self.p0, self.v0, self.r, near, cfg, self._qp(0), self.area,
+                               margins)
+            if aside is not None:
+                self.full, self.short = aside, True
+                self.progress.idle = 0
         return Final(self.index, self.round_id, *self.full_arrays)
 
     @property
@@ -505,7 +460,7 @@ class Agent:
         else:
             t0 = self.t0
             p, v, u = self.full_arrays
-        self._stuck = self._stuck + 1 if choice == certificate.TAIL or self.short else 0
+        self.progress.planned(choice == certificate.TAIL or self.short)
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
             candidate="short" if choice == certificate.FULL and self.short
