@@ -1,10 +1,12 @@
 """Communication graphs: complete, none, a cycled sequence (the seed's time-varying topologies)
 and range-based (the seed's future work 7.2), optionally capped to each drone's nearest
-neighbours, plus the connected components the agents need."""
+neighbours, plus the connected components the agents need (`topology` for the whole graph,
+`neighbourhood` for one drone)."""
 
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -111,6 +113,32 @@ def diameter(adj: BoolArray, nodes: list[int]) -> int:
     sub = np.asarray(adj, bool)[np.ix_(nodes, nodes)]
     hops = shortest_path(csr_matrix(sub), unweighted=True, directed=False)
     return int(hops[np.isfinite(hops)].max())
+
+
+def neighbourhood(
+    adj: npt.ArrayLike, node: int, active: npt.ArrayLike | None = None,
+    components: Sequence[int] | None = None, diameters: Sequence[int] | None = None,
+) -> tuple[list[int], list[int], int]:
+    """The neighbours of `node` among the active nodes, its component's sorted nodes and that
+    component's hop diameter: from `components` and `diameters` when given (`topology`,
+    computed once for the whole graph: only the node's own row of `adj` is read then), else
+    computed here."""
+    graph = np.asarray(adj, bool)
+    ok = np.ones(graph.shape[0], bool) if active is None else np.asarray(active)
+    keep = graph & ok[None, :] & ok[:, None]
+    neighbours = [int(j) for j in np.flatnonzero(keep[node])]
+    if components is not None and diameters is not None:
+        label = components[node]
+        return neighbours, [j for j, c in enumerate(components) if c == label], diameters[node]
+    component = component_of(keep, node, ok)
+    return neighbours, component, _diameter(keep.tobytes(), keep.shape[0], tuple(component))
+
+
+@functools.lru_cache(maxsize=256)
+def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
+    # Every agent of a component asks about the same one: measure it once.
+    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
+    return diameter(adj, list(component))
 
 
 def topology(

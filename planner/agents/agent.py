@@ -55,7 +55,7 @@ from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
 from planner.agents.pacing import paced, stops
 from planner.agents.progress import Progress, step_aside
 from planner.config import PlannerConfig
-from planner.graph import component_of, diameter
+from planner.graph import neighbourhood
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.safety import certificate
@@ -80,12 +80,6 @@ RELAXATION = 1.6
 @functools.lru_cache(maxsize=256)
 def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
     return build_prediction(config, n_copies)
-
-
-@functools.lru_cache(maxsize=256)
-def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
-    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
-    return diameter(adj, list(component))
 
 
 class Agent:
@@ -135,19 +129,8 @@ class Agent:
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
         self.progress.follow(self.p0, self.v0, self.r, self.config)
-        active = (
-            np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
-        )
-        adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
-        self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
-        if request.components is not None and request.diameters is not None:
-            # computed once by the station: only our own adjacency row is needed here
-            label = request.components[i]
-            self.component = [j for j, c in enumerate(request.components) if c == label]
-            self.diameter = request.diameters[i]
-        else:
-            self.component = component_of(adj, i, active)
-            self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
+        self.neighbours, self.component, self.diameter = neighbourhood(
+            request.adjacency, i, request.active, request.components, request.diameters)
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
         self.iteration_span = None
