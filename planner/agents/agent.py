@@ -36,12 +36,11 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from planner.admm.area_rows import AreaRows, area_rows, half_space_rows, joined
+from planner.admm.area_rows import AreaRows, area_rows, joined
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
 from planner.admm.model import DoubleIntegrator, model_for
-from planner.admm.obstacles import obstacle_constraints
 from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
@@ -51,9 +50,10 @@ from planner.admm.prediction import (
     solve_predictions,
 )
 from planner.admm.stopping import StoppingRule
-from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
-from planner.agents.pacing import paced, stops
+from planner.agents.coupling import couple, rebuilt_hello
+from planner.agents.pacing import paced
 from planner.agents.progress import Progress, step_aside
+from planner.agents.round_constraints import Avoidance, round_constraints
 from planner.config import PlannerConfig
 from planner.graph import neighbourhood
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -61,15 +61,10 @@ from planner.protocol.plan import Plan, ReplanRequest
 from planner.safety import certificate
 from planner.safety.candidates import commit, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
-from planner.safety.constraints import fixed_constraints
 
 logger = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
-
-AVOID_ROUNDS = 3
-"""Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
-around as well as coupled."""
 
 AHEADS = 4
 """Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
@@ -100,7 +95,7 @@ class Agent:
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
-        self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+        self.avoidance = Avoidance()  # the drones whose committed plans blocked us lately
         self._stop_by: float | None = None  # time.monotonic() [s] to stop iterating by
         self.iteration_span: tuple[float, float] | None = None
         """time.monotonic() [s] of this round's first iteration and of its stop (at final)."""
@@ -205,43 +200,15 @@ class Agent:
 
     def _fixed_constraints(self) -> None:
         """Lost vehicles, neighbours' committed plans that blocked us, separating planes
-        (planner/safety/constraints.py)."""
-        cfg = self.config
-        n = cfg.horizon
-        for j in self.blocking:
-            self._avoid[j] = self.round_id
-        self._avoid = {j: r for j, r in self._avoid.items() if self.round_id - r <= AVOID_ROUNDS}
-        avoid = [self.committed[j].positions[: n + 1] for j in sorted(self._avoid)
-                 if j in self.committed and j in self.neighbours]
-        ahead = self.committed.extended(n + 1)
-        talking = set(self.neighbours)
-        silent = [j for j in self.others if j not in talking]
-        braking = (stops(self.committed, self.others, self.p_bar, cfg, COUPLING_DISTANCE)
-                   if self.committed.failsafes else [])
-        self.fixed = fixed_constraints(
-            self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
-            [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
-            self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
-            self.committed.envelope(self.index), braking,
-        )
-        if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
-            eta, o, delta = obstacle_constraints(cfg, cfg.world, self.p0, self.v0, self.p_bar,
-                                                 self.intent, COUPLING_DISTANCE)
-            if eta.shape[0]:
-                f = self.fixed
-                self.fixed = dataclasses.replace(
-                    f, eta=np.concatenate([f.eta, eta]), o=np.concatenate([f.o, o]),
-                    delta=np.concatenate([f.delta, delta]))
+        (planner/agents/round_constraints.py), and the certifier of the round's plans."""
+        avoided = self.avoidance.update(self.blocking, self.round_id)
+        self.fixed, rows = round_constraints(
+            self.index, self.config, self.committed, self.others, self.neighbours, avoided,
+            self.p0, self.v0, self.p_bar, self.intent, self.obstacles)
         self.certifier = certificate.Certifier(
-            self.index, cfg, self.committed, self.others, self.fixed.lost
+            self.index, self.config, self.committed, self.others, self.fixed.lost
         )
-        # ... the planes of the drones not talked to and the obstacles kept exactly by every
-        # prediction too (planner/admm/area_rows.py; the committed plans planned around and
-        # the lost vehicles, which move, are left to the coordination step)
-        f = self.fixed
-        bodies = len(self.obstacles) + len(avoid)
-        self.area = joined(self._world_rows, half_space_rows(
-            cfg, self.p0, self.v0, f.eta[bodies:], f.o[bodies:], f.delta[bodies:]))
+        self.area = joined(self._world_rows, rows)
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""

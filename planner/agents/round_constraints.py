@@ -1,0 +1,84 @@
+"""The constraints a drone's round is fixed with besides its coupled neighbours' (seed eq. 8,
+planner/agents/coupling.py): the lost vehicles, the committed plans of the neighbours that
+blocked its full plan lately (`Avoidance`), the separating planes of the drones it does not
+talk to, the others' braking capsules (planner/agents/pacing.py) and the static obstacles
+(planner/safety/constraints.py, planner/admm/obstacles.py); and the rows of them that every
+prediction keeps (planner/admm/area_rows.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from planner.admm.area_rows import AreaRows, half_space_rows
+from planner.admm.obstacles import obstacle_constraints
+from planner.agents.coupling import COUPLING_DISTANCE
+from planner.agents.pacing import stops
+from planner.config import PlannerConfig
+from planner.protocol.plan import Obstacle
+from planner.safety.commitment import CommittedMotions
+from planner.safety.constraints import FixedConstraints, fixed_constraints
+
+Array = npt.NDArray[np.float64]
+
+AVOID_ROUNDS = 3
+"""Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
+around as well as coupled."""
+
+
+class Avoidance:
+    """The drones whose committed plans blocked a drone's full plan, by the last round one
+    did, for `AVOID_ROUNDS` rounds."""
+
+    def __init__(self) -> None:
+        self._last: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+
+    def update(self, blocking: Sequence[int], round_id: int) -> list[int]:
+        """Note that `blocking` blocked the last full plan; the drones to avoid in round
+        `round_id`, ascending."""
+        for j in blocking:
+            self._last[j] = round_id
+        self._last = {j: r for j, r in self._last.items() if round_id - r <= AVOID_ROUNDS}
+        return sorted(self._last)
+
+
+def round_constraints(
+    index: int, config: PlannerConfig, committed: CommittedMotions, others: Sequence[int],
+    neighbours: Sequence[int], avoided: Sequence[int], p0: Array, v0: Array, p_bar: Array,
+    intent: Array, obstacles: Sequence[Obstacle],
+) -> tuple[FixedConstraints, AreaRows | None]:
+    """The fixed constraints of drone `index` at (p0 [m], v0 [m/s]) linearised around `p_bar`
+    and its `intent` (N+1, 3) [m]: `obstacles` (the request's lost vehicles), the committed
+    plans of the `avoided` that are `neighbours`, the planes of the `others` that are not,
+    the braking capsules and the flight area's static obstacles; and the rows of the planes
+    and static obstacles for every prediction (the committed plans planned around and the
+    lost vehicles, which move, are left to the coordination step)."""
+    cfg = config
+    n = cfg.horizon
+    avoid = [committed[j].positions[: n + 1] for j in avoided
+             if j in committed and j in neighbours]
+    ahead = committed.extended(n + 1)
+    talking = set(neighbours)
+    silent = [j for j in others if j not in talking]
+    braking = (stops(committed, others, p_bar, cfg, COUPLING_DISTANCE)
+               if committed.failsafes else [])
+    fixed = fixed_constraints(
+        index, cfg, p0, v0, p_bar, intent, [ob.positions[: n + 1] for ob in obstacles], avoid,
+        ahead[index], silent, committed.stacked(n + 1, silent), COUPLING_DISTANCE,
+        committed.envelope(index), braking,
+    )
+    if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
+        eta, o, delta = obstacle_constraints(cfg, cfg.world, p0, v0, p_bar, intent,
+                                             COUPLING_DISTANCE)
+        if eta.shape[0]:
+            fixed = dataclasses.replace(
+                fixed, eta=np.concatenate([fixed.eta, eta]), o=np.concatenate([fixed.o, o]),
+                delta=np.concatenate([fixed.delta, delta]))
+    bodies = len(obstacles) + len(avoid)
+    rows = half_space_rows(cfg, p0, v0, fixed.eta[bodies:], fixed.o[bodies:],
+                           fixed.delta[bodies:])
+    return fixed, rows
