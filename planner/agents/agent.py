@@ -54,6 +54,7 @@ from planner.agents.coupling import couple, rebuilt_hello
 from planner.agents.pacing import paced
 from planner.agents.progress import Progress, step_aside
 from planner.agents.round_constraints import Avoidance, round_constraints
+from planner.agents.warm_start import WarmStarts
 from planner.config import PlannerConfig
 from planner.graph import neighbourhood
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
@@ -66,11 +67,9 @@ logger = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
 
-AHEADS = 4
-"""Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
-
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
+
 
 @functools.lru_cache(maxsize=256)
 def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
@@ -89,9 +88,7 @@ class Agent:
         self.previous: Plan | None = None
         self.progress = Progress()  # the corridor leg, rounds stuck and idle
         self.area: AreaRows | None = None
-        # The last few full plans past the replan, by round, for warm starts (the station may
-        # fly one a few rounds old: a late plan is not flown).
-        self._aheads: dict[int, Plan] = {}
+        self.warm = WarmStarts()  # the last few full plans past the replan
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
@@ -103,7 +100,7 @@ class Agent:
     @property
     def ahead(self) -> Plan | None:
         """The ADMM's full plan of the last round, past the replan (not braking)."""
-        return self._aheads[max(self._aheads)] if self._aheads else None
+        return self.warm.latest
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
@@ -136,15 +133,7 @@ class Agent:
         self.committed = committed_for(request, self.config)
         # The seed's no-communication demonstration ignores the others altogether.
         self.others = [] if request.independent else [j for j in self.committed if j != i]
-        warm = None
-        basis = self.previous
-        ahead = None if basis is None else self._aheads.get(basis.round_id)
-        if basis is not None and basis.candidate != "tail" and ahead is not None:
-            # The committed plan brakes after the replan; the ADMM's plan it was cut from
-            # goes on towards the goal and is the better linearisation.
-            basis = ahead
-        if basis is not None and basis.t_end > self.t0 + 1e-9:
-            warm = basis.shifted(self.t0, self.config.max_acc)
+        warm = self.warm.linearisation(self.previous, self.t0, self.config.max_acc)
         if self.committed.failsafes and self.others:
             self.r = paced(self.committed, i, self.others, self.p0, self.r, self.config)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
@@ -346,8 +335,7 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self._aheads = {r: a for r, a in self._aheads.items() if r > self.round_id - AHEADS}
-        self._aheads[self.round_id] = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
+        self.warm.keep(Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u))
 
         self.blocking = []
 
