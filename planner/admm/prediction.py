@@ -17,8 +17,9 @@ OSQP (built once, updated in q, warm started) as the fallback should it not sett
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -172,6 +173,17 @@ class PredictionCall:
     S: Array | None = None
     guess: Array | None = None
     area: AreaRows | None = None
+
+
+def own_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
+    """`build_prediction`'s QP with its matrices shared by every caller in the process (built
+    once per settings and copy count) and an OSQP solver of the caller's own."""
+    return replace(_shared_prediction(config, n_copies), _solver=None)
+
+
+@functools.lru_cache(maxsize=256)
+def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
+    return build_prediction(config, n_copies)
 
 
 def solve_prediction(

@@ -27,8 +27,6 @@ in use; a lost Final makes that neighbour count as not talking.
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import logging
 import time
 from collections.abc import Mapping, Sequence
@@ -45,7 +43,7 @@ from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
     PredictionResult,
-    build_prediction,
+    own_prediction,
     solve_prediction,
     solve_predictions,
 )
@@ -69,11 +67,6 @@ Array = npt.NDArray[np.float64]
 
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
-
-
-@functools.lru_cache(maxsize=256)
-def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
-    return build_prediction(config, n_copies)
 
 
 class Agent:
@@ -104,10 +97,8 @@ class Agent:
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
-        if n_copies not in self._qps:
-            # The matrices are shared between agents; each agent owns its OSQP solver.
-            shared = _shared_prediction(self.config, n_copies)
-            self._qps[n_copies] = dataclasses.replace(shared, _solver=None)
+        if n_copies not in self._qps:  # the matrices shared between agents, the solver ours
+            self._qps[n_copies] = own_prediction(self.config, n_copies)
         return self._qps[n_copies]
 
     # ------------------------------------------------------------------ phases
