@@ -344,10 +344,8 @@ class Agent:
                                           self.committed.failsafes)
         if self.progress.jammed(self.short):
             # Stuck at rest for rounds: step aside, if that is safe.
-            near = np.stack([self.committed[j].positions[0] for j in self.others]) \
-                if self.others else np.zeros((0, 3))
-            aside = step_aside(self.p0, self.v0, self.r, near, cfg, self._qp(0), self.area,
-                               margins)
+            aside = step_aside(self.p0, self.v0, self.r, self.committed, self.others, cfg,
+                               self._qp(0), self.area, margins)
             if aside is not None:
                 self.full, self.short = aside, True
                 self.progress.idle = 0

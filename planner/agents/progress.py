@@ -5,7 +5,7 @@ that breaks a deadlock (`step_aside`, planner/safety/candidates.py `escape_targe
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -14,7 +14,7 @@ from planner.admm.area_rows import AreaRows, corridor_width
 from planner.admm.prediction import PredictionQP, solve_prediction
 from planner.config import PlannerConfig
 from planner.safety.candidates import commit, escape_target
-from planner.safety.commitment import Motion
+from planner.safety.commitment import CommittedMotions, Motion
 
 Array = npt.NDArray[np.float64]
 
@@ -83,13 +83,14 @@ class Progress:
         self.stuck = self.stuck + 1 if fell_short else 0
 
 
-def step_aside(p0: Array, v0: Array, r: Array, near: Array, config: PlannerConfig,
-               qp: PredictionQP, area: AreaRows | None,
-               margins: Callable[[list[Motion]], Array]) -> Motion | None:
+def step_aside(p0: Array, v0: Array, r: Array, committed: CommittedMotions,
+               others: Sequence[int], config: PlannerConfig, qp: PredictionQP,
+               area: AreaRows | None, margins: Callable[[list[Motion]], Array]) -> Motion | None:
     """The plan of a drone at `p0` [m], `v0` [m/s], stuck short of `r` [m], that steps aside
-    (bounded, inside the corridor and the area `area`) from the others' committed positions
-    `near` (J, 3) [m], solved with the collision-ignoring prediction `qp`; None when there is
+    (bounded, inside the corridor and the area `area`) from where the committed motions of
+    `others` are now, solved with the collision-ignoring prediction `qp`; None when there is
     no way aside, when no such plan passes `margins`, or when it does not move."""
+    near = np.stack([committed[j].positions[0] for j in others]) if others else np.zeros((0, 3))
     target = escape_target(p0, v0, r, near, config, config.world)
     if target is None:
         return None
