@@ -59,7 +59,7 @@ import numpy as np  # noqa: E402
 from gcs.planning.agent_processes import loopback_fleet  # noqa: E402
 from gcs.ports import HOST, free_tcp_port  # noqa: E402
 from planner.mpc import fly_ideal  # noqa: E402
-from planner.protocol import wire  # noqa: E402
+from planner.protocol import wire, wire_messages  # noqa: E402
 from planner.protocol.messages import Trajectory  # noqa: E402
 from planner.protocol.zenoh_transport import fleet_key, open_session  # noqa: E402
 from planner.scenarios.scenario import load_scenario  # noqa: E402
@@ -129,7 +129,8 @@ def one_way_latency(horizon: int, drones: int, pings: int = PINGS) -> tuple[floa
     try:
         ready.wait(60)
         everyone = (1 << drones) - 1
-        payload = wire.encode(Trajectory(0, 0, 1, np.zeros((horizon, 3)), ((0, everyone),)), "b")
+        payload = wire_messages.encode(
+            Trajectory(0, 0, 1, np.zeros((horizon, 3)), ((0, everyone),)), "b")
         back = threading.Event()
         sub = session.declare_subscriber("bench/pong", lambda s: back.set())
         pub = session.declare_publisher("bench/ping", express=True)

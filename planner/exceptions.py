@@ -44,8 +44,8 @@ class TransportError(PlannerError):
 
 
 class WireError(TransportError):
-    """A message on the wire that cannot be taken (planner/protocol/wire.py): it is dropped and
-    counted.
+    """A message on the wire that cannot be taken (planner/protocol/wire_frame.py and the
+    formats it frames): it is dropped and counted.
 
     Attributes:
         reason: One word for the drop counters: "magic", "version", "kind", "fleet", "shape",

@@ -13,7 +13,7 @@ from hypothesis.extra import numpy as hnp
 
 from planner.config import SIMULATOR_HOLD, BrakingEnvelope, PlannerConfig
 from planner.exceptions import WireError
-from planner.protocol import wire
+from planner.protocol import wire, wire_frame, wire_messages
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
 from planner.protocol.plan import Obstacle, Plan, ReplanRequest
 
@@ -78,15 +78,15 @@ def same(a: object, b: object) -> None:
 @settings(max_examples=40, deadline=None)
 @given(st.one_of(hellos(), trajectories(), copies(), finals()))
 def test_admm_messages_round_trip(msg) -> None:
-    same(wire.decode(wire.encode(msg, FLEET), FLEET, horizon=4), msg)
+    same(wire_messages.decode(wire_messages.encode(msg, FLEET), FLEET, horizon=4), msg)
 
 
 @settings(max_examples=30, deadline=None)
 @given(copies())
 def test_each_receiver_finds_its_own_row_of_copies(msg: Copies) -> None:
-    data = wire.encode(msg, FLEET)
+    data = wire_messages.encode(msg, FLEET)
     assert len(data) == 22 + 2 + 2 * len(msg.receivers) + len(msg.receivers) * 2 * 4 * 3 * 8
-    got = wire.decode(data, FLEET, horizon=4)
+    got = wire_messages.decode(data, FLEET, horizon=4)
     assert isinstance(got, Copies)
     for k, j in enumerate(msg.receivers):
         row = got.row(j)
@@ -101,7 +101,7 @@ def test_each_receiver_finds_its_own_row_of_copies(msg: Copies) -> None:
 
 def test_bad_copies_are_refused() -> None:
     two = Copies(1, 7, 3, (2, 5), np.ones((2, 4, 3)), np.zeros((2, 4, 3)))
-    data = wire.encode(two, FLEET)
+    data = wire_messages.encode(two, FLEET)
     assert reason(data, horizon=5) == "shape"
     assert reason(data[:-8]) == "shape"
     assert reason(data + b"\0" * 8) == "shape"
@@ -116,14 +116,15 @@ def test_bad_copies_are_refused() -> None:
     single[3] = 3  # version 1's single COPY
     assert reason(bytes(single)) == "kind"
     with pytest.raises(WireError):  # receivers out of order
-        wire.encode(Copies(1, 7, 3, (5, 2), np.ones((2, 4, 3)), np.zeros((2, 4, 3))), FLEET)
+        wire_messages.encode(Copies(1, 7, 3, (5, 2), np.ones((2, 4, 3)), np.zeros((2, 4, 3))),
+                             FLEET)
 
 
 def test_bad_trajectories_are_refused() -> None:
     msg = Trajectory(3, 7, 2, np.ones((4, 3)), ((0, 0b1011), (1, 1 << 99)))
-    data = wire.encode(msg, FLEET)
-    same(wire.decode(data, FLEET), msg)
-    body = wire.HEADER.size + 4 * 3 * 8
+    data = wire_messages.encode(msg, FLEET)
+    same(wire_messages.decode(data, FLEET), msg)
+    body = wire_frame.HEADER.size + 4 * 3 * 8
     assert struct.unpack_from("<HH", data, body) == (2, 13)  # 100 drones' bits in 13 bytes
     assert reason(data[:-1]) == "shape"
     assert reason(data + b"\0") == "shape"
@@ -131,12 +132,12 @@ def test_bad_trajectories_are_refused() -> None:
     longer[body:body + 4] = struct.pack("<HH", 3, 13)  # a third mask that is not there
     assert reason(bytes(longer)) == "shape"
     huge = bytearray(data)
-    huge[body:body + 4] = struct.pack("<HH", 2, wire.MAX_MASK_BYTES + 1)
+    huge[body:body + 4] = struct.pack("<HH", 2, wire_messages.MAX_MASK_BYTES + 1)
     assert reason(bytes(huge)) == "shape"
     with pytest.raises(WireError, match="negative"):
-        wire.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, -1),)), FLEET)
+        wire_messages.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, -1),)), FLEET)
     with pytest.raises(WireError, match="at most"):
-        wire.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, 1 << 65536),)), FLEET)
+        wire_messages.encode(Trajectory(3, 7, 2, np.ones((4, 3)), ((0, 1 << 65536),)), FLEET)
 
 
 @settings(max_examples=25, deadline=None)
@@ -202,16 +203,16 @@ def a_copy() -> Copies:
 
 def reason(data: bytes, horizon: int | None = 4) -> str:
     with pytest.raises(WireError) as e:
-        wire.decode(data, FLEET, horizon)
+        wire_messages.decode(data, FLEET, horizon)
     return e.value.reason
 
 
 def test_other_versions_fleets_and_magic_are_refused() -> None:
-    data = bytearray(wire.encode(a_copy(), FLEET))
+    data = bytearray(wire_messages.encode(a_copy(), FLEET))
     other = bytearray(data)
-    other[2] = wire.VERSION + 1
+    other[2] = wire_frame.VERSION + 1
     assert reason(bytes(other)) == "version"
-    assert reason(wire.encode(a_copy(), "other-fleet")) == "fleet"
+    assert reason(wire_messages.encode(a_copy(), "other-fleet")) == "fleet"
     assert reason(b"XX" + bytes(data[2:])) == "magic"
     other = bytearray(data)
     other[3] = 99
@@ -219,7 +220,7 @@ def test_other_versions_fleets_and_magic_are_refused() -> None:
 
 
 def test_wrong_shapes_truncation_and_nan_are_refused() -> None:
-    data = wire.encode(a_copy(), FLEET)
+    data = wire_messages.encode(a_copy(), FLEET)
     assert reason(data, horizon=5) == "shape"  # another fleet's horizon
     assert reason(data[:-8]) == "shape"  # truncated
     assert reason(data + b"\0" * 8) == "shape"  # trailing bytes
@@ -227,12 +228,12 @@ def test_wrong_shapes_truncation_and_nan_are_refused() -> None:
     nan = data[:-8] + struct.pack("<d", float("nan"))
     assert reason(nan) == "nan"
     inf = Copies(1, 7, 3, (2,), np.full((1, 4, 3), np.inf), np.zeros((1, 4, 3)))
-    assert reason(wire.encode(inf, FLEET)) == "nan"
+    assert reason(wire_messages.encode(inf, FLEET)) == "nan"
 
 
 def test_the_header_is_22_bytes_and_arrays_are_float64() -> None:
-    assert wire.HEADER.size == 22
-    assert len(wire.encode(a_copy(), FLEET)) == 22 + 2 + 2 + 2 * 4 * 3 * 8
+    assert wire_frame.HEADER.size == 22
+    assert len(wire_messages.encode(a_copy(), FLEET)) == 22 + 2 + 2 + 2 * 4 * 3 * 8
 
 
 def a_request(braking: tuple[BrakingEnvelope | None, ...] | None) -> bytes:

@@ -18,7 +18,7 @@ from planner.agents.fleet import FleetPlanner
 from planner.agents.host import AgentHost
 from planner.config import PlannerConfig
 from planner.exceptions import TransportError
-from planner.protocol import wire
+from planner.protocol import wire_frame, wire_messages
 from planner.protocol.messages import Copies, Hello
 from planner.protocol.plan import ReplanRequest
 from planner.protocol.zenoh_transport import (
@@ -123,7 +123,7 @@ def test_the_agents_of_one_transport_hand_messages_over_in_memory() -> None:
     session = open_session(None, {})
     puts: list[tuple[str, Any]] = []
     tap = session.declare_subscriber(fleet_key(FLEET, "admm", "**"), lambda s: puts.append(
-        (str(s.key_expr), wire.decode(s.payload.to_bytes(), FLEET))))
+        (str(s.key_expr), wire_messages.decode(s.payload.to_bytes(), FLEET))))
     transport = ZenohTransport(session, FLEET, [0, 1], horizon=n)
     try:
         transport.expect(1, 5, [0, 2])
@@ -163,19 +163,20 @@ def test_bad_messages_are_dropped_and_counted(router: Any, endpoint: str) -> Non
         host.transport.expect(0, 5, [1])  # in round 5, drone 0 talks to drone 1 only
         n = CONFIG.horizon
         good = Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)), np.zeros((n + 1, 3)))
-        data = wire.encode(good, FLEET)
-        other_version = data[:2] + bytes([wire.VERSION + 1]) + data[3:]
-        nan = wire.encode(Hello(1, 5, np.full(3, np.nan), np.zeros(3), np.zeros((n + 1, 3)),
-                                np.zeros((n + 1, 3))), FLEET)
-        stranger = wire.encode(Hello(3, 5, np.zeros(3), np.zeros(3), np.zeros((n + 1, 3)),
-                                     np.zeros((n + 1, 3))), FLEET)
-        short = wire.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
-                                  np.zeros((n, 3))), FLEET)
+        data = wire_messages.encode(good, FLEET)
+        other_version = data[:2] + bytes([wire_frame.VERSION + 1]) + data[3:]
+        nan = wire_messages.encode(Hello(1, 5, np.full(3, np.nan), np.zeros(3),
+                                         np.zeros((n + 1, 3)), np.zeros((n + 1, 3))), FLEET)
+        stranger = wire_messages.encode(Hello(3, 5, np.zeros(3), np.zeros(3),
+                                              np.zeros((n + 1, 3)), np.zeros((n + 1, 3))), FLEET)
+        short = wire_messages.encode(Hello(1, 5, np.zeros(3), np.zeros(3), np.zeros((n, 3)),
+                                           np.zeros((n, 3))), FLEET)
         w = np.stack([np.ones((n, 3)), 2 * np.ones((n, 3))])
-        bundle = wire.encode(Copies(1, 5, 2, (0, 4), w, np.zeros((2, n, 3))), FLEET)
+        bundle = wire_messages.encode(Copies(1, 5, 2, (0, 4), w, np.zeros((2, n, 3))), FLEET)
         w_nan = w.copy()
         w_nan[1] = np.nan
-        bad_bundle = wire.encode(Copies(1, 5, 2, (0, 4), w_nan, np.zeros((2, n, 3))), FLEET)
+        bad_bundle = wire_messages.encode(Copies(1, 5, 2, (0, 4), w_nan, np.zeros((2, n, 3))),
+                                          FLEET)
         to0 = [0]
         puts = [
             (admm_key(FLEET, 1, "hello", to0), b"garbage"),

@@ -1,6 +1,7 @@
 """The planner's messages over eclipse-zenoh: key expressions, sessions and `ZenohTransport`.
 
-Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/protocol/wire.py's format):
+Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/protocol/wire.py's format
+(request, plans) and wire_messages.py's (the ADMM messages)):
 
     request                         the station's ReplanRequest (with the planner settings
                                     and the round's time budget); station puts, agents subscribe
@@ -36,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from planner.exceptions import TransportError, WireError
-from planner.protocol import wire
+from planner.protocol import wire_messages
 from planner.protocol.messages import Copies, Message, message_key
 from planner.protocol.transport import WaitingBoard
 
@@ -178,11 +179,11 @@ class ZenohTransport(WaitingBoard):
 
     Each local agent subscribes to the messages addressed to it (`admm_subscription`); what
     arrives is decoded and checked in zenoh's thread and filed by exchange. A message that
-    cannot be taken (planner/protocol/wire.py; its key's sender and kind must be its header's), is
-    from a drone that is not the receiver's neighbour this round (`expect`), or belongs to a
-    finished round is dropped and counted in `drops`. The transport's own agents hand their
-    messages to each other in memory (the same rules, no put: `sent` counts puts). A
-    receiver blocked in `receive` is woken once, by the last message it waits for (or its
+    cannot be taken (planner/protocol/wire_messages.py; its key's sender and kind must be its
+    header's), is from a drone that is not the receiver's neighbour this round (`expect`), or
+    belongs to a finished round is dropped and counted in `drops`. The transport's own agents
+    hand their messages to each other in memory (the same rules, no put: `sent` counts puts).
+    A receiver blocked in `receive` is woken once, by the last message it waits for (or its
     timeout); one waiter per receiver.
     """
 
@@ -250,7 +251,7 @@ class ZenohTransport(WaitingBoard):
             if isinstance(msg, Copies) and remote != targets:  # only the remote rows go out
                 msg = msg.only(remote)
             self._put(admm_key(self.fleet, msg.sender, got[0], remote),
-                      wire.encode(msg, self.fleet))
+                      wire_messages.encode(msg, self.fleet))
 
     # ------------------------------------------------------------------ receiving
     def _arrived(self, receiver: int, sample: Any) -> None:  # zenoh's thread
@@ -266,7 +267,7 @@ class ZenohTransport(WaitingBoard):
             to = [int(p) for p in parts[6:]]
             if receiver not in to:
                 raise WireError("malformed", f"key {key!r} is not addressed to {receiver}")
-            msg = wire.decode(data, self.fleet, self.horizon)
+            msg = wire_messages.decode(data, self.fleet, self.horizon)
             if message_key(msg)[0] != kind:
                 raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
             if isinstance(msg, Copies) and msg.receivers != tuple(to):
