@@ -27,8 +27,6 @@ in use; a lost Final makes that neighbour count as not talking.
 
 from __future__ import annotations
 
-import dataclasses
-import functools
 import logging
 import time
 from collections.abc import Mapping, Sequence
@@ -36,73 +34,39 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from planner.admm.area_rows import AreaRows, area_rows, corridor_width, half_space_rows, joined
+from planner.admm.area_rows import AreaRows, area_rows, joined
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
 from planner.admm.model import DoubleIntegrator, model_for
-from planner.admm.obstacles import obstacle_constraints
 from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
     PredictionResult,
-    build_prediction,
+    own_prediction,
     solve_prediction,
     solve_predictions,
 )
 from planner.admm.stopping import StoppingRule
-from planner.agents.coupling import COUPLING_DISTANCE, couple, rebuilt_hello
+from planner.agents.coupling import couple, rebuilt_hello
+from planner.agents.pacing import paced
+from planner.agents.progress import Progress, step_aside
+from planner.agents.round_constraints import Avoidance, round_constraints
+from planner.agents.warm_start import WarmStarts
 from planner.config import PlannerConfig
-from planner.graph import component_of, diameter
+from planner.graph import neighbourhood
 from planner.protocol.messages import Copies, Final, Hello, Trajectory
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.safety import certificate
-from planner.safety.candidates import commit, escape_target, tail_plan
+from planner.safety.candidates import commit, tail_plan
 from planner.safety.commitment import Motion, committed_for, final_motion
-from planner.safety.constraints import fixed_constraints
-from planner.safety.failsafe import committed_reach
-from planner.safety.spacing import STEADY_GAIN, Capsules, speed_allowed
 
 logger = logging.getLogger(__name__)
 
 Array = npt.NDArray[np.float64]
 
-AVOID_ROUNDS = 3
-"""Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
-around as well as coupled."""
-
-AHEADS = 4
-"""Rounds of full plans kept for warm starts (the station may fly one a few rounds old)."""
-
-JAM_ROUNDS = 2
-"""Rounds in a row without its full plan after which a drone at rest steps aside
-(planner/safety/candidates.py, `escape_target`)."""
-
-IDLE_ROUNDS = 3
-"""Rounds in a row at rest and short of its target, without getting nearer, after which a
-drone steps aside even though its plans pass (a deadlock of plans that all pass: a head-on pair
-that does not talk, each at its side of the pair's separating plane)."""
-IDLE_SPEED = 0.05
-"""[m/s] Slower than this, a drone is at rest for `IDLE_ROUNDS`."""
-IDLE_PROGRESS = 0.02
-"""[m] Getting nearer its target by less than this in a round is no progress."""
-
 RELAXATION = 1.6
 """ADMM over-relaxation factor alpha in (0, 2); 1 is plain ADMM."""
-
-_FAR = 1e9
-"""[m] A point no drone comes near (for the capsules of vehicles without a failsafe model)."""
-
-
-@functools.lru_cache(maxsize=256)
-def _shared_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
-    return build_prediction(config, n_copies)
-
-
-@functools.lru_cache(maxsize=256)
-def _diameter(adj_bytes: bytes, m: int, component: tuple[int, ...]) -> int:
-    adj = np.frombuffer(adj_bytes, dtype=bool).reshape(m, m)
-    return diameter(adj, list(component))
 
 
 class Agent:
@@ -115,19 +79,13 @@ class Agent:
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
         self._qps: dict[int, PredictionQP] = {}
         self.previous: Plan | None = None
-        self._stuck = 0  # rounds in a row without the full plan
-        self._idle = 0  # rounds in a row at rest short of the target, getting no nearer
-        self._last_distance = np.inf  # [m] to the target at the last round
-        self._leg: tuple[Array, Array] | None = None  # (from, to) [m]: the corridor's axis
-        self._width = 0.0  # [m] the corridor's half-width on this leg
+        self.progress = Progress()  # the corridor leg, rounds stuck and idle
         self.area: AreaRows | None = None
-        # The last few full plans past the replan, by round, for warm starts (the station may
-        # fly one a few rounds old: a late plan is not flown).
-        self._aheads: dict[int, Plan] = {}
+        self.warm = WarmStarts()  # the last few full plans past the replan
         self.iteration_times: list[float] = []
         self.duals = DualMemory()
         self.blocking: list[int] = []  # drones whose committed plan our last full plan failed
-        self._avoid: dict[int, int] = {}  # drone -> last round its committed plan blocked us
+        self.avoidance = Avoidance()  # the drones whose committed plans blocked us lately
         self._stop_by: float | None = None  # time.monotonic() [s] to stop iterating by
         self.iteration_span: tuple[float, float] | None = None
         """time.monotonic() [s] of this round's first iteration and of its stop (at final)."""
@@ -135,14 +93,12 @@ class Agent:
     @property
     def ahead(self) -> Plan | None:
         """The ADMM's full plan of the last round, past the replan (not braking)."""
-        return self._aheads[max(self._aheads)] if self._aheads else None
+        return self.warm.latest
 
     # ------------------------------------------------------------------ helpers
     def _qp(self, n_copies: int) -> PredictionQP:
-        if n_copies not in self._qps:
-            # The matrices are shared between agents; each agent owns its OSQP solver.
-            shared = _shared_prediction(self.config, n_copies)
-            self._qps[n_copies] = dataclasses.replace(shared, _solver=None)
+        if n_copies not in self._qps:  # the matrices shared between agents, the solver ours
+            self._qps[n_copies] = own_prediction(self.config, n_copies)
         return self._qps[n_copies]
 
     # ------------------------------------------------------------------ phases
@@ -155,20 +111,9 @@ class Agent:
         self.p0 = np.asarray(request.positions[i], float)
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
-        self._follow_leg()
-        active = (
-            np.ones(request.size, bool) if request.active is None else np.asarray(request.active)
-        )
-        adj = np.asarray(request.adjacency, bool) & active[None, :] & active[:, None]
-        self.neighbours = [int(j) for j in np.flatnonzero(adj[i])]
-        if request.components is not None and request.diameters is not None:
-            # computed once by the station: only our own adjacency row is needed here
-            label = request.components[i]
-            self.component = [j for j, c in enumerate(request.components) if c == label]
-            self.diameter = request.diameters[i]
-        else:
-            self.component = component_of(adj, i, active)
-            self.diameter = _diameter(adj.tobytes(), adj.shape[0], tuple(self.component))
+        self.progress.follow(self.p0, self.v0, self.r, self.config)
+        self.neighbours, self.component, self.diameter = neighbourhood(
+            request.adjacency, i, request.active, request.components, request.diameters)
         self.obstacles = tuple(request.obstacles)
         self.iteration = 0
         self.iteration_span = None
@@ -179,20 +124,13 @@ class Agent:
         self.committed = committed_for(request, self.config)
         # The seed's no-communication demonstration ignores the others altogether.
         self.others = [] if request.independent else [j for j in self.committed if j != i]
-        warm = None
-        basis = self.previous
-        ahead = None if basis is None else self._aheads.get(basis.round_id)
-        if basis is not None and basis.candidate != "tail" and ahead is not None:
-            # The committed plan brakes after the replan; the ADMM's plan it was cut from
-            # goes on towards the goal and is the better linearisation.
-            basis = ahead
-        if basis is not None and basis.t_end > self.t0 + 1e-9:
-            warm = basis.shifted(self.t0, self.config.max_acc)
+        warm = self.warm.linearisation(self.previous, self.t0, self.config.max_acc)
         if self.committed.failsafes and self.others:
-            self.r = self._paced(self.r)
+            self.r = paced(self.committed, i, self.others, self.p0, self.r, self.config)
         # The flight area's rows of every prediction this round (planner/admm/area_rows.py).
         cfg = self.config
-        self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self._leg, self._width)
+        self._world_rows = area_rows(cfg, cfg.world, self.p0, self.v0, self.progress.leg,
+                                     self.progress.width)
         self.area = self._world_rows
         # The collision-ignoring optimum: the first round's linearisation, and the drone's
         # intent that decides which pairs must be coupled.
@@ -203,74 +141,6 @@ class Agent:
         self.p_bar = p_bar
         self.intent = intent
         return Hello(i, self.round_id, self.p0.copy(), self.v0.copy(), p_bar, intent)
-
-    def _stops(self, reach: float) -> list[Capsules]:
-        """The braking capsules this round's plan keeps clear of (planner/safety/spacing.py):
-        the other drones' committed ones within `reach` [m] of its linearisation trajectory.
-        (The new ones of the neighbours it yields to are not: their linearisation
-        trajectories have not turned aside yet, and as obstacles they hold the yielding drone
-        back until the other has passed.)"""
-        cfg = self.config
-        n = cfg.horizon
-        caps = committed_reach(self.committed, n + 1, self.others, cfg.dt)
-        pieces = caps.pieces
-        # The braking and stop capsules (the tubes are the others' plans: coupled, or planes).
-        hold = caps.capsule
-        start, end = pieces.start, pieces.end
-        radius = np.where(hold, pieces.radius, -np.inf)
-        first, last = pieces.first, pieces.last
-        ends = np.concatenate([start, end], axis=1)  # (J, 2K, 3)
-        r2 = np.concatenate([radius, radius], axis=1)
-        gap = np.sqrt(((self.p_bar[:, None, None] - ends[None]) ** 2).sum(-1)) - r2[None]
-        near = caps.modelled & (gap <= cfg.planning_separation + reach).any(axis=(0, 2))
-        return [(start[k], end[k], radius[k], first[k], last[k]) for k in np.flatnonzero(near)]
-
-    def _paced(self, r: Array) -> Array:
-        """The reference moved nearer, so that the plan's speed towards it stays within what
-        its failsafe braking has room for before the others' committed paths
-        (planner/safety/spacing.py); `r` itself when there is room or no model."""
-        own = self.committed.envelope(self.index)
-        ahead = r - self.p0
-        dist = float(np.linalg.norm(ahead))
-        if own is None or dist < 1e-6:
-            return r
-        n = self.config.horizon
-        caps = committed_reach(self.committed, n + 1, self.others, self.config.dt)
-        stops = caps.pieces
-        held = (caps.capsule & np.isfinite(stops.radius))[..., None]
-        # Where the others' committed motions go and can stop at (the capsules' ends).
-        points = np.concatenate([
-            np.stack([self.committed[j].positions[: n + 1] for j in self.others]),
-            np.where(held, stops.start, _FAR), np.where(held, stops.end, _FAR)], axis=1)
-        width = np.where(held[..., 0], stops.radius, 0.0).max(axis=1)
-        clearance = self.config.planning_separation + own.spread + width
-        speed = speed_allowed(self.p0, ahead / dist, points, clearance, own)
-        carrot = speed / STEADY_GAIN
-        return r if carrot >= dist else self.p0 + ahead * (carrot / dist)
-
-    def _follow_leg(self) -> None:
-        """The corridor's axis: from the last target (the start at first) to the current one;
-        from where the drone is when that last target is beyond the corridor (a goal changed
-        in flight), and the idle count against the current target."""
-        distance = float(np.linalg.norm(self.p0 - self.r))
-        if self._leg is None or not np.array_equal(self._leg[1], self.r):
-            start = self.p0.copy()
-            if self._leg is not None:
-                last = self._leg[1]
-                e = self.r - last
-                s = float(np.clip((self.p0 - last) @ e / max(float(e @ e), 1e-18), 0.0, 1.0))
-                if float(np.linalg.norm(self.p0 - last - s * e)) <= self.config.corridor:
-                    start = last.copy()
-            self._leg = (start, self.r.copy())
-            self._width = corridor_width(self.config.corridor, self.p0, self._leg) \
-                if self.config.corridor > 0 else 0.0
-            self._idle, self._last_distance = 0, np.inf
-        resting = float(np.abs(self.v0).max()) < IDLE_SPEED
-        away = distance > max(IDLE_PROGRESS, 0.25 * self.config.min_separation)
-        nearer = self._last_distance - distance >= IDLE_PROGRESS
-        self._idle = self._idle + 1 if resting and away and not nearer else 0
-        if nearer or not resting:
-            self._last_distance = distance
 
     def linearise(self, hellos: Mapping[int, Hello]) -> None:
         """Fix the round's constraints from the neighbours' states and trajectories."""
@@ -310,42 +180,15 @@ class Agent:
 
     def _fixed_constraints(self) -> None:
         """Lost vehicles, neighbours' committed plans that blocked us, separating planes
-        (planner/safety/constraints.py)."""
-        cfg = self.config
-        n = cfg.horizon
-        for j in self.blocking:
-            self._avoid[j] = self.round_id
-        self._avoid = {j: r for j, r in self._avoid.items() if self.round_id - r <= AVOID_ROUNDS}
-        avoid = [self.committed[j].positions[: n + 1] for j in sorted(self._avoid)
-                 if j in self.committed and j in self.neighbours]
-        ahead = self.committed.extended(n + 1)
-        talking = set(self.neighbours)
-        silent = [j for j in self.others if j not in talking]
-        stops = self._stops(COUPLING_DISTANCE) if self.committed.failsafes else []
-        self.fixed = fixed_constraints(
-            self.index, cfg, self.p0, self.v0, self.p_bar, self.intent,
-            [ob.positions[: n + 1] for ob in self.obstacles], avoid, ahead[self.index], silent,
-            self.committed.stacked(n + 1, silent), COUPLING_DISTANCE,
-            self.committed.envelope(self.index), stops,
-        )
-        if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
-            eta, o, delta = obstacle_constraints(cfg, cfg.world, self.p0, self.v0, self.p_bar,
-                                                 self.intent, COUPLING_DISTANCE)
-            if eta.shape[0]:
-                f = self.fixed
-                self.fixed = dataclasses.replace(
-                    f, eta=np.concatenate([f.eta, eta]), o=np.concatenate([f.o, o]),
-                    delta=np.concatenate([f.delta, delta]))
+        (planner/agents/round_constraints.py), and the certifier of the round's plans."""
+        avoided = self.avoidance.update(self.blocking, self.round_id)
+        self.fixed, rows = round_constraints(
+            self.index, self.config, self.committed, self.others, self.neighbours, avoided,
+            self.p0, self.v0, self.p_bar, self.intent, self.obstacles)
         self.certifier = certificate.Certifier(
-            self.index, cfg, self.committed, self.others, self.fixed.lost
+            self.index, self.config, self.committed, self.others, self.fixed.lost
         )
-        # ... the planes of the drones not talked to and the obstacles kept exactly by every
-        # prediction too (planner/admm/area_rows.py; the committed plans planned around and
-        # the lost vehicles, which move, are left to the coordination step)
-        f = self.fixed
-        bodies = len(self.obstacles) + len(avoid)
-        self.area = joined(self._world_rows, half_space_rows(
-            cfg, self.p0, self.v0, f.eta[bodies:], f.o[bodies:], f.delta[bodies:]))
+        self.area = joined(self._world_rows, rows)
 
     def predict(self) -> Trajectory:
         """Prediction step (seed eq. 9): the drone's own dynamically feasible trajectory."""
@@ -483,8 +326,7 @@ class Agent:
         else:
             u = self.pred.u
         p, v = self.exact.simulate(self.p0, self.v0, u)
-        self._aheads = {r: a for r, a in self._aheads.items() if r > self.round_id - AHEADS}
-        self._aheads[self.round_id] = Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u)
+        self.warm.keep(Plan(self.index, self.round_id, self.t0, cfg.dt, p, v, u))
 
         self.blocking = []
 
@@ -500,21 +342,13 @@ class Agent:
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
                                           margin if checked else None, margins,
                                           self.committed.failsafes)
-        jammed = self.short and self._stuck >= JAM_ROUNDS
-        if jammed or self._idle >= IDLE_ROUNDS:
-            # Stuck at rest for rounds: step aside (bounded, inside the corridor and the area),
-            # if that is safe.
-            near = np.stack([self.committed[j].positions[0] for j in self.others]) \
-                if self.others else np.zeros((0, 3))
-            target = escape_target(self.p0, self.v0, self.r, near, cfg, cfg.world)
-            if target is not None:
-                out = solve_prediction(self._qp(0), self.p0, self.v0, target,
-                                       area=self.area).u
-                plan, _, passed = commit(self.p0, self.v0, out, cfg,
-                                         lambda m: float(margins([m])[0]), margins)
-                if passed and float(np.abs(plan.accelerations).max()) > 0:
-                    self.full, self.short = plan, True
-                    self._idle = 0
+        if self.progress.jammed(self.short):
+            # Stuck at rest for rounds: step aside, if that is safe.
+            aside = step_aside(self.p0, self.v0, self.r, self.committed, self.others, cfg,
+                               self._qp(0), self.area, margins)
+            if aside is not None:
+                self.full, self.short = aside, True
+                self.progress.idle = 0
         return Final(self.index, self.round_id, *self.full_arrays)
 
     @property
@@ -553,7 +387,7 @@ class Agent:
         else:
             t0 = self.t0
             p, v, u = self.full_arrays
-        self._stuck = self._stuck + 1 if choice == certificate.TAIL or self.short else 0
+        self.progress.planned(choice == certificate.TAIL or self.short)
         plan = Plan(
             self.index, self.round_id, t0, cfg.dt, p, v, u,
             candidate="short" if choice == certificate.FULL and self.short
