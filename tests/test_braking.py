@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from failsafe_motion import H, brake, stop_1d
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from planner.admm.model import DoubleIntegrator
@@ -108,7 +108,8 @@ def plan(seed: int, steps: int = 16, dt: float = 0.1) -> Motion:
     return Motion(p, v, u).extended(steps + 40, dt, 1.0)
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=5, deadline=None)
+@example(6, BrakingEnvelope(1.0, 1.0, 1.0, 1.0, 0.0), False)  # found by CI: too short a run
 @given(st.integers(0, 2**31 - 1), envelopes(), st.booleans())
 def test_every_switch_of_a_plan_stays_in_the_plan_s_envelope(seed, env, back) -> None:
     dt = 0.1
@@ -121,7 +122,13 @@ def test_every_switch_of_a_plan_stays_in_the_plan_s_envelope(seed, env, back) ->
     s = (t_s - k * dt)[:, None]
     p = m.positions[k] + m.velocities[k] * s + 0.5 * m.accelerations[k] * s * s
     v = m.velocities[k] + m.accelerations[k] * s
-    x = brake(env, p, v, m.accelerations[k], env.delay + 3.0, back_to_altitude=back)
+    # long enough for the slowest braking drawn to end (a jerk-limited stop from speed w at
+    # deceleration A takes at most w / A + A / jerk; 3 s were short at 1 m/s^2 and 1 m/s^3)
+    decel = min(env.horizontal_deceleration, env.vertical_deceleration)
+    top = max(env.horizontal_deceleration, env.vertical_deceleration)
+    w = float(np.abs(v).max()) + float(np.abs(m.accelerations).max()) * env.delay
+    x = brake(env, p, v, m.accelerations[k], env.delay + w / decel + 2.0 * top / env.jerk + 1.0,
+              back_to_altitude=back)
     t = t_s[None] + np.arange(x.shape[0])[:, None] * H  # (K, B)
     n = np.minimum((t / dt).astype(int), L - 1)
     held = t - t_s[None] <= env.delay

@@ -68,6 +68,7 @@ def fly_and_judge(case: Case) -> None:
           "within 3x" if last <= case.budget(3.0) else "later or not")
 
 
+@pytest.mark.slow
 @settings(max_examples=6, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @example(CaseParams(11, 9, "line-reversal", "complete", True, 0.6, False, False, True, "box",

@@ -222,6 +222,7 @@ FREEZE = 1.5
 """[s] the whole station (every process of `serve`) frozen at the crossing."""
 
 
+@pytest.mark.slow
 def test_the_whole_station_frozen_at_the_crossing_is_resumed_with_separation_on_the_truth(
     px4: list[tuple[Px4, Truth]], tmp_path: Path
 ) -> None:

@@ -94,13 +94,20 @@ def main(
     board_path: str,
     conn: Connection,
     level: int,
+    formatter: logging.Formatter | None = None,
 ) -> None:
-    """Entry point of the spawned process."""
+    """Entry point of the spawned process; it logs at `level` with the station's `formatter`
+    (None: `LOG_FORMAT`)."""
     # the station owns this process's life (Shutdown, or the socket's end): a Ctrl-C at the
     # terminal reaches the whole process group and is the station's to handle
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     name_process(PROCESS_NAME)
-    logging.basicConfig(level=level, format=LOG_FORMAT)
+    if formatter is None:
+        logging.basicConfig(level=level, format=LOG_FORMAT)
+    else:
+        handler = logging.StreamHandler()
+        handler.setFormatter(formatter)
+        logging.basicConfig(level=level, handlers=[handler])
     sock = socket.socket(fileno=os.dup(conn.fileno()))
     conn.close()
     asyncio.run(_serve(config, list(vehicles), board_path, sock))

@@ -138,9 +138,11 @@ class StreamerProcess:
         ctx = mp.get_context("spawn")  # no fork of this process's threads (MAVSDK, zenoh)
         ours, theirs = ctx.Pipe(duplex=True)  # a socketpair: both ends speak `Channel`
         level = logging.getLogger().getEffectiveLevel()
+        # the child logs as this process does (serve's JSON lines), to the same stderr
+        formatter = next((h.formatter for h in logging.getLogger().handlers if h.formatter), None)
         self._process = ctx.Process(
             target=child.main, name="setpoint-streamer", daemon=True,
-            args=(self.config, self.vehicles, self.board.name, theirs, level),
+            args=(self.config, self.vehicles, self.board.name, theirs, level, formatter),
         )  # fmt: skip
         # A Ctrl-C reaches the whole process group, and the station stops the child itself:
         # the child inherits SIGINT ignored (dispositions survive exec), so a Ctrl-C while it
