@@ -24,6 +24,7 @@ import logging
 import math
 import multiprocessing as mp
 import os
+import pickle
 import signal
 import socket
 import threading
@@ -138,8 +139,7 @@ class StreamerProcess:
         ctx = mp.get_context("spawn")  # no fork of this process's threads (MAVSDK, zenoh)
         ours, theirs = ctx.Pipe(duplex=True)  # a socketpair: both ends speak `Channel`
         level = logging.getLogger().getEffectiveLevel()
-        # the child logs as this process does (serve's JSON lines), to the same stderr
-        formatter = next((h.formatter for h in logging.getLogger().handlers if h.formatter), None)
+        formatter = _child_formatter()
         self._process = ctx.Process(
             target=child.main, name="setpoint-streamer", daemon=True,
             args=(self.config, self.vehicles, self.board.name, theirs, level, formatter),
@@ -396,3 +396,17 @@ class RemoteSession:
             except GcsError as e:
                 logger.debug("vehicle %d: stop in the streamer process: %s", self.index, e)
         self.state = LinkState.STOPPED
+
+
+def _child_formatter() -> logging.Formatter | None:
+    """The formatter of this process's first root handler if it travels to the child (serve's
+    JSON lines, so the child's lines go to the same stderr in the same form); None otherwise
+    (a formatter that holds a stream, as a test runner's may), and the child uses its own."""
+    for handler in logging.getLogger().handlers:
+        if handler.formatter is not None:
+            try:
+                pickle.dumps(handler.formatter)
+            except Exception:  # noqa: BLE001 - whatever stops it pickling, the child's own
+                return None
+            return handler.formatter
+    return None
