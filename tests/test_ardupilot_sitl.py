@@ -329,6 +329,7 @@ def observed_truth(observer: Observer) -> list[Any]:
     return out
 
 
+@pytest.mark.slow  # 30 s, a check of [failsafe] envelopes, which no shipped file turns on
 async def test_its_gcs_failsafe_brakes_inside_the_envelope_the_planner_is_given(
     copters: list[tuple[ArduCopter, Observer]],
 ) -> None:
