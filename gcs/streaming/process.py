@@ -27,7 +27,6 @@ import os
 import pickle
 import signal
 import socket
-import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -145,15 +144,14 @@ class StreamerProcess:
             args=(self.config, self.vehicles, self.board.name, theirs, level, formatter),
         )  # fmt: skip
         # A Ctrl-C reaches the whole process group, and the station stops the child itself:
-        # the child inherits SIGINT ignored (dispositions survive exec), so a Ctrl-C while it
-        # imports cannot kill it half way
-        main = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        # the child inherits SIGINT blocked (the mask survives exec) until it ignores it, so a
+        # Ctrl-C while it imports cannot kill it half way; blocked, not ignored, here, so a
+        # Ctrl-C during the start still reaches the station (ignored, it was lost)
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             self._process.start()
         finally:
-            if main:
-                signal.signal(signal.SIGINT, previous)
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
         theirs.close()
         sock = socket.socket(fileno=os.dup(ours.fileno()))
         ours.close()
