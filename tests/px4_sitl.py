@@ -125,6 +125,14 @@ class Truth:
     def latest(self) -> np.ndarray:
         return self.samples[-1].position
 
+    def speed(self, window: float = 0.5) -> float:
+        """Mean horizontal speed [m/s] over the last `window` s (inf before there is one)."""
+        if not self.samples or self.samples[-1].t - self.samples[0].t < window:
+            return float("inf")
+        last = self.samples[-1]
+        first = next(s for s in reversed(self.samples) if last.t - s.t >= window)
+        return float(np.linalg.norm((last.position - first.position)[:2]) / (last.t - first.t))
+
     def between(self, t0: float, t1: float) -> list[TruthSample]:
         return [s for s in self.samples if t0 <= s.t <= t1]
 

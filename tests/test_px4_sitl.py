@@ -301,7 +301,11 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     )
     run = await stall_in_flight(
         config, truth.latest,
-        ready=lambda: bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3), settle=4.0,
+        # above home and at rest there: a vehicle still flying its approach through home brakes
+        # from speed (1.25 m seen in CI), which is not what this measures
+        ready=lambda: bool(np.linalg.norm(truth.latest()[:2] - home[:2]) < 0.3
+                           and truth.speed() < 0.15),
+        after=lambda: truth.speed(0.3), settle=4.0,
     )
     station = run.station
     assert run.ready, "never above home: the stall would measure RTL's return"
@@ -310,8 +314,11 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
     # PX4's offboard-loss action is Hold (COM_OBL_RC_ACT = 5): reported once, the station's
     [(index, _, mode, cause)] = station.log.failsafes
     assert (index, mode, cause) == (0, "HOLD", "station")
-    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall; resumed "
-          f"{station.log.resumed}")
-    # not flown open loop on a stale attitude (0.8 m/s seen): Hold brakes where it is
-    assert run.moved < 0.8  # 0.18-0.44 m measured; the issue saw 0.8 m/s on main
+    print(f"stall: moved {run.moved:.2f} m horizontally in the 2 s stall, "
+          f"{run.after:.2f} m/s at its end; resumed {station.log.resumed}")
+    # not flown open loop on a stale attitude (0.8 m/s and rising seen on main): the stale
+    # attitude is flown for stall_timeout + COM_OF_LOSS_T (about 1 s, 0.18-1.25 m with the
+    # tilt of the moment, 0.5-0.6 m/s reached), then Hold brakes it: 0.35 m/s left and falling
+    # at the stall's end, where the stale attitude would have it at 0.8 m/s and rising
+    assert run.after < 0.6 and run.moved < 1.6
     assert [i for i, _ in station.log.resumed] == [0]
