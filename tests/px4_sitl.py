@@ -82,11 +82,13 @@ class Px4(SitlProcess):
 @dataclass(frozen=True)
 class TruthSample:
     """SIH's true state: monotonic time [s], wall time [s since the epoch], fleet-frame
-    position [m] (ORIGIN, x N y E z up)."""
+    position [m] (ORIGIN, x N y E z up), and horizontal velocity [m/s] (north, east: SIH's
+    own, steadier than differences of receive times on a loaded machine)."""
 
     t: float
     wall: float
     position: np.ndarray
+    velocity: tuple[float, float] = (float("nan"), float("nan"))
 
 
 class Truth:
@@ -120,18 +122,19 @@ class Truth:
             for msg in messages:
                 if msg.get_type() == "HIL_STATE_QUATERNION" and msg.lat != 0:
                     p = geodetic_to_fleet(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, ORIGIN)
-                    self.samples.append(TruthSample(time.monotonic(), time.time(), p))
+                    self.samples.append(
+                        TruthSample(time.monotonic(), time.time(), p, (msg.vx * 0.01, msg.vy * 0.01))
+                    )
 
     def latest(self) -> np.ndarray:
         return self.samples[-1].position
 
     def speed(self, window: float = 0.5) -> float:
-        """Mean horizontal speed [m/s] over the last `window` s (inf before there is one)."""
+        """Largest horizontal speed [m/s] over the last `window` s (inf before there is one)."""
         if not self.samples or self.samples[-1].t - self.samples[0].t < window:
             return float("inf")
-        last = self.samples[-1]
-        first = next(s for s in reversed(self.samples) if last.t - s.t >= window)
-        return float(np.linalg.norm((last.position - first.position)[:2]) / (last.t - first.t))
+        recent = self.between(self.samples[-1].t - window, self.samples[-1].t)
+        return max(float(np.hypot(*s.velocity)) for s in recent)
 
     def between(self, t0: float, t1: float) -> list[TruthSample]:
         return [s for s in self.samples if t0 <= s.t <= t1]

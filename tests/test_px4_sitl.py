@@ -199,6 +199,7 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     proc = serve(path)
     _, err = proc.communicate(timeout=180)
     t1 = time.monotonic()
+    (tmp_path / "serve.log").write_text(err)  # kept by pytest for a look after a failure
     modes = [px4_mode(0), px4_mode(1)]
     assert proc.returncode == 0, err[-3000:]
     log = messages(err)
@@ -318,7 +319,8 @@ async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
           f"{run.after:.2f} m/s at its end; resumed {station.log.resumed}")
     # not flown open loop on a stale attitude (0.8 m/s and rising seen on main): the stale
     # attitude is flown for stall_timeout + COM_OF_LOSS_T (about 1 s, 0.18-1.25 m with the
-    # tilt of the moment, 0.5-0.6 m/s reached), then Hold brakes it: 0.35 m/s left and falling
-    # at the stall's end, where the stale attitude would have it at 0.8 m/s and rising
+    # tilt of the moment, 0.5-0.6 m/s reached), then Hold brakes it: at most 0.14-0.35 m/s (SIH's
+    # velocity) in the stall's last 0.3 s, where the stale attitude would have it at 0.8 m/s
+    # and rising
     assert run.after < 0.6 and run.moved < 1.6
     assert [i for i, _ in station.log.resumed] == [0]
