@@ -122,9 +122,8 @@ class Truth:
             for msg in messages:
                 if msg.get_type() == "HIL_STATE_QUATERNION" and msg.lat != 0:
                     p = geodetic_to_fleet(msg.lat * 1e-7, msg.lon * 1e-7, msg.alt * 1e-3, ORIGIN)
-                    self.samples.append(
-                        TruthSample(time.monotonic(), time.time(), p, (msg.vx * 0.01, msg.vy * 0.01))
-                    )
+                    v = (msg.vx * 0.01, msg.vy * 0.01)  # [cm/s] NED
+                    self.samples.append(TruthSample(time.monotonic(), time.time(), p, v))
 
     def latest(self) -> np.ndarray:
         return self.samples[-1].position
