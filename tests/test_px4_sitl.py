@@ -95,6 +95,35 @@ def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
     }
 
 
+def land(instance: int, timeout: float = 40.0) -> None:
+    """Lands PX4 `instance` (MAV_CMD_NAV_LAND) and waits until it has disarmed: a test that
+    leaves its vehicle in the air below the floor leaves the next one a vehicle the station
+    rightly keeps on the ground (the swap then found vehicle 1 "in the air" at z = 0.07 m)."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    link = mavutil.mavlink_connection(f"udpin:0.0.0.0:{14540 + instance}")
+    try:
+        deadline = time.monotonic() + timeout
+        sent = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() - sent > 2.0:  # again until it takes: UDP may drop it
+                link.mav.command_long_send(
+                    instance + 1, 1, mavutil.mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0
+                )
+                sent = time.monotonic()
+            msg = link.recv_match(type="HEARTBEAT", blocking=True, timeout=1.0)
+            if (
+                msg is not None
+                and msg.get_srcSystem() == instance + 1
+                and not msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+            ):
+                return
+        raise AssertionError(f"PX4 {instance} did not land and disarm within {timeout:g} s")
+    finally:
+        link.close()
+
+
 def px4_mode(instance: int, timeout: float = 5.0) -> str:
     """PX4's mode from its next HEARTBEAT on its MAVLink port (the station must be gone)."""
     os.environ.setdefault("MAVLINK20", "1")
@@ -165,6 +194,7 @@ def test_sigterm_during_takeoff_holds(px4: list[tuple[Px4, Truth]], tmp_path: Pa
     assert any("vehicle 0: taking off -> hold" in m for m in log)
     time.sleep(2.0)
     assert height(truth) < 1.9  # held where it was, not climbed on to 2 m
+    land(1)  # back on the ground, as the next test expects it
 
 
 def test_one_vehicle_flies_to_a_goal_and_holds(
@@ -213,10 +243,6 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     )
     assert separation >= MIN_SEPARATION
     assert modes == ["HOLD", "HOLD"]
-    if max(settled) >= GOAL_ERROR and min(settled) < GOAL_ERROR:
-        # seen twice in the suite on 2026-12-24 (passing alone), where vehicle 1 stayed
-        # 3.4-3.9 m short of its goal: the cause is still to be found
-        pytest.xfail(f"one vehicle short of its goal by {max(settled):.2f} m")
     assert max(settled) < GOAL_ERROR and max(held) < HELD_ERROR
 
 
