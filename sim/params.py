@@ -26,6 +26,11 @@ class VehicleParams:
         thrust_tau: Time constant of the first-order thrust response in [s].
         max_tilt: Largest tilt (angle of body z from vertical) the vehicle flies, in [rad].
         drag: Linear drag coefficient in [N s/m], on the velocity relative to the air.
+        thrust_gain: The force the motors give over the one ``hover_thrust`` predicts: 0.9
+            makes the true hover thrust ``hover_thrust / 0.9`` (11 % more: a heavier payload,
+            a sagging battery), unknown to the vehicle's own controllers and to the station.
+        force_ned: A constant external force in NED [N] (a steady push: a tether, a wind
+            force that does not depend on the speed), also unknown to both.
         wind_ned: Constant wind velocity in NED [m/s].
         gust_std: Standard deviation of the gust velocity per axis in [m/s] (first-order
             Gauss-Markov process of correlation time ``gust_tau``); 0 disables gusts.
@@ -56,6 +61,8 @@ class VehicleParams:
     thrust_tau: float = 0.03
     max_tilt: float = 0.6
     drag: float = 0.05
+    thrust_gain: float = 1.0
+    force_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
     wind_ned: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_std: float = 0.0
     gust_tau: float = 2.0
@@ -83,7 +90,7 @@ class VehicleParams:
                     raise ParamsError(f.name, value, "a finite number")
         positive = (
             "mass", "attitude_tau", "thrust_tau", "gust_tau", "offboard_timeout",
-            "hold_acc_hor", "hold_jerk", "hold_acc_up", "hold_acc_down",
+            "hold_acc_hor", "hold_jerk", "hold_acc_up", "hold_acc_down", "thrust_gain",
         )  # fmt: skip
         for name in positive:
             if getattr(self, name) <= 0.0:
@@ -113,3 +120,5 @@ class VehicleParams:
             raise ParamsError("takeoff_altitude", self.takeoff_altitude, "in [0.5, 100] m")
         if len(self.wind_ned) != 3 or not all(math.isfinite(w) for w in self.wind_ned):
             raise ParamsError("wind_ned", self.wind_ned, "three finite numbers (NED, m/s)")
+        if len(self.force_ned) != 3 or not all(math.isfinite(f) for f in self.force_ned):
+            raise ParamsError("force_ned", self.force_ned, "three finite numbers (NED, N)")

@@ -2,13 +2,14 @@
 
 Model (all in the vehicle's local NED frame, z down, ground at z = 0):
 
-    thrust force  F = thrust / hover_thrust * mass * g       along body -z
-    acceleration  a = -F/mass * b_z + [0, 0, g] - drag/mass * (v - wind - gust)
+    thrust force  F = thrust_gain * thrust / hover_thrust * mass * g       along body -z
+    acceleration  a = -F/mass * b_z + [0, 0, g] - drag/mass * (v - wind - gust) + force/mass
 
 where ``b_z`` is the body z axis in NED from the ZYX Euler angles. Roll, pitch and yaw follow
 their commands with first-order lags of time constant ``attitude_tau`` (the commanded tilt is
 limited to ``max_tilt``); the thrust follows its command with time constant ``thrust_tau``.
-Gusts are a seeded first-order Gauss-Markov process. The state is integrated with
+Gusts are a seeded first-order Gauss-Markov process; `thrust_gain` and the constant `force`
+(`force_ned`) are disturbances no controller is told of. The state is integrated with
 semi-implicit Euler at a fixed step. Plain floats keep one step cheap for 50-vehicle fleets.
 """
 
@@ -97,7 +98,9 @@ class Quadrotor:
         self.dt = 1.0 / params.physics_rate_hz
         self._k_att = 1.0 - math.exp(-self.dt / params.attitude_tau)
         self._k_thr = 1.0 - math.exp(-self.dt / params.thrust_tau)
-        self._force_per_thrust = GRAVITY / params.hover_thrust  # [m/s^2] per unit thrust
+        # [m/s^2] per unit thrust
+        self._force_per_thrust = params.thrust_gain * GRAVITY / params.hover_thrust
+        self._push = tuple(f / params.mass for f in params.force_ned)  # [m/s^2]
         self._drag_per_mass = params.drag / params.mass
         self._gust_decay = math.exp(-self.dt / params.gust_tau)
         self._gust_kick = params.gust_std * math.sqrt(1.0 - self._gust_decay**2)
@@ -142,9 +145,10 @@ class Quadrotor:
         wx = p.wind_ned[0] + self.gust[0]
         wy = p.wind_ned[1] + self.gust[1]
         wz = p.wind_ned[2] + self.gust[2]
-        ax = -f * bzx - kd * (self.vx - wx)
-        ay = -f * bzy - kd * (self.vy - wy)
-        az = -f * bzz + GRAVITY - kd * (self.vz - wz)
+        push = self._push
+        ax = -f * bzx - kd * (self.vx - wx) + push[0]
+        ay = -f * bzy - kd * (self.vy - wy) + push[1]
+        az = -f * bzz + GRAVITY - kd * (self.vz - wz) + push[2]
 
         if self.on_ground and az >= 0.0:
             # Resting on the ground: the ground carries the weight and friction holds it.

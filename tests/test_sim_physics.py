@@ -104,6 +104,22 @@ def test_drag_and_wind() -> None:
     assert quad.vx == pytest.approx(2.0, abs=1e-3)
 
 
+def test_thrust_gain_and_a_constant_force_are_disturbances() -> None:
+    """thrust_gain 0.9: the hover thrust holds only 90 % of the weight (0.1 g down); force_ned
+    (0.3, -0.6, 0) N on 1.5 kg: 0.2 m/s^2 north, 0.4 west."""
+    p = VehicleParams(drag=0.0, mass=1.5, thrust_gain=0.9, force_ned=(0.3, -0.6, 0.0))
+    quad = Quadrotor(p, (0.0, 0.0, -50.0))
+    quad.set_command(AttitudeCommand(0.0, 0.0, 0.0, p.hover_thrust))
+    fly(quad, 1.0)
+    assert quad.az == pytest.approx(0.1 * GRAVITY, rel=1e-3)  # NED: down
+    assert (quad.ax, quad.ay) == pytest.approx((0.2, -0.4), rel=1e-6)
+    assert quad.vx == pytest.approx(0.2, rel=1e-2)
+    with pytest.raises(ParamsError, match="thrust_gain"):
+        VehicleParams(thrust_gain=0.0)
+    with pytest.raises(ParamsError, match="force_ned"):
+        VehicleParams(force_ned=(0.0, 0.0))  # type: ignore[arg-type]
+
+
 def test_gusts_are_seeded() -> None:
     def run(seed: int) -> tuple[float, float]:
         quad = Quadrotor(VehicleParams(gust_std=1.0, drag=0.3, seed=seed), (0.0, 0.0, -50.0))
