@@ -110,40 +110,6 @@ def test_hover_thrust_estimator_converges_on_a_simulated_plant() -> None:
     assert abs(est.value - true_hover) < 0.01
 
 
-def test_the_acceleration_bias_observer_finds_a_constant_disturbance() -> None:
-    """A vehicle that accelerates 0.3 m/s^2 north more than commanded: the estimate converges
-    to it, and commanding a - b then gives a."""
-    from gcs.streaming.setpoints import AccelerationBiasEstimator
-
-    observer = AccelerationBiasEstimator(tau=1.0, delay=0.0, limit=1.0)
-    v = np.zeros(3)
-    wanted = np.array([0.0, 0.1, 0.0])
-    for k in range(500):  # 10 s at 50 Hz
-        t = k * 0.02
-        sent = wanted - observer.observe(t, v)
-        observer.command(t, sent)
-        v = v + (sent + np.array([0.3, 0.0, 0.0])) * 0.02
-    assert np.allclose(observer.value, [0.3, 0.0, 0.0], atol=0.01)
-
-
-def test_the_acceleration_bias_observer_learns_a_bias_larger_than_its_quiet_gate() -> None:
-    """Hovering against a 0.45 m/s^2 push: the compensated command (-0.45) is outside the
-    0.3 m/s^2 gate, but the vehicle is not manoeuvring, so the estimate still gets there."""
-    from gcs.streaming.setpoints import AccelerationBiasEstimator
-
-    observer = AccelerationBiasEstimator(tau=1.0, delay=0.0)
-    rng = np.random.default_rng(0)
-    v = np.zeros(3)
-    push = np.array([0.0, -0.45, 0.0])
-    for k in range(1000):  # 20 s at 50 Hz
-        t = k * 0.02
-        wanted = -0.5 * v + 0.02 * rng.standard_normal(3)  # hover: damp what velocity there is
-        sent = wanted - observer.observe(t, v)
-        observer.command(t, sent)
-        v = v + (sent + push) * 0.02
-    assert np.allclose(observer.value[:2], push[:2], atol=0.02)
-
-
 @given(
     st.lists(st.floats(0.0, 10.0), min_size=0, max_size=450).map(sorted),
     st.floats(-1.0, 11.0),

@@ -38,8 +38,9 @@
                                       # reports no estimate accuracy (see gcs.estimation.margin)
     stall_timeout = 0.5               # [s] station loop without a fresh setpoint -> offboard
                                       # streams stopped (0 = off; see gcs.streaming.loop_watchdog)
-    estimate_acceleration_bias = false  # take each vehicle's observed acceleration error off
-                                      # its commands (real autopilots; see gcs.streaming.setpoints)
+    estimate_acceleration_bias = true  # offset-free tracking: each vehicle's observed constant
+                                      # disturbance taken off its commands (see
+                                      # gcs.tracking.disturbance)
     gps_correction = "off"            # with origin: "altitude" or "position" (all axes) held
                                       # to the raw GPS on average (see
                                       # gcs.estimation.gps_correction)

@@ -73,9 +73,10 @@ class StationConfig:
         stall_timeout: Time [s] without a fresh setpoint from the station's loop after which
             the loop watchdog stops the offboard streams (0: no watchdog;
             gcs.streaming.loop_watchdog).
-        estimate_acceleration_bias: Estimate each vehicle's horizontal acceleration error
-            online and take it off the commands
-            (gcs.streaming.setpoints.AccelerationBiasEstimator).
+        estimate_acceleration_bias: Offset-free tracking: observe each vehicle's constant
+            disturbance (a hover thrust or attitude estimate a little off, a steady push) from
+            its velocities and take it off its commands (gcs.tracking.disturbance); reset on
+            every mode change.
         gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
             "position" (all axes) to its raw GPS fix on average, or "off"
             (gcs.estimation.gps_correction: EKF drift in PX4 SITL).
@@ -111,7 +112,7 @@ class StationConfig:
     planners_listen: Endpoint = "tcp/127.0.0.1:7448"
     position_uncertainty: AtLeast0 = 0.0
     stall_timeout: AtLeast0 = 0.5
-    estimate_acceleration_bias: bool = False
+    estimate_acceleration_bias: bool = True
     gps_correction: GpsCorrections = "off"
     velocity_from_positions: bool = True
     streamer: Streamers = "process"

@@ -25,12 +25,9 @@ from gcs.config.vehicles import VehicleConfig
 from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.frame import VehicleFrame
 from gcs.streaming.plan_book import BookChange, PlanBook
-from gcs.streaming.setpoints import (
-    AccelerationBiasEstimator,
-    FeedbackGains,
-    HoverThrustEstimator,
-)
+from gcs.streaming.setpoints import FeedbackGains, HoverThrustEstimator
 from gcs.streaming.streamer import Streamer
+from gcs.tracking.disturbance import DisturbanceObserver, ObserverSettings
 from gcs.vehicles.session import VehicleSession
 
 Array = npt.NDArray[np.float64]
@@ -127,8 +124,8 @@ def build_streamer(
     gains = FeedbackGains(
         kp=config.kp, kd=config.kd, max_acc=config.max_acc, max_tilt=math.radians(config.max_tilt)
     )
-    biases = (
-        [AccelerationBiasEstimator() for _ in vehicles]
+    observers = (
+        [DisturbanceObserver(ObserverSettings(), i) for i in range(len(vehicles))]
         if config.estimate_acceleration_bias
         else None
     )
@@ -144,7 +141,7 @@ def build_streamer(
         records,  # type: ignore[arg-type]
         clock,
         stall_timeout=config.stall_timeout,
-        biases=biases,
+        observers=observers,
         tracking_margin=config.tracking_margin,
         on_stall=on_stall,
     )

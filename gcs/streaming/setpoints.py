@@ -9,6 +9,10 @@ so that tracking errors do not eat the separation margin. It is turned into an a
 specific thrust f [m/s^2] by the seed's eq. 15 (`flightmath.attitude.attitude_from_acceleration`),
 and f into the autopilot's normalised thrust with the vehicle's hover thrust h (the normalised
 thrust that holds altitude): thrust = clip(h * f / g, 0, 1).
+
+A constant disturbance d (a hover thrust a few percent off, an attitude estimate bias, a
+steady push) would leave a constant error d / Kp: its estimate d_hat (gcs.tracking.disturbance)
+is taken off, a = clip(a_ref + Kp (p_ref - p) + Kd (v_ref - v) - d_hat).
 """
 
 from __future__ import annotations
@@ -21,7 +25,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from flightmath.attitude import GRAVITY, attitude_from_acceleration, normalised_thrust
+from flightmath.attitude import (
+    GRAVITY,
+    Attitude,
+    acceleration_from_attitude,
+    attitude_from_acceleration,
+    normalised_thrust,
+)
 from planner.protocol.plan import Plan
 
 Array = npt.NDArray[np.float64]
@@ -66,6 +76,14 @@ class Setpoint:
     acceleration: Array
     reference: Array
 
+    def produces(self, hover_thrust: float) -> Array:
+        """The acceleration [m/s^2] (fleet frame) this attitude and thrust make on a vehicle
+        of hover thrust `hover_thrust`: `acceleration` after the tilt and thrust clips (what
+        the disturbance observer is told was sent, so that a clipped command winds nothing
+        up)."""
+        f = self.thrust * GRAVITY / hover_thrust
+        return acceleration_from_attitude(Attitude(self.roll, self.pitch, self.yaw, f))
+
 
 def tracking_acceleration(
     p_ref: Array, v_ref: Array, a_ref: Array, position: Array, velocity: Array, gains: FeedbackGains
@@ -108,12 +126,13 @@ def compute_setpoint(
     gains: FeedbackGains,
     hold_position: Array | None = None,
     yaw: float = 0.0,
-    bias: Array | None = None,
+    disturbance: Array | None = None,
 ) -> Setpoint:
     """The setpoint at time t [s] for a vehicle at `position` [m] with `velocity` [m/s].
 
-    Without a plan the vehicle holds `hold_position` (or where it is) at rest. `bias` [m/s^2]
-    (`AccelerationBiasEstimator`) is taken off the commanded acceleration.
+    Without a plan the vehicle holds `hold_position` (or where it is) at rest. `disturbance`
+    [m/s^2] (the estimate d_hat of gcs.tracking.disturbance) is taken off the commanded
+    acceleration, before its clip: offset-free tracking.
     """
     if plan is None:
         p_ref = np.asarray(position if hold_position is None else hold_position, float)
@@ -121,9 +140,11 @@ def compute_setpoint(
         a_ref = np.zeros(3)
     else:
         p_ref, v_ref, a_ref = plan.sample(t)
-    a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
-    if bias is not None:
-        a = _clip(a - bias, gains.max_acc)
+    if disturbance is None:
+        a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
+    else:
+        a = a_ref + gains.kp * (p_ref - position) + gains.kd * (v_ref - velocity)
+        a = _clip(a - disturbance, gains.max_acc)
     return setpoint_from_acceleration(t, a, p_ref, hover_thrust, gains, yaw)
 
 
@@ -179,68 +200,6 @@ class HoverThrustEstimator:
         h = GRAVITY * u / f
         alpha = min(1.0, dt / self.tau)
         self.value = float(np.clip(self.value + alpha * (h - self.value), *self.bounds))
-        return self.value
-
-
-class AccelerationBiasEstimator:
-    """Online estimate of a slowly varying acceleration disturbance (a disturbance observer).
-
-    A real autopilot does not produce exactly the commanded acceleration: its attitude estimate
-    is off by a degree or two (0.2-0.3 m/s^2 sideways), and the planner, which starts every plan
-    from the measured state, has little gain left near the goal to fight it (PX4 SITL vehicles
-    sat 0.4 m from their goals for seconds). Each velocity sample gives the observed
-    acceleration a_obs; the bias is b = a_obs - a_cmd (the command `delay` [s] earlier),
-    low-passed with time constant `tau` [s] and bounded by `limit` [m/s^2] per axis, from the
-    samples near hover only (horizontal command before compensation within `quiet` [m/s^2]:
-    while manoeuvring the autopilot's lag and drag dominate and were read as a bias of
-    0.8 m/s^2); the station then commands a - b. Fleet frame, horizontal only (the vertical
-    axis is the hover thrust's, see `HoverThrustEstimator`).
-
-    Args:
-        tau: Filter time constant [s].
-        limit: Largest bias estimated per axis [m/s^2].
-        delay: Lag [s] between a command and the acceleration it produces.
-        quiet: Largest horizontal command [m/s^2] of a sample that is used.
-    """
-
-    def __init__(
-        self, tau: float = 5.0, limit: float = 0.5, delay: float = 0.1, quiet: float = 0.3
-    ) -> None:
-        self.value = np.zeros(3)
-        self.tau = tau
-        self.limit = limit
-        self.delay = delay
-        self.quiet = quiet
-        self._commands = _Commands()
-        self._last: tuple[float, Array] | None = None
-
-    def command(self, t: float, acceleration: Array) -> None:
-        """Record the acceleration [m/s^2] commanded (bias compensation included) at t [s]."""
-        self._commands.add(t, np.asarray(acceleration, float))
-
-    def observe(self, t: float, velocity: Array) -> Array:
-        """Feed a velocity [m/s] observed at t [s]; returns the bias estimate [m/s^2]."""
-        velocity = np.asarray(velocity, float)
-        last, self._last = self._last, (t, velocity)
-        if last is None or not np.all(np.isfinite(velocity)):
-            return self.value
-        dt = t - last[0]
-        if dt <= 1e-4 or dt > 0.5:
-            return self.value
-        commanded = self._commands.at(t - self.delay)
-        if commanded is None:
-            return self.value
-        # manoeuvring (lag and drag, not the bias, dominate) is told by the command before the
-        # compensation: gated on the compensated one, no bias beyond `quiet` could be learnt
-        # (PX4 SITL vehicles sat 0.2-0.3 m off their goals with the estimate stuck at 0.15)
-        b = self.value
-        if max(abs(commanded[0] + b[0]), abs(commanded[1] + b[1])) > self.quiet:
-            return self.value
-        a_obs = (velocity - last[1]) / dt
-        sample = a_obs - commanded
-        sample[2] = 0.0
-        alpha = min(1.0, dt / self.tau)
-        self.value = _clip(self.value + alpha * (sample - self.value), self.limit)
         return self.value
 
 

@@ -4,7 +4,8 @@ Each tick it reads every vehicle's telemetry, maps it into the fleet frame
 (`gcs.streaming.frame`), publishes it on the telemetry board (`gcs.streaming.board`, which the
 station reads) and, for each vehicle it streams, sends the attitude + thrust setpoint of the
 plan it flies at that instant (`gcs.streaming.plan_book`: the committed plan, its braking
-tail, then rest) plus feedback on the measured state (`gcs.streaming.setpoints`). Without a
+tail, then rest) plus feedback on the measured state (`gcs.streaming.setpoints`), less the
+vehicle's observed disturbance (`gcs.tracking.disturbance`: offset-free tracking). Without a
 plan, or before the start, the vehicle holds where it was told to.
 
 It runs where the station's stalls cannot stop it: in a process of its own that owns the
@@ -45,13 +46,9 @@ from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.frame import VehicleFrame
 from gcs.streaming.loop_watchdog import LoopWatchdog
 from gcs.streaming.plan_book import PlanBook
-from gcs.streaming.setpoints import (
-    AccelerationBiasEstimator,
-    FeedbackGains,
-    HoverThrustEstimator,
-    compute_setpoint,
-)
-from gcs.vehicles.session import FLOWN_STATES, VehicleSession
+from gcs.streaming.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from gcs.tracking.disturbance import DisturbanceObserver
+from gcs.vehicles.session import FLOWN_STATES, LinkState, VehicleSession
 
 Array = npt.NDArray[np.float64]
 
@@ -94,7 +91,8 @@ class Streamer:
         records: Where the setpoints sent are recorded.
         clock: Monotonic clock [s].
         stall_timeout: [s] the loop watchdog's (0: none).
-        biases: Per vehicle, an acceleration-bias observer (None: none).
+        observers: Per vehicle, its disturbance observer (gcs.tracking.disturbance: offset-free
+            tracking; None: none).
         tracking_margin: [m] beyond which a setpoint is counted and warned about.
         on_stall: Called (from the watchdog's thread) with the silence [s] after it released
             the streams.
@@ -113,7 +111,7 @@ class Streamer:
         records: SetpointRecords,
         clock: Callable[[], float],
         stall_timeout: float = 0.0,
-        biases: Sequence[AccelerationBiasEstimator] | None = None,
+        observers: Sequence[DisturbanceObserver] | None = None,
         tracking_margin: float = math.inf,
         on_stall: Callable[[float], None] | None = None,
     ) -> None:
@@ -127,7 +125,7 @@ class Streamer:
         self.hover = hover
         self.records = records
         self.clock = clock
-        self.biases = biases
+        self.observers = observers
         self.tracking_margin = tracking_margin
         self.t_start = math.inf  # station time is -inf until the station sets it
         self.streaming = False
@@ -241,6 +239,7 @@ class Streamer:
         """Vehicle i's setpoint for now from its state (p [m], v [m/s]); True if sent."""
         session = self.sessions[i]
         tel = session.telemetry
+        measured = v  # before dead reckoning: the observer's sample at tel.position_time
         age = now - tel.position_time
         t = self.time()
         plan = self.book.plan_at(i, t)
@@ -263,11 +262,15 @@ class Streamer:
         hover = self.hover[i]
         if self.estimate:
             hover.observe(tel.position_time, v)
-        bias = None
-        if self.biases is not None and t >= 0:  # from the start of the flight on
-            bias = self.biases[i].observe(tel.position_time, v)
+        disturbance = None
+        observer = self.observers[i] if self.observers is not None else None
+        if observer is not None:
+            # in offboard on these setpoints (a plan or a hold); any other mode resets it
+            flying = session.state is LinkState.OFFBOARD
+            disturbance = observer.observe(tel.position_time, measured, flying)
         sp = compute_setpoint(
-            plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i], bias=bias
+            plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i],
+            disturbance=disturbance,
         )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
@@ -278,8 +281,8 @@ class Streamer:
         self.board.sent(i, now)
         if self.estimate:
             hover.command(now, sp.thrust)
-        if bias is not None and self.biases is not None:
-            self.biases[i].command(tel.position_time, sp.acceleration)
+        if observer is not None and observer.active:
+            observer.command(now, sp.produces(hover.value))
         if t >= 0:
             error = float(np.linalg.norm(sp.reference - p))
             beyond = error > self.tracking_margin

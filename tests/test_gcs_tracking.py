@@ -1,0 +1,129 @@
+"""The tracking layer (gcs.tracking): offset-free tracking by the disturbance observer.
+
+The plant is a point mass whose acceleration follows the command with a first-order lag
+(the attitude loop), pushed by a constant disturbance, stepped at 500 Hz under 50 Hz
+setpoints: the station's law (`compute_setpoint`) flies it as the streamer flies a vehicle,
+the observer fed as the streamer feeds it (the velocity before, what was sent after).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs.streaming.setpoints import FeedbackGains, compute_setpoint
+from gcs.tracking.disturbance import DisturbanceObserver, ObserverSettings
+from planner.protocol.plan import Plan
+
+RATE, SUBSTEPS = 50.0, 10
+"""Setpoints per second [Hz], plant steps per setpoint."""
+HOVER = 0.5
+
+
+def hold_plan(goal: np.ndarray, duration: float = 30.0, dt: float = 0.1) -> Plan:
+    """At rest at `goal` [m] for `duration` [s]."""
+    n = int(duration / dt)
+    return Plan(0, 0, 0.0, dt, np.repeat(goal[None], n + 1, 0), np.zeros((n + 1, 3)),
+                np.zeros((n, 3)))  # fmt: skip
+
+
+def fly(
+    plan: Plan,
+    seconds: float,
+    observer: DisturbanceObserver | None,
+    push: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    lag: float = 0.06,
+    flying: float = 0.0,
+    gains: FeedbackGains | None = None,
+    told_produced: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times (K,) [s] and tracking errors (K, 3) [m] of the plant flying `plan` under a push
+    [m/s^2]; the observer is told the vehicle flies from `flying` [s] on."""
+    gains = gains or FeedbackGains()
+    p, v, a = plan.sample(0.0)[0].copy(), np.zeros(3), np.zeros(3)
+    d = np.asarray(push, float)
+    dt = 1.0 / (RATE * SUBSTEPS)
+    times, errors = [], []
+    for k in range(int(seconds * RATE)):
+        t = k / RATE
+        estimate = None
+        if observer is not None:
+            estimate = observer.observe(t, v, flying=t >= flying)
+        sp = compute_setpoint(plan, t, p, v, HOVER, gains, disturbance=estimate)
+        produced = sp.produces(HOVER)  # after the tilt clip: what the vehicle is asked for
+        if observer is not None and observer.active:
+            observer.command(t, produced if told_produced else sp.acceleration)
+        times.append(t)
+        errors.append(plan.sample(t)[0] - p)
+        for _ in range(SUBSTEPS):  # the vehicle: its acceleration lags the command
+            a = a + (produced - a) * (dt / lag)
+            v = v + (a + d) * dt
+            p = p + v * dt
+    return np.array(times), np.array(errors)
+
+
+GOAL = np.array([1.0, 2.0, 3.0])
+PUSH = (0.4, -0.3, -0.98)
+"""[m/s^2] a hover thrust 10 % short (0.1 g down) and a steady sideways push."""
+
+
+def test_a_constant_disturbance_is_removed_and_without_the_observer_it_stays() -> None:
+    t, e = fly(hold_plan(GOAL), 12.0, DisturbanceObserver(ObserverSettings()), PUSH)
+    assert np.linalg.norm(e[t >= 8.0], axis=1).max() < 0.002
+    # the law without it holds the offset d / Kp (0.27 m here)
+    t, e = fly(hold_plan(GOAL), 12.0, None, PUSH)
+    assert np.allclose(e[-1], -np.array(PUSH) / FeedbackGains().kp, atol=0.005)
+
+
+def test_a_wrong_lag_still_learns_the_disturbance_at_rest() -> None:
+    """The observer's lag is 0.06 s; a vehicle that lags 0.15 s (ArduCopter's attitude
+    input shaping) still settles on its plan."""
+    observer = DisturbanceObserver(ObserverSettings())
+    t, e = fly(hold_plan(GOAL), 12.0, observer, PUSH, lag=0.15)
+    assert np.linalg.norm(e[t >= 8.0], axis=1).max() < 0.002
+    assert np.allclose(observer.value, PUSH, atol=0.01)
+
+
+def test_the_estimate_resets_on_a_mode_change_and_relearns() -> None:
+    observer = DisturbanceObserver(ObserverSettings())
+    fly(hold_plan(GOAL), 8.0, observer, PUSH)
+    assert np.allclose(observer.value, PUSH, atol=0.01) and observer.active
+    observer.observe(8.0, np.zeros(3), flying=False)  # HOLD, LAND, a pilot's mode
+    assert not observer.active and not observer.value.any()
+    # off offboard it learns nothing (the vehicle is not flying these commands)
+    observer.observe(8.02, np.ones(3), flying=False)
+    assert not observer.value.any()
+    t, e = fly(hold_plan(GOAL), 14.0, observer, PUSH, flying=9.0)
+    assert np.allclose(observer.value, PUSH, atol=0.01)
+
+
+def test_a_saturated_command_does_not_wind_the_estimate_up() -> None:
+    """A push larger than the tilt can hold (1.5 m/s^2 sideways against max_tilt 5 deg,
+    0.86 m/s^2): the command stays clipped and the vehicle is blown away, but the observer is
+    told what the attitude sent produces, so its estimate is the push; told the command
+    before the tilt clip it would take the clipped excess for disturbance too, up to its
+    bound."""
+    gains = FeedbackGains(max_tilt=math.radians(5.0))
+    observer = DisturbanceObserver(ObserverSettings())
+    fly(hold_plan(GOAL), 6.0, observer, (0.0, 1.5, 0.0), gains=gains)
+    assert abs(observer.value[1] - 1.5) < 0.02, observer.value
+    wound = DisturbanceObserver(ObserverSettings())
+    fly(hold_plan(GOAL), 6.0, wound, (0.0, 1.5, 0.0), gains=gains, told_produced=False)
+    assert wound.value[1] == ObserverSettings().limit[0]
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-50.0, 50.0)] * 3), min_size=1, max_size=60))
+def test_the_estimate_stays_within_its_limits(velocities: list[tuple[float, ...]]) -> None:
+    """Whatever the velocities (a glitching estimator), d_hat stays within its bounds."""
+    s = ObserverSettings()
+    observer = DisturbanceObserver(s)
+    for k, v in enumerate(velocities):
+        observer.observe(0.02 * k, np.array(v), flying=True)
+        observer.command(0.02 * k, np.zeros(3))
+    h, z = s.limit
+    assert np.all(np.abs(observer.value[:2]) <= h) and abs(observer.value[2]) <= z
+    assert np.all(np.isfinite(observer.value))
