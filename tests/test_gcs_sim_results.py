@@ -21,6 +21,7 @@ from gcs.simflight.results import (
     write_sim_results,
 )
 from gcs.station.ground_station import LostEvent, StationLog
+from gcs.tracking.settling import GoalSettling
 from planner.scenarios.scenario import parse_scenario
 
 OFFSET = np.array([0.0, 0.0, -2.0])  # every vehicle's NED origin 2 m below the fleet origin
@@ -114,7 +115,9 @@ def two_drone_flight(duration: float = 1.0) -> SimFlight:
         commanded=[[(1.0, 0.0, 0.0)] * len(ticks), [(0.0, 0.0, 0.0)] * 40],
         tracking_errors=[[0.01] * (len(ticks) - 1) + [0.03], [0.5] * 40],
         beyond_tracking_margin=3,
+        settling=[GoalSettling(0.05), GoalSettling(0.05)],
     )
+    log.settling[0].observe(1.0, np.array([0.99, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
     events = EventLog(killed={1: 0.5}, goals=[(0.2, 0, (1.0, 0.0, 0.0))])
     return SimFlight(
         scenario=scenario,
@@ -157,12 +160,18 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "stalls",
         "beyond_tracking_margin",
         "worst_tracking",
+        "steady_state_error",
+        "steady_state_error_truth",
         "planner_restarts",
         "operator_commands",
         "goals",
         "sim_offset_s",
     ]
     assert summary["beyond_tracking_margin"] == 3
+    # drone 0 arrived 0.01 m off (the station's estimate); the truth over the flight's last
+    # 3 s (all of its 1 s): drone 0 on its way, 0.5 m away on average, drone 1 on its goal
+    assert summary["steady_state_error"] == [pytest.approx(0.01), None]
+    assert summary["steady_state_error_truth"] == pytest.approx([0.5, 0.0], abs=0.02)
     assert summary["operator_commands"] == [] and summary["goals"] == [[1.0, 0.0, 0.0],
                                                                         [0.0, 1.0, 0.0]]
     assert summary["sim_offset_s"] == two_drone_flight().sim_offset

@@ -173,7 +173,7 @@ async def serve(
         logger.info(
             "done: %d replans, %d deadline misses, %d lost, %d failsafes, %d resumed, %d "
             "stalls, longest stall %.2f s (station) / %.2f s (streamer), %d setpoints beyond "
-            "the tracking margin, estimation margin %.2f m",
+            "the tracking margin, estimation margin %.2f m, steady-state error at goal %s m",
             station.log.replans,
             station.log.deadline_misses,
             len(station.log.lost),
@@ -184,6 +184,7 @@ async def serve(
             stall["streamer"],
             station.log.beyond_tracking_margin,
             station.log.estimation_margin,
+            station.log.steady_state_errors(),
         )
     finally:
         if station.state not in ("finishing", "done"):
@@ -217,11 +218,13 @@ async def _status(station: Any) -> None:
             for i in range(station.size)
         ]
         logger.info(
-            "t=%.1f s states=%s positions_m=%s to_target_m=%s replan_ms=%.1f misses=%d",
+            "t=%.1f s states=%s positions_m=%s to_target_m=%s steady_state_m=%s "
+            "replan_ms=%.1f misses=%d",
             station.time(),
             [link.state.value for link in station.links],
             [[round(float(c), 2) for c in p] for p in positions],
             distances,
+            station.log.steady_state_errors(),
             station.last_plan_time * 1e3,
             station.log.deadline_misses,
         )

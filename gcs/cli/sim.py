@@ -109,6 +109,7 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
         ("violations", summary["violations"]),
         ("max goal error [m]", shown(max(summary["goal_error"]))),
         ("reached", f"{sum(summary['reached'])}/{summary['drones']}"),
+        ("steady-state error at goal, max [m]", _largest(summary["steady_state_error"])),
         ("setpoint rate [Hz]", shown(summary["setpoint_rate_hz"], 1)),
         (
             "tracking error p50/max [m]",
@@ -131,6 +132,14 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
     console = Console()
     console.print(table)
     console.print(f"results in {out}")
+
+
+def _largest(values: list[float | None]) -> str:
+    """The largest of the known values, with how many are unknown."""
+    known = [v for v in values if v is not None]
+    text = f"{max(known):.3f}" if known else "-"
+    missing = len(values) - len(known)
+    return text + (f" ({missing} not settled)" if missing else "")
 
 
 def _worst(worst: dict[str, Any] | None) -> str:

@@ -69,7 +69,10 @@ class LiveView:
             f"{f.uncertified}   messages lost {f.messages_lost}   failsafes {f.failsafes}   "
             f"resumed {f.resumed}   longest stall {f.longest_stall:.2f} s"
         )
-        for column in ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "mode", "link"):
+        settled = self.station.log.steady_state_errors()  # the station's, at its goal
+        columns = ("drone", "x [m]", "y [m]", "z [m]", "to goal [m]", "settled at [m]", "mode",
+                   "link")  # fmt: skip
+        for column in columns:
             table.add_column(escape(column), justify="right")
         for v in snapshot.vehicles:
             p = v.position
@@ -82,6 +85,7 @@ class LiveView:
                 str(v.id),
                 *(_shown(None if p is None else p[k]) for k in range(3)),
                 _shown(d, 3),
+                _shown(settled[v.id] if 0 <= v.id < len(settled) else None, 3),
                 v.mode,
                 v.state,
             )

@@ -22,6 +22,7 @@ from gcs.exceptions import GcsError
 from gcs.results import plots
 from gcs.results import summary as results
 from gcs.simflight.events import EventLog
+from gcs.tracking.settling import WINDOW as SETTLE_WINDOW
 from planner.scenarios.scenario import Scenario
 
 if TYPE_CHECKING:
@@ -137,6 +138,14 @@ def worst_tracking(log: StationLog, skip: set[int]) -> dict[str, Any] | None:
     return best
 
 
+def steady_state_truth(t: Array, positions: Array, goals: Array, window: float) -> list[float]:
+    """Per vehicle, the mean distance [m] of its true position (K, M, 3) from its final goal
+    (M, 3) over the last `window` [s] of station times t (K,)."""
+    last = t >= t[-1] - window
+    d = np.linalg.norm(positions[last] - goals[None], axis=-1).mean(axis=0)
+    return [round(float(x), 4) for x in d]
+
+
 def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
     """Write the flight's files to `out` (existing) and return the summary."""
     scenario, log, events = flight.scenario, flight.log, flight.events
@@ -193,6 +202,8 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "stalls": log.stalls,
         "beyond_tracking_margin": log.beyond_tracking_margin,
         "worst_tracking": worst,
+        "steady_state_error": log.steady_state_errors(),
+        "steady_state_error_truth": steady_state_truth(t_w, p_w, flight.goals, SETTLE_WINDOW),
         "planner_restarts": log.planner_restarts,
         "operator_commands": [list(c) for c in log.operator_commands],
         "goals": flight.goals.tolist(),

@@ -48,6 +48,7 @@ from gcs.planning.backends import (
 from gcs.station import area_check
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
+from gcs.station.goal_watch import watch_goals
 from gcs.station.log import LostEvent, StationLog
 from gcs.station.operator.commands import OperatorCommands
 from gcs.station.operator.publisher import SnapshotPublisher
@@ -134,7 +135,7 @@ class GroundStation:
             waypoint_period=scenario.waypoint_period,
             slow_speed=SLOW_SPEED,
         )
-        self.log = StationLog.for_fleet(scenario.size)
+        self.log = StationLog.for_fleet(scenario.size, scenario.goal_tolerance)
         if sessions is None:
             sessions = (
                 StreamerProcess(cfg, self.log) if cfg.streamer == "process"
@@ -221,6 +222,10 @@ class GroundStation:
     def set_goal(self, i: int, goal: npt.ArrayLike) -> None:
         """Send drone i to `goal` [m] (fleet frame) from the next replan on."""
         self.mission.set_goal(i, goal, t=max(self.time(), 0.0))
+
+    def _goal_of(self, i: int) -> Array | None:
+        """Vehicle i's final goal [m] when it is its target (None: a waypoint is)."""
+        return self.mission.goal(i) if self.mission.remaining(i) == 0 else None
 
     def _on_failsafe(self, session: VehicleSession, mode: str) -> None:
         """Vehicle `session` left offboard for `mode`: who caused it decides whether it is
@@ -337,6 +342,8 @@ class GroundStation:
         self._replan = self._spawn(self.replanner.run(first=1), "replan")
         self._replan.add_done_callback(replan_ended)
         self._recovery = self._spawn(self.recovery.run(), "recovery")
+        self._spawn(watch_goals(self.log.settling, self.time, self.fleet.state_of, self._goal_of),
+                    "goal-watch")  # fmt: skip
 
     async def fly(self, duration: float | None) -> None:
         """Fly for `duration` [s] of station time (None: until cancelled).

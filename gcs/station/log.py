@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from gcs.tracking.settling import GoalSettling, steady_state_errors
+
 
 @dataclass(frozen=True)
 class LostEvent:
@@ -63,6 +65,9 @@ class StationLog:
             outside the flight area at the start (`gcs.station.area_check`).
         operator_commands: (station time [s], command, vehicle, outcome) of each operator
             command carried out or refused per vehicle (`gcs.station.operator.commands`).
+        settling: Per vehicle, its distance to its final goal once that is its target, and
+            its steady-state error there (`gcs.tracking.settling`, sampled by
+            `gcs.station.goal_watch`).
     """
 
     replans: int = 0
@@ -90,12 +95,19 @@ class StationLog:
     setpoint_latencies: list[float] = field(default_factory=list)
     outside_area: list[tuple[int, str]] = field(default_factory=list)
     operator_commands: list[tuple[float, str, int, str]] = field(default_factory=list)
+    settling: list[GoalSettling] = field(default_factory=list)
 
     @classmethod
-    def for_fleet(cls, size: int) -> StationLog:
-        """An empty log with per-vehicle lists for `size` vehicles."""
+    def for_fleet(cls, size: int, goal_tolerance: float = 0.05) -> StationLog:
+        """An empty log with per-vehicle lists for `size` vehicles (`goal_tolerance` [m]: the
+        mission's, for their arrival at their goals)."""
         return cls(
             setpoint_times=[[] for _ in range(size)],
             commanded=[[] for _ in range(size)],
             tracking_errors=[[] for _ in range(size)],
+            settling=[GoalSettling(goal_tolerance) for _ in range(size)],
         )
+
+    def steady_state_errors(self) -> list[float | None]:
+        """Per vehicle, its steady-state error at its goal [m] (None: not arrived)."""
+        return steady_state_errors(self.settling)
