@@ -24,7 +24,8 @@ from gcs.planning.backends import planned_config  # noqa: E402
 from gcs.ports import free_udp_ports  # noqa: E402
 from gcs.simflight.events import Event, Kill, SetGoal, SwitchToHold  # noqa: E402
 from gcs.simflight.flight import fly_scenario  # noqa: E402
-from planner.scenarios.scenario import load_scenario, parse_scenario  # noqa: E402
+from planner.scenarios.scenario import Scenario, load_scenario, parse_scenario  # noqa: E402
+from sim.params import VehicleParams  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "config" / "scenarios"
@@ -133,6 +134,54 @@ async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_pat
     assert summary["setpoint_rate_hz"] >= 45.0
     flown = [h for i, h in enumerate(summary["hover_thrust"]) if i != 2]  # 2 is lost at 3 s
     assert flown == pytest.approx([0.6] * 4, abs=0.02)
+
+
+PUSHED = VehicleParams(thrust_gain=0.9, force_ned=(0.3, -0.3, 0.0))
+"""Motors giving 10 % less than the hover thrust the station is told says (0.5 flies as
+0.556: 0.98 m/s^2 down) and a steady 0.3 N push north-west (0.3 m/s^2 each way on 1 kg)."""
+
+
+def settled_on_truth(scenario: Scenario, out: Path, window: float = 3.0) -> list[float]:
+    """Each drone's mean distance [m] from its goal over the flight's last `window` [s], on
+    the simulator's truth (trajectories.csv)."""
+    track = np.genfromtxt(out / "trajectories.csv", delimiter=",", names=True)
+    settled = []
+    for i, goal in enumerate(scenario.goals()):
+        rows = track[(track["drone"] == i) & (track["t"] >= scenario.duration - window)]
+        p = np.stack([rows["x"], rows["y"], rows["z"]], axis=1)
+        settled.append(float(np.linalg.norm(p - goal, axis=1).mean()))
+    return settled
+
+
+@pytest.mark.parametrize(
+    "streamer", ["process", pytest.param("inprocess", marks=pytest.mark.slow)]
+)
+async def test_a_constant_disturbance_is_removed(tmp_path: Path, streamer: str) -> None:
+    """Vehicles under `PUSHED`, which the station is told nothing of: its disturbance
+    observer (gcs.tracking) takes the push off the commands and each vehicle settles on its
+    goal, within goal_tolerance (0.05 m) on the truth over the last 3 s and in the station's
+    own estimate (summary.json's steady_state_error), with the streamer in its own process
+    and in the station's loop. With the observer off (`estimate_acceleration_bias = false`,
+    the law as it was) the vehicles settle beside their goals and none is reached."""
+    scenario = parse_scenario(
+        {
+            "name": "pushed",
+            "duration": 12.0,
+            "goal_tolerance": 0.05,
+            "drones": [
+                {"start": [0.0, 0.0, 0.0], "goal": [1.5, 0.5, 0.5]},
+                {"start": [0.0, 2.0, 0.0], "goal": [-1.0, 2.0, 0.0]},
+            ],
+        }
+    )
+    config = StationConfig(streamer=streamer)
+    summary = await fly_scenario(scenario, tmp_path, vehicle_params=PUSHED, station_config=config)
+    settled = settled_on_truth(scenario, tmp_path)
+    assert all(summary["reached"]), (summary["goal_error"], settled)
+    assert max(settled) <= scenario.goal_tolerance, settled
+    station = summary["steady_state_error"]
+    assert None not in station and max(station) <= scenario.goal_tolerance, station
+    assert summary["violations"] == 0
 
 
 async def test_waypoints_and_a_goal_changed_in_flight(tmp_path: Path) -> None:
