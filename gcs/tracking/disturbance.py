@@ -76,13 +76,17 @@ class DisturbanceObserver:
         self.settings = settings
         self.index = index
         self.value = np.zeros(3)
-        """[m/s^2] d_hat, taken off the commands."""
+        """[m/s^2] d_hat, taken off the commands (a new array at each update)."""
         self.l1 = 2.0 * settings.bandwidth
         self.l2 = settings.bandwidth**2
-        self._bound = np.array([settings.limit[0], settings.limit[0], settings.limit[1]])
+        h, z = settings.limit
+        self._bound = (h, h, z)
+        # plain floats: numpy's per-operation overhead on 3-vectors made it 35 us a setpoint
+        # (50 vehicles at 50 Hz: 9 % of a core of the streamer's), 3-vectors as tuples
+        self._d = (0.0, 0.0, 0.0)
         self._times: list[float] = []
-        self._commands: list[Array] = []
-        self._v_hat: Array | None = None
+        self._commands: list[tuple[float, float, float]] = []
+        self._v_hat: tuple[float, float, float] | None = None
         self._t = -math.inf
 
     @property
@@ -92,11 +96,12 @@ class DisturbanceObserver:
 
     def reset(self, reason: str) -> None:
         """Forget the estimate (a mode change: the disturbance it holds may be another's)."""
-        if self._v_hat is not None and np.any(self.value):
+        if self._v_hat is not None and any(self._d):
             logger.info(
                 "vehicle %d: disturbance estimate %s m/s^2 reset (%s)",
-                self.index, np.round(self.value, 3).tolist(), reason,
+                self.index, [round(d, 3) for d in self._d], reason,
             )  # fmt: skip
+        self._d = (0.0, 0.0, 0.0)
         self.value = np.zeros(3)
         self._v_hat = None
         self._times.clear()
@@ -104,12 +109,13 @@ class DisturbanceObserver:
 
     def command(self, t: float, acceleration: Array) -> None:
         """The acceleration [m/s^2] the setpoint sent at t [s] stands for."""
+        a = (float(acceleration[0]), float(acceleration[1]), float(acceleration[2]))
         times = self._times
         if times and t <= times[-1]:
-            self._commands[-1] = acceleration
+            self._commands[-1] = a
             return
         times.append(t)
-        self._commands.append(acceleration)
+        self._commands.append(a)
         if len(times) > 2 * KEEP:
             del times[:KEEP], self._commands[:KEEP]
 
@@ -121,31 +127,39 @@ class DisturbanceObserver:
             if self._v_hat is not None:
                 self.reset("not flying its plan in offboard")
             return self.value
-        if t <= self._t or not np.isfinite(velocity).all():
+        v = (float(velocity[0]), float(velocity[1]), float(velocity[2]))
+        if t <= self._t or not all(map(math.isfinite, v)):
             return self.value
         last, self._t = self._t, t
         if self._v_hat is None or t - last > MAX_GAP or not self._times:
-            self._v_hat = np.array(velocity, float)
+            self._v_hat = v
             return self.value
         dt, lag = t - last, self.settings.lag
         pushed = self._integral(last - lag, t - lag)  # [m/s] what the commands did
-        predicted = self._v_hat + pushed + self.value * dt
-        innovation = velocity - predicted
-        self._v_hat = predicted + min(1.0, self.l1 * dt) * innovation
-        bound = self._bound
-        self.value = np.minimum(np.maximum(self.value + self.l2 * dt * innovation, -bound), bound)
+        k1, k2 = min(1.0, self.l1 * dt), self.l2 * dt
+        v_hat, d = [], []
+        for axis in range(3):
+            predicted = self._v_hat[axis] + pushed[axis] + self._d[axis] * dt
+            innovation = v[axis] - predicted
+            v_hat.append(predicted + k1 * innovation)
+            bound = self._bound[axis]
+            d.append(min(bound, max(-bound, self._d[axis] + k2 * innovation)))
+        self._v_hat = (v_hat[0], v_hat[1], v_hat[2])
+        self._d = (d[0], d[1], d[2])
+        self.value = np.array(d)
         return self.value
 
-    def _integral(self, start: float, end: float) -> Array:
+    def _integral(self, start: float, end: float) -> tuple[float, float, float]:
         """The integral [m/s] of the commands (each held from its time on) over [start, end]."""
         times, commands = self._times, self._commands
         k = max(bisect.bisect_right(times, start) - 1, 0)  # the command in force at `start`
-        total = np.zeros(3)
+        x = y = z = 0.0
         lo, n = start, len(times)
         while lo < end and k < n:
             hi = min(times[k + 1] if k + 1 < n else end, end)
             if hi > lo:
-                total += commands[k] * (hi - lo)
+                a, span = commands[k], hi - lo
+                x, y, z = x + a[0] * span, y + a[1] * span, z + a[2] * span
                 lo = hi
             k += 1
-        return total
+        return x, y, z
