@@ -81,6 +81,7 @@ class FakeVehicle:
         self.position = fleet_to_ned(start, vehicle.offset)  # NED [m]
         self.velocity = np.zeros(3)  # NED [m/s]
         self.acceleration = np.zeros(3)  # NED [m/s^2], what the last setpoint commands
+        self.push = np.zeros(3)  # NED [m/s^2], a disturbance added to it in offboard
         self.mode = "HOLD"
         self.refuse_offboard = refuse_offboard
         self.ignore_offboard = ignore_offboard
@@ -138,7 +139,7 @@ class FakeVehicle:
                 and self.clock() - self.last_setpoint > timeout
             ):
                 self.mode = "HOLD"  # its offboard-loss failsafe: brakes as _run's HOLD does
-            a = self.acceleration if self.mode == "OFFBOARD" else -self.velocity / 0.5
+            a = self.acceleration + self.push if self.mode == "OFFBOARD" else -self.velocity / 0.5
             dt = TELEMETRY_PERIOD
             self.position = self.position + self.velocity * dt + 0.5 * a * dt * dt
             self.velocity = self.velocity + a * dt

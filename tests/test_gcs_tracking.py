@@ -13,7 +13,10 @@ import math
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from station_fakes import ScriptedPlanner, fake_station, line_scenario, wait_until
+from virtual_time import VirtualClock, run_virtual
 
+from gcs.streaming.host import LocalStreams
 from gcs.streaming.setpoints import FeedbackGains, compute_setpoint
 from gcs.tracking.disturbance import DisturbanceObserver, ObserverSettings
 from planner.protocol.plan import Plan
@@ -127,3 +130,45 @@ def test_the_estimate_stays_within_its_limits(velocities: list[tuple[float, ...]
     h, z = s.limit
     assert np.all(np.abs(observer.value[:2]) <= h) and abs(observer.value[2]) <= z
     assert np.all(np.isfinite(observer.value))
+
+
+def station_pushed(observer: bool) -> tuple[list[float], list[float], list[bool]]:
+    """A station (the streamer in its loop, virtual time) flying two fake vehicles, vehicle 0
+    pushed 0.5 m/s^2 north-east: each one's largest tracking error over the last second, its
+    estimate's horizontal size at the end of the flight, and whether it still observed after
+    the station's end of flight (its vehicle in HOLD)."""
+    scenario = line_scenario(2, duration=6.0)
+    out: tuple[list[float], list[float], list[bool]] = ([], [], [])
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, fakes = fake_station(scenario, clock, ScriptedPlanner(scenario.planner),
+                                  estimate_acceleration_bias=observer)  # fmt: skip
+        fakes[0].push = np.array([0.5, 0.5, 0.0])
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 6.0)
+            assert isinstance(gcs.streams, LocalStreams)
+            observers = gcs.streams.streamer.observers
+            for i in range(2):
+                out[0].append(max(gcs.log.tracking_errors[i][-50:]))
+                d = np.zeros(3) if observers is None else observers[i].value
+                out[1].append(float(np.hypot(d[0], d[1])))
+            await gcs.finish()
+            await wait_until(gcs, 6.2)  # a tick or more with the vehicles in HOLD
+            out[2].extend(o.active for o in observers or ())
+
+    run_virtual(main)
+    return out
+
+
+def test_the_station_removes_a_push_and_resets_when_the_vehicle_leaves_offboard() -> None:
+    """The plans restart at the vehicle every round (0.5 s): without the observer the push
+    opens a few centimetres each round; with it the vehicle flies on its plans, the push
+    found on vehicle 0 (0.71 m/s^2) and none on vehicle 1; at the end of the flight (HOLD)
+    both estimates are reset."""
+    errors, found, active = station_pushed(observer=True)
+    assert errors[0] < 0.005 and errors[1] < 0.005, errors
+    assert abs(found[0] - 0.5 * math.sqrt(2)) < 0.02 and found[1] < 0.01, found
+    assert active == [False, False]
+    errors, _, _ = station_pushed(observer=False)
+    assert errors[0] > 0.02 and errors[1] < 0.005, errors

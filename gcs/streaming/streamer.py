@@ -226,6 +226,10 @@ class Streamer:
             session.keepalive(now)
             if self.streaming and session.state in FLOWN_STATES:
                 sent = self.send(i, p, v, now) or sent
+            observer = self.observers[i] if self.observers is not None else None
+            if observer is not None and observer.active and session.state is not LinkState.OFFBOARD:
+                # a mode change (failsafe, hold, the end): it resumes without this estimate
+                observer.reset(f"vehicle {session.state.value}")
             if self.streaming and session.state in FLOWN_STATES:
                 pause = now - self._last_sent[i]
                 if pause > GAP:  # still going on: released, or its sends refused
