@@ -132,3 +132,18 @@ def test_the_estimators_find_the_last_command_sent_by_a_time(times, t) -> None:
             break
         scan = k
     assert commands.at(t) == scan
+
+
+def test_a_setpoint_produces_its_acceleration_after_the_tilt_clip() -> None:
+    """What the disturbance observer is told was sent: the commanded acceleration where the
+    attitude holds it; where the tilt is clipped, the thrust along the clipped tilt (the
+    clip keeps the thrust, so the vehicle also climbs)."""
+    gains = FeedbackGains(max_tilt=math.radians(20.0))
+    a = np.array([0.5, -0.3, 0.2])
+    sp = setpoint_from_acceleration(0.0, a, np.zeros(3), 0.4, gains)
+    assert np.allclose(sp.produces(0.4), a, atol=1e-9)
+    steep = setpoint_from_acceleration(0.0, np.array([6.0, 0.0, 0.0]), np.zeros(3), 0.4, gains)
+    produced = steep.produces(0.4)
+    f, tilt = math.hypot(6.0, GRAVITY), math.radians(20.0)
+    assert np.allclose(produced, [f * math.sin(tilt), 0.0, f * math.cos(tilt) - GRAVITY])
+    assert produced[0] < 6.0 - 1.0
