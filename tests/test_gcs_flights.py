@@ -174,7 +174,7 @@ async def test_a_constant_disturbance_is_removed(tmp_path: Path, streamer: str) 
             ],
         }
     )
-    config = StationConfig(streamer=streamer)
+    config = StationConfig(streamer=streamer, estimate_acceleration_bias=True)
     summary = await fly_scenario(scenario, tmp_path, vehicle_params=PUSHED, station_config=config)
     settled = settled_on_truth(scenario, tmp_path)
     assert all(summary["reached"]), (summary["goal_error"], settled)
