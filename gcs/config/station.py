@@ -76,7 +76,8 @@ class StationConfig:
         estimate_acceleration_bias: Offset-free tracking: observe each vehicle's constant
             disturbance (a hover thrust or attitude estimate a little off, a steady push) from
             its velocities and take it off its commands (gcs.tracking.disturbance); reset on
-            every mode change.
+            every mode change. Off by default: in sphere24's crossings it put more setpoints
+            beyond the tracking margin (docs/tracking.md); the SITL fleet files turn it on.
         gps_correction: With an `origin`, hold each vehicle's estimated "altitude" or
             "position" (all axes) to its raw GPS fix on average, or "off"
             (gcs.estimation.gps_correction: EKF drift in PX4 SITL).
@@ -112,7 +113,7 @@ class StationConfig:
     planners_listen: Endpoint = "tcp/127.0.0.1:7448"
     position_uncertainty: AtLeast0 = 0.0
     stall_timeout: AtLeast0 = 0.5
-    estimate_acceleration_bias: bool = True
+    estimate_acceleration_bias: bool = False
     gps_correction: GpsCorrections = "off"
     velocity_from_positions: bool = True
     streamer: Streamers = "process"
