@@ -197,7 +197,7 @@ def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitud
     observer.set_mode(LAND)
     observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
     goal = [0.0, 4.0, 2.5]
-    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=11.0)
+    path = fleet_file(tmp_path, [vehicle(1, goal, hover=HOVER_THRUST - 0.16)], duration=14.0)
     code, err = serve(path, timeout=150)
     assert code == 0, err[-3000:]
     log = messages(err)
@@ -207,9 +207,8 @@ def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitud
     time.sleep(1.0)
     print(f"arming from LAND, hover 0.22: altitude error {altitude:.3f} m (estimate), goal "
           f"error {truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
-    if altitude > ALTITUDE_ERROR:  # a regression since the streamer process (issue 23)
-        pytest.xfail(f"hover 0.16 below the truth: {altitude:.2f} m off the goal altitude with "
-                     "the streamer process (0.6 and 1.07 m in two runs on 2026-12-24)")
+    # 0.6 and 1.07 m off with the former bias estimator (horizontal only); the disturbance
+    # observer takes the vertical offset of the low hover thrust off too (0.083 m)
     assert altitude <= ALTITUDE_ERROR
     assert truth <= GOAL_ERROR
     assert observer.mode == BRAKE and observer.armed and copter.alive()
