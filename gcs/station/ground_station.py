@@ -45,7 +45,7 @@ from gcs.planning.backends import (
     as_planner,
     margin_planner,
 )
-from gcs.station import area_check
+from gcs.station import preflight
 from gcs.station.fleet_health import FleetHealth
 from gcs.station.fleet_state import FleetState
 from gcs.station.goal_watch import watch_goals
@@ -263,22 +263,6 @@ class GroundStation:
         await self.streams.published()  # the connected vehicles' states, before any check
         self._health = self._spawn(self.health.run(), "fleet-health")
 
-    def _check_area(self) -> None:
-        """Keep on the ground every vehicle outside the flight area (`area_check`); fail when
-        none is left."""
-        world = self.scenario.planner.world
-        for i in range(self.size):
-            position, _ = self.fleet.state_of(i)
-            airborne = self.links[i].telemetry.airborne
-            height = self.vehicles[i].takeoff_height
-            start = float(self.scenario.drones[i].start[2])
-            to = start if height is None else float(position[2]) + height
-            why = area_check.refusal(world, position, airborne, to)
-            if why is not None:
-                self.fleet.on_outside_area(i, why)
-        if not self.fleet.any_active():
-            raise GcsError("every vehicle is outside the flight area ([world]): nothing to fly")
-
     def _build_planner(self) -> None:
         """The estimation margin from the connected vehicles, and the default planner with it."""
         margin = estimation_margin(
@@ -293,30 +277,19 @@ class GroundStation:
                                       self._log_dir)
         self.replanner.planner = self.planner
 
-    async def _prepare(self, i: int) -> None:
-        """Arm and take off to the drone's start height if it is on the ground."""
-        link = self.links[i]
-        if link.telemetry.airborne:
-            return
-        start = self.scenario.drones[i].start
-        ground, _ = self.fleet.state_of(i)  # where it stands: its home, in the fleet frame
-        z_home = float(ground[2]) if np.isfinite(ground[2]) else float(self.vehicles[i].offset[2])
-        height = self.vehicles[i].takeoff_height
-        altitude = float(start[2] - z_home) if height is None else height
-        logger.info("vehicle %d: on the ground, taking off to %.2f m", i, altitude)
-        await link.arm()
-        await link.takeoff(max(altitude, 0.5))
-
     async def start(self) -> None:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
         await self.connect()
-        self._check_area()
+        preflight.ground_outside_area(self.scenario, self.fleet, self.links, self.vehicles)
         self._build_planner()
         self._set_state("preparing")
         # the planner (a worker process) starts while the vehicles take off
         flying = [i for i in range(self.size) if self.fleet.active()[i]]
-        await asyncio.gather(self.planner.start(), *(self._prepare(i) for i in flying))
+        await asyncio.gather(self.planner.start(), *(
+            preflight.take_off(i, self.links[i], self.vehicles[i], self.scenario.drones[i].start,
+                               self.fleet.state_of(i)[0]) for i in flying
+        ))  # fmt: skip
         self.fleet.hold_here()
         self._set_state("streaming")
         self.t_start = self.clock() + NOT_STARTED  # setpoints hold position until the start
