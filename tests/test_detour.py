@@ -16,6 +16,8 @@ import pytest
 from flight_area_cases import draw_params, make_case
 
 from planner.agents import detour
+from planner.agents.progress import Progress
+from planner.config import PlannerConfig
 from planner.mpc import fly_ideal
 from planner.scenarios.scenario import parse_scenario
 from planner.world import World
@@ -82,3 +84,35 @@ def test_no_detour_where_there_is_no_room() -> None:
     p0, goal = np.array([0.0, -1.0, 1.0]), np.array([0.0, 1.0, 1.0])
     # a corridor too narrow to pass the wall of the two cylinders
     assert detour.detour_point(p0, goal, (p0, goal), 0.2, world, 0.13) is None
+
+
+def test_a_jammed_drone_aims_round_the_obstacles_that_hide_its_target_until_it_sees_it() -> None:
+    config = PlannerConfig(world=_world())
+    progress = Progress()
+    start, goal = np.array([0.0, -1.0, 1.0]), np.array([0.0, 1.0, 1.0])
+    progress.follow(start, np.zeros(3), goal, config)
+    assert np.array_equal(progress.aim(start, config), goal)  # not jammed: its goal
+    assert progress.go_round(start, config)  # jammed, the wall hides the goal: a detour
+    assert progress.idle == progress.stuck == 0
+    progress.follow(start, np.zeros(3), goal, config)
+    point = progress.aim(start, config)
+    assert not np.array_equal(point, goal) and progress.turned
+    assert detour.sees(config.world, start, point, detour.need(config))
+    assert detour.sees(config.world, point, goal, detour.need(config))
+    # on its way there (not yet seeing the goal) it keeps the same point
+    halfway = start + 0.3 * (point - start)
+    progress.follow(halfway, np.zeros(3), goal, config)
+    if not detour.sees(config.world, halfway, goal, detour.need(config)):
+        assert np.array_equal(progress.aim(halfway, config), point) and not progress.turned
+    # at the point it sees the goal: the goal again, and the round is linearised anew
+    progress.follow(point, np.zeros(3), goal, config)
+    assert np.array_equal(progress.aim(point, config), goal) and progress.turned
+
+
+def test_without_obstacles_a_drone_aims_at_its_target() -> None:
+    config = PlannerConfig()
+    progress = Progress()
+    start, goal = np.array([0.0, -1.0, 1.0]), np.array([0.0, 1.0, 1.0])
+    progress.follow(start, np.zeros(3), goal, config)
+    assert np.array_equal(progress.aim(start, config), goal) and not progress.turned
+    assert not progress.go_round(start, config)

@@ -34,6 +34,9 @@ ALONG = np.linspace(-1.0, 1.5, 11)
 """[m] Offsets of the detour points along the way (behind the drone: out of a notch first)."""
 ACROSS = np.arange(0.2, 1.61, 0.1)
 """[m] Offsets of the detour points across the way (to either side, and up and down)."""
+CHUNK = 24
+"""Candidate points whose lines of sight are checked at once, nearest first (the whole grid
+at once was 40 ms for a 6 m way; the first chunk, which mostly has one, some 6 ms)."""
 
 
 def need(config: PlannerConfig) -> float:
@@ -92,7 +95,11 @@ def detour_point(p0: Array, target: Array, leg: tuple[Array, Array], width: floa
         return None
     cost = (np.linalg.norm(points - p0, axis=-1) + np.linalg.norm(target - points, axis=-1))
     points = points[np.argsort(cost, kind="stable")]
-    seen = _clear(world, np.repeat(p0[None], len(points), axis=0), points, room)
-    seen &= _clear(world, points, np.repeat(target[None], len(points), axis=0), room)
-    good = np.flatnonzero(seen)
-    return points[good[0]].copy() if good.size else None
+    for lo in range(0, len(points), CHUNK):  # the nearest first: mostly one chunk is enough
+        chunk = points[lo:lo + CHUNK]
+        seen = _clear(world, np.repeat(p0[None], len(chunk), axis=0), chunk, room)
+        seen &= _clear(world, chunk, np.repeat(target[None], len(chunk), axis=0), room)
+        good = np.flatnonzero(seen)
+        if good.size:
+            return chunk[good[0]].copy()
+    return None
