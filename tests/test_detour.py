@@ -89,10 +89,13 @@ def test_no_detour_where_there_is_no_room() -> None:
 def test_a_jammed_drone_aims_round_the_obstacles_that_hide_its_target_until_it_sees_it() -> None:
     config = PlannerConfig(world=_world())
     progress = Progress()
-    start, goal = np.array([0.0, -1.0, 1.0]), np.array([0.0, 1.0, 1.0])
+    start, goal = np.array([0.0, -0.3, 1.0]), np.array([0.0, 1.0, 1.0])  # in the notch
     progress.follow(start, np.zeros(3), goal, config)
     assert np.array_equal(progress.aim(start, config), goal)  # not jammed: its goal
-    assert progress.go_round(start, config)  # jammed, the wall hides the goal: a detour
+    progress.idle = 3  # idle at rest with plans that pass (held by the station): step aside
+    assert not progress.go_round(start, config)
+    progress.stuck = 2  # its plans cut short for rounds, the wall hides the goal: a detour
+    assert progress.go_round(start, config)
     assert progress.idle == progress.stuck == 0
     progress.follow(start, np.zeros(3), goal, config)
     point = progress.aim(start, config)

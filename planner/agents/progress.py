@@ -99,12 +99,17 @@ class Progress:
         return (target if self.detour is None else self.detour).copy()
 
     def go_round(self, p0: Array, config: PlannerConfig) -> bool:
-        """For a jammed drone at `p0` [m]: whether the obstacles hide its target, and so it has
-        a detour point (the one it has while it still sees it, else a new one: `aim` takes
-        it from the next round)."""
-        if not config.world.obstacles or self.leg is None:
+        """For a drone at `p0` [m] jammed with plans cut short in a notch of obstacles: whether
+        they hide its target, and so it has a detour point (the one it has while it still sees
+        it, else a new one: `aim` takes it from the next round)."""
+        if not config.world.obstacles or self.leg is None or self.stuck < JAM_ROUNDS:
             return False
         target, room = self.leg[1], detour.need(config)
+        # only in a notch: within a planning separation of two obstacles' margins (the planes
+        # slide a drone round one; in `sim` a detour round one made drones late)
+        near = config.planning_separation
+        if sum(float(ob.distance(p0)) - ob.margin <= near for ob in config.world.obstacles) < 2:
+            return False
         if detour.sees(config.world, p0, target, room):
             return False
         if self.detour is None or not detour.sees(config.world, p0, self.detour, room):
