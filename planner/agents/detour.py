@@ -6,11 +6,13 @@ they hold it at the notch's bottom, at rest short of its target for good (a 4-dr
 the fuzz campaign, seed 38, ended 1.01 m short). Stepping aside by one separation does not
 get it out either: the step is planned with the same planes.
 
-So a jammed drone (planner/agents/progress.py) whose straight line to its target runs through
-an obstacle's margin aims at a detour point instead: the nearest (by the length of the way
-through it) point inside its corridor and the area from which it sees its target, and that it
-sees from where it is. It flies there with the usual rows, and aims at its target again as
-soon as it sees it, or reaches the point. Nothing of this runs in a world without obstacles.
+So a drone jammed in a notch (planner/agents/progress.py `go_round`: plans cut short for
+rounds, within a planning separation of two obstacles' margins) whose straight line to its
+target runs through an obstacle's margin aims at a detour point instead: the nearest (by the
+length of the way through it) point inside its corridor and the area from which it sees its
+target, and that it sees from where it is. It flies there with the usual rows, and aims at its
+target again as soon as it sees it, or reaches the point. Nothing of this runs in a world
+without obstacles.
 """
 
 from __future__ import annotations
