@@ -103,8 +103,9 @@ def test_the_main_process_frozen_leaves_every_vehicle_on_its_committed_plan(
     freezes = MAIN_FREEZES["a" if flight_name == "c" else flight_name]
     why = blackout_unavailable()
     blackout = flight_name == "c" and why is None
-    summary = flight(tmp_path, freezes + [ONE_BLACKOUT] * blackout,
-                     duration=45.0)
+    # 50 s: with 8.3 s of freezes three drones were still closing in at 45 s (0.065-0.067 m
+    # from their goals against the 0.05 m tolerance, 13 deadline misses, idle machine)
+    summary = flight(tmp_path, freezes + [ONE_BLACKOUT] * blackout, duration=50.0)
     # the station's loop really stopped that long; the streamer's never did
     assert summary["longest_stall"]["station"] >= max(f.length for f in freezes) - 0.1
     assert summary["longest_stall"]["streamer"] < 0.25
