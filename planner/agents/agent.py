@@ -112,7 +112,6 @@ class Agent:
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
         self.progress.follow(self.p0, self.v0, self.r, self.config)
-        self.r = self.progress.aim(self.p0, self.config)
         self.neighbours, self.component, self.diameter = neighbourhood(
             request.adjacency, i, request.active, request.components, request.diameters)
         self.obstacles = tuple(request.obstacles)
@@ -137,8 +136,7 @@ class Agent:
         # intent that decides which pairs must be coupled.
         intent = solve_prediction(self._qp(0), self.p0, self.v0, self.r,
                                   area=self.area).positions
-        turned = self.progress.turned  # round obstacles (planner/agents/detour.py)
-        p_bar = warm.positions.copy() if warm is not None and not turned else intent.copy()
+        p_bar = warm.positions.copy() if warm is not None else intent.copy()
         p_bar[0] = self.p0
         self.p_bar = p_bar
         self.intent = intent
@@ -344,9 +342,8 @@ class Agent:
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
                                           margin if checked else None, margins,
                                           self.committed.failsafes)
-        if self.progress.jammed(self.short) and not self.progress.go_round(self.p0, cfg):
-            # Stuck at rest for rounds (and not by obstacles, round which it aims from the
-            # next round: planner/agents/detour.py): step aside, if that is safe.
+        if self.progress.jammed(self.short):
+            # Stuck at rest for rounds: step aside, if that is safe.
             aside = step_aside(self.p0, self.v0, self.r, self.committed, self.others, cfg,
                                self._qp(0), self.area, margins)
             if aside is not None:

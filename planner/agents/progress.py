@@ -1,7 +1,6 @@
 """Whether a drone gets anywhere: the corridor leg it flies (`Progress.follow`), its counts of
 rounds stuck without its full plan and idle short of its target, and the bounded step aside
-that breaks a deadlock (`step_aside`, planner/safety/candidates.py `escape_target`), or the
-detour round static obstacles that hold it (`Progress.aim`, planner/agents/detour.py).
+that breaks a deadlock (`step_aside`, planner/safety/candidates.py `escape_target`).
 """
 
 from __future__ import annotations
@@ -13,7 +12,6 @@ import numpy.typing as npt
 
 from planner.admm.area_rows import AreaRows, corridor_width
 from planner.admm.prediction import PredictionQP, solve_prediction
-from planner.agents import detour
 from planner.config import PlannerConfig
 from planner.safety.candidates import commit, escape_target
 from planner.safety.commitment import CommittedMotions, Motion
@@ -42,11 +40,6 @@ class Progress:
         width: [m] The corridor's half-width on this leg.
         stuck: Rounds in a row without the full plan.
         idle: Rounds in a row at rest short of the target, getting no nearer.
-        detour: [m] The point aimed at instead of the target while obstacles hide it
-            (planner/agents/detour.py); None when aiming at the target.
-        turned: Whether `aim` turned to a new point this round (a new detour point, or the
-            target again): the round is linearised round the way to it, not the last plan,
-            so that the obstacles' planes turn with it (planner/admm/obstacles.py).
     """
 
     def __init__(self) -> None:
@@ -54,9 +47,6 @@ class Progress:
         self.width = 0.0
         self.stuck = 0
         self.idle = 0
-        self.detour: Array | None = None
-        self.turned = False
-        self._new_detour = False
         self._last_distance = np.inf  # [m] to the target at the last round
 
     def follow(self, p0: Array, v0: Array, r: Array, config: PlannerConfig) -> None:
@@ -77,49 +67,12 @@ class Progress:
             self.width = corridor_width(config.corridor, p0, self.leg) \
                 if config.corridor > 0 else 0.0
             self.idle, self._last_distance = 0, np.inf
-            self.detour = None
         resting = float(np.abs(v0).max()) < IDLE_SPEED
         away = distance > max(IDLE_PROGRESS, 0.25 * config.min_separation)
         nearer = self._last_distance - distance >= IDLE_PROGRESS
         self.idle = self.idle + 1 if resting and away and not nearer else 0
         if nearer or not resting:
             self._last_distance = distance
-
-    def aim(self, p0: Array, config: PlannerConfig) -> Array:
-        """[m] Where a drone at `p0` [m] aims this round (after `follow`): its detour point
-        while it has one, it does not see its target from p0 and it has not reached the point;
-        else its target."""
-        assert self.leg is not None, "follow() first"
-        target = self.leg[1]
-        self.turned, self._new_detour = self._new_detour, False
-        if self.detour is not None and (
-                float(np.linalg.norm(p0 - self.detour)) <= detour.REACHED
-                or detour.sees(config.world, p0, target, detour.need(config))):
-            self.detour, self.turned = None, True
-        return (target if self.detour is None else self.detour).copy()
-
-    def go_round(self, p0: Array, config: PlannerConfig) -> bool:
-        """For a drone at `p0` [m] jammed with plans cut short in a notch of obstacles: whether
-        they hide its target, and so it has a detour point (the one it has while it still sees
-        it, else a new one: `aim` takes it from the next round)."""
-        if not config.world.obstacles or self.leg is None or self.stuck < JAM_ROUNDS:
-            return False
-        target, room = self.leg[1], detour.need(config)
-        # only in a notch: within a planning separation of two obstacles' margins (the planes
-        # slide a drone round one; in `sim` a detour round one made drones late)
-        near = config.planning_separation
-        if sum(float(ob.distance(p0)) - ob.margin <= near for ob in config.world.obstacles) < 2:
-            return False
-        if detour.sees(config.world, p0, target, room):
-            return False
-        if self.detour is None or not detour.sees(config.world, p0, self.detour, room):
-            self.detour = detour.detour_point(p0, target, self.leg, self.width,
-                                              config.world, room)
-            self._new_detour = self.detour is not None
-        if self.detour is None:
-            return False
-        self.idle = self.stuck = 0  # its counts start again on the way round
-        return True
 
     def jammed(self, short: bool) -> bool:
         """Whether to step aside this round (its plan `short` of the full one or not)."""
