@@ -19,6 +19,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim": ("gcs.cli.sim", "fly a scenario with simulated vehicles and the GCS on loopback"),
     "vehicles": ("gcs.cli.vehicles", "run a fleet of simulated MAVLink vehicles until interrupted"),
     "serve": ("gcs.cli.serve", "the ground-station daemon for real vehicles (FLEET.toml)"),
+    "onboard": ("gcs.cli.onboard", "fly one drone from its companion computer (FLEET.toml)"),
     "agent": ("gcs.cli.agent", "run the planner agents of some drones over zenoh until stopped"),
     "router": ("gcs.cli.router", "a zenoh router for planner agents on several machines"),
     "scenario": ("gcs.cli.scenario", "write a generated scenario (sphere, circle, grid, random)"),

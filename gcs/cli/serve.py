@@ -91,6 +91,13 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_CONFIG_ERROR
     _structured_logging()
     duration = args.duration if args.duration is not None else config.duration
+    if config.station.execution == "onboard":
+        try:
+            asyncio.run(serve_onboard(config, duration))
+        except GcsError as e:
+            logger.error("%s", e)
+            return EXIT_FLIGHT_ERROR
+        return EXIT_OK
     try:
         station = asyncio.run(serve(config, duration=duration, console=console_settings(args)))
     except GcsError as e:
@@ -201,6 +208,43 @@ async def serve(
         for sig in installed:
             loop.remove_signal_handler(sig)
     return station
+
+
+async def serve_onboard(config: FleetConfig, duration: float | None = None,
+                        stop: asyncio.Event | None = None) -> Any:
+    """`[station] execution = "onboard"`: no vehicle link; the companions (`swarm-gcs onboard`)
+    fly, this station orders and watches them over zenoh (gcs.onboard.supervisor) on
+    `zenoh_listen`. Returns the closed `Supervisor`."""
+    from gcs.onboard.supervisor import supervise
+    from planner.exceptions import TransportError
+    from planner.protocol.zenoh_transport import open_session
+
+    stop = stop or asyncio.Event()
+    loop = asyncio.get_running_loop()
+    installed = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, _on_signal, stop, sig)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError):  # not the main thread
+            pass
+    settings: dict[str, Any] = {}
+    if config.station.zenoh_listen:
+        settings["listen/endpoints"] = [config.station.zenoh_listen]
+    try:
+        session = open_session(None, settings)
+    except TransportError as e:
+        raise GcsError(str(e)) from e
+    logger.info("supervising fleet %r: %d companions, zenoh on %s", config.name,
+                len(config.vehicles), config.station.zenoh_listen or "zenoh's defaults")
+    try:
+        return await supervise(session, config.name, len(config.vehicles),
+                               config.station.ready_timeout, duration, stop,
+                               config.station.land_at_end)
+    finally:
+        session.close()
+        for sig in installed:
+            loop.remove_signal_handler(sig)
 
 
 def _on_signal(stop: asyncio.Event, sig: signal.Signals) -> None:

@@ -53,6 +53,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         metavar="PORT",
         help="vehicle i sends to 127.0.0.1:PORT+i, a GCS copy to PORT+M (default: free ports)",
     )
+    parser.add_argument(
+        "--execution", choices=("central", "onboard"), default="central",
+        help="central: the station streams every vehicle's setpoints; onboard: one companion "
+        "process per drone flies it, the station supervises over zenoh (gcs.onboard)",
+    )
     add_console_arguments(parser)
 
 
@@ -78,8 +83,14 @@ def run(args: argparse.Namespace) -> int:
         return EXIT_SCENARIO_ERROR
     station = StationConfig(planners=getattr(args, "planners", "inprocess"))
     try:
-        summary = asyncio.run(fly_scenario(scenario, out, live=live, station_config=station,
-                                           base_port=base_port, console=console_settings(args)))
+        if getattr(args, "execution", "central") == "onboard":
+            from gcs.simflight.onboard_flight import fly_onboard
+
+            summary = asyncio.run(fly_onboard(scenario, out, station_config=station))
+        else:
+            summary = asyncio.run(fly_scenario(scenario, out, live=live, station_config=station,
+                                               base_port=base_port,
+                                               console=console_settings(args)))
     except FLIGHT_ERRORS as e:
         print(f"swarm-gcs sim: error: {e}", file=sys.stderr)
         return EXIT_FLIGHT_ERROR

@@ -54,6 +54,11 @@
                                       # station outage) is replanned from where it is and put
                                       # back in offboard once the link is back; never one a
                                       # pilot or another ground station took over
+    execution = "central"             # "onboard": each drone's companion flies it
+                                      # (`swarm-gcs onboard FLEET.toml --drone I`), the station
+                                      # supervises over zenoh (gcs.onboard)
+    on_station_loss = "continue"      # onboard: the companions "continue" or "hold" when the
+                                      # station goes silent
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios

@@ -24,6 +24,10 @@ GpsCorrections = Literal["off", "altitude", "position"]
 """What `StationConfig.gps_correction` may say (gcs.estimation.gps_correction)."""
 Streamers = Literal["process", "inprocess"]
 """Where the setpoint streams run (`StationConfig.streamer`)."""
+Executions = Literal["central", "onboard"]
+"""Where each vehicle is flown from (`StationConfig.execution`)."""
+StationLosses = Literal["continue", "hold"]
+"""What onboard companions do when the station goes (`StationConfig.on_station_loss`)."""
 PLANNERS = typing.get_args(Planners)
 GPS_CORRECTIONS = typing.get_args(GpsCorrections)
 STREAMERS = typing.get_args(Streamers)
@@ -88,6 +92,11 @@ class StationConfig:
         resume_after_failsafe: Put a vehicle whose failsafe the station caused (its link or
             the station was out) back in offboard, replanned from where it is, once the link
             is back (gcs.station.recovery); a pilot's takeover is never overridden.
+        execution: "central" (this station links to every vehicle and streams its setpoints)
+            or "onboard" (each drone's companion computer flies it, `swarm-gcs onboard`, and
+            the station supervises over zenoh: gcs.onboard).
+        on_station_loss: With onboard execution, what the companions do when the station goes
+            silent: "continue" their missions or "hold" where they are.
     """
 
     setpoint_rate: Annotated[float, Interval(gt=2, le=500)] = 50.0
@@ -118,3 +127,5 @@ class StationConfig:
     velocity_from_positions: bool = True
     streamer: Streamers = "process"
     resume_after_failsafe: bool = True
+    execution: Executions = "central"
+    on_station_loss: StationLosses = "continue"

@@ -27,7 +27,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +54,7 @@ from gcs.station.operator.commands import OperatorCommands
 from gcs.station.operator.publisher import SnapshotPublisher
 from gcs.station.recovery import Recovery
 from gcs.station.replan import Replanner, replan_ended
-from gcs.station.warmup import warm_up
+from gcs.station.warmup import WARMUP_ROUNDS, warm_up
 from gcs.streaming.host import LocalStreams, StreamHost
 from gcs.streaming.plan_book import PlanBook
 from gcs.streaming.process import StreamerProcess
@@ -98,6 +98,13 @@ class GroundStation:
         sessions: Makes the vehicle sessions (default: MAVSDK links).
         fleet: The fleet's name, for the default planner's zenoh keys.
         log_dir: Where the default planner's agent processes log (`planners = "processes"`).
+        start_gate: Awaited once the vehicles hover, before the warm-up: returns the clock's
+            time [s] at which station time is 0, and so when the flight starts (a companion's
+            station, `gcs.onboard.companion`, starts when its supervisor says, in step with
+            the others; its replans then fall due at the same station times). None: at once.
+        warmup_rounds: With a `start_gate`, the warm-up runs exactly this many rounds (the
+            stations that plan together run the same rounds); without, up to WARMUP_ROUNDS,
+            until one has no fallback.
 
     A planner handed in plans with the separation it was built with; the default one is built
     once the vehicles are connected, its separation widened by their estimation margin.
@@ -114,6 +121,8 @@ class GroundStation:
         sessions: SessionFactory | None = None,
         fleet: str = "sim",
         log_dir: str | Path | None = None,
+        start_gate: Callable[[], Awaitable[float]] | None = None,
+        warmup_rounds: int = WARMUP_ROUNDS,
     ) -> None:
         if len(vehicles) != scenario.size:
             raise GcsError(
@@ -180,6 +189,10 @@ class GroundStation:
         self._recovery: asyncio.Task[None] | None = None
         self._replan: asyncio.Task[None] | None = None
         self._state = "idle"
+        self._start_gate = start_gate
+        self._warmup_rounds = warmup_rounds
+        if start_gate is not None:  # the companions' rounds are numbered by station time
+            self.replanner.aligned = True
 
     # --- state -------------------------------------------------------------------------------
 
@@ -281,6 +294,7 @@ class GroundStation:
         """Connect, take off where needed, stream setpoints, warm up the planner, enter
         offboard, start replanning."""
         await self.connect()
+        await preflight.landed_states_known(self.links)
         preflight.ground_outside_area(self.scenario, self.fleet, self.links, self.vehicles)
         self._build_planner()
         self._set_state("preparing")
@@ -297,7 +311,13 @@ class GroundStation:
         self.streams.start_streams()
         self.mission.start(0.0)
         await asyncio.sleep(STREAM_BEFORE_OFFBOARD)
-        first, request, elapsed = await warm_up(self.replanner)
+        epoch = None
+        if self._start_gate is not None:
+            self._set_state("waiting")
+            epoch = await self._start_gate()
+        # in step with other stations: every warm-up round, whatever its fallbacks
+        first, request, elapsed = await warm_up(self.replanner, self._warmup_rounds,
+                                                early=epoch is None)
         switched = await asyncio.gather(
             *(link.start_offboard() for link in self.links if link.state is not
               LinkState.GROUNDED), return_exceptions=True
@@ -308,7 +328,7 @@ class GroundStation:
                 self.fleet.on_no_offboard(i, outcome)  # not fought: the others fly around it
         if not self.fleet.any_active():
             raise GcsError("no vehicle entered offboard: nothing to fly")
-        self.t_start = self.clock()
+        self.t_start = self.clock() if epoch is None else epoch
         self.streams.set_start(self.t_start)
         self.replanner.install(first, request, elapsed)
         self._set_state("flying")

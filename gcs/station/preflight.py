@@ -3,6 +3,7 @@ the take-off of those standing on the ground. Fleet frame [m]."""
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import Sequence
 
@@ -16,6 +17,27 @@ from gcs.vehicles.session import VehicleSession
 from planner.scenarios.scenario import Scenario
 
 logger = logging.getLogger(__name__)
+
+LANDED_STATE_WAIT = 5.0
+"""[s] The start waits at most this long for every vehicle's landed state (EXTENDED_SYS_STATE)
+before it decides which are on the ground: on a loaded machine it can come a second after the
+vehicle's first position, and a hovering vehicle taken for a landed one is sent a take-off
+(seen: five companions starting at once; two vehicles flew to 0.5 m above home, one down
+through the vehicle below it)."""
+POLL = 0.05
+
+
+async def landed_states_known(links: Sequence[VehicleSession],
+                              timeout: float = LANDED_STATE_WAIT) -> None:
+    """Until every vehicle reports its landed state, or `timeout` [s] (those still unknown
+    are then logged, and taken for landed)."""
+    for _ in range(int(timeout / POLL) + 1):
+        unknown = [link.index for link in links if link.telemetry.landed_state == "UNKNOWN"]
+        if not unknown:
+            return
+        await asyncio.sleep(POLL)
+    logger.warning("vehicles %s: no landed state within %.1f s: taken for landed", unknown,
+                   timeout)
 
 
 def ground_outside_area(

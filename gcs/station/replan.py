@@ -106,6 +106,9 @@ class Replanner:
         self._round = 0
         self._throttle = Throttle(logger, LOG_PERIOD, clock)
         self._fixed_costs: collections.deque[float] = collections.deque(maxlen=COST_MEMORY)
+        self.aligned = False
+        """Read the states as of the due time k * replan_period rather than now (a few ms
+        later): stations that plan together then give their rounds the same t0."""
 
     def build_request(
         self, t_read: float, lead: float = 0.0, flown: tuple[Plan | None, ...] | None = None
@@ -231,7 +234,7 @@ class Replanner:
                 "skip", "replan at t=%.2f s skipped: the previous one is still running", t_k
             )
             return
-        request = self.build_request(self.time(), lead=self.deadline)
+        request = self.build_request(t_k if self.aligned else self.time(), lead=self.deadline)
         started = self.clock()
         self.log.replans += 1
         self.planning = planning = asyncio.ensure_future(self.planner.plan(request))

@@ -21,19 +21,18 @@ WARMUP_ROUNDS = 4
 
 
 async def warm_up(
-    replanner: Replanner, rounds: int = WARMUP_ROUNDS
+    replanner: Replanner, rounds: int = WARMUP_ROUNDS, early: bool = True
 ) -> tuple[FleetPlan, ReplanRequest, float]:
-    """The first plan (for t0 = 0), its request and its planning time [s]."""
+    """The first plan (for t0 = 0), its request and its planning time [s]; all `rounds` of
+    them without `early` (stations that plan together then run the same rounds)."""
     flown: tuple[Plan | None, ...] | None = None
     for warmup in range(rounds):
         request = replanner.build_request(0.0, flown=flown)
         result, elapsed = await replanner.plan(request)
-        if not result.fallbacks:
+        if early and not result.fallbacks:
             break
-        logger.info(
-            "warm-up plan %d: fallbacks for %d drones, planning again",
-            warmup,
-            len(result.fallbacks),
-        )
+        if result.fallbacks:
+            logger.info("warm-up plan %d: fallbacks for %d drones%s", warmup,
+                        len(result.fallbacks), ", planning again" if warmup + 1 < rounds else "")
         flown = result.plans
     return result, request, elapsed

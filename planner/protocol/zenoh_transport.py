@@ -14,6 +14,12 @@ Key expressions (all under ``swarm-gcs/<fleet>/``; payloads in planner/protocol/
     alive/agent/<drone>             liveliness token of the agent of <drone> (while its
                                     process lives); the station subscribes with history
     goal/<drone>                    a goal change (gcs/station/operator/goals.py, JSON)
+    onboard/state/<drone>           with onboard execution (gcs/onboard): the state, flown
+                                    plan and health of <drone>, put by its companion each
+                                    round (gcs/onboard/messages.py)
+    onboard/mission                 the station's mission order: the flight's start time and
+                                    its mode (fly, hold, land), put again every second
+    alive/station                   liveliness token of the supervising station
 
 A message is put once, whatever its number of receivers: the receivers are in the key, so
 zenoh routes it to each of them (and to no other agent), and an agent receives only what is
@@ -86,6 +92,21 @@ def admm_subscription(fleet: str, receiver: int | str) -> str:
 
 def alive_key(fleet: str, drone: int | str = "*") -> str:
     return fleet_key(fleet, "alive", "agent", drone)
+
+
+def state_key(fleet: str, drone: int | str = "*") -> str:
+    """``onboard/state/<drone>``: a companion's report of its drone (onboard execution)."""
+    return fleet_key(fleet, "onboard", "state", drone)
+
+
+def mission_key(fleet: str) -> str:
+    """``onboard/mission``: the supervising station's order to the companions."""
+    return fleet_key(fleet, "onboard", "mission")
+
+
+def station_alive_key(fleet: str) -> str:
+    """``alive/station``: held by the supervising station while it lives."""
+    return fleet_key(fleet, "alive", "station")
 
 
 def drone_of(key: str) -> int | None:

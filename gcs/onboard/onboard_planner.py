@@ -1,0 +1,325 @@
+"""One drone's planner on its companion computer: its agent, planning with the other companions.
+
+`OnboardPlanner` is a `gcs.planning.backends.Planner` for a one-vehicle ground station (the
+companion's, `gcs.onboard.companion`). Each request of that station is one round of the fleet,
+numbered by time: round k is read at station time k * replan_period (round 0 is the warm-up,
+at t0 = 0), so every companion of the fleet plans round k at the same moment without anyone to
+start it. For each round it
+
+1. puts its drone's report (`messages.DroneReport`: the state propagated to the round's t0,
+   its reference and the plan it flies) on ``onboard/state/<drone>``;
+2. waits at most `GATHER` of the deadline for the reports of round k of the other live
+   companions;
+3. builds the fleet's request from them: a drone not heard this round is where the plan it
+   flies puts it at t0 (its last report's plan), planned as it was; a drone not heard for
+   `lost_timeout` (or one its companion no longer plans) is an obstacle at its last state;
+   the graph is the scenario's among the companions whose agents are alive;
+4. runs its agent's round with the neighbours' agents over zenoh
+   (`planner.agents.host.AgentHost.plan`, the same code as `swarm-gcs agent`), which puts the
+   plan on ``plan/<drone>`` too.
+
+The request and plans are in fleet indices; to its one-vehicle station the planner answers
+with its own plan as drone 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from flightmath.log_throttle import Throttle
+from gcs.onboard.messages import DroneReport, decode_report, encode_report
+from planner.agents.host import AgentHost
+from planner.config import BrakingEnvelope, PlannerConfig
+from planner.exceptions import WireError
+from planner.graph import adjacency as graph_adjacency
+from planner.graph import topology
+from planner.protocol import wire
+from planner.protocol.plan import FleetPlan, Obstacle, Plan, ReplanRequest
+from planner.protocol.zenoh_transport import DropLog, alive_key, drone_of, state_key
+from planner.scenarios.scenario import Scenario
+
+logger = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+
+GATHER = 0.15
+"""Share of the deadline a round waits for the other companions' reports of the same round.
+Their clocks are synchronised and their rounds start within milliseconds; a report not there
+by then is taken from the drone's last one (the plan it flies tells where it is)."""
+BUDGET = 0.9
+"""Share of the deadline by which the agent's plan must be done (the rest: its way into the
+station's plan book before t0)."""
+WARMUP_ROUND = 3.0
+"""[s] Each warm-up round's slot (`gcs.station.warmup`: the first plan, from the hovering
+states, before the clock starts): round w starts at `warmup_start` + w * WARMUP_ROUND at every
+companion, whatever the others' rounds cost."""
+WARMUP_ROUNDS = 1
+"""Warm-up rounds of every companion: one, given the time to converge as the in-process
+planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, the same over
+agent processes in central execution, and the flight then stood still for 2 s)."""
+WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
+"""[s] The warm-up starts this long before the flight's epoch."""
+
+
+class OnboardPlanner:
+    """The planner of drone `drone` of `scenario`, with the other companions over `session`.
+
+    Args:
+        session: An open zenoh session (the companion's).
+        fleet: Fleet name (the key prefix).
+        drone: This companion's drone, a fleet index.
+        scenario: The whole fleet's scenario (graph, starts and goals).
+        config: The planner settings every companion plans with (the scenario's, widened by
+            the tracking margin: `gcs.planning.backends.planned_config`).
+        deadline: [s] The station's replan deadline (`deadline_fraction * replan_period`).
+        lost_timeout: [s] A drone not reported for this long is planned around as an obstacle.
+        lost_coast: [s] ... coasting at its last velocity for this long.
+        clock: Monotonic clock [s].
+    """
+
+    def __init__(self, session: Any, fleet: str, drone: int, scenario: Scenario,
+                 config: PlannerConfig, deadline: float, lost_timeout: float, lost_coast: float,
+                 clock: Any = time.monotonic) -> None:
+        import zenoh
+
+        self.session = session
+        self.fleet = fleet
+        self.drone = drone
+        self.scenario = scenario
+        self.size = scenario.size
+        self.config = config
+        self.period = scenario.planner.replan_period
+        self.deadline = deadline
+        self.lost_timeout = lost_timeout
+        self.lost_coast = lost_coast
+        self.clock = clock
+        self.host: AgentHost | None = None
+        self.drops = DropLog(f"reports to companion {drone}")
+        self.rounds = 0
+        self.reports_missing = 0
+        """Reports of live companions not there when a round's wait ended, summed."""
+        self.link = "idle"
+        """The companion's link state, put in its reports (set by the companion)."""
+        self.phase = ""
+        """The companion's station state, put in its reports (set by the companion)."""
+        self.order: Any = None
+        """The station's order the companion follows, put in its reports."""
+        self.warmup_start: float | None = None
+        """Monotonic time [s] of the first warm-up round's slot (set by the companion)."""
+        self._warmups = 0
+        self.counters = (0, 0)
+        """(replans, deadline misses) of the companion's station, put in its reports."""
+        self._cond = threading.Condition()
+        self._latest: dict[int, tuple[DroneReport, float]] = {}  # drone -> (report, arrival)
+        self._alive: set[int] = set()
+        self._throttle = Throttle(logger, 5.0, clock)
+        self._publisher = session.declare_publisher(
+            state_key(fleet, drone), express=True,
+            congestion_control=zenoh.CongestionControl.DROP,
+        )
+        self._reports = session.declare_subscriber(state_key(fleet), self._on_report)
+        self._liveliness = session.liveliness().declare_subscriber(
+            alive_key(fleet), self._on_alive, history=True)
+
+    # ------------------------------------------------------------------ zenoh's thread
+    def _on_report(self, sample: Any) -> None:
+        key = str(sample.key_expr)
+        try:
+            report = decode_report(sample.payload.to_bytes(), self.fleet)
+            if drone_of(key) != report.drone or not 0 <= report.drone < self.size:
+                raise WireError("malformed", f"report of drone {report.drone} on {key}")
+        except WireError as e:
+            self.drops.drop(e.reason, f"{key}: {e}")
+            return
+        except Exception as e:  # never into zenoh's thread
+            self.drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+            return
+        if report.drone == self.drone:
+            return
+        with self._cond:
+            old = self._latest.get(report.drone)
+            if old is None or report.round_id >= old[0].round_id or report.round_id < 0:
+                self._latest[report.drone] = (report, self.clock())
+            self._cond.notify_all()
+
+    def _on_alive(self, sample: Any) -> None:
+        import zenoh
+
+        drone = drone_of(str(sample.key_expr))
+        if drone is None:
+            return
+        with self._cond:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._alive.add(drone)
+            else:
+                self._alive.discard(drone)
+            self._cond.notify_all()
+
+    # ------------------------------------------------------------------ the Planner protocol
+    async def start(self) -> None:
+        if self.host is None:
+            self.host = AgentHost(self.session, self.fleet, [self.drone])
+
+    async def plan(self, request: ReplanRequest) -> FleetPlan:
+        return await asyncio.to_thread(self.plan_blocking, request)
+
+    async def close(self) -> None:
+        await asyncio.to_thread(self.close_blocking)
+
+    # ------------------------------------------------------------------ one round
+    def round_of(self, t0: float) -> int:
+        """The fleet's round whose plans take over at station time `t0` [s] > 0 (rounds
+        0 .. WARMUP_ROUNDS - 1 are the warm-up's)."""
+        return WARMUP_ROUNDS + int(round((t0 - self.deadline) / self.period))
+
+    def publish(self, report: DroneReport) -> None:
+        """Put `report` (also outside the rounds: before the start, after the end)."""
+        try:
+            self._publisher.put(encode_report(report, self.fleet))
+        except Exception as e:  # a closed session: the companion is stopping
+            self._throttle.warning("put", "report of drone %d not sent: %s", self.drone, e)
+
+    def heard(self) -> dict[int, DroneReport]:
+        """The latest report of each other drone."""
+        with self._cond:
+            return {j: r for j, (r, _) in self._latest.items()}
+
+    def plan_blocking(self, request: ReplanRequest) -> FleetPlan:
+        """Round `round_of(request.t0)` of the fleet for the one-vehicle `request`."""
+        if self.host is None:
+            raise RuntimeError("OnboardPlanner.start() first")
+        tick = time.perf_counter()
+        deadline = self.deadline
+        if request.t0 <= 0.0 and self._warmups < WARMUP_ROUNDS:  # the warm-up, in its slots
+            k, deadline = self._warmups, WARMUP_ROUND
+            self._warmups += 1
+            if self.warmup_start is not None:
+                time.sleep(max(self.warmup_start + k * WARMUP_ROUND - self.clock(), 0.0))
+            request = replace(request, iteration_budget=0.7 * WARMUP_ROUND)
+        else:
+            k = self.round_of(request.t0)
+        arrived = self.clock()
+        own = self._own_report(request, k)
+        self.publish(own)
+        reports = self._gather(k, arrived + GATHER * deadline)
+        fleet_request = self._fleet_request(request, k, own, reports)
+        budget = max(BUDGET * deadline - (self.clock() - arrived), 0.0)
+        envelope = wire.RequestEnvelope(fleet_request, self.config, budget)
+        plans = self.host.plan(envelope, self.clock())
+        self.rounds += 1
+        mine = plans.get(self.drone)
+        stats = self.host.last_stats
+        if mine is None:  # not planned (inactive): the station keeps its plan
+            return FleetPlan(round_id=request.round_id, plans=(None,), iterations=0,
+                             primal_residual=0.0, dual_residual=0.0, fallbacks=(),
+                             wall_time=time.perf_counter() - tick,
+                             min_planned_separation=float("inf"))
+        span = self.host.agents[self.drone].iteration_span
+        return FleetPlan(
+            round_id=request.round_id,
+            plans=(replace(mine, drone=0),),
+            iterations=mine.iterations,
+            primal_residual=mine.primal_residual,
+            dual_residual=mine.dual_residual,
+            fallbacks=(0,) if mine.fallback else (),
+            wall_time=time.perf_counter() - tick,
+            min_planned_separation=float("inf"),
+            uncertified=() if mine.certified else (0,),
+            messages_lost=stats.missing,
+            iteration_time=None if span is None else span[1] - span[0],
+        )
+
+    def _own_report(self, request: ReplanRequest, k: int) -> DroneReport:
+        flown = None if request.flown is None else request.flown[0]
+        braking = None if request.braking is None else request.braking[0]
+        replans, misses = self.counters
+        return DroneReport(
+            drone=self.drone, round_id=k, t=request.t0,
+            position=np.asarray(request.positions[0], float),
+            velocity=np.asarray(request.velocities[0], float),
+            reference=np.asarray(request.references[0], float),
+            active=request.is_active(0), link=self.link, phase=self.phase,
+            flown=None if flown is None else replace(flown, drone=self.drone),
+            braking=braking, replans=replans, deadline_misses=misses, order=self.order,
+        )
+
+    def _gather(self, k: int, until: float) -> dict[int, tuple[DroneReport, float]]:
+        """The latest report of every other drone, once every live companion's report of
+        round k is in or at `until` (monotonic [s])."""
+        with self._cond:
+            while True:
+                waiting = [j for j in self._alive if j != self.drone and j < self.size
+                           and (j not in self._latest or self._latest[j][0].round_id < k)]
+                left = until - self.clock()
+                if not waiting or left <= 0:
+                    break
+                self._cond.wait(left)
+            self.reports_missing += len(waiting)
+            return dict(self._latest)
+
+    def _fleet_request(self, request: ReplanRequest, k: int, own: DroneReport,
+                       reports: dict[int, tuple[DroneReport, float]]) -> ReplanRequest:
+        m, t0, now = self.size, request.t0, self.clock()
+        cfg = self.config
+        positions = np.full((m, 3), np.nan)
+        velocities = np.zeros((m, 3))
+        references = self.scenario.goals().astype(float)
+        active = np.zeros(m, bool)
+        flown: list[Plan | None] = [None] * m
+        braking: list[BrakingEnvelope | None] = [self.scenario.failsafe] * m
+        obstacles = list(request.obstacles)
+        with self._cond:
+            alive = set(self._alive)
+        for j in range(m):
+            if j == self.drone:
+                report, fresh = own, True
+            elif j in reports:
+                report, arrival = reports[j]
+                fresh = now - arrival <= self.lost_timeout
+            else:
+                continue  # never heard: not in this round, nor in its way (it never flew)
+            references[j] = report.reference
+            braking[j] = report.braking if report.braking is not None else braking[j]
+            plan = report.flown
+            if report.round_id == k or plan is None:
+                p, v = report.position, report.velocity
+            else:  # where the plan it flies has it at t0
+                p, v, _ = plan.sample(t0)
+            if fresh and report.active and (j == self.drone or j in alive or plan is not None):
+                positions[j], velocities[j], active[j], flown[j] = p, v, True, plan
+            else:  # lost, grounded or in its failsafe: an obstacle at its last state
+                coast = self.lost_coast if fresh else 0.0
+                obstacles.append(Obstacle.constant_velocity(
+                    report.position, report.velocity, cfg.horizon, cfg.dt, coast))
+                positions[j] = report.position
+        known = ~np.isnan(positions).any(axis=1)
+        positions[~known] = 0.0
+        talking = np.array([j == self.drone or j in alive for j in range(m)])
+        adj = graph_adjacency(self.scenario.graph, max(k, 0), positions, active)
+        adj &= talking[None, :] & talking[:, None]
+        components, diameters = topology(adj, active)
+        return ReplanRequest(
+            round_id=k, t0=t0, positions=positions, velocities=velocities,
+            references=references, adjacency=adj, active=active, obstacles=tuple(obstacles),
+            flown=tuple(flown), independent=request.independent,
+            iteration_budget=request.iteration_budget, components=components,
+            diameters=diameters, braking=None if request.braking is None else tuple(braking),
+        )
+
+    def close_blocking(self) -> None:
+        if self.host is not None:
+            self.host.close()
+            self.host = None
+        for obj in (self._liveliness, self._reports, self._publisher):
+            try:
+                obj.undeclare()
+            except Exception as e:  # the session may be closed already
+                logger.debug("undeclare: %s", e)
