@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 logger = logging.getLogger("gcs.onboard")
@@ -41,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.cli.agent import zenoh_settings
     from gcs.cli.serve import _structured_logging
     from gcs.config.fleet import load_fleet_config
+    from gcs.config.vehicles import DEFAULT_NETWORK
     from gcs.exceptions import FleetConfigError, GcsError
     from gcs.onboard.companion import CompanionSpec
     from gcs.onboard.runner import run_companion
@@ -57,8 +59,12 @@ def run(args: argparse.Namespace) -> int:
               f"0..{size - 1}", file=sys.stderr)
         return EXIT_CONFIG_ERROR
     _structured_logging()
+    vehicle = config.vehicles[args.drone]
+    if vehicle.network is not None and vehicle.network.name == DEFAULT_NETWORK:
+        # the implicit network holds every vehicle's URL: a companion opens its own only
+        vehicle = replace(vehicle, network=None)
     spec = CompanionSpec(
-        config.scenario, args.drone, config.vehicles[args.drone], config.station, config.name,
+        config.scenario, args.drone, vehicle, config.station, config.name,
         None if args.zenoh is None else str(args.zenoh), tuple(zenoh_settings(args).items()),
     )
     logger.info("companion of drone %d of fleet %r (%s)", args.drone, config.name,

@@ -231,6 +231,8 @@ async def serve_onboard(config: FleetConfig, duration: float | None = None,
     settings: dict[str, Any] = {}
     if config.station.zenoh_listen:
         settings["listen/endpoints"] = [config.station.zenoh_listen]
+    if config.station.zenoh_connect:
+        settings["connect/endpoints"] = [config.station.zenoh_connect]
     try:
         session = open_session(None, settings)
     except TransportError as e:

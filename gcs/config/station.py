@@ -92,6 +92,8 @@ class StationConfig:
         resume_after_failsafe: Put a vehicle whose failsafe the station caused (its link or
             the station was out) back in offboard, replanned from where it is, once the link
             is back (gcs.station.recovery); a pilot's takeover is never overridden.
+        zenoh_connect: A zenoh endpoint to connect to (a router, `swarm-gcs router`), with
+            onboard execution; "" none.
         execution: "central" (this station links to every vehicle and streams its setpoints)
             or "onboard" (each drone's companion computer flies it, `swarm-gcs onboard`, and
             the station supervises over zenoh: gcs.onboard).
@@ -114,6 +116,7 @@ class StationConfig:
     land_at_end: bool = False
     zenoh: bool = True
     zenoh_listen: Endpoint = ""
+    zenoh_connect: Endpoint = ""
     shared_mavsdk: bool = True
     planner_process: bool = True
     tracking_margin: AtLeast0 = 0.1
