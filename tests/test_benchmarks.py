@@ -142,6 +142,15 @@ def check_braking(rows: list[dict[str, Any]], tmp: Path) -> None:
     assert row["truth"]["vertical"] is None
 
 
+def check_onboard(rows: list[dict[str, Any]], tmp: Path) -> None:
+    [row] = rows
+    assert row["drones"] == 2 and row["rounds"] >= 1 and row["violations"] == 0
+    assert row["cpu_ms_per_round_per_drone"]["planner"] > 0
+    assert row["cpu_ms_per_round_per_drone"]["process"] >= row["cpu_ms_per_round_per_drone"][
+        "planner"]
+    assert row["bytes_per_round_per_drone"] > 0 and row["exchange_cpu_us"] > 0
+
+
 QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]] = {
     "bench_planner": ([], check_planner),
     "bench_sim": ([], check_sim),
@@ -154,6 +163,7 @@ QUICK: dict[str, tuple[list[str], Callable[[list[dict[str, Any]], Path], None]]]
     "bench_streamer": ([], check_streamer),
     "bench_faults": ([], check_faults),
     "bench_braking": ([], check_braking),
+    "bench_onboard": ([], check_onboard),
 }
 
 

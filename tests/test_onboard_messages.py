@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_wire import arrays, finite, plans, same
 
 from gcs.onboard.messages import (
     DroneReport,
@@ -29,7 +30,6 @@ from planner.exceptions import WireError
 from planner.protocol.plan import Plan, ReplanRequest
 from planner.protocol.zenoh_transport import alive_key, open_session, state_key
 from planner.scenarios.scenario import load_scenario
-from tests.test_wire import arrays, finite, plans, same
 
 FLEET = "lab"
 SEED = "config/scenarios/seed_custom.toml"

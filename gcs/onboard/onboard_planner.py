@@ -28,7 +28,7 @@ import asyncio
 import logging
 import threading
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -67,6 +67,44 @@ planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, th
 agent processes in central execution, and the flight then stood still for 2 s)."""
 WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
 """[s] The warm-up starts this long before the flight's epoch."""
+
+
+@dataclass
+class RoundCost:
+    """What the flight's rounds (the warm-up's not counted) cost this companion.
+
+    Attributes:
+        rounds: Flight rounds planned.
+        planner_cpu: [s] CPU of the planning thread in them.
+        process_cpu: [s] CPU of the whole process from the first flight round's start to
+            the last one's end (its loop, zenoh's threads, the setpoint stream).
+        puts, put_bytes: The agent's ADMM messages put in them, and their bytes.
+        reports, report_bytes: Reports put (in and out of the rounds) and their bytes.
+        walls: [s] each flight round's wall time, from its start to its plan.
+    """
+
+    rounds: int = 0
+    planner_cpu: float = 0.0
+    process_cpu: float = 0.0
+    puts: int = 0
+    put_bytes: int = 0
+    reports: int = 0
+    report_bytes: int = 0
+    walls: list[float] = field(default_factory=list)
+    _start: tuple[float, int, int] | None = None
+
+    def count(self, flight: bool, planner_cpu: float, wall: float, transport: Any) -> None:
+        now = (time.process_time(), transport.sent, transport.sent_bytes)
+        if not flight:
+            return
+        if self._start is None:  # from the first flight round's end on
+            self._start = now
+            return
+        self.rounds += 1
+        self.walls.append(wall)
+        self.planner_cpu += planner_cpu
+        self.process_cpu = now[0] - self._start[0]
+        self.puts, self.put_bytes = now[1] - self._start[1], now[2] - self._start[2]
 
 
 class OnboardPlanner:
@@ -115,6 +153,7 @@ class OnboardPlanner:
         self.warmup_start: float | None = None
         """Monotonic time [s] of the first warm-up round's slot (set by the companion)."""
         self._warmups = 0
+        self.cost = RoundCost()
         self.counters = (0, 0)
         """(replans, deadline misses) of the companion's station, put in its reports."""
         self._cond = threading.Condition()
@@ -183,7 +222,10 @@ class OnboardPlanner:
     def publish(self, report: DroneReport) -> None:
         """Put `report` (also outside the rounds: before the start, after the end)."""
         try:
-            self._publisher.put(encode_report(report, self.fleet))
+            payload = encode_report(report, self.fleet)
+            self._publisher.put(payload)
+            self.cost.reports += 1
+            self.cost.report_bytes += len(payload)
         except Exception as e:  # a closed session: the companion is stopping
             self._throttle.warning("put", "report of drone %d not sent: %s", self.drone, e)
 
@@ -196,7 +238,7 @@ class OnboardPlanner:
         """Round `round_of(request.t0)` of the fleet for the one-vehicle `request`."""
         if self.host is None:
             raise RuntimeError("OnboardPlanner.start() first")
-        tick = time.perf_counter()
+        tick, cpu = time.perf_counter(), time.thread_time()
         deadline = self.deadline
         if request.t0 <= 0.0 and self._warmups < WARMUP_ROUNDS:  # the warm-up, in its slots
             k, deadline = self._warmups, WARMUP_ROUND
@@ -215,6 +257,8 @@ class OnboardPlanner:
         envelope = wire.RequestEnvelope(fleet_request, self.config, budget)
         plans = self.host.plan(envelope, self.clock())
         self.rounds += 1
+        self.cost.count(k >= WARMUP_ROUNDS, time.thread_time() - cpu, time.perf_counter() - tick,
+                        self.host.transport)
         mine = plans.get(self.drone)
         stats = self.host.last_stats
         if mine is None:  # not planned (inactive): the station keeps its plan

@@ -9,6 +9,8 @@ with the station but zenoh). SIGINT or SIGTERM end the flight: the vehicle holds
 from __future__ import annotations
 
 import asyncio
+import dataclasses
+import json
 import logging
 import os
 import pickle
@@ -27,7 +29,7 @@ SWITCH_INTERVAL = 0.0005
 each message to Python quickly while the agent computes)."""
 
 
-async def _run(spec: CompanionSpec) -> StationLog:
+async def _run(spec: CompanionSpec, cost: Path | None = None) -> StationLog:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -39,6 +41,10 @@ async def _run(spec: CompanionSpec) -> StationLog:
     try:
         companion = Companion(spec, session)
         log = await companion.run(stop)
+        if cost is not None:
+            fields = dataclasses.asdict(companion.planner.cost)
+            fields.pop("_start")
+            cost.write_text(json.dumps(fields))
         logger.info("companion %d stopped: %d replans, %d deadline misses, %d rounds, %d "
                     "reports missing, steady-state error %s m", spec.drone, log.replans,
                     log.deadline_misses, companion.planner.rounds,
@@ -52,8 +58,8 @@ def run_companion(spec: CompanionSpec, result: str | Path | None = None) -> Stat
     """Fly `spec`'s drone until SIGINT/SIGTERM or the station's hold or land; its station
     log (pickled to `result` when given)."""
     sys.setswitchinterval(SWITCH_INTERVAL)
-    log = asyncio.run(_run(spec))
-    if result is not None:
+    log = asyncio.run(_run(spec, None if result is None else Path(result).with_suffix(".json")))
+    if result is not None:  # and the rounds' cost beside it (benchmarks/bench_onboard.py)
         Path(result).write_bytes(pickle.dumps(log))
     return log
 
