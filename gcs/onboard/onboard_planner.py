@@ -252,6 +252,8 @@ class OnboardPlanner:
         own = self._own_report(request, k)
         self.publish(own)
         reports = self._gather(k, arrived + GATHER * deadline)
+        logger.debug("round %d of drone %d: reports gathered in %.1f ms", k, self.drone,
+                     1e3 * (self.clock() - arrived))
         fleet_request = self._fleet_request(request, k, own, reports)
         budget = max(BUDGET * deadline - (self.clock() - arrived), 0.0)
         envelope = wire.RequestEnvelope(fleet_request, self.config, budget)
