@@ -197,6 +197,11 @@ async def fly_onboard(
         "companion_exit_codes": [companions[i].exitcode for i in range(m)],
     }
     results_module.write_summary_json(out / "summary.json", summary)
+    codes = summary["onboard"]["companion_exit_codes"]
+    failed = [i for i, code in enumerate(codes) if code != 0 and i not in played.killed]
+    if failed:
+        raise GcsError(f"companions {failed} failed (exit codes {[codes[i] for i in failed]}): "
+                       f"see companion<i>.log in {out}; the summary from the truth is written")
     return summary
 
 
