@@ -33,6 +33,8 @@ from px4_sitl import (
 )
 from sitl_serve import flight_end, messages, stall_in_flight
 
+from gcs.ports import free_tcp_port
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 
 pytestmark = [
@@ -284,6 +286,77 @@ def test_the_whole_station_frozen_at_the_crossing_is_resumed_with_separation_on_
     assert len(resumed) == 2
     assert max(settled) < GOAL_ERROR
     assert separation >= MIN_SEPARATION
+
+
+def test_onboard_companions_fly_on_when_the_station_is_killed_mid_crossing(
+    px4: list[tuple[Px4, Truth]], tmp_path: Path
+) -> None:
+    """Onboard execution (gcs.onboard): a zenoh router, one `swarm-gcs onboard` process per
+    PX4, `serve` with `execution = "onboard"`. The two vehicles swap places; the station is
+    SIGKILLed when their truth is `CROSSING` + 1 m apart, a new `serve` re-attaches, and
+    its SIGTERM holds them. Separation and goals on SIH's truth."""
+    (_, truth0), (_, truth1) = px4
+    here = [truth0.latest(), truth1.latest()]
+    goals = [[0.0, round(float(here[1][1])), 2.0], [0.0, round(float(here[0][1])), 2.0]]
+    router = f"tcp/127.0.0.1:{free_tcp_port()}"
+    path = fleet_file(tmp_path, [vehicle(0, goals[0]), vehicle(1, goals[1])],
+                      ['execution = "onboard"', f'zenoh_connect = "{router}"',
+                       'streamer = "inprocess"'], goal_tolerance=0.1)
+
+    def start(*args: str, log: str) -> subprocess.Popen[bytes]:
+        return subprocess.Popen([sys.executable, "-m", "gcs.cli", *args], cwd=ROOT,
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=(tmp_path / log).open("ab"))
+
+    def log_of(name: str) -> list[str]:
+        return messages((tmp_path / name).read_text())
+
+    def wait(predicate: Any, timeout: float, what: str) -> None:
+        for _ in range(int(timeout / 0.1)):  # bounded
+            if predicate():
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"not within {timeout} s: {what}")
+
+    procs = [start("router", "--listen", router, log="router.log")]
+    try:
+        time.sleep(0.5)
+        companions = [start("onboard", str(path), "--drone", str(i), "--connect", router,
+                            log=f"companion{i}.log") for i in range(2)]
+        procs += companions
+        t0 = time.monotonic()
+        procs.append(station := start("serve", str(path), log="serve1.log"))
+        wait(lambda: any("the flight starts" in m for m in log_of("serve1.log")), 60.0,
+             "the station orders the start")
+        wait(lambda: float(np.linalg.norm(truth0.latest() - truth1.latest())) < CROSSING + 1.0,
+             40.0, "the vehicles close in")
+        station.kill()
+        station.wait(10)
+        time.sleep(2.0)
+        procs.append(again := start("serve", str(path), log="serve2.log"))
+        wait(lambda: any("attached to the flight" in m for m in log_of("serve2.log")), 20.0,
+             "the restarted station re-attaches")
+        wait(lambda: all(float(np.linalg.norm(t.latest() - g)) < GOAL_ERROR
+                         for t, g in zip((truth0, truth1), goals)), 60.0, "both goals")
+        t1 = time.monotonic()
+        again.send_signal(signal.SIGTERM)
+        assert again.wait(30) == 0
+        codes = []
+        for c in companions:
+            c.send_signal(signal.SIGTERM)
+            codes.append(c.wait(30))
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+    separation = min_separation(truth0, truth1, t0, t1)
+    print(f"onboard swap: truth min separation {separation:.2f} m")
+    assert codes == [0, 0]
+    assert separation >= MIN_SEPARATION
+    assert [px4_mode(0), px4_mode(1)] == ["HOLD", "HOLD"]
+    for i in range(2):
+        assert any("the station is gone" in m for m in log_of(f"companion{i}.log"))
 
 
 async def test_a_stall_of_the_station_hands_the_vehicle_to_its_failsafe(
