@@ -92,30 +92,29 @@ def decode(data: bytes, fleet: str, horizon: int | None = None) -> Message:
     r = Reader(data, HEADER.size)
     msg: Message
     if h.kind == HELLO:
-        msg = Hello(h.sender, h.round_id, r.array((3,)), r.array((3,)), r.array((n + 1, 3)),
-                    r.array((n + 1, 3)))
+        msg = Hello(h.sender, h.round_id, *r.arrays((3,), (3,), (n + 1, 3), (n + 1, 3)))
     elif h.kind == TRAJECTORY:
-        positions = r.array((n, 3))
+        (positions,) = r.arrays((n, 3))
         count, size = r.unpack("HH")
         if size > MAX_MASK_BYTES:
             raise WireError("shape", f"convergence masks of {size} bytes, at most "
                                      f"{MAX_MASK_BYTES}")
-        iterations = r.array((count,), "<u4").tolist()
-        masks = r.array((count, size), "u1")
+        iterations = r.unpack(f"{count}I")
+        masks = r.raw(count * size)
         converged = tuple(
-            (s, int.from_bytes(mask.tobytes(), "little")) for s, mask in zip(iterations, masks)
+            (s, int.from_bytes(masks[k * size:(k + 1) * size], "little"))
+            for k, s in enumerate(iterations)
         )
         msg = Trajectory(h.sender, h.round_id, h.step, positions, converged)
     elif h.kind == COPIES:
         (count,) = r.unpack("H")
-        receivers = tuple(int(j) for j in r.array((count,), "<u2"))
+        receivers = r.unpack(f"{count}H")
         if count == 0 or any(a >= b for a, b in zip(receivers, receivers[1:])):
             raise WireError("malformed", f"copies to {receivers}: not ascending and unique")
-        table = r.array((count, 2, n, 3))
+        (table,) = r.arrays((count, 2, n, 3))
         msg = Copies(h.sender, h.round_id, h.step, receivers, table[:, 0], table[:, 1])
     elif h.kind == FINAL:
-        msg = Final(h.sender, h.round_id, r.array((n + 1, 3)), r.array((n + 1, 3)),
-                    r.array((n, 3)))
+        msg = Final(h.sender, h.round_id, *r.arrays((n + 1, 3), (n + 1, 3), (n, 3)))
     else:
         raise WireError("kind", f"a {KIND_NAMES[h.kind]} where an ADMM message was expected")
     r.done()

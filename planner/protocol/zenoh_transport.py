@@ -205,6 +205,7 @@ class ZenohTransport(WaitingBoard):
         # all in (not at every message: each wake-up is a scheduler slice on a busy machine)
         self._awaited: dict[int, tuple[Key, frozenset[int]]] = {}
         self._publishers: dict[str, Any] = {}
+        self._keys: dict[tuple[int, str, tuple[int, ...]], str] = {}
         self._subscribers = [
             session.declare_subscriber(admm_subscription(fleet, i), functools.partial(
                 self._arrived, i))
@@ -250,8 +251,18 @@ class ZenohTransport(WaitingBoard):
         if remote:
             if isinstance(msg, Copies) and remote != targets:  # only the remote rows go out
                 msg = msg.only(remote)
-            self._put(admm_key(self.fleet, msg.sender, got[0], remote),
+            self._put(self._key(msg.sender, got[0], tuple(remote)),
                       wire_messages.encode(msg, self.fleet))
+
+    def _key(self, sender: int, kind: str, receivers: tuple[int, ...]) -> str:
+        """`admm_key`, built once per sender, kind and receivers (it was ~1/6 of a send)."""
+        key = self._keys.get((sender, kind, receivers))
+        if key is None:
+            if len(self._keys) >= 4 * PUBLISHERS:  # another graph: start afresh
+                self._keys.clear()
+            key = self._keys[(sender, kind, receivers)] = admm_key(
+                self.fleet, sender, kind, receivers)
+        return key
 
     # ------------------------------------------------------------------ receiving
     def _arrived(self, receiver: int, sample: Any) -> None:  # zenoh's thread
