@@ -206,6 +206,7 @@ class ZenohTransport(WaitingBoard):
         self._awaited: dict[int, tuple[Key, frozenset[int]]] = {}
         self._publishers: dict[str, Any] = {}
         self._keys: dict[tuple[int, str, tuple[int, ...]], str] = {}
+        self._parsed_keys: dict[tuple[int, str], tuple[int, str, tuple[int, ...]]] = {}
         self._subscribers = [
             session.declare_subscriber(admm_subscription(fleet, i), functools.partial(
                 self._arrived, i))
@@ -265,25 +266,36 @@ class ZenohTransport(WaitingBoard):
         return key
 
     # ------------------------------------------------------------------ receiving
+    def _parsed(self, receiver: int, key: str) -> tuple[int, str, tuple[int, ...]]:
+        """(sender, kind, receivers) of an ADMM message's `key` to `receiver`; each key is
+        parsed once (a sender puts a few keys, thousands of times)."""
+        got = self._parsed_keys.get((receiver, key))
+        if got is not None:
+            return got
+        parts = key.split("/")
+        # swarm-gcs / fleet / admm / sender / kind / to / r1 / ... / rk
+        if (len(parts) < 7 or parts[5] != "to" or not parts[3].isdigit()
+                or not all(p.isdigit() for p in parts[6:])):
+            raise WireError("malformed", f"key {key!r} is not admm/<sender>/<kind>/to/...")
+        to = tuple(int(p) for p in parts[6:])
+        if receiver not in to:
+            raise WireError("malformed", f"key {key!r} is not addressed to {receiver}")
+        if len(self._parsed_keys) >= 4 * PUBLISHERS:  # another graph: start afresh
+            self._parsed_keys.clear()
+        got = self._parsed_keys[(receiver, key)] = (int(parts[3]), parts[4], to)
+        return got
+
     def _arrived(self, receiver: int, sample: Any) -> None:  # zenoh's thread
         key = str(sample.key_expr)
         try:
             data = sample.payload.to_bytes()
-            parts = key.split("/")
-            # swarm-gcs / fleet / admm / sender / kind / to / r1 / ... / rk
-            if (len(parts) < 7 or parts[5] != "to" or not parts[3].isdigit()
-                    or not all(p.isdigit() for p in parts[6:])):
-                raise WireError("malformed", f"key {key!r} is not admm/<sender>/<kind>/to/...")
-            sender, kind = int(parts[3]), parts[4]
-            to = [int(p) for p in parts[6:]]
-            if receiver not in to:
-                raise WireError("malformed", f"key {key!r} is not addressed to {receiver}")
+            sender, kind, to = self._parsed(receiver, key)
             msg = wire_messages.decode(data, self.fleet, self.horizon)
-            if message_key(msg)[0] != kind:
-                raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
-            if isinstance(msg, Copies) and msg.receivers != tuple(to):
-                raise WireError("malformed", f"key {key!r} holds copies to other drones")
             got = message_key(msg)
+            if got[0] != kind:
+                raise WireError("malformed", f"key {key!r} holds a {type(msg).__name__}")
+            if isinstance(msg, Copies) and msg.receivers != to:
+                raise WireError("malformed", f"key {key!r} holds copies to other drones")
             if msg.sender != sender:
                 raise WireError("malformed", f"key {key!r} holds a {got[0]} from {msg.sender}")
         except WireError as e:
@@ -309,10 +321,12 @@ class ZenohTransport(WaitingBoard):
                 reason = "neighbour" if known is not None and sender not in known else ""
             if not reason:
                 assert board is not None
-                box = board.setdefault(got, {})
+                box = board.get(got)
+                if box is None:  # a new exchange (only then can a round be too many)
+                    box = board[got] = {}
+                    self._trim(board)
                 box[sender] = msg
                 self.received += 1
-                self._trim(board)
                 awaited = self._awaited.get(receiver)
                 if self._waiting and awaited is not None and awaited[0] == got \
                         and awaited[1] <= box.keys():
