@@ -126,6 +126,15 @@ class AreaRows:
         return (np.asarray(limit), np.asarray(constant, bool), W[constant, 0], W[~constant],
                 np.flatnonzero(constant))
 
+    @functools.cached_property
+    def constant_rows(self) -> tuple[Array, Array, Array]:
+        """The families with one normal for every step, as `batch_violations` stacks them
+        for one drone: (n_p | n_v) (1, Fc, 6), bound (1, Fc, N) and allowed excess
+        (1, Fc, 1)."""
+        lim, _, Wc, _, index = self._stacked
+        return (np.ascontiguousarray(Wc[None]), np.ascontiguousarray(self.bound[index][None]),
+                np.ascontiguousarray(lim[index][None]))
+
     def excess(self, positions: Array, velocities: Array) -> Array:
         """How far (F, N) [m] a prediction (p, v (N + 1, 3)) goes beyond each row."""
         _, constant, Wc, Wv, _ = self._stacked

@@ -56,18 +56,21 @@ def batch_violations(rows: list[AreaRows], motions: list[tuple[Array, Array]]) -
     batched product: a check per agent cost a third of its ADMM iteration in seed_custom."""
     if not rows:
         return []
-    n = motions[0][0].shape[0] - 1
-    width = max(r._stacked[2].shape[0] for r in rows)
-    W = np.zeros((len(rows), width, 6))
-    bound = np.full((len(rows), width, n), np.inf)
-    limit = np.zeros((len(rows), width, 1))
-    for c, r in enumerate(rows):
-        lim, constant, Wc, _, index = r._stacked
-        W[c, : Wc.shape[0]] = Wc
-        bound[c, : Wc.shape[0]] = r.bound[index]
-        limit[c, : Wc.shape[0]] = lim[index]
+    if len(rows) == 1:  # one agent (its own process): its rows as they are, kept
+        W, bound, limit = rows[0].constant_rows
+    else:
+        n = motions[0][0].shape[0] - 1
+        width = max(r._stacked[2].shape[0] for r in rows)
+        W = np.zeros((len(rows), width, 6))
+        bound = np.full((len(rows), width, n), np.inf)
+        limit = np.zeros((len(rows), width, 1))
+        for c, r in enumerate(rows):
+            lim, constant, Wc, _, index = r._stacked
+            W[c, : Wc.shape[0]] = Wc
+            bound[c, : Wc.shape[0]] = r.bound[index]
+            limit[c, : Wc.shape[0]] = lim[index]
     X = np.stack([np.concatenate([p[1:], v[1:]], axis=-1) for p, v in motions])  # (C, N, 6)
-    broken = ((W @ X.transpose(0, 2, 1) - bound) > limit).any(axis=(1, 2))
+    broken = np.asarray(((W @ X.transpose(0, 2, 1) - bound) > limit).any(axis=(1, 2)))
     out = []
     for c, r in enumerate(rows):
         lim, constant, _, Wv, _ = r._stacked

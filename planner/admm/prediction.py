@@ -162,9 +162,56 @@ def build_prediction(
     )
 
 
+class RoundTerms:
+    """The parts of a prediction that do not change while its QP, p0, v0, r and area rows do
+    not (an agent's whole round): the initial state x0 = [p0, v0] and its maps. Computed at
+    the first solve that needs them and kept, so an iteration computes only what S changes
+    (the same operations in the same order: the same bits). Its owner makes a new one when
+    any of those changes."""
+
+    def __init__(self) -> None:
+        self._x0: Array | None = None
+        self._free: Array | None = None
+        self._grad: Array | None = None
+        self._rollout: tuple[Array, Array] | None = None
+        self._area: tuple[Array, Array] | None = None
+
+    def x0(self, call: PredictionCall) -> Array:
+        if self._x0 is None:
+            self._x0 = np.vstack([call.p0, call.v0])
+        return self._x0
+
+    def free(self, call: PredictionCall) -> Array:
+        """Mx x0 + mr r', the box-free u without the copies (read only)."""
+        if self._free is None:
+            self._free = call.qp.Mx @ self.x0(call) + np.outer(call.qp.mr, call.r)
+        return self._free
+
+    def grad(self, call: PredictionCall) -> Array:
+        """Gx x0 + gr r', the gradient without the copies (read only)."""
+        if self._grad is None:
+            self._grad = call.qp.Gx @ self.x0(call) + np.outer(call.qp.gr, call.r)
+        return self._grad
+
+    def rollout(self, call: PredictionCall) -> tuple[Array, Array]:
+        """Px x0, Vx x0: the model's positions and velocities with no input."""
+        if self._rollout is None:
+            x0 = self.x0(call)
+            self._rollout = (call.qp.Px @ x0, call.qp.Vx @ x0)
+        return self._rollout
+
+    def area(self, call: PredictionCall, area: AreaRows) -> tuple[Array, Array]:
+        """The same on the area rows' (exact) rollout."""
+        if self._area is None:
+            x0 = self.x0(call)
+            self._area = (area.const_p(x0), area.const_v(x0))
+        return self._area
+
+
 @dataclass(frozen=True)
 class PredictionCall:
-    """The data of one prediction solve (see `solve_prediction`)."""
+    """The data of one prediction solve (see `solve_prediction`); `terms`, when given, is
+    kept by the caller for the calls of a round (see RoundTerms)."""
 
     qp: PredictionQP
     p0: Array
@@ -173,6 +220,7 @@ class PredictionCall:
     S: Array | None = None
     guess: Array | None = None
     area: AreaRows | None = None
+    terms: RoundTerms | None = None
 
 
 def own_prediction(config: PlannerConfig, n_copies: int) -> PredictionQP:
@@ -213,17 +261,16 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
     per call, then the axes where the box is active all in one batched active-set solve."""
     us: list[Array] = []
     box: list[tuple[int, int, Array]] = []  # (call, axis, gradient g of that axis)
+    terms = [RoundTerms() if call.terms is None else call.terms for call in calls]
     for c, call in enumerate(calls):
         qp, S = call.qp, call.S
-        x0 = np.vstack([call.p0, call.v0])
-        u = qp.Mx @ x0 + np.outer(qp.mr, call.r)
-        if S is not None:
-            u = u + qp.Ma @ S
+        free = terms[c].free(call)
+        u = free + qp.Ma @ S if S is not None else free.copy()  # written to below
         us.append(u)
         limit = qp.max_acc * (1.0 + 1e-9)
         over = np.flatnonzero(np.abs(u).max(axis=0) > limit)
         if over.size:
-            g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+            g = terms[c].grad(call)
             if S is not None:
                 g = g + qp.Ga @ S
             box += [(c, int(axis), g[:, axis]) for axis in over]
@@ -245,12 +292,12 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
             us[c][:, axis] = exact[b] if ok[b] else _box_osqp(calls[c].qp, g, us[c][:, axis])
     boxed = {c for c, _, _ in box}
     rolled = []
-    for call, u in zip(calls, us):
+    for call, u, t in zip(calls, us, terms):
         qp = call.qp
-        x0 = np.vstack([call.p0, call.v0])
         u = np.clip(u, -qp.max_acc, qp.max_acc)
-        p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
-        v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+        px, vx = t.rollout(call)
+        p = np.vstack([call.p0, px + qp.Pu @ u])
+        v = np.vstack([call.v0, vx + qp.Vu @ u])
         rolled.append((u, p, v))
     # The area's rows of every call at once (planner/admm/area_rows.py), on the exact rollout
     # (the plan that is flown: the model's own unless it is the seed's Euler one).
@@ -267,9 +314,9 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
         if area.Pu is call.qp.Pu:
             motions.append((p, v))
         else:
-            x0 = np.vstack([call.p0, call.v0])
-            motions.append((np.vstack([call.p0, area.const_p(x0) + area.Pu @ u]),
-                            np.vstack([call.v0, area.const_v(x0) + area.Vu @ u])))
+            cp, cv = terms[c].area(call, area)
+            motions.append((np.vstack([call.p0, cp + area.Pu @ u]),
+                            np.vstack([call.v0, cv + area.Vu @ u])))
     broken = dict(zip(checked, batch_violations(areas, motions)))
     out = []
     for c, (call, (u, p, v)) in enumerate(zip(calls, rolled)):
@@ -277,15 +324,15 @@ def solve_predictions(calls: Sequence[PredictionCall]) -> list[PredictionResult]
         area = call.area
         active = False
         if area is not None and broken[c]:
-            x0 = np.vstack([call.p0, call.v0])
-            g = qp.Gx @ x0 + np.outer(qp.gr, call.r)
+            g = terms[c].grad(call)
             if call.S is not None:
                 g = g + qp.Ga @ call.S
             with_rows = solve_with_rows(qp.inverse_factor(), g, qp.max_acc, area, u)
             if with_rows is not None:
                 u, active = with_rows, True
-                p = np.vstack([call.p0, qp.Px @ x0 + qp.Pu @ u])
-                v = np.vstack([call.v0, qp.Vx @ x0 + qp.Vu @ u])
+                px, vx = terms[c].rollout(call)
+                p = np.vstack([call.p0, px + qp.Pu @ u])
+                v = np.vstack([call.v0, vx + qp.Vu @ u])
         out.append(PredictionResult(u=u, positions=p, velocities=v, box_active=c in boxed,
                                     area_active=active))
     return out

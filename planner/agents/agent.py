@@ -43,6 +43,7 @@ from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
     PredictionResult,
+    RoundTerms,
     own_prediction,
     solve_prediction,
     solve_predictions,
@@ -173,6 +174,7 @@ class Agent:
             cfg.dt, n, self.lam, self.lam_to, self.lam_from, self.coupled,
         )
         self.qp = self._qp(0 if self.alone else 1 + m)
+        self._terms = RoundTerms()  # this round's QP, state, reference and rows are fixed
         self.stopping = StoppingRule(self.index, self.component, self.diameter, cfg.tolerance)
         self._active: npt.NDArray[np.bool_] | None = None
         self.primal = self.dual = 0.0
@@ -210,7 +212,8 @@ class Agent:
                 S = S + (self.lam_from - rho * self.w_from).sum(axis=0)
         guess = self.pred.u if self.iteration > 0 else None
         self._elapsed = time.perf_counter() - tick
-        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess, self.area)
+        return PredictionCall(self.qp, self.p0, self.v0, self.r, S, guess, self.area,
+                              self._terms)
 
     def predicted(self, result: PredictionResult, solve_time: float = 0.0) -> Trajectory:
         """The second half of `predict`: keep the solution, and the Trajectory to send.
