@@ -259,17 +259,24 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
     m_max = max(r[1].shape[1] for r in rows)
     q_max = max(r[3].shape[1] for r in rows)
     K, c = len(problems), m_max + q_max
-    E = np.zeros((K, n, c, 3))
-    h = np.full((K, n, c), -1.0)
-    guess = np.zeros((K, n, c), dtype=bool)
-    for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
-        m, q = hn.shape[1], ho.shape[1]
-        E[k, :, :m], h[k, :, :m] = En, hn
-        E[k, :, m_max:m_max + q], h[k, :, m_max:m_max + q] = Eo, ho
-        if pr.guess is not None:
-            guess[k, :, :m] = pr.guess[:m].T
-            guess[k, :, m_max:m_max + q] = pr.guess[m:].T
-    E, h, guess = E.reshape(K * n, c, 3), h.reshape(K * n, c), guess.reshape(K * n, c)
+    if K == 1:  # one agent (its own process): no padding, the same rows
+        En, hn, Eo, ho = rows[0]
+        E = np.concatenate([En, Eo], axis=1)
+        h = np.concatenate([hn, ho], axis=1)
+        g0 = problems[0].guess
+        guess = np.zeros((n, c), dtype=bool) if g0 is None else np.ascontiguousarray(g0.T)
+    else:
+        E = np.zeros((K, n, c, 3))
+        h = np.full((K, n, c), -1.0)
+        guess = np.zeros((K, n, c), dtype=bool)
+        for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
+            m, q = hn.shape[1], ho.shape[1]
+            E[k, :, :m], h[k, :, :m] = En, hn
+            E[k, :, m_max:m_max + q], h[k, :, m_max:m_max + q] = Eo, ho
+            if pr.guess is not None:
+                guess[k, :, :m] = pr.guess[:m].T
+                guess[k, :, m_max:m_max + q] = pr.guess[m:].T
+        E, h, guess = E.reshape(K * n, c, 3), h.reshape(K * n, c), guess.reshape(K * n, c)
     mu = np.zeros((K * n, c))
     violated = np.flatnonzero((h > _TOL).any(axis=1))
     if violated.size:
@@ -289,6 +296,13 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
             solved[bad] = _solve_lcp_nnls(G, hv[bad])
         mu[violated] = solved
     mu = mu.reshape(K, n, c)
+    if K == 1:
+        pr = problems[0]
+        m = m_max
+        w = pr.a + (mu[0][:, None, :] @ E)[:, 0]
+        w_to = pr.b - mu[0, :, :m].T[:, :, None] * pr.eta
+        return [CoordinationResult(w=w, w_to=w_to, mu=mu[0].T,
+                                   active=int((mu[0] > _TOL).sum()))]
     out = []
     for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
         m, q = hn.shape[1], ho.shape[1]
