@@ -126,7 +126,8 @@ def _solve_lcp_rank3(
     B, c = h.shape
     q = c - m
     active = h > _TOL
-    active[:, m:] = _most_violated(active[:, m:], -h[:, m:])
+    if q:  # (with no obstacle rows, what follows for them is a no-op on empty arrays)
+        active[:, m:] = _most_violated(active[:, m:], -h[:, m:])
     if guess is not None:
         active = active | guess
     neighbour = np.arange(c) < m
@@ -147,13 +148,14 @@ def _solve_lcp_rank3(
         # Only the active obstacle rows enter the KKT system (an inactive one is an identity
         # row giving mu_o = 0): a (3 + a)-sized solve for a of the q rows active, not
         # (3 + q) (q is ~90 separating planes for a drone of a capped or partial graph).
-        count = ao.sum(axis=1)
-        width = int(count.max()) if q else 0
+        count = ao.sum(axis=1) if q else None
+        width = int(count.max()) if count is not None else 0
         try:
             if width == 0:  # no obstacle row active: a 3x3 solve
                 x = np.linalg.solve(M, r)[..., 0]
             else:
                 order = np.argsort(~ao, axis=1, kind="stable")[:, :width]  # active rows first
+                assert count is not None
                 valid = np.arange(width)[None] < count[:, None]
                 Eoa = np.take_along_axis(Eo, order[..., None], axis=1) * valid[..., None]
                 hoa = np.where(valid, np.take_along_axis(hw[:, m:], order, axis=1), 0.0)
@@ -178,17 +180,19 @@ def _solve_lcp_rank3(
         # slack = G mu - h with G = E E' + D, and E' mu = x on the active rows
         slack = np.where(neighbour, mu, 0.0) + (Ew @ x[..., None])[..., 0] - hw
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
-        # Obstacle rows join one at a time, the most violated first: they have no diagonal
-        # of their own in G, so more than three active ones on w_i's three dimensions make
-        # the system singular (all of many violated planes at once never settled).
-        staying = active[:, m:] & new_active[:, m:]
-        entering = _most_violated(~active[:, m:] & new_active[:, m:], slack[:, m:])
-        # At a vertex (three obstacle rows active), the entering row replaces one of them.
-        vertex = (staying.sum(axis=1) == 3) & entering.any(axis=1)
-        if vertex.any():
-            staying[vertex] = _pivot(Eo[vertex], mu[vertex, m:], staying[vertex],
-                                     entering[vertex])
-        new_active[:, m:] = staying | entering
+        if q:
+            # Obstacle rows join one at a time, the most violated first: they have no
+            # diagonal of their own in G, so more than three active ones on w_i's three
+            # dimensions make the system singular (all of many violated planes at once never
+            # settled).
+            staying = active[:, m:] & new_active[:, m:]
+            entering = _most_violated(~active[:, m:] & new_active[:, m:], slack[:, m:])
+            # At a vertex (three obstacle rows active), the entering row replaces one of them.
+            vertex = (staying.sum(axis=1) == 3) & entering.any(axis=1)
+            if vertex.any():
+                staying[vertex] = _pivot(Eo[vertex], mu[vertex, m:], staying[vertex],
+                                         entering[vertex])
+            new_active[:, m:] = staying | entering
         settled = (new_active == active).all(axis=1)
         if settled.any():
             done = todo[settled]
