@@ -126,7 +126,8 @@ def _solve_lcp_rank3(
     B, c = h.shape
     q = c - m
     active = h > _TOL
-    active[:, m:] = _most_violated(active[:, m:], -h[:, m:])
+    if q:  # (with no obstacle rows, what follows for them is a no-op on empty arrays)
+        active[:, m:] = _most_violated(active[:, m:], -h[:, m:])
     if guess is not None:
         active = active | guess
     neighbour = np.arange(c) < m
@@ -147,13 +148,14 @@ def _solve_lcp_rank3(
         # Only the active obstacle rows enter the KKT system (an inactive one is an identity
         # row giving mu_o = 0): a (3 + a)-sized solve for a of the q rows active, not
         # (3 + q) (q is ~90 separating planes for a drone of a capped or partial graph).
-        count = ao.sum(axis=1)
-        width = int(count.max()) if q else 0
+        count = ao.sum(axis=1) if q else None
+        width = int(count.max()) if count is not None else 0
         try:
             if width == 0:  # no obstacle row active: a 3x3 solve
                 x = np.linalg.solve(M, r)[..., 0]
             else:
                 order = np.argsort(~ao, axis=1, kind="stable")[:, :width]  # active rows first
+                assert count is not None
                 valid = np.arange(width)[None] < count[:, None]
                 Eoa = np.take_along_axis(Eo, order[..., None], axis=1) * valid[..., None]
                 hoa = np.where(valid, np.take_along_axis(hw[:, m:], order, axis=1), 0.0)
@@ -178,17 +180,19 @@ def _solve_lcp_rank3(
         # slack = G mu - h with G = E E' + D, and E' mu = x on the active rows
         slack = np.where(neighbour, mu, 0.0) + (Ew @ x[..., None])[..., 0] - hw
         new_active = np.where(active, mu > _TOL, slack < -1e-10)
-        # Obstacle rows join one at a time, the most violated first: they have no diagonal
-        # of their own in G, so more than three active ones on w_i's three dimensions make
-        # the system singular (all of many violated planes at once never settled).
-        staying = active[:, m:] & new_active[:, m:]
-        entering = _most_violated(~active[:, m:] & new_active[:, m:], slack[:, m:])
-        # At a vertex (three obstacle rows active), the entering row replaces one of them.
-        vertex = (staying.sum(axis=1) == 3) & entering.any(axis=1)
-        if vertex.any():
-            staying[vertex] = _pivot(Eo[vertex], mu[vertex, m:], staying[vertex],
-                                     entering[vertex])
-        new_active[:, m:] = staying | entering
+        if q:
+            # Obstacle rows join one at a time, the most violated first: they have no
+            # diagonal of their own in G, so more than three active ones on w_i's three
+            # dimensions make the system singular (all of many violated planes at once never
+            # settled).
+            staying = active[:, m:] & new_active[:, m:]
+            entering = _most_violated(~active[:, m:] & new_active[:, m:], slack[:, m:])
+            # At a vertex (three obstacle rows active), the entering row replaces one of them.
+            vertex = (staying.sum(axis=1) == 3) & entering.any(axis=1)
+            if vertex.any():
+                staying[vertex] = _pivot(Eo[vertex], mu[vertex, m:], staying[vertex],
+                                         entering[vertex])
+            new_active[:, m:] = staying | entering
         settled = (new_active == active).all(axis=1)
         if settled.any():
             done = todo[settled]
@@ -259,17 +263,24 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
     m_max = max(r[1].shape[1] for r in rows)
     q_max = max(r[3].shape[1] for r in rows)
     K, c = len(problems), m_max + q_max
-    E = np.zeros((K, n, c, 3))
-    h = np.full((K, n, c), -1.0)
-    guess = np.zeros((K, n, c), dtype=bool)
-    for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
-        m, q = hn.shape[1], ho.shape[1]
-        E[k, :, :m], h[k, :, :m] = En, hn
-        E[k, :, m_max:m_max + q], h[k, :, m_max:m_max + q] = Eo, ho
-        if pr.guess is not None:
-            guess[k, :, :m] = pr.guess[:m].T
-            guess[k, :, m_max:m_max + q] = pr.guess[m:].T
-    E, h, guess = E.reshape(K * n, c, 3), h.reshape(K * n, c), guess.reshape(K * n, c)
+    if K == 1:  # one agent (its own process): no padding, the same rows
+        En, hn, Eo, ho = rows[0]
+        E = np.concatenate([En, Eo], axis=1)
+        h = np.concatenate([hn, ho], axis=1)
+        g0 = problems[0].guess
+        guess = np.zeros((n, c), dtype=bool) if g0 is None else np.ascontiguousarray(g0.T)
+    else:
+        E = np.zeros((K, n, c, 3))
+        h = np.full((K, n, c), -1.0)
+        guess = np.zeros((K, n, c), dtype=bool)
+        for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
+            m, q = hn.shape[1], ho.shape[1]
+            E[k, :, :m], h[k, :, :m] = En, hn
+            E[k, :, m_max:m_max + q], h[k, :, m_max:m_max + q] = Eo, ho
+            if pr.guess is not None:
+                guess[k, :, :m] = pr.guess[:m].T
+                guess[k, :, m_max:m_max + q] = pr.guess[m:].T
+        E, h, guess = E.reshape(K * n, c, 3), h.reshape(K * n, c), guess.reshape(K * n, c)
     mu = np.zeros((K * n, c))
     violated = np.flatnonzero((h > _TOL).any(axis=1))
     if violated.size:
@@ -289,6 +300,13 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
             solved[bad] = _solve_lcp_nnls(G, hv[bad])
         mu[violated] = solved
     mu = mu.reshape(K, n, c)
+    if K == 1:
+        pr = problems[0]
+        m = m_max
+        w = pr.a + (mu[0][:, None, :] @ E)[:, 0]
+        w_to = pr.b - mu[0, :, :m].T[:, :, None] * pr.eta
+        return [CoordinationResult(w=w, w_to=w_to, mu=mu[0].T,
+                                   active=int((mu[0] > _TOL).sum()))]
     out = []
     for k, ((En, hn, Eo, ho), pr) in enumerate(zip(rows, problems)):
         m, q = hn.shape[1], ho.shape[1]
