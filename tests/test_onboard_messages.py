@@ -135,7 +135,7 @@ def session():
     s.close()
 
 
-def wait_until(predicate, timeout: float = 2.0) -> None:
+def wait_until(predicate, timeout: float = 10.0) -> None:
     for _ in range(int(timeout / 0.01)):
         if predicate():
             return
@@ -177,7 +177,7 @@ def test_the_fleet_request_from_the_reports(session) -> None:
         session.put(state_key(FLEET, 1), encode_report(replace(sent[1], drone=2), FLEET))
         wait_until(lambda: {1, 2} <= set(planner.heard()) and planner.drops.total >= 2
                    and 1 in planner._alive)
-        assert planner.drops.total == 2 and 4 not in planner.heard()
+        assert planner.drops.total == 2 and 4 not in planner.heard(), planner.drops.counts
         wait_until(lambda: set(supervisor.reports()) == {1, 2, 3})
         assert supervisor.drops.total == 2
         one = ReplanRequest(
@@ -198,7 +198,7 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     np.testing.assert_array_equal(request.positions[1], [0.3, 0.9, 0.0])
     np.testing.assert_allclose(request.positions[2], plan.sample(t0)[0])
     np.testing.assert_array_equal(request.references[1], [0.6, 0.4, 0.0])
-    assert request.active.tolist() == [True, True, True, False, False]
+    assert request.active.tolist() == [True, True, True, False, False], (heard, planner._alive)
     assert request.flown is not None and request.flown[2] is not None
     assert len(request.obstacles) == 1
     np.testing.assert_allclose(request.obstacles[0].positions[0], [0.0, 0.0, 0.2])

@@ -131,6 +131,16 @@ def decode_report(data: bytes, fleet: str) -> DroneReport:
     return report
 
 
+def report_on(key: str, data: bytes, fleet: str, size: int) -> DroneReport:
+    """The report put on `key` (``onboard/state/<drone>``) of a fleet of `size`; WireError
+    unless it decodes and is that drone's."""
+    report = decode_report(data, fleet)
+    last = key.rsplit("/", 1)[-1]
+    if not last.isdigit() or int(last) != report.drone or not 0 <= report.drone < size:
+        raise WireError("malformed", f"report of drone {report.drone} on {key}")
+    return report
+
+
 @dataclass(frozen=True)
 class MissionOrder:
     """The supervising station's order.

@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flightmath.log_throttle import Throttle
-from gcs.onboard.messages import DroneReport, decode_report, encode_report
+from gcs.onboard.messages import DroneReport, encode_report, report_on
 from planner.agents.host import AgentHost
 from planner.config import BrakingEnvelope, PlannerConfig
 from planner.exceptions import WireError
@@ -43,7 +43,7 @@ from planner.graph import adjacency as graph_adjacency
 from planner.graph import topology
 from planner.protocol import wire
 from planner.protocol.plan import FleetPlan, Obstacle, Plan, ReplanRequest
-from planner.protocol.zenoh_transport import DropLog, alive_key, drone_of, state_key
+from planner.protocol.zenoh_transport import DropLog, alive_key, liveliness_change, state_key
 from planner.scenarios.scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -172,9 +172,7 @@ class OnboardPlanner:
     def _on_report(self, sample: Any) -> None:
         key = str(sample.key_expr)
         try:
-            report = decode_report(sample.payload.to_bytes(), self.fleet)
-            if drone_of(key) != report.drone or not 0 <= report.drone < self.size:
-                raise WireError("malformed", f"report of drone {report.drone} on {key}")
+            report = report_on(key, sample.payload.to_bytes(), self.fleet, self.size)
         except WireError as e:
             self.drops.drop(e.reason, f"{key}: {e}")
             return
@@ -190,13 +188,11 @@ class OnboardPlanner:
             self._cond.notify_all()
 
     def _on_alive(self, sample: Any) -> None:
-        import zenoh
-
-        drone = drone_of(str(sample.key_expr))
+        drone, alive = liveliness_change(sample)
         if drone is None:
             return
         with self._cond:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if alive:
                 self._alive.add(drone)
             else:
                 self._alive.discard(drone)

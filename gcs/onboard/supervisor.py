@@ -27,15 +27,14 @@ from gcs.onboard.messages import (
     DroneReport,
     MissionOrder,
     Mode,
-    decode_report,
     encode_order,
+    report_on,
 )
 from gcs.onboard.onboard_planner import WARMUP_LEAD
 from gcs.station.operator.goals import goal_key
 from planner.exceptions import WireError
 from planner.protocol.zenoh_transport import (
     DropLog,
-    drone_of,
     mission_key,
     state_key,
     station_alive_key,
@@ -76,9 +75,7 @@ class Supervisor:
     def _on_report(self, sample: Any) -> None:  # zenoh's thread
         key = str(sample.key_expr)
         try:
-            report = decode_report(sample.payload.to_bytes(), self.fleet)
-            if drone_of(key) != report.drone or not 0 <= report.drone < self.size:
-                raise WireError("malformed", f"report of drone {report.drone} on {key}")
+            report = report_on(key, sample.payload.to_bytes(), self.fleet, self.size)
         except WireError as e:
             self.drops.drop(e.reason, f"{key}: {e}")
             return

@@ -37,6 +37,7 @@ from planner.protocol.zenoh_transport import (
     DropLog,
     alive_key,
     drone_of,
+    liveliness_change,
     open_session,
     plan_key,
     request_key,
@@ -95,19 +96,16 @@ class ZenohFleet:
 
     # ------------------------------------------------------------------ zenoh's thread
     def _on_alive(self, sample: Any) -> None:
-        import zenoh
-
-        drone = drone_of(str(sample.key_expr))
+        drone, alive = liveliness_change(sample)
         if drone is None:
             return
         with self._cond:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if alive:
                 self._alive.add(drone)
             else:
                 self._alive.discard(drone)
             self._cond.notify_all()
-        logger.info("agent %d %s", drone,
-                    "alive" if sample.kind == zenoh.SampleKind.PUT else "gone")
+        logger.info("agent %d %s", drone, "alive" if alive else "gone")
 
     def _on_plan(self, sample: Any) -> None:
         key = str(sample.key_expr)

@@ -92,22 +92,8 @@ async def fly_scenario(
     m = scenario.size
     params = vehicle_params or VehicleParams()
     config = replace(station_config or StationConfig(), zenoh=False)
-    base = free_udp_ports(m + 1) if base_port is None else base_port
-    gcs_port = base + m
-    offset = np.array([0.0, 0.0, -altitude])
-    spawns = []
-    for start in scenario.starts():
-        n, e, d = (float(c) for c in fleet_to_ned(start, offset))
-        spawns.append(Spawn((n, e, d)))
     told = params.hover_thrust if hover_thrust is None else hover_thrust
-    vehicles = [VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, told) for i in range(m)]
-    recorder = functools.partial(
-        TlogRecorder, {i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST
-    )
-    fleet = FleetProcess(
-        spawns, params=params, host=HOST, base_port=base, gcs_port=gcs_port,
-        truth_log=out / "truth.csv", companions=[recorder],
-    )  # fmt: skip
+    fleet, vehicles, offset = simulated_fleet(scenario, out, params, altitude, told, base_port)
     event_log = EventLog()
     # Whatever fails, everything started so far is stopped (the station first: no setpoints
     # into a stopped simulator), and the planner's worker process with it.
@@ -122,7 +108,7 @@ async def fly_scenario(
             server = ConsoleServer(console, station=station)
             announce(await server.start())
             started.push_async_callback(server.stop)
-        logger.info("sim: %d vehicles on %s:%d.., planner and GCS starting", m, HOST, base)
+        logger.info("sim: %d vehicles from %s on, planner and GCS starting", m, vehicles[0].url)
         await station.start()
         sim_offset = fleet.sim_time - station.time()  # sim time = station time + sim_offset
         cpu0, wall0 = time.process_time(), time.perf_counter()
@@ -152,6 +138,32 @@ async def fly_scenario(
         tlog_packets=[fleet.summaries[0].get(i + 1, 0) for i in range(m)],
     )
     return write_sim_results(flight, out)
+
+
+def simulated_fleet(
+    scenario: Scenario, out: Path, params: VehicleParams, altitude: float, told: float,
+    base_port: int | None = None,
+) -> tuple[FleetProcess, list[VehicleConfig], np.ndarray]:
+    """The simulated fleet (not started: vehicle i hovering at drone i's start, its truth in
+    out/truth.csv and a .tlog each), the vehicles' links as the station sees them (hover
+    thrust `told`) and their local NED origin in the fleet frame [m] (`altitude` below)."""
+    m = scenario.size
+    base = free_udp_ports(m + 1) if base_port is None else base_port
+    gcs_port = base + m
+    offset = np.array([0.0, 0.0, -altitude])
+    spawns = []
+    for start in scenario.starts():
+        n, e, d = (float(c) for c in fleet_to_ned(start, offset))
+        spawns.append(Spawn((n, e, d)))
+    vehicles = [VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, told) for i in range(m)]
+    recorder = functools.partial(
+        TlogRecorder, {i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST
+    )
+    fleet = FleetProcess(
+        spawns, params=params, host=HOST, base_port=base, gcs_port=gcs_port,
+        truth_log=out / "truth.csv", companions=[recorder],
+    )  # fmt: skip
+    return fleet, vehicles, offset
 
 
 async def _fly_beside(

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import functools
 import logging
 import math
 import multiprocessing
@@ -35,24 +34,19 @@ from typing import Any
 import numpy as np
 
 from gcs.config.station import StationConfig
-from gcs.config.vehicles import VehicleConfig
-from gcs.estimation.frames import fleet_to_ned
 from gcs.exceptions import GcsError
 from gcs.onboard.companion import CompanionSpec
 from gcs.onboard.messages import MissionOrder
 from gcs.onboard.runner import companion_process
 from gcs.onboard.supervisor import READY_PHASES, START_LEAD, Supervisor, reattach
-from gcs.ports import HOST, free_tcp_port, free_udp_ports
+from gcs.ports import HOST, free_tcp_port
 from gcs.results import summary as results_module
-from gcs.results.tlog import TlogRecorder
 from gcs.simflight.events import Event, EventLog, run_events
-from gcs.simflight.flight import SETTLE_AFTER, SIM_ALTITUDE
+from gcs.simflight.flight import SETTLE_AFTER, SIM_ALTITUDE, simulated_fleet
 from gcs.simflight.results import SimFlight, cpu_usage, write_sim_results
 from gcs.station.log import StationLog
 from planner.protocol.zenoh_transport import open_session
 from planner.scenarios.scenario import Scenario
-from sim.fleet import Spawn
-from sim.fleet_process import FleetProcess
 from sim.params import VehicleParams
 
 logger = logging.getLogger(__name__)
@@ -111,22 +105,8 @@ async def fly_onboard(
     # processes cost 16-17 fallback drone-rounds against 5-6 and a goal in 10 s)
     config = replace(station_config or StationConfig(), zenoh=False, execution="onboard",
                      streamer="inprocess")
-    base = free_udp_ports(m + 1)
-    gcs_port = base + m
-    offset = np.array([0.0, 0.0, -altitude])
-    spawns = []
-    for start in scenario.starts():
-        n, e, d = (float(c) for c in fleet_to_ned(start, offset))
-        spawns.append(Spawn((n, e, d)))
-    vehicles = [VehicleConfig(f"udpin://{HOST}:{base + i}", i + 1, offset, params.hover_thrust)
-                for i in range(m)]
-    recorder = functools.partial(
-        TlogRecorder, {i + 1: out / f"vehicle{i}.tlog" for i in range(m)}, gcs_port, HOST
-    )
-    fleet = FleetProcess(
-        spawns, params=params, host=HOST, base_port=base, gcs_port=gcs_port,
-        truth_log=out / "truth.csv", companions=[recorder],
-    )  # fmt: skip
+    fleet, vehicles, _ = simulated_fleet(scenario, out, params, altitude, params.hover_thrust)
+    offset = vehicles[0].offset
     endpoint = f"tcp/{HOST}:{free_tcp_port()}"
     connect = (("connect/endpoints", [endpoint]),)
     fleet_name = "sim"
@@ -152,8 +132,8 @@ async def fly_onboard(
         started.callback(session.close)
         supervisor = Supervisor(session, fleet_name, m)
         started.push_async_callback(supervisor.close)
-        logger.info("sim: %d vehicles on %s:%d.., %d companions on zenoh %s", m, HOST, base, m,
-                    endpoint)
+        logger.info("sim: %d vehicles from %s on, %d companions on zenoh %s", m,
+                    vehicles[0].url, m, endpoint)
         await supervisor.wait_for(READY_PHASES, timeout=READY_TIMEOUT)
         first = supervisor.start(START_LEAD)
         await asyncio.sleep(max(-supervisor.time(), 0.0))

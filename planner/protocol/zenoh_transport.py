@@ -115,6 +115,14 @@ def drone_of(key: str) -> int | None:
     return int(last) if last.isdigit() else None
 
 
+def liveliness_change(sample: Any) -> tuple[int | None, bool]:
+    """The drone of a liveliness sample's key (None: not a drone's) and whether its token
+    appeared (True) or went (False)."""
+    import zenoh
+
+    return drone_of(str(sample.key_expr)), sample.kind == zenoh.SampleKind.PUT
+
+
 def zenoh_config(
     file: str | Path | None = None,
     settings: Mapping[str, Any] | None = None,
