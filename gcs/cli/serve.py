@@ -234,7 +234,7 @@ async def serve_onboard(config: FleetConfig, duration: float | None = None,
     if config.station.zenoh_connect:
         settings["connect/endpoints"] = [config.station.zenoh_connect]
     try:
-        session = open_session(None, settings)
+        session = open_session(config.station.zenoh_config or None, settings)
     except TransportError as e:
         raise GcsError(str(e)) from e
     logger.info("supervising fleet %r: %d companions, zenoh on %s", config.name,

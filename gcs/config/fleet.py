@@ -27,6 +27,7 @@
                                       # (see gcs.station.operator.goals)
     zenoh_listen = "tcp/127.0.0.1:7447"   # zenoh endpoint to listen on ("" = zenoh defaults)
     zenoh_connect = ""                # onboard: a zenoh router to connect to ("" = none)
+    zenoh_config = ""                 # onboard: the station's zenoh JSON5 (its credentials)
     shared_mavsdk = true              # one MAVSDK instance for all vehicles (else one each)
     planner_process = true            # plan in a worker process (else in a thread)
     planners = "inprocess"            # "inprocess" (as planner_process says), "processes" (one

@@ -94,6 +94,8 @@ class StationConfig:
             is back (gcs.station.recovery); a pilot's takeover is never overridden.
         zenoh_connect: A zenoh endpoint to connect to (a router, `swarm-gcs router`), with
             onboard execution; "" none.
+        zenoh_config: With onboard execution, the station's zenoh JSON5 file (e.g. its
+            credentials on a router with access control); "" none.
         execution: "central" (this station links to every vehicle and streams its setpoints)
             or "onboard" (each drone's companion computer flies it, `swarm-gcs onboard`, and
             the station supervises over zenoh: gcs.onboard).
@@ -117,6 +119,7 @@ class StationConfig:
     zenoh: bool = True
     zenoh_listen: Endpoint = ""
     zenoh_connect: Endpoint = ""
+    zenoh_config: Annotated[str, Expect("the path of a zenoh JSON5 file")] = ""
     shared_mavsdk: bool = True
     planner_process: bool = True
     tracking_margin: AtLeast0 = 0.1
