@@ -53,12 +53,19 @@ def fly(scenario: Scenario, out: Path, **kwargs: Any) -> dict[str, Any]:
     return summary
 
 
+ONBOARD_DURATION = 12.0
+"""[s] seed_custom's flight onboard: the seed's 10 s left a drone 0.03-0.05 m from its goal
+(tolerance 0.05 m) in some flights here. Five companions on two cores plan a round in
+0.3-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks."""
+
+
 @pytest.fixture(scope="module")
 def outage(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
     """seed_custom, the station gone from t = 2 s to 5 s (its liveliness token withdrawn, no
     orders), then back: it re-attaches from the companions' reports."""
     out = tmp_path_factory.mktemp("onboard-outage")
-    return fly(load_scenario(SEED), out, onboard_events=[StationOutage(2.0, 3.0)]), out
+    scenario = replace(load_scenario(SEED), duration=ONBOARD_DURATION)
+    return fly(scenario, out, onboard_events=[StationOutage(2.0, 3.0)]), out
 
 
 def test_seed_custom_flies_onboard_through_a_station_outage(
@@ -67,7 +74,7 @@ def test_seed_custom_flies_onboard_through_a_station_outage(
     summary, out = outage
     m = summary["drones"]
     t, p, _ = truth(out, m, summary["sim_offset_s"])
-    flying = (t >= 0) & (t <= 10.0)
+    flying = (t >= 0) & (t <= ONBOARD_DURATION)
     assert min_truth_separation(p[flying]) >= 0.4
     assert summary["violations"] == 0
     assert all(summary["reached"]), summary["goal_error"]

@@ -178,7 +178,8 @@ def test_the_fleet_request_from_the_reports(session) -> None:
         wait_until(lambda: {1, 2} <= set(planner.heard()) and planner.drops.total >= 2
                    and 1 in planner._alive)
         assert planner.drops.total == 2 and 4 not in planner.heard(), planner.drops.counts
-        wait_until(lambda: set(supervisor.reports()) == {1, 2, 3})
+        wait_until(lambda: set(supervisor.reports()) == {1, 2, 3}
+                   and supervisor.drops.total >= 2)  # its own subscriber, its own pace
         assert supervisor.drops.total == 2
         one = ReplanRequest(
             round_id=11, t0=t0, positions=np.array([[0.0, 0.5, 0.0]]),
