@@ -55,8 +55,8 @@ def fly(scenario: Scenario, out: Path, **kwargs: Any) -> dict[str, Any]:
 
 ONBOARD_DURATION = 12.0
 """[s] seed_custom's flight onboard: the seed's 10 s left a drone 0.03-0.05 m from its goal
-(tolerance 0.05 m) in some flights here. Five companions on two cores plan a round in
-0.3-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks."""
+(tolerance 0.05 m) in one flight here. Five companions on two cores plan a round in
+0.2-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks."""
 
 
 @pytest.fixture(scope="module")
