@@ -17,17 +17,16 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from netns_links import in_ns, sh, spawn, veth
 from scipy.spatial.distance import pdist
-from test_netns_flight import in_ns, sh, wait_port, why_not
+from test_netns_flight import wait_port, why_not
 
 from planner.scenarios.scenario import load_scenario
 
@@ -75,18 +74,7 @@ class Network:
               "numgen", "random", "mod", "10", "0", "counter", "drop")
 
     def link(self, ns_x: str, ip_x: str, ns_y: str, ip_y: str, tag: str) -> None:
-        x, y = f"{PREFIX}{tag}x", f"{PREFIX}{tag}y"
-        subprocess.run(["ip", "link", "del", x], capture_output=True)
-        sh("ip", "link", "add", x, "type", "veth", "peer", "name", y)
-        self.links.append(x)
-        for dev, ns, ip in ((x, ns_x, ip_x), (y, ns_y, ip_y)):
-            if ns:
-                sh("ip", "link", "set", dev, "netns", ns)
-                in_ns(ns, "ip", "addr", "add", f"{ip}/24", "dev", dev)
-                in_ns(ns, "ip", "link", "set", dev, "up")
-            else:
-                sh("ip", "addr", "add", f"{ip}/24", "dev", dev)
-                sh("ip", "link", "set", dev, "up")
+        self.links.append(veth(PREFIX, ns_x, ip_x, ns_y, ip_y, tag))
 
     def blackout(self, on: bool) -> None:
         """Every packet into and out of the station's namespace dropped (on) or not."""
@@ -126,16 +114,6 @@ def network() -> Iterator[Network]:
         yield net
     finally:
         net.remove()
-
-
-def spawn(ns: str, *args: str, log: Path, module: bool = True) -> subprocess.Popen[bytes]:
-    python = [sys.executable, "-m", "gcs.cli"] if module else [sys.executable]
-    with open(log, "wb") as err:
-        return subprocess.Popen(
-            ["ip", "netns", "exec", ns, *python, *args], cwd=ROOT,
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
 
 
 def fleet_file(tmp: Path) -> tuple[Path, np.ndarray, np.ndarray]:

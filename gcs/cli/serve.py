@@ -131,13 +131,7 @@ async def serve(
 
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()
-    installed = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(sig, _on_signal, stop, sig)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError):  # not the main thread
-            pass
+    installed = _stop_on_signals(loop, stop)
     # the station builds its planner once the vehicles have reported their accuracy
     station = GroundStation(config.scenario, config.vehicles, config.station, fleet=config.name)
     listener: GoalListener | None = None
@@ -221,13 +215,7 @@ async def serve_onboard(config: FleetConfig, duration: float | None = None,
 
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()
-    installed = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(sig, _on_signal, stop, sig)
-            installed.append(sig)
-        except (NotImplementedError, RuntimeError):  # not the main thread
-            pass
+    installed = _stop_on_signals(loop, stop)
     settings: dict[str, Any] = {}
     if config.station.zenoh_listen:
         settings["listen/endpoints"] = [config.station.zenoh_listen]
@@ -247,6 +235,18 @@ async def serve_onboard(config: FleetConfig, duration: float | None = None,
         session.close()
         for sig in installed:
             loop.remove_signal_handler(sig)
+
+
+def _stop_on_signals(loop: asyncio.AbstractEventLoop, stop: asyncio.Event) -> list[signal.Signals]:
+    """SIGINT and SIGTERM set `stop`; the signals installed (none off the main thread)."""
+    installed: list[signal.Signals] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, _on_signal, stop, sig)
+            installed.append(sig)
+        except (NotImplementedError, RuntimeError):  # not the main thread
+            pass
+    return installed
 
 
 def _on_signal(stop: asyncio.Event, sig: signal.Signals) -> None:
