@@ -28,6 +28,7 @@ from planner.config import BrakingEnvelope
 from planner.exceptions import ConfigurationError, WireError
 from planner.protocol import wire
 from planner.protocol.plan import Plan
+from planner.protocol.zenoh_transport import DropLog
 
 Array = npt.NDArray[np.float64]
 
@@ -139,6 +140,19 @@ def report_on(key: str, data: bytes, fleet: str, size: int) -> DroneReport:
     if not last.isdigit() or int(last) != report.drone or not 0 <= report.drone < size:
         raise WireError("malformed", f"report of drone {report.drone} on {key}")
     return report
+
+
+def received_report(sample: Any, fleet: str, size: int, drops: DropLog) -> DroneReport | None:
+    """A zenoh sample's report (`report_on`), or None with the drop counted in `drops`: the
+    one way a subscriber takes reports, in zenoh's thread (nothing raises into it)."""
+    key = str(sample.key_expr)
+    try:
+        return report_on(key, sample.payload.to_bytes(), fleet, size)
+    except WireError as e:
+        drops.drop(e.reason, f"{key}: {e}")
+    except Exception as e:  # never into zenoh's thread
+        drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+    return None
 
 
 @dataclass(frozen=True)

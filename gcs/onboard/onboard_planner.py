@@ -35,10 +35,9 @@ import numpy as np
 import numpy.typing as npt
 
 from flightmath.log_throttle import Throttle
-from gcs.onboard.messages import DroneReport, encode_report, report_on
+from gcs.onboard.messages import DroneReport, encode_report, received_report
 from planner.agents.host import AgentHost
 from planner.config import BrakingEnvelope, PlannerConfig
-from planner.exceptions import WireError
 from planner.graph import adjacency as graph_adjacency
 from planner.graph import topology
 from planner.protocol import wire
@@ -170,14 +169,8 @@ class OnboardPlanner:
 
     # ------------------------------------------------------------------ zenoh's thread
     def _on_report(self, sample: Any) -> None:
-        key = str(sample.key_expr)
-        try:
-            report = report_on(key, sample.payload.to_bytes(), self.fleet, self.size)
-        except WireError as e:
-            self.drops.drop(e.reason, f"{key}: {e}")
-            return
-        except Exception as e:  # never into zenoh's thread
-            self.drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+        report = received_report(sample, self.fleet, self.size, self.drops)
+        if report is None:
             return
         if report.drone == self.drone:
             return

@@ -28,11 +28,10 @@ from gcs.onboard.messages import (
     MissionOrder,
     Mode,
     encode_order,
-    report_on,
+    received_report,
 )
 from gcs.onboard.onboard_planner import WARMUP_LEAD
 from gcs.station.operator.goals import goal_key
-from planner.exceptions import WireError
 from planner.protocol.zenoh_transport import (
     DropLog,
     mission_key,
@@ -73,14 +72,8 @@ class Supervisor:
         self._task: asyncio.Task[None] | None = None
 
     def _on_report(self, sample: Any) -> None:  # zenoh's thread
-        key = str(sample.key_expr)
-        try:
-            report = report_on(key, sample.payload.to_bytes(), self.fleet, self.size)
-        except WireError as e:
-            self.drops.drop(e.reason, f"{key}: {e}")
-            return
-        except Exception as e:  # never into zenoh's thread
-            self.drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+        report = received_report(sample, self.fleet, self.size, self.drops)
+        if report is None:
             return
         with self._lock:
             self._reports[report.drone] = (report, time.monotonic())
