@@ -78,6 +78,7 @@ class FakeVehicle:
         self.telemetry = Telemetry()
         self.state = LinkState.IDLE
         self.braking = None  # its failsafe: the HOLD below (not modelled)
+        self.loss_timeout = offboard_timeout
         self.position = fleet_to_ned(start, vehicle.offset)  # NED [m]
         self.velocity = np.zeros(3)  # NED [m/s]
         self.acceleration = np.zeros(3)  # NED [m/s^2], what the last setpoint commands

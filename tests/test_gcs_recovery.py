@@ -73,8 +73,12 @@ def test_a_failsafe_after_the_links_outage_is_resumed_and_the_goal_reached(
                for m in caplog.messages)
 
 
-@pytest.mark.parametrize("how", ["pilot", "switched after", "disabled"])
+@pytest.mark.parametrize("how", ["pilot", "pilot after a short pause", "switched after",
+                                 "disabled"])
 def test_a_takeover_is_never_overridden_and_resumption_can_be_turned_off(how: str) -> None:
+    """"pilot after a short pause": the link paused 0.3 s, shorter than the vehicle's 0.5 s
+    offboard-loss timeout (no failsafe of its own), and then a pilot switched it to Hold: that
+    Hold is not the station's (in CI, a 0.28 s pause under load once made it so)."""
     scenario = line_scenario(duration=6.0)
     planner = ScriptedPlanner(scenario.planner)
 
@@ -87,6 +91,10 @@ def test_a_takeover_is_never_overridden_and_resumption_can_be_turned_off(how: st
             await gcs.start()
             await wait_until(gcs, 1.0)
             if how == "pilot":  # the link is fine: someone switched it
+                fakes[1].failsafe("HOLD")
+            elif how == "pilot after a short pause":
+                await blackout_then_back(fakes[1], 0.3)
+                assert fakes[1].mode == "OFFBOARD"  # too short for its own failsafe
                 fakes[1].failsafe("HOLD")
             else:
                 await blackout_then_back(fakes[1], OUTAGE)

@@ -6,9 +6,10 @@ setpoints stopped reaching it (the station froze, the streamer process stalled, 
 dropped: its offboard-loss failsafe brakes), or someone else took it over (a pilot's switch,
 another ground station's mode command, the autopilot's own battery or geofence action). The
 streamer's board says which: a failsafe seen within `WINDOW` of a pause of the streamer's loop,
-of that vehicle's setpoint stream, or of its telemetry, of at least `LOSS_GAP` (less than any
-offboard-loss timeout the station sets), is the station's; one while setpoints and telemetry
-flowed is not, and is never overridden.
+of that vehicle's setpoint stream, or of its telemetry, long enough to have fired it (the
+vehicle's own offboard-loss timeout, read back from it, less `JITTER`; `LOSS_GAP` where the
+timeout is not known), is the station's; one while setpoints and telemetry flowed, or after
+only a shorter pause, is not, and is never overridden.
 
 A failsafe can only be the station's if the vehicle is in the braking mode the station set
 (Hold): one found in any other mode after an outage was switched there while it was out.
@@ -39,7 +40,14 @@ logger = logging.getLogger(__name__)
 
 LOSS_GAP = 0.25
 """[s] A pause of the stream, the loop or the telemetry at least this long makes a failsafe
-the station's (offboard-loss timeouts the station sets are 0.5 s or more)."""
+the station's, for a vehicle whose offboard-loss timeout is not known."""
+JITTER = 0.15
+"""[s] How much longer than a pause measured at the station the vehicle may have seen it
+(transit jitter, its own check's period): a pause shorter than its timeout less this cannot
+have fired its failsafe (a 0.28 s pause within the window of an operator's switch to Hold,
+under load, once made that switch the station's and it was resumed)."""
+MIN_GAP = 0.1
+"""[s] ... and never less than this (a vehicle set to a very short timeout)."""
 WINDOW = 5.0
 """[s] ... when it ended at most this long before the failsafe was seen."""
 PERIOD = 0.1
@@ -119,6 +127,8 @@ class Recovery:
         g = self.gaps(i)
         now = self.clock()
         outage = 0.0
+        timeout = self.sessions[i].loss_timeout
+        gap = LOSS_GAP if timeout is None else max(timeout - JITTER, MIN_GAP)
         pauses = [(g[f"{kind}_gap"], g[f"{kind}_gap_end"]) for kind in ("loop", "stream",
                                                                          "telemetry")]
         # the station's own loop: frozen with its streamer, it may wake before the streamer
@@ -129,7 +139,7 @@ class Recovery:
         stale = now - self.sessions[i].telemetry.position_time
         pauses.append((stale, now))
         for length, end in pauses:
-            if length >= LOSS_GAP and now - end <= WINDOW:
+            if length >= gap and now - end <= WINDOW:
                 outage = max(outage, length)
         return (STATION if outage > 0 else OTHER), outage
 

@@ -239,7 +239,10 @@ async def _call(link: VehicleLink, call: Call, channel: Channel) -> None:
     try:
         value = await getattr(link, call.method)(*call.args)
         if call.method == "connect":
-            value = {"autopilot": link.autopilot.name, "braking": link.braking}
+            value = {
+                "autopilot": link.autopilot.name, "braking": link.braking,
+                "loss_timeout": link.loss_timeout,
+            }
     except asyncio.CancelledError:
         channel.send(Result(call.call_id, error="cancelled: the streamer process is stopping"))
         raise

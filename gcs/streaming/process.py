@@ -334,6 +334,7 @@ class RemoteSession:
         self.state = LinkState.IDLE
         self.autopilot_name = "unknown"
         self.braking: FailsafeBraking | None = None
+        self.loss_timeout: float | None = None
 
     def __repr__(self) -> str:
         return f"RemoteSession({self.index}, state={self.state.value})"
@@ -354,6 +355,7 @@ class RemoteSession:
         info = await self.host.call(self.index, "connect")
         self.autopilot_name = str(info.get("autopilot", "unknown"))
         self.braking = info.get("braking")
+        self.loss_timeout = info.get("loss_timeout")
 
     async def arm(self) -> None:
         await self.host.call(self.index, "arm")

@@ -145,6 +145,11 @@ class VehicleLink:
         """Its own failsafe's braking envelope (its adapter's, known once connected)."""
         return self.autopilot.braking
 
+    @property
+    def loss_timeout(self) -> float | None:
+        """[s] Its own failsafe's offboard-loss timeout (its adapter's, read once connected)."""
+        return self.autopilot.loss_timeout
+
     def set_state(self, state: LinkState, reason: str = "") -> None:
         if state is self.state:
             return

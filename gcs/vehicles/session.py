@@ -99,6 +99,8 @@ class VehicleSession(Protocol):
         state: Where the session stands; changed only through `set_state`.
         braking: What its own failsafe flies when setpoints stop, once connected
             (`gcs.vehicles.autopilots.braking`; None: not known).
+        loss_timeout: [s] The setpoint silence after which that failsafe takes it out of
+            offboard, read from the vehicle once connected (None: not known).
     """
 
     index: int
@@ -109,6 +111,9 @@ class VehicleSession(Protocol):
 
     @property
     def braking(self) -> FailsafeBraking | None: ...
+
+    @property
+    def loss_timeout(self) -> float | None: ...
 
     def set_state(self, state: LinkState, reason: str = "") -> None:
         """Change (and log) the state."""

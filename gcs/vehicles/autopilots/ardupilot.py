@@ -226,10 +226,12 @@ class ArduPilot(Autopilot):
                 "descending through the fleet, outside any braking envelope; fly it with a "
                 "position source (GPS, or motion capture reported as GPS)",
             )  # fmt: skip
-        await ensure(
+        values = await ensure(
             channel, (*REQUIRED_PARAMETERS, gcs_sysid_parameter(channel.station_system_id)),
             self.name,
         )  # fmt: skip
+        # its GCS failsafe is what switches it out of GUIDED (GUID_TIMEOUT only levels it)
+        self.loss_timeout = values["FS_GCS_TIMEOUT"]
         try:
             hover = await channel.get_param("MOT_THST_HOVER", integer=False)
         except VehicleCommandError:

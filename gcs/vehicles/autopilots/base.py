@@ -124,6 +124,9 @@ class Autopilot:
         self.hover_thrust = hover_thrust
         self.braking: FailsafeBraking | None = None
         """What its own failsafe flies when setpoints stop (None: unknown)."""
+        self.loss_timeout: float | None = None
+        """[s] The silence after which its own failsafe takes it out of offboard, as read
+        back from the vehicle (None: unknown)."""
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(gps={self.gps})"

@@ -63,19 +63,24 @@ class RequiredParameter:
 
 async def ensure(
     channel: AutopilotChannel, parameters: Sequence[RequiredParameter], autopilot: str
-) -> None:
+) -> dict[str, float]:
     """Read each of `parameters`, write it where it is not acceptable, read it back.
+
+    Returns:
+        Each parameter's value on the vehicle now (read, or written and read back).
 
     Raises:
         AutopilotParameterError: one could not be read, written, or did not read back as
             needed (named).
     """
+    values: dict[str, float] = {}
     for p in parameters:
         try:
             got = await channel.get_param(p.name, p.integer)
         except VehicleCommandError as e:
             raise AutopilotParameterError(channel.index, p.name, p.expected, None, p.why) from e
         if p.accepts(got):
+            values[p.name] = got
             continue
         logger.info(
             "vehicle %d (%s): %s %g -> %g (%s)",
@@ -88,3 +93,5 @@ async def ensure(
             raise AutopilotParameterError(channel.index, p.name, p.expected, got, p.why) from e
         if not p.accepts(back):
             raise AutopilotParameterError(channel.index, p.name, p.expected, back, p.why)
+        values[p.name] = back
+    return values

@@ -103,7 +103,8 @@ class PX4(Autopilot):
         Raises:
             AutopilotParameterError: a parameter could not be set as needed (named).
         """
-        await ensure(channel, REQUIRED_PARAMETERS, self.name)
+        values = await ensure(channel, REQUIRED_PARAMETERS, self.name)
+        self.loss_timeout = values["COM_OF_LOSS_T"]
         if self.version is None:
             try:
                 self.read_version(
