@@ -47,6 +47,18 @@ def test_on_the_plan_the_command_is_the_planned_acceleration() -> None:
     assert math.isclose(sp.thrust, 0.5 * math.hypot(0.5, GRAVITY) / GRAVITY, rel_tol=1e-9)
 
 
+def test_a_state_measured_earlier_is_compared_with_the_plan_then() -> None:
+    """A vehicle on its plan, measured 30 ms ago at 1.7 m/s: no error, no feedback (compared
+    with the plan of now it would read 5 cm behind and be pushed on)."""
+    plan = straight_plan(a=2.0)
+    p, v, _ = plan.sample(0.82)
+    sp = compute_setpoint(plan, 0.85, p, v, 0.5, FeedbackGains(), sampled=0.82)
+    assert np.allclose(sp.acceleration, [2.0, 0.0, 0.0])
+    assert np.allclose(sp.reference, p)
+    late = compute_setpoint(plan, 0.85, p, v, 0.5, FeedbackGains())
+    assert np.linalg.norm(late.reference - p) > 0.045 and late.acceleration[0] > 2.3
+
+
 def test_feedback_pulls_towards_the_reference() -> None:
     gains = FeedbackGains(kp=2.0, kd=1.0, max_acc=10.0)
     a = tracking_acceleration(

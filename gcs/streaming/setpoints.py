@@ -127,19 +127,26 @@ def compute_setpoint(
     hold_position: Array | None = None,
     yaw: float = 0.0,
     disturbance: Array | None = None,
+    sampled: float | None = None,
 ) -> Setpoint:
     """The setpoint at time t [s] for a vehicle at `position` [m] with `velocity` [m/s].
 
     Without a plan the vehicle holds `hold_position` (or where it is) at rest. `disturbance`
     [m/s^2] (the estimate d_hat of gcs.tracking.disturbance) is taken off the commanded
-    acceleration, before its clip: offset-free tracking.
+    acceleration, before its clip: offset-free tracking. `sampled` [s]: when the state was
+    measured (default t): the feedback compares it with the plan at that instant (a state
+    20 ms old against the plan of now reads 4 cm of error at 2 m/s that is not there), the
+    plan's acceleration is taken at t.
     """
     if plan is None:
         p_ref = np.asarray(position if hold_position is None else hold_position, float)
         v_ref = np.zeros(3)
         a_ref = np.zeros(3)
-    else:
+    elif sampled is None or sampled >= t:
         p_ref, v_ref, a_ref = plan.sample(t)
+    else:
+        p_ref, v_ref, _ = plan.sample(sampled)
+        a_ref = plan.sample(t)[2]
     if disturbance is None:
         a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
     else:

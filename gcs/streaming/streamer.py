@@ -246,6 +246,7 @@ class Streamer:
         measured = v  # before dead reckoning: the observer's sample at tel.position_time
         age = now - tel.position_time
         t = self.time()
+        sampled = t  # when p and v hold: now once carried along the plan
         plan = self.book.plan_at(i, t)
         if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
             held = self.book.holds[i]
@@ -262,6 +263,8 @@ class Streamer:
                 p, v = p + (p_now - p_then), v + (v_now - v_then)
             else:  # its plan began after the sample: at its sampled velocity
                 p = p + v * age
+        else:
+            sampled = t - max(age, 0.0)  # p and v are as measured, `age` ago
         self._released_stale[i] = False
         hover = self.hover[i]
         if self.estimate:
@@ -274,7 +277,7 @@ class Streamer:
             disturbance = observer.observe(tel.position_time, measured, flying)
         sp = compute_setpoint(
             plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i],
-            disturbance=disturbance,
+            disturbance=disturbance, sampled=sampled,
         )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
