@@ -21,7 +21,12 @@ import pytest
 from scipy.spatial.distance import pdist
 
 from gcs.config.station import StationConfig
-from gcs.simflight.onboard_flight import KillCompanion, StationOutage, fly_onboard
+from gcs.simflight.onboard_flight import (
+    KillCompanion,
+    RestartCompanion,
+    StationOutage,
+    fly_onboard,
+)
 from planner.scenarios.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,3 +115,24 @@ def test_a_killed_companion_brakes_its_vehicle_and_the_others_fly_around_it_then
     for i in range(1, m):
         assert "the station is gone" in (tmp_path / f"companion{i}.log").read_text()
     assert summary["onboard"]["companion_exit_codes"][1:] == [0] * (m - 1)
+
+
+def test_a_restarted_companion_takes_its_hovering_vehicle_back_and_reaches_its_goal(
+    tmp_path: Path,
+) -> None:
+    """Companion 2 killed at t = 3 s (its vehicle's failsafe holds it) and started afresh a
+    second later, as a service manager restarts a crashed process: the new one connects to
+    its vehicle in the air, does not take off again, joins the rounds in progress and flies
+    its vehicle to its goal; the others planned around it while it held."""
+    scenario = replace(load_scenario(SEED), duration=16.0)
+    summary = fly(scenario, tmp_path, onboard_events=[RestartCompanion(3.0, 2, 1.0)])
+    m = summary["drones"]
+    t, p, _ = truth(tmp_path, m, summary["sim_offset_s"])
+    flown = (t >= 0) & (t <= scenario.duration)
+    assert min_truth_separation(p[flown]) >= 0.4
+    assert summary["violations"] == 0
+    assert all(summary["reached"]), summary["goal_error"]
+    assert summary["onboard"]["restarted_companions"] == {"2": pytest.approx(4.0, abs=0.3)}
+    assert summary["onboard"]["companion_exit_codes"] == [0] * m
+    log = (tmp_path / "companion2.log").read_text()  # the second process's
+    assert "taking off" not in log and "taking_off" not in log and "-> offboard" in log

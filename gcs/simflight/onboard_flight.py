@@ -26,7 +26,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -73,7 +73,18 @@ class StationOutage:
     duration: float
 
 
-OnboardEvent = KillCompanion | StationOutage
+@dataclass(frozen=True)
+class RestartCompanion:
+    """At station time t [s], drone `drone`'s companion process is killed (SIGKILL) and
+    `after` [s] later started afresh (a companion computer rebooted, a crashed process
+    restarted by its service manager): the new one takes over its vehicle where it holds."""
+
+    t: float
+    drone: int
+    after: float = 1.0
+
+
+OnboardEvent = KillCompanion | StationOutage | RestartCompanion
 
 
 @dataclass
@@ -82,6 +93,7 @@ class Played:
 
     killed: dict[int, float] = field(default_factory=dict)
     outages: list[list[float]] = field(default_factory=list)
+    restarted: dict[int, float] = field(default_factory=dict)
 
 
 async def fly_onboard(
@@ -121,12 +133,16 @@ async def fly_onboard(
         started.callback(_stop_process, router)
         await _wait_for_port(endpoint)
         ctx = multiprocessing.get_context("spawn")
-        for i in range(m):
+
+        def start_companion(i: int) -> None:
             spec = CompanionSpec(scenario, i, vehicles[i], config, fleet_name, None, connect)
             proc = ctx.Process(target=companion_process, name=f"companion-{i}",
                                args=(spec, str(out / f"companion{i}.log"), str(results[i])))
             proc.start()
             companions[i] = proc
+
+        for i in range(m):
+            start_companion(i)
         started.push_async_callback(_stop_companions, companions)
         session = open_session(None, dict(connect))
         started.callback(session.close)
@@ -143,7 +159,7 @@ async def fly_onboard(
         holder = [supervisor]  # the station in office (an outage replaces it)
         tasks = [asyncio.create_task(run_events(supervisor, fleet, events, event_log)),
                  asyncio.create_task(_play(supervisor, companions, onboard_events, session,
-                                           fleet_name, m, holder, played))]
+                                           fleet_name, m, holder, played, start_companion))]
         try:
             await asyncio.sleep(max(scenario.duration - supervisor.time(), 0.0))
         finally:
@@ -174,11 +190,13 @@ async def fly_onboard(
     summary["onboard"] = {
         "killed_companions": {str(i): t for i, t in played.killed.items()},
         "station_outages": played.outages,
+        "restarted_companions": {str(i): t for i, t in played.restarted.items()},
         "companion_exit_codes": [companions[i].exitcode for i in range(m)],
     }
     results_module.write_summary_json(out / "summary.json", summary)
     codes = summary["onboard"]["companion_exit_codes"]
     failed = [i for i, code in enumerate(codes) if code != 0 and i not in played.killed]
+    # (a restarted companion's exit code is its second process's)
     if failed:
         raise GcsError(f"companions {failed} failed (exit codes {[codes[i] for i in failed]}): "
                        f"see companion<i>.log in {out}; the summary from the truth is written")
@@ -187,18 +205,27 @@ async def fly_onboard(
 
 async def _play(supervisor: Supervisor, companions: dict[int, Any],
                 events: Sequence[OnboardEvent], session: Any, fleet: str, size: int,
-                holder: list[Supervisor], played: Played) -> None:
+                holder: list[Supervisor], played: Played,
+                start_companion: Callable[[int], None]) -> None:
     for event in sorted(events, key=lambda e: e.t):
         delay = event.t - supervisor.time()
         if delay > 0:
             await asyncio.sleep(delay)
-        if isinstance(event, KillCompanion):
+        if isinstance(event, KillCompanion | RestartCompanion):
             logger.warning("sim: killing companion %d at t=%.2f s", event.drone,
                            supervisor.time())
             proc = companions[event.drone]
             if proc.is_alive():
                 os.killpg(proc.pid, signal.SIGKILL)  # with its MAVSDK server, as a crash
-            played.killed[event.drone] = supervisor.time()
+            proc.join(1.0)
+            if isinstance(event, KillCompanion):
+                played.killed[event.drone] = supervisor.time()
+                continue
+            await asyncio.sleep(event.after)
+            logger.warning("sim: companion %d started again at t=%.2f s", event.drone,
+                           supervisor.time())
+            start_companion(event.drone)
+            played.restarted[event.drone] = supervisor.time()
         else:
             logger.warning("sim: station gone at t=%.2f s for %.1f s", supervisor.time(),
                            event.duration)
