@@ -58,19 +58,26 @@ def fly(scenario: Scenario, out: Path, **kwargs: Any) -> dict[str, Any]:
     return summary
 
 
-ONBOARD_DURATION = 12.0
+ONBOARD_DURATION = 16.0
 """[s] seed_custom's flight onboard: the seed's 10 s left a drone 0.03-0.05 m from its goal
-(tolerance 0.05 m) in one flight here. Five companions on two cores plan a round in
-0.2-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks."""
+(tolerance 0.05 m) in one flight here (five companions on two cores plan a round in
+0.2-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks), and the
+restarted companion flies again from about 10 s."""
+RESTARTED = 2
 
 
 @pytest.fixture(scope="module")
 def outage(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any], Path]:
     """seed_custom, the station gone from t = 2 s to 5 s (its liveliness token withdrawn, no
-    orders), then back: it re-attaches from the companions' reports."""
+    orders), then back: it re-attaches from the companions' reports. Companion 2 is killed
+    at t = 3 s (its vehicle's failsafe holds it) and started afresh 1 s later, as a service
+    manager restarts a crashed process, while the station is away: the new one connects to
+    its vehicle in the air, waits for the station's order, does not take off again, joins
+    the rounds in progress and flies its vehicle to its goal."""
     out = tmp_path_factory.mktemp("onboard-outage")
     scenario = replace(load_scenario(SEED), duration=ONBOARD_DURATION)
-    return fly(scenario, out, onboard_events=[StationOutage(2.0, 3.0)]), out
+    events = [StationOutage(2.0, 3.0), RestartCompanion(3.0, RESTARTED, 1.0)]
+    return fly(scenario, out, onboard_events=events), out
 
 
 def test_seed_custom_flies_onboard_through_a_station_outage(
@@ -87,8 +94,14 @@ def test_seed_custom_flies_onboard_through_a_station_outage(
     # every companion saw the station go and come back, kept flying, and stopped cleanly
     for i in range(m):
         log = (out / f"companion{i}.log").read_text()
-        assert "the station is gone" in log and "the station is here" in log, i
+        if i != RESTARTED:
+            assert "the station is gone" in log and "the station is here" in log, i
     assert summary["onboard"]["companion_exit_codes"] == [0] * m
+    # the restarted one (its log is the second process's): back in the air without a take-off
+    assert summary["onboard"]["restarted_companions"] == {
+        str(RESTARTED): pytest.approx(4.0, abs=0.3)}
+    log = (out / f"companion{RESTARTED}.log").read_text()
+    assert "taking off" not in log and "taking_off" not in log and "-> offboard" in log
     assert summary["replans"] >= 10  # a replan a second, the outage included
 
 
@@ -116,23 +129,3 @@ def test_a_killed_companion_brakes_its_vehicle_and_the_others_fly_around_it_then
         assert "the station is gone" in (tmp_path / f"companion{i}.log").read_text()
     assert summary["onboard"]["companion_exit_codes"][1:] == [0] * (m - 1)
 
-
-def test_a_restarted_companion_takes_its_hovering_vehicle_back_and_reaches_its_goal(
-    tmp_path: Path,
-) -> None:
-    """Companion 2 killed at t = 3 s (its vehicle's failsafe holds it) and started afresh a
-    second later, as a service manager restarts a crashed process: the new one connects to
-    its vehicle in the air, does not take off again, joins the rounds in progress and flies
-    its vehicle to its goal; the others planned around it while it held."""
-    scenario = replace(load_scenario(SEED), duration=16.0)
-    summary = fly(scenario, tmp_path, onboard_events=[RestartCompanion(3.0, 2, 1.0)])
-    m = summary["drones"]
-    t, p, _ = truth(tmp_path, m, summary["sim_offset_s"])
-    flown = (t >= 0) & (t <= scenario.duration)
-    assert min_truth_separation(p[flown]) >= 0.4
-    assert summary["violations"] == 0
-    assert all(summary["reached"]), summary["goal_error"]
-    assert summary["onboard"]["restarted_companions"] == {"2": pytest.approx(4.0, abs=0.3)}
-    assert summary["onboard"]["companion_exit_codes"] == [0] * m
-    log = (tmp_path / "companion2.log").read_text()  # the second process's
-    assert "taking off" not in log and "taking_off" not in log and "-> offboard" in log

@@ -207,39 +207,50 @@ async def _play(supervisor: Supervisor, companions: dict[int, Any],
                 events: Sequence[OnboardEvent], session: Any, fleet: str, size: int,
                 holder: list[Supervisor], played: Played,
                 start_companion: Callable[[int], None]) -> None:
-    for event in sorted(events, key=lambda e: e.t):
-        delay = event.t - supervisor.time()
+    """Each event at its time, concurrently (a companion restarted during an outage)."""
+    clock = supervisor.time  # the flight's clock: any station's in office reads the same
+
+    async def kill(event: KillCompanion | RestartCompanion) -> None:
+        logger.warning("sim: killing companion %d at t=%.2f s", event.drone, clock())
+        proc = companions[event.drone]
+        if proc.is_alive():
+            os.killpg(proc.pid, signal.SIGKILL)  # with its MAVSDK server, as a crash
+        await asyncio.to_thread(proc.join, 1.0)
+        if isinstance(event, KillCompanion):
+            played.killed[event.drone] = clock()
+            return
+        await asyncio.sleep(event.after)
+        logger.warning("sim: companion %d started again at t=%.2f s", event.drone, clock())
+        start_companion(event.drone)
+        played.restarted[event.drone] = clock()
+
+    async def outage(event: StationOutage) -> None:
+        gone = holder[0]
+        logger.warning("sim: station gone at t=%.2f s for %.1f s", clock(), event.duration)
+        played.outages.append([clock(), event.duration])
+        epoch = gone.order.epoch if gone.order is not None else time.time()
+        await gone.close()
+        await asyncio.sleep(event.duration)
+        # a station started afresh: it re-attaches to the flying fleet from its reports
+        back = Supervisor(session, fleet, size)
+        holder[0] = back
+        if await reattach(back) is None:  # nobody flies (all hold): it still orders hold
+            back.attach(MissionOrder(epoch, "hold", 0))
+        logger.warning("sim: station back at t=%.2f s", clock())
+
+    async def play(event: OnboardEvent) -> None:
+        delay = event.t - clock()
         if delay > 0:
             await asyncio.sleep(delay)
-        if isinstance(event, KillCompanion | RestartCompanion):
-            logger.warning("sim: killing companion %d at t=%.2f s", event.drone,
-                           supervisor.time())
-            proc = companions[event.drone]
-            if proc.is_alive():
-                os.killpg(proc.pid, signal.SIGKILL)  # with its MAVSDK server, as a crash
-            proc.join(1.0)
-            if isinstance(event, KillCompanion):
-                played.killed[event.drone] = supervisor.time()
-                continue
-            await asyncio.sleep(event.after)
-            logger.warning("sim: companion %d started again at t=%.2f s", event.drone,
-                           supervisor.time())
-            start_companion(event.drone)
-            played.restarted[event.drone] = supervisor.time()
-        else:
-            logger.warning("sim: station gone at t=%.2f s for %.1f s", supervisor.time(),
-                           event.duration)
-            played.outages.append([supervisor.time(), event.duration])
-            epoch = supervisor.order.epoch if supervisor.order is not None else time.time()
-            await supervisor.close()
-            await asyncio.sleep(event.duration)
-            # a station started afresh: it re-attaches to the flying fleet from its reports
-            back = Supervisor(session, fleet, size)
-            holder[0] = back
-            if await reattach(back) is None:  # nobody flies (all hold): it still orders hold
-                back.attach(MissionOrder(epoch, "hold", 0))
-            logger.warning("sim: station back at t=%.2f s", back.time())
-            supervisor = back
+        await (outage(event) if isinstance(event, StationOutage) else kill(event))
+
+    tasks = [asyncio.create_task(play(e), name=f"event{k}") for k, e in enumerate(events)]
+    try:
+        await asyncio.gather(*tasks)
+    finally:
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
 
 
 def merge_logs(logs: Sequence[StationLog | None], scenario: Scenario) -> StationLog:
