@@ -206,3 +206,38 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     # the complete graph among the drones whose agents are alive; the others are planned
     # around (their committed plans), never waited for
     assert request.adjacency[0, 1] and request.adjacency.sum() == 2
+
+
+def test_a_silent_drone_is_an_obstacle_wherever_its_failsafe_may_have_taken_it() -> None:
+    """Its companion went silent after its report at t = 2 s, its vehicle accelerating
+    north on its plan: the vehicle flew that plan up to some moment before the next report
+    was due, then held its acceleration for the envelope's delay and braked. Wherever in
+    that second it went silent, where it stops is among the obstacle points; the last
+    reported position too (a companion killed while its vehicle accelerated: it stopped 1 m
+    on, and a neighbour planning round its last report flew within 0.33 m of it)."""
+    from planner.safety.braking import nominal
+
+    from gcs.onboard.onboard_planner import SILENT_STEP, silent_braking
+
+    n, dt = 30, 0.1
+    t = np.arange(n + 1) * dt
+    accel = np.zeros((n, 3))
+    accel[:, 0] = 1.2
+    positions = np.zeros((n + 1, 3))
+    positions[:, 0] = 0.6 * t * t
+    velocities = np.zeros((n + 1, 3))
+    velocities[:, 0] = 1.2 * t
+    plan = Plan(2, 3, 2.0, dt, positions, velocities, accel)
+    report = DroneReport(2, 3, 2.0, np.zeros(3), np.zeros(3), np.ones(3), True, "offboard",
+                         flown=plan)
+    obstacles = silent_braking(report, SIMULATOR_HOLD, 1.0, 40, dt)
+    points = np.array([o.positions[0] for o in obstacles])
+    assert all(np.ptp(o.positions, axis=0).max() == 0.0 for o in obstacles)  # static
+    for silent in (2.0, 2.37, 2.81, 3.0):
+        p, v, a = plan.sample(silent)
+        stop = nominal(SIMULATOR_HOLD, p, v, a, np.array([20.0]))[0]
+        assert stop[0] > 0.5  # it went on well past its last report
+        assert np.linalg.norm(points - stop, axis=1).min() <= SILENT_STEP + 0.1, silent
+    assert np.linalg.norm(points, axis=1).min() == 0.0
+    # a silent drone with no plan: only its last state (the caller's obstacle)
+    assert silent_braking(replace(report, flown=None), SIMULATOR_HOLD, 1.0, 40, dt) == []

@@ -38,6 +38,7 @@ from gcs.planning.backends import planned_config
 from gcs.station.ground_station import GroundStation
 from gcs.station.log import StationLog
 from gcs.station.operator.goals import check_goal, goal_key
+from gcs.station.replan import planner_envelopes
 from planner.config import GraphConfig, GraphKind
 from planner.exceptions import WireError
 from planner.protocol.zenoh_transport import DropLog, mission_key, station_alive_key
@@ -210,6 +211,7 @@ class Companion:
             link = self.station.links[0].state.value
             self.planner.link, self.planner.phase = link, self.station.state
             self.planner.counters = (self.station.log.replans, self.station.log.deadline_misses)
+            self.planner.braking = planner_envelopes(self.station.links)[0]
             if self.planner.rounds == last_rounds or self.station.state != "flying":
                 if not math.isnan(self.station.state_of(0)[0][0]):
                     self.planner.publish(self.report())

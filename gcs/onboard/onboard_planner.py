@@ -43,6 +43,7 @@ from planner.graph import topology
 from planner.protocol import wire
 from planner.protocol.plan import FleetPlan, Obstacle, Plan, ReplanRequest
 from planner.protocol.zenoh_transport import DropLog, alive_key, liveliness_change, state_key
+from planner.safety.braking import nominal
 from planner.scenarios.scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -66,6 +67,33 @@ planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, th
 agent processes in central execution, and the flight then stood still for 2 s)."""
 WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
 """[s] The warm-up starts this long before the flight's epoch."""
+SILENT_STEP = 0.1
+"""[m] Spacing of the obstacle points along a silent drone's possible braking paths."""
+
+
+def silent_braking(report: DroneReport, envelope: BrakingEnvelope, period: float,
+                   horizon: int, dt: float) -> list[Obstacle]:
+    """Where a drone whose companion went silent may be: its vehicle flew the plan of its
+    last report up to a moment within `period` [s] after it (the next report never came),
+    then its own failsafe held the last acceleration for the envelope's delay and braked
+    (`planner.safety.braking.nominal`). Static obstacles at points along each such path,
+    from switch moments 0.1 s apart, `SILENT_STEP` apart (a companion killed at 3 s while
+    its vehicle accelerated: the vehicle stopped 1 m from where its last report had it, and
+    a neighbour that planned round that report flew within 0.33 m of it)."""
+    plan = report.flown
+    if plan is None:
+        return []
+    stop = envelope.delay + 3.0  # [s] long enough to stop from any speed flown here
+    taus = np.linspace(0.0, stop, 61)
+    points = [np.asarray(report.position, float)]
+    for s in np.arange(report.t, report.t + period + 1e-9, 0.1):
+        p, v, a = plan.sample(float(s))
+        points.extend(nominal(envelope, p, v, a, taus))
+    kept: list[Array] = []
+    for q in points:
+        if all(float(np.linalg.norm(q - k)) >= SILENT_STEP for k in kept):
+            kept.append(q)
+    return [Obstacle.constant_velocity(q, np.zeros(3), horizon, dt) for q in kept]
 
 
 @dataclass
@@ -137,6 +165,9 @@ class OnboardPlanner:
         self.deadline = deadline
         self.lost_timeout = lost_timeout
         self.lost_coast = lost_coast
+        self.braking: BrakingEnvelope | None = None
+        """Its vehicle's failsafe envelope as its adapter measured it (set by the companion
+        once connected), reported whatever the certificate's [failsafe] kind."""
         self.clock = clock
         self.host: AgentHost | None = None
         self.drops = DropLog(f"reports to companion {drone}")
@@ -274,7 +305,9 @@ class OnboardPlanner:
 
     def _own_report(self, request: ReplanRequest, k: int) -> DroneReport:
         flown = None if request.flown is None else request.flown[0]
-        braking = None if request.braking is None else request.braking[0]
+        # the certificate's envelope, else the one its adapter measured: either tells the
+        # others where its failsafe takes it should this companion go silent
+        braking = self.braking if request.braking is None else request.braking[0]
         replans, misses = self.counters
         return DroneReport(
             drone=self.drone, round_id=k, t=request.t0,
@@ -335,6 +368,11 @@ class OnboardPlanner:
                 obstacles.append(Obstacle.constant_velocity(
                     report.position, report.velocity, cfg.horizon, cfg.dt, coast))
                 positions[j] = report.position
+                envelope = braking[j]
+                if not fresh and report.active and envelope is not None:
+                    # silent while it flew: where its own failsafe may have taken it
+                    obstacles += silent_braking(report, envelope, self.period, cfg.horizon,
+                                                cfg.dt)
         known = ~np.isnan(positions).any(axis=1)
         positions[~known] = 0.0
         talking = np.array([j == self.drone or j in alive for j in range(m)])

@@ -153,13 +153,8 @@ class VehicleLink:
     def set_state(self, state: LinkState, reason: str = "") -> None:
         if state is self.state:
             return
-        logger.info(
-            "vehicle %d: %s -> %s%s",
-            self.index,
-            self.state.value,
-            state.value,
-            f" ({reason})" if reason else "",
-        )
+        logger.info("vehicle %d: %s -> %s%s", self.index, self.state.value, state.value,
+                    f" ({reason})" if reason else "")
         self.state = state
         if self.on_state is not None:
             self.on_state(state, reason)
