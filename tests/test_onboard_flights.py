@@ -96,6 +96,8 @@ def test_seed_custom_flies_onboard_through_a_station_outage(
         log = (out / f"companion{i}.log").read_text()
         if i != RESTARTED:
             assert "the station is gone" in log and "the station is here" in log, i
+            # its silent neighbour planned around where its failsafe may have flown it
+            assert f"drone {RESTARTED} silent for" in log, i
     assert summary["onboard"]["companion_exit_codes"] == [0] * m
     # the restarted one (its log is the second process's): back in the air without a take-off
     assert summary["onboard"]["restarted_companions"] == {

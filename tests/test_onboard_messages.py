@@ -215,9 +215,8 @@ def test_a_silent_drone_is_an_obstacle_wherever_its_failsafe_may_have_taken_it()
     that second it went silent, where it stops is among the obstacle points; the last
     reported position too (a companion killed while its vehicle accelerated: it stopped 1 m
     on, and a neighbour planning round its last report flew within 0.33 m of it)."""
-    from planner.safety.braking import nominal
-
     from gcs.onboard.onboard_planner import SILENT_STEP, silent_braking
+    from planner.safety.braking import nominal
 
     n, dt = 30, 0.1
     t = np.arange(n + 1) * dt

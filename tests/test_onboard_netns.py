@@ -37,11 +37,12 @@ PORT, RELAY_PORT, MAVLINK_PORT = 7447, 7448, 14540
 DELAY = 0.02
 BLACKOUT = (3.0, 5.0)
 """Station time [s] the station's link goes dark, and for how long [s]."""
-DURATION = 16.0
+DURATION = 20.0
 """[s] seed_custom's flight: the seed's 10 s, the time the slower rounds need, and room for a
 stall of the lossy link: 10 % of a TCP link's packets dropped now and then drops a segment's
 retransmissions too, and the backoff stalls the link for seconds (seen once in
-tests/test_netns_flight.py: 36 messages missing a round for five rounds)."""
+tests/test_netns_flight.py: 36 messages missing a round for five rounds). At 16 s, one
+fresh-clone suite run here left drone 4, behind the lossy link, 0.104 m from its goal."""
 LIFT = 2.0
 """[m] The fleet file's frame has the ground at z = 0; seed_custom flies at z = 0, 1."""
 

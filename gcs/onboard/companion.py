@@ -206,16 +206,23 @@ class Companion:
 
     async def _report(self) -> None:
         """Its state into the planner's reports, and a report of its own while not planning."""
-        last_rounds = -1
+        last_rounds, last_round = -1, self.station.clock()
+        stalled = 2.0 * self.spec.scenario.planner.replan_period
         while True:
             link = self.station.links[0].state.value
             self.planner.link, self.planner.phase = link, self.station.state
             self.planner.counters = (self.station.log.replans, self.station.log.deadline_misses)
             self.planner.braking = planner_envelopes(self.station.links)[0]
-            if self.planner.rounds == last_rounds or self.station.state != "flying":
+            now = self.station.clock()
+            if self.planner.rounds != last_rounds:
+                last_rounds, last_round = self.planner.rounds, now
+            # in flight the rounds' reports say it all (one of these, "not planned", between
+            # two rounds made the others plan round it as an obstacle, and one left as its
+            # last hid the plan it flew when its companion died); only rounds that stopped
+            # coming call for one
+            if self.station.state != "flying" or now - last_round > stalled:
                 if not math.isnan(self.station.state_of(0)[0][0]):
                     self.planner.publish(self.report())
-            last_rounds = self.planner.rounds
             await asyncio.sleep(REPORT_PERIOD)
 
     async def run(self, stop: asyncio.Event) -> StationLog:

@@ -371,8 +371,13 @@ class OnboardPlanner:
                 envelope = braking[j]
                 if not fresh and report.active and envelope is not None:
                     # silent while it flew: where its own failsafe may have taken it
-                    obstacles += silent_braking(report, envelope, self.period, cfg.horizon,
-                                                cfg.dt)
+                    paths = silent_braking(report, envelope, self.period, cfg.horizon, cfg.dt)
+                    obstacles += paths
+                    self._throttle.warning(
+                        ("silent", j), "drone %d silent for %.1f s while it flew: planned "
+                        "around at %d points of its failsafe's possible paths", j,
+                        now - arrival, len(paths),
+                    )  # fmt: skip
         known = ~np.isnan(positions).any(axis=1)
         positions[~known] = 0.0
         talking = np.array([j == self.drone or j in alive for j in range(m)])
