@@ -25,6 +25,11 @@ from planner.safety.constraints import FixedConstraints, fixed_constraints
 
 Array = npt.NDArray[np.float64]
 
+NEAREST_LOST = 16
+"""Lost-vehicle rows kept per step when there are more lost vehicles: the most binding at the
+linearisation (a drone whose companion went silent is hundreds of points where its failsafe
+may have taken it, gcs/onboard/silent.py; 448 of them, a row each per step, cost a round
+1.7 s against 0.2). Every lost vehicle is still in the certificate."""
 AVOID_ROUNDS = 3
 """Rounds for which a neighbour's committed plan, once it blocked our full plan, is planned
 around as well as coupled."""
@@ -78,7 +83,25 @@ def round_constraints(
             fixed = dataclasses.replace(
                 fixed, eta=np.concatenate([fixed.eta, eta]), o=np.concatenate([fixed.o, o]),
                 delta=np.concatenate([fixed.delta, delta]))
-    bodies = len(obstacles) + len(avoid)
+    if len(obstacles) > NEAREST_LOST:
+        fixed = most_binding(fixed, len(obstacles), p_bar, NEAREST_LOST)
+    bodies = min(len(obstacles), NEAREST_LOST) + len(avoid)
     rows = half_space_rows(cfg, p0, v0, fixed.eta[bodies:], fixed.o[bodies:],
                            fixed.delta[bodies:])
     return fixed, rows
+
+
+def most_binding(fixed: FixedConstraints, q: int, p_bar: Array, k: int) -> FixedConstraints:
+    """`fixed` with the rows of its first `q` bodies (the lost vehicles) cut to the `k` of
+    least slack at `p_bar` (N + 1, 3) [m] at each step. Each step's rows stand alone (the
+    coordination step's problem is one per step), so a row may come from a different body
+    at each step."""
+    eta, o, delta = fixed.eta[:q], fixed.o[:q], fixed.delta[:q]
+    slack = np.einsum("qnd,qnd->qn", eta, p_bar[None, 1:] - o) - delta
+    pick = np.argpartition(slack, k - 1, axis=0)[:k]
+    return dataclasses.replace(
+        fixed,
+        eta=np.concatenate([np.take_along_axis(eta, pick[..., None], 0), fixed.eta[q:]]),
+        o=np.concatenate([np.take_along_axis(o, pick[..., None], 0), fixed.o[q:]]),
+        delta=np.concatenate([np.take_along_axis(delta, pick, 0), fixed.delta[q:]]),
+    )

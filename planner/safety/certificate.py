@@ -233,10 +233,10 @@ def _many(x: Stack, y: Stack, floor: Array, dt: float) -> Array:
 
 def _vs_obstacles(x: Stack, obstacles: Sequence[Obstacle], dt: float) -> Array:
     """Smallest excess (V,) [m] of each of V motions over every lost vehicle's floor."""
-    out = np.full(x[0].shape[0], math.inf)
-    for ob in obstacles:
-        out = np.minimum(out, _many(x, stack_motions([ob.motion]), ob.floor[None], dt)[:, 0])
-    return out
+    if not obstacles:
+        return np.full(x[0].shape[0], math.inf)
+    y = stack_motions([ob.motion for ob in obstacles])
+    return _many(x, y, np.stack([ob.floor for ob in obstacles]), dt).min(axis=1)
 
 
 class Certifier:
@@ -258,6 +258,15 @@ class Certifier:
         self._failsafe: dict[int, FailsafePairs | None] = {}
         self._part: tuple[int, Array, tuple[Array, Array]] | None = None
         self.envelope = committed.envelope(index)
+        # The lost vehicles' motions, their extent and, per length, their obstacles: the
+        # same for every check of the round (a silent drone is hundreds of them).
+        q = 0 if lost is None else lost.positions.shape[0]
+        self._lost = [lost.motion(k, config.dt) for k in range(q)] if lost is not None else []
+        self._lost_extent = (
+            max((m.steps for m in self._lost), default=0),
+            max((m.steps_to_rest(config.dt, config.max_acc) for m in self._lost), default=0),
+        )
+        self._obstacles: dict[int, list[Obstacle]] = {}
 
     def _setup(
         self, plans: Sequence[Motion], finite: Sequence[bool], more: Sequence[Motion] = ()
@@ -266,11 +275,10 @@ class Certifier:
         tail, its pairs and the lost vehicles, all over that length."""
         cfg = self.config
         dt, a = cfg.dt, cfg.max_acc
-        q = 0 if self.lost is None else self.lost.positions.shape[0]
-        lost = [self.lost.motion(k, dt) for k in range(q)] if self.lost is not None else []
         ok = [m for m, f in zip(plans, finite) if f]
-        length = certificate_length([*ok, *lost, *more], cfg.horizon, dt, a,
-                                    self.committed.extent)
+        extent = self.committed.extent
+        also = (max(extent[0], self._lost_extent[0]), max(extent[1], self._lost_extent[1]))
+        length = certificate_length([*ok, *more], cfg.horizon, dt, a, also)
         extended = self.committed.extended(length)
         tail = extended[self.index]
         if length not in self._pairs:
@@ -286,11 +294,12 @@ class Certifier:
                     against.mid, against.normal, cfg.min_separation, dt,
                 )
             self._failsafe[length] = fs
-        obstacles = [
-            Obstacle(m.extended(length, dt, a), self.lost.floor(k, length, cfg))
-            for k, m in enumerate(lost) if self.lost is not None
-        ]
-        return length, tail, self._pairs[length], obstacles
+        if length not in self._obstacles:
+            floors: Sequence[Array] = (
+                [] if self.lost is None else list(self.lost.floors(length, cfg)))
+            self._obstacles[length] = [Obstacle(m.extended(length, dt, a), f)
+                                       for m, f in zip(self._lost, floors)]
+        return length, tail, self._pairs[length], self._obstacles[length]
 
     def margins(
         self, own: Motion, theirs: Mapping[int, Motion], blocking: list[int] | None = None,

@@ -52,14 +52,13 @@ class LostVehicles:
         v = np.vstack([np.diff(o, axis=0) / dt, np.zeros((1, 3))])
         return Motion(o, v, np.zeros((o.shape[0] - 1, 3)))
 
-    def floor(self, k: int, length: int, config: PlannerConfig) -> Array:
-        """The distance [m] required from vehicle k over each of `length` steps (only this
-        drone can move away, at half its acceleration bound)."""
-        s = slice(k, k + 1)
+    def floors(self, length: int, config: PlannerConfig) -> Array:
+        """The distance (q, length) [m] required from each vehicle over each of `length`
+        steps (only this drone can move away, at half its acceleration bound)."""
         return separation_floor(
-            self.d0[s], self.eta0[s], self.v_rel[s], config.min_separation,
-            0.5 * config.max_acc, config.dt, length, self.relaxed[s],
-        )[0]
+            self.d0, self.eta0, self.v_rel, config.min_separation,
+            0.5 * config.max_acc, config.dt, length, self.relaxed,
+        )
 
 
 @dataclass(frozen=True)
