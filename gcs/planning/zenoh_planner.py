@@ -29,17 +29,16 @@ import numpy as np
 from gcs.exceptions import GcsError
 from planner.agents.fleet import min_plan_separation
 from planner.config import PlannerConfig
-from planner.exceptions import WireError
 from planner.graph import topology
 from planner.protocol import wire
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.protocol.zenoh_transport import (
     DropLog,
     alive_key,
-    drone_of,
     liveliness_change,
     open_session,
     plan_key,
+    received_plan,
     request_key,
 )
 
@@ -108,16 +107,8 @@ class ZenohFleet:
         logger.info("agent %d %s", drone, "alive" if alive else "gone")
 
     def _on_plan(self, sample: Any) -> None:
-        key = str(sample.key_expr)
-        try:
-            report = wire.decode_plan(sample.payload.to_bytes(), self.fleet)
-            if drone_of(key) != report.plan.drone or report.plan.drone >= self.size:
-                raise WireError("malformed", f"plan of drone {report.plan.drone} on {key}")
-        except WireError as e:
-            self.drops.drop(e.reason, f"{key}: {e}")
-            return
-        except Exception as e:  # never into zenoh's thread
-            self.drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+        report = received_plan(sample, self.fleet, self.size, self.drops)
+        if report is None:
             return
         with self._cond:
             if self._round is None or report.plan.round_id != self._round:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from planner.exceptions import TransportError, WireError
-from planner.protocol import wire_messages
+from planner.protocol import wire, wire_messages
 from planner.protocol.messages import Copies, Message, message_key
 from planner.protocol.transport import WaitingBoard
 from planner.protocol.zenoh_keys import (  # noqa: F401  (imported from here too)
@@ -121,6 +121,23 @@ class DropLog:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def received_plan(sample: Any, fleet: str, size: int, drops: DropLog) -> wire.PlanReport | None:
+    """A zenoh sample's agent plan on ``plan/<drone>`` of a fleet of `size`, or None with the
+    drop counted in `drops`: the one way a subscriber takes plans, in zenoh's thread
+    (nothing raises into it)."""
+    key = str(sample.key_expr)
+    try:
+        report = wire.decode_plan(sample.payload.to_bytes(), fleet)
+        if drone_of(key) != report.plan.drone or report.plan.drone >= size:
+            raise WireError("malformed", f"plan of drone {report.plan.drone} on {key}")
+        return report
+    except WireError as e:
+        drops.drop(e.reason, f"{key}: {e}")
+    except Exception as e:  # never into zenoh's thread
+        drops.drop("malformed", f"{key}: {type(e).__name__}: {e}")
+    return None
 
 
 Key = tuple[str, int, int]
