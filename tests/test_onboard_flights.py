@@ -58,11 +58,13 @@ def fly(scenario: Scenario, out: Path, **kwargs: Any) -> dict[str, Any]:
     return summary
 
 
-ONBOARD_DURATION = 16.0
+ONBOARD_DURATION = 20.0
 """[s] seed_custom's flight onboard: the seed's 10 s left a drone 0.03-0.05 m from its goal
 (tolerance 0.05 m) in one flight here (five companions on two cores plan a round in
-0.2-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks), and the
-restarted companion flies again from about 10 s."""
+0.2-0.45 s against 0.03 s in one process, with fewer iterations and more fallbacks); the
+restarted companion flies again from about 10 s, and while its drone was silent the others
+planned round where its failsafe may have taken it (at 16 s one flight in six left drones
+0, 1 and 2 0.09-0.26 m short)."""
 RESTARTED = 2
 
 

@@ -27,8 +27,9 @@ from gcs.onboard.onboard_planner import OnboardPlanner
 from gcs.onboard.supervisor import Supervisor
 from planner.config import SIMULATOR_HOLD
 from planner.exceptions import WireError
+from planner.protocol import wire
 from planner.protocol.plan import Plan, ReplanRequest
-from planner.protocol.zenoh_transport import alive_key, open_session, state_key
+from planner.protocol.zenoh_transport import alive_key, open_session, plan_key, state_key
 from planner.scenarios.scenario import load_scenario
 
 FLEET = "lab"
@@ -166,18 +167,26 @@ def test_the_fleet_request_from_the_reports(session) -> None:
             2: DroneReport(2, k - 1, t0 - 1.0, np.array([9.0, 9.0, 9.0]), np.zeros(3),
                            np.array([0.0, 0.9, 0.0]), True, "offboard", flown=plan),
             3: DroneReport(3, k - 3, t0 - 3.0, np.array([0.0, 0.0, 0.2]), np.zeros(3),
-                           np.array([0.0, 0.0, 1.0]), True, "offboard"),
+                           np.array([0.0, 0.0, 1.0]), True, "offboard",
+                           braking=SIMULATOR_HOLD),
         }
         session.put(state_key(FLEET, 3), encode_report(sent[3], FLEET))
-        wait_until(lambda: 3 in planner.heard())
+        # drone 3's agent's plan of that round: off north at 1 m/s (which its report, made
+        # before the round, cannot carry)
+        off = Plan(3, k - 3, t0 - 3.0, 0.1, np.array([0.0, 0.0, 0.2]) + np.arange(31)[:, None]
+                   * [0.1, 0.0, 0.0], np.tile([1.0, 0.0, 0.0], (31, 1)), np.zeros((30, 3)))
+        session.put(plan_key(FLEET, 3), wire.encode_plan(wire.PlanReport(off, 0, 0.0), FLEET))
+        session.put(plan_key(FLEET, 4), b"garbage")
+        wait_until(lambda: 3 in planner.heard() and 3 in planner._round_plans
+                   and planner.drops.total >= 1)
         clock.t += 2.0  # drone 3 goes silent
         for j in (1, 2):
             session.put(state_key(FLEET, j), encode_report(sent[j], FLEET))
         session.put(state_key(FLEET, 4), b"garbage")
         session.put(state_key(FLEET, 1), encode_report(replace(sent[1], drone=2), FLEET))
-        wait_until(lambda: {1, 2} <= set(planner.heard()) and planner.drops.total >= 2
+        wait_until(lambda: {1, 2} <= set(planner.heard()) and planner.drops.total >= 3
                    and 1 in planner._alive)
-        assert planner.drops.total == 2 and 4 not in planner.heard(), planner.drops.counts
+        assert planner.drops.total == 3 and 4 not in planner.heard(), planner.drops.counts
         wait_until(lambda: set(supervisor.reports()) == {1, 2, 3}
                    and supervisor.drops.total >= 2)  # its own subscriber, its own pace
         assert supervisor.drops.total == 2
@@ -201,42 +210,15 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     np.testing.assert_array_equal(request.references[1], [0.6, 0.4, 0.0])
     assert request.active.tolist() == [True, True, True, False, False], (heard, planner._alive)
     assert request.flown is not None and request.flown[2] is not None
-    assert len(request.obstacles) == 1
     np.testing.assert_allclose(request.obstacles[0].positions[0], [0.0, 0.0, 0.2])
+    # silent in flight: also wherever its failsafe may have taken it off its round's plan
+    # (1 m/s from t0 until its next report was due, 0.32 s later, its delay, its braking),
+    # never on the others' ways
+    ahead = np.array([o.positions[0] for o in request.obstacles[1:]])
+    assert len(ahead) > 10 and 1.0 < ahead[:, 0].max() < 1.6, ahead
+    np.testing.assert_allclose(ahead[:, 1:], np.tile([0.0, 0.2], (len(ahead), 1)),
+                               atol=1e-9)
     # the complete graph among the drones whose agents are alive; the others are planned
     # around (their committed plans), never waited for
     assert request.adjacency[0, 1] and request.adjacency.sum() == 2
 
-
-def test_a_silent_drone_is_an_obstacle_wherever_its_failsafe_may_have_taken_it() -> None:
-    """Its companion went silent after its report at t = 2 s, its vehicle accelerating
-    north on its plan: the vehicle flew that plan up to some moment before the next report
-    was due, then held its acceleration for the envelope's delay and braked. Wherever in
-    that second it went silent, where it stops is among the obstacle points; the last
-    reported position too (a companion killed while its vehicle accelerated: it stopped 1 m
-    on, and a neighbour planning round its last report flew within 0.33 m of it)."""
-    from gcs.onboard.onboard_planner import SILENT_STEP, silent_braking
-    from planner.safety.braking import nominal
-
-    n, dt = 30, 0.1
-    t = np.arange(n + 1) * dt
-    accel = np.zeros((n, 3))
-    accel[:, 0] = 1.2
-    positions = np.zeros((n + 1, 3))
-    positions[:, 0] = 0.6 * t * t
-    velocities = np.zeros((n + 1, 3))
-    velocities[:, 0] = 1.2 * t
-    plan = Plan(2, 3, 2.0, dt, positions, velocities, accel)
-    report = DroneReport(2, 3, 2.0, np.zeros(3), np.zeros(3), np.ones(3), True, "offboard",
-                         flown=plan)
-    obstacles = silent_braking(report, SIMULATOR_HOLD, 1.0, 40, dt)
-    points = np.array([o.positions[0] for o in obstacles])
-    assert all(np.ptp(o.positions, axis=0).max() == 0.0 for o in obstacles)  # static
-    for silent in (2.0, 2.37, 2.81, 3.0):
-        p, v, a = plan.sample(silent)
-        stop = nominal(SIMULATOR_HOLD, p, v, a, np.array([20.0]))[0]
-        assert stop[0] > 0.5  # it went on well past its last report
-        assert np.linalg.norm(points - stop, axis=1).min() <= SILENT_STEP + 0.1, silent
-    assert np.linalg.norm(points, axis=1).min() == 0.0
-    # a silent drone with no plan: only its last state (the caller's obstacle)
-    assert silent_braking(replace(report, flown=None), SIMULATOR_HOLD, 1.0, 40, dt) == []

@@ -36,14 +36,21 @@ import numpy.typing as npt
 
 from flightmath.log_throttle import Throttle
 from gcs.onboard.messages import DroneReport, encode_report, received_report
+from gcs.onboard.silent import silent_braking
 from planner.agents.host import AgentHost
 from planner.config import BrakingEnvelope, PlannerConfig
 from planner.graph import adjacency as graph_adjacency
 from planner.graph import topology
 from planner.protocol import wire
 from planner.protocol.plan import FleetPlan, Obstacle, Plan, ReplanRequest
-from planner.protocol.zenoh_transport import DropLog, alive_key, liveliness_change, state_key
-from planner.safety.braking import nominal
+from planner.protocol.zenoh_transport import (
+    DropLog,
+    alive_key,
+    liveliness_change,
+    plan_key,
+    received_plan,
+    state_key,
+)
 from planner.scenarios.scenario import Scenario
 
 logger = logging.getLogger(__name__)
@@ -67,35 +74,6 @@ planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, th
 agent processes in central execution, and the flight then stood still for 2 s)."""
 WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
 """[s] The warm-up starts this long before the flight's epoch."""
-SILENT_STEP = 0.1
-"""[m] Spacing of the obstacle points along a silent drone's possible braking paths."""
-
-
-def silent_braking(report: DroneReport, envelope: BrakingEnvelope, period: float,
-                   horizon: int, dt: float) -> list[Obstacle]:
-    """Where a drone whose companion went silent may be: its vehicle flew the plan of its
-    last report up to a moment within `period` [s] after it (the next report never came),
-    then its own failsafe held the last acceleration for the envelope's delay and braked
-    (`planner.safety.braking.nominal`). Static obstacles at points along each such path,
-    from switch moments 0.1 s apart, `SILENT_STEP` apart (a companion killed at 3 s while
-    its vehicle accelerated: the vehicle stopped 1 m from where its last report had it, and
-    a neighbour that planned round that report flew within 0.33 m of it)."""
-    plan = report.flown
-    if plan is None:
-        return []
-    stop = envelope.delay + 3.0  # [s] long enough to stop from any speed flown here
-    taus = np.linspace(0.0, stop, 61)
-    points = [np.asarray(report.position, float)]
-    for s in np.arange(report.t, report.t + period + 1e-9, 0.1):
-        p, v, a = plan.sample(float(s))
-        points.extend(nominal(envelope, p, v, a, taus))
-    kept: list[Array] = []
-    for q in points:
-        if all(float(np.linalg.norm(q - k)) >= SILENT_STEP for k in kept):
-            kept.append(q)
-    return [Obstacle.constant_velocity(q, np.zeros(3), horizon, dt) for q in kept]
-
-
 @dataclass
 class RoundCost:
     """What the flight's rounds (the warm-up's not counted) cost this companion.
@@ -188,6 +166,7 @@ class OnboardPlanner:
         """(replans, deadline misses) of the companion's station, put in its reports."""
         self._cond = threading.Condition()
         self._latest: dict[int, tuple[DroneReport, float]] = {}  # drone -> (report, arrival)
+        self._round_plans: dict[int, Plan] = {}  # drone -> the latest plan its agent put
         self._alive: set[int] = set()
         self._throttle = Throttle(logger, 5.0, clock)
         self._publisher = session.declare_publisher(
@@ -195,6 +174,7 @@ class OnboardPlanner:
             congestion_control=zenoh.CongestionControl.DROP,
         )
         self._reports = session.declare_subscriber(state_key(fleet), self._on_report)
+        self._plans = session.declare_subscriber(plan_key(fleet), self._on_plan)
         self._liveliness = session.liveliness().declare_subscriber(
             alive_key(fleet), self._on_alive, history=True)
 
@@ -210,6 +190,16 @@ class OnboardPlanner:
             if old is None or report.round_id >= old[0].round_id or report.round_id < 0:
                 self._latest[report.drone] = (report, self.clock())
             self._cond.notify_all()
+
+    def _on_plan(self, sample: Any) -> None:
+        report = received_plan(sample, self.fleet, self.size, self.drops)
+        if report is None or report.plan.drone == self.drone:
+            return
+        plan = report.plan
+        with self._cond:
+            old = self._round_plans.get(plan.drone)
+            if old is None or plan.round_id >= old.round_id:
+                self._round_plans[plan.drone] = plan
 
     def _on_alive(self, sample: Any) -> None:
         drone, alive = liveliness_change(sample)
@@ -345,7 +335,7 @@ class OnboardPlanner:
         braking: list[BrakingEnvelope | None] = [self.scenario.failsafe] * m
         obstacles = list(request.obstacles)
         with self._cond:
-            alive = set(self._alive)
+            alive, round_plans = set(self._alive), dict(self._round_plans)
         for j in range(m):
             if j == self.drone:
                 report, fresh = own, True
@@ -371,12 +361,17 @@ class OnboardPlanner:
                 envelope = braking[j]
                 if not fresh and report.active and envelope is not None:
                     # silent while it flew: where its own failsafe may have taken it
-                    paths = silent_braking(report, envelope, self.period, cfg.horizon, cfg.dt)
+                    later = round_plans.get(j)
+                    later = later if later and later.round_id >= report.round_id else None
+                    sent = report.t - self.deadline  # its report is put at the round's read
+                    paths = silent_braking(report, envelope, sent, sent + self.period + GATHER
+                                           * self.deadline, cfg.horizon, cfg.dt, later)
                     obstacles += paths
                     self._throttle.warning(
-                        ("silent", j), "drone %d silent for %.1f s while it flew: planned "
-                        "around at %d points of its failsafe's possible paths", j,
-                        now - arrival, len(paths),
+                        ("silent", j), "drone %d silent for %.1f s while it flew (last report "
+                        "round %d, its round's plan %s): planned around at %d points of its "
+                        "failsafe's possible paths", j, now - arrival, report.round_id,
+                        "known" if later else "not heard", len(paths),
                     )  # fmt: skip
         known = ~np.isnan(positions).any(axis=1)
         positions[~known] = 0.0
@@ -396,7 +391,7 @@ class OnboardPlanner:
         if self.host is not None:
             self.host.close()
             self.host = None
-        for obj in (self._liveliness, self._reports, self._publisher):
+        for obj in (self._liveliness, self._reports, self._plans, self._publisher):
             try:
                 obj.undeclare()
             except Exception as e:  # the session may be closed already
