@@ -4,9 +4,15 @@ processes started in one (tests/test_netns_flight.py, tests/test_onboard_netns.p
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Protocol, TypeVar
+
+import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,3 +51,54 @@ def spawn(ns: str, *args: str, log: Path, module: bool = True) -> subprocess.Pop
             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
         )
+
+
+def why_not() -> str | None:
+    """Why this machine cannot run the test (None when it can)."""
+    if sys.platform != "linux":
+        return "network namespaces are Linux only"
+    if os.geteuid() != 0:
+        return "needs root for ip netns and veth links"
+    for tool, package in (("ip", "iproute2"), ("nft", "nftables")):
+        if shutil.which(tool) is None:
+            return f"needs `{tool}` (apt-get install {package})"
+    probe = "sgprobe"
+    made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
+    if made.returncode != 0:
+        return f"ip netns add fails here: {made.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True)
+    return None
+
+
+class Built(Protocol):
+    def build(self) -> None: ...
+    def remove(self) -> None: ...
+
+
+N = TypeVar("N", bound=Built)
+
+
+def built(network: N) -> Iterator[N]:
+    """A test's namespaces and links, built, then removed whatever the test did (skipped
+    with the reason where this machine cannot have them)."""
+    reason = why_not()
+    if reason is not None:
+        pytest.skip(reason)
+    try:
+        network.build()
+        yield network
+    finally:
+        network.remove()
+
+
+def wait_port(ns: str | None, host: str, port: int, timeout: float = 60.0) -> None:
+    """Until a TCP connection to host:port from namespace `ns` (None: this one) succeeds."""
+    probe = (f"import socket; socket.create_connection(({host!r}, {port}), timeout=1).close()")
+    cmd = [sys.executable, "-c", probe]
+    if ns is not None:
+        cmd = ["ip", "netns", "exec", ns, *cmd]
+    end = time.monotonic() + timeout
+    while subprocess.run(cmd, capture_output=True, timeout=10).returncode != 0:
+        if time.monotonic() > end:
+            raise AssertionError(f"nothing listens on {host}:{port} after {timeout:g} s")
+        time.sleep(0.2)

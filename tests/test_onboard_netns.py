@@ -24,9 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from netns_links import in_ns, sh, spawn, veth
+from netns_links import built, in_ns, sh, spawn, veth, wait_port
 from scipy.spatial.distance import pdist
-from test_netns_flight import wait_port, why_not
 
 from planner.scenarios.scenario import load_scenario
 
@@ -106,15 +105,7 @@ class Network:
 
 @pytest.fixture
 def network() -> Iterator[Network]:
-    reason = why_not()
-    if reason is not None:
-        pytest.skip(reason)
-    net = Network()
-    try:
-        net.build()
-        yield net
-    finally:
-        net.remove()
+    yield from built(Network())
 
 
 def fleet_file(tmp: Path) -> tuple[Path, np.ndarray, np.ndarray]:

@@ -46,7 +46,7 @@ from planner.protocol.plan import FleetPlan, Obstacle, Plan, ReplanRequest
 from planner.protocol.zenoh_transport import (
     DropLog,
     alive_key,
-    liveliness_change,
+    note_liveliness,
     plan_key,
     received_plan,
     state_key,
@@ -202,15 +202,7 @@ class OnboardPlanner:
                 self._round_plans[plan.drone] = plan
 
     def _on_alive(self, sample: Any) -> None:
-        drone, alive = liveliness_change(sample)
-        if drone is None:
-            return
-        with self._cond:
-            if alive:
-                self._alive.add(drone)
-            else:
-                self._alive.discard(drone)
-            self._cond.notify_all()
+        note_liveliness(sample, self._alive, self._cond)
 
     # ------------------------------------------------------------------ the Planner protocol
     async def start(self) -> None:

@@ -35,7 +35,7 @@ from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.protocol.zenoh_transport import (
     DropLog,
     alive_key,
-    liveliness_change,
+    note_liveliness,
     open_session,
     plan_key,
     received_plan,
@@ -95,16 +95,9 @@ class ZenohFleet:
 
     # ------------------------------------------------------------------ zenoh's thread
     def _on_alive(self, sample: Any) -> None:
-        drone, alive = liveliness_change(sample)
-        if drone is None:
-            return
-        with self._cond:
-            if alive:
-                self._alive.add(drone)
-            else:
-                self._alive.discard(drone)
-            self._cond.notify_all()
-        logger.info("agent %d %s", drone, "alive" if alive else "gone")
+        drone = note_liveliness(sample, self._alive, self._cond)
+        if drone is not None:
+            logger.info("agent %d %s", drone, "alive" if drone in self.alive() else "gone")
 
     def _on_plan(self, sample: Any) -> None:
         report = received_plan(sample, self.fleet, self.size, self.drops)
