@@ -206,7 +206,10 @@ async def test_companions_in_namespaces_with_loss_and_a_station_blackout_fly_saf
                 proc.wait(10)
         for fleet, _ in fleets:
             await fleet.stop()
-    assert min(float(pdist(s).min()) for s in samples) >= 0.4
+    gaps = np.array([pdist(s) for s in samples])
+    k, pair = np.unravel_index(gaps.argmin(), gaps.shape)
+    assert gaps.min() >= 0.4, (f"{gaps.min():.3f} m, pair {pair} of pdist's order, "
+                               f"sample {k} of {len(samples)} (50 Hz from the start)")
     errors = np.linalg.norm(final - goals, axis=1)
     assert (errors <= 0.1).all(), errors
     assert modes == ["HOLD"] * 5  # the station's hold order at the end

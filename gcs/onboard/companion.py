@@ -204,6 +204,19 @@ class Companion:
             deadline_misses=self.station.log.deadline_misses, order=self.order,
         )
 
+    def _report_staged(self) -> None:
+        """Its last round's report again, once, with the plan that round gave it once its
+        station staged it: a report carries the plan flown before its round, and a
+        neighbour that misses the next one plans with the plan it flies (the one before
+        would be a round old, and the certificate's committed motion with it)."""
+        own, staged = self.planner.last_own, self.station.fleet.flown()[0]
+        if own is None or staged is None or own.flown is not None and (
+                own.flown.round_id, own.flown.t0) == (staged.round_id, staged.t0):
+            return
+        update = replace(own, flown=replace(staged, drone=self.drone))
+        self.planner.last_own = update
+        self.planner.publish(update)
+
     async def _report(self) -> None:
         """Its state into the planner's reports, and a report of its own while not planning."""
         last_rounds, last_round = -1, self.station.clock()
@@ -223,6 +236,8 @@ class Companion:
             if self.station.state != "flying" or now - last_round > stalled:
                 if not math.isnan(self.station.state_of(0)[0][0]):
                     self.planner.publish(self.report())
+            else:
+                self._report_staged()
             await asyncio.sleep(REPORT_PERIOD)
 
     async def run(self, stop: asyncio.Event) -> StationLog:

@@ -161,6 +161,8 @@ class OnboardPlanner:
         self.warmup_start: float | None = None
         """Monotonic time [s] of the first warm-up round's slot (set by the companion)."""
         self._warmups = 0
+        self.last_own: DroneReport | None = None
+        """Its drone's report of the last round it planned (as put)."""
         self.cost = RoundCost()
         self.counters = (0, 0)
         """(replans, deadline misses) of the companion's station, put in its reports."""
@@ -253,6 +255,7 @@ class OnboardPlanner:
         arrived = self.clock()
         own = self._own_report(request, k)
         self.publish(own)
+        self.last_own = own
         reports = self._gather(k, arrived + GATHER * deadline)
         logger.debug("round %d of drone %d: reports gathered in %.1f ms", k, self.drone,
                      1e3 * (self.clock() - arrived))
