@@ -222,3 +222,34 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     # around (their committed plans), never waited for
     assert request.adjacency[0, 1] and request.adjacency.sum() == 2
 
+
+
+def test_a_companion_puts_its_rounds_report_again_once_the_rounds_plan_is_staged() -> None:
+    """A round's report carries the plan flown before the round; once the companion's
+    station has staged the round's plan, the report is put again, once, with it (a
+    neighbour missing the next report plans with the plan the drone flies)."""
+    from types import SimpleNamespace
+
+    from gcs.onboard.companion import Companion
+
+    def hovering(round_id: int, t0: float) -> Plan:
+        return Plan(0, round_id, t0, 0.1, np.tile([[1.0, 0.3, 0.0]], (31, 1)),
+                    np.zeros((31, 3)), np.zeros((30, 3)))
+
+    put: list[DroneReport] = []
+    staged = hovering(8, 4.8)
+    planner = SimpleNamespace(last_own=None, publish=put.append)
+    companion = object.__new__(Companion)
+    companion.planner = planner  # type: ignore[assignment]
+    companion.station = SimpleNamespace(fleet=SimpleNamespace(flown=lambda: (staged,)))  # type: ignore[assignment]
+    companion.drone = 3
+    companion._report_staged()
+    assert put == []  # no round planned yet
+    planner.last_own = DroneReport(3, 8, 4.8, np.zeros(3), np.zeros(3), np.ones(3), True,
+                                   "offboard", flown=replace(hovering(7, 3.8), drone=3))
+    companion._report_staged()
+    companion._report_staged()
+    assert len(put) == 1, put
+    again = put[0]
+    assert again.round_id == 8 and again.flown is not None
+    assert (again.flown.round_id, again.flown.t0, again.flown.drone) == (8, 4.8, 3)
