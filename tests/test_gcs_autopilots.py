@@ -322,3 +322,38 @@ def test_the_shipped_arducopter_fleet_file_loads() -> None:
     config = load_fleet_config(root / "config" / "arducopter_sitl_swap.toml")
     assert [v.system_id for v in config.vehicles] == [1, 2]
     assert config.origin is not None and config.station.ready_timeout == 90.0
+
+
+async def test_offboard_start_is_asked_again_while_mavsdk_holds_no_setpoint(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """MAVSDK's NO_SETPOINT_SET (seen once with five companions on two cores, 4 s into the
+    stream): asked again, a bounded number of times; any other refusal at once."""
+    import gcs.vehicles.autopilots.base as base
+
+    monkeypatch.setattr(base, "OFFBOARD_RETRY", 0.0)
+
+    class Channel:
+        index = 3
+
+        def __init__(self, refusals: list[str]) -> None:
+            self.refusals = refusals
+            self.asked = 0
+
+        async def mavsdk(self, action: str) -> None:
+            assert action == "offboard start"
+            self.asked += 1
+            if self.refusals:
+                raise VehicleCommandError(3, action, self.refusals.pop(0))
+
+    late = Channel(["NO_SETPOINT_SET; origin: start(); params: ()"] * 2)
+    await PX4().start_offboard(late)  # type: ignore[arg-type]
+    assert late.asked == 3
+    never = Channel(["NO_SETPOINT_SET"] * 10)
+    with pytest.raises(VehicleCommandError, match="NO_SETPOINT_SET"):
+        await PX4().start_offboard(never)  # type: ignore[arg-type]
+    assert never.asked == base.OFFBOARD_TRIES
+    other = Channel(["COMMAND_DENIED"])
+    with pytest.raises(VehicleCommandError, match="COMMAND_DENIED"):
+        await PX4().start_offboard(other)  # type: ignore[arg-type]
+    assert other.asked == 1

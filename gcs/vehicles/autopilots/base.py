@@ -11,15 +11,21 @@ one vehicle and may keep what it learns from the messages it follows (`messages`
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import Sequence
 from typing import Any, Protocol
 
+from gcs.exceptions import VehicleCommandError
 from gcs.vehicles.autopilots.braking import FailsafeBraking
 from gcs.vehicles.session import Telemetry
 
 logger = logging.getLogger(__name__)
+
+OFFBOARD_TRIES = 4
+OFFBOARD_RETRY = 0.3
+"""[s] Between two offboard starts refused for want of a setpoint."""
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 LOCAL_POSITION_NED = 32
@@ -175,7 +181,18 @@ class Autopilot:
         raise NotImplementedError
 
     async def start_offboard(self, channel: AutopilotChannel) -> None:
-        await channel.mavsdk("offboard start")
+        """Offboard, asked again while MAVSDK says it holds no setpoint yet (the stream is
+        running: five companions on two cores saw NO_SETPOINT_SET 4 s after it began)."""
+        for attempt in range(OFFBOARD_TRIES):
+            try:
+                await channel.mavsdk("offboard start")
+                return
+            except VehicleCommandError as e:
+                if "NO_SETPOINT_SET" not in e.reason or attempt == OFFBOARD_TRIES - 1:
+                    raise
+                logger.warning("vehicle %d: offboard start refused (%s): again in %.1f s",
+                               channel.index, e.reason, OFFBOARD_RETRY)
+                await asyncio.sleep(OFFBOARD_RETRY)
 
     async def hold(self, channel: AutopilotChannel, streaming: bool) -> None:
         """Hold position; `streaming`: setpoints are still being sent (offboard to end)."""
