@@ -74,6 +74,8 @@ planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, th
 agent processes in central execution, and the flight then stood still for 2 s)."""
 WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
 """[s] The warm-up starts this long before the flight's epoch."""
+
+
 @dataclass
 class RoundCost:
     """What the flight's rounds (the warm-up's not counted) cost this companion.
