@@ -160,11 +160,12 @@ def requests(draw: st.DrawFn) -> ReplanRequest:
         st.tuples(*[st.integers(0, m - 1)] * m), st.tuples(*[st.integers(0, m - 1)] * m))))
     components, diameters = (None, None) if topology is None else topology
     braking = draw(st.one_of(st.none(), st.tuples(*[st.one_of(st.none(), envelopes())] * m)))
+    margins = draw(st.one_of(st.none(), hnp.arrays(np.float64, (m,), elements=st.floats(0, 1))))
     return ReplanRequest(draw(rounds), draw(finite), draw(arrays(m, 3)), draw(arrays(m, 3)),
                          draw(arrays(m, 3)), adj, draw(hnp.arrays(np.bool_, (m,))), obstacles,
                          flown, draw(st.booleans()),
                          draw(st.one_of(st.none(), st.floats(0.0, 10.0))), components,
-                         diameters, braking)
+                         diameters, braking, margins)
 
 
 @st.composite
@@ -187,6 +188,9 @@ def test_requests_round_trip(request: ReplanRequest, budget: float) -> None:
         assert getattr(r, name) == getattr(request, name)
     for name in ("positions", "velocities", "references", "adjacency", "active"):
         np.testing.assert_array_equal(getattr(r, name), getattr(request, name))
+    assert (r.margins is None) == (request.margins is None)
+    if r.margins is not None:
+        np.testing.assert_array_equal(r.margins, request.margins)
     assert len(r.obstacles) == len(request.obstacles)
     for a, b in zip(r.obstacles, request.obstacles, strict=True):
         same(a, b)  # by value: every predicted position
@@ -261,3 +265,17 @@ def test_a_bad_braking_envelope_on_the_wire_is_refused() -> None:
     with pytest.raises(WireError) as e:
         a_request((SIMULATOR_HOLD,))
     assert e.value.reason == "shape"
+
+
+def test_a_negative_margin_on_the_wire_is_refused() -> None:
+    request = ReplanRequest(3, 1.0, np.zeros((2, 3)), np.zeros((2, 3)), np.ones((2, 3)),
+                            np.array([[False, True], [True, False]]),
+                            margins=np.array([0.05, 0.0]))
+    config = PlannerConfig(horizon=4, replan_period=0.4)
+    data = wire.encode_request(wire.RequestEnvelope(request, config, 1.0), FLEET)
+    got = wire.decode_request(data, FLEET).request.margins
+    assert got is not None and list(got) == [0.05, 0.0]
+    bad = data[:-16] + struct.pack("<d", -0.05) + data[-8:]
+    with pytest.raises(WireError, match="negative margin") as e:
+        wire.decode_request(bad, FLEET)
+    assert e.value.reason == "malformed"

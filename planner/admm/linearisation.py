@@ -75,18 +75,19 @@ def _turn_towards(current: Array, target: Array, max_angle: float) -> Array:
     return _unit(out)[0]
 
 
-def reachable_turn(d0: Array, v_rel: Array, delta: float, a_rel: float, dt: float,
+def reachable_turn(d0: Array, v_rel: Array, delta: float | Array, a_rel: float, dt: float,
                    n_steps: int) -> Array:
     """Largest angle [rad] (P, n_steps) between a pair's first normal and its normal at step k
     that the pair can satisfy by then: eta_k' r >= delta is reachable from r0 = d0 only if
     eta_k' r0 >= delta - s(kT), s(t) = |v_rel| t + a_rel t^2 / 2 the most the relative
     position can move [m]. Normals that turn further ask the impossible (a crossing of the
     linearisation paths asks a pair to swap sides within a second), and the round's QP has
-    no solution."""
+    no solution. (`delta` for every pair, or per pair (P,).)"""
     dist = np.linalg.norm(d0, axis=-1)[:, None]
     t = np.arange(n_steps)[None] * dt
     s = np.linalg.norm(v_rel, axis=-1)[:, None] * t + 0.5 * a_rel * t * t
-    return np.asarray(np.arccos(np.clip((delta - s) / np.maximum(dist, _EPS), -1.0, 1.0)))
+    d = _column(delta)
+    return np.asarray(np.arccos(np.clip((d - s) / np.maximum(dist, _EPS), -1.0, 1.0)))
 
 
 def _limit_turn(eta: Array, limit: Array) -> Array:
@@ -153,11 +154,11 @@ def pair_normals(
 
 
 def unavoidable(
-    d0: Array, v_rel: Array, delta: float, a_full: Array, horizon_time: float
+    d0: Array, v_rel: Array, delta: float | Array, a_full: Array, horizon_time: float
 ) -> npt.NDArray[np.bool_]:
-    """Pairs (P,) that cannot keep `delta` [m]: they are closer already, or coasting brings them
-    closer within `horizon_time` [s] and even braking at full effort along the line of centres,
-    `a_full` (P,) [m/s^2], would not stop them in time.
+    """Pairs (P,) that cannot keep `delta` [m] (one, or one per pair): they are closer
+    already, or coasting brings them closer within `horizon_time` [s] and even braking at full
+    effort along the line of centres, `a_full` (P,) [m/s^2], would not stop them in time.
 
     Decided on the true geometry (the untilted line of centres), so that a pair sliding past
     each other is not mistaken for one that closes in.
@@ -184,14 +185,14 @@ def separation_schedule(
     eta0: Array,
     v_rel: Array,
     delta_plan: float | Array,
-    delta: float,
+    delta: float | Array,
     a_sep: float,
     dt: float,
     horizon: int,
     relaxed: npt.NDArray[np.bool_],
 ) -> Array:
     """Separation the coordination step requires, delta_ij(k), (P, N + 1) [m], for k = 0..N
-    (`delta_plan` may be given per pair and step, (P, N + 1)).
+    (`delta_plan` may be given per pair and step, (P, N + 1), and `delta` per pair, (P,)).
 
     With s(t) = eta0 . (d0 + v_rel t) + a_sep t^2 / 2, how far apart along the pair's (tilted)
     normal eta0 the pair gets by pushing apart at `a_sep` [m/s^2] from its relative position d0
@@ -210,13 +211,14 @@ def separation_floor(
     d0: Array,
     eta0: Array,
     v_rel: Array,
-    delta: float,
+    delta: float | Array,
     a_sep: float,
     dt: float,
     horizon: int,
     relaxed: npt.NDArray[np.bool_],
 ) -> Array:
-    """Distance [m] the certificate requires over each step, (P, N): delta for a pair that can
+    """Distance [m] the certificate requires over each step, (P, N) (`delta` one, or one per
+    pair (P,)): delta for a pair that can
     keep it; for an unavoidable one, the lowest value of min(delta, s(t)) over [kT, (k+1)T]
     (s is the parabola of `separation_schedule`; its vertex may fall inside a step)."""
     s0, s_dot = _along(d0, eta0, v_rel)
@@ -224,9 +226,15 @@ def separation_floor(
     vertex = -s_dot / a_sep
     t = np.clip(vertex[:, None], t_lo[None, :], t_lo[None, :] + dt)
     s = s0[:, None] + s_dot[:, None] * t + 0.5 * a_sep * t * t
-    out = np.minimum(delta, np.maximum(s, 0.0))
-    out[~relaxed] = delta
+    d = np.broadcast_to(_column(delta), s.shape)
+    out = np.minimum(d, np.maximum(s, 0.0))
+    out[~relaxed] = d[~relaxed]
     return out
+
+
+def _column(delta: float | Array) -> float | Array:
+    """A separation [m] for every pair as is, one per pair (P,) as a column (P, 1)."""
+    return delta if np.ndim(delta) == 0 else np.asarray(delta, float)[:, None]
 
 
 def _along(d0: Array, eta0: Array, v_rel: Array) -> tuple[Array, Array]:

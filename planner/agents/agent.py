@@ -157,7 +157,8 @@ class Agent:
                 for j in self.rebuilt
             }}
         coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
-                          self.neighbours, self.request.braking or ())
+                          self.neighbours, self.request.braking or (),
+                          self.request.pair_margins(i, self.neighbours))
         self.coupled = list(coupling.coupled)
         self.eta, self.delta = coupling.eta, coupling.delta
         self.w_to, self.p_nb = coupling.p_bar.copy(), coupling.p_bar.copy()
@@ -186,9 +187,10 @@ class Agent:
         avoided = self.avoidance.update(self.blocking, self.round_id)
         self.fixed, rows = round_constraints(
             self.index, self.config, self.committed, self.others, self.neighbours, avoided,
-            self.p0, self.v0, self.p_bar, self.intent, self.obstacles)
+            self.p0, self.v0, self.p_bar, self.intent, self.obstacles, self.request.margins)
         self.certifier = certificate.Certifier(
-            self.index, self.config, self.committed, self.others, self.fixed.lost
+            self.index, self.config, self.committed, self.others, self.fixed.lost,
+            self.request.pair_margins(self.index, self.others),
         )
         self.area = joined(self._world_rows, rows)
 

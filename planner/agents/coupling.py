@@ -61,6 +61,7 @@ def couple(
     hellos: Mapping[int, Hello],
     neighbours: Sequence[int],
     envelopes: Sequence[BrakingEnvelope | None] = (),
+    margins: Array | None = None,
 ) -> Coupling:
     """Drone i's coupling with its `neighbours` from their Hellos.
 
@@ -71,12 +72,16 @@ def couple(
         hellos: Every neighbour's Hello (lost ones rebuilt from the request).
         envelopes: Each drone's failsafe model (`ReplanRequest.braking`): each pair's
             separation is raised by both envelopes' widths (planner/safety/spacing.py).
+        margins: Each pair's separation [m] on top of min_separation, one per neighbour
+            (`ReplanRequest.pair_margins`; None: zeros).
     """
     n = cfg.horizon
     comm = list(neighbours)
     if not comm:
         return Coupling((), np.zeros((0, n, 3)), np.zeros((0, n)), np.zeros((0, n, 3)))
-    delta = cfg.planning_separation
+    extra = np.zeros(len(comm)) if margins is None else np.asarray(margins, float)
+    delta = cfg.planning_separation + extra
+    floor = cfg.min_separation + extra
     horizon_time = n * cfg.dt
     sign = np.array([1.0 if i < j else -1.0 for j in comm])
     p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
@@ -86,13 +91,12 @@ def couple(
     d_bar = sign[:, None, None] * (p_bar[None] - p_bar_nb)
     d0 = sign[:, None] * (p0[None] - p0_nb)
     v_rel = v0[None] - v0_nb
-    limit = reachable_turn(d0, sign[:, None] * v_rel, cfg.planning_separation,
-                           2.0 * cfg.max_acc, cfg.dt, n + 1)
+    limit = reachable_turn(d0, sign[:, None] * v_rel, delta, 2.0 * cfg.max_acc, cfg.dt, n + 1)
     eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit) * sign[:, None, None]
     d0_own = p0[None] - p0_nb
     eta0 = eta[:, 0]
     relaxed = unavoidable(
-        d0_own, v_rel, cfg.min_separation, full_effort(d0_own, cfg.max_acc), horizon_time,
+        d0_own, v_rel, floor, full_effort(d0_own, cfg.max_acc), horizon_time,
     )
     # Only pairs whose linearisation trajectories come near each other are coupled in the
     # ADMM; the certificate still checks every pair.
@@ -102,13 +106,13 @@ def couple(
         np.linalg.norm(intent[None] - intent_nb, axis=-1).min(axis=1),
     )
     keep = np.flatnonzero(closest <= delta + COUPLING_DISTANCE)
-    required: float | Array = delta
+    required = delta[keep, None]
     if any(e is not None for e in envelopes) and keep.size:
-        required = delta + failsafe_spacing(i, cfg, p_bar, v0, d_bar[keep], d0[keep],
-                                            limit[keep], sign[keep], p_bar_nb[keep],
-                                            v0_nb[keep], [comm[k] for k in keep], envelopes)
+        required = required + failsafe_spacing(
+            i, cfg, p_bar, v0, d_bar[keep], d0[keep], limit[keep], sign[keep], p_bar_nb[keep],
+            v0_nb[keep], [comm[k] for k in keep], envelopes)
     schedule = separation_schedule(
-        d0_own[keep], eta0[keep], v_rel[keep], required, cfg.min_separation, cfg.max_acc,
+        d0_own[keep], eta0[keep], v_rel[keep], required, floor[keep], cfg.max_acc,
         cfg.dt, n, relaxed[keep],
     )
     return Coupling(

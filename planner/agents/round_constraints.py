@@ -19,7 +19,7 @@ from planner.admm.obstacles import obstacle_constraints
 from planner.agents.coupling import COUPLING_DISTANCE
 from planner.agents.pacing import stops
 from planner.config import PlannerConfig
-from planner.protocol.plan import Obstacle
+from planner.protocol.plan import Obstacle, pair_margins
 from planner.safety.commitment import CommittedMotions
 from planner.safety.constraints import FixedConstraints, fixed_constraints
 
@@ -54,18 +54,19 @@ class Avoidance:
 def round_constraints(
     index: int, config: PlannerConfig, committed: CommittedMotions, others: Sequence[int],
     neighbours: Sequence[int], avoided: Sequence[int], p0: Array, v0: Array, p_bar: Array,
-    intent: Array, obstacles: Sequence[Obstacle],
+    intent: Array, obstacles: Sequence[Obstacle], margins: Array | None = None,
 ) -> tuple[FixedConstraints, AreaRows | None]:
     """The fixed constraints of drone `index` at (p0 [m], v0 [m/s]) linearised around `p_bar`
     and its `intent` (N+1, 3) [m]: `obstacles` (the request's lost vehicles), the committed
     plans of the `avoided` that are `neighbours`, the planes of the `others` that are not,
     the braking capsules and the flight area's static obstacles; and the rows of the planes
     and static obstacles for every prediction (the committed plans planned around and the
-    lost vehicles, which move, are left to the coordination step)."""
+    lost vehicles, which move, are left to the coordination step). `margins` (M,) [m]: each
+    drone's separation on top of min_separation (`ReplanRequest.margins`; None: zeros)."""
     cfg = config
     n = cfg.horizon
-    avoid = [committed[j].positions[: n + 1] for j in avoided
-             if j in committed and j in neighbours]
+    avoided = [j for j in avoided if j in committed and j in neighbours]
+    avoid = [committed[j].positions[: n + 1] for j in avoided]
     ahead = committed.extended(n + 1)
     talking = set(neighbours)
     silent = [j for j in others if j not in talking]
@@ -74,7 +75,8 @@ def round_constraints(
     fixed = fixed_constraints(
         index, cfg, p0, v0, p_bar, intent, [ob.positions[: n + 1] for ob in obstacles], avoid,
         ahead[index], silent, committed.stacked(n + 1, silent), COUPLING_DISTANCE,
-        committed.envelope(index), braking,
+        committed.envelope(index), braking, 0.0 if margins is None else float(margins[index]),
+        pair_margins(margins, index, avoided), pair_margins(margins, index, silent),
     )
     if cfg.world.obstacles:  # static obstacles, as half-spaces like the others' planes
         eta, o, delta = obstacle_constraints(cfg, cfg.world, p0, v0, p_bar, intent,

@@ -6,6 +6,7 @@ accelerations in [m/s^2], times in [s].
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,11 @@ class ReplanRequest:
             certificate then holds whichever vehicles switch to that braking, at any instant
             of the plans they fly (planner/safety/certificate.py). The station fills it from
             each vehicle's autopilot, `plan` and `sim` from the scenario's [failsafe].
+        margins: Per drone, the separation [m] its pairs keep on top of the planner's
+            min_separation, shape (M,) >= 0: drones i and j keep min_separation + margins[i]
+            + margins[j], and i keeps min_separation + margins[i] from a lost vehicle. The
+            station widens a vehicle that tracks its plans worse than its share of the
+            tracking margin (gcs.tracking.margins); None: zeros.
     """
 
     round_id: int
@@ -85,13 +91,31 @@ class ReplanRequest:
     components: tuple[int, ...] | None = None
     diameters: tuple[int, ...] | None = None
     braking: tuple[BrakingEnvelope | None, ...] | None = None
+    margins: Array | None = None
 
     @property
     def size(self) -> int:
         return int(self.positions.shape[0])
 
+    def margin(self, i: int) -> float:
+        """Drone i's separation [m] on top of min_separation (`margins`)."""
+        return 0.0 if self.margins is None else float(self.margins[i])
+
+    def pair_margins(self, i: int, others: Sequence[int]) -> Array:
+        """margins[i] + margins[j] [m] for each drone j of `others`, shape (J,)."""
+        return pair_margins(self.margins, i, others)
+
     def is_active(self, i: int) -> bool:
         return True if self.active is None else bool(self.active[i])
+
+
+def pair_margins(margins: Array | None, i: int, others: Sequence[int]) -> Array:
+    """margins[i] + margins[j] [m] for each drone j of `others`, shape (J,), from per-drone
+    `margins` (M,) (`ReplanRequest.margins`; None: zeros)."""
+    if margins is None or not len(others):
+        return np.zeros(len(others))
+    m = np.asarray(margins, float)
+    return np.asarray(m[i] + m[np.asarray(list(others), int)])
 
 
 @dataclass(frozen=True)

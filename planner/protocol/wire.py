@@ -5,13 +5,14 @@ checks; the agents' ADMM messages: planner/protocol/wire_messages.py). With N th
     PLAN        a plan record (below), the agent's count of missing messages u32 and the
                 time it spent iterating f64 [s]
     REQUEST     drones M u16, obstacles K u16, flags u8 (1 independent, 2 an iteration
-                budget, 4 the topology, 8 the braking), budget f64 [s], t0 f64 [s], iteration
-                budget f64 [s], planner settings (JSON, u16 length), positions/velocities/
-                references (M, 3), adjacency (M, M) u8, active (M) u8, with the topology
-                components (M) u16 and diameters (M) u16, obstacles (K, N+1, 3), then per
-                drone u8 (1 when a flown plan follows) and its plan record, then with the
-                braking per drone u8 (1 when an envelope follows) and the envelope: delay,
-                horizontal and vertical deceleration, jerk, spread f64
+                budget, 4 the topology, 8 the braking, 16 the margins), budget f64 [s], t0
+                f64 [s], iteration budget f64 [s], planner settings (JSON, u16 length),
+                positions/velocities/references (M, 3), adjacency (M, M) u8, active (M) u8,
+                with the topology components (M) u16 and diameters (M) u16, obstacles
+                (K, N+1, 3), then per drone u8 (1 when a flown plan follows) and its plan
+                record, then with the braking per drone u8 (1 when an envelope follows) and
+                the envelope: delay, horizontal and vertical deceleration, jerk, spread f64,
+                then with the margins (M) f64 [m]
 
     plan record: drone u16, round u32, horizon L u16, t0 f64, dt f64, candidate u8
                  (full/short/tail), certified u8, iterations u16, primal f64, dual f64,
@@ -50,7 +51,8 @@ from planner.world import World
 Array = npt.NDArray[np.float64]
 
 CANDIDATES = ("full", "short", "tail")
-INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY, HAS_BRAKING = 1, 2, 4, 8  # request flags
+INDEPENDENT, HAS_ITERATION_BUDGET, HAS_TOPOLOGY, HAS_BRAKING, HAS_MARGINS = 1, 2, 4, 8, 16
+"""The request's flags."""
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,8 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
     settings = json.dumps(_settings(cfg), separators=(",", ":")).encode("utf-8")
     topology = req.components is not None and req.diameters is not None
     flags = (INDEPENDENT * req.independent | HAS_ITERATION_BUDGET * (req.iteration_budget is
-             not None) | HAS_TOPOLOGY * topology | HAS_BRAKING * (req.braking is not None))
+             not None) | HAS_TOPOLOGY * topology | HAS_BRAKING * (req.braking is not None)
+             | HAS_MARGINS * (req.margins is not None))
     w = Writer()
     w.pack("HHBddd", m, len(req.obstacles), flags, envelope.budget, req.t0,
            0.0 if req.iteration_budget is None else req.iteration_budget)
@@ -159,6 +162,8 @@ def encode_request(envelope: RequestEnvelope, fleet: str) -> bytes:
             w.pack("B", int(env is not None))
             if env is not None:
                 w.pack("5d", *(getattr(env, f.name) for f in dataclasses.fields(env)))
+    if req.margins is not None:
+        w.array(req.margins, (m,))
     return header(REQUEST, fleet, req.round_id, 0, STATION, NOBODY, n) + w.bytes()
 
 
@@ -196,7 +201,7 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     except (UnicodeDecodeError, ValueError, TypeError, KeyError, ConfigurationError) as e:
         raise WireError("malformed", f"planner settings: {e}") from e
     n = config.horizon
-    if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_BRAKING:
+    if n != h.horizon or budget < 0 or iteration_budget < 0 or flags >= 2 * HAS_MARGINS:
         raise WireError("malformed", f"horizon {h.horizon} / settings {n}, budget {budget}, "
                         f"iteration budget {iteration_budget}, flags {flags}")
     positions, velocities, references = (r.array((m, 3)) for _ in range(3))
@@ -220,12 +225,17 @@ def decode_request(data: bytes, fleet: str) -> RequestEnvelope:
     braking: tuple[BrakingEnvelope | None, ...] | None = None
     if flags & HAS_BRAKING:
         braking = tuple(_read_envelope(r, j) for j in range(m))
+    margins = None
+    if flags & HAS_MARGINS:
+        margins = r.array((m,))
+        if (margins < 0).any():
+            raise WireError("malformed", f"a negative margin: {margins.min()} m")
     r.done()
     request = ReplanRequest(
         h.round_id, t0, positions, velocities, references, adjacency, active, obstacles,
         tuple(flown), bool(flags & INDEPENDENT),
         iteration_budget if flags & HAS_ITERATION_BUDGET else None, components, diameters,
-        braking,
+        braking, margins,
     )
     return RequestEnvelope(request, config, budget)
 

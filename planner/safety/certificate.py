@@ -245,13 +245,16 @@ class Certifier:
 
     def __init__(
         self, index: int, config: PlannerConfig, committed: CommittedMotions,
-        others: Sequence[int], lost: LostVehicles | None,
+        others: Sequence[int], lost: LostVehicles | None, margins: Array | None = None,
     ) -> None:
         self.index = index
         self.config = config
         self.committed = committed
         self.others = list(others)
         self.lost = lost
+        # each pair's separation [m]: min_separation and the pair's margins (ReplanRequest)
+        self.separations = config.min_separation + (
+            np.zeros(len(self.others)) if margins is None else np.asarray(margins, float))
         # The flight area (planner/safety/area.py): a plan that leaves it is not certified.
         self.area = AreaCheck(config.world, config.dt)
         self._pairs: dict[int, Pairs] = {}
@@ -284,14 +287,14 @@ class Certifier:
         if length not in self._pairs:
             T = self.committed.stacked(length, self.others)
             self._pairs[length] = against = pairs(
-                self.index, tail, self.others, T, cfg.min_separation, dt,
+                self.index, tail, self.others, T, self.separations, dt,
             )
             fs = None
             if self.committed.failsafes and self.others:
                 fs = failsafe_pairs(
                     self.index, tail, self.envelope, self.others,
                     committed_reach(self.committed, length, self.others, dt),
-                    against.mid, against.normal, cfg.min_separation, dt,
+                    against.mid, against.normal, self.separations, dt,
                 )
             self._failsafe[length] = fs
         if length not in self._obstacles:

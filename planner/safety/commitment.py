@@ -228,11 +228,12 @@ class Pairs:
 
 
 def pairs(
-    index: int, tail: Motion, others: Sequence[int], T: Stack, delta: float, dt: float
+    index: int, tail: Motion, others: Sequence[int], T: Stack, delta: float | Array, dt: float
 ) -> Pairs:
     """The floors and planes of `index` (committed motion `tail`) against drones `others`,
     whose committed motions of the same length are stacked in `T` (tail - T_j is the
-    canonical T_lo - T_hi up to a sign, which changes no value used here)."""
+    canonical T_lo - T_hi up to a sign, which changes no value used here); `delta` [m] is
+    every pair's separation, or each pair's (J,) (`ReplanRequest.pair_margins`)."""
     others = tuple(others)
     own = stack_motions([tail])
     if not others:  # a drone alone: nothing to be certified against
@@ -241,11 +242,12 @@ def pairs(
     d_p, d_v, d_a = (x - y for x, y in zip(own, T))
     # A pair whose looser bound keeps delta over every step has the floor delta: the exact
     # bound is computed only for the others (in a large fleet, most pairs are far apart).
-    floor = np.full(d_a.shape[:2], delta)
-    near = np.flatnonzero((clearance_floor(d_p[:, :-1], d_v[:, :-1], d_a, dt) < delta).any(-1))
+    d = np.broadcast_to(np.asarray(delta, float), (len(others),))[:, None]
+    floor = np.array(np.broadcast_to(d, d_a.shape[:2]))
+    near = np.flatnonzero((clearance_floor(d_p[:, :-1], d_v[:, :-1], d_a, dt) < d).any(-1))
     if near.size:
         floor[near] = np.minimum(
-            delta, clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
+            d[near], clearance(d_p[near, :-1], d_v[near, :-1], d_a[near], dt))
     norm = norms(d_p[:, :-1])[..., None]
     sign = np.array([1.0 if index < j else -1.0 for j in others])[:, None, None]
     north = np.array([1.0, 0.0, 0.0])

@@ -38,6 +38,7 @@ class LostVehicles:
         positions: Predicted positions (q, N + 1, 3) [m].
         d0, eta0, v_rel: Relative position [m], normal, relative velocity [m/s] now, (q, 3).
         relaxed: Which cannot be kept at min_separation even at full effort (q,).
+        margin: The drone's separation [m] on top of min_separation (`ReplanRequest.margin`).
     """
 
     positions: Array
@@ -45,6 +46,7 @@ class LostVehicles:
     eta0: Array
     v_rel: Array
     relaxed: npt.NDArray[np.bool_]
+    margin: float = 0.0
 
     def motion(self, k: int, dt: float) -> Motion:
         """Vehicle k's predicted motion: straight lines between its positions."""
@@ -56,7 +58,7 @@ class LostVehicles:
         """The distance (q, length) [m] required from each vehicle over each of `length`
         steps (only this drone can move away, at half its acceleration bound)."""
         return separation_floor(
-            self.d0, self.eta0, self.v_rel, config.min_separation,
+            self.d0, self.eta0, self.v_rel, config.min_separation + self.margin,
             0.5 * config.max_acc, config.dt, length, self.relaxed,
         )
 
@@ -86,6 +88,9 @@ def fixed_constraints(
     reach: float,
     envelope: BrakingEnvelope | None = None,
     stops: Sequence[Capsules] = (),
+    margin: float = 0.0,
+    avoid_margins: Array | None = None,
+    silent_margins: Array | None = None,
 ) -> FixedConstraints:
     """The constraints of drone `index` at state (p0 [m], v0 [m/s]) linearised around p_bar.
 
@@ -99,10 +104,17 @@ def fixed_constraints(
         envelope: This drone's failsafe model: its envelope is kept on its side of the
             planes, and clear of `stops`, the braking capsules (start, end, radius,
             active_from) of the committed motions it plans around (planner/safety/spacing.py).
+        margin: This drone's separation [m] on top of min_separation, from lost vehicles;
+            avoid_margins, silent_margins: each pair's, one per body of `avoid` and drone of
+            `silent` (`ReplanRequest.pair_margins`; None: zeros).
     """
     cfg = config
     n = cfg.horizon
     delta = cfg.planning_separation
+    extra = np.concatenate([
+        np.full(len(lost), margin),
+        np.zeros(len(avoid)) if avoid_margins is None else np.asarray(avoid_margins, float),
+    ])
     bodies = [*lost, *avoid]
     eta_parts, o_parts, delta_parts = [], [], []
     lost_vehicles = None
@@ -113,21 +125,24 @@ def fixed_constraints(
         v_rel = v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
         eta_o = pair_normals(d_bar, d0, cfg.tilt)
         e0 = eta_o[:, 0]
+        floor = cfg.min_separation + extra
         relaxed = unavoidable(
-            d0, v_rel, cfg.min_separation, full_effort(d0, cfg.max_acc, movers=1), n * cfg.dt,
+            d0, v_rel, floor, full_effort(d0, cfg.max_acc, movers=1), n * cfg.dt,
         )
         eta_parts.append(eta_o[:, 1:])
         o_parts.append(o[:, 1:])
         delta_parts.append(separation_schedule(
-            d0, e0, v_rel, delta, cfg.min_separation, 0.5 * cfg.max_acc, cfg.dt, n, relaxed
+            d0, e0, v_rel, (delta + extra)[:, None], floor, 0.5 * cfg.max_acc, cfg.dt, n,
+            relaxed,
         )[:, 1:])
         q = len(lost)
         if q:
-            lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q])
+            lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q], margin)
     if silent:
         # All the silent pairs at once, as the certificate sees them (the same floors and
         # planes, over the horizon instead of its length).
-        against = pairs(index, own, silent, silent_motions, cfg.min_separation, cfg.dt)
+        wider = np.zeros(len(silent)) if silent_margins is None else silent_margins
+        against = pairs(index, own, silent, silent_motions, cfg.min_separation + wider, cfg.dt)
         normal = against.normal[:, 1 : n + 1]
         mid = against.mid.positions[:, 1 : n + 1]
         need = 0.5 * against.floor[:, 1 : n + 1] + 0.5 * cfg.safety_margin

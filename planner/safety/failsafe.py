@@ -213,10 +213,10 @@ class FailsafePairs:
 
 def failsafe_pairs(index: int, tail: Motion, own: BrakingEnvelope | None,
                    others: Sequence[int], committed: Reach, mid: Motion, normal: Array,
-                   delta: float, dt: float) -> FailsafePairs:
+                   delta: float | Array, dt: float) -> FailsafePairs:
     """The `FailsafePairs` of drone `index` (committed motion `tail`, model `own`) against
     `others`, whose committed motions' `Reach` is `committed`; `mid` and `normal` are the
-    pairs' planes (`commitment.Pairs`)."""
+    pairs' planes (`commitment.Pairs`); `delta` [m] every pair's separation, or each's (J,)."""
     swap = np.array([j < index for j in others], dtype=bool)
     L = tail.steps
     origin = Motion(np.zeros((L + 1, 3)), np.zeros((L + 1, 3)), np.zeros((L, 3)))
