@@ -159,3 +159,28 @@ def test_a_setpoint_produces_its_acceleration_after_the_tilt_clip() -> None:
     f, tilt = math.hypot(6.0, GRAVITY), math.radians(20.0)
     assert np.allclose(produced, [f * math.sin(tilt), 0.0, f * math.cos(tilt) - GRAVITY])
     assert produced[0] < 6.0 - 1.0
+
+
+def stepped_plan(t0: float = 0.0, first: float = 1.0, then: float = -1.0) -> Plan:
+    """Two steps of 0.1 s from rest: acceleration `first`, then `then` [m/s^2] north."""
+    dt, a = 0.1, np.array([[first, 0.0, 0.0], [then, 0.0, 0.0]])
+    vel = np.vstack([np.zeros(3), np.cumsum(a * dt, axis=0)])
+    pos = np.vstack([np.zeros(3), np.cumsum(vel[:-1] * dt + 0.5 * a * dt * dt, axis=0)])
+    return Plan(0, 0, t0, dt, pos, vel, a)
+
+
+def test_the_plan_s_acceleration_is_commanded_the_lead_early() -> None:
+    """At t = 0.07 s, 0.03 s before the plan's step from +1 to -1 m/s^2: on the plan, the
+    command is the step's acceleration without a lead, the next one's with a lead of 0.06 s,
+    and a staged plan's when that one has taken over by then."""
+    plan = stepped_plan()
+    p, v, _ = plan.sample(0.07)
+    plain = compute_setpoint(plan, 0.07, p, v, 0.5, FeedbackGains())
+    assert np.allclose(plain.acceleration, [1.0, 0.0, 0.0])
+    led = FeedbackGains(lead=0.06)
+    early = compute_setpoint(plan, 0.07, p, v, 0.5, led)
+    assert np.allclose(early.acceleration, [-1.0, 0.0, 0.0])
+    assert np.allclose(early.reference, p)  # the feedback is on the plan of now
+    staged = stepped_plan(t0=0.1, first=2.0)
+    ahead = compute_setpoint(plan, 0.07, p, v, 0.5, led, ahead=staged)
+    assert np.allclose(ahead.acceleration, [2.0, 0.0, 0.0])

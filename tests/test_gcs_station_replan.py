@@ -4,6 +4,7 @@ is never flown, a plan that never arrives leaves the fleet on its last plan, goa
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from station_fakes import (
     ScriptedPlanner,
     fake_station,
@@ -192,3 +193,36 @@ def test_a_failed_replan_is_a_miss_and_the_fleet_flies_on_its_previous_plans() -
         assert gcs.log.late_plan_times == []
 
     run_virtual(main)
+
+
+@pytest.mark.parametrize("widen", [True, False])
+def test_a_vehicle_beyond_its_share_of_the_margin_widens_its_pairs_in_the_next_request(
+    widen: bool,
+) -> None:
+    """Vehicle 1 measured 0.3 m off its plan (its share of the 0.1 m tracking margin is
+    0.05 m): the next request's margins give its pairs 0.31 m more (0.3 * 1.2 - 0.05), and
+    the log counts it. With `widen_tracking_margin = false`, no margins."""
+    scenario = line_scenario()
+    planner = ScriptedPlanner(scenario.planner)
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, planner, widen_tracking_margin=widen)
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 0.6)
+            gcs.log.tracking_errors[1].append(0.3)
+            await wait_until(gcs, 1.1)  # the replan at t = 1.0
+            await gcs.finish()
+            if widen:
+                assert gcs.log.margins_widened >= 1 and gcs.log.widest_margin >= 0.31
+
+    run_virtual(main)
+    margins = planner.requests[-1].margins
+    if not widen:
+        assert all(r.margins is None for r in planner.requests)
+        return
+    assert margins is not None
+    # (the fakes come up to 0.1 m off the scripted plans, which start at 0.5 m/s from rest:
+    # vehicles 0 and 2 are widened by less)
+    assert abs(margins[1] - 0.31) < 1e-9 and max(margins[0], margins[2]) <= 0.1, margins
+    assert planner.requests[0].margins is None

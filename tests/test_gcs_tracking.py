@@ -19,6 +19,7 @@ from virtual_time import VirtualClock, run_virtual
 from gcs.streaming.host import LocalStreams
 from gcs.streaming.setpoints import FeedbackGains, compute_setpoint
 from gcs.tracking.disturbance import DisturbanceObserver, ObserverSettings
+from gcs.tracking.margins import MarginMonitor, MarginSettings
 from planner.protocol.plan import Plan
 
 RATE, SUBSTEPS = 50.0, 10
@@ -172,3 +173,24 @@ def test_the_station_removes_a_push_and_resets_when_the_vehicle_leaves_offboard(
     assert active == [False, False]
     errors, _, _ = station_pushed(observer=False)
     assert errors[0] > 0.02 and errors[1] < 0.005, errors
+
+
+def test_a_vehicle_beyond_its_share_of_the_margin_is_widened_and_relaxed_later() -> None:
+    """Tracking margin 0.1 m (0.05 m each): vehicle 1 tracked up to 0.3 m off in a period
+    gets 0.31 m (0.3 * 1.2 - 0.05, rounded up to 0.01 m) for the next `rounds` periods, then
+    none once its tracking is good again; vehicle 0, 0.04 m off, none; a vehicle beyond the
+    limit is held at the limit."""
+    monitor = MarginMonitor(3, MarginSettings(tracking_margin=0.1, rounds=2))
+    errors: list[list[float]] = [[0.01, 0.04], [0.02, 0.3, 0.1], [0.0]]
+    margins = monitor.margins(errors, 1)
+    assert margins is not None
+    assert np.allclose(margins, [0.0, 0.31, 0.0])
+    errors[1] += [0.01]
+    errors[2] += [2.0]
+    margins = monitor.margins(errors, 2)  # the 0.3 m is still within the last 2 periods
+    assert margins is not None and np.allclose(margins, [0.0, 0.31, 0.5])
+    errors[2] += [0.01]
+    margins = monitor.margins(errors, 3)
+    assert margins is not None and np.allclose(margins, [0.0, 0.0, 0.5])
+    assert monitor.margins(errors, 4) is None
+    assert monitor.widened == 2 and monitor.widest == 0.5

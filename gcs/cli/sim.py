@@ -128,6 +128,8 @@ def _print_summary(summary: dict[str, Any], out: Path) -> None:
         ),
         ("setpoints beyond the tracking margin", summary["beyond_tracking_margin"]),
         ("farthest from its plan", _worst(summary["worst_tracking"])),
+        ("margins widened / widest [m]",
+         f"{summary.get('margins_widened', 0)} / {shown(summary.get('widest_margin', 0.0))}"),
         ("replans / deadline misses", f"{summary['replans']} / {summary['deadline_misses']}"),
         (
             "plan time p50/max [ms]",

@@ -101,6 +101,12 @@ class StationConfig:
             the station supervises over zenoh: gcs.onboard).
         on_station_loss: With onboard execution, what the companions do when the station goes
             silent: "continue" their missions or "hold" where they are.
+        tracking_lead: [s] The plans' accelerations are commanded this much early, the
+            vehicles' response lag (`gcs.streaming.setpoints.FeedbackGains.lead`; the
+            simulator's attitude lag is 0.06 s).
+        widen_tracking_margin: Widen the margin of a vehicle that tracks its plans worse than
+            its share of `tracking_margin`, from its measured tracking, for the next rounds
+            (gcs.tracking.margins; logged), rather than fly it uncertified.
     """
 
     setpoint_rate: Annotated[float, Interval(gt=2, le=500)] = 50.0
@@ -135,3 +141,5 @@ class StationConfig:
     resume_after_failsafe: bool = True
     execution: Executions = "central"
     on_station_loss: StationLosses = "continue"
+    tracking_lead: Annotated[float, Interval(ge=0, le=0.5)] = 0.06
+    widen_tracking_margin: bool = True

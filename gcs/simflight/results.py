@@ -201,6 +201,8 @@ def write_sim_results(flight: SimFlight, out: Path) -> dict[str, Any]:
         "estimation_margin": log.estimation_margin,
         "stalls": log.stalls,
         "beyond_tracking_margin": log.beyond_tracking_margin,
+        "margins_widened": log.margins_widened,
+        "widest_margin": log.widest_margin,
         "worst_tracking": worst,
         "steady_state_error": log.steady_state_errors(),
         "steady_state_error_truth": steady_state_truth(t_w, p_w, flight.goals, SETTLE_WINDOW),

@@ -58,6 +58,7 @@ from gcs.station.warmup import WARMUP_ROUNDS, warm_up
 from gcs.streaming.host import LocalStreams, StreamHost
 from gcs.streaming.plan_book import PlanBook
 from gcs.streaming.process import StreamerProcess
+from gcs.tracking.margins import MarginMonitor, MarginSettings
 from gcs.vehicles.session import FLOWN_STATES, LinkState, SessionFactory, VehicleSession
 from gcs.vehicles.sessions import MavsdkSessions
 from planner.scenarios.mission import Mission
@@ -176,9 +177,11 @@ class GroundStation:
             self.time,
             cfg.resume_after_failsafe, lambda: self.health.last_stall,
         )  # fmt: skip
+        self.margins = (MarginMonitor(scenario.size, MarginSettings(cfg.tracking_margin), clock)
+                        if cfg.widen_tracking_margin else None)
         self.replanner = Replanner(
             scenario, self.fleet, self.mission, self.planner, cfg.deadline_fraction, self.log,
-            clock, self.time,
+            clock, self.time, self.margins,
         )  # fmt: skip
         self.recovery.on_resumed = lambda i: self.replanner.forget_costs()
         self.snapshots = SnapshotPublisher(self, fleet)  # published from `connect` on

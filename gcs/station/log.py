@@ -59,6 +59,8 @@ class StationLog:
         stalls: Times the loop watchdog found the station stalled and stopped the streams.
         beyond_tracking_margin: Setpoints at which the vehicle was farther from its plan
             than the tracking margin (`gcs.streaming.streamer`).
+        margins_widened: Times a vehicle's margin was widened from its measured tracking,
+            and widest_margin the largest widening [m] (`gcs.tracking.margins`).
         setpoint_latencies: [s] from each telemetry sample's arrival to the setpoint computed
             from it (the first `gcs.streaming.host.LATENCY_SAMPLES`).
         outside_area: (vehicle, why) of the vehicles kept on the ground because they were
@@ -92,6 +94,8 @@ class StationLog:
     planner_restarts: int = 0
     stalls: int = 0
     beyond_tracking_margin: int = 0
+    margins_widened: int = 0
+    widest_margin: float = 0.0
     setpoint_latencies: list[float] = field(default_factory=list)
     outside_area: list[tuple[int, str]] = field(default_factory=list)
     operator_commands: list[tuple[float, str, int, str]] = field(default_factory=list)

@@ -19,17 +19,23 @@ import dataclasses
 import logging
 from collections.abc import Callable, Sequence
 
+import numpy as np
+import numpy.typing as npt
+
 from flightmath.log_throttle import Throttle
 from gcs.exceptions import PlannerUnavailableError
 from gcs.planning.backends import Planner
 from gcs.station.fleet_state import FleetState
 from gcs.station.log import StationLog
+from gcs.tracking.margins import MarginMonitor
 from gcs.vehicles.session import VehicleSession
 from planner.config import BrakingEnvelope
 from planner.graph import adjacency
 from planner.protocol.plan import FleetPlan, Plan, ReplanRequest
 from planner.scenarios.mission import Mission
 from planner.scenarios.scenario import Scenario
+
+Array = npt.NDArray[np.float64]
 
 logger = logging.getLogger(__name__)
 
@@ -79,6 +85,7 @@ class Replanner:
         log: Where replans, misses and plan statistics are recorded.
         clock: Monotonic clock [s] (plan wall times are measured on it).
         time: Station time [s].
+        margins: Widens each vehicle's margin from its measured tracking (None: never).
     """
 
     def __init__(
@@ -91,8 +98,10 @@ class Replanner:
         log: StationLog,
         clock: Callable[[], float],
         time: Callable[[], float],
+        margins: MarginMonitor | None = None,
     ) -> None:
         self.scenario = scenario
+        self.margins = margins
         self.fleet = fleet
         self.mission = mission
         self.planner = planner
@@ -133,6 +142,7 @@ class Replanner:
             independent=self.scenario.graph.kind == "none",
             iteration_budget=self.iteration_budget(),
             braking=self.braking(),
+            margins=self.tracking_margins(),
         )
         self._round += 1
         return request
@@ -148,6 +158,16 @@ class Replanner:
             return None
         measured = planner_envelopes(self.fleet.sessions)
         return tuple(envelope if m is None else m for m in measured)
+
+    def tracking_margins(self) -> Array | None:
+        """Each vehicle's margin [m] on top of the tracking margin for the next request, from
+        its tracking since the last (`ReplanRequest.margins`; None: none widened)."""
+        if self.margins is None:
+            return None
+        out = self.margins.margins(self.log.tracking_errors, self._round)
+        self.log.margins_widened = self.margins.widened
+        self.log.widest_margin = self.margins.widest
+        return out
 
     def iteration_budget(self) -> float:
         """[s] the agents may iterate in the next round so that it is done by FINISH_BY of

@@ -122,7 +122,8 @@ def build_streamer(
     """The streamer of `sessions` with the station's settings (one home for the wiring of the
     in-process host and the streamer process)."""
     gains = FeedbackGains(
-        kp=config.kp, kd=config.kd, max_acc=config.max_acc, max_tilt=math.radians(config.max_tilt)
+        kp=config.kp, kd=config.kd, max_acc=config.max_acc, max_tilt=math.radians(config.max_tilt),
+        lead=config.tracking_lead,
     )
     observers = (
         [DisturbanceObserver(ObserverSettings(), i) for i in range(len(vehicles))]

@@ -105,6 +105,11 @@ class PlanBook:
             self.plans[i], self.pending[i] = staged, None
         return self.plans[i] if t >= 0 else None
 
+    def ahead(self, i: int, t: float) -> Plan | None:
+        """The plan vehicle i will fly at station time t [s], without staging anything."""
+        staged = self.pending[i]
+        return staged if staged is not None and t >= staged.t0 else self.plans[i]
+
     def flown(self, i: int) -> Plan | None:
         """What vehicle i flies once its staged plan has taken over."""
         staged = self.pending[i]

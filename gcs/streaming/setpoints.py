@@ -46,12 +46,19 @@ class FeedbackGains:
         kd: Velocity gain Kd in [1/s].
         max_acc: Per-axis bound on the commanded acceleration in [m/s^2].
         max_tilt: Largest roll or pitch sent to the vehicle in [rad].
+        lead: [s] The plan's acceleration is commanded this much early: the vehicle's
+            response lag (its attitude and thrust loops, the link). The plans' accelerations
+            step at every planner step; a vehicle that follows its command with a lag L flies
+            each step L late, and the velocity lost, about L times the step, is a position
+            error that only the feedback removes. For a first-order lag of time constant L,
+            commanded L early, that velocity loss is zero.
     """
 
     kp: float = 4.0
     kd: float = 3.5
     max_acc: float = 4.0
     max_tilt: float = math.radians(35.0)
+    lead: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -128,6 +135,7 @@ def compute_setpoint(
     yaw: float = 0.0,
     disturbance: Array | None = None,
     sampled: float | None = None,
+    ahead: Plan | None = None,
 ) -> Setpoint:
     """The setpoint at time t [s] for a vehicle at `position` [m] with `velocity` [m/s].
 
@@ -136,7 +144,8 @@ def compute_setpoint(
     acceleration, before its clip: offset-free tracking. `sampled` [s]: when the state was
     measured (default t): the feedback compares it with the plan at that instant (a state
     20 ms old against the plan of now reads 4 cm of error at 2 m/s that is not there), the
-    plan's acceleration is taken at t.
+    plan's acceleration is taken at t + gains.lead, from `ahead` (the plan flown then, if
+    another is staged to take over by then) or `plan`.
     """
     if plan is None:
         p_ref = np.asarray(position if hold_position is None else hold_position, float)
@@ -147,6 +156,8 @@ def compute_setpoint(
     else:
         p_ref, v_ref, _ = plan.sample(sampled)
         a_ref = plan.sample(t)[2]
+    if plan is not None and gains.lead > 0.0:
+        a_ref = (plan if ahead is None else ahead).sample(t + gains.lead)[2]
     if disturbance is None:
         a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
     else:

@@ -278,6 +278,7 @@ class Streamer:
         sp = compute_setpoint(
             plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i],
             disturbance=disturbance, sampled=sampled,
+            ahead=self.book.ahead(i, t + self.gains.lead) if plan is not None else None,
         )
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
