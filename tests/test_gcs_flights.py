@@ -32,13 +32,14 @@ SCENARIOS = ROOT / "config" / "scenarios"
 
 pytestmark = pytest.mark.timeout(150)
 
-TRACKING_P50, TRACKING_MAX = 0.02, StationConfig().tracking_margin
+TRACKING_P50, TRACKING_MAX = 0.02, 0.5 * StationConfig().tracking_margin
 """[m] How closely the simulated vehicles track their plans (|planned - measured|): the median
-well inside the planner's default tracking margin (0.1 m), the worst setpoint within it, which
-is what the separation guarantee assumes (README). The worst is one setpoint of vehicle 1 at
-t = 4.1-4.3 s of seed_custom, its size set by timing: 0.051-0.084 m over 16 flights here and
-0.081 m in one CI run (against a former bound of 0.08 m); p50 0.010-0.014 m (seed_custom),
-0.0155 m (sphere24_swap)."""
+well inside the planner's default tracking margin (0.1 m), the worst setpoint within each
+vehicle's share of it (half: the pair's margin covers both), which is what the separation
+guarantee assumes (README). With the plans' accelerations commanded `tracking_lead` early,
+seed_custom's worst is 0.021-0.024 m in five runs here, p50 0.004-0.005 m. Without the lead
+the worst was one setpoint of vehicle 1 at t = 4.1-4.3 s, 0.051-0.084 m over 16 flights and
+0.081 m in one CI run; p50 0.010-0.014 m (seed_custom), 0.0155 m (sphere24_swap)."""
 
 
 def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
@@ -58,7 +59,8 @@ def test_seed_custom_through_the_cli(tmp_path: Path) -> None:
     # |planned - measured|, so it includes the telemetry's age (up to ~0.02 m at these speeds):
     # the vehicles stay near their plans, the median well inside the margin.
     assert summary["tracking_error"]["p50"] <= TRACKING_P50
-    assert summary["tracking_error"]["max"] <= TRACKING_MAX
+    assert summary["tracking_error"]["max"] <= TRACKING_MAX, summary["worst_tracking"]
+    assert summary["beyond_tracking_margin"] == 0
     for name in (
         "truth.csv",
         "trajectories.csv",

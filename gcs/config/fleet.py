@@ -61,6 +61,10 @@
                                       # supervises over zenoh (gcs.onboard)
     on_station_loss = "continue"      # onboard: the companions "continue" or "hold" when the
                                       # station goes silent
+    tracking_lead = 0.06              # [s] the plans' accelerations commanded this early: the
+                                      # vehicles' response lag (gcs.streaming.setpoints)
+    widen_tracking_margin = true      # a vehicle off its plan by more than half the tracking
+                                      # margin has its pairs planned wider (gcs.tracking.margins)
 
     [planner]                         # as in scenarios (planner.config.PlannerConfig)
     [graph]                           # as in scenarios
