@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from planner.admm.linearisation import (
     MAX_TURN,
@@ -14,6 +15,8 @@ from planner.admm.linearisation import (
     separation_floor,
     separation_schedule,
     unavoidable,
+    widened_floor,
+    widened_schedule,
 )
 
 
@@ -139,3 +142,46 @@ def test_full_effort_along_a_diagonal_uses_every_axis() -> None:
     d0 = np.array([[1.0, 1.0, 0.0], [0.0, 0.0, 2.0]])
     np.testing.assert_allclose(full_effort(d0, 1.0), [2 * np.sqrt(2), 2.0])
     np.testing.assert_allclose(full_effort(d0, 1.0, movers=1), [np.sqrt(2), 1.0])
+
+
+vectors = hnp.arrays(np.float64, (3,), elements=st.floats(-3.0, 3.0))
+
+
+@settings(max_examples=200, deadline=None)
+@given(vectors, vectors, st.floats(0.0, 0.5))
+def test_a_widened_separation_never_lowers_a_requirement(
+    d0: np.ndarray, v_rel: np.ndarray, extra: float
+) -> None:
+    """Per-vehicle margins (ReplanRequest.margins) widen a pair's separation: its schedule and
+    its floor are never below those without the widening, though a pair that can keep
+    min_separation may be unable to keep the widened one (unavoidable against it, its plain
+    schedule would dip below min_separation: 0.37 m against 0.4 for a lost vehicle 0.45 m
+    away closing at 0.4 m/s with a margin of 0.2 m, the next test)."""
+    assume(np.linalg.norm(d0) > 1e-3)
+    delta, dt, n, a = 0.4, 0.1, 20, 2.0
+    d, v = d0[None], v_rel[None]
+    eta0 = d / np.linalg.norm(d)
+    a_full = full_effort(d, a, movers=1)
+    plain, _, base = widened_schedule(d, eta0, v, delta + 0.05, delta, np.zeros(1), 0.5 * a,
+                                      a_full, dt, n)
+    wide, relaxed, relaxed_base = widened_schedule(d, eta0, v, delta + 0.05, delta,
+                                                   np.array([extra]), 0.5 * a, a_full, dt, n)
+    assert (wide >= plain - 1e-12).all()
+    assert (relaxed_base == base).all()
+    floor = widened_floor(d, eta0, v, delta, np.zeros(1), 0.5 * a, dt, n, base, base)
+    widened = widened_floor(d, eta0, v, delta, np.array([extra]), 0.5 * a, dt, n, relaxed,
+                            relaxed_base)
+    assert (widened >= floor - 1e-12).all()
+
+
+def test_a_lost_vehicle_closing_in_keeps_min_separation_under_a_margin() -> None:
+    d0, v_rel = np.array([[0.45, 0.0, 0.0]]), np.array([[-0.4, 0.0, 0.0]])
+    eta0 = np.array([[1.0, 0.0, 0.0]])
+    a_full = full_effort(d0, 2.0, movers=1)
+    _, relaxed, base = widened_schedule(d0, eta0, v_rel, 0.45, 0.4, np.array([0.2]), 1.0,
+                                        a_full, 0.1, 20)
+    assert relaxed[0] and not base[0]  # it can keep 0.4, not 0.6
+    floor = widened_floor(d0, eta0, v_rel, 0.4, np.array([0.2]), 1.0, 0.1, 20, relaxed, base)
+    assert floor.min() >= 0.4 - 1e-12
+    # the widened floor alone (as the planner had it) let it come to 0.37 m
+    assert separation_floor(d0, eta0, v_rel, 0.6, 1.0, 0.1, 20, relaxed).min() < 0.38

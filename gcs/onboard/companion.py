@@ -96,8 +96,11 @@ class Companion:
             cfg.deadline_fraction * spec.scenario.planner.replan_period, cfg.lost_timeout,
             cfg.lost_coast,
         )  # fmt: skip
+        # (its rounds' requests are the companions', built from their reports: no station
+        # widens a vehicle's margin there, gcs.tracking.margins)
         self.station = GroundStation(
-            single_scenario(spec.scenario, spec.drone), [spec.vehicle], replace(cfg, zenoh=False),
+            single_scenario(spec.scenario, spec.drone), [spec.vehicle],
+            replace(cfg, zenoh=False, widen_tracking_margin=False),
             planner=self.planner, fleet=spec.fleet, start_gate=self._start_gate,
             warmup_rounds=WARMUP_ROUNDS,
         )  # fmt: skip

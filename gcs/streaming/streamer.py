@@ -248,7 +248,8 @@ class Streamer:
         t = self.time()
         sampled = t  # when p and v hold: now once carried along the plan
         plan = self.book.plan_at(i, t)
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v))):
+        measured_state = bool(np.all(np.isfinite(p)) and np.all(np.isfinite(v)))
+        if not measured_state:
             held = self.book.holds[i]
             p = held if held is not None else np.zeros(3)
             v = np.zeros(3)
@@ -291,7 +292,7 @@ class Streamer:
             hover.command(now, sp.thrust)
         if observer is not None and observer.active:
             observer.command(now, sp.produces(hover.value))
-        if t >= 0:
+        if t >= 0 and measured_state:  # (no state: no tracking error to record)
             error = float(np.linalg.norm(sp.reference - p))
             beyond = error > self.tracking_margin
             self.records.add(i, t, sp.acceleration, error, beyond, self.clock() - tel.position_time)

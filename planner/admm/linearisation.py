@@ -232,6 +232,38 @@ def separation_floor(
     return out
 
 
+def widened_schedule(
+    d0: Array, eta0: Array, v_rel: Array, delta_plan: float | Array, delta: float,
+    extra: Array, a_sep: float, a_full: Array, dt: float, horizon: int,
+) -> tuple[Array, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]:
+    """`separation_schedule` (P, N + 1) [m] of pairs whose separations are widened by `extra`
+    (P,) [m] (`delta_plan` + extra, `delta` + extra), and never below the unwidened one: a
+    pair that can keep `delta` but not delta + extra is not let come closer than `delta` for
+    it. Also which pairs are `unavoidable` (with `a_full` over the horizon) widened and not."""
+    horizon_time = horizon * dt
+    wide = unavoidable(d0, v_rel, delta + extra, a_full, horizon_time)
+    schedule = separation_schedule(d0, eta0, v_rel, delta_plan + _column(extra), delta + extra,
+                                   a_sep, dt, horizon, wide)
+    if not np.any(extra):
+        return schedule, wide, wide
+    base = unavoidable(d0, v_rel, delta, a_full, horizon_time)
+    unwidened = separation_schedule(d0, eta0, v_rel, delta_plan, delta, a_sep, dt, horizon, base)
+    return np.maximum(schedule, unwidened), wide, base
+
+
+def widened_floor(
+    d0: Array, eta0: Array, v_rel: Array, delta: float, extra: Array, a_sep: float, dt: float,
+    horizon: int, relaxed: npt.NDArray[np.bool_], relaxed_base: npt.NDArray[np.bool_],
+) -> Array:
+    """`separation_floor` (P, N) [m] of separations widened by `extra` (P,) [m], never below
+    the unwidened floor (`relaxed` and `relaxed_base` as `widened_schedule` returns them)."""
+    floor = separation_floor(d0, eta0, v_rel, delta + extra, a_sep, dt, horizon, relaxed)
+    if not np.any(extra):
+        return floor
+    return np.maximum(floor, separation_floor(d0, eta0, v_rel, delta, a_sep, dt, horizon,
+                                              relaxed_base))
+
+
 def _column(delta: float | Array) -> float | Array:
     """A separation [m] for every pair as is, one per pair (P,) as a column (P, 1)."""
     return delta if np.ndim(delta) == 0 else np.asarray(delta, float)[:, None]

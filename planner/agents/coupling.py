@@ -15,8 +15,7 @@ from planner.admm.linearisation import (
     full_effort,
     pair_normals,
     reachable_turn,
-    separation_schedule,
-    unavoidable,
+    widened_schedule,
 )
 from planner.admm.prediction import PredictionQP, solve_prediction
 from planner.config import BrakingEnvelope, PlannerConfig
@@ -81,8 +80,6 @@ def couple(
         return Coupling((), np.zeros((0, n, 3)), np.zeros((0, n)), np.zeros((0, n, 3)))
     extra = np.zeros(len(comm)) if margins is None else np.asarray(margins, float)
     delta = cfg.planning_separation + extra
-    floor = cfg.min_separation + extra
-    horizon_time = n * cfg.dt
     sign = np.array([1.0 if i < j else -1.0 for j in comm])
     p_bar_nb = np.stack([hellos[j].p_bar for j in comm])
     p0_nb = np.stack([hellos[j].position for j in comm])
@@ -95,9 +92,6 @@ def couple(
     eta = pair_normals(d_bar, d0, cfg.tilt, limit=limit) * sign[:, None, None]
     d0_own = p0[None] - p0_nb
     eta0 = eta[:, 0]
-    relaxed = unavoidable(
-        d0_own, v_rel, floor, full_effort(d0_own, cfg.max_acc), horizon_time,
-    )
     # Only pairs whose linearisation trajectories come near each other are coupled in the
     # ADMM; the certificate still checks every pair.
     intent_nb = np.stack([hellos[j].intent for j in comm])
@@ -106,14 +100,14 @@ def couple(
         np.linalg.norm(intent[None] - intent_nb, axis=-1).min(axis=1),
     )
     keep = np.flatnonzero(closest <= delta + COUPLING_DISTANCE)
-    required = delta[keep, None]
+    required: float | Array = cfg.planning_separation
     if any(e is not None for e in envelopes) and keep.size:
         required = required + failsafe_spacing(
             i, cfg, p_bar, v0, d_bar[keep], d0[keep], limit[keep], sign[keep], p_bar_nb[keep],
             v0_nb[keep], [comm[k] for k in keep], envelopes)
-    schedule = separation_schedule(
-        d0_own[keep], eta0[keep], v_rel[keep], required, floor[keep], cfg.max_acc,
-        cfg.dt, n, relaxed[keep],
+    schedule, _, _ = widened_schedule(
+        d0_own[keep], eta0[keep], v_rel[keep], required, cfg.min_separation, extra[keep],
+        cfg.max_acc, full_effort(d0_own[keep], cfg.max_acc), cfg.dt, n,
     )
     return Coupling(
         tuple(comm[k] for k in keep), eta[keep, 1:], schedule[:, 1:], p_bar_nb[keep, 1:].copy()

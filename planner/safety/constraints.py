@@ -19,9 +19,8 @@ import numpy.typing as npt
 from planner.admm.linearisation import (
     full_effort,
     pair_normals,
-    separation_floor,
-    separation_schedule,
-    unavoidable,
+    widened_floor,
+    widened_schedule,
 )
 from planner.config import BrakingEnvelope, PlannerConfig
 from planner.safety.commitment import Motion, Stack, pairs
@@ -39,6 +38,8 @@ class LostVehicles:
         d0, eta0, v_rel: Relative position [m], normal, relative velocity [m/s] now, (q, 3).
         relaxed: Which cannot be kept at min_separation even at full effort (q,).
         margin: The drone's separation [m] on top of min_separation (`ReplanRequest.margin`).
+        relaxed_base: Which cannot be kept at min_separation without the margin (None: as
+            `relaxed`): a widening never lowers a floor (`widened_floor`).
     """
 
     positions: Array
@@ -47,6 +48,7 @@ class LostVehicles:
     v_rel: Array
     relaxed: npt.NDArray[np.bool_]
     margin: float = 0.0
+    relaxed_base: npt.NDArray[np.bool_] | None = None
 
     def motion(self, k: int, dt: float) -> Motion:
         """Vehicle k's predicted motion: straight lines between its positions."""
@@ -57,9 +59,10 @@ class LostVehicles:
     def floors(self, length: int, config: PlannerConfig) -> Array:
         """The distance (q, length) [m] required from each vehicle over each of `length`
         steps (only this drone can move away, at half its acceleration bound)."""
-        return separation_floor(
-            self.d0, self.eta0, self.v_rel, config.min_separation + self.margin,
-            0.5 * config.max_acc, config.dt, length, self.relaxed,
+        return widened_floor(
+            self.d0, self.eta0, self.v_rel, config.min_separation,
+            np.full(self.d0.shape[0], self.margin), 0.5 * config.max_acc, config.dt, length,
+            self.relaxed, self.relaxed if self.relaxed_base is None else self.relaxed_base,
         )
 
 
@@ -125,19 +128,17 @@ def fixed_constraints(
         v_rel = v0[None] - (o[:, 1] - o[:, 0]) / cfg.dt
         eta_o = pair_normals(d_bar, d0, cfg.tilt)
         e0 = eta_o[:, 0]
-        floor = cfg.min_separation + extra
-        relaxed = unavoidable(
-            d0, v_rel, floor, full_effort(d0, cfg.max_acc, movers=1), n * cfg.dt,
+        schedule, relaxed, relaxed_base = widened_schedule(
+            d0, e0, v_rel, delta, cfg.min_separation, extra, 0.5 * cfg.max_acc,
+            full_effort(d0, cfg.max_acc, movers=1), cfg.dt, n,
         )
         eta_parts.append(eta_o[:, 1:])
         o_parts.append(o[:, 1:])
-        delta_parts.append(separation_schedule(
-            d0, e0, v_rel, (delta + extra)[:, None], floor, 0.5 * cfg.max_acc, cfg.dt, n,
-            relaxed,
-        )[:, 1:])
+        delta_parts.append(schedule[:, 1:])
         q = len(lost)
         if q:
-            lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q], margin)
+            lost_vehicles = LostVehicles(o[:q], d0[:q], e0[:q], v_rel[:q], relaxed[:q], margin,
+                                         relaxed_base[:q])
     if silent:
         # All the silent pairs at once, as the certificate sees them (the same floors and
         # planes, over the horizon instead of its length).
