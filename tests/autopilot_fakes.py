@@ -29,7 +29,7 @@ NO_GPS_FLAGS = int(EkfFlags.ATTITUDE | EkfFlags.VELOCITY_VERT | EkfFlags.CONST_P
 """Before GPS: attitude, vertical velocity, constant-position mode."""
 
 
-FLOAT_PARAMETERS = ("MOT_THST_HOVER", "GUID_TIMEOUT", "FS_GCS_TIMEOUT")
+FLOAT_PARAMETERS = ("MOT_THST_HOVER", "MOT_THST_EXPO", "GUID_TIMEOUT", "FS_GCS_TIMEOUT")
 
 
 class FakeArduCopter:
@@ -61,7 +61,7 @@ class FakeArduCopter:
         self.climbs = climbs
         self.params: dict[str, float] = {
             "GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38,
-            "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0,
+            "MOT_THST_EXPO": 0.65, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0,
             "SYSID_MYGCS": 255.0,
         }  # fmt: skip
         self.commands: list[tuple[int, tuple[float, ...]]] = []

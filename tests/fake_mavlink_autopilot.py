@@ -20,7 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 
 PARAM_TYPES = {
-    "GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9, "GUID_TIMEOUT": 9,
+    "GUID_OPTIONS": 6, "ATC_ANGLE_BOOST": 2, "MOT_THST_HOVER": 9, "MOT_THST_EXPO": 9,
+    "GUID_TIMEOUT": 9,
     "FS_GCS_ENABLE": 2, "FS_GCS_TIMEOUT": 9, "SYSID_MYGCS": 4,
     "COM_OF_LOSS_T": 9, "COM_OBL_RC_ACT": 6, "NAV_DLL_ACT": 6, "MPC_ACC_HOR": 9,
     "MPC_JERK_AUTO": 9, "MPC_ACC_UP_MAX": 9, "MPC_ACC_DOWN_MAX": 9,
@@ -50,7 +51,7 @@ class FakeAutopilot:
         self.armed = False
         self.params = {
             "GUID_OPTIONS": 0.0, "ATC_ANGLE_BOOST": 1.0, "MOT_THST_HOVER": 0.38,
-            "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0,
+            "MOT_THST_EXPO": 0.65, "GUID_TIMEOUT": 3.0, "FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0,
             "SYSID_MYGCS": 255.0,
         } if autopilot == 3 else {
             "COM_OF_LOSS_T": 1.0, "COM_OBL_RC_ACT": 0.0, "NAV_DLL_ACT": 0.0, "MPC_ACC_HOR": 3.0,

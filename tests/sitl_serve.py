@@ -65,6 +65,17 @@ def flight_end(stderr: str) -> float:
     raise AssertionError("the flight never ended: " + stderr[-3000:])
 
 
+def steady_state_errors(stderr: str) -> list[float | None]:
+    """Each vehicle's steady-state error at its goal [m] in the station's estimate, from
+    `serve`'s "done:" line (None: it never arrived)."""
+    for message in messages(stderr):
+        if message.startswith("done:") and "steady-state error at goal" in message:
+            listed = message.rsplit("steady-state error at goal", 1)[1].strip().removesuffix("m")
+            return [None if x.strip() == "None" else float(x)
+                    for x in listed.strip().strip("[]").split(",")]
+    raise AssertionError("no done: line: " + stderr[-3000:])
+
+
 @dataclass
 class Stall:
     """What `stall_in_flight` saw: the station, the horizontal motion [m] during the stall,

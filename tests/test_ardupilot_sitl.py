@@ -33,13 +33,14 @@ from ardupilot_sitl import (
     Observer,
     Sample,
     available,
+    between,
     fleet_file,
     mean_position,
     min_separation,
     serve,
     vehicle,
 )
-from sitl_serve import flight_end, messages, stall_in_flight
+from sitl_serve import flight_end, messages, stall_in_flight, steady_state_errors
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "probes"))
@@ -112,6 +113,22 @@ def copters(
             copter.stop()
 
 
+GOAL_TOLERANCE = 0.05
+"""[m] the fleet files' goal_tolerance (the default): issue 25's bound on the station's
+steady-state error at the goal and on the autopilot's own position there."""
+
+
+def at_goal(observer: Observer, goal: list[float], err: str) -> tuple[float | None, float]:
+    """(the station's steady-state error at the goal [m], from serve's done: line; the
+    farthest the autopilot's own estimate was from the goal over the flight's last `SETTLED`
+    s [m])."""
+    [station] = steady_state_errors(err)
+    end = flight_end(err)
+    own = max(float(np.linalg.norm(s.position - np.array(goal)))
+              for s in between(observer.estimate, end - SETTLED, end))
+    return station, own
+
+
 def settled(observer: Observer, goal: list[float], end: float) -> tuple[float, float]:
     """(|estimated altitude - goal's| [m], |true position - goal| [m]), means over the flight's
     last `SETTLED` s."""
@@ -138,11 +155,14 @@ def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
     assert any("GUID_OPTIONS 0 -> 8" in m for m in log)
     assert any("ATC_ANGLE_BOOST 1 -> 0" in m for m in log)
     altitude, truth = settled(observer, goal, flight_end(err))
+    station, own = at_goal(observer, goal, err)
     time.sleep(1.0)
     print(f"one vehicle (hover 0.56): altitude error {altitude:.3f} m (estimate), goal error "
-          f"{truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+          f"{truth:.2f} m (truth), steady-state {station} m (station), at most {own:.3f} m "
+          f"(its own estimate, last {SETTLED} s); exit {code}, then {observer.mode_name}")
     assert altitude <= ALTITUDE_ERROR
     assert truth <= GOAL_ERROR
+    assert station is not None and station <= GOAL_TOLERANCE and own <= GOAL_TOLERANCE
     assert observer.mode == BRAKE and copter.alive()
 
 
@@ -204,13 +224,17 @@ def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitud
     assert any("vehicle 0: arming -> taking off" in m for m in log)
     assert not any("not armable" in m for m in log)
     altitude, truth = settled(observer, goal, flight_end(err))
+    station, own = at_goal(observer, goal, err)
     time.sleep(1.0)
     print(f"arming from LAND, hover 0.22: altitude error {altitude:.3f} m (estimate), goal "
-          f"error {truth:.2f} m (truth); exit {code}, then {observer.mode_name}")  # fmt: skip
+          f"error {truth:.2f} m (truth), steady-state {station} m (station), at most "
+          f"{own:.3f} m (its own estimate, last {SETTLED} s); exit {code}, then "
+          f"{observer.mode_name}")  # fmt: skip
     # 0.6 and 1.07 m off with the former bias estimator (horizontal only); the disturbance
     # observer takes the vertical offset of the low hover thrust off too (0.083 m)
     assert altitude <= ALTITUDE_ERROR
     assert truth <= GOAL_ERROR
+    assert station is not None and station <= GOAL_TOLERANCE and own <= GOAL_TOLERANCE
     assert observer.mode == BRAKE and observer.armed and copter.alive()
 
 

@@ -12,6 +12,7 @@ from autopilot_fakes import GPS_FLAGS, NO_GPS_FLAGS, FakeArduCopter
 
 from gcs.config.fleet import load_fleet_config
 from gcs.exceptions import FleetConfigError, VehicleCommandError
+from gcs.streaming.setpoints import HoverThrustEstimator
 from gcs.vehicles.autopilots import (
     PX4,
     ArduPilot,
@@ -119,10 +120,31 @@ async def test_a_parameter_that_cannot_be_read_is_refused_by_name() -> None:
 async def test_a_hover_thrust_far_from_mot_thst_hover_is_warned(
     caplog: pytest.LogCaptureFixture,
 ) -> None:
+    """... and the vehicle's own is what the setpoints start from (Telemetry.hover_thrust),
+    read again after its takeoff, in which it learns it; MOT_THST_EXPO is read and logged."""
     adapter = ArduPilot(hover_thrust=0.56)
-    with caplog.at_level(logging.WARNING):
-        await adapter.configure(FakeArduCopter(adapter))
+    fake = FakeArduCopter(adapter)
+    with caplog.at_level(logging.INFO):
+        await adapter.configure(fake)
     assert "hover_thrust 0.56 in the fleet file, MOT_THST_HOVER 0.38" in caplog.text
+    assert "MOT_THST_EXPO 0.65" in caplog.text
+    assert fake.telemetry.hover_thrust == pytest.approx(0.38)
+    fake.params["MOT_THST_HOVER"] = 2.0  # no hover thrust: the one before stays
+    assert await adapter.read_hover_thrust(fake) is None
+    assert fake.telemetry.hover_thrust == pytest.approx(0.38)
+
+
+def test_the_setpoints_start_from_the_vehicle_s_own_hover_thrust() -> None:
+    """`HoverThrustEstimator.adopt`: the vehicle's value, once per value it reports (an online
+    estimate refined since is kept until the vehicle reports a new one)."""
+    hover = HoverThrustEstimator(0.56)
+    hover.adopt(0.38)
+    assert hover.value == pytest.approx(0.38)
+    hover.value = 0.40  # refined online
+    hover.adopt(0.38)
+    assert hover.value == pytest.approx(0.40)
+    hover.adopt(0.39)
+    assert hover.value == pytest.approx(0.39)
 
 
 # --- fault: arming from LAND fails for good --------------------------------------------------

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from station_fakes import ScriptedPlanner, fake_station, line_scenario, wait_until
@@ -194,3 +195,26 @@ def test_a_vehicle_beyond_its_share_of_the_margin_is_widened_and_relaxed_later()
     assert margins is not None and np.allclose(margins, [0.0, 0.0, 0.5])
     assert monitor.margins(errors, 4) is None
     assert monitor.widened == 2 and monitor.widest == 0.5
+
+
+def test_the_streams_fly_the_vehicle_s_own_hover_thrust_where_it_reports_one() -> None:
+    """Vehicle 1 reports its own hover thrust (as ArduCopter's MOT_THST_HOVER, read by its
+    adapter into Telemetry.hover_thrust): its setpoints are made with it from then on; vehicle
+    0, which reports none, keeps the fleet file's (the fakes' 0.5)."""
+    scenario = line_scenario(2, duration=2.0)
+    seen: list[list[float]] = []
+
+    async def main(clock: VirtualClock) -> None:
+        gcs, _ = fake_station(scenario, clock, ScriptedPlanner(scenario.planner))
+        async with gcs:
+            await gcs.start()
+            await wait_until(gcs, 0.5)
+            seen.append(gcs.streams.hover_thrusts())
+            gcs.links[1].telemetry.hover_thrust = 0.42
+            await wait_until(gcs, 1.0)
+            seen.append(gcs.streams.hover_thrusts())
+            await gcs.finish()
+
+    run_virtual(main)
+    assert seen[0] == [0.5, 0.5]
+    assert seen[1] == [0.5, pytest.approx(0.42)]

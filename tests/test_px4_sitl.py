@@ -31,7 +31,7 @@ from px4_sitl import (
     mean_position,
     min_separation,
 )
-from sitl_serve import flight_end, messages, stall_in_flight
+from sitl_serve import flight_end, messages, stall_in_flight, steady_state_errors
 
 from gcs.ports import free_tcp_port
 
@@ -190,7 +190,9 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
     assert any("estimation margin" in m and "reported" in m and "planned separation" in m
                for m in log)
     [settled], [held] = goal_errors([truth], [goal], err)
-    print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held")
+    station = steady_state_errors(err)
+    print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held; "
+          f"steady-state {station} m (station)")
     assert settled < GOAL_ERROR and held < HELD_ERROR
 
 
@@ -214,9 +216,11 @@ def test_two_vehicles_swap_places_with_separation_on_the_truth(
     assert flying, err[-3000:]
     separation = min_separation(truth0, truth1, t0, t1)
     settled, held = goal_errors([truth0, truth1], goals, err)
+    station = steady_state_errors(err)
     print(
         f"swap: truth min separation {separation:.2f} m, goal errors {np.round(settled, 2)} m "
-        f"flying, {np.round(held, 2)} m held; exit {proc.returncode}"
+        f"flying, {np.round(held, 2)} m held; steady-state {station} m (station); exit "
+        f"{proc.returncode}"
     )
     assert separation >= MIN_SEPARATION
     assert modes == ["HOLD", "HOLD"]

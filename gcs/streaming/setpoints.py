@@ -189,11 +189,20 @@ class HoverThrustEstimator:
         delay: float = 0.05,
     ) -> None:
         self.value = float(initial)
+        self.adopted = math.nan
+        """The vehicle's own estimate last taken (`adopt`)."""
         self.tau = tau
         self.bounds = bounds
         self.delay = delay
         self._commands = _Commands()
         self._last: tuple[float, Array] | None = None
+
+    def adopt(self, own: float) -> None:
+        """Take the vehicle's own hover-thrust estimate `own` (normalised) as the estimate, once
+        per value it reports (it learns its own in flight: ArduCopter's MOT_THST_HOVER)."""
+        if own != self.adopted:
+            self.adopted = own
+            self.value = float(np.clip(own, *self.bounds))
 
     def command(self, t: float, thrust: float) -> None:
         """Record the normalised thrust sent at time t [s]."""

@@ -268,6 +268,8 @@ class Streamer:
             sampled = t - max(age, 0.0)  # p and v are as measured, `age` ago
         self._released_stale[i] = False
         hover = self.hover[i]
+        if math.isfinite(tel.hover_thrust):  # the vehicle's own, where it reports one
+            hover.adopt(tel.hover_thrust)
         if self.estimate:
             hover.observe(tel.position_time, v)
         disturbance = None

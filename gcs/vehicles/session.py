@@ -68,6 +68,9 @@ class Telemetry:
             the trace of ODOMETRY's position covariance), NaN where the autopilot reports none.
         gps_correction: Added to the global position [m] (x north, y east, z up) in the fleet
             frame (gcs.estimation.gps_correction), zero unless the station corrects it.
+        hover_thrust: The autopilot's own hover-thrust estimate, in the station's normalised
+            thrust (ArduCopter's MOT_THST_HOVER, which it learns in flight), NaN where it
+            reports none: the setpoints start from it (gcs.streaming.streamer).
     """
 
     position_ned: Array = field(default_factory=lambda: np.full(3, np.nan))
@@ -84,6 +87,7 @@ class Telemetry:
     global_position: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     position_accuracy: float = math.nan
     gps_correction: Array = field(default_factory=lambda: np.zeros(3))
+    hover_thrust: float = math.nan
 
     @property
     def airborne(self) -> bool:

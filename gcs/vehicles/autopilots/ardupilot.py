@@ -58,6 +58,8 @@ STOP_TYPE_MASK = 0b0000_1101_1100_0111
 yaw rate ignored: the heading is kept)."""
 STOP_TIME = 0.5
 """[s] a climbing vehicle is given to stop (zero velocity target) before BRAKE."""
+HOVER_THRUST_RANGE = (0.125, 0.6875)
+"""ArduCopter's bounds of MOT_THST_HOVER (AP_MOTORS_THST_HOVER_MIN, _MAX)."""
 MODE_TIMEOUT = 5.0
 """[s] for a mode change (or arming) to show in the HEARTBEAT."""
 TAKEOFF_TOLERANCE = 0.15
@@ -233,22 +235,37 @@ class ArduPilot(Autopilot):
         # its GCS failsafe is what switches it out of GUIDED (GUID_TIMEOUT only levels it)
         self.loss_timeout = values["FS_GCS_TIMEOUT"]
         try:
+            expo = await channel.get_param("MOT_THST_EXPO", integer=False)
+        except VehicleCommandError:
+            expo = float("nan")
+        hover = await self.read_hover_thrust(channel)
+        if hover is None:
+            return
+        logger.log(
+            logging.WARNING if abs(hover - self.hover_thrust) > 0.05 else logging.INFO,
+            "vehicle %d (ArduPilot): hover_thrust %.2f in the fleet file, MOT_THST_HOVER %.2f "
+            "on the vehicle: flown from the vehicle's (it learns it in flight); MOT_THST_EXPO "
+            "%.2f (ArduPilot linearises its motors' thrust with it: the throttle sent is "
+            "thrust, not corrected again here)",
+            channel.index, self.hover_thrust, hover, expo,
+        )  # fmt: skip
+
+    async def read_hover_thrust(self, channel: AutopilotChannel) -> float | None:
+        """MOT_THST_HOVER, ArduCopter's own hover throttle (learnt in flight with
+        MOT_HOVER_LEARN): in GUIDED with GUID_OPTIONS bit 3 the station's normalised hover
+        thrust, kept in `channel.telemetry.hover_thrust` for the setpoints (None: not read)."""
+        try:
             hover = await channel.get_param("MOT_THST_HOVER", integer=False)
         except VehicleCommandError:
-            return
-        level = logging.WARNING if abs(hover - self.hover_thrust) > 0.05 else logging.INFO
-        logger.log(
-            level,
-            "vehicle %d (ArduPilot): hover_thrust %.2f in the fleet file, MOT_THST_HOVER %.2f "
-            "on the vehicle%s",
-            channel.index,
-            self.hover_thrust,
-            hover,
-            ": give hover_thrust that value, or station.estimate_hover_thrust = true to have "
-            "it corrected in flight"
-            if level == logging.WARNING
-            else "",
-        )
+            return None
+        if not HOVER_THRUST_RANGE[0] <= hover <= HOVER_THRUST_RANGE[1]:
+            logger.warning(
+                "vehicle %d (ArduPilot): MOT_THST_HOVER %.3f is no hover thrust: the fleet "
+                "file's %.2f is flown", channel.index, hover, self.hover_thrust,
+            )  # fmt: skip
+            return None
+        channel.telemetry.hover_thrust = hover
+        return hover
 
     # --- modes -----------------------------------------------------------------------------
 
@@ -303,6 +320,14 @@ class ArduPilot(Autopilot):
         self.taking_off = True
         await self._climb(channel, z_start, altitude, timeout)
         self.taking_off = False
+        # it learnt its hover throttle in its own takeoff (MOT_HOVER_LEARN)
+        before = tel.hover_thrust
+        hover = await self.read_hover_thrust(channel)
+        if hover is not None:
+            logger.info(
+                "vehicle %d (ArduPilot): MOT_THST_HOVER %.3f after its takeoff (%.3f before)",
+                channel.index, hover, before,
+            )  # fmt: skip
 
     async def _climb(
         self, channel: AutopilotChannel, z_start: float, altitude: float, timeout: float
