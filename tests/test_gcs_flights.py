@@ -96,6 +96,10 @@ async def test_lost_vehicle_and_failsafe_are_reported_and_planned_around(tmp_pat
     (17 % too low). One flight for both (each is 15 s of real time)."""
     from sim.params import VehicleParams
 
+    # (the vehicles sag together 0.23-0.29 m below their plans until the hover thrust is
+    # learnt: measured from the fleet's common offset, no margin is widened for it;
+    # gcs.tracking.margins widened every vehicle 0.3 m from its own, and drones 1, 3 and 4
+    # ended 0.2-0.6 m short, tangled)
     scenario = load_scenario(SCENARIOS / "seed_custom.toml")
     events: list[Event] = [Kill(3.0, 2), SwitchToHold(5.0, 0)]
     summary = await fly_scenario(

@@ -159,6 +159,8 @@ def test_write_sim_results_summary_and_files(tmp_path: Path) -> None:
         "estimation_margin",
         "stalls",
         "beyond_tracking_margin",
+        "margins_widened",
+        "widest_margin",
         "worst_tracking",
         "steady_state_error",
         "steady_state_error_truth",

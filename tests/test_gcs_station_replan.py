@@ -200,8 +200,9 @@ def test_a_vehicle_beyond_its_share_of_the_margin_widens_its_pairs_in_the_next_r
     widen: bool,
 ) -> None:
     """Vehicle 1 measured 0.3 m off its plan (its share of the 0.1 m tracking margin is
-    0.05 m): the next request's margins give its pairs 0.31 m more (0.3 * 1.2 - 0.05), and
-    the log counts it. With `widen_tracking_margin = false`, no margins."""
+    0.05 m): the next request's margins give its pairs about 0.31 m more (0.3 * 1.2 - 0.05,
+    from the fleet's common offset), and the log counts it. With `widen_tracking_margin =
+    false`, no margins."""
     scenario = line_scenario()
     planner = ScriptedPlanner(scenario.planner)
 
@@ -210,7 +211,8 @@ def test_a_vehicle_beyond_its_share_of_the_margin_widens_its_pairs_in_the_next_r
         async with gcs:
             await gcs.start()
             await wait_until(gcs, 0.6)
-            gcs.log.tracking_errors[1].append(0.3)
+            # across the line the fleet flies (the fakes lag their plans along it)
+            gcs.log.tracking_offsets[1].append((0.0, 0.3, 0.0))
             await wait_until(gcs, 1.1)  # the replan at t = 1.0
             await gcs.finish()
             if widen:
@@ -224,5 +226,5 @@ def test_a_vehicle_beyond_its_share_of_the_margin_widens_its_pairs_in_the_next_r
     assert margins is not None
     # (the fakes come up to 0.1 m off the scripted plans, which start at 0.5 m/s from rest:
     # vehicles 0 and 2 are widened by less)
-    assert abs(margins[1] - 0.31) < 1e-9 and max(margins[0], margins[2]) <= 0.1, margins
+    assert 0.31 <= margins[1] <= 0.36 and max(margins[0], margins[2]) <= 0.1, margins
     assert planner.requests[0].margins is None

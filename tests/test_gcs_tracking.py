@@ -9,6 +9,7 @@ the observer fed as the streamer feeds it (the velocity before, what was sent af
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -177,23 +178,30 @@ def test_the_station_removes_a_push_and_resets_when_the_vehicle_leaves_offboard(
 
 
 def test_a_vehicle_beyond_its_share_of_the_margin_is_widened_and_relaxed_later() -> None:
-    """Tracking margin 0.1 m (0.05 m each): vehicle 1 tracked up to 0.3 m off in a period
-    gets 0.31 m (0.3 * 1.2 - 0.05, rounded up to 0.01 m) for the next `rounds` periods, then
-    none once its tracking is good again; vehicle 0, 0.04 m off, none; a vehicle beyond the
-    limit is held at the limit."""
+    """Tracking margin 0.1 m (0.05 m each): a sag every vehicle shares widens none; vehicle 1
+    0.3 m off beyond it gets 0.31 m (0.3 * 1.2 - 0.05, rounded up to 0.01 m) for the next
+    `rounds` periods, then none once it tracks again; a vehicle beyond the limit is held at
+    the limit."""
     monitor = MarginMonitor(3, MarginSettings(tracking_margin=0.1, rounds=2))
-    errors: list[list[float]] = [[0.01, 0.04], [0.02, 0.3, 0.1], [0.0]]
-    margins = monitor.margins(errors, 1)
-    assert margins is not None
-    assert np.allclose(margins, [0.0, 0.31, 0.0])
-    errors[1] += [0.01]
-    errors[2] += [2.0]
-    margins = monitor.margins(errors, 2)  # the 0.3 m is still within the last 2 periods
-    assert margins is not None and np.allclose(margins, [0.0, 0.31, 0.5])
-    errors[2] += [0.01]
-    margins = monitor.margins(errors, 3)
-    assert margins is not None and np.allclose(margins, [0.0, 0.0, 0.5])
-    assert monitor.margins(errors, 4) is None
+    offsets: list[list[tuple[float, float, float]]] = [[], [], []]
+    times: list[list[float]] = [[], [], []]
+
+    def period(k: int, **beside: float) -> Any:
+        for i in range(3):  # two setpoints each, 0.1 s apart, 5 ms from one vehicle to the next
+            for t in (0.5 * k, 0.5 * k + 0.1):
+                times[i].append(t + 0.005 * i)
+                # all sag, deeper and deeper; some are also off to the side
+                offsets[i].append((beside.get(f"v{i}", 0.0), 0.0, 0.1 + 0.4 * t))
+        return monitor.margins(times, offsets, k)
+
+    assert period(0) is None  # they sag together: as far apart as planned
+    margins = period(1, v1=0.3)
+    assert margins is not None and np.allclose(margins, [0.0, 0.31, 0.0]), margins
+    margins = period(2, v2=2.0)  # the 0.3 m is still within the last 2 periods
+    assert margins is not None and np.allclose(margins, [0.0, 0.31, 0.5]), margins
+    margins = period(3)
+    assert margins is not None and np.allclose(margins, [0.0, 0.0, 0.5]), margins
+    assert period(4) is None
     assert monitor.widened == 2 and monitor.widest == 0.5
 
 

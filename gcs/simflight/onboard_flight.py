@@ -274,6 +274,7 @@ def merge_logs(logs: Sequence[StationLog | None], scenario: Scenario) -> Station
         merged.setpoint_times[i] = log.setpoint_times[0]
         merged.commanded[i] = log.commanded[0]
         merged.tracking_errors[i] = log.tracking_errors[0]
+        merged.tracking_offsets[i] = log.tracking_offsets[0]
         merged.settling[i] = log.settling[0]
         merged.setpoint_latencies += log.setpoint_latencies
         for key, value in log.longest_stall.items():

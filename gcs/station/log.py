@@ -52,6 +52,7 @@ class StationLog:
         setpoint_times: Per vehicle, station times of the setpoints sent [s].
         commanded: Per vehicle, commanded accelerations (fleet frame) [m/s^2], one per setpoint.
         tracking_errors: Per vehicle, |p_ref - p| at each setpoint [m].
+        tracking_offsets: Per vehicle, p_ref - p at each setpoint (fleet frame) [m].
         late_plan_times: Planner wall time of the replans that missed their deadline [s].
         estimation_margin: Added to the planner's separation for estimation error [m]
             (`gcs.estimation.margin`), NaN before the flight.
@@ -89,6 +90,7 @@ class StationLog:
     setpoint_times: list[list[float]] = field(default_factory=list)
     commanded: list[list[tuple[float, float, float]]] = field(default_factory=list)
     tracking_errors: list[list[float]] = field(default_factory=list)
+    tracking_offsets: list[list[tuple[float, float, float]]] = field(default_factory=list)
     late_plan_times: list[float] = field(default_factory=list)
     estimation_margin: float = math.nan
     planner_restarts: int = 0
@@ -109,6 +111,7 @@ class StationLog:
             setpoint_times=[[] for _ in range(size)],
             commanded=[[] for _ in range(size)],
             tracking_errors=[[] for _ in range(size)],
+            tracking_offsets=[[] for _ in range(size)],
             settling=[GoalSettling(goal_tolerance) for _ in range(size)],
         )
 

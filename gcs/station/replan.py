@@ -164,7 +164,8 @@ class Replanner:
         its tracking since the last (`ReplanRequest.margins`; None: none widened)."""
         if self.margins is None:
             return None
-        out = self.margins.margins(self.log.tracking_errors, self._round)
+        out = self.margins.margins(self.log.setpoint_times, self.log.tracking_offsets,
+                                   self._round)
         self.log.margins_widened = self.margins.widened
         self.log.widest_margin = self.margins.widest
         return out

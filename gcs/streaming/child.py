@@ -73,10 +73,11 @@ class BufferedRecords:
         self.rows: list[list[tuple[float, ...]]] = [[] for _ in range(size)]
         self.beyond = 0
 
-    def add(self, i: int, t: float, acceleration: Array, error: float, beyond: bool,
+    def add(self, i: int, t: float, acceleration: Array, offset: Array, beyond: bool,
             latency: float) -> None:
-        a = acceleration
-        self.rows[i].append((t, float(a[0]), float(a[1]), float(a[2]), error, latency))
+        a, o = acceleration, offset
+        self.rows[i].append((t, float(a[0]), float(a[1]), float(a[2]), latency, float(o[0]),
+                             float(o[1]), float(o[2])))
         self.beyond += int(beyond)
 
     def drain(self, streamer: Streamer) -> Records:

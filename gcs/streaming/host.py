@@ -39,6 +39,7 @@ class SetpointLog(Protocol):
     setpoint_times: list[list[float]]
     commanded: list[list[tuple[float, float, float]]]
     tracking_errors: list[list[float]]
+    tracking_offsets: list[list[tuple[float, float, float]]]
     beyond_tracking_margin: int
     stalls: int
     setpoint_latencies: list[float]
@@ -54,7 +55,7 @@ class LogRecords:
     def __init__(self, log: SetpointLog) -> None:
         self.log = log
 
-    def add(self, i: int, t: float, acceleration: Array, error: float, beyond: bool,
+    def add(self, i: int, t: float, acceleration: Array, offset: Array, beyond: bool,
             latency: float) -> None:
         log = self.log
         log.setpoint_times[i].append(t)
@@ -62,7 +63,9 @@ class LogRecords:
             log.setpoint_latencies.append(latency)
         a = acceleration
         log.commanded[i].append((float(a[0]), float(a[1]), float(a[2])))
-        log.tracking_errors[i].append(error)
+        o = offset
+        log.tracking_errors[i].append(float(np.linalg.norm(o)))
+        log.tracking_offsets[i].append((float(o[0]), float(o[1]), float(o[2])))
         if beyond:
             log.beyond_tracking_margin += 1
 

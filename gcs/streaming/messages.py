@@ -88,8 +88,9 @@ class StateChanged:
 @dataclass(frozen=True)
 class Records:
     """Setpoints sent since the last `Records`: per vehicle (t [s], acceleration (3,) [m/s^2],
-    error [m], latency [s]) rows, the count beyond the tracking margin, the hover thrusts now,
-    the streamer loop's longest pause so far [s] and the streamer process's CPU time [s]."""
+    latency [s], offset from its plan (3,) [m]) rows, the count beyond the tracking margin,
+    the hover thrusts now, the streamer loop's longest pause so far [s] and the streamer
+    process's CPU time [s]."""
 
     rows: tuple[tuple[tuple[float, ...], ...], ...]
     beyond: int

@@ -259,10 +259,11 @@ class StreamerProcess:
     def _merge(self, records: Records) -> None:
         log = self.log
         for i, rows in enumerate(records.rows):
-            for t, ax, ay, az, error, latency in rows:
+            for t, ax, ay, az, latency, ox, oy, oz in rows:
                 log.setpoint_times[i].append(t)
                 log.commanded[i].append((ax, ay, az))
-                log.tracking_errors[i].append(error)
+                log.tracking_errors[i].append(math.sqrt(ox * ox + oy * oy + oz * oz))
+                log.tracking_offsets[i].append((ox, oy, oz))
                 if len(log.setpoint_latencies) < LATENCY_SAMPLES:
                     log.setpoint_latencies.append(latency)
         log.beyond_tracking_margin += records.beyond

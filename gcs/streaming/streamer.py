@@ -69,11 +69,11 @@ GAP = 0.15
 class SetpointRecords(Protocol):
     """Where the setpoints sent are recorded (from station time 0 on)."""
 
-    def add(self, i: int, t: float, acceleration: Array, error: float, beyond: bool,
+    def add(self, i: int, t: float, acceleration: Array, offset: Array, beyond: bool,
             latency: float) -> None:
-        """Vehicle i's setpoint at station time t [s]: commanded acceleration [m/s^2], distance
-        from its plan [m], whether that is beyond the tracking margin, and how long after its
-        telemetry sample arrived it was sent [s]."""
+        """Vehicle i's setpoint at station time t [s]: commanded acceleration [m/s^2], its plan
+        less where it was (3,) [m] (its norm, the tracking error), whether that is beyond the
+        tracking margin, and how long after its telemetry sample arrived it was sent [s]."""
 
 
 class Streamer:
@@ -295,9 +295,11 @@ class Streamer:
         if observer is not None and observer.active:
             observer.command(now, sp.produces(hover.value))
         if t >= 0 and measured_state:  # (no state: no tracking error to record)
-            error = float(np.linalg.norm(sp.reference - p))
+            offset = sp.reference - p
+            error = float(np.linalg.norm(offset))
             beyond = error > self.tracking_margin
-            self.records.add(i, t, sp.acceleration, error, beyond, self.clock() - tel.position_time)
+            self.records.add(i, t, sp.acceleration, offset, beyond,
+                             self.clock() - tel.position_time)
             if beyond:
                 self._throttle.warning(
                     "beyond margin",
