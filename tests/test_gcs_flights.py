@@ -245,4 +245,3 @@ async def test_sphere24_swap(tmp_path: Path) -> None:
     # request's iteration budget (gcs.station.replan.ITERATION_SHARE) stops the agents in time, so
     # the rounds make their deadline and the fleet gets through.
     assert all(summary["reached"]), summary["goal_error"]
-
