@@ -140,7 +140,9 @@ def settled(observer: Observer, goal: list[float], end: float) -> tuple[float, f
 def test_start_before_gps_lock_waits_then_flies_to_a_goal_and_holds(
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
-    """Also the thrust semantics: hover_thrust 0.56 (the truth is 0.38) in throttle mode."""
+    """Also the thrust semantics: hover_thrust 0.56 in the fleet file (the truth is 0.38) in
+    throttle mode, where the station flies ArduCopter's own MOT_THST_HOVER (issue 25: it
+    settles within goal_tolerance in the station's estimate and in its own)."""
     copter, observer = copters[0]
     assert not observer.ekf_flags & 16, "GPS already in use: the start is not before GPS lock"
     goal = [1.0, 0.0, 2.5]
@@ -211,8 +213,9 @@ def test_arming_from_land_with_a_low_hover_thrust_still_reaches_the_goal_altitud
     copters: list[tuple[ArduCopter, Observer]], tmp_path: Path
 ) -> None:
     """MAVSDK's arm switches LAND to BRAKE, where ArduPilot refuses to arm: the adapter goes
-    through GUIDED. Then the thrust semantics with hover_thrust 0.22 (the truth is 0.38). One
-    flight for both: each is a serve of its own otherwise (20 s of SITL time)."""
+    through GUIDED. Then the thrust semantics with hover_thrust 0.22 in the fleet file (the
+    truth is 0.38; the station flies MOT_THST_HOVER, read again after its takeoff). One flight
+    for both: each is a serve of its own otherwise (20 s of SITL time)."""
     copter, observer = copters[1]
     observer.set_mode(LAND)
     observer.wait(lambda: observer.mode == LAND and not observer.armed, 40.0, "landed")
