@@ -49,6 +49,20 @@ LATENCY_SAMPLES = 200_000
 """Telemetry-to-setpoint latencies kept for the summary (a flight of 24 vehicles for 2 min)."""
 
 
+def log_setpoint(log: SetpointLog, i: int, t: float, acceleration: tuple[float, float, float],
+                 offset: tuple[float, float, float], latency: float) -> None:
+    """Vehicle i's setpoint at station time t [s] into `log`: its commanded acceleration
+    [m/s^2], its plan less where it was [m] (and that distance, its tracking error) and its
+    latency [s] (the first `LATENCY_SAMPLES`). The one way a setpoint enters the log, from
+    the station's loop (`LogRecords`) or from the streamer process's records."""
+    log.setpoint_times[i].append(t)
+    if len(log.setpoint_latencies) < LATENCY_SAMPLES:
+        log.setpoint_latencies.append(latency)
+    log.commanded[i].append(acceleration)
+    log.tracking_errors[i].append(math.hypot(*offset))
+    log.tracking_offsets[i].append(offset)
+
+
 class LogRecords:
     """`SetpointRecords` appended to the station's log."""
 
@@ -57,17 +71,11 @@ class LogRecords:
 
     def add(self, i: int, t: float, acceleration: Array, offset: Array, beyond: bool,
             latency: float) -> None:
-        log = self.log
-        log.setpoint_times[i].append(t)
-        if len(log.setpoint_latencies) < LATENCY_SAMPLES:
-            log.setpoint_latencies.append(latency)
-        a = acceleration
-        log.commanded[i].append((float(a[0]), float(a[1]), float(a[2])))
-        o = offset
-        log.tracking_errors[i].append(float(np.linalg.norm(o)))
-        log.tracking_offsets[i].append((float(o[0]), float(o[1]), float(o[2])))
+        a, o = acceleration, offset
+        log_setpoint(self.log, i, t, (float(a[0]), float(a[1]), float(a[2])),
+                     (float(o[0]), float(o[1]), float(o[2])), latency)
         if beyond:
-            log.beyond_tracking_margin += 1
+            self.log.beyond_tracking_margin += 1
 
 
 class StreamHost(Protocol):

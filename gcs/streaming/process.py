@@ -39,7 +39,7 @@ from gcs.config.vehicles import VehicleConfig
 from gcs.exceptions import GcsError
 from gcs.streaming import child
 from gcs.streaming.board import TelemetryBoard
-from gcs.streaming.host import LATENCY_SAMPLES, SetpointLog
+from gcs.streaming.host import SetpointLog, log_setpoint
 from gcs.streaming.messages import (
     Book,
     Call,
@@ -260,12 +260,7 @@ class StreamerProcess:
         log = self.log
         for i, rows in enumerate(records.rows):
             for t, ax, ay, az, latency, ox, oy, oz in rows:
-                log.setpoint_times[i].append(t)
-                log.commanded[i].append((ax, ay, az))
-                log.tracking_errors[i].append(math.sqrt(ox * ox + oy * oy + oz * oz))
-                log.tracking_offsets[i].append((ox, oy, oz))
-                if len(log.setpoint_latencies) < LATENCY_SAMPLES:
-                    log.setpoint_latencies.append(latency)
+                log_setpoint(log, i, t, (ax, ay, az), (ox, oy, oz), latency)
         log.beyond_tracking_margin += records.beyond
         self._hover = list(records.hover)
         self._longest = max(self._longest, records.longest_gap)
