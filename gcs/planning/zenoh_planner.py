@@ -95,9 +95,9 @@ class ZenohFleet:
 
     # ------------------------------------------------------------------ zenoh's thread
     def _on_alive(self, sample: Any) -> None:
-        drone = note_liveliness(sample, self._alive, self._cond)
+        drone, came = note_liveliness(sample, self._alive, self._cond)
         if drone is not None:
-            logger.info("agent %d %s", drone, "alive" if drone in self.alive() else "gone")
+            logger.info("agent %d %s", drone, "alive" if came else "gone")
 
     def _on_plan(self, sample: Any) -> None:
         report = received_plan(sample, self.fleet, self.size, self.drops)

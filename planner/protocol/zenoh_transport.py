@@ -140,19 +140,21 @@ def received_plan(sample: Any, fleet: str, size: int, drops: DropLog) -> wire.Pl
     return None
 
 
-def note_liveliness(sample: Any, alive: set[int], cond: threading.Condition) -> int | None:
+def note_liveliness(sample: Any, alive: set[int],
+                    cond: threading.Condition) -> tuple[int | None, bool]:
     """A liveliness sample's change put in `alive` (the drones whose agents hold a token)
-    under `cond`, whose waiters are woken; its drone, or None for another key."""
+    under `cond`, whose waiters are woken: (its drone, whether it came), the drone None for
+    another key."""
     drone, came = liveliness_change(sample)
     if drone is None:
-        return None
+        return None, came
     with cond:
         if came:
             alive.add(drone)
         else:
             alive.discard(drone)
         cond.notify_all()
-    return drone
+    return drone, came
 
 
 Key = tuple[str, int, int]
