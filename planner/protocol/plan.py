@@ -97,10 +97,6 @@ class ReplanRequest:
     def size(self) -> int:
         return int(self.positions.shape[0])
 
-    def margin(self, i: int) -> float:
-        """Drone i's separation [m] on top of min_separation (`margins`)."""
-        return 0.0 if self.margins is None else float(self.margins[i])
-
     def pair_margins(self, i: int, others: Sequence[int]) -> Array:
         """margins[i] + margins[j] [m] for each drone j of `others`, shape (J,)."""
         return pair_margins(self.margins, i, others)
