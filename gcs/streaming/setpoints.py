@@ -151,12 +151,10 @@ def compute_setpoint(
         p_ref = np.asarray(position if hold_position is None else hold_position, float)
         v_ref = np.zeros(3)
         a_ref = np.zeros(3)
-    elif sampled is None or sampled >= t:
+    elif (sampled is None or sampled >= t) and gains.lead <= 0.0:
         p_ref, v_ref, a_ref = plan.sample(t)
     else:
-        p_ref, v_ref, _ = plan.sample(sampled)
-        a_ref = plan.sample(t)[2]
-    if plan is not None and gains.lead > 0.0:
+        p_ref, v_ref, _ = plan.sample(t if sampled is None or sampled >= t else sampled)
         a_ref = (plan if ahead is None else ahead).sample(t + gains.lead)[2]
     if disturbance is None:
         a = tracking_acceleration(p_ref, v_ref, a_ref, position, velocity, gains)
