@@ -87,7 +87,7 @@ def fly(scenario: Path, out: Path, console: bool, extra: list[str]) -> dict[str,
             )  # fmt: skip
             context.new_page().goto(str(url))
             cpu0, wall0 = chromium_cpu(), time.monotonic()
-            while proc.poll() is None:  # the page polls at 10 Hz; we sample once a second
+            while proc.poll() is None:  # the page reads its stream; we sample once a second
                 time.sleep(1.0)
                 try:
                     request = urllib.request.Request(

@@ -1,7 +1,8 @@
 """The console's server over real HTTP on loopback, in front of a station flying fake vehicles
 in real time: every route asks for the token (401 without), /api/state is the station's
-published snapshot, a read-only token cannot command (403), commands and goals answer one
-outcome per vehicle, malformed ones are refused with the reason (400, 409)."""
+published snapshot and /api/stream sends each new one, a read-only token cannot command (403),
+commands and goals answer one outcome per vehicle, malformed ones are refused with the reason
+(400, 409)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from gcs.console.server import ConsoleServer
 from gcs.console.settings import ConsoleSettings, console_settings, parse_address
 from gcs.station.operator.goals import parse_goal
 
-ROUTES = [("GET", "/"), ("GET", "/api/state"), ("GET", "/api/trail"),
+ROUTES = [("GET", "/"), ("GET", "/api/state"), ("GET", "/api/stream"), ("GET", "/api/trail"),
           ("POST", "/api/command"), ("POST", "/api/goal")]  # fmt: skip
 
 
@@ -99,6 +100,15 @@ def test_the_token_read_only_consoles_and_commands_over_http() -> None:
             assert state["seq"] <= latest.seq and len(state["vehicles"]) == 3
             if state["seq"] == latest.seq:
                 assert state == json.loads(json.dumps(latest.as_dict()))
+
+            # the stream (read-only tokens too): each new snapshot, as published
+            url = base(viewer) + "/api/stream"
+            async with http.ws_connect(url, params={"token": viewer.access.token}) as stream:
+                first = json.loads(await stream.receive_str(timeout=2))
+                second = json.loads(await stream.receive_str(timeout=2))
+                assert first["seq"] >= state["seq"] and second["seq"] > first["seq"]
+                latest = gcs.snapshots.latest
+                assert latest is not None and second["seq"] <= latest.seq
 
             # the read-only token looks but cannot command
             status, state = await call(http, "GET", base(viewer) + "/api/state",

@@ -1,10 +1,11 @@
 """The operator console in a real headless Chromium (Debian's, driven by playwright) on one
 `swarm-gcs sim config/scenarios/seed_custom.toml --console 127.0.0.1:0` flight shared by the
 checks, in order: five vehicles are drawn where the snapshot says and move; the min-separation
-figure is /api/state's; no token, no answer (401); "Hold all" puts every simulated vehicle in
-HOLD within 1 s (on the simulator's truth), "Resume" flies them on, a click on the map sends
-a vehicle to a new goal, a row's "land" lands that vehicle (truth again); then `swarm-gcs view`
-replays the run and its slider shows trajectories.csv's positions.
+figure is the one of the snapshot the station sent the page (on its stream), and never more
+than /api/state's a moment later; no token, no answer (401); "Hold all" puts every simulated
+vehicle in HOLD within 1 s (on the simulator's truth), "Resume" flies them on, a click on the
+map sends a vehicle to a new goal, a row's "land" lands that vehicle (truth again); then
+`swarm-gcs view` replays the run and its slider shows trajectories.csv's positions.
 
 Skipped, with the reason, where playwright or /usr/bin/chromium is missing (`.ci/run` installs
 Debian's chromium as root; playwright's own browser download needs the internet). The page's
@@ -110,6 +111,7 @@ class Flight:
     out: Path
     page: Page
     context: Any
+    stream: Any  # the page's WebSocket (playwright's), on which the station sends snapshots
     marks: dict[str, Any] = field(default_factory=dict)  # what the checks did, and when
 
     @property
@@ -170,8 +172,9 @@ def flight(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flight]:
             )  # fmt: skip
             try:
                 page = context.new_page()
-                page.goto(url)
-                yield Flight(proc, output, url, out / "run", page, context)
+                with page.expect_websocket(lambda ws: "/api/stream" in ws.url) as stream:
+                    page.goto(url)
+                yield Flight(proc, output, url, out / "run", page, context, stream.value)
             finally:
                 context.close()
     finally:
@@ -209,16 +212,16 @@ def test_five_vehicles_are_drawn_where_the_snapshot_says_and_move(flight: Flight
     assert flight.row_states() == ["offboard"] * 5
 
 
-def test_the_min_separation_figure_is_the_one_of_api_state(flight: Flight) -> None:
-    """The figure drawn is the one of the /api/state answer the page drew (its own request,
-    seen by playwright); and an answer to us a moment later never says more (the figure only
+def test_the_min_separation_figure_is_the_one_of_the_snapshot_sent(flight: Flight) -> None:
+    """The figure drawn is the one of the snapshot the station sent the page (its own stream,
+    seen by playwright); and /api/state a moment later never says more (the figure only
     shrinks)."""
     page = flight.page
     matched = 0
     for _ in range(20):
-        with page.expect_response(lambda r: "/api/state" in r.url) as answer:
-            pass  # the page's next poll
-        state = answer.value.json()
+        with flight.stream.expect_event("framereceived") as frame:
+            pass  # the station's next snapshot
+        state = json.loads(frame.value)
         deadline = time.monotonic() + 1.0
         while (seq := page.evaluate("+document.body.dataset.seq")) < state["seq"]:
             assert time.monotonic() < deadline, "the page did not draw the snapshot it got"

@@ -6,7 +6,10 @@ Routes, each behind the token (`gcs.console.access`):
   that allows exactly those by hash and requests to this server);
 - live (`swarm-gcs serve` / `sim --console`): `GET /api/state`, the station's latest published
   snapshot (`gcs.station.operator.snapshot`, the same object the terminal live view reads;
-  503 before the first), `GET /api/trail`, the flown path so far, `POST /api/command` with
+  503 before the first), `GET /api/stream`, a WebSocket on which the server sends each new
+  snapshot as a text message as it is published (what the page reads: a request per snapshot
+  cost the browser four times as much), `GET /api/trail`, the flown path so far,
+  `POST /api/command` with
   `{"command": "hold" | "land" | "resume", "vehicles": "all" | [i, ...]}` and
   `POST /api/goal` with `{"drone": i, "goal": [x, y, z]}` (fleet frame [m]); commands answer
   one outcome per vehicle, 403 for a read-only token, 400 for a malformed body, 409 when the
@@ -14,13 +17,14 @@ Routes, each behind the token (`gcs.console.access`):
 - replay (`swarm-gcs view`): `GET /api/replay`, the run (`gcs.console.replay`).
 
 A request costs the station nothing but the answer: the snapshot's JSON is encoded once per
-snapshot, and no handler touches the setpoint streams.
+snapshot and shared by every request and stream, and no handler touches the setpoint streams.
 """
 
 from __future__ import annotations
 
 import asyncio
 import base64
+import contextlib
 import hashlib
 import json
 import logging
@@ -29,7 +33,7 @@ import re
 from importlib.resources import files
 from typing import TYPE_CHECKING, Any
 
-from aiohttp import web
+from aiohttp import WSCloseCode, web
 
 from gcs.console.access import Access
 from gcs.console.settings import ConsoleSettings
@@ -43,6 +47,8 @@ logger = logging.getLogger(__name__)
 
 MAX_BODY = 64 * 1024
 """[bytes] Largest request body (a command is tens of bytes)."""
+CLOSE_TIMEOUT = 2.0
+"""[s] For a page's stream to close when the console stops."""
 
 ACCESS = web.AppKey("access", Access)
 SCRIPTS = ("views.js", "console.js")
@@ -121,6 +127,7 @@ class ConsoleServer:
         self.access = access or Access(read_only=settings.read_only or replay is not None)
         self.page = Page("live" if station is not None else "replay", not self.access.can_command)
         self._runner: web.AppRunner | None = None
+        self._streams: set[web.WebSocketResponse] = set()
         self.port: int | None = None
 
     def app(self) -> web.Application:
@@ -129,6 +136,7 @@ class ConsoleServer:
         app.router.add_get("/", self._page)
         if self.station is not None:
             app.router.add_get("/api/state", self._state)
+            app.router.add_get("/api/stream", self._stream)
             app.router.add_get("/api/trail", self._trail)
             app.router.add_post("/api/command", self._command)
             app.router.add_post("/api/goal", self._goal)
@@ -166,6 +174,10 @@ class ConsoleServer:
     async def stop(self) -> None:
         runner, self._runner = self._runner, None
         if runner is not None:
+            if self._streams:  # else the server waits for them to end
+                closing = [s.close(code=WSCloseCode.GOING_AWAY) for s in self._streams]
+                with contextlib.suppress(asyncio.TimeoutError, ConnectionError):
+                    await asyncio.wait_for(asyncio.gather(*closing), CLOSE_TIMEOUT)
             await runner.cleanup()
             if self.station is not None:
                 self.station.snapshots.unwatch()
@@ -186,6 +198,30 @@ class ConsoleServer:
         if snapshot is None:
             return _json({"error": "the station has published no snapshot yet"}, 503)
         return web.Response(body=snapshot.json, content_type="application/json")
+
+    async def _stream(self, request: web.Request) -> web.WebSocketResponse:
+        assert self.station is not None
+        snapshots = self.station.snapshots
+        stream = web.WebSocketResponse(max_msg_size=MAX_BODY)
+        await stream.prepare(request)
+
+        async def send() -> None:
+            seq = -1
+            with contextlib.suppress(ConnectionError):  # the page went
+                while not stream.closed:
+                    snapshot = await snapshots.newer(seq)
+                    seq = snapshot.seq
+                    await stream.send_str(snapshot.text)
+
+        sender = asyncio.create_task(send())
+        self._streams.add(stream)
+        try:
+            async for _ in stream:  # the page sends nothing; this ends when it closes
+                pass
+        finally:
+            self._streams.discard(stream)
+            sender.cancel()
+        return stream
 
     async def _trail(self, request: web.Request) -> web.Response:
         assert self.station is not None

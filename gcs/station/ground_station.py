@@ -11,14 +11,12 @@ its deadline); `warmup.warm_up` (the first plan, before the clock starts); and w
 operator sees and commands (`operator.publisher.SnapshotPublisher`, `operator.commands`).
 
 A vehicle that sends no telemetry for `lost_timeout` is lost: reported, taken out of the plan
-(`active` False) and planned around as an obstacle at its last known position (and, for
-`lost_coast` seconds, coasting at its last velocity). A vehicle that leaves offboard by itself
-(its failsafe) is reported, no longer sent setpoints and not switched back; the others plan
-around its current position.
+(`active` False) and planned around as an obstacle at its last known position (coasting at its
+last velocity for `lost_coast` s). A vehicle that leaves offboard by itself (its failsafe) is
+reported and planned around where it is; `recovery` takes it back if the station caused it.
 
-Time: `station.time()` [s] is 0 when every vehicle is in offboard and the flight starts; plans,
-missions and logs use it. `clock` must be the event loop's time base (`time.monotonic` for the
-default loop; tests run a loop on a virtual clock and pass that clock).
+Time: `station.time()` [s] is 0 when every vehicle is in offboard and the flight starts (plans,
+missions, logs). `clock` is the event loop's time base (`time.monotonic`, or a test's virtual one).
 """
 
 from __future__ import annotations
@@ -138,7 +136,7 @@ class GroundStation:
         # they are (its separation includes the estimation margin): see `_build_planner`
         self._planner_given = planner is not None
         self._fleet_name, self._log_dir = fleet, log_dir
-        self.planner: Planner = UnbuiltPlanner() if planner is None else as_planner(planner)
+        self.planner: Planner = UnbuiltPlanner(cfg) if planner is None else as_planner(planner)
         self.mission = Mission(
             routes_of(scenario),
             tolerance=scenario.goal_tolerance,
@@ -266,6 +264,8 @@ class GroundStation:
     async def connect(self) -> None:
         """Connect every vehicle (in parallel), then watch their health."""
         self._set_state("connecting")
+        if isinstance(self.planner, UnbuiltPlanner):
+            self.planner.prepare()  # its worker imports the planner while the vehicles connect
         self._publisher = self._spawn(self.snapshots.run(), "snapshots")
         results = await asyncio.gather(
             *(link.connect() for link in self.links), return_exceptions=True
@@ -289,8 +289,9 @@ class GroundStation:
         if self._planner_given:
             logger.info("%s: not applied (the planner was handed in)", margin.describe())
             return
+        unbuilt = self.planner if isinstance(self.planner, UnbuiltPlanner) else None
         self.planner = margin_planner(self.scenario, self.config, margin, self._fleet_name,
-                                      self._log_dir)
+                                      self._log_dir, unbuilt)
         self.replanner.planner = self.planner
 
     async def start(self) -> None:
@@ -407,9 +408,8 @@ class GroundStation:
         await self._cancel(list(self._tasks))
         await self.replanner.settle()
         await asyncio.gather(*(link.stop() for link in self.links), return_exceptions=True)
-        await self.streams.stop()
+        await asyncio.gather(self.streams.stop(), self.planner.close())  # two processes' ends
         self.sessions.close()
-        await self.planner.close()
         self._set_state("stopped")
 
     async def __aenter__(self) -> GroundStation:

@@ -1,4 +1,4 @@
-// swarm-gcs operator console: shows the station's published snapshot (live, /api/state) or a
+// swarm-gcs operator console: shows the station's published snapshots (live, /api/stream) or a
 // finished run (replay, /api/replay) in the views (views.js), the tables and the event log, and
 // sends the operator's commands. Plain JavaScript; fleet frame [m]: x north, y east, z up.
 "use strict";
@@ -6,13 +6,13 @@
   const MODE = document.body.dataset.mode; // "live" | "replay"
   const READ_ONLY = document.body.dataset.readOnly === "true";
   const TOKEN = new URLSearchParams(location.search).get("token") || "";
-  const POLL_MS = 200; // the station publishes every 0.2 s
-  const TRAIL_POINTS = 3000; // per vehicle
+  const RETRY_MS = 1000; // between two attempts to open the stream
   const EVENTS_KEPT = 200;
+  const NUMBERS_MS = 1000; // live, the vehicles' numbers are written at most this often
   const $ = (id) => document.getElementById(id);
   const top = $("top");
   const views = window.SwarmViews(top, $("side"), (i) => select(i));
-  const color = views.color, trails = views.trails;
+  const color = views.color, extendTrail = views.extendTrail;
   let selected = null, goalMode = false, last = null;
 
   function api(path, options = {}) {
@@ -66,6 +66,7 @@
 
   const rows = new Map();
   const COLUMNS = ["state", "mode", "autopilot", "to_goal", "track", "age", "rate", "plan", "cert"];
+  const NUMBERS = new Set(["to_goal", "track", "age", "rate"]);
 
   function rowOf(i) {
     if (rows.has(i)) return rows.get(i);
@@ -94,7 +95,12 @@
     return rows.get(i);
   }
 
-  function drawRow(v) {
+  // a vehicle's state, mode, plan and certificate are written as each snapshot says; its
+  // numbers (to goal, tracking error, telemetry age and rate) once a second: a table of 24
+  // rows rewritten 5 times a second cost the page as much as the views, and read no better
+  let numbersDue = 0;
+
+  function drawRow(v, numbers) {
     const { tr, cells } = rowOf(v.id);
     tr.classList.toggle("selected", v.id === selected);
     tr.dataset.state = v.state;
@@ -105,11 +111,11 @@
       track: fmt(v.tracking_error, 3), age: fmt(v.telemetry_age, 2), rate: fmt(v.telemetry_rate, 0),
       plan: v.candidate || "-", cert: v.certified === null || v.certified === undefined ? "-" : (v.certified ? "yes" : "NO"),
     };
-    for (const c of COLUMNS) setText(cells[c], values[c]);
+    for (const c of COLUMNS) if (numbers || !NUMBERS.has(c)) setText(cells[c], values[c]);
     cells.state.className = "c-state " + ({ lost: "bad", failsafe: "bad", hold: "warn", landing: "warn" }[v.state] || "");
     cells.cert.className = "c-cert " + (v.certified === false ? "bad" : "");
     cells.plan.className = "c-plan " + (v.candidate && v.candidate !== "full" ? "warn" : "");
-    cells.age.className = "c-age " + (v.telemetry_age > 0.5 ? "bad" : "");
+    if (numbers) cells.age.className = "c-age " + (v.telemetry_age > 0.5 ? "bad" : "");
   }
 
   const events = new Map();
@@ -140,7 +146,9 @@
   function render(s) {
     last = s;
     if (!views.draw(s, selected)) return;
-    for (const v of s.vehicles) drawRow(v);
+    const now = performance.now(), numbers = MODE === "replay" || now >= numbersDue;
+    if (numbers) numbersDue = now + NUMBERS_MS;
+    for (const v of s.vehicles) drawRow(v, numbers);
     drawFigures(s.figures);
     setText($("scenario"), s.scenario);
     setText($("station-state"), s.state);
@@ -211,47 +219,64 @@
   });
   for (const id of ["hold-all", "resume-all", "land-all"]) $(id).disabled = !canCommand();
 
-  // --- live: poll the published snapshot ---------------------------------------------------------
+  // --- live: the station sends each snapshot as it publishes it -------------------------------
 
-  async function poll() {
+  // on a WebSocket: a request per snapshot cost the browser four times as much. A snapshot is
+  // drawn once; a hidden page closes the stream and, back, reads the path flown meanwhile.
+  let socket = null, drawnSeq = null;
+
+  function show(s) {
+    if (s.seq === drawnSeq) return;
+    drawnSeq = s.seq;
+    for (const v of s.vehicles) extendTrail(v.id, v.position);
+    render(s);
+    drawEvents(s.events);
+  }
+
+  function connect() {
+    if (socket || document.hidden) return;
+    const url = new URL("api/stream", location.href);
+    url.protocol = location.protocol === "https:" ? "wss:" : "ws:";
+    url.search = "?token=" + encodeURIComponent(TOKEN);
+    const ws = socket = new WebSocket(url);
+    ws.onmessage = (e) => show(JSON.parse(e.data));
+    ws.onclose = () => {
+      if (socket !== ws) return; // closed on purpose
+      socket = null;
+      $("station-state").textContent = "station unreachable";
+      setTimeout(() => loadTrail().then(connect), RETRY_MS);
+    };
+  }
+
+  async function loadTrail() {
     try {
-      const r = await api("api/state");
-      if (r.status === 200) {
-        const s = await r.json();
-        for (const v of s.vehicles) extendTrail(v.id, v.position);
-        render(s);
-        drawEvents(s.events);
-      } else if (r.status === 503) {
-        $("station-state").textContent = "waiting for the station";
-      } else {
+      const r = await api("api/trail");
+      if (!r.ok) {
         status(`the station answered ${r.status}` + (r.status === 401 ? ": open the URL with its token" : ""), true);
+        return;
       }
+      const trail = await r.json(), first = trail.positions[0] || [];
+      views.setTrails(first.map((_, i) => trail.positions.map((sample) => sample[i])));
     } catch (e) {
       $("station-state").textContent = "station unreachable";
     }
-    setTimeout(poll, POLL_MS);
-  }
-
-  function extendTrail(i, p) {
-    if (!p || p[0] === null) return;
-    const trail = trails.get(i) || [];
-    const q = trail[trail.length - 1];
-    if (!q || Math.hypot(p[0] - q[0], p[1] - q[1], p[2] - q[2]) > 0.01) trail.push(p);
-    if (trail.length > TRAIL_POINTS) trail.splice(0, trail.length - TRAIL_POINTS);
-    trails.set(i, trail);
   }
 
   async function startLive() {
     $("badge").textContent = READ_ONLY ? "LIVE, READ-ONLY" : "LIVE";
     $("badge").classList.toggle("read-only", READ_ONLY);
-    try {
-      const r = await api("api/trail");
-      if (r.ok) {
-        const trail = await r.json();
-        for (const sample of trail.positions) sample.forEach((p, i) => extendTrail(i, p));
+    document.addEventListener("visibilitychange", async () => {
+      if (document.hidden) {
+        const ws = socket;
+        socket = null;
+        if (ws) ws.close();
+      } else if (!socket) {
+        await loadTrail();
+        connect();
       }
-    } catch (e) { /* the trail then starts now */ }
-    poll();
+    });
+    await loadTrail();
+    connect();
   }
 
   // --- replay: a finished run, with a time slider ---------------------------------------------------
@@ -259,8 +284,9 @@
   let run = null, playing = null;
 
   function replayState(k) {
-    const p = run.positions[k], size = p.length;
-    for (let i = 0; i < size; i++) trails.set(i, run.positions.slice(0, k + 1).map((s) => s[i]));
+    const p = run.positions[k];
+    const upTo = run.positions.slice(0, k + 1);
+    views.setTrails(p.map((_, i) => upTo.map((s) => s[i])));
     const pair = run.closest[k];
     const vehicles = p.map((position, i) => {
       const goal = run.goals ? run.goals[i] : null;

@@ -1,8 +1,10 @@
-// swarm-gcs console: the top and side views (SVG) of the fleet. World coordinates are the
-// fleet frame [m]: x north, y east, z up; the top view has north up and east right, the side
-// view looks from the south (east right, up up) on the same horizontal scale.
-"use strict";
+// swarm-gcs console: the top and side views of the fleet. World coordinates are the fleet
+// frame [m]: x north, y east, z up; the top view has north up and east right, the side view
+// looks from the south (east right, up up) on the same horizontal scale. What moves (vehicles,
+// plans, rings, the closest pair) is SVG; the grid and the flown paths, which only grow, are
+// on a canvas under each SVG, a path drawn a segment at a time as it grows.
 window.SwarmViews = (top, side, onSelect) => {
+  const TRAIL_POINTS = 3000; // per vehicle; then the older half goes
   const SVGNS = "http://www.w3.org/2000/svg";
   const COLORS = ["#4e9cff", "#ff8c42", "#3ebd93", "#e05cf0", "#f0d43a", "#5ee0e0", "#ff5f7e",
     "#a3d65c", "#b48cff", "#ffb3a1"];
@@ -27,10 +29,21 @@ window.SwarmViews = (top, side, onSelect) => {
 
   const TOP = { w: 800, h: 560, pad: 30 }, SIDE = { w: 800, h: 180, pad: 22 };
   const layers = {};
-  for (const [svg, names] of [[top, ["grid", "trail", "plan", "goal", "ring", "pair", "body"]],
-    [side, ["grid", "trail", "plan", "body"]]]) {
+  for (const [svg, names] of [[top, ["plan", "goal", "ring", "pair", "body"]],
+    [side, ["plan", "body"]]]) {
     layers[svg.id] = {};
     for (const n of names) layers[svg.id][n] = el(svg, "g", { class: "layer-" + n });
+  }
+  // the canvas under each view, in the SVG's units (its viewBox), at the screen's resolution
+  const canvases = {};
+  for (const [svg, size] of [[top, TOP], [side, SIDE]]) {
+    const canvas = document.createElement("canvas");
+    const scale = Math.min(window.devicePixelRatio || 1, 2);
+    canvas.width = size.w * scale; canvas.height = size.h * scale;
+    svg.parentNode.insertBefore(canvas, svg);
+    const ctx = canvas.getContext("2d");
+    ctx.setTransform(scale, 0, 0, scale, 0, 0);
+    canvases[svg.id] = { ctx, size };
   }
   // extent of everything drawn so far [m]; it only grows, so the picture stays still
   const box = { xmin: Infinity, xmax: -Infinity, ymin: Infinity, ymax: -Infinity,
@@ -74,26 +87,97 @@ window.SwarmViews = (top, side, onSelect) => {
     return [1, 2, 5, 10].map((k) => k * p).find((k) => k >= raw);
   }
 
+  const CSS = getComputedStyle(document.documentElement);
+  const GRID = CSS.getPropertyValue("--grid").trim() || "#1c2631";
+  const AXIS = CSS.getPropertyValue("--axis").trim() || "#33445a";
+  const DIM = CSS.getPropertyValue("--dim").trim() || "#8a98a8";
+  const BACKGROUND = CSS.getPropertyValue("--view").trim() || "#0b1016";
+  // a path's colour at 45 % over the background, drawn opaque: its segments, drawn one by one,
+  // then do not darken where they meet
+  const hex = (c) => [1, 3, 5].map((k) => parseInt(c.slice(k, k + 2), 16));
+  const faded = (c) => "rgb(" + hex(c).map((v, k) => Math.round(0.45 * v + 0.55 * hex(BACKGROUND)[k])).join(",") + ")";
+  const trailColors = COLORS.map(faded);
+
+  function line(ctx, x1, y1, x2, y2, stroke) {
+    ctx.strokeStyle = stroke;
+    ctx.beginPath(); ctx.moveTo(x1, y1); ctx.lineTo(x2, y2); ctx.stroke();
+  }
+
   function drawGrid() {
     const { x0, x1, y0, y1, z0, z1 } = frame.bounds;
-    for (const g of [layers.top.grid, layers.side.grid]) g.replaceChildren();
+    const T = canvases.top.ctx, S = canvases.side.ctx;
+    for (const { ctx, size } of Object.values(canvases)) {
+      ctx.clearRect(0, 0, size.w, size.h);
+      ctx.lineWidth = 1; ctx.font = "11px system-ui, sans-serif";
+      ctx.fillStyle = DIM;
+    }
     const step = niceStep(Math.max(x1 - x0, y1 - y0));
     for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
-      const u = frame.u(y);
-      el(layers.top.grid, "line", { x1: u, x2: u, y1: 0, y2: TOP.h, class: Math.abs(y) < 1e-9 ? "axis" : "grid" });
-      el(layers.side.grid, "line", { x1: u, x2: u, y1: 0, y2: SIDE.h, class: "grid" });
-      el(layers.top.grid, "text", { x: u + 2, y: TOP.h - 4 }).textContent = `${+y.toFixed(2)} E`;
+      const u = Math.round(frame.u(y)) + 0.5;
+      line(T, u, 0, u, TOP.h, Math.abs(y) < 1e-9 ? AXIS : GRID);
+      line(S, u, 0, u, SIDE.h, GRID);
+      T.fillText(`${+y.toFixed(2)} E`, u + 2, TOP.h - 4);
     }
     for (let x = Math.ceil(x0 / step) * step; x <= x1; x += step) {
-      const v = frame.v(x);
-      el(layers.top.grid, "line", { x1: 0, x2: TOP.w, y1: v, y2: v, class: Math.abs(x) < 1e-9 ? "axis" : "grid" });
-      el(layers.top.grid, "text", { x: 3, y: v - 2 }).textContent = `${+x.toFixed(2)} N`;
+      const v = Math.round(frame.v(x)) + 0.5;
+      line(T, 0, v, TOP.w, v, Math.abs(x) < 1e-9 ? AXIS : GRID);
+      T.fillText(`${+x.toFixed(2)} N`, 3, v - 2);
     }
     const zstep = niceStep((z1 - z0) * 3);
     for (let z = Math.ceil(z0 / zstep) * zstep; z <= z1; z += zstep) {
-      const w = frame.w(z);
-      el(layers.side.grid, "line", { x1: 0, x2: SIDE.w, y1: w, y2: w, class: Math.abs(z) < 1e-9 ? "axis" : "grid" });
-      el(layers.side.grid, "text", { x: 3, y: w - 2 }).textContent = `z ${+z.toFixed(2)}`;
+      const w = Math.round(frame.w(z)) + 0.5;
+      line(S, 0, w, SIDE.w, w, Math.abs(z) < 1e-9 ? AXIS : GRID);
+      S.fillText(`z ${+z.toFixed(2)}`, 3, w - 2);
+    }
+    drawn.clear(); // the paths, all again on the new grid
+  }
+
+  // --- the flown paths: drawn from where each was drawn up to ---------------------------------
+
+  const trails = new Map(); // id -> [[x, y, z], ...]: the flown path
+  const drawn = new Map(); // id -> how many of its points are on the canvases
+
+  function extendTrail(i, p) {
+    if (!p || p[0] === null) return;
+    const trail = trails.get(i) || [];
+    const q = trail[trail.length - 1];
+    if (q && Math.hypot(p[0] - q[0], p[1] - q[1], p[2] - q[2]) <= 0.01) return;
+    trail.push(p);
+    if (trail.length > TRAIL_POINTS) { // the older half goes, and every path is drawn again
+      trail.splice(0, trail.length - TRAIL_POINTS / 2);
+      if (frame) drawGrid();
+    }
+    trails.set(i, trail);
+  }
+
+  function setTrails(paths) { // the whole paths anew (a replay's time)
+    trails.clear();
+    paths.forEach((path, i) => trails.set(i, path));
+    if (frame) drawGrid();
+  }
+
+  function strokePath(ctx, path, from, a, b) {
+    ctx.beginPath();
+    let open = false;
+    for (let k = Math.max(from - 1, 0); k < path.length; k++) {
+      const p = path[k];
+      if (!p || p[0] === null) { open = false; continue; }
+      if (open) ctx.lineTo(a(p), b(p)); else { ctx.moveTo(a(p), b(p)); open = true; }
+    }
+    ctx.stroke();
+  }
+
+  function drawTrails() {
+    for (const [i, path] of trails) {
+      const from = drawn.get(i) || 0;
+      if (from >= path.length) continue;
+      for (const [view, width, uv] of [["top", 1.5, topUV], ["side", 1.2, sideUW]]) {
+        const ctx = canvases[view].ctx;
+        ctx.strokeStyle = trailColors[i % COLORS.length]; ctx.lineWidth = width;
+        ctx.lineJoin = "round"; ctx.lineCap = "round";
+        strokePath(ctx, path, from, ...uv);
+      }
+      drawn.set(i, path.length);
     }
   }
 
@@ -105,7 +189,6 @@ window.SwarmViews = (top, side, onSelect) => {
   // --- per vehicle drawings ---------------------------------------------------------------
 
   const marks = new Map();
-  const trails = new Map(); // id -> [[x, y, z], ...]: the flown path to draw
   let selected = null;
 
   function marksOf(i) {
@@ -114,14 +197,12 @@ window.SwarmViews = (top, side, onSelect) => {
     const g = el(L.body, "g", { class: "vehicle", "data-id": i });
     const m = {
       g,
-      trail: el(L.trail, "polyline", { fill: "none", stroke: c, "stroke-width": 1.5, opacity: 0.45 }),
       plan: el(L.plan, "polyline", { fill: "none", stroke: c, "stroke-width": 1.5, "stroke-dasharray": "5 3" }),
       goal: el(L.goal, "path", { fill: "none", stroke: c, "stroke-width": 2 }),
       route: el(L.goal, "g", { fill: "none", stroke: c, "stroke-width": 1.2 }),
-      ring: el(L.ring, "circle", { fill: "none", stroke: c, "stroke-width": 1, "stroke-dasharray": "3 3", opacity: 0.7 }),
+      ring: el(L.ring, "circle", { fill: "none", stroke: c, "stroke-width": 1, "stroke-dasharray": "3 3", "stroke-opacity": 0.7 }),
       body: el(g, "circle", { class: "body", r: 6, fill: c, stroke: "#fff", "stroke-width": 0 }),
       label: el(g, "text", { class: "label", dx: 8, dy: -8 }),
-      sideTrail: el(S.trail, "polyline", { fill: "none", stroke: c, "stroke-width": 1.2, opacity: 0.45 }),
       sidePlan: el(S.plan, "polyline", { fill: "none", stroke: c, "stroke-width": 1.2, "stroke-dasharray": "5 3" }),
       sideBody: el(S.body, "circle", { class: "side-body", r: 4.5, fill: c }),
     };
@@ -149,9 +230,6 @@ window.SwarmViews = (top, side, onSelect) => {
     const plan = v.plan || [];
     set(m.plan, "points", points(plan, ...topUV));
     set(m.sidePlan, "points", points(plan, ...sideUW));
-    const trail = trails.get(v.id) || [];
-    set(m.trail, "points", points(trail, ...topUV));
-    set(m.sideTrail, "points", points(trail, ...sideUW));
     const goal = v.goal;
     set(m.goal, "d", goal ? cross(frame.u(goal[1]), frame.v(goal[0]), 6) : "");
     const waypoints = (v.route || []).slice(0, -1).filter((q) => q);
@@ -202,13 +280,14 @@ window.SwarmViews = (top, side, onSelect) => {
     }
     if (grew && isFinite(box.xmin)) fit(0.6);
     if (!frame) return false;
+    drawTrails();
     for (const v of s.vehicles) drawVehicle(v, s.figures.required);
     drawPair(s.vehicles, s.figures.closest_pair, s.figures.closest_distance, s.figures.required);
     return true;
   }
 
   return {
-    color, trails, include, fit, draw,
+    color, extendTrail, setTrails, include, fit, draw,
     // where a world point is on the screen (client pixels), and back
     clientPoint(x, y) {
       const pt = top.createSVGPoint();

@@ -131,6 +131,7 @@ class SnapshotPublisher:
             collections.deque(maxlen=TRAIL_SAMPLES)
         )
         self._next_trail = -math.inf
+        self._published = asyncio.Event()
 
     def watch(self) -> None:
         """A reader (the console, the live view) starts reading: snapshots are built from
@@ -163,9 +164,17 @@ class SnapshotPublisher:
         return {"t": [t for t, _ in samples], "positions": [p for _, p in samples]}
 
     def publish(self) -> StationSnapshot:
-        """Build a snapshot now and make it the latest."""
+        """Build a snapshot now and make it the latest (waking who waits in `newer`)."""
         self.latest = snapshot = self.build()
+        published, self._published = self._published, asyncio.Event()
+        published.set()
         return snapshot
+
+    async def newer(self, seq: int) -> StationSnapshot:
+        """The latest snapshot once it is newer than `seq` (at once if it is already)."""
+        while self.latest is None or self.latest.seq <= seq:
+            await self._published.wait()
+        return self.latest
 
     def build(self) -> StationSnapshot:
         started = time.perf_counter()

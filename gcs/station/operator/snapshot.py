@@ -141,3 +141,8 @@ class StationSnapshot:
     def json(self) -> bytes:
         """The snapshot as JSON (encoded once, by its first reader)."""
         return json.dumps(self.as_dict(), separators=(",", ":"), allow_nan=False).encode()
+
+    @cached_property
+    def text(self) -> str:
+        """`json` as text (a WebSocket's text frame), decoded once."""
+        return self.json.decode()
