@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -27,7 +28,12 @@ from gcs.streaming.frame import VehicleFrame
 from gcs.streaming.plan_book import BookChange, PlanBook
 from gcs.streaming.setpoints import FeedbackGains, HoverThrustEstimator
 from gcs.streaming.streamer import Streamer
-from gcs.tracking.disturbance import DisturbanceObserver, ObserverSettings
+from gcs.tracking.disturbance import (
+    POSITION_BANDWIDTHS,
+    DisturbanceObserver,
+    ObserverSettings,
+)
+from gcs.tracking.prediction import Predictor
 from gcs.vehicles.session import VehicleSession
 
 Array = npt.NDArray[np.float64]
@@ -136,8 +142,17 @@ def build_streamer(
         kp=config.kp, kd=config.kd, max_acc=config.max_acc, max_tilt=math.radians(config.max_tilt),
         lead=config.tracking_lead,
     )
+    lag = config.response_lag
+    lags = (lag, lag, config.response_lag_vertical)
+    settings = ObserverSettings()
+    if config.observe_positions:
+        bandwidth, velocity_bandwidth = POSITION_BANDWIDTHS
+        settings = ObserverSettings(from_positions=True, bandwidth=bandwidth,
+                                    velocity_bandwidth=velocity_bandwidth)
+    if max(lags) > 0:
+        settings = replace(settings, lag=lag, lag_vertical=lags[2])
     observers = (
-        [DisturbanceObserver(ObserverSettings(), i) for i in range(len(vehicles))]
+        [DisturbanceObserver(settings, i) for i in range(len(vehicles))]
         if config.estimate_acceleration_bias
         else None
     )
@@ -156,6 +171,7 @@ def build_streamer(
         observers=observers,
         tracking_margin=config.tracking_margin,
         on_stall=on_stall,
+        predictors=[Predictor(lags) for _ in vehicles] if max(lags) > 0 else None,
     )
 
 
@@ -195,8 +211,7 @@ class LocalStreams:
 
     def state_of(self, i: int) -> tuple[Array, Array]:
         # read now (the frame's velocity observer ignores a sample it has seen)
-        streamer = self.streamer
-        return streamer.frames[i].state(streamer.sessions[i].telemetry)
+        return self.streamer.state(i)
 
     def run(self) -> None:
         self.streamer.run()

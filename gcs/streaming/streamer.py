@@ -36,6 +36,7 @@ import asyncio
 import logging
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Protocol
 
 import numpy as np
@@ -46,9 +47,17 @@ from gcs.streaming.board import TelemetryBoard
 from gcs.streaming.frame import VehicleFrame
 from gcs.streaming.loop_watchdog import LoopWatchdog
 from gcs.streaming.plan_book import PlanBook
-from gcs.streaming.setpoints import FeedbackGains, HoverThrustEstimator, compute_setpoint
+from gcs.streaming.setpoints import (
+    FeedbackGains,
+    HoverThrustEstimator,
+    Setpoint,
+    compute_setpoint,
+    setpoint_from_acceleration,
+)
 from gcs.tracking.disturbance import DisturbanceObserver
+from gcs.tracking.prediction import Predictor
 from gcs.vehicles.session import FLOWN_STATES, LinkState, VehicleSession
+from planner.protocol.plan import Plan
 
 Array = npt.NDArray[np.float64]
 
@@ -64,6 +73,11 @@ STALE_RELEASE = 0.5
 GAP = 0.15
 """[s] A pause in the loop, a stream or the telemetry longer than this is put on the board
 (what tells a failsafe the station caused from a pilot's mode change)."""
+
+
+def _by_lag(lags: tuple[float, ...]) -> list[tuple[float, list[int]]]:
+    """The axes (indices) of each distinct lag [s]."""
+    return [(lag, [k for k, x in enumerate(lags) if x == lag]) for lag in sorted(set(lags))]
 
 
 class SetpointRecords(Protocol):
@@ -96,6 +110,9 @@ class Streamer:
         tracking_margin: [m] beyond which a setpoint is counted and warned about.
         on_stall: Called (from the watchdog's thread) with the silence [s] after it released
             the streams.
+        predictors: Per vehicle, its state predicted over its response lag
+            (gcs.tracking.prediction: the feedback on that, against the plan then, instead of
+            the lead; None: on the measured state).
     """
 
     def __init__(
@@ -114,6 +131,7 @@ class Streamer:
         observers: Sequence[DisturbanceObserver] | None = None,
         tracking_margin: float = math.inf,
         on_stall: Callable[[float], None] | None = None,
+        predictors: Sequence[Predictor] | None = None,
     ) -> None:
         self.sessions = sessions
         self.frames = frames
@@ -130,6 +148,8 @@ class Streamer:
         self.t_start = math.inf  # station time is -inf until the station sets it
         self.streaming = False
         self.on_stall = on_stall
+        self.predictors = predictors
+        self._predicted_gains = replace(gains, lead=0.0)
         self.watchdog = LoopWatchdog(stall_timeout, self._stalled) if stall_timeout > 0 else None
         self.longest_gap = 0.0  # [s] the loop's longest pause
         self._throttle = Throttle(logger, LOG_PERIOD, clock)
@@ -221,15 +241,17 @@ class Streamer:
                     self.board.gap(i, "telemetry", tel.position_time - self._last_sample[i],
                                    tel.position_time)
                 self._last_sample[i] = tel.position_time
-            p, v = self.frames[i].state(tel)
+            p, v = self.state(i)
+            observer = self.observers[i] if self.observers is not None else None
             self.board.publish(i, tel, p, v, session.state.value)
             session.keepalive(now)
             if self.streaming and session.state in FLOWN_STATES:
                 sent = self.send(i, p, v, now) or sent
-            observer = self.observers[i] if self.observers is not None else None
             if observer is not None and observer.active and session.state is not LinkState.OFFBOARD:
                 # a mode change (failsafe, hold, the end): it resumes without this estimate
                 observer.reset(f"vehicle {session.state.value}")
+            if self.predictors is not None and session.state not in FLOWN_STATES:
+                self.predictors[i].reset()
             if self.streaming and session.state in FLOWN_STATES:
                 pause = now - self._last_sent[i]
                 if pause > GAP:  # still going on: released, or its sends refused
@@ -238,6 +260,19 @@ class Streamer:
             self.watchdog.feed()
         elif self.watchdog is not None:
             self.watchdog.idle()
+
+    def state(self, i: int) -> tuple[Array, Array]:
+        """Vehicle i's position [m] and velocity [m/s] in the fleet frame from its latest
+        telemetry; with an observer on positions, its velocity (the one published, the
+        planner's, and flown on)."""
+        session = self.sessions[i]
+        p, v = self.frames[i].state(session.telemetry)
+        observer = self.observers[i] if self.observers is not None else None
+        if observer is not None and observer.settings.from_positions:
+            observer.observe_position(session.telemetry.position_time, p, v,
+                                      session.state is LinkState.OFFBOARD)
+            v = observer.velocity if observer.active else v
+        return p, v
 
     def send(self, i: int, p: Array, v: Array, now: float) -> bool:
         """Vehicle i's setpoint for now from its state (p [m], v [m/s]); True if sent."""
@@ -248,6 +283,15 @@ class Streamer:
         t = self.time()
         sampled = t  # when p and v hold: now once carried along the plan
         plan = self.book.plan_at(i, t)
+        disturbance = None
+        observer = self.observers[i] if self.observers is not None else None
+        if observer is not None:
+            # in offboard on these setpoints (a plan or a hold); any other mode resets it
+            flying = session.state is LinkState.OFFBOARD
+            if observer.settings.from_positions:  # observed in `tick`, v its velocity
+                disturbance = observer.value
+            else:
+                disturbance = observer.observe(tel.position_time, measured, flying)
         measured_state = bool(np.all(np.isfinite(p)) and np.all(np.isfinite(v)))
         if not measured_state:
             held = self.book.holds[i]
@@ -272,17 +316,18 @@ class Streamer:
             hover.adopt(tel.hover_thrust)
         if self.estimate:
             hover.observe(tel.position_time, v)
-        disturbance = None
-        observer = self.observers[i] if self.observers is not None else None
-        if observer is not None:
-            # in offboard on these setpoints (a plan or a hold); any other mode resets it
-            flying = session.state is LinkState.OFFBOARD
-            disturbance = observer.observe(tel.position_time, measured, flying)
-        sp = compute_setpoint(
-            plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i],
-            disturbance=disturbance, sampled=sampled,
-            ahead=self.book.ahead(i, t + self.gains.lead) if plan is not None else None,
-        )
+        predictor = self.predictors[i] if self.predictors is not None else None
+        if predictor is None:
+            sp = compute_setpoint(
+                plan, t, p, v, hover.value, self.gains, hold_position=self.book.holds[i],
+                disturbance=disturbance, sampled=sampled,
+                ahead=self.book.ahead(i, t + self.gains.lead) if plan is not None else None,
+            )
+            reference = sp.reference
+        else:  # the state when this setpoint acts, against the plan then (per lag)
+            sp = self._predicted(i, predictor, plan, t, now, sampled, p, v, hover.value,
+                                 disturbance)  # fmt: skip
+            reference = sp.reference if plan is None else plan.sample(sampled)[0]
         if not session.send_attitude(sp.roll, sp.pitch, sp.yaw, sp.thrust):
             return False
         last = self._last_sent[i]
@@ -294,8 +339,10 @@ class Streamer:
             hover.command(now, sp.thrust)
         if observer is not None and observer.active:
             observer.command(now, sp.produces(hover.value))
+        if predictor is not None:
+            predictor.command(now, sp.produces(hover.value))
         if t >= 0 and measured_state:  # (no state: no tracking error to record)
-            offset = sp.reference - p
+            offset = reference - p
             error = float(np.linalg.norm(offset))
             beyond = error > self.tracking_margin
             self.records.add(i, t, sp.acceleration, offset, beyond,
@@ -311,6 +358,30 @@ class Streamer:
                 )  # fmt: skip
         return True
 
+    def _predicted(
+        self, i: int, predictor: Predictor, plan: Plan | None, t: float, now: float,
+        sampled: float, p: Array, v: Array, hover: float, disturbance: Array | None,
+    ) -> Setpoint:
+        """Vehicle i's setpoint on its state predicted over its lags: the horizontal axes'
+        feedback on the state at now + their lag against the plan then, the vertical one's
+        at its own lag (PX4's thrust acts before its attitude does)."""
+        setpoint = None
+        acceleration = np.zeros(3)
+        for lag, axes in _by_lag(predictor.lags):
+            p_then, v_then = predictor.predict(p, v, now - (t - sampled), now + lag, disturbance)
+            then = self.book.ahead(i, t + lag) if plan is not None else None
+            sp = compute_setpoint(
+                plan if then is None else then, t + lag, p_then, v_then, hover,
+                self._predicted_gains, hold_position=self.book.holds[i], disturbance=disturbance,
+            )
+            acceleration[axes] = sp.acceleration[axes]
+            setpoint = sp if setpoint is None else setpoint
+        assert setpoint is not None
+        if len(set(predictor.lags)) == 1:
+            return setpoint
+        return setpoint_from_acceleration(t, acceleration, setpoint.reference, hover,
+                                          self._predicted_gains)
+
     def _stale(self, i: int, age: float) -> None:
         """Vehicle i's telemetry is `age` [s] old, past STALE_RELEASE: its stream is released
         (once), so that MAVSDK's re-sending of the last attitude ends too."""
@@ -321,3 +392,4 @@ class Streamer:
                 "blind), its own failsafe brakes", i, age,
             )  # fmt: skip
             self.sessions[i].release(f"no telemetry for {age:.2f} s")
+

@@ -35,14 +35,19 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from gcs.tracking.commands import CommandHistory
+from gcs.tracking.prediction import Predictor
+
 Array = npt.NDArray[np.float64]
 
 logger = logging.getLogger(__name__)
 
 MAX_GAP = 0.5
 """[s] After a longer silence the observer starts again from the velocity (keeping d_hat)."""
-KEEP = 100
-"""Commands kept: at least this many (2 s at 50 Hz: more than any lag measured)."""
+POSITION_BANDWIDTHS = (4.0, 6.0)
+"""[rad/s] `bandwidth` and `velocity_bandwidth` with `from_positions` (PX4 SIH under `serve`:
+1.5 / 5 left the vehicle 0.12 m from its goal, 3 / 5 and 4 / 6 0.06 m, 4 / 6 with the fewest
+setpoints beyond the tracking margin; docs/tracking.md)."""
 
 
 @dataclass(frozen=True)
@@ -56,12 +61,21 @@ class ObserverSettings:
         lag: L [s], the vehicle's response lag: a command sent at t acts from t + L (the
             simulator's attitude and thrust lags with its telemetry's age, 0.05-0.07 s; at
             rest any L gives the same estimate).
+        from_positions: Observe the positions instead of the reported velocities, with the
+            velocity as a state of the model too (`velocity`, the one to feed back): for
+            vehicles whose reported velocity is worse than their positions' rate.
+        velocity_bandwidth: omega_v [rad/s], with `from_positions`: the position and
+            velocity estimates' double pole (the disturbance's stays at `bandwidth`).
+        lag_vertical: [s] With `from_positions`, the vertical axis's lag (None: `lag`).
     """
 
     enabled: bool = True
     bandwidth: float = 1.5
     limit: tuple[float, float] = (2.0, 3.0)
     lag: float = 0.06
+    from_positions: bool = False
+    velocity_bandwidth: float = 5.0
+    lag_vertical: float | None = None
 
 
 class DisturbanceObserver:
@@ -79,13 +93,21 @@ class DisturbanceObserver:
         """[m/s^2] d_hat, taken off the commands (a new array at each update)."""
         self.l1 = 2.0 * settings.bandwidth
         self.l2 = settings.bandwidth**2
+        wv, wd = settings.velocity_bandwidth, settings.bandwidth  # (s + wv)^2 (s + wd)
+        self._position_gains = (2.0 * wv + wd, wv * wv + 2.0 * wv * wd, wv * wv * wd)
+        z = settings.lag if settings.lag_vertical is None else settings.lag_vertical
+        lags = (settings.lag, settings.lag, z)
+        self._sent = CommandHistory()
+        # on positions, the model's prediction replays the same commands (one copy of them)
+        self._predictor = Predictor(lags, self._sent) if settings.from_positions else None
+        self._p_hat: Array | None = None
+        self.velocity = np.full(3, np.nan)
+        """[m/s] With `from_positions`: the velocity estimate at the last position observed."""
         h, z = settings.limit
         self._bound = (h, h, z)
         # plain floats: numpy's per-operation overhead on 3-vectors made it 35 us a setpoint
         # (50 vehicles at 50 Hz: 9 % of a core of the streamer's), 3-vectors as tuples
         self._d = (0.0, 0.0, 0.0)
-        self._times: list[float] = []
-        self._commands: list[tuple[float, float, float]] = []
         self._v_hat: tuple[float, float, float] | None = None
         self._t = -math.inf
 
@@ -104,20 +126,50 @@ class DisturbanceObserver:
         self._d = (0.0, 0.0, 0.0)
         self.value = np.zeros(3)
         self._v_hat = None
-        self._times.clear()
-        self._commands.clear()
+        self._p_hat = None
+        self.velocity = np.full(3, np.nan)
+        self._sent.clear()  # (the prediction's too)
 
     def command(self, t: float, acceleration: Array) -> None:
         """The acceleration [m/s^2] the setpoint sent at t [s] stands for."""
-        a = (float(acceleration[0]), float(acceleration[1]), float(acceleration[2]))
-        times = self._times
-        if times and t <= times[-1]:
-            self._commands[-1] = a
-            return
-        times.append(t)
-        self._commands.append(a)
-        if len(times) > 2 * KEEP:
-            del times[:KEEP], self._commands[:KEEP]
+        self._sent.add(t, acceleration)
+
+    def observe_position(self, t: float, position: Array, velocity: Array, flying: bool) -> Array:
+        """With `from_positions`: feed the position [m] measured at t [s] (`observe`'s
+        counterpart: the model carries position and velocity, the innovation is the
+        position's; the reported `velocity` [m/s] only starts it). Returns d_hat;
+        `velocity` is then the velocity estimate at t."""
+        if not flying or not self.settings.enabled or self._predictor is None:
+            if self._v_hat is not None:
+                self.reset("not flying its plan in offboard")
+            return self.value
+        p = np.asarray(position, float)
+        if t <= self._t or not np.isfinite(p).all():
+            return self.value
+        last, self._t = self._t, t
+        if self._p_hat is None or self._v_hat is None or t - last > MAX_GAP or not self._sent.times:
+            v0 = np.asarray(velocity, float)
+            v0 = v0 if np.isfinite(v0).all() else np.zeros(3)
+            self._v_hat = (float(v0[0]), float(v0[1]), float(v0[2]))
+            self._p_hat = p
+            self.velocity = v0
+            return self.value
+        dt = t - last
+        p_pred, v_pred = self._predictor.predict(self._p_hat, np.array(self._v_hat), last, t,
+                                               np.array(self._d))
+        e = p - p_pred
+        l1, l2, l3 = self._position_gains
+        self._p_hat = p_pred + min(1.0, l1 * dt) * e
+        v = v_pred + l2 * dt * e
+        self._v_hat = (float(v[0]), float(v[1]), float(v[2]))
+        d = []
+        for axis in range(3):
+            bound = self._bound[axis]
+            d.append(min(bound, max(-bound, self._d[axis] + l3 * dt * float(e[axis]))))
+        self._d = (d[0], d[1], d[2])
+        self.value = np.array(d)
+        self.velocity = v
+        return self.value
 
     def observe(self, t: float, velocity: Array, flying: bool) -> Array:
         """Feed the velocity [m/s] measured at t [s] (commands sent `lag` [s] earlier act
@@ -131,7 +183,7 @@ class DisturbanceObserver:
         if t <= self._t or not all(map(math.isfinite, v)):
             return self.value
         last, self._t = self._t, t
-        if self._v_hat is None or t - last > MAX_GAP or not self._times:
+        if self._v_hat is None or t - last > MAX_GAP or not self._sent.times:
             self._v_hat = v
             return self.value
         dt, lag = t - last, self.settings.lag
@@ -151,7 +203,7 @@ class DisturbanceObserver:
 
     def _integral(self, start: float, end: float) -> tuple[float, float, float]:
         """The integral [m/s] of the commands (each held from its time on) over [start, end]."""
-        times, commands = self._times, self._commands
+        times, commands = self._sent.times, self._sent.commands
         k = max(bisect.bisect_right(times, start) - 1, 0)  # the command in force at `start`
         x = y = z = 0.0
         lo, n = start, len(times)
