@@ -3,7 +3,7 @@ in-process planner, CPU per message, replan times and bytes per round, in one ru
 
 Flies the scenario with `swarm-gcs sim --execution onboard` (the simulated fleet, a zenoh
 router and one companion process per drone on this machine, in real time), each companion
-counting its flight rounds' cost (`gcs.onboard.onboard_planner.RoundCost`), and the same
+counting its flight rounds' cost (`gcs.onboard.round_cost.RoundCost`), and the same
 scenario on the ideal plant with every agent in one process. Prints one JSON object:
 
     python benchmarks/bench_onboard.py [--scenario FILE.toml] [--quick]

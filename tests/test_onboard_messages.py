@@ -212,10 +212,12 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     assert request.flown is not None and request.flown[2] is not None
     np.testing.assert_allclose(request.obstacles[0].positions[0], [0.0, 0.0, 0.2])
     # silent in flight: also wherever its failsafe may have taken it off its round's plan
-    # (1 m/s from t0 until its next report was due, 0.32 s later, its delay, its braking),
+    # (1 m/s from t0 until its next report was due, 0.32 s later, its delay, its braking:
+    # up to 1.6 m), and along that plan to its end (3 m: a companion cut off flies it on),
     # never on the others' ways
     ahead = np.array([o.positions[0] for o in request.obstacles[1:]])
-    assert len(ahead) > 10 and 1.0 < ahead[:, 0].max() < 1.6, ahead
+    assert len(ahead) > 10 and 2.9 < ahead[:, 0].max() <= 3.0, ahead
+    assert np.abs(ahead[:, 1]).max() < 0.3, ahead
     np.testing.assert_allclose(ahead[:, 1:], np.tile([0.0, 0.2], (len(ahead), 1)),
                                atol=1e-9)
     # the complete graph among the drones whose agents are alive; the others are planned

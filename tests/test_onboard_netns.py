@@ -1,13 +1,15 @@
-"""Onboard execution across hosts: the station, a zenoh router and the companions in network
-namespaces of their own; 10 % of the zenoh packets into one companions' namespace dropped
-(nftables) and 20 ms added each way on its link (tests/delay_relay.py); the station's link
-blacked out for 5 s mid-flight (nftables). No violation on the simulator's truth, every goal.
+"""Onboard execution across hosts: the station, a zenoh router and each drone (its companion
+and its simulated vehicle, linked by MAVLink on that host's loopback) in network namespaces of
+their own; 10 % of the zenoh packets into drone 4's host dropped (nftables) and 20 ms added
+each way on its link (tests/delay_relay.py); drone 3's zenoh link alone cut (nftables) for
+`CUT`, as the fleet crosses: its companion hears no one, so it plans nothing and its vehicle
+flies its committed plan to rest, then rejoins; the station's link blacked out for 5 s
+mid-flight (nftables). No violation on the simulator's truth, every goal.
 
     station `serve` (sgos) 10.77.11.2 ---- 10.77.11.1 router (sgor)
-    companions 0-2 (sgoa) 10.77.12.2 ----- 10.77.12.1 router
-    companions 3-4 (sgob) 10.77.13.2 ----- 10.77.13.1:7448 relay, +20 ms, 10 % loss in
-    vehicles 0-2 (this process) 10.77.22.1 -- 10.77.22.2 sgoa    (MAVLink, each companion's
-    vehicles 3-4 (this process) 10.77.23.1 -- 10.77.23.2 sgob     own port)
+    drone i (sgo<i>, i < 4) 10.77.2i.2 --- 10.77.2i.1 router
+    drone 4 (sgo4)          10.77.24.2 --- 10.77.24.1:7448 relay, +20 ms; 10 % loss in sgo4
+    this process            10.77.3i.1 --- 10.77.3i.2 sgo<i> (drone i's truth, UDP)
 
 Needs root, `ip` and `nft`; skipped with the reason otherwise. Every namespace and process it
 makes is removed at the end.
@@ -17,9 +19,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 import subprocess
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +37,12 @@ SEED = ROOT / "config" / "scenarios" / "seed_custom.toml"
 PREFIX = "sgo"
 PORT, RELAY_PORT, MAVLINK_PORT = 7447, 7448, 14540
 DELAY = 0.02
+LOSSY, CUT_OFF = 4, 3
+"""The drone behind the lossy, delayed link, and the drone whose zenoh link is cut."""
 BLACKOUT = (3.0, 5.0)
 """Station time [s] the station's link goes dark, and for how long [s]."""
+CUT = (1.5, 2.5)
+"""Station time [s] drone `CUT_OFF`'s zenoh link is cut, and for how long [s]."""
 DURATION = 20.0
 """[s] seed_custom's flight: the seed's 10 s, the time the slower rounds need, and room for a
 stall of the lossy link: 10 % of a TCP link's packets dropped now and then drops a segment's
@@ -44,53 +51,65 @@ tests/test_netns_flight.py: 36 messages missing a round for five rounds). At 16 
 fresh-clone suite run here left drone 4, behind the lossy link, 0.104 m from its goal."""
 LIFT = 2.0
 """[m] The fleet file's frame has the ground at z = 0; seed_custom flies at z = 0, 1."""
+M = 5
 
 pytestmark = pytest.mark.timeout(300)
 
 
+def drone_ns(i: int) -> str:
+    return f"{PREFIX}{i}"
+
+
 class Network:
-    names = (f"{PREFIX}r", f"{PREFIX}s", f"{PREFIX}a", f"{PREFIX}b")
+    names = (f"{PREFIX}r", f"{PREFIX}s", *(drone_ns(i) for i in range(M)))
 
     def __init__(self) -> None:
         self.made: list[str] = []
         self.links: list[str] = []
 
     def build(self) -> None:
-        router, station, air_a, air_b = self.names
+        router, station = self.names[:2]
         for ns in self.names:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True)  # an old run's
             sh("ip", "netns", "add", ns)
             self.made.append(ns)
             in_ns(ns, "ip", "link", "set", "lo", "up")
-        self.link(station, "10.77.11.2", router, "10.77.11.1", "1")
-        self.link(air_a, "10.77.12.2", router, "10.77.12.1", "2")
-        self.link(air_b, "10.77.13.2", router, "10.77.13.1", "3")
-        self.link("", "10.77.22.1", air_a, "10.77.22.2", "4")
-        self.link("", "10.77.23.1", air_b, "10.77.23.2", "5")
-        in_ns(air_b, "nft", "add", "table", "inet", "loss")
-        in_ns(air_b, "nft", "add", "chain", "inet", "loss", "input",
+        self.link(station, "10.77.11.2", router, "10.77.11.1", "s")
+        for i in range(M):
+            self.link(drone_ns(i), f"10.77.2{i}.2", router, f"10.77.2{i}.1", f"z{i}")
+            self.link("", f"10.77.3{i}.1", drone_ns(i), f"10.77.3{i}.2", f"t{i}")
+        lossy = drone_ns(LOSSY)
+        in_ns(lossy, "nft", "add", "table", "inet", "loss")
+        in_ns(lossy, "nft", "add", "chain", "inet", "loss", "input",
               "{ type filter hook input priority 0 ; }")
-        in_ns(air_b, "nft", "add", "rule", "inet", "loss", "input", "iifname", f"{PREFIX}3x",
-              "numgen", "random", "mod", "10", "0", "counter", "drop")
+        in_ns(lossy, "nft", "add", "rule", "inet", "loss", "input", "iifname",
+              f"{PREFIX}z{LOSSY}x", "numgen", "random", "mod", "10", "0", "counter", "drop")
 
     def link(self, ns_x: str, ip_x: str, ns_y: str, ip_y: str, tag: str) -> None:
         self.links.append(veth(PREFIX, ns_x, ip_x, ns_y, ip_y, tag))
 
-    def blackout(self, on: bool) -> None:
-        """Every packet into and out of the station's namespace dropped (on) or not."""
-        station = self.names[1]
+    def dark(self, ns: str, device: str, table: str, on: bool) -> None:
+        """Every packet into and out of `device` in `ns` dropped (on) or not."""
         if on:
-            in_ns(station, "nft", "add", "table", "inet", "dark")
+            in_ns(ns, "nft", "add", "table", "inet", table)
             for hook in ("input", "output"):
-                in_ns(station, "nft", "add", "chain", "inet", "dark", hook,
+                in_ns(ns, "nft", "add", "chain", "inet", table, hook,
                       f"{{ type filter hook {hook} priority 0 ; }}")
-                in_ns(station, "nft", "add", "rule", "inet", "dark", hook,
-                      "oifname" if hook == "output" else "iifname", f"{PREFIX}1x", "drop")
+                in_ns(ns, "nft", "add", "rule", "inet", table, hook,
+                      "oifname" if hook == "output" else "iifname", device, "drop")
         else:
-            in_ns(station, "nft", "delete", "table", "inet", "dark")
+            in_ns(ns, "nft", "delete", "table", "inet", table)
+
+    def blackout(self, on: bool) -> None:
+        """The station's link dark (on) or not."""
+        self.dark(self.names[1], f"{PREFIX}sx", "dark", on)
+
+    def cut(self, on: bool) -> None:
+        """Drone `CUT_OFF`'s zenoh link dark (on) or not; its MAVLink is on its loopback."""
+        self.dark(drone_ns(CUT_OFF), f"{PREFIX}z{CUT_OFF}x", "cut", on)
 
     def dropped(self) -> int:
-        out = subprocess.run(["ip", "netns", "exec", self.names[3], "nft", "list", "table",
+        out = subprocess.run(["ip", "netns", "exec", drone_ns(LOSSY), "nft", "list", "table",
                               "inet", "loss"], capture_output=True, text=True).stdout
         words = out.split()
         return int(words[words.index("packets") + 1]) if "packets" in words else 0
@@ -108,6 +127,53 @@ def network() -> Iterator[Network]:
     yield from built(Network())
 
 
+class Fault:
+    """`switch(True)` at `start` [s], `switch(False)` `length` [s] later, once each."""
+
+    def __init__(self, switch: Callable[[bool], None], start: float, length: float) -> None:
+        self.switch, self.start, self.end = switch, start, start + length
+        self.state = "before"
+
+    def at(self, t: float) -> None:
+        if self.state == "before" and t >= self.start:
+            self.switch(True)
+            self.state = "on"
+        elif self.state == "on" and t >= self.end:
+            self.switch(False)
+            self.state = "after"
+
+
+class Truth(asyncio.DatagramProtocol):
+    """The vehicles' truth datagrams (tests/ns_vehicle.py), as they come."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[int, float, np.ndarray, str]] = []
+        self.latest: dict[int, tuple[np.ndarray, str]] = {}
+
+    def datagram_received(self, data: bytes, addr: tuple[str, int]) -> None:
+        drone, t, n, e, d, mode = json.loads(data)
+        p = np.array([n, e, -d])  # NED to the fleet frame's z up
+        self.rows.append((drone, t, p, mode))
+        self.latest[drone] = (p, mode)
+
+    def modes(self) -> list[str]:
+        return [self.latest.get(i, (None, ""))[1] for i in range(M)]
+
+    def gaps(self, t0: float, t1: float) -> np.ndarray:
+        """Pairwise distances (K, M(M-1)/2) [m] on a 50 Hz grid over [t0, t1] (unix [s]),
+        each vehicle's truth interpolated to it."""
+        grid = np.arange(t0, t1, 0.02)
+        at = []
+        for i in range(M):
+            rows = [(t, p) for d, t, p, _ in self.rows if d == i]
+            ts = np.array([t for t, _ in rows])
+            ps = np.array([p for _, p in rows])
+            assert len(ts) > 0.9 * (t1 - t0) / 0.02, (i, len(ts))  # no truth went missing
+            at.append(np.column_stack([np.interp(grid, ts, ps[:, c]) for c in range(3)]))
+        positions = np.stack(at, axis=1)
+        return np.array([pdist(p) for p in positions])
+
+
 def fleet_file(tmp: Path) -> tuple[Path, np.ndarray, np.ndarray]:
     """seed_custom as a fleet file, lifted `LIFT` m; its starts and goals there [m]."""
     scenario = load_scenario(SEED)
@@ -123,9 +189,9 @@ def fleet_file(tmp: Path) -> tuple[Path, np.ndarray, np.ndarray]:
         f"q_position = {cfg.q_position}", f"q_velocity = {cfg.q_velocity}",
         f"r_acceleration = {cfg.r_acceleration}",
     ]
-    for i, (start, goal) in enumerate(zip(starts, goals)):
+    for i, (start, goal) in enumerate(zip(starts, goals)):  # each on a host of its own
         lines += ["[[vehicles]]", f'url = "udpin://0.0.0.0:{MAVLINK_PORT + i}"',
-                  f"system_id = {i % 3 + 1}", f"start = {json.dumps(start.tolist())}",
+                  "system_id = 1", f"start = {json.dumps(start.tolist())}",
                   f"goal = {json.dumps(goal.tolist())}"]
     path = tmp / "fleet.toml"
     path.write_text("\n".join(lines) + "\n")
@@ -135,65 +201,51 @@ def fleet_file(tmp: Path) -> tuple[Path, np.ndarray, np.ndarray]:
 async def test_companions_in_namespaces_with_loss_and_a_station_blackout_fly_safely(
     network: Network, tmp_path: Path
 ) -> None:
-    from sim.fleet import SimFleet, Spawn
-
-    router, station, air_a, air_b = network.names
+    router, station = network.names[:2]
     path, starts, goals = fleet_file(tmp_path)
+    loop = asyncio.get_running_loop()
+    transport, truth = await loop.create_datagram_endpoint(Truth, ("0.0.0.0", 0))
+    truth_port = transport.get_extra_info("sockname")[1]
     procs = [spawn(router, "router", "--listen", f"tcp/0.0.0.0:{PORT}", log=tmp_path / "r.log"),
-             spawn(router, str(ROOT / "tests" / "delay_relay.py"), "10.77.13.1", str(RELAY_PORT),
-                   "127.0.0.1", str(PORT), str(DELAY), log=tmp_path / "relay.log", module=False)]
-    groups = [(air_a, "10.77.22.2", [0, 1, 2], f"tcp/10.77.12.1:{PORT}"),
-              (air_b, "10.77.23.2", [3, 4], f"tcp/10.77.13.1:{RELAY_PORT}")]
-    fleets = []
-    samples: list[np.ndarray] = []
+             spawn(router, str(ROOT / "tests" / "delay_relay.py"), f"10.77.2{LOSSY}.1",
+                   str(RELAY_PORT), "127.0.0.1", str(PORT), str(DELAY),
+                   log=tmp_path / "relay.log", module=False)]
     try:
         wait_port(station, "10.77.11.1", PORT)
-        wait_port(air_b, "10.77.13.1", RELAY_PORT)
-        for _, host, drones, _ in groups:
-            spawns = [Spawn((float(starts[i][0]), float(starts[i][1]), -float(starts[i][2])))
-                      for i in drones]
-            fleet = SimFleet(spawns, host=host, base_port=MAVLINK_PORT + drones[0],
-                             bind_host="0.0.0.0")
-            await fleet.start()
-            fleets.append((fleet, drones))
-        for ns, _, drones, endpoint in groups:
-            for i in drones:
-                procs.append(spawn(ns, "onboard", str(path), "--drone", str(i), "--mode",
-                                   "client", "--connect", endpoint,
-                                   log=tmp_path / f"companion{i}.log"))
+        wait_port(drone_ns(LOSSY), f"10.77.2{LOSSY}.1", RELAY_PORT)
+        for i in range(M):
+            north, east, up = (float(c) for c in starts[i])
+            procs.append(spawn(drone_ns(i), str(ROOT / "tests" / "ns_vehicle.py"), str(i),
+                               str(north), str(east), str(-up), str(MAVLINK_PORT + i),
+                               f"10.77.3{i}.1", str(truth_port),
+                               log=tmp_path / f"vehicle{i}.log", module=False))
+        for i in range(M):
+            endpoint = (f"tcp/10.77.2{i}.1:{RELAY_PORT}" if i == LOSSY
+                        else f"tcp/10.77.2{i}.1:{PORT}")
+            procs.append(spawn(drone_ns(i), "onboard", str(path), "--drone", str(i), "--mode",
+                               "client", "--connect", endpoint,
+                               log=tmp_path / f"companion{i}.log"))
         serve = spawn(station, "serve", str(path), log=tmp_path / "serve.log")
         procs.append(serve)
-
-        def truth() -> tuple[np.ndarray, list[str]]:
-            p, modes = np.zeros((5, 3)), [""] * 5
-            for fleet, drones in fleets:
-                for k, i in enumerate(drones):
-                    t = fleet.truth(k)
-                    p[i], modes[i] = np.asarray(t.position_ned) * [1, 1, -1], t.mode
-            return p, modes
-
         for _ in range(1200):  # bounded: every vehicle flown by its companion, at most 120 s
-            if all(m == "OFFBOARD" for m in truth()[1]):
+            if truth.modes() == ["OFFBOARD"] * M:
                 break
             await asyncio.sleep(0.1)
-        assert all(m == "OFFBOARD" for m in truth()[1]), truth()[1]
-        flying = time.monotonic()
-        dark = False
+        assert truth.modes() == ["OFFBOARD"] * M, truth.modes()
+        flying, start = time.monotonic(), time.time()
+        faults = [Fault(network.blackout, *BLACKOUT), Fault(network.cut, *CUT)]
         for _ in range(int((DURATION + 20.0) / 0.02)):  # bounded: until serve is done
-            p, _ = truth()
-            samples.append(p)
             t = time.monotonic() - flying
-            if not dark and t >= BLACKOUT[0]:
-                network.blackout(True)
-                dark = True
-            elif dark and t >= BLACKOUT[0] + BLACKOUT[1]:
-                network.blackout(False)
-                dark = None  # type: ignore[assignment]
+            for fault in faults:
+                fault.at(t)
             if serve.poll() is not None:
                 break
             await asyncio.sleep(0.02)
         assert serve.returncode == 0, (tmp_path / "serve.log").read_text()[-2000:]
-        final, modes = truth()
+        await asyncio.sleep(0.2)  # the last truth in
+        end = time.time()
+        final = np.array([truth.latest[i][0] for i in range(M)])
+        modes = truth.modes()
     finally:
         for proc in procs:
             if proc.poll() is None:
@@ -204,13 +256,26 @@ async def test_companions_in_namespaces_with_loss_and_a_station_blackout_fly_saf
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(10)
-        for fleet, _ in fleets:
-            await fleet.stop()
-    gaps = np.array([pdist(s) for s in samples])
+        transport.close()
+    with open(tmp_path / "truth.csv", "w") as f:  # to look at where it fails
+        f.write("drone,unix_t,x,y,z,mode\n")
+        for drone, t, p, mode in truth.rows:
+            f.write(f"{drone},{t:.4f},{p[0]:.4f},{p[1]:.4f},{p[2]:.4f},{mode}\n")
+    gaps = truth.gaps(start, end)
     k, pair = np.unravel_index(gaps.argmin(), gaps.shape)
+    isolated = [re.findall(r"(\d+) rounds isolated", (tmp_path / f"companion{i}.log")
+                           .read_text()) for i in range(M)]
+    print(f"hosts of their own: truth min separation {gaps.min():.3f} m, goal errors "
+          f"{np.round(np.linalg.norm(final - goals, axis=1), 3).tolist()} m, "
+          f"{network.dropped()} zenoh packets dropped into drone {LOSSY}'s host, rounds "
+          f"isolated {isolated}")
     assert gaps.min() >= 0.4, (f"{gaps.min():.3f} m, pair {pair} of pdist's order, "
-                               f"sample {k} of {len(samples)} (50 Hz from the start)")
+                               f"{0.02 * k:.2f} s into the flight")
     errors = np.linalg.norm(final - goals, axis=1)
     assert (errors <= 0.1).all(), errors
-    assert modes == ["HOLD"] * 5  # the station's hold order at the end
+    assert modes == ["HOLD"] * M  # the station's hold order at the end
     assert network.dropped() > 0
+    # drone 3's companion planned nothing through its cut (the others may too, for a round
+    # whose reports are all late on a loaded CPU: that costs progress, not separation)
+    log = (tmp_path / f"companion{CUT_OFF}.log").read_text()
+    assert "heard none of the other companions" in log, log[-2000:]

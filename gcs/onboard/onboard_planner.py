@@ -11,12 +11,18 @@ start it. For each round it
 2. waits at most `GATHER` of the deadline for the reports of round k of the other live
    companions;
 3. builds the fleet's request from them: a drone not heard this round is where the plan it
-   flies puts it at t0 (its last report's plan), planned as it was; a drone not heard for
-   `lost_timeout` (or one its companion no longer plans) is an obstacle at its last state;
+   flies puts it at t0 (its last report's plan, or the plan its agent put after that report
+   if newer, the report's then kept off as an obstacle), planned as it was; a drone not heard
+   for `lost_timeout` (or one its companion no longer plans) is an obstacle at its last state;
    the graph is the scenario's among the companions whose agents are alive;
 4. runs its agent's round with the neighbours' agents over zenoh
    (`planner.agents.host.AgentHost.plan`, the same code as `swarm-gcs agent`), which puts the
    plan on ``plan/<drone>`` too.
+
+A companion that hears none of the others in a round while it expects them (cut off from
+zenoh while they may still talk: `_isolated`) plans nothing: its vehicle flies the plan it
+committed to, to rest at its braking tail, which is what the others assume of a drone they do
+not hear (`gcs.onboard.silent`). It plans again once it hears one of them.
 
 The request and plans are in fleet indices; to its one-vehicle station the planner answers
 with its own plan as drone 0.
@@ -28,7 +34,7 @@ import asyncio
 import logging
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -36,6 +42,7 @@ import numpy.typing as npt
 
 from flightmath.log_throttle import Throttle
 from gcs.onboard.messages import DroneReport, encode_report, received_report
+from gcs.onboard.round_cost import RoundCost
 from gcs.onboard.silent import silent_braking
 from planner.agents.host import AgentHost
 from planner.config import BrakingEnvelope, PlannerConfig
@@ -61,6 +68,9 @@ GATHER = 0.15
 """Share of the deadline a round waits for the other companions' reports of the same round.
 Their clocks are synchronised and their rounds start within milliseconds; a report not there
 by then is taken from the drone's last one (the plan it flies tells where it is)."""
+ISOLATED_WAIT = 0.5
+"""Share of the deadline a round waits for any other companion's report before it takes
+itself for cut off (reports late on a loaded CPU are not a cut)."""
 BUDGET = 0.9
 """Share of the deadline by which the agent's plan must be done (the rest: its way into the
 station's plan book before t0)."""
@@ -74,44 +84,6 @@ planner does (seed_custom's four 1 s rounds had 2, 2, 1 and 5 fallbacks of 5, th
 agent processes in central execution, and the flight then stood still for 2 s)."""
 WARMUP_LEAD = WARMUP_ROUNDS * WARMUP_ROUND + 0.2
 """[s] The warm-up starts this long before the flight's epoch."""
-
-
-@dataclass
-class RoundCost:
-    """What the flight's rounds (the warm-up's not counted) cost this companion.
-
-    Attributes:
-        rounds: Flight rounds planned.
-        planner_cpu: [s] CPU of the planning thread in them.
-        process_cpu: [s] CPU of the whole process from the first flight round's start to
-            the last one's end (its loop, zenoh's threads, the setpoint stream).
-        puts, put_bytes: The agent's ADMM messages put in them, and their bytes.
-        reports, report_bytes: Reports put (in and out of the rounds) and their bytes.
-        walls: [s] each flight round's wall time, from its start to its plan.
-    """
-
-    rounds: int = 0
-    planner_cpu: float = 0.0
-    process_cpu: float = 0.0
-    puts: int = 0
-    put_bytes: int = 0
-    reports: int = 0
-    report_bytes: int = 0
-    walls: list[float] = field(default_factory=list)
-    _start: tuple[float, int, int] | None = None
-
-    def count(self, flight: bool, planner_cpu: float, wall: float, transport: Any) -> None:
-        now = (time.process_time(), transport.sent, transport.sent_bytes)
-        if not flight:
-            return
-        if self._start is None:  # from the first flight round's end on
-            self._start = now
-            return
-        self.rounds += 1
-        self.walls.append(wall)
-        self.planner_cpu += planner_cpu
-        self.process_cpu = now[0] - self._start[0]
-        self.puts, self.put_bytes = now[1] - self._start[1], now[2] - self._start[2]
 
 
 class OnboardPlanner:
@@ -154,6 +126,8 @@ class OnboardPlanner:
         self.rounds = 0
         self.reports_missing = 0
         """Reports of live companions not there when a round's wait ended, summed."""
+        self.isolated_rounds = 0
+        """Flight rounds in which no other companion was heard, so none was planned."""
         self.link = "idle"
         """The companion's link state, put in its reports (set by the companion)."""
         self.phase = ""
@@ -261,6 +235,15 @@ class OnboardPlanner:
         reports = self._gather(k, arrived + GATHER * deadline)
         logger.debug("round %d of drone %d: reports gathered in %.1f ms", k, self.drone,
                      1e3 * (self.clock() - arrived))
+        if k >= WARMUP_ROUNDS and self._isolated(k, reports):  # or their reports are late
+            reports = self._gather(k, arrived + ISOLATED_WAIT * deadline, any_one=True)
+        if k >= WARMUP_ROUNDS and self._isolated(k, reports):
+            self.isolated_rounds += 1
+            self._throttle.warning(
+                "isolated", "drone %d heard none of the other companions in round %d (%d such "
+                "rounds): no new plan, its vehicle flies its committed plan to rest, as they "
+                "assume of a drone they do not hear", self.drone, k, self.isolated_rounds)
+            return self._unplanned(request, tick)
         fleet_request = self._fleet_request(request, k, own, reports)
         budget = max(BUDGET * deadline - (self.clock() - arrived), 0.0)
         envelope = wire.RequestEnvelope(fleet_request, self.config, budget)
@@ -271,10 +254,7 @@ class OnboardPlanner:
         mine = plans.get(self.drone)
         stats = self.host.last_stats
         if mine is None:  # not planned (inactive): the station keeps its plan
-            return FleetPlan(round_id=request.round_id, plans=(None,), iterations=0,
-                             primal_residual=0.0, dual_residual=0.0, fallbacks=(),
-                             wall_time=time.perf_counter() - tick,
-                             min_planned_separation=float("inf"))
+            return self._unplanned(request, tick)
         span = self.host.agents[self.drone].iteration_span
         return FleetPlan(
             round_id=request.round_id,
@@ -289,6 +269,38 @@ class OnboardPlanner:
             messages_lost=stats.missing,
             iteration_time=None if span is None else span[1] - span[0],
         )
+
+    def _isolated(self, k: int, reports: dict[int, tuple[DroneReport, float]]) -> bool:
+        """True if no other drone was heard in round k while some that plan were expected:
+        their liveliness tokens are still here, or this session has lost its router and
+        peers (a killed companion's token goes at once, a cut one's only with its lease).
+        The others know a silent drone by its plans alone: it keeps flying the last they heard."""
+        if self._heard_in(k, reports):
+            return False
+        expected = {j for j, (r, _) in reports.items() if j != self.drone and r.active}
+        with self._cond:
+            alive = expected & self._alive
+        return bool(expected) and (bool(alive) or not self._connected())
+
+    def _heard_in(self, k: int, reports: dict[int, tuple[DroneReport, float]]) -> bool:
+        """True if another drone's report of round k (or later) is among `reports`."""
+        return any(j != self.drone and r.round_id >= k for j, (r, _) in reports.items())
+
+    def _connected(self) -> bool:
+        """True if the session has a router or a peer."""
+        try:
+            info = self.session.info
+            return bool(list(info.routers_zid())) or bool(list(info.peers_zid()))
+        except Exception:  # a closed session: the companion is stopping
+            return False
+
+    @staticmethod
+    def _unplanned(request: ReplanRequest, tick: float) -> FleetPlan:
+        """No plan this round: the companion's station keeps the one it flies."""
+        return FleetPlan(round_id=request.round_id, plans=(None,), iterations=0,
+                         primal_residual=0.0, dual_residual=0.0, fallbacks=(),
+                         wall_time=time.perf_counter() - tick,
+                         min_planned_separation=float("inf"))
 
     def _own_report(self, request: ReplanRequest, k: int) -> DroneReport:
         flown = None if request.flown is None else request.flown[0]
@@ -306,18 +318,21 @@ class OnboardPlanner:
             braking=braking, replans=replans, deadline_misses=misses, order=self.order,
         )
 
-    def _gather(self, k: int, until: float) -> dict[int, tuple[DroneReport, float]]:
+    def _gather(self, k: int, until: float,
+                any_one: bool = False) -> dict[int, tuple[DroneReport, float]]:
         """The latest report of every other drone, once every live companion's report of
-        round k is in or at `until` (monotonic [s])."""
+        round k is in (any_one: one other drone's) or at `until` (monotonic [s])."""
         with self._cond:
             while True:
                 waiting = [j for j in self._alive if j != self.drone and j < self.size
                            and (j not in self._latest or self._latest[j][0].round_id < k)]
+                done = self._heard_in(k, self._latest) if any_one else not waiting
                 left = until - self.clock()
-                if not waiting or left <= 0:
+                if done or left <= 0:
                     break
                 self._cond.wait(left)
-            self.reports_missing += len(waiting)
+            if not any_one:
+                self.reports_missing += len(waiting)
             return dict(self._latest)
 
     def _fleet_request(self, request: ReplanRequest, k: int, own: DroneReport,
@@ -344,6 +359,16 @@ class OnboardPlanner:
             references[j] = report.reference
             braking[j] = report.braking if report.braking is not None else braking[j]
             plan = report.flown
+            later = round_plans.get(j) if j != self.drone and report.round_id < k else None
+            if later is not None and report.round_id <= later.round_id < k and (
+                    plan is None or later.round_id > plan.round_id):
+                # its report of this round is not in, its agent's plan of its last report's
+                # round is: it took that over at the round's t0 (unless it came too late:
+                # then it flies its report's plan, which is kept off too, as an obstacle)
+                if plan is not None and fresh and report.active:
+                    obstacles.append(Obstacle(np.array([plan.sample(t0 + i * cfg.dt)[0]
+                                                        for i in range(cfg.horizon + 1)])))
+                plan = later
             if report.round_id == k or plan is None:
                 p, v = report.position, report.velocity
             else:  # where the plan it flies has it at t0

@@ -46,9 +46,10 @@ async def _run(spec: CompanionSpec, cost: Path | None = None) -> StationLog:
             fields.pop("_start")
             cost.write_text(json.dumps(fields))
         logger.info("companion %d stopped: %d replans, %d deadline misses, %d rounds, %d "
-                    "reports missing, steady-state error %s m", spec.drone, log.replans,
-                    log.deadline_misses, companion.planner.rounds,
-                    companion.planner.reports_missing, log.steady_state_errors())
+                    "reports missing, %d rounds isolated, steady-state error %s m", spec.drone,
+                    log.replans, log.deadline_misses, companion.planner.rounds,
+                    companion.planner.reports_missing, companion.planner.isolated_rounds,
+                    log.steady_state_errors())
         return log
     finally:
         session.close()

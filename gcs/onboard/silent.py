@@ -27,6 +27,8 @@ SILENT_STEP = 0.1
 """[m] Spacing of the obstacle points along a silent drone's possible braking."""
 SWITCH_STEP = 0.1
 """[s] Spacing of the moments at which its setpoints may have stopped."""
+PLAN_STEP = 0.02
+"""[s] Spacing of the samples of its plans (0.04 m apart at 2 m/s: thinned to `SILENT_STEP`)."""
 STOP_TIME = 4.0
 """[s] After its failsafe's delay, long enough for the model to stop from any speed flown."""
 
@@ -34,8 +36,9 @@ STOP_TIME = 4.0
 def silent_braking(report: DroneReport, envelope: BrakingEnvelope, since: float, until: float,
                    horizon: int, dt: float, round_plan: Plan | None = None) -> list[Obstacle]:
     """Static obstacles about `SILENT_STEP` [m] apart along every motion the silent drone
-    may have flown: one of its plans up to a moment in [since, until] [s] (from its last
-    report's send to when its next one was due), then its failsafe (`braking_paths`). Its
+    may have flown: one of its plans to its end (at rest), or up to a moment in [since,
+    until] [s] (from its last report's send to when its next one was due), then its
+    failsafe (`braking_paths`). Its
     plans: its last report's, and `round_plan`, the plan its agent put in that report's
     round or later, which it took over at the round's t0 unless it came too late. None of
     either: no obstacles."""
@@ -52,6 +55,11 @@ def silent_braking(report: DroneReport, envelope: BrakingEnvelope, since: float,
             before = plan.sample(float(s) - 1e-6)[2]
             for held in (a, before) if np.any(before != a) else (a,):
                 points.append(braking_paths(envelope, p, v, held, dt))
+    for plan in plans:  # and the plan itself to rest, which a companion cut off from the
+        # others flies on (gcs.onboard.onboard_planner); last, so that the thinning keeps the
+        # failsafe's points first
+        points.append(np.array([plan.sample(float(s))[0] for s in
+                                np.arange(since, plan.t_end + PLAN_STEP, PLAN_STEP)]))
     return [Obstacle.constant_velocity(q, np.zeros(3), horizon, dt)
             for q in thin(np.concatenate(points), SILENT_STEP)]
 
