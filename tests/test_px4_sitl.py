@@ -53,8 +53,16 @@ figure). Each PX4's EKF wanders 0.29 m rms off SIH's truth horizontally in fligh
 `gps_correction = "position"` the station's positions are 0.15 m rms off
 (gcs.estimation.gps_correction) and the swap ends 0.07-0.41 m from the goals (0.11-0.63 m without
 it)."""
+TRUTH_SETTLED = 0.3
+"""[m] one vehicle's truth at its goal (the issue's figure): 0.15 m in the test, 0.05-0.22 m
+over 25-s flights with `PX4_TRACKING`."""
 SETTLED = 6.0
 """[s] at the end of the flight over which the goal error is averaged."""
+PX4_TRACKING = (
+    "response_lag = 0.2", "response_lag_vertical = 0.04", "observe_positions = true"
+)
+"""As config/px4_sitl_swap.toml: PX4 SIH's attitude lag taken out of the feedback, and its
+EKF's velocity replaced by the positions' (docs/tracking.md)."""
 HELD_ERROR = 1.5
 """[m] on the truth, 2 s into PX4's own HOLD after the flight (its braking and wander: 0.2-1.2 m
 measured)."""
@@ -85,7 +93,7 @@ def fleet_file(
     tmp: Path, vehicles: list[dict[str, Any]], station: Sequence[str] = (), **top: Any
 ) -> Path:
     return sitl_serve.fleet_file(tmp, vehicles, ORIGIN, MIN_SEPARATION,
-                                 ['gps_correction = "position"', *station], **top)
+                                 ['gps_correction = "position"', *PX4_TRACKING, *station], **top)
 
 
 def vehicle(instance: int, goal: list[float]) -> dict[str, Any]:
@@ -193,7 +201,10 @@ def test_one_vehicle_flies_to_a_goal_and_holds(
     station = steady_state_errors(err)
     print(f"one vehicle: truth goal error {settled:.2f} m flying, {held:.2f} m held; "
           f"steady-state {station} m (station)")
-    assert settled < GOAL_ERROR and held < HELD_ERROR
+    assert settled < TRUTH_SETTLED and held < HELD_ERROR
+    # the station's steady-state error is printed, not asserted: 0.042, 0.079 and 0.11 m in
+    # three runs of this test with `PX4_TRACKING` (0.056-0.067 m over 25-s flights; 0.10-0.18
+    # before, docs/tracking.md), not yet within the goal tolerance (0.05 m, issue 25)
 
 
 def test_two_vehicles_swap_places_with_separation_on_the_truth(

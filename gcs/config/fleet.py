@@ -63,6 +63,12 @@
                                       # station goes silent
     tracking_lead = 0.06              # [s] the plans' accelerations commanded this early: the
                                       # vehicles' response lag (gcs.streaming.setpoints)
+    response_lag = 0.0                # [s] > 0: the feedback on each vehicle's state
+                                      # predicted this far ahead from its last commands,
+                                      # instead of the lead (gcs.tracking.prediction)
+    response_lag_vertical = 0.0       # [s] the same for the vertical axis (the thrust's)
+    observe_positions = false         # the observer (and the velocity flown on) from the
+                                      # positions alone, not the reported velocity
     widen_tracking_margin = true      # a vehicle off its plan by more than half the tracking
                                       # margin has its pairs planned wider (gcs.tracking.margins)
 

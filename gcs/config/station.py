@@ -104,6 +104,15 @@ class StationConfig:
         tracking_lead: [s] The plans' accelerations are commanded this much early, the
             vehicles' response lag (`gcs.streaming.setpoints.FeedbackGains.lead`; the
             simulator's attitude lag is 0.06 s).
+        response_lag: [s] The vehicles' response lag L, taken out of the feedback loop: the
+            feedback is on each vehicle's state predicted to L from now (from its commands
+            sent in the last L, gcs.tracking.prediction) against its plan then, instead of
+            `tracking_lead`; the disturbance observer's lag too. 0: off (PX4 SIH: 0.2).
+        response_lag_vertical: [s] The same for the vertical axis, the thrust's (PX4 SIH:
+            0.04; 0 with `response_lag` > 0: predicted over the telemetry's age only).
+        observe_positions: With `estimate_acceleration_bias`, the observer learns from the
+            positions alone and its velocity estimate is the one fed back: the reported
+            velocity is not used (PX4 SIH's EKF velocity is 0.2-0.4 m/s rms off the truth).
         widen_tracking_margin: Widen the margin of a vehicle that tracks its plans worse than
             its share of `tracking_margin`, from its measured tracking, for the next rounds
             (gcs.tracking.margins; logged), rather than fly it uncertified.
@@ -142,4 +151,7 @@ class StationConfig:
     execution: Executions = "central"
     on_station_loss: StationLosses = "continue"
     tracking_lead: Annotated[float, Interval(ge=0, le=0.5)] = 0.06
+    response_lag: Annotated[float, Interval(ge=0, le=0.5)] = 0.0
+    response_lag_vertical: Annotated[float, Interval(ge=0, le=0.5)] = 0.0
+    observe_positions: bool = False
     widen_tracking_margin: bool = True
