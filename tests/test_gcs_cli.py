@@ -120,3 +120,22 @@ def test_ctrl_c_of_sim_stops_its_processes_and_says_where_the_truth_is(tmp_path:
     assert f"interrupted: no summary; the truth and the .tlogs flown so far are in {out}" in output
     assert "Traceback" not in output
     assert not (out / "summary.json").exists() and truth.stat().st_size > 10_000
+
+
+def test_onboard_execution_refuses_what_it_cannot_do_rather_than_ignore_it(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The console does not show an onboard fleet yet, and the companions plan and stream
+    themselves: asked for, they are refused (exit 2, naming the option), not silently left out."""
+    scenario = ROOT / "config" / "scenarios" / "seed_custom.toml"
+    assert main(["sim", str(scenario), "--execution", "onboard", "--console", "127.0.0.1:0",
+                 "--planners", "processes"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "--console, --planners: not available with --execution onboard" in err
+    fleet = tmp_path / "fleet.toml"
+    fleet.write_text('name = "onboard"\n[station]\nexecution = "onboard"\nzenoh = false\n'
+                     '[[vehicles]]\nurl = "udpin://127.0.0.1:14999"\nsystem_id = 1\n'
+                     "start = [0.0, 0.0, 1.5]\ngoal = [1.0, 0.0, 1.5]\n")  # fmt: skip
+    assert main(["serve", str(fleet), "--console", "127.0.0.1:0"]) == 2
+    assert "--console: not available with [station] execution = \"onboard\"" in (
+        capsys.readouterr().err)

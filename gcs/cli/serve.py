@@ -92,6 +92,11 @@ def run(args: argparse.Namespace) -> int:
     _structured_logging()
     duration = args.duration if args.duration is not None else config.duration
     if config.station.execution == "onboard":
+        if console_settings(args) is not None:  # not silently without the console asked for
+            print('swarm-gcs serve: error: --console: not available with [station] execution = '
+                  '"onboard" yet (the station logs the companions\' reports every 5 s); run '
+                  'without --console, or with execution = "central"', file=sys.stderr)
+            return EXIT_CONFIG_ERROR
         try:
             asyncio.run(serve_onboard(config, duration))
         except GcsError as e:

@@ -81,6 +81,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarm-gcs sim: error: --base-port {base_port}: expected a port in 1024.."
               f"{65535 - scenario.size} (one per vehicle from there)", file=sys.stderr)  # fmt: skip
         return EXIT_SCENARIO_ERROR
+    if getattr(args, "execution", "central") == "onboard":  # what onboard cannot do, said
+        unused = [option for option, given in (
+            ("--console", console_settings(args) is not None),
+            ("--base-port", base_port is not None),
+            ("--planners", getattr(args, "planners", "inprocess") != "inprocess"),
+        ) if given]  # fmt: skip
+        if unused:
+            print(f"swarm-gcs sim: error: {', '.join(unused)}: not available with --execution "
+                  "onboard (each companion plans and streams its own drone; the console does "
+                  "not show an onboard fleet yet)", file=sys.stderr)  # fmt: skip
+            return EXIT_SCENARIO_ERROR
     station = StationConfig(planners=getattr(args, "planners", "inprocess"))
     try:
         if getattr(args, "execution", "central") == "onboard":
