@@ -7,8 +7,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from gcs.config.station import StationConfig
 from gcs.exceptions import GcsError
-from gcs.planning.planner_process import Failed, Planned, ProcessPlanner, answer
+from gcs.planning.backends import UnbuiltPlanner
+from gcs.planning.planner_process import Failed, Planned, ProcessPlanner, Worker, answer
 from planner.agents.fleet import FleetPlanner
 from planner.graph import adjacency
 from planner.protocol.plan import ReplanRequest
@@ -67,3 +69,39 @@ async def test_the_worker_plans_as_in_process_and_reports_failures() -> None:
     for ours, theirs in zip(result.plans, local.plans):
         assert ours is not None and theirs is not None
         assert np.allclose(ours.accelerations, theirs.accelerations, atol=1e-6)
+
+
+async def test_a_worker_spawned_ahead_plans_with_the_configuration_it_is_given_later() -> None:
+    """The station spawns the worker while it connects (`UnbuiltPlanner.prepare`) and builds
+    the planner once the vehicles' estimation margin is known: the worker plans with the
+    configuration sent after its start, not one it was born with."""
+    scenario = two_drones()
+    request = first_request(scenario)
+    wider = dataclasses.replace(scenario.planner, min_separation=0.9)
+    worker = Worker()
+    planner = ProcessPlanner(wider, worker=worker)
+    try:
+        await planner.start()
+        result = await planner.plan(request)
+    finally:
+        await planner.close()
+    assert not worker.process.is_alive()
+    local = FleetPlanner(wider).plan(request)
+    for ours, theirs in zip(result.plans, local.plans):
+        assert ours is not None and theirs is not None
+        assert np.allclose(ours.accelerations, theirs.accelerations, atol=1e-6)
+
+
+async def test_a_spare_worker_the_station_never_used_is_stopped() -> None:
+    """A start that fails before the planner is built (a vehicle that never connects) leaves
+    no worker behind: `close` ends the spare; without a process planner there is none."""
+    unbuilt = UnbuiltPlanner(StationConfig())
+    unbuilt.prepare()
+    spare = unbuilt.spare
+    assert spare is not None and spare.process.is_alive()
+    await unbuilt.close()
+    assert unbuilt.spare is None and not spare.process.is_alive()
+    assert spare.process.exitcode == 0  # it left at the pipe's end, not terminated
+    threaded = UnbuiltPlanner(StationConfig(planner_process=False))
+    threaded.prepare()
+    assert threaded.spare is None

@@ -14,7 +14,7 @@ import inspect
 import logging
 from dataclasses import replace
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from gcs.config.station import StationConfig
 from gcs.estimation.margin import EstimationMargin
@@ -22,6 +22,9 @@ from gcs.exceptions import GcsError
 from planner.config import PlannerConfig
 from planner.protocol.plan import FleetPlan, ReplanRequest
 from planner.scenarios.scenario import Scenario
+
+if TYPE_CHECKING:
+    from gcs.planning.planner_process import Worker
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +65,20 @@ class InThread:
 
 
 class UnbuiltPlanner:
-    """Stands in for the default planner until `GroundStation.start` builds it."""
+    """Stands in for the default planner until `GroundStation.start` builds it; `prepare`
+    spawns the worker process of a default planner that will have one, ahead of the build
+    (`spare`, handed to `margin_planner`)."""
+
+    def __init__(self, station: StationConfig | None = None) -> None:
+        self._station = station
+        self.spare: Worker | None = None
+
+    def prepare(self) -> None:
+        station = self._station
+        if station is not None and station.planners == "inprocess" and station.planner_process:
+            from gcs.planning.planner_process import Worker
+
+            self.spare = self.spare or Worker()
 
     async def start(self) -> None:
         return None
@@ -71,7 +87,10 @@ class UnbuiltPlanner:
         raise GcsError("the planner is built by GroundStation.start(): call it first")
 
     async def close(self) -> None:
-        return None
+        """Stop the spare worker (a start that failed before the build)."""
+        if self.spare is not None:
+            await asyncio.to_thread(self.spare.close)
+            self.spare = None
 
 
 def as_planner(planner: Planner | BlockingPlanner) -> Planner:
@@ -104,7 +123,7 @@ def planned_config(scenario: Scenario, station: StationConfig) -> PlannerConfig:
 
 def default_planner(
     scenario: Scenario, station: StationConfig, fleet: str = "sim",
-    log_dir: str | Path | None = None,
+    log_dir: str | Path | None = None, worker: Worker | None = None,
 ) -> Planner:
     """The scenario's planner where `station.planners` says: in a worker process (or a thread,
     without `station.planner_process`), in one agent process per drone over zenoh on loopback
@@ -112,7 +131,8 @@ def default_planner(
 
     Real vehicles deviate from their plans: the planner keeps (and certifies) the tracking
     margin on top of min_separation, so the flown motion keeps the latter. The agents'
-    messages are lost as the scenario's [network] says.
+    messages are lost as the scenario's [network] says. `worker`: a worker process spawned
+    ahead for the first (`UnbuiltPlanner.prepare`).
     """
     planned = planned_config(scenario, station)
     if station.planners in ("processes", "zenoh"):
@@ -132,7 +152,7 @@ def default_planner(
     if station.planner_process:
         from gcs.planning.planner_process import ProcessPlanner
 
-        return ProcessPlanner(planned, scenario.network)
+        return ProcessPlanner(planned, scenario.network, worker)
     from planner.agents.fleet import FleetPlanner
     from planner.protocol.transport import network_transport
 
@@ -141,10 +161,11 @@ def default_planner(
 
 def margin_planner(
     scenario: Scenario, station: StationConfig, margin: EstimationMargin, fleet: str = "sim",
-    log_dir: str | Path | None = None,
+    log_dir: str | Path | None = None, unbuilt: UnbuiltPlanner | None = None,
 ) -> Planner:
     """`default_planner` with the station's tracking margin widened by the vehicles' estimation
-    margin [m] (what they say of how well they know where they are), logged."""
+    margin [m] (what they say of how well they know where they are), logged; with the worker
+    `unbuilt` spawned ahead, if any (taken from it)."""
     separation = scenario.planner.min_separation
     logger.info(
         "%s: planned separation %.2f m = min_separation %.2f + tracking %.2f + %.2f",
@@ -152,4 +173,7 @@ def margin_planner(
         station.tracking_margin, margin.margin,
     )
     widened = replace(station, tracking_margin=station.tracking_margin + margin.margin)
-    return default_planner(scenario, widened, fleet, log_dir)
+    worker = None
+    if unbuilt is not None:
+        worker, unbuilt.spare = unbuilt.spare, None
+    return default_planner(scenario, widened, fleet, log_dir, worker)

@@ -6,9 +6,13 @@ Measured on this 2-core machine: a 24-drone replan takes about 0.8 s on an idle 
 fleet, because both want the GIL. In its own process it has a core to itself.
 
 The worker keeps one `planner.agents.fleet.FleetPlanner` for its whole life (its warm starts and
-fallbacks live there). The pipe carries typed messages: to the worker a `ReplanRequest` or
-`Stop`; back `Ready` once, then one `Planned` or `Failed` per request. One request at a time;
-the station's deadline rule decides what a late answer is worth.
+fallbacks live there). The pipe carries typed messages: to the worker its `Configure` first,
+then a `ReplanRequest` or `Stop`; back `Ready` once, then one `Planned` or `Failed` per request.
+One request at a time; the station's deadline rule decides what a late answer is worth.
+
+A worker imports the planner (1-3 s on this machine) before it is told what to plan, so the
+station spawns it (`Worker`) while it connects the vehicles, whose estimation margin the
+planner's configuration waits for.
 """
 
 from __future__ import annotations
@@ -42,6 +46,14 @@ class Ready:
 
 
 @dataclass(frozen=True)
+class Configure:
+    """What the worker plans with: the first message it is sent."""
+
+    config: PlannerConfig
+    network: NetworkConfig
+
+
+@dataclass(frozen=True)
 class Stop:
     """The worker is to exit."""
 
@@ -64,7 +76,7 @@ class Failed:
     error: str
 
 
-ToWorker = ReplanRequest | Stop
+ToWorker = Configure | ReplanRequest | Stop
 FromWorker = Ready | Planned | Failed
 
 
@@ -76,7 +88,7 @@ def answer(planner: Any, request: ReplanRequest) -> Planned | Failed:
         return Failed(f"{type(e).__name__}: {e}")
 
 
-def _worker(config: PlannerConfig, network: NetworkConfig, conn: Connection) -> None:
+def _worker(conn: Connection) -> None:
     # The station owns the worker's life (Stop, or the pipe's end): a Ctrl-C at the terminal
     # reaches the whole process group, and `serve` answers it by holding the fleet, which
     # must not lose its planner first.
@@ -84,7 +96,13 @@ def _worker(config: PlannerConfig, network: NetworkConfig, conn: Connection) -> 
     from planner.agents.fleet import FleetPlanner
     from planner.protocol.transport import network_transport
 
-    planner = FleetPlanner(config, network_transport(network))
+    try:
+        first: ToWorker = conn.recv()
+    except (EOFError, OSError):
+        return  # never configured: a spare the station did not need
+    if not isinstance(first, Configure):
+        return
+    planner = FleetPlanner(first.config, network_transport(first.network))
     conn.send(Ready())
     while True:
         try:
@@ -93,30 +111,53 @@ def _worker(config: PlannerConfig, network: NetworkConfig, conn: Connection) -> 
             return
         if isinstance(message, Stop):
             return
-        conn.send(answer(planner, message))
+        if isinstance(message, ReplanRequest):  # (a second Configure is not sent)
+            conn.send(answer(planner, message))
+
+
+class Worker:
+    """A spawned worker process and the station's end of its pipe, not configured yet."""
+
+    def __init__(self) -> None:
+        ctx = mp.get_context("spawn")  # no fork of MAVSDK's threads
+        self.conn, child = ctx.Pipe()
+        self.process: Any = ctx.Process(target=_worker, args=(child,), name="fleet-planner",
+                                        daemon=True)  # fmt: skip
+        self.process.start()
+        child.close()
+
+    def close(self) -> None:
+        """Stop a worker that was never configured (it exits at the pipe's end)."""
+        self.conn.close()
+        self.process.join(STOP_TIMEOUT)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(STOP_TIMEOUT)
 
 
 class ProcessPlanner:
     """A `FleetPlanner` running in a child process (spawned: no fork of MAVSDK's threads);
     a `gcs.planning.backends.Planner`."""
 
-    def __init__(self, config: PlannerConfig, network: NetworkConfig | None = None) -> None:
+    def __init__(
+        self, config: PlannerConfig, network: NetworkConfig | None = None,
+        worker: Worker | None = None,
+    ) -> None:
+        """`worker`: one spawned ahead (`Worker`), taken over; default: one spawned now."""
         self._config = config
         self._network = network or NetworkConfig()
         self._lock = threading.Lock()
         self.restarts = 0
-        self._spawn()
+        self._spawn(worker)
 
-    def _spawn(self) -> None:
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._process: Any = ctx.Process(
-            target=_worker, args=(self._config, self._network, child),
-            name="fleet-planner", daemon=True,
-        )
-        self._process.start()
-        child.close()
+    def _spawn(self, worker: Worker | None = None) -> None:
+        worker = worker or Worker()
+        self._conn, self._process = worker.conn, worker.process
         self._ready = False
+        try:
+            self._conn.send(Configure(self._config, self._network))
+        except (EOFError, OSError):
+            pass  # it died already: `wait_ready` and the restarts say so
 
     def _restart_if_dead(self) -> None:
         """A dead worker (killed, crashed) is replaced, up to `RESTARTS` times in a life; it

@@ -98,7 +98,6 @@ async def fly_scenario(
     # Whatever fails, everything started so far is stopped (the station first: no setpoints
     # into a stopped simulator), and the planner's worker process with it.
     async with contextlib.AsyncExitStack() as started:
-        await fleet.start()
         started.push_async_callback(fleet.stop)
         station = GroundStation(scenario, vehicles, config, fleet="sim", log_dir=out / "agents")
         started.push_async_callback(station.stop)
@@ -109,7 +108,8 @@ async def fly_scenario(
             announce(await server.start())
             started.push_async_callback(server.stop)
         logger.info("sim: %d vehicles from %s on, planner and GCS starting", m, vehicles[0].url)
-        await station.start()
+        # the station connects while the simulator starts: it waits for their heartbeats
+        await _together(fleet.start(), station.start())
         sim_offset = fleet.sim_time - station.time()  # sim time = station time + sim_offset
         cpu0, wall0 = time.process_time(), time.perf_counter()
         streamer0 = station.streams.cpu_seconds()
@@ -178,3 +178,17 @@ async def _fly_beside(
         for task in tasks:
             task.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)
+
+
+async def _together(*starts: Coroutine[Any, Any, None]) -> None:
+    """Await `starts` concurrently; the first to fail cancels the others and is raised."""
+    tasks = [asyncio.ensure_future(c) for c in starts]
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_EXCEPTION)
+    finally:
+        for task in tasks:
+            task.cancel()
+        outcomes = await asyncio.gather(*tasks, return_exceptions=True)
+    for outcome in outcomes:
+        if isinstance(outcome, BaseException) and not isinstance(outcome, asyncio.CancelledError):
+            raise outcome

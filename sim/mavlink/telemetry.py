@@ -24,8 +24,11 @@ logger = logging.getLogger(__name__)
 
 Vec3 = tuple[float, float, float]
 
-HEARTBEAT_PERIOD = 1.0
-"""Seconds between HEARTBEATs."""
+HEARTBEAT_PERIOD = 0.5
+"""Seconds between HEARTBEATs. PX4 and ArduPilot send 1 Hz; a station's connect waits for two
+(MAVSDK's, naming the autopilot, then its flight mode), so 2 Hz halves every simulated flight's
+start (the PX4 and ArduCopter SITL tests fly the 1 Hz ones). A mode change is announced at
+once either way (`announce`)."""
 TELEMETRY_PERIOD = 0.02
 """Seconds between LOCAL_POSITION_NED / ATTITUDE / ATTITUDE_QUATERNION."""
 GLOBAL_POSITION_PERIOD = 0.1
