@@ -7,7 +7,9 @@ plant and judged by tests/flight_area_cases.py (its own sampler at 1 kHz, no pla
 Prints one JSON line per case and a last line of totals. `--no-world` leaves the [world] table
 out of the scenarios, for a build that does not know it (the judge still holds the flight to
 it); `--issue` flies the issue's two cases rebuilt (tests/flight_area_cases.py: issue_head_on,
-issue_line_reversal) instead; `--quick` flies one case.
+issue_line_reversal) instead; `--quick` flies one small case (seed 37: 3 drones, 40 % loss,
+a ceiling, a box fence, speed limits and 3 obstacles; about 3 s, where seed 0's 11 drones take
+18 s).
 
 Fields (of a case's line; a case that crashed has only `case` and `crash`):
 - case: the case's label.
@@ -109,6 +111,10 @@ def _clean(value: Any) -> Any:
     return value
 
 
+QUICK_SEED = 37
+"""The case --quick flies: small, and with every kind of limit the world has."""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--cases", type=int, default=300)
@@ -116,10 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-world", action="store_true")
     parser.add_argument("--issue", action="store_true")
     parser.add_argument("--out", type=Path, default=None)
-    parser.add_argument("--quick", action="store_true", help="one case")
+    parser.add_argument("--quick", action="store_true", help=f"one case (seed {QUICK_SEED})")
     args = parser.parse_args(argv)
     if args.quick:
-        args.cases = 1
+        args.cases, args.first_seed = 1, QUICK_SEED
     logging.disable(logging.WARNING)
     if args.issue:
         cases = [issue_head_on(), issue_line_reversal()]

@@ -36,6 +36,8 @@ SCENARIO_GROUND = -2.0
 above its simulated ground (gcs/simflight/flight.py, SIM_ALTITUDE)."""
 DEFAULT_OBSTACLE_MARGIN = 0.3
 """[m] Distance a drone's centre keeps from an obstacle's surface unless the obstacle says."""
+TINY = 1e-6
+"""[m] An obstacle's `outward` direction is at least this long (inside, and this near outside)."""
 FAR = 1e4
 """[m] Stands in for an unbounded extent (a cylinder without top or bottom) in support
 functions, so a normal with a vanishing vertical part gives a finite offset."""
@@ -96,8 +98,10 @@ class BoxObstacle:
         inside = np.zeros_like(d)
         np.put_along_axis(inside, face[..., None],
                           np.take_along_axis(np.where(d >= 0, 1.0, -1.0), face[..., None], -1)
-                          * np.maximum(-np.take_along_axis(q, face[..., None], -1), 1e-6), -1)
-        return np.asarray(np.where((q.max(axis=-1) > 0)[..., None], outside, inside))
+                          * np.maximum(-np.take_along_axis(q, face[..., None], -1), TINY), -1)
+        # within TINY outside, the nearest face's normal too: p minus its closest point may
+        # be too small to normalise there (a point 1e-306 below a face: its norm is 0)
+        return np.asarray(np.where((q.max(axis=-1) > TINY)[..., None], outside, inside))
 
     def to_dict(self) -> dict[str, Any]:
         return {"kind": "box", "min": list(self.low), "max": list(self.high),
@@ -172,10 +176,10 @@ class CylinderObstacle:
         out = np.zeros(p.shape)
         out[..., :2] = unit * np.maximum(radial, 0.0)[..., None]
         out[..., 2] = up * np.maximum(vertical, 0.0)
-        inside = (radial <= 0) & (vertical <= 0)
+        inside = (radial <= TINY) & (vertical <= TINY)  # (or too near outside to normalise)
         # inside: out through the nearer of the side and the end
         side = radial >= vertical
-        depth = np.maximum(-np.maximum(radial, vertical), 1e-6)
+        depth = np.maximum(-np.maximum(radial, vertical), TINY)
         inside_dir = np.zeros(p.shape)
         inside_dir[..., :2] = np.where(side[..., None], unit * depth[..., None], 0.0)
         inside_dir[..., 2] = np.where(side, 0.0, up * depth)

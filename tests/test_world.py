@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scenario_factory import error_of, minimal
 
@@ -165,6 +165,8 @@ OBSTACLES = [BoxObstacle((-0.2, 0.1, 0.0), (0.3, 0.4, 2.0), 0.1),
 
 @settings(max_examples=200, deadline=None)
 @given(unit, st.lists(st.floats(-3, 3), min_size=3, max_size=3), st.sampled_from([0, 1, 2]))
+# a fresh-clone run's: on the cylinder's axis, 1e-306 below its bottom (a zero `outward`)
+@example(np.array([0.0, 0.0, 1.0]), [0.5, -0.5, -3.426697414200582e-306], 1)
 def test_support_half_spaces_exclude_the_obstacle(n: np.ndarray, point: list[float],
                                                   which: int) -> None:
     """n'x - h(n) is at most x's distance from the obstacle (so n'x >= h(n) + margin keeps the

@@ -128,8 +128,13 @@ def acceleration_figure(
     rows = list(range(cmd.shape[1])) if drones is None else list(drones)
     if not rows:
         raise ValueError("no drone to plot")
-    fig = Figure(figsize=(11, 2.2 * len(rows) + 0.6))
+    height = 2.2 * len(rows) + 0.6  # [in]
+    fig = Figure(figsize=(11, height))
     axes = fig.subplots(len(rows), 3, sharex=True, squeeze=False)
+    # Fixed margins, not tight_layout: its measuring of every tick label took a second of a
+    # six-row figure's two (sim writes one per flight); 0.5 in below for the t labels.
+    fig.subplots_adjust(left=0.07, right=0.99, bottom=0.5 / height, top=1 - 0.15 / height,
+                        wspace=0.3, hspace=0.15)
     for r, m in enumerate(rows):
         for c, axis in enumerate("xyz"):
             ax = axes[r][c]
@@ -140,7 +145,6 @@ def acceleration_figure(
     for c in range(3):
         axes[-1][c].set_xlabel("t [s]")
     axes[0][0].legend(loc="upper right", fontsize=7)
-    fig.tight_layout()
     return fig
 
 
