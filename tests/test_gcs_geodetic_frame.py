@@ -125,3 +125,12 @@ def test_the_default_planner_plans_with_the_margin_and_a_handed_in_one_is_kept()
     assert math.isclose(built.planner.config.min_separation, 0.3 + 0.1 + 0.69)  # type: ignore[attr-defined]
     given = ScriptedPlanner(scenario.planner)
     assert build(given) is given
+
+    class Taking(ScriptedPlanner):  # an onboard planner: it applies the margin per drone
+        taken: list[float] = []
+
+        def take_uncertainty(self, uncertainty: float) -> None:
+            self.taken.append(uncertainty)
+
+    taking = Taking(scenario.planner)
+    assert build(taking) is taking and taking.taken == [0.69]

@@ -51,7 +51,7 @@ def reports(draw: st.DrawFn) -> DroneReport:
         flown=draw(st.none() | plans(drone=drone)),
         braking=draw(st.sampled_from([None, SIMULATOR_HOLD])),
         replans=draw(st.integers(0, 10**6)), deadline_misses=draw(st.integers(0, 10**6)),
-        order=order,
+        order=order, uncertainty=draw(st.floats(0.0, 5.0)),
     )
 
 
@@ -60,7 +60,7 @@ def reports(draw: st.DrawFn) -> DroneReport:
 def test_reports_round_trip(report: DroneReport) -> None:
     back = decode_report(encode_report(report, FLEET), FLEET)
     for name in ("drone", "round_id", "t", "active", "link", "phase", "braking", "replans",
-                 "deadline_misses", "order"):
+                 "deadline_misses", "order", "uncertainty"):
         assert getattr(back, name) == getattr(report, name), name
     for name in ("position", "velocity", "reference"):
         np.testing.assert_array_equal(getattr(back, name), getattr(report, name))
@@ -87,6 +87,8 @@ def good() -> dict[str, object]:
     ({"active": 1}, "malformed", "active = 1"),
     ({"braking": [1, 2]}, "malformed", "list of 5"),
     ({"order": [0.0, "dance", 1]}, "malformed", "order"),
+    ({"uncertainty": -0.1}, "malformed", "uncertainty = -0.1"),
+    ({"uncertainty": None}, "malformed", "uncertainty = None"),
 ])
 def test_a_bad_report_is_refused_naming_its_key(change: dict[str, object], reason: str,
                                                 says: str) -> None:
@@ -163,7 +165,7 @@ def test_the_fleet_request_from_the_reports(session) -> None:
         plan = replace(plan, positions=plan.positions + np.arange(31)[:, None] * [0.01, 0, 0])
         sent = {
             1: DroneReport(1, k, t0, np.array([0.3, 0.9, 0.0]), np.array([0.1, 0, 0]),
-                           np.array([0.6, 0.4, 0.0]), True, "offboard"),
+                           np.array([0.6, 0.4, 0.0]), True, "offboard", uncertainty=0.25),
             2: DroneReport(2, k - 1, t0 - 1.0, np.array([9.0, 9.0, 9.0]), np.zeros(3),
                            np.array([0.0, 0.9, 0.0]), True, "offboard", flown=plan),
             3: DroneReport(3, k - 3, t0 - 3.0, np.array([0.0, 0.0, 0.2]), np.zeros(3),
@@ -195,6 +197,7 @@ def test_the_fleet_request_from_the_reports(session) -> None:
             velocities=np.zeros((1, 3)), references=np.array([[1.0, 1.4, 0.0]]),
             adjacency=np.zeros((1, 1), bool), active=np.ones(1, bool),
         )
+        planner.take_uncertainty(0.3)
         own = planner._own_report(one, k)
         # as received: drone 3's report 3 s ago, the others' now
         heard = {j: (r, clock.t - (3.0 if j == 3 else 0.0)) for j, r in planner.heard().items()}
@@ -209,6 +212,9 @@ def test_the_fleet_request_from_the_reports(session) -> None:
     np.testing.assert_allclose(request.positions[2], plan.sample(t0)[0])
     np.testing.assert_array_equal(request.references[1], [0.6, 0.4, 0.0])
     assert request.active.tolist() == [True, True, True, False, False], (heard, planner._alive)
+    # each pair keeps both drones' position uncertainty on top (drone 2's report has none)
+    assert own.uncertainty == 0.3
+    np.testing.assert_allclose(request.pair_margins(0, [1, 2]), [0.55, 0.3])
     assert request.flown is not None and request.flown[2] is not None
     np.testing.assert_allclose(request.obstacles[0].positions[0], [0.0, 0.0, 0.2])
     # silent in flight: also wherever its failsafe may have taken it off its round's plan

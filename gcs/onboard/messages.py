@@ -32,7 +32,8 @@ from planner.protocol.zenoh_transport import DropLog
 
 Array = npt.NDArray[np.float64]
 
-VERSION = 1
+VERSION = 2
+"""2: `DroneReport.uncertainty`."""
 Mode = Literal["fly", "hold", "land"]
 MODES: tuple[Mode, ...] = ("fly", "hold", "land")
 ENVELOPE_FIELDS = ("delay", "horizontal_deceleration", "vertical_deceleration", "jerk", "spread")
@@ -60,6 +61,9 @@ class DroneReport:
         deadline_misses: Of those, the ones that missed their deadline.
         order: The station's order it follows (None: none yet), so that a restarted
             station re-attaches to the flight in progress.
+        uncertainty: [m] Its position estimate's error (1 sigma, 3-D: reported by its
+            autopilot, else configured; gcs.estimation.margin): every pair with it keeps
+            this much more separation, so that the pair holds on the truth.
     """
 
     drone: int
@@ -76,6 +80,7 @@ class DroneReport:
     replans: int = 0
     deadline_misses: int = 0
     order: MissionOrder | None = None
+    uncertainty: float = 0.0
 
 
 def encode_report(report: DroneReport, fleet: str) -> bytes:
@@ -85,7 +90,7 @@ def encode_report(report: DroneReport, fleet: str) -> bytes:
         "velocity": [float(c) for c in report.velocity],
         "reference": [float(c) for c in report.reference], "active": report.active,
         "link": report.link, "phase": report.phase, "replans": report.replans,
-        "misses": report.deadline_misses,
+        "misses": report.deadline_misses, "uncertainty": report.uncertainty,
         "braking": None if report.braking is None else
         [getattr(report.braking, f) for f in ENVELOPE_FIELDS],
         "order": None if report.order is None else
@@ -118,7 +123,10 @@ def decode_report(data: bytes, fleet: str) -> DroneReport:
             link=str(head["link"]), phase=str(head.get("phase", "")), braking=envelope,
             replans=_int(head, "replans", 0),
             deadline_misses=_int(head, "misses", 0), order=_order(head.get("order")),
+            uncertainty=_finite(head["uncertainty"], "uncertainty"),
         )
+        if report.uncertainty < 0:
+            raise ValueError(f"uncertainty = {report.uncertainty}: expected >= 0 [m]")
     except KeyError as e:
         raise WireError("malformed", f"drone report without key {e}") from e
     except (TypeError, ValueError, ConfigurationError) as e:

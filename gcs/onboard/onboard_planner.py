@@ -3,29 +3,24 @@
 `OnboardPlanner` is a `gcs.planning.backends.Planner` for a one-vehicle ground station (the
 companion's, `gcs.onboard.companion`). Each request of that station is one round of the fleet,
 numbered by time: round k is read at station time k * replan_period (round 0 is the warm-up,
-at t0 = 0), so every companion of the fleet plans round k at the same moment without anyone to
-start it. For each round it
+at t0 = 0), so every companion plans round k at the same moment without anyone to start it.
+For each round it
 
 1. puts its drone's report (`messages.DroneReport`: the state propagated to the round's t0,
-   its reference and the plan it flies) on ``onboard/state/<drone>``;
-2. waits at most `GATHER` of the deadline for the reports of round k of the other live
-   companions;
+   its reference, the plan it flies) on ``onboard/state/<drone>``;
+2. waits at most `GATHER` of the deadline for the other live companions' reports of round k;
 3. builds the fleet's request from them: a drone not heard this round is where the plan it
-   flies puts it at t0 (its last report's plan, or the plan its agent put after that report
-   if newer, the report's then kept off as an obstacle), planned as it was; a drone not heard
-   for `lost_timeout` (or one its companion no longer plans) is an obstacle at its last state;
-   the graph is the scenario's among the companions whose agents are alive;
-4. runs its agent's round with the neighbours' agents over zenoh
-   (`planner.agents.host.AgentHost.plan`, the same code as `swarm-gcs agent`), which puts the
-   plan on ``plan/<drone>`` too.
+   flies puts it at t0 (its last report's, or its agent's later plan, the report's then kept
+   off as an obstacle); one not heard for `lost_timeout` (or no longer planned) is an
+   obstacle at its last state; the graph is the scenario's among the live agents; each pair
+   keeps the two drones' position uncertainties on top of min_separation;
+4. runs its agent's round with the neighbours' agents over zenoh (`AgentHost.plan`, the same
+   code as `swarm-gcs agent`), which puts the plan on ``plan/<drone>`` too.
 
-A companion that hears none of the others in a round while it expects them (cut off from
-zenoh while they may still talk: `_isolated`) plans nothing: its vehicle flies the plan it
-committed to, to rest at its braking tail, which is what the others assume of a drone they do
-not hear (`gcs.onboard.silent`). It plans again once it hears one of them.
-
-The request and plans are in fleet indices; to its one-vehicle station the planner answers
-with its own plan as drone 0.
+A companion that hears none of the others in a round while it expects them (`_isolated`)
+plans nothing: its vehicle flies its committed plan to rest, which is what the others assume
+of a drone they do not hear (`gcs.onboard.silent`). To its station the planner answers with
+its own plan as drone 0 (the request and plans are in fleet indices).
 """
 
 from __future__ import annotations
@@ -118,6 +113,8 @@ class OnboardPlanner:
         self.lost_timeout = lost_timeout
         self.lost_coast = lost_coast
         self.braking: BrakingEnvelope | None = None
+        self.uncertainty = 0.0
+        """[m] Its vehicle's position uncertainty (`take_uncertainty`), put in its reports."""
         """Its vehicle's failsafe envelope as its adapter measured it (set by the companion
         once connected), reported whatever the certificate's [failsafe] kind."""
         self.clock = clock
@@ -128,12 +125,10 @@ class OnboardPlanner:
         """Reports of live companions not there when a round's wait ended, summed."""
         self.isolated_rounds = 0
         """Flight rounds in which no other companion was heard, so none was planned."""
-        self.link = "idle"
-        """The companion's link state, put in its reports (set by the companion)."""
-        self.phase = ""
-        """The companion's station state, put in its reports (set by the companion)."""
+        # set by the companion, put in its reports: its link state, its station's state and
+        # the station's order it follows
+        self.link, self.phase = "idle", ""
         self.order: Any = None
-        """The station's order the companion follows, put in its reports."""
         self.warmup_start: float | None = None
         """Monotonic time [s] of the first warm-up round's slot (set by the companion)."""
         self._warmups = 0
@@ -183,6 +178,13 @@ class OnboardPlanner:
         note_liveliness(sample, self._alive, self._cond)
 
     # ------------------------------------------------------------------ the Planner protocol
+    def take_uncertainty(self, uncertainty: float) -> None:
+        """Its vehicle's position uncertainty [m] (gcs.estimation.margin; `UncertaintyTaking`):
+        every pair keeps the two drones' on top of min_separation, and its plans keep its own
+        inside the flight area, so that both hold on the truth."""
+        self.uncertainty = uncertainty
+        self.config = replace(self.config, world=self.config.world.shrunk(uncertainty))
+
     async def start(self) -> None:
         if self.host is None:
             self.host = AgentHost(self.session, self.fleet, [self.drone])
@@ -257,15 +259,10 @@ class OnboardPlanner:
             return self._unplanned(request, tick)
         span = self.host.agents[self.drone].iteration_span
         return FleetPlan(
-            round_id=request.round_id,
-            plans=(replace(mine, drone=0),),
-            iterations=mine.iterations,
-            primal_residual=mine.primal_residual,
-            dual_residual=mine.dual_residual,
-            fallbacks=(0,) if mine.fallback else (),
-            wall_time=time.perf_counter() - tick,
-            min_planned_separation=float("inf"),
-            uncertified=() if mine.certified else (0,),
+            round_id=request.round_id, plans=(replace(mine, drone=0),), iterations=mine.iterations,
+            primal_residual=mine.primal_residual, dual_residual=mine.dual_residual,
+            fallbacks=(0,) if mine.fallback else (), wall_time=time.perf_counter() - tick,
+            min_planned_separation=float("inf"), uncertified=() if mine.certified else (0,),
             messages_lost=stats.missing,
             iteration_time=None if span is None else span[1] - span[0],
         )
@@ -316,6 +313,7 @@ class OnboardPlanner:
             active=request.is_active(0), link=self.link, phase=self.phase,
             flown=None if flown is None else replace(flown, drone=self.drone),
             braking=braking, replans=replans, deadline_misses=misses, order=self.order,
+            uncertainty=self.uncertainty,
         )
 
     def _gather(self, k: int, until: float,
@@ -343,6 +341,7 @@ class OnboardPlanner:
         velocities = np.zeros((m, 3))
         references = self.scenario.goals().astype(float)
         active = np.zeros(m, bool)
+        margins = np.zeros(m)  # each drone's position uncertainty [m], its pairs keep on top
         flown: list[Plan | None] = [None] * m
         braking: list[BrakingEnvelope | None] = [self.scenario.failsafe] * m
         obstacles = list(request.obstacles)
@@ -356,7 +355,7 @@ class OnboardPlanner:
                 fresh = now - arrival <= self.lost_timeout
             else:
                 continue  # never heard: not in this round, nor in its way (it never flew)
-            references[j] = report.reference
+            references[j], margins[j] = report.reference, report.uncertainty
             braking[j] = report.braking if report.braking is not None else braking[j]
             plan = report.flown
             later = round_plans.get(j) if j != self.drone and report.round_id < k else None
@@ -407,6 +406,7 @@ class OnboardPlanner:
             flown=tuple(flown), independent=request.independent,
             iteration_budget=request.iteration_budget, components=components,
             diameters=diameters, braking=None if request.braking is None else tuple(braking),
+            margins=margins,
         )
 
     def close_blocking(self) -> None:

@@ -14,7 +14,7 @@ import inspect
 import logging
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from gcs.config.station import StationConfig
 from gcs.estimation.margin import EstimationMargin
@@ -40,6 +40,16 @@ class Planner(Protocol):
 
     async def close(self) -> None:
         """Release the planner (after its last plan has returned)."""
+
+
+@runtime_checkable
+class UncertaintyTaking(Protocol):
+    """A planner handed to the station that applies the vehicles' estimation margin itself
+    (gcs.onboard.onboard_planner: one drone's, which its pairs keep on top of the others')."""
+
+    def take_uncertainty(self, uncertainty: float) -> None:
+        """Its vehicle's position uncertainty [m] (`EstimationMargin.margin` of one vehicle),
+        before `start`."""
 
 
 class BlockingPlanner(Protocol):

@@ -40,6 +40,7 @@ from gcs.planning.backends import (
     BlockingPlanner,
     Planner,
     UnbuiltPlanner,
+    UncertaintyTaking,
     as_planner,
     margin_planner,
 )
@@ -105,8 +106,8 @@ class GroundStation:
             stations that plan together run the same rounds); without, up to WARMUP_ROUNDS,
             until one has no fallback.
 
-    A planner handed in plans with the separation it was built with; the default one is built
-    once the vehicles are connected, its separation widened by their estimation margin.
+    The default planner is built once the vehicles are connected, its separation widened by
+    their estimation margin; a planner handed in keeps its own (`UncertaintyTaking`: told it).
     """
 
     def __init__(
@@ -133,16 +134,12 @@ class GroundStation:
         self.config = cfg = station or StationConfig()
         self.clock = clock
         # the default planner is built once the vehicles have said how well they know where
-        # they are (its separation includes the estimation margin): see `_build_planner`
+        # they are (`_build_planner`)
         self._planner_given = planner is not None
         self._fleet_name, self._log_dir = fleet, log_dir
         self.planner: Planner = UnbuiltPlanner(cfg) if planner is None else as_planner(planner)
-        self.mission = Mission(
-            routes_of(scenario),
-            tolerance=scenario.goal_tolerance,
-            waypoint_period=scenario.waypoint_period,
-            slow_speed=SLOW_SPEED,
-        )
+        self.mission = Mission(routes_of(scenario), tolerance=scenario.goal_tolerance,
+                               waypoint_period=scenario.waypoint_period, slow_speed=SLOW_SPEED)
         self.log = StationLog.for_fleet(scenario.size, scenario.goal_tolerance)
         if sessions is None:
             sessions = (
@@ -172,8 +169,7 @@ class GroundStation:
         )
         self.recovery = Recovery(
             self.links, self.fleet, lambda i: self.streams.board.gaps(i), self.log, clock,
-            self.time,
-            cfg.resume_after_failsafe, lambda: self.health.last_stall,
+            self.time, cfg.resume_after_failsafe, lambda: self.health.last_stall,
         )  # fmt: skip
         self.margins = (MarginMonitor(scenario.size, MarginSettings(cfg.tracking_margin), clock)
                         if cfg.widen_tracking_margin else None)
@@ -286,8 +282,12 @@ class GroundStation:
             self.config.position_uncertainty,
         )
         self.log.estimation_margin = margin.margin
-        if self._planner_given:
-            logger.info("%s: not applied (the planner was handed in)", margin.describe())
+        if self._planner_given:  # an onboard planner applies it per drone
+            if isinstance(self.planner, UncertaintyTaking):
+                self.planner.take_uncertainty(margin.margin)
+                logger.info("%s: applied by the planner handed in", margin.describe())
+            else:
+                logger.info("%s: not applied (the planner was handed in)", margin.describe())
             return
         unbuilt = self.planner if isinstance(self.planner, UnbuiltPlanner) else None
         self.planner = margin_planner(self.scenario, self.config, margin, self._fleet_name,
