@@ -261,3 +261,50 @@ def test_a_companion_puts_its_rounds_report_again_once_the_rounds_plan_is_staged
     again = put[0]
     assert again.round_id == 8 and again.flown is not None
     assert (again.flown.round_id, again.flown.t0, again.flown.drone) == (8, 4.8, 3)
+
+
+def test_a_companion_reports_outside_the_rounds_only_when_they_stall_in_flight() -> None:
+    """A round -1 report (not planned) replaces its round's report at the others: they then
+    plan round it as an obstacle and, cut off from the rest, do not expect it (a cut at 2.5 s
+    went unnoticed: it was put between the warm-up and the first round, 3.4 s apart). So in
+    flight one is put only when no round came for 2 replan periods from the start on."""
+    from types import SimpleNamespace
+
+    from virtual_time import VirtualClock, run_virtual
+
+    from gcs.onboard.companion import Companion
+
+    async def main(clock: VirtualClock) -> list[tuple[float, int]]:
+        put: list[tuple[float, int]] = []
+        planner = SimpleNamespace(rounds=1, last_own=None, link="", phase="", counters=(0, 0),
+                                  braking=None,
+                                  publish=lambda r: put.append((clock() - start, r.round_id)))
+        station = SimpleNamespace(
+            links=[SimpleNamespace(state=SimpleNamespace(value="offboard"), braking=None)],
+            state="waiting", clock=clock, time=lambda: clock() - start - 4.0,
+            state_of=lambda i: (np.zeros(3), np.zeros(3)),
+            mission=SimpleNamespace(targets=lambda: [np.ones(3)]),
+            log=SimpleNamespace(replans=0, deadline_misses=0),
+            fleet=SimpleNamespace(flown=lambda: (None,)),
+        )
+        companion = object.__new__(Companion)
+        companion.planner, companion.station = planner, station  # type: ignore[assignment]
+        companion.drone, companion.order = 3, None
+        companion.spec = SimpleNamespace(  # type: ignore[assignment]
+            scenario=SimpleNamespace(planner=SimpleNamespace(replan_period=1.0)))
+        start = clock()
+        task = asyncio.ensure_future(companion._report())
+        await asyncio.sleep(0.9)  # waiting for the order: reports
+        station.state = "flying"  # its warm-up done, 3.1 s before the start (t = 4 s)
+        await asyncio.sleep(4.1)
+        planner.rounds = 2  # the first round, at 5 s; then none
+        await asyncio.sleep(3.5)
+        task.cancel()
+        await asyncio.gather(task, return_exceptions=True)
+        return put
+
+    put = run_virtual(main)
+    assert all(r == -1 for _, r in put)
+    times = [t for t, _ in put]
+    assert times[0] == 0.0 and max(t for t in times if t < 7.0) < 1.0, times  # not in flight
+    assert min(t for t in times if t > 1.0) > 7.0, times  # its rounds stalled: 2 s after 5 s

@@ -41,8 +41,11 @@ LOSSY, CUT_OFF = 4, 3
 """The drone behind the lossy, delayed link, and the drone whose zenoh link is cut."""
 BLACKOUT = (3.0, 5.0)
 """Station time [s] the station's link goes dark, and for how long [s]."""
-CUT = (1.5, 2.5)
-"""Station time [s] drone `CUT_OFF`'s zenoh link is cut, and for how long [s]."""
+CUT = (2.5, 2.5)
+"""Station time [s] drone `CUT_OFF`'s zenoh link is cut, and for how long [s]. At 2.5 s (1.5
+s was tried first) the cut went unnoticed: the last reports drone 3 had heard were the
+others' "not planned" ones, put between the warm-up and the first round (gcs.onboard.companion
+`_report`), so it expected no one (14 runs with the cut at random in 0.5-5 s: 2 such)."""
 DURATION = 20.0
 """[s] seed_custom's flight: the seed's 10 s, the time the slower rounds need, and room for a
 stall of the lossy link: 10 % of a TCP link's packets dropped now and then drops a segment's

@@ -230,7 +230,11 @@ class Companion:
             self.planner.counters = (self.station.log.replans, self.station.log.deadline_misses)
             self.planner.braking = planner_envelopes(self.station.links)[0]
             now = self.station.clock()
-            if self.planner.rounds != last_rounds:
+            # a stall: no round for that long from the flight's start (station time 0) on;
+            # the warm-up's round, up to 3.4 s before, is not the last (reports made then
+            # replaced the first round's at the others: not planned, not expected)
+            if (self.planner.rounds != last_rounds or self.station.state != "flying"
+                    or self.station.time() < 0):
                 last_rounds, last_round = self.planner.rounds, now
             # in flight the rounds' reports say it all (one of these, "not planned", between
             # two rounds made the others plan round it as an obstacle, and one left as its
