@@ -282,3 +282,8 @@ async def test_companions_in_namespaces_with_loss_and_a_station_blackout_fly_saf
     # whose reports are all late on a loaded CPU: that costs progress, not separation)
     log = (tmp_path / f"companion{CUT_OFF}.log").read_text()
     assert "heard none of the other companions" in log, log[-2000:]
+    # and the others, on links that work, heard each other through it: a round of them all
+    # without a report came as the cut ended, when their messages to drone 3 blocked (a
+    # reliable, blocking put fills the router's queue to a dark link, and it then holds up
+    # everything it forwards: 4 flights in 5)
+    assert sum(int(n[0]) for n in isolated[:3]) <= 1, isolated

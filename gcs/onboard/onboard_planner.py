@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import math
 import threading
 import time
 from dataclasses import replace
@@ -187,7 +188,7 @@ class OnboardPlanner:
 
     async def start(self) -> None:
         if self.host is None:
-            self.host = AgentHost(self.session, self.fleet, [self.drone])
+            self.host = AgentHost(self.session, self.fleet, [self.drone], block=False)
 
     async def plan(self, request: ReplanRequest) -> FleetPlan:
         return await asyncio.to_thread(self.plan_blocking, request)
@@ -296,8 +297,7 @@ class OnboardPlanner:
         """No plan this round: the companion's station keeps the one it flies."""
         return FleetPlan(round_id=request.round_id, plans=(None,), iterations=0,
                          primal_residual=0.0, dual_residual=0.0, fallbacks=(),
-                         wall_time=time.perf_counter() - tick,
-                         min_planned_separation=float("inf"))
+                         wall_time=time.perf_counter() - tick, min_planned_separation=math.inf)
 
     def _own_report(self, request: ReplanRequest, k: int) -> DroneReport:
         flown = None if request.flown is None else request.flown[0]

@@ -49,13 +49,15 @@ class AgentHost:
         last_stats: The network statistics of the last round.
     """
 
-    def __init__(self, session: Any, fleet: str, drones: Iterable[int]) -> None:
+    def __init__(self, session: Any, fleet: str, drones: Iterable[int],
+                 block: bool = True) -> None:
         import zenoh
 
         self.session = session
         self.fleet = fleet
         self.drones = sorted(set(drones))
-        self.transport = ZenohTransport(session, fleet, self.drones)
+        self.block = block  # ZenohTransport's, and the plans' puts
+        self.transport = ZenohTransport(session, fleet, self.drones, block=block)
         self.config: PlannerConfig | None = None
         self.agents: dict[int, Agent] = {}
         self.rounds = 0
@@ -67,7 +69,8 @@ class AgentHost:
         self._plans = {
             i: session.declare_publisher(
                 plan_key(fleet, i), express=True,
-                congestion_control=zenoh.CongestionControl.BLOCK,
+                congestion_control=zenoh.CongestionControl.BLOCK if block
+                else zenoh.CongestionControl.DROP,
             )
             for i in self.drones
         }
@@ -156,7 +159,7 @@ class AgentHost:
 
     def _fresh_transport(self) -> ZenohTransport:
         self.transport.close()
-        return ZenohTransport(self.session, self.fleet, self.drones)
+        return ZenohTransport(self.session, self.fleet, self.drones, block=self.block)
 
     def close(self) -> None:
         """Withdraw the liveliness tokens, subscribers and publishers (the session stays)."""

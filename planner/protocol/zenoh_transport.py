@@ -172,6 +172,10 @@ class ZenohTransport(WaitingBoard):
         fleet: Fleet name (the key prefix and the wire's fleet id).
         drones: The drones whose agents receive through this transport.
         horizon: N, to check every message's shape (None: the message's own, until set).
+        block: When the link is congested, a put waits for room (True) or, after zenoh's
+            `wait_before_drop`, drops the message (False: over a link that can go dark,
+            where a waiting put would stall the round, and a router forwarding to it every
+            other drone's messages too, for up to zenoh's `wait_before_close`, 5 s).
 
     Each local agent subscribes to the messages addressed to it (`admm_subscription`); what
     arrives is decoded and checked in zenoh's thread and filed by exchange. A message that
@@ -184,9 +188,10 @@ class ZenohTransport(WaitingBoard):
     """
 
     def __init__(self, session: Any, fleet: str, drones: Iterable[int],
-                 horizon: int | None = None) -> None:
+                 horizon: int | None = None, block: bool = True) -> None:
         super().__init__()
         self.session = session
+        self.block = block
         self.fleet = fleet
         self.horizon = horizon
         self.drones = sorted(set(drones))
@@ -218,10 +223,11 @@ class ZenohTransport(WaitingBoard):
             # Not express: zenoh may batch the puts of one phase (a Trajectory to each
             # neighbour, then the Copies) into fewer frames, which measured faster here (replan
             # p50 67-76 ms against 81-96 ms, seed_custom, 5 processes) at the same latency;
-            # reliable, and block rather than drop when congested.
+            # reliable, and (`block`) block rather than drop when congested.
+            congestion = zenoh.CongestionControl.BLOCK if self.block else \
+                zenoh.CongestionControl.DROP
             pub = self._publishers[key] = self.session.declare_publisher(
-                key, express=False, congestion_control=zenoh.CongestionControl.BLOCK
-            )
+                key, express=False, congestion_control=congestion)
             if len(self._publishers) > PUBLISHERS:  # another graph: the oldest goes
                 old = next(iter(self._publishers))
                 self._publishers.pop(old).undeclare()
