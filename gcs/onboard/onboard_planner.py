@@ -114,10 +114,10 @@ class OnboardPlanner:
         self.lost_timeout = lost_timeout
         self.lost_coast = lost_coast
         self.braking: BrakingEnvelope | None = None
-        self.uncertainty = 0.0
-        """[m] Its vehicle's position uncertainty (`take_uncertainty`), put in its reports."""
         """Its vehicle's failsafe envelope as its adapter measured it (set by the companion
         once connected), reported whatever the certificate's [failsafe] kind."""
+        self.uncertainty = 0.0
+        """[m] Its vehicle's position uncertainty (`take_uncertainty`), put in its reports."""
         self.clock = clock
         self.host: AgentHost | None = None
         self.drops = DropLog(f"reports to companion {drone}")
@@ -263,7 +263,7 @@ class OnboardPlanner:
             round_id=request.round_id, plans=(replace(mine, drone=0),), iterations=mine.iterations,
             primal_residual=mine.primal_residual, dual_residual=mine.dual_residual,
             fallbacks=(0,) if mine.fallback else (), wall_time=time.perf_counter() - tick,
-            min_planned_separation=float("inf"), uncertified=() if mine.certified else (0,),
+            min_planned_separation=math.inf, uncertified=() if mine.certified else (0,),
             messages_lost=stats.missing,
             iteration_time=None if span is None else span[1] - span[0],
         )
