@@ -119,3 +119,34 @@ def test_a_drone_not_heard_this_round_flies_its_agents_last_plan_and_its_report_
     [kept_off] = request.obstacles
     np.testing.assert_allclose(kept_off.positions[0], old.sample(t0)[0])
     np.testing.assert_allclose(kept_off.positions[-1], old.sample(t0 + n * 0.1)[0])
+
+
+def test_a_companions_agent_drops_rather_than_waits_on_a_dark_link() -> None:
+    """A companion's ADMM messages and plans are put with zenoh's DROP congestion control:
+    with BLOCK, a router's full queue to a companion whose link went dark held up everything
+    it forwarded (tests/test_onboard_netns.py); `serve`'s agents, on the station's machine,
+    still block."""
+    import zenoh
+
+    from planner.agents.host import AgentHost
+    from planner.protocol.messages import Trajectory
+
+    session = open_session(None, {})
+    scenario = load_scenario(SEED)
+    planner = OnboardPlanner(session, FLEET, 0, scenario, scenario.planner, 0.8, 1.5, 1.0)
+    central = AgentHost(session, FLEET + "-central", [1])
+    try:
+        asyncio.run(planner.start())
+        assert planner.host is not None
+        for host, kind in ((planner.host, zenoh.CongestionControl.DROP),
+                           (central, zenoh.CongestionControl.BLOCK)):
+            assert all(p.congestion_control == kind for p in host._plans.values())
+            sender = host.drones[0]
+            n = scenario.planner.horizon
+            host.transport.send(Trajectory(sender, 0, 0, np.zeros((n, 3)), ()), [sender + 1])
+            puts = list(host.transport._publishers.values())
+            assert len(puts) == 1 and puts[0].congestion_control == kind
+    finally:
+        central.close()
+        planner.close_blocking()
+        session.close()
