@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import time
 from dataclasses import replace
 
@@ -52,6 +53,7 @@ def reports(draw: st.DrawFn) -> DroneReport:
         braking=draw(st.sampled_from([None, SIMULATOR_HOLD])),
         replans=draw(st.integers(0, 10**6)), deadline_misses=draw(st.integers(0, 10**6)),
         order=order, uncertainty=draw(st.floats(0.0, 5.0)),
+        sent=draw(st.just(math.nan) | st.floats(0.0, 2e9)),
     )
 
 
@@ -62,6 +64,7 @@ def test_reports_round_trip(report: DroneReport) -> None:
     for name in ("drone", "round_id", "t", "active", "link", "phase", "braking", "replans",
                  "deadline_misses", "order", "uncertainty"):
         assert getattr(back, name) == getattr(report, name), name
+    assert back.sent == report.sent or math.isnan(back.sent) and math.isnan(report.sent)
     for name in ("position", "velocity", "reference"):
         np.testing.assert_array_equal(getattr(back, name), getattr(report, name))
     if report.flown is None:
@@ -89,6 +92,7 @@ def good() -> dict[str, object]:
     ({"order": [0.0, "dance", 1]}, "malformed", "order"),
     ({"uncertainty": -0.1}, "malformed", "uncertainty = -0.1"),
     ({"uncertainty": None}, "malformed", "uncertainty = None"),
+    ({"sent": "noon"}, "malformed", "sent = 'noon'"),
 ])
 def test_a_bad_report_is_refused_naming_its_key(change: dict[str, object], reason: str,
                                                 says: str) -> None:

@@ -287,3 +287,13 @@ async def test_companions_in_namespaces_with_loss_and_a_station_blackout_fly_saf
     # reliable, blocking put fills the router's queue to a dark link, and it then holds up
     # everything it forwards: 4 flights in 5)
     assert sum(int(n[0]) for n in isolated[:3]) <= 1, isolated
+    # the clocks compared through the reports (gcs.onboard.clock_offsets): one clock here,
+    # so the least delay is the link's, DELAY (plus ~2 ms) to and from the lossy drone only
+    for i in range(M):
+        text = (tmp_path / f"companion{i}.log").read_text()
+        [seen] = re.findall(r"least delay (\{[^}]*\}) ms", text)
+        delays = {int(j): float(d) for j, d in re.findall(r"(\d+): ([-\d.]+)", seen)}
+        assert set(delays) == set(range(M)) - {i}, (i, delays)
+        for j, d in delays.items():
+            slow = LOSSY in (i, j)
+            assert 1e3 * DELAY <= d < 1e3 * DELAY + 10 if slow else 0 <= d < 10, (i, delays)

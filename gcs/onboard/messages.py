@@ -33,7 +33,7 @@ from planner.protocol.zenoh_transport import DropLog
 Array = npt.NDArray[np.float64]
 
 VERSION = 2
-"""2: `DroneReport.uncertainty`."""
+"""2: `DroneReport.uncertainty` and `sent`."""
 Mode = Literal["fly", "hold", "land"]
 MODES: tuple[Mode, ...] = ("fly", "hold", "land")
 ENVELOPE_FIELDS = ("delay", "horizontal_deceleration", "vertical_deceleration", "jerk", "spread")
@@ -64,6 +64,8 @@ class DroneReport:
         uncertainty: [m] Its position estimate's error (1 sigma, 3-D: reported by its
             autopilot, else configured; gcs.estimation.margin): every pair with it keeps
             this much more separation, so that the pair holds on the truth.
+        sent: [s, Unix] When its companion put it, by its clock (NaN: not put yet; the
+            receivers' `gcs.onboard.clock_offsets` compare it with their own).
     """
 
     drone: int
@@ -81,9 +83,12 @@ class DroneReport:
     deadline_misses: int = 0
     order: MissionOrder | None = None
     uncertainty: float = 0.0
+    sent: float = math.nan
 
 
-def encode_report(report: DroneReport, fleet: str) -> bytes:
+def encode_report(report: DroneReport, fleet: str, sent: float | None = None) -> bytes:
+    """`report` on the wire, put at wall time `sent` [s, Unix] (None: its own `sent`)."""
+    sent = report.sent if sent is None else sent
     head: dict[str, Any] = {
         "v": VERSION, "fleet": fleet, "drone": report.drone, "round": report.round_id,
         "t": report.t, "position": [float(c) for c in report.position],
@@ -91,6 +96,7 @@ def encode_report(report: DroneReport, fleet: str) -> bytes:
         "reference": [float(c) for c in report.reference], "active": report.active,
         "link": report.link, "phase": report.phase, "replans": report.replans,
         "misses": report.deadline_misses, "uncertainty": report.uncertainty,
+        "sent": sent if math.isfinite(sent) else None,
         "braking": None if report.braking is None else
         [getattr(report.braking, f) for f in ENVELOPE_FIELDS],
         "order": None if report.order is None else
@@ -124,6 +130,7 @@ def decode_report(data: bytes, fleet: str) -> DroneReport:
             replans=_int(head, "replans", 0),
             deadline_misses=_int(head, "misses", 0), order=_order(head.get("order")),
             uncertainty=_finite(head["uncertainty"], "uncertainty"),
+            sent=math.nan if head["sent"] is None else _finite(head["sent"], "sent"),
         )
         if report.uncertainty < 0:
             raise ValueError(f"uncertainty = {report.uncertainty}: expected >= 0 [m]")

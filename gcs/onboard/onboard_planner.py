@@ -37,6 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from flightmath.log_throttle import Throttle
+from gcs.onboard.clock_offsets import ClockOffsets
 from gcs.onboard.messages import DroneReport, encode_report, received_report
 from gcs.onboard.round_cost import RoundCost
 from gcs.onboard.silent import silent_braking
@@ -121,11 +122,11 @@ class OnboardPlanner:
         self.clock = clock
         self.host: AgentHost | None = None
         self.drops = DropLog(f"reports to companion {drone}")
+        self.offsets = ClockOffsets(drone)
         self.rounds = 0
-        self.reports_missing = 0
-        """Reports of live companions not there when a round's wait ended, summed."""
-        self.isolated_rounds = 0
-        """Flight rounds in which no other companion was heard, so none was planned."""
+        # reports of live companions not there when a round's wait ended, summed; flight
+        # rounds in which no other companion was heard (so none was planned)
+        self.reports_missing = self.isolated_rounds = 0
         # set by the companion, put in its reports: its link state, its station's state and
         # the station's order it follows
         self.link, self.phase = "idle", ""
@@ -155,10 +156,9 @@ class OnboardPlanner:
     # ------------------------------------------------------------------ zenoh's thread
     def _on_report(self, sample: Any) -> None:
         report = received_report(sample, self.fleet, self.size, self.drops)
-        if report is None:
+        if report is None or report.drone == self.drone:
             return
-        if report.drone == self.drone:
-            return
+        self.offsets.observe(report.drone, report.sent)
         with self._cond:
             old = self._latest.get(report.drone)
             if old is None or report.round_id >= old[0].round_id or report.round_id < 0:
@@ -205,7 +205,7 @@ class OnboardPlanner:
     def publish(self, report: DroneReport) -> None:
         """Put `report` (also outside the rounds: before the start, after the end)."""
         try:
-            payload = encode_report(report, self.fleet)
+            payload = encode_report(report, self.fleet, sent=time.time())
             self._publisher.put(payload)
             self.cost.reports += 1
             self.cost.report_bytes += len(payload)

@@ -45,11 +45,13 @@ async def _run(spec: CompanionSpec, cost: Path | None = None) -> StationLog:
             fields = dataclasses.asdict(companion.planner.cost)
             fields.pop("_start")
             cost.write_text(json.dumps(fields))
+        clocks = {j: round(1e3 * d, 1) for j, d in companion.planner.offsets.offsets().items()}
         logger.info("companion %d stopped: %d replans, %d deadline misses, %d rounds, %d "
-                    "reports missing, %d rounds isolated, steady-state error %s m", spec.drone,
+                    "reports missing, %d rounds isolated, steady-state error %s m, the others' "
+                    "reports' least delay %s ms (gcs.onboard.clock_offsets)", spec.drone,
                     log.replans, log.deadline_misses, companion.planner.rounds,
                     companion.planner.reports_missing, companion.planner.isolated_rounds,
-                    log.steady_state_errors())
+                    log.steady_state_errors(), clocks)
         return log
     finally:
         session.close()
