@@ -36,7 +36,7 @@ def test_the_least_delay_over_the_window_is_the_offset_and_beyond_the_bound_it_i
     caplog: pytest.LogCaptureFixture,
 ) -> None:
     wall = Wall()
-    offsets = ClockOffsets(0, wall=wall)
+    offsets = ClockOffsets("drone 0", wall=wall)
     rng = np.random.default_rng(3)
     for _ in range(3 * WINDOW):  # drone 1 in step (0.2-3 ms of latency); drone 2 0.3 s ahead
         wall.t += 0.1
@@ -50,7 +50,7 @@ def test_the_least_delay_over_the_window_is_the_offset_and_beyond_the_bound_it_i
     assert len(said) == 1, said  # rate-limited, and only for drone 2
     assert "drone 2's reports reach drone 0 -300 ms" in said[0] and "ahead" in said[0]
     # a slow link, or a clock behind, by more than the bound
-    late = ClockOffsets(0, wall=wall)
+    late = ClockOffsets("drone 0", wall=wall)
     for _ in range(WINDOW):
         late.observe(4, wall.t - 2 * BOUND)
     assert "behind, or its link that slow" in warnings(caplog)[-1]
@@ -75,4 +75,34 @@ def test_a_companion_compares_the_clocks_in_the_reports_it_hears(
         assert any("drone 1's reports reach drone 0" in m for m in warnings(caplog))
     finally:
         planner.close_blocking()
+        session.close()
+
+
+def test_the_station_compares_the_companions_clocks_with_its_own(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """The station's log is the one an operator reads: a companion whose clock is 0.25 s
+    behind the station's (whose epoch every companion starts by) is said there, and its
+    status line shows the delay."""
+    import asyncio
+
+    from gcs.onboard.supervisor import Supervisor, log_status
+
+    session = open_session(None, {})
+    supervisor = Supervisor(session, FLEET, 3)
+    try:
+        report = DroneReport(2, -1, 0.0, np.zeros(3), np.zeros(3), np.ones(3), False, "hold")
+        for _ in range(WINDOW):
+            session.put(state_key(FLEET, 2), encode_report(report, FLEET, sent=time.time() - 0.25))
+        for _ in range(500):  # bounded: 5 s
+            if len(supervisor.offsets._seen.get(2, ())) == WINDOW:
+                break
+            time.sleep(0.01)
+        assert 0.25 <= supervisor.offsets.offset(2) < 0.3
+        assert any("drone 2's reports reach the station +25" in m for m in warnings(caplog))
+        with caplog.at_level(logging.INFO):
+            log_status(supervisor)
+        assert "least delay +25" in caplog.records[-1].getMessage()
+    finally:
+        asyncio.run(supervisor.close())
         session.close()

@@ -33,15 +33,15 @@ class ClockOffsets:
     """The least arrival - sent [s] of each other drone's last `window` reports.
 
     Args:
-        drone: This companion's drone (in the log lines).
+        receiver: Whose clock this is, in the log lines ("drone 0", "the station").
         bound: [s] Beyond this, either way, a warning (rate-limited per drone).
         window: Reports per drone the least is taken over.
         wall: Wall clock [s, Unix] (the reports' `sent` is one).
     """
 
-    def __init__(self, drone: int, bound: float = BOUND, window: int = WINDOW,
+    def __init__(self, receiver: str, bound: float = BOUND, window: int = WINDOW,
                  wall: Callable[[], float] = time.time) -> None:
-        self.drone = drone
+        self.receiver = receiver
         self.bound = bound
         self.window = window
         self.wall = wall
@@ -57,10 +57,10 @@ class ClockOffsets:
         least = self.offset(sender)
         if len(seen) == self.window and abs(least) > self.bound:
             self._throttle.warning(
-                ("clock", sender), "drone %d's reports reach drone %d %+.0f ms after they were "
+                ("clock", sender), "drone %d's reports reach %s %+.0f ms after they were "
                 "put, by its clock, at the least over %d (%s): the rounds assume the "
                 "companions' clocks agree to a few ms; synchronise them (NTP, PTP or GPS time)",
-                sender, self.drone, 1e3 * least, self.window,
+                sender, self.receiver, 1e3 * least, self.window,
                 "its clock is ahead at least that much" if least < 0
                 else "its clock is behind, or its link that slow",
             )  # fmt: skip

@@ -122,7 +122,7 @@ class OnboardPlanner:
         self.clock = clock
         self.host: AgentHost | None = None
         self.drops = DropLog(f"reports to companion {drone}")
-        self.offsets = ClockOffsets(drone)
+        self.offsets = ClockOffsets(f"drone {drone}")
         self.rounds = 0
         # reports of live companions not there when a round's wait ended, summed; flight
         # rounds in which no other companion was heard (so none was planned)

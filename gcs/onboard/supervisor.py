@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.exceptions import GcsError
+from gcs.onboard.clock_offsets import ClockOffsets
 from gcs.onboard.messages import (
     DroneReport,
     MissionOrder,
@@ -64,6 +65,8 @@ class Supervisor:
         self.size = size
         self.order: MissionOrder | None = None
         self.drops = DropLog(f"companion reports of fleet {fleet}")
+        self.offsets = ClockOffsets("the station")
+        """The companions' clocks against the station's, whose epoch they start by."""
         self._lock = threading.Condition()
         self._reports: dict[int, tuple[DroneReport, float]] = {}
         self._publisher = session.declare_publisher(mission_key(fleet))
@@ -75,6 +78,7 @@ class Supervisor:
         report = received_report(sample, self.fleet, self.size, self.drops)
         if report is None:
             return
+        self.offsets.observe(report.drone, report.sent)
         with self._lock:
             self._reports[report.drone] = (report, time.monotonic())
             self._lock.notify_all()
@@ -243,7 +247,8 @@ def log_status(supervisor: Supervisor) -> None:
             rows.append(f"{i}: unheard")
             continue
         to_go = float(np.linalg.norm(r.position - r.reference))
+        delay = supervisor.offsets.offset(i)  # its clock behind the station's, plus latency
         rows.append(f"{i}: {r.phase}/{r.link} at {np.round(r.position, 2).tolist()} "
                     f"{to_go:.2f} m to go, {r.deadline_misses}/{r.replans} misses, "
-                    f"{supervisor.age(i):.1f} s ago")
+                    f"{supervisor.age(i):.1f} s ago, least delay {1e3 * delay:+.1f} ms")
     logger.info("t=%.1f s %s", supervisor.time(), "; ".join(rows))
