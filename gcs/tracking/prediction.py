@@ -30,7 +30,6 @@ from gcs.tracking.commands import CommandHistory
 Array = npt.NDArray[np.float64]
 
 
-
 class Predictor:
     """One vehicle's recent commands and its state predicted from them.
 

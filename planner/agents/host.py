@@ -30,6 +30,7 @@ from planner.protocol.zenoh_transport import (
     DropLog,
     ZenohTransport,
     alive_key,
+    congestion_control,
     plan_key,
     request_key,
 )
@@ -51,8 +52,6 @@ class AgentHost:
 
     def __init__(self, session: Any, fleet: str, drones: Iterable[int],
                  block: bool = True) -> None:
-        import zenoh
-
         self.session = session
         self.fleet = fleet
         self.drones = sorted(set(drones))
@@ -68,9 +67,7 @@ class AgentHost:
         self._pending: tuple[wire.RequestEnvelope, float] | None = None
         self._plans = {
             i: session.declare_publisher(
-                plan_key(fleet, i), express=True,
-                congestion_control=zenoh.CongestionControl.BLOCK if block
-                else zenoh.CongestionControl.DROP,
+                plan_key(fleet, i), express=True, congestion_control=congestion_control(block),
             )
             for i in self.drones
         }

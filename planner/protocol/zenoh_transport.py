@@ -80,6 +80,14 @@ def zenoh_config(
     return cfg
 
 
+def congestion_control(block: bool) -> Any:
+    """zenoh's BLOCK (a put waits for room in a congested link) or DROP (after zenoh's
+    `wait_before_drop`, the message is dropped): `ZenohTransport`'s `block`."""
+    import zenoh
+
+    return zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+
+
 def open_session(file: str | Path | None = None, settings: Mapping[str, Any] | None = None) -> Any:
     """An open zenoh session (`zenoh_config`); the caller closes it."""
     import zenoh
@@ -218,16 +226,12 @@ class ZenohTransport(WaitingBoard):
     def _put(self, key: str, payload: bytes) -> None:
         pub = self._publishers.get(key)
         if pub is None:
-            import zenoh
-
             # Not express: zenoh may batch the puts of one phase (a Trajectory to each
             # neighbour, then the Copies) into fewer frames, which measured faster here (replan
             # p50 67-76 ms against 81-96 ms, seed_custom, 5 processes) at the same latency;
             # reliable, and (`block`) block rather than drop when congested.
-            congestion = zenoh.CongestionControl.BLOCK if self.block else \
-                zenoh.CongestionControl.DROP
             pub = self._publishers[key] = self.session.declare_publisher(
-                key, express=False, congestion_control=congestion)
+                key, express=False, congestion_control=congestion_control(self.block))
             if len(self._publishers) > PUBLISHERS:  # another graph: the oldest goes
                 old = next(iter(self._publishers))
                 self._publishers.pop(old).undeclare()
