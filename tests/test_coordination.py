@@ -105,6 +105,29 @@ def test_projection_is_feasible_and_optimal(seed: int, m: int) -> None:
     np.testing.assert_allclose(res.w_to - b, -res.mu[..., None] * eta, atol=1e-9)
 
 
+def test_a_thin_wedge_of_fixed_planes_is_not_followed_tens_of_metres_away() -> None:
+    """Two fixed planes with nearly opposite normals (a silent drone's and a static
+    obstacle's, as in the fuzz campaign's seed 24): their intersection starts 28 m away, and
+    the exact projection went there, so the ADMM planned the drone off towards it (and the
+    fence). Such a step is projected onto its neighbour rows alone; the neighbour row is
+    still met."""
+    n = 3
+    a = np.zeros((n, 3))
+    south = np.tile([0.0, -1.0, 0.0], (n, 1))  # w_y <= -0.7
+    north = np.tile(np.array([0.05, 1.0, 0.0]) / np.hypot(0.05, 1.0), (n, 1))  # w_y >= ~0.7
+    eta_o = np.stack([south, north])
+    o = np.stack([np.tile([0.0, -0.5, 0.0], (n, 1)), np.tile([0.0, 0.5, 0.0], (n, 1))])
+    delta_o = np.full((2, n), 0.2)
+    b = np.tile([[[0.0, 0.0, -0.2]]], (1, n, 1))
+    eta = np.tile([[[0.0, 0.0, 1.0]]], (1, n, 1))
+    whole = reference(a, b, eta, np.full((1, n), 0.4), eta_o, o, delta_o)[0]
+    assert np.linalg.norm(whole - a, axis=-1).min() > 20.0  # where the exact projection is
+    res = coordinate(a, b, eta, np.full((1, n), 0.4), eta_o, o, delta_o)
+    assert np.linalg.norm(res.w - a, axis=-1).max() < 0.5
+    gap = np.einsum("jkd,jkd->jk", eta, res.w[None] - res.w_to)
+    assert (gap >= 0.4 - 1e-9).all()
+
+
 def test_parallel_obstacle_normals_do_not_break_the_solve() -> None:
     """Two obstacles on one line from the drone: a singular Gram matrix (a lost vehicle and
     another one behind it)."""

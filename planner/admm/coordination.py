@@ -249,6 +249,44 @@ class Projection:
         return En, hn, Eo, ho
 
 
+WEDGE_FACTOR = 3.0
+"""A step's projection that moves the drone's own copy further than this many times the
+deepest violation at its target (and more than `WEDGE_MIN`) is taken for a wedge of its
+fixed half-spaces rather than a place to fly to (`_unwedge`)."""
+WEDGE_MIN = 0.5
+"""[m] Projections that move the own copy less than this are always kept."""
+
+
+def _unwedge(E: Array, h: Array, mu: Array, steps: npt.NDArray[np.intp], m: int) -> None:
+    """Where the fixed half-spaces (obstacle rows) of a step meet in a thin wedge, the nearest
+    point of their intersection can be tens of metres away (a silent drone's plane and a
+    static obstacle's with nearly opposite normals), and the ADMM copied it: plans flew off
+    to the fence and stayed there. Those steps (of `steps`, rows of E (B, c, 3), h (B, c),
+    mu (B, c), m neighbour rows first) are projected onto their neighbour rows alone, in
+    place: the prediction keeps the half-spaces as rows of its own and the certificate
+    checks the plan, so a step left to them costs the ADMM only that step's coupling."""
+    if not steps.size or E.shape[1] == m:
+        return
+    Es, hs, mus = E[steps], h[steps], mu[steps]
+    move = np.linalg.norm((mus[:, None, :] @ Es)[:, 0], axis=-1)
+    deepest = np.maximum(hs.max(axis=1), 0.0)
+    wedge = move > np.maximum(WEDGE_MIN, WEDGE_FACTOR * deepest)
+    if not wedge.any():
+        return
+    rows = steps[wedge]
+    fixed = np.zeros((rows.size, E.shape[1]))
+    if m:
+        En, hn = E[rows, :m], h[rows, :m]
+        solved, ok = _solve_lcp_rank3(En, hn, m)
+        if not ok.all():
+            G = En[~ok] @ En[~ok].transpose(0, 2, 1)
+            idx = np.arange(m)
+            G[:, idx, idx] += np.sum(En[~ok] ** 2, axis=-1)
+            solved[~ok] = _solve_lcp_nnls(G, hn[~ok])
+        fixed[:, :m] = solved
+    mu[rows] = fixed
+
+
 def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
     """Solve several agents' projections at once (the same results as one by one: each step
     is its own small problem; stacking them only shares the numpy calls).
@@ -299,6 +337,7 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
             # active set, ~0.5 s by NNLS).
             solved[bad] = _solve_lcp_nnls(G, hv[bad])
         mu[violated] = solved
+        _unwedge(E, h, mu, violated, m_max)
     mu = mu.reshape(K, n, c)
     if K == 1:
         pr = problems[0]
