@@ -60,6 +60,14 @@ class PlannerConfig:
             or its start, to its current target) that its plans keep to (0: none): a prism of
             eight sides, capped and chamfered at its ends (planner/admm/area_rows.py); its
             vertices are at most 1.17 half-widths from the leg.
+        settle_radius: Within this distance [m] of its target at a round's start a drone
+            plans that round with stiffer, critically damped weights (`settle_stiffness`
+            times q_position, and the velocity weight that damps it critically;
+            planner/admm/model.py `round_config`): the seed's weights leave a 4 % overshoot
+            and a slow return (1 rad/s), which cost about 3 s of every arrival within a 5 cm
+            tolerance. 0: the seed's weights throughout.
+        settle_stiffness: The factor on q_position within `settle_radius` (>= 1; 16 doubles
+            the natural frequency).
         world: The flight area: floor, ceiling, fence, speed limits and static obstacles
             (planner/world.py); a scenario's or fleet file's [world] table, not a [planner]
             key.
@@ -81,6 +89,8 @@ class PlannerConfig:
     commands: Literal["prediction", "coordination"] = "prediction"
     tilt: float = 0.25
     corridor: float = 1.5
+    settle_radius: float = 0.5
+    settle_stiffness: float = 16.0
     world: World = field(default=World(), metadata={"key": False})
 
     def __post_init__(self) -> None:
@@ -101,6 +111,8 @@ class PlannerConfig:
             (self.safety_margin >= 0, "safety_margin must be >= 0 [m]"),
             (self.tolerance > 0, "tolerance must be > 0 [m]"),
             (self.corridor >= 0, "corridor must be >= 0 [m] (0: none)"),
+            (self.settle_radius >= 0, "settle_radius must be >= 0 [m] (0: none)"),
+            (self.settle_stiffness >= 1, "settle_stiffness must be >= 1"),
             (isinstance(self.world, World), "world must be a planner.world.World"),
             (self.model in ("zoh", "euler"), "model must be 'zoh' or 'euler'"),
             (

@@ -6,6 +6,7 @@ The three axes are identical and decoupled, so everything here is per axis: the 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 from functools import cached_property
@@ -113,3 +114,26 @@ def terminal_weight(model: DoubleIntegrator, Q: Array, R: float) -> Array:
             "use q_position > 0 and r_acceleration > 0"
         ) from e
     return np.asarray(0.5 * (Q_N + Q_N.T))
+
+
+def round_config(config: PlannerConfig, p0: Array, v0: Array, r: Array) -> PlannerConfig:
+    """The settings whose weights a drone at `p0` [m], `v0` [m/s] plans a round towards `r`
+    [m] with: `settling_config` once it would be within `settle_radius` of r by the next
+    replan at its speed (a drone arriving fast would otherwise pass r within the round before
+    it settles), `config` itself otherwise (and without a radius)."""
+    near = float(np.linalg.norm(np.asarray(p0, float) - np.asarray(r, float)))
+    reach = float(np.linalg.norm(v0)) * config.replan_period
+    settling = config.settle_radius > 0 and near - reach < config.settle_radius
+    return settling_config(config) if settling else config
+
+
+@functools.lru_cache(maxsize=32)
+def settling_config(config: PlannerConfig) -> PlannerConfig:
+    """`config` with q_position times settle_stiffness and the velocity weight that damps
+    the double integrator critically under it: with Q = diag(q, q_v) and R = r per axis the
+    closed loop is s^2 + sqrt(2 w^2 + q_v / r) s + w^2, w^2 = sqrt(q / r), critical at
+    q_v = 2 sqrt(q r)."""
+    q = config.q_position * config.settle_stiffness
+    q_v = max(config.q_velocity, 2.0 * float(np.sqrt(q * config.r_acceleration)))
+    # with no radius of its own: the settling weights are not stiffened again
+    return dataclasses.replace(config, q_position=q, q_velocity=q_v, settle_radius=0.0)

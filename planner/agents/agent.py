@@ -38,7 +38,7 @@ from planner.admm.area_rows import AreaRows, area_rows, joined
 from planner.admm.commands import accelerations_from_positions
 from planner.admm.coordination import CoordinationResult, Projection, coordinate_many
 from planner.admm.duals import DualMemory
-from planner.admm.model import DoubleIntegrator, model_for
+from planner.admm.model import DoubleIntegrator, model_for, round_config
 from planner.admm.prediction import (
     PredictionCall,
     PredictionQP,
@@ -51,7 +51,7 @@ from planner.admm.prediction import (
 from planner.admm.stopping import StoppingRule
 from planner.agents.coupling import couple, rebuilt_hello
 from planner.agents.pacing import paced
-from planner.agents.progress import Progress, step_aside
+from planner.agents.progress import Progress, shared_target, step_aside
 from planner.agents.round_constraints import Avoidance, round_constraints
 from planner.agents.warm_start import WarmStarts
 from planner.config import PlannerConfig
@@ -78,7 +78,8 @@ class Agent:
         self.config = config
         self.model = model_for(config)
         self.exact = DoubleIntegrator(config.dt, exact=True)  # the plant the plan is flown on
-        self._qps: dict[int, PredictionQP] = {}
+        self._qps: dict[tuple[int, PlannerConfig], PredictionQP] = {}
+        self.weights = config  # the settings whose weights this round plans with
         self.previous: Plan | None = None
         self.progress = Progress()  # the corridor leg, rounds stuck and idle
         self.area: AreaRows | None = None
@@ -97,10 +98,13 @@ class Agent:
         return self.warm.latest
 
     # ------------------------------------------------------------------ helpers
-    def _qp(self, n_copies: int) -> PredictionQP:
-        if n_copies not in self._qps:  # the matrices shared between agents, the solver ours
-            self._qps[n_copies] = own_prediction(self.config, n_copies)
-        return self._qps[n_copies]
+    def _qp(self, n_copies: int, weights: PlannerConfig | None = None) -> PredictionQP:
+        """The prediction QP with `n_copies` copies and the round's weights (`weights`, by
+        default this round's own: planner/admm/model.py `round_config`)."""
+        cfg = weights or self.weights
+        if (n_copies, cfg) not in self._qps:  # the matrices shared, the solver ours
+            self._qps[n_copies, cfg] = own_prediction(cfg, n_copies)
+        return self._qps[n_copies, cfg]
 
     # ------------------------------------------------------------------ phases
     def start(self, request: ReplanRequest) -> Hello:
@@ -113,6 +117,7 @@ class Agent:
         self.v0 = np.asarray(request.velocities[i], float)
         self.r = np.asarray(request.references[i], float)
         self.progress.follow(self.p0, self.v0, self.r, self.config)
+        self.weights = round_config(self.config, self.p0, self.v0, self.r)
         self.neighbours, self.component, self.diameter = neighbourhood(
             request.adjacency, i, request.active, request.components, request.diameters)
         self.obstacles = tuple(request.obstacles)
@@ -153,7 +158,10 @@ class Agent:
             logger.debug("agent %d: hello from %s rebuilt in round %d", i, self.rebuilt,
                          self.round_id)
             hellos = {**hellos, **{
-                j: rebuilt_hello(self.request, j, self._qp(0), self.committed[j], self.t0)
+                j: rebuilt_hello(self.request, j, self._qp(0, round_config(
+                    cfg, self.request.positions[j], self.request.velocities[j],
+                    self.request.references[j])),
+                    self.committed[j], self.t0)
                 for j in self.rebuilt
             }}
         coupling = couple(i, cfg, self.p0, self.v0, self.p_bar, self.intent, hellos,
@@ -347,7 +355,9 @@ class Agent:
         self.full, self.short, _ = commit(self.p0, self.v0, u, cfg,
                                           margin if checked else None, margins,
                                           self.committed.failsafes)
-        if self.progress.jammed(self.short):
+        shared = shared_target(self.index, self.request.references, self.request.active,
+                               cfg.min_separation)
+        if self.progress.jammed(self.short, shared):
             # Stuck at rest for rounds: step aside, if that is safe.
             aside = step_aside(self.p0, self.v0, self.r, self.committed, self.others, cfg,
                                self._qp(0), self.area, margins)

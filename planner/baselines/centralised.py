@@ -36,7 +36,7 @@ import osqp
 import scipy.sparse as sp
 
 from planner.admm.area_rows import AreaRows
-from planner.admm.model import DoubleIntegrator, model_for
+from planner.admm.model import DoubleIntegrator, model_for, round_config
 from planner.baselines.cost import objective
 from planner.config import PlannerConfig
 from planner.exceptions import SolverError
@@ -241,12 +241,15 @@ def build_centralised(
     blocks = 3 * m
     width = 3 * n
     nv = blocks * width
-    hessian, per_r, per_r2, dyn = _block(config)
-    P = sp.kron(sp.identity(blocks, format="csc"), hessian, format="csc")
     r = np.stack([np.asarray(agents[i].r, float) for i in drones])  # (M, 3)
     initial = np.stack([np.vstack([agents[i].p0, agents[i].v0]) for i in drones]).astype(float)
-    q = (r.reshape(-1)[:, None] * per_r[None]).ravel()
-    constant = float(per_r2[0] * np.sum(r * r))
+    # Each drone's block with its round's weights (stiffer near its target, as its agent's).
+    parts = [_block(round_config(config, agents[i].p0, agents[i].v0, agents[i].r)) for i in drones]
+    dyn = _block(config)[3]  # the dynamics rows do not depend on the weights
+    P = sp.block_diag([part[0] for part in parts for _ in range(3)], format="csc") \
+        if parts else sp.csc_matrix((0, 0))
+    q = np.concatenate([r[d, a] * parts[d][1] for d in range(m) for a in range(3)])
+    constant = float(sum(parts[d][2][0] * np.sum(r[d] ** 2) for d in range(m)))
 
     def position(d: int, axis: int) -> int:
         """Column of p(1) of drone slot d, axis; p(k + 1) is k further."""

@@ -18,15 +18,17 @@ import functools
 import numpy as np
 import numpy.typing as npt
 
-from planner.admm.model import model_for, stage_weights, terminal_weight
+from planner.admm.model import model_for, round_config, stage_weights, terminal_weight
 from planner.config import PlannerConfig
 
 Array = npt.NDArray[np.float64]
 
 
 def prediction_cost(config: PlannerConfig, p0: Array, v0: Array, r: Array, u: Array) -> float:
-    """J(u) of inputs u (N, 3) [m/s^2] from p0 [m], v0 [m/s] towards r [m] (module docstring);
-    a shorter u is padded with zeros, a longer one cut to the horizon N."""
+    """J(u) of inputs u (N, 3) [m/s^2] from p0 [m], v0 [m/s] towards r [m] (module docstring)
+    with the round's weights (planner/admm/model.py `round_config`: stiffer near r); a
+    shorter u is padded with zeros, a longer one cut to the horizon N."""
+    config = round_config(config, p0, v0, r)
     n = config.horizon
     u = np.asarray(u, float)[:n]
     if u.shape[0] < n:

@@ -17,7 +17,9 @@ Version 3's TRAJECTORY carries who converged (planner/admm/stopping.py) as bit m
 (planner/world.py, `World.to_dict`: floor, ceiling, fence, speed limits, obstacles) and the
 corridor; a version 3 agent would plan without them, so it is refused by the version check.
 Version 5's REQUEST carries each vehicle's failsafe braking (`ReplanRequest.braking`); a
-version 4 agent would certify plans without it.
+version 4 agent would certify plans without it. Version 6's REQUEST settings carry the
+settling weights (`settle_radius`, `settle_stiffness`); a version 5 agent would plan its
+arrivals with the seed's weights.
 
 Decoding raises `planner.exceptions.WireError` (with a one-word reason for the drop counters)
 for anything else: another magic or version, an unknown kind, another fleet, a length or
@@ -37,7 +39,7 @@ import numpy.typing as npt
 
 from planner.exceptions import WireError
 
-VERSION = 5
+VERSION = 6
 MAGIC = b"SG"
 HEADER = struct.Struct("<2sBBIIIHHH")
 NOBODY = 0xFFFF
