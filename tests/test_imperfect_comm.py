@@ -92,7 +92,11 @@ def test_losing_every_message_of_one_kind_is_safe(kind: type) -> None:
     # Without any Final, every pair keeps to its separating planes, which a crossing pair
     # cannot pass (one drone of the seed's stays 1.04 m from its goal for 30 s): more time,
     # and most of the way rather than every goal.
-    sc = SEED if kind is not Final else parse_scenario({**_as_dict(SEED), "duration": 20.0})
+    # Without Hellos each neighbour's is rebuilt from the request, linearised about its
+    # committed plan rather than its own warm start: the rounds differ, and here drones 0 and
+    # 2 meet head-on for 4 s (drone 0 arrives at 13.2 s, the others by 9.4 s).
+    longer = kind in (Final, Hello)
+    sc = parse_scenario({**_as_dict(SEED), "duration": 20.0}) if longer else SEED
     transport = DropKind(kind)
     flight = fly_ideal(sc, transport=transport)
     assert transport.dropped > 0
@@ -226,16 +230,21 @@ def test_graph_none_is_the_seeds_demonstration() -> None:
 
 def test_a_close_start_never_gets_closer_and_separates() -> None:
     sc = scenario([[0, 0, 1], [0.25, 0, 1], [3, 0, 1]], [[0.25, 0, 1], [0, 0, 1], [3, 1, 1]],
-                  duration=8.0, delta=0.5)
+                  duration=16.0, delta=0.5)
     flight = fly_ideal(sc)
     d = flown_min_distances(flight)
     assert d[0, 1] >= 0.25 - TOL
     assert min(d[0, 2], d[1, 2]) >= 0.5 - TOL
     final = np.linalg.norm(flight.positions[-1, 0] - flight.positions[-1, 1])
     assert final >= 0.5 - TOL
-    # drone 2 gets there; 0 and 1 as near their goals (0.25 m apart) as 0.5 m apart lets them
+    # drone 2 gets there; 0 and 1 as near their goals (0.25 m apart) as 0.5 m apart lets
+    # them, and stay there: their targets cannot both be reached, so neither steps aside
+    # (planner/agents/progress.py `shared_target`; it swung them round each other every 6 s)
     errors = goal_errors(flight, sc)
-    assert errors[2] <= sc.goal_tolerance and errors[:2].max() <= 0.2
+    assert errors[2] <= sc.goal_tolerance
+    late = flight.t >= 6.0
+    held = np.linalg.norm(flight.positions[late, :2] - sc.goals()[None, :2], axis=-1)
+    assert held.max() <= 0.2
 
 
 def test_a_pair_starting_at_delta_never_goes_below_it() -> None:

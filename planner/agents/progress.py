@@ -74,9 +74,12 @@ class Progress:
         if nearer or not resting:
             self._last_distance = distance
 
-    def jammed(self, short: bool) -> bool:
-        """Whether to step aside this round (its plan `short` of the full one or not)."""
-        return (short and self.stuck >= JAM_ROUNDS) or self.idle >= IDLE_ROUNDS
+    def jammed(self, short: bool, shared: bool = False) -> bool:
+        """Whether to step aside this round (its plan `short` of the full one or not; its
+        target `shared`, closer than min_separation to another drone's: resting short of it
+        is then the best there is, and the idle step aside only swung the pair round each
+        other every few rounds)."""
+        return (short and self.stuck >= JAM_ROUNDS) or (self.idle >= IDLE_ROUNDS and not shared)
 
     def planned(self, fell_short: bool) -> None:
         """Count the round's plan: the tail or a short one (`fell_short`), or the full one."""
@@ -97,3 +100,14 @@ def step_aside(p0: Array, v0: Array, r: Array, committed: CommittedMotions,
     out = solve_prediction(qp, p0, v0, target, area=area).u
     plan, _, passed = commit(p0, v0, out, config, lambda m: float(margins([m])[0]), margins)
     return plan if passed and float(np.abs(plan.accelerations).max()) > 0 else None
+
+
+def shared_target(i: int, references: Array, active: npt.NDArray[np.bool_] | None,
+                  separation: float) -> bool:
+    """Whether drone i's target (row i of `references` (M, 3) [m]) lies closer than
+    `separation` [m] to an active other drone's: both cannot be reached."""
+    d = np.linalg.norm(np.asarray(references, float) - references[i], axis=-1)
+    others = np.arange(len(d)) != i
+    if active is not None:
+        others &= np.asarray(active, bool)
+    return bool((d[others] < separation).any())
