@@ -26,6 +26,7 @@ from flight_area_cases import (
     TOLERANCE,
     Case,
     CaseParams,
+    draw_params,
     issue_head_on,
     issue_line_reversal,
     judge,
@@ -96,3 +97,17 @@ def test_the_issues_cases_stay_above_the_floor_and_arrive(case: Case) -> None:
     assert verdict.floor_excess <= TOLERANCE and verdict.lowest_z >= case.world["floor"] - 1e-6
     assert verdict.worst_off_path <= PATH_BOUND, verdict.off_path
     assert np.isfinite(verdict.last_arrival), verdict.arrival  # every goal reached
+
+
+def test_a_wedge_of_planes_does_not_send_a_drone_to_the_fence() -> None:
+    """The fuzz campaign's seed 24 (6 drones swapping, range graph, 20 % loss, a cylinder on
+    drone 4's way): its silent neighbours' planes and the cylinder's met in a thin wedge
+    whose exact projection lay tens of metres off, and drone 4 flew 1.5 m west to the fence
+    and the corridor's end, where it stayed (planner/admm/coordination.py `_unwedge`)."""
+    case = make_case(draw_params(np.random.default_rng(24), 24))
+    scenario = parse_scenario(case.doc, source=case.doc["name"])
+    flight = fly_ideal(scenario)
+    verdict = judge(case, flight.t, flight.positions, flight.velocities, flight.accelerations)
+    assert verdict.area_failures() == []
+    assert verdict.worst_off_path <= 1.0, verdict.off_path
+    assert verdict.last_arrival <= case.budget(2.0), verdict.arrival
