@@ -71,6 +71,8 @@ def test_every_planner_field_is_a_key() -> None:
         "commands": "coordination",
         "tilt": 0.0,
         "corridor": 0.5,
+        "settle_radius": 0.8,
+        "settle_stiffness": 4.0,
     }
     assert set(data["planner"]) == set(PLANNER_KEYS)
     scenario = parse_scenario(data)
