@@ -249,6 +249,26 @@ class Projection:
         return En, hn, Eo, ho
 
 
+def _solve_lcp(E: Array, h: Array, m: int,
+               guess: npt.NDArray[np.bool_] | None = None) -> Array:
+    """The projection's multipliers mu (B, c) of rows E (B, c, 3), h (B, c), m neighbour rows
+    first: by `_solve_lcp_rank3`, and by NNLS on G = E E' + D where that fails."""
+    solved, ok = _solve_lcp_rank3(E, h, m, guess)
+    if not ok.all():
+        bad = ~ok
+        G = E[bad] @ E[bad].transpose(0, 2, 1)
+        own = np.sum(E[bad, :m] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
+        idx = np.arange(m)
+        G[:, idx, idx] += own
+        # Where the rank-3 method fails, the system is near-singular (the cases looked at
+        # had four or more active obstacle rows on w_i's three dimensions), and a general
+        # active set there often cycled before its own NNLS fallback: NNLS at once (a dense
+        # 100-drone swap, 6 rounds: 2706 such steps, 3.7 s in the general active set, ~0.5 s
+        # by NNLS).
+        solved[bad] = _solve_lcp_nnls(G, h[bad])
+    return solved
+
+
 WEDGE_FACTOR = 3.0
 """A step's projection that moves the drone's own copy further than this many times the
 deepest violation at its target (and more than `WEDGE_MIN`) is taken for a wedge of its
@@ -276,14 +296,7 @@ def _unwedge(E: Array, h: Array, mu: Array, steps: npt.NDArray[np.intp], m: int)
     rows = steps[wedge]
     fixed = np.zeros((rows.size, E.shape[1]))
     if m:
-        En, hn = E[rows, :m], h[rows, :m]
-        solved, ok = _solve_lcp_rank3(En, hn, m)
-        if not ok.all():
-            G = En[~ok] @ En[~ok].transpose(0, 2, 1)
-            idx = np.arange(m)
-            G[:, idx, idx] += np.sum(En[~ok] ** 2, axis=-1)
-            solved[~ok] = _solve_lcp_nnls(G, hn[~ok])
-        fixed[:, :m] = solved
+        fixed[:, :m] = _solve_lcp(E[rows, :m], h[rows, :m], m)
     mu[rows] = fixed
 
 
@@ -322,21 +335,7 @@ def coordinate_many(problems: Sequence[Projection]) -> list[CoordinationResult]:
     mu = np.zeros((K * n, c))
     violated = np.flatnonzero((h > _TOL).any(axis=1))
     if violated.size:
-        Ev, hv, gv = E[violated], h[violated], guess[violated]
-        solved, ok = _solve_lcp_rank3(Ev, hv, m_max, gv)
-        if not ok.all():
-            bad = ~ok
-            G = Ev[bad] @ Ev[bad].transpose(0, 2, 1)
-            own = np.sum(Ev[bad, :m_max] ** 2, axis=-1)  # |eta_j|^2 from the w_{i->j} block
-            idx = np.arange(m_max)
-            G[:, idx, idx] += own
-            # Where the rank-3 method fails, the system is near-singular (the cases looked
-            # at had four or more active obstacle rows on w_i's three dimensions), and a
-            # general active set there often cycled before its own NNLS fallback: NNLS at
-            # once (a dense 100-drone swap, 6 rounds: 2706 such steps, 3.7 s in the general
-            # active set, ~0.5 s by NNLS).
-            solved[bad] = _solve_lcp_nnls(G, hv[bad])
-        mu[violated] = solved
+        mu[violated] = _solve_lcp(E[violated], h[violated], m_max, guess[violated])
         _unwedge(E, h, mu, violated, m_max)
     mu = mu.reshape(K, n, c)
     if K == 1:
