@@ -60,7 +60,8 @@ class PlannerConfig:
             or its start, to its current target) that its plans keep to (0: none): a prism of
             eight sides, capped and chamfered at its ends (planner/admm/area_rows.py); its
             vertices are at most 1.17 half-widths from the leg.
-        settle_radius: Within this distance [m] of its target at a round's start a drone
+        settle_radius: Within this distance [m] of its target by the next replan (its
+            distance less its speed times replan_period, at the round's start) a drone
             plans that round with stiffer, critically damped weights (`settle_stiffness`
             times q_position, and the velocity weight that damps it critically;
             planner/admm/model.py `round_config`): the seed's weights leave a 4 % overshoot
